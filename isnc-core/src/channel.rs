@@ -1,0 +1,152 @@
+//! Line-of-sight channels and the secrecy rates.
+//!
+//! * h_k = beta0 / d_k a(q_k - q_b) (eq. ReceivedSignalModelI_LoS), the I-UAV -> GU k channel;
+//! * h_be = beta0 / d_e a(q_e - q_b) (eq. EffectiveChannel), the effective wiretap channel after the
+//!   E-UAV's MRC; the predicted h^_be[n|n-1] (eq. PredictedChannel) is the same formula at the
+//!   predicted position;
+//! * R_k = log2(1 + u_k |h_k^H w_k|^2 / (sum_{k' != k} u_k' |h_k^H w_k'|^2 + |h_k^H w_e|^2 + sigma_k^2))
+//!   (eq. DownlinkRate);
+//! * R_e^k = log2(1 + u_k M_e |h_be^H w_k|^2 / (M_e |h_be^H w_e|^2 + sigma_e^2))
+//!   (eq. EavesdroppingUAVRate).
+
+use crate::array::{direction_cosines, steering_from_cosines, Steering};
+use crate::params::{Params, M_E};
+use crate::{Error, Real, K_MAX};
+use nalgebra::Vector3;
+
+/// LoS channel from `from` to `to`: beta0 / |to - from| a(to - from).
+pub fn los<T: Real>(beta0: T, from: &Vector3<T>, to: &Vector3<T>) -> Result<Steering<T>, Error> {
+    let (u, v, d) = direction_cosines(&(to - from))?;
+    Ok(steering_from_cosines(u, v) * nalgebra::Complex::new(beta0 / d, T::zero()))
+}
+
+/// The precoding decision of one slot: which users are served (u_k), their beams w_k and the AN
+/// beam w_e. Beams of unserved users are ignored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Precoders<T: Real> {
+    /// u_k: user k is served this slot.
+    pub served: [bool; K_MAX],
+    /// w_k, one per user (transmit power |w_k|^2 in W).
+    pub w: [Steering<T>; K_MAX],
+    /// The AN beam w_e.
+    pub w_e: Steering<T>,
+}
+
+impl<T: Real> Precoders<T> {
+    /// Nobody served and all power `p` as AN along the unit-norm direction `beam`.
+    pub fn jam_only(beam: &Steering<T>, p: T) -> Self {
+        let n = beam.norm();
+        let w_e = if n > T::zero() {
+            beam * nalgebra::Complex::new(p.sqrt() / n, T::zero())
+        } else {
+            Steering::zeros()
+        };
+        Self {
+            served: [false; K_MAX],
+            w: [Steering::zeros(); K_MAX],
+            w_e,
+        }
+    }
+
+    /// Total transmit power sum_k u_k |w_k|^2 + |w_e|^2 (C1 of eq. ProblemFormulation).
+    pub fn power(&self) -> T {
+        let mut p = self.w_e.norm_squared();
+        for (s, w) in self.served.iter().zip(self.w.iter()) {
+            if *s {
+                p += w.norm_squared();
+            }
+        }
+        p
+    }
+
+    /// Number of served users.
+    pub fn served_count(&self) -> usize {
+        self.served.iter().filter(|s| **s).count()
+    }
+}
+
+/// SINR of user `k` with channel `h_k` (the argument of log2(1 + .) in eq. DownlinkRate).
+/// Zero when `k` is not served or out of range.
+pub fn user_sinr<T: Real>(h_k: &Steering<T>, k: usize, pre: &Precoders<T>, noise: T) -> T {
+    if k >= K_MAX || !pre.served[k] {
+        return T::zero();
+    }
+    let signal = h_k.dotc(&pre.w[k]).norm_sqr();
+    let mut interference = h_k.dotc(&pre.w_e).norm_sqr() + noise;
+    for (j, (s, w)) in pre.served.iter().zip(pre.w.iter()).enumerate() {
+        if *s && j != k {
+            interference += h_k.dotc(w).norm_sqr();
+        }
+    }
+    signal / interference
+}
+
+/// Achievable rate R_k (bit/s/Hz) of user `k` (eq. DownlinkRate).
+pub fn user_rate<T: Real>(h_k: &Steering<T>, k: usize, pre: &Precoders<T>, noise: T) -> T {
+    (T::one() + user_sinr(h_k, k, pre, noise)).log2()
+}
+
+/// Leakage rate R_e^k (bit/s/Hz) of user `k` to an E-UAV with effective channel `h_be`
+/// (eq. EavesdroppingUAVRate; the E-UAV cancels the other users' signals, the worst case).
+pub fn leakage_rate<T: Real>(h_be: &Steering<T>, k: usize, pre: &Precoders<T>, noise_eve: T) -> T {
+    if k >= K_MAX || !pre.served[k] {
+        return T::zero();
+    }
+    let me = T::lit(M_E as f64);
+    let s = me * h_be.dotc(&pre.w[k]).norm_sqr();
+    let an = me * h_be.dotc(&pre.w_e).norm_sqr() + noise_eve;
+    (T::one() + s / an).log2()
+}
+
+/// All users' channels h_k from the I-UAV at `q_b` (entries past `params.users` are zero).
+pub fn user_channels<T: Real>(
+    params: &Params<T>,
+    q_b: &Vector3<T>,
+    users: &[Vector3<T>; K_MAX],
+) -> Result<[Steering<T>; K_MAX], Error> {
+    let mut h = [Steering::zeros(); K_MAX];
+    for (hk, q) in h.iter_mut().zip(users.iter()).take(params.users) {
+        *hk = los(params.beta0, q_b, q)?;
+    }
+    Ok(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Complex;
+
+    #[test]
+    fn los_gain_is_beta0_squared_m_over_d_squared() {
+        let p = Params::<f64>::table_i();
+        let h = los(
+            p.beta0,
+            &Vector3::new(0.0, 0.0, 100.0),
+            &Vector3::new(30.0, 40.0, 100.0),
+        )
+        .unwrap();
+        // |h|^2 = beta0^2 M / d^2 with d = 50
+        assert!((h.norm_squared() - 1e-5 * 16.0 / 2500.0).abs() < 1e-18);
+    }
+
+    #[test]
+    fn rates_match_hand_computation() {
+        // One user, w_1 = h/|h| sqrt(P): SINR = P |h|^2 / (|h^H w_e|^2 + sigma^2).
+        let p = Params::<f64>::table_i();
+        let qb = Vector3::new(250.0, 250.0, 75.0);
+        let h = los(p.beta0, &qb, &Vector3::new(200.0, 300.0, 0.0)).unwrap();
+        let mut pre = Precoders::jam_only(&Steering::zeros(), 0.0);
+        pre.served[0] = true;
+        pre.w[0] = h * Complex::new(0.5f64.sqrt() / h.norm(), 0.0);
+        let sinr = user_sinr(&h, 0, &pre, p.noise_user);
+        let expect = 0.5 * h.norm_squared() / p.noise_user;
+        assert!((sinr / expect - 1.0).abs() < 1e-12);
+        assert!((user_rate(&h, 0, &pre, p.noise_user) - (1.0 + expect).log2()).abs() < 1e-9);
+        // Unserved users have zero rate; the leakage to a co-located E-UAV equals M_e |h^H w|^2 / sigma_e^2.
+        assert_eq!(user_rate(&h, 1, &pre, p.noise_user), 0.0);
+        let le = leakage_rate(&h, 0, &pre, p.noise_eve);
+        let expect = (1.0 + 16.0 * h.dotc(&pre.w[0]).norm_sqr() / p.noise_eve).log2();
+        assert!((le - expect).abs() < 1e-9);
+        assert!((pre.power() - 0.5).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,40 @@
+//! The one error type of the core. Every fallible public function returns `Result<_, Error>`.
+
+use core::fmt;
+
+/// What went wrong in a core computation. Variants name the offending input where one exists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Error {
+    /// An input (or a derived quantity) was NaN or infinite.
+    NonFinite {
+        /// The input that was not finite.
+        what: &'static str,
+    },
+    /// A parameter is out of its admissible range.
+    InvalidParameter {
+        /// The parameter's field name (as in [`crate::params::Params`]).
+        field: &'static str,
+        /// Why it was rejected.
+        reason: &'static str,
+    },
+    /// A covariance matrix was not symmetric positive definite.
+    NotPositiveDefinite {
+        /// Which matrix.
+        what: &'static str,
+    },
+    /// Two positions coincide (distance below the geometric tolerance): no direction exists.
+    DegenerateGeometry,
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::NonFinite { what } => write!(f, "{what} is not finite"),
+            Error::InvalidParameter { field, reason } => write!(f, "parameter `{field}`: {reason}"),
+            Error::NotPositiveDefinite { what } => write!(f, "{what} is not positive definite"),
+            Error::DegenerateGeometry => write!(f, "degenerate geometry: the two UAVs coincide"),
+        }
+    }
+}
+
+impl core::error::Error for Error {}

@@ -1,0 +1,66 @@
+//! # isnc-core
+//!
+//! The on-board half of integrated sensing, navigation and communication (ISNC) for a UAV base
+//! station (I-UAV) that serves ground users (GUs) while it jams and tracks a mobile eavesdropping UAV
+//! (E-UAV) with the echoes of its own artificial noise (AN).
+//!
+//! `#![no_std]`, no `alloc`, no panics on data paths, fixed sizes. Every numeric routine is generic
+//! over the scalar ([`Real`]: `f32` on the flight computer, `f64` on the host for cross-checks).
+//!
+//! One module per concept of the paper (equation labels refer to `paper/isnc-paper.tex`):
+//!
+//! * [`params`]: Table I as a validated struct.
+//! * [`state`]: the UAV states alpha_b (own, from the INS) and alpha_e (the E-UAV).
+//! * [`array`]: UPA steering vectors (eq. UPASteeringVector).
+//! * [`channel`]: LoS channels and the rates (eq. DownlinkRate, EavesdroppingUAVRate).
+//! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
+//!   (eq. MeasurementModel_I, SensingMatrix).
+//! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
+#![no_std]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod array;
+pub mod channel;
+pub mod error;
+pub mod params;
+pub mod sensing;
+pub mod state;
+pub mod tracking;
+
+pub use error::Error;
+
+use nalgebra::RealField;
+
+/// Number of ground users the fixed-size core supports at most (Table I: K = 10).
+pub const K_MAX: usize = 10;
+
+/// Largest navigation look-ahead L the core supports.
+pub const L_MAX: usize = 8;
+
+/// The scalar the core computes in: `f32` on the flight computer, `f64` on the host.
+pub trait Real: RealField + Copy {
+    /// The constant `x` in this scalar type (rounded for `f32`).
+    #[inline]
+    fn lit(x: f64) -> Self {
+        nalgebra::convert(x)
+    }
+    /// This value as `f64` (exact for both implementations).
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self.to_subset_unchecked()
+    }
+}
+
+impl Real for f32 {}
+impl Real for f64 {}
+
+/// `Ok(x)` if `x` is finite, otherwise [`Error::NonFinite`] naming `what`.
+#[inline]
+pub(crate) fn finite<T: Real>(x: T, what: &'static str) -> Result<T, Error> {
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(Error::NonFinite { what })
+    }
+}

@@ -1,0 +1,28 @@
+//! UAV states: alpha_b = [q_b; v_b] of the I-UAV (from its INS) and alpha_e = [q_e; v_e] of the
+//! E-UAV (tracked). Positions in m, velocities in m/s.
+
+use nalgebra::{Vector3, Vector6};
+
+/// State of the E-UAV alpha_e = [x, y, z, vx, vy, vz] (eq. StateEvolution).
+pub type TargetState<T> = Vector6<T>;
+
+/// Own state of the I-UAV, alpha_b: position and velocity from the INS.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OwnState<T> {
+    /// Position q_b (m).
+    pub q: Vector3<T>,
+    /// Velocity (m/s).
+    pub v: Vector3<T>,
+}
+
+/// Position part q of a target state.
+#[inline]
+pub fn position<T: crate::Real>(alpha: &TargetState<T>) -> Vector3<T> {
+    alpha.fixed_rows::<3>(0).into_owned()
+}
+
+/// Velocity part of a target state.
+#[inline]
+pub fn velocity<T: crate::Real>(alpha: &TargetState<T>) -> Vector3<T> {
+    alpha.fixed_rows::<3>(3).into_owned()
+}

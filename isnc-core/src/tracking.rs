@@ -1,0 +1,461 @@
+//! E-UAV tracking by an extended Kalman filter on the constant-velocity model.
+//!
+//! * State evolution (eq. StateEvolution): alpha_e[n] = F alpha_e[n-1] + v, F = [[I, delta I], [0, I]],
+//!   v ~ N(0, Q_alpha).
+//! * Prediction (eq. StatePrediction, CovarianceMatrixPrediction): alpha[n|n-1] = F alpha[n-1],
+//!   C[n|n-1] = F C[n-1] F^T + Q_alpha; L-step look-ahead alpha[n+l|n-1] = F^{l+1} alpha[n-1]
+//!   (eq. StatePredictionMulti-Step).
+//! * Update (eq. StateTracking, KalmanGain, CovPosteriorMSE), in Joseph form
+//!   C = (I - K G) C[n|n-1] (I - K G)^T + K Q_beta K^T, symmetrised; optionally iterated
+//!   (Gauss-Newton on g_n), which helps when a lagging prediction sits far from the truth.
+//! * Information form (eq. CovPosteriorMSEInverse): C^{-1}[n] = C^{-1}[n|n-1] + G^T Q^{-1} G with
+//!   Q^{-1} = kappa(d) |a^H w_e|^2 D, affine in the AN beam gain ([`PosteriorInformation`]).
+//!
+//! **Measurement noise** is evaluated at the *predicted* geometry and the *planned* AN beam
+//! (DESIGN §3: the paper's "estimated from the new measurement" let garbage measurements claim
+//! tiny variances). [`NoiseGeometry::MeasuredClamped`] keeps the paper's reading as an option,
+//! with the measured range clamped to within 50 % of the prediction.
+//!
+//! **Outliers and track loss.** An optional chi-square gate on the normalised innovation squared
+//! (NIS, 4 degrees of freedom) rejects gross outliers. A rejection must never become a permanent
+//! track loss (a prototype's hard gate rejected every measurement after the E-UAV's first turn):
+//! on a rejection the predicted covariance is inflated by [`TrackerConfig::inflation`] and kept, so
+//! the next gate is wider; after [`TrackerConfig::max_rejections`] consecutive rejections the
+//! measurement is accepted anyway (with the inflated covariance). A missed echo or an echo without
+//! signal (SNR = 0, e.g. zero AN power) is a predict-only slot, never an error.
+
+use crate::array::Steering;
+use crate::params::Params;
+use crate::sensing::{self, AzimuthModel, Linearization};
+use crate::state::{position, OwnState, TargetState};
+use crate::{finite, Error, Real};
+use nalgebra::{Matrix4, Matrix4x6, Matrix6, Matrix6x4, Vector4, Vector6};
+
+/// Where the filter evaluates the measurement noise covariance Q_beta.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NoiseGeometry {
+    /// At the predicted E-UAV position with the planned AN beam (default, DESIGN §3).
+    #[default]
+    Predicted,
+    /// The paper's reading: at the measured range and angles, clamped to the prediction
+    /// (range within +-50 %, sines within [-1, 1]).
+    MeasuredClamped,
+}
+
+/// Configuration of the tracker.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerConfig<T> {
+    /// Slot duration delta (s).
+    pub slot_s: T,
+    /// Diagonal of the process noise Q_alpha (m^2, m^2/s^2).
+    pub process_noise: Vector6<T>,
+    /// Azimuth row of the measurement model.
+    pub azimuth: AzimuthModel,
+    /// Where Q_beta is evaluated.
+    pub noise_geometry: NoiseGeometry,
+    /// NIS gate threshold (chi-square quantile with 4 d.o.f.), `None` = no gate.
+    pub gate: Option<T>,
+    /// Factor (> 1) applied to the predicted covariance on a rejection.
+    pub inflation: T,
+    /// Consecutive rejections after which a measurement is accepted regardless.
+    pub max_rejections: u32,
+    /// Gauss-Newton iterations of the update (1 = the plain EKF).
+    pub iterations: u32,
+}
+
+impl<T: Real> TrackerConfig<T> {
+    /// DESIGN §3 defaults: Q_alpha = diag(0.1, 0.1, 0.1, 1, 1, 1), full azimuth, noise at the
+    /// predicted geometry, gate at the 1 - 1e-6 quantile (NIS 33.4) with inflation 4 and
+    /// re-admission after 3 rejections, plain EKF.
+    pub fn paper(slot_s: T) -> Self {
+        Self {
+            slot_s,
+            process_noise: Vector6::new(
+                T::lit(0.1),
+                T::lit(0.1),
+                T::lit(0.1),
+                T::one(),
+                T::one(),
+                T::one(),
+            ),
+            azimuth: AzimuthModel::Full,
+            noise_geometry: NoiseGeometry::Predicted,
+            gate: Some(T::lit(CHI2_4DOF_1E6)),
+            inflation: T::lit(4.0),
+            max_rejections: 3,
+            iterations: 1,
+        }
+    }
+
+    fn validate(&self) -> Result<(), Error> {
+        let bad = |field, reason| Err(Error::InvalidParameter { field, reason });
+        if !(self.slot_s.is_finite() && self.slot_s > T::zero()) {
+            return bad("slot_s", "must be positive and finite");
+        }
+        if self
+            .process_noise
+            .iter()
+            .any(|q| !q.is_finite() || *q < T::zero())
+        {
+            return bad("process_noise", "must be finite and non-negative");
+        }
+        if let Some(g) = self.gate {
+            if !(g.is_finite() && g > T::zero()) {
+                return bad("gate", "must be positive and finite");
+            }
+        }
+        if !(self.inflation.is_finite() && self.inflation >= T::one()) {
+            return bad("inflation", "must be at least 1");
+        }
+        if self.iterations == 0 {
+            return bad("iterations", "must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// Upper 1e-6 tail of the chi-square distribution with 4 degrees of freedom.
+pub const CHI2_4DOF_1E6: f64 = 33.3768;
+
+/// A measurement beta_e[n] in internal units (see [`crate::sensing`]): [r, r_dot, azimuth, sin(phi)].
+pub type Measurement<T> = Vector4<T>;
+
+/// What the update did with the slot's echo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UpdateKind {
+    /// No echo was detected: predict-only slot.
+    Missed,
+    /// The echo had no signal (planned SNR not positive): predict-only slot.
+    NoSignal,
+    /// The measurement was used.
+    Accepted,
+    /// Used after the gate had rejected it [`TrackerConfig::max_rejections`] times in a row.
+    Readmitted,
+    /// Rejected by the gate: predict-only slot with the covariance inflated.
+    Rejected,
+}
+
+/// Report of one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateReport<T> {
+    /// What happened.
+    pub kind: UpdateKind,
+    /// Normalised innovation squared nu^T S^{-1} nu (0 without a measurement).
+    pub nis: T,
+    /// The SNR the filter assumed for Q_beta (0 without a measurement).
+    pub snr: T,
+}
+
+/// The posterior information as a function of the AN beam gain g = |a^H w_e|^2 (eq.
+/// CovPosteriorMSEInverse): C^{-1}[n](g) = `prior` + g `per_gain`. What the allocation needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PosteriorInformation<T> {
+    /// C^{-1}[n|n-1].
+    pub prior: Matrix6<T>,
+    /// kappa(d) G^T D G: information per unit of beam gain (W).
+    pub per_gain: Matrix6<T>,
+}
+
+impl<T: Real> PosteriorInformation<T> {
+    /// Posterior covariance C[n] for beam gain `gain` (W).
+    pub fn covariance(&self, gain: T) -> Result<Matrix6<T>, Error> {
+        let info = self.prior + self.per_gain * gain;
+        info.cholesky()
+            .map(|c| c.inverse())
+            .ok_or(Error::NotPositiveDefinite {
+                what: "posterior information",
+            })
+    }
+
+    /// Tracking MSE Tr C[n] for beam gain `gain`.
+    pub fn mse(&self, gain: T) -> Result<T, Error> {
+        Ok(self.covariance(gain)?.trace())
+    }
+}
+
+/// The EKF tracker of the E-UAV. Per slot: [`Tracker::predict`], plan, then [`Tracker::update`].
+#[derive(Debug, Clone, Copy)]
+pub struct Tracker<T: Real> {
+    config: TrackerConfig<T>,
+    f: Matrix6<T>,
+    x: Vector6<T>,
+    p: Matrix6<T>,
+    x_pred: Vector6<T>,
+    p_pred: Matrix6<T>,
+    rejections: u32,
+}
+
+fn check_covariance<T: Real>(p: &Matrix6<T>, what: &'static str) -> Result<(), Error> {
+    if p.iter().any(|x| !x.is_finite()) {
+        return Err(Error::NonFinite { what });
+    }
+    let asym = (p - p.transpose()).abs().max();
+    if asym > T::lit(1e-6) * p.abs().max() {
+        return Err(Error::NotPositiveDefinite { what });
+    }
+    p.cholesky()
+        .map(|_| ())
+        .ok_or(Error::NotPositiveDefinite { what })
+}
+
+impl<T: Real> Tracker<T> {
+    /// A tracker with initial estimate `x0` and covariance `p0` (symmetric positive definite).
+    pub fn new(
+        config: TrackerConfig<T>,
+        x0: TargetState<T>,
+        p0: Matrix6<T>,
+    ) -> Result<Self, Error> {
+        config.validate()?;
+        for i in 0..6 {
+            finite(x0[i], "initial state")?;
+        }
+        check_covariance(&p0, "initial covariance")?;
+        let mut f = Matrix6::identity();
+        for i in 0..3 {
+            f[(i, i + 3)] = config.slot_s;
+        }
+        Ok(Self {
+            config,
+            f,
+            x: x0,
+            p: p0,
+            x_pred: x0,
+            p_pred: p0,
+            rejections: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrackerConfig<T> {
+        &self.config
+    }
+
+    /// Posterior estimate alpha_e[n] (after the last update).
+    pub fn estimate(&self) -> &TargetState<T> {
+        &self.x
+    }
+
+    /// Posterior covariance C_e[n].
+    pub fn covariance(&self) -> &Matrix6<T> {
+        &self.p
+    }
+
+    /// Prediction alpha_e[n|n-1] of the current slot (valid after [`Tracker::predict`]).
+    pub fn predicted(&self) -> &TargetState<T> {
+        &self.x_pred
+    }
+
+    /// Prediction covariance C_e[n|n-1].
+    pub fn predicted_covariance(&self) -> &Matrix6<T> {
+        &self.p_pred
+    }
+
+    /// Consecutive gate rejections so far.
+    pub fn rejections(&self) -> u32 {
+        self.rejections
+    }
+
+    /// Starts slot n: eq. StatePrediction and CovarianceMatrixPrediction from the posterior of n-1.
+    pub fn predict(&mut self) {
+        self.x_pred = self.f * self.x;
+        self.p_pred = self.f * self.p * self.f.transpose()
+            + Matrix6::from_diagonal(&self.config.process_noise);
+        self.p_pred = (self.p_pred + self.p_pred.transpose()) * T::lit(0.5);
+    }
+
+    /// alpha_e[n+l|n-1] = F^{l+1} alpha_e[n-1] (eq. StatePredictionMulti-Step): the
+    /// constant-velocity extrapolation l slots past the current prediction.
+    pub fn predict_ahead(&self, l: usize) -> TargetState<T> {
+        let steps = T::lit((l + 1) as f64) * self.config.slot_s;
+        let mut x = self.x;
+        for i in 0..3 {
+            x[i] += steps * self.x[i + 3];
+        }
+        x
+    }
+
+    /// The posterior information of slot n as a function of the AN beam gain, linearised at the
+    /// prediction, for own state `own` (eq. CovPosteriorMSEInverse).
+    pub fn information(
+        &self,
+        params: &Params<T>,
+        own: &OwnState<T>,
+    ) -> Result<PosteriorInformation<T>, Error> {
+        let lin = sensing::linearize(self.config.azimuth, &self.x_pred, own)?;
+        let mut d = sensing::information_weights(params, self.config.azimuth, &self.x_pred, own)?;
+        if !lin.azimuth_observable {
+            d[2] = T::zero();
+        }
+        let kappa = sensing::snr_coefficient(params, (position(&self.x_pred) - own.q).norm());
+        let gt_d = lin.jacobian.transpose() * Matrix4::from_diagonal(&d);
+        let per_gain = gt_d * lin.jacobian * kappa;
+        let prior =
+            self.p_pred
+                .cholesky()
+                .map(|c| c.inverse())
+                .ok_or(Error::NotPositiveDefinite {
+                    what: "predicted covariance",
+                })?;
+        Ok(PosteriorInformation { prior, per_gain })
+    }
+
+    /// Ends slot n: the EKF update with the echo `z` (None = missed), taken from own state `own`
+    /// with the AN beam `w_e` actually planned. Without a usable echo the posterior is the
+    /// prediction. On error the tracker is left at the prediction (a predict-only slot).
+    pub fn update(
+        &mut self,
+        params: &Params<T>,
+        z: Option<&Measurement<T>>,
+        own: &OwnState<T>,
+        w_e: &Steering<T>,
+    ) -> Result<UpdateReport<T>, Error> {
+        self.x = self.x_pred;
+        self.p = self.p_pred;
+        let Some(z) = z else {
+            return Ok(UpdateReport {
+                kind: UpdateKind::Missed,
+                nis: T::zero(),
+                snr: T::zero(),
+            });
+        };
+        for i in 0..4 {
+            finite(z[i], "measurement")?;
+        }
+        let q_pred = position(&self.x_pred);
+        let q_noise = match self.config.noise_geometry {
+            NoiseGeometry::Predicted => q_pred,
+            NoiseGeometry::MeasuredClamped => {
+                measured_position(z, &self.x_pred, own, self.config.azimuth)
+            }
+        };
+        let snr = sensing::mf_snr(params, &own.q, &q_noise, w_e)?;
+        if !snr.is_finite() || snr <= T::zero() {
+            return Ok(UpdateReport {
+                kind: UpdateKind::NoSignal,
+                nis: T::zero(),
+                snr: T::zero(),
+            });
+        }
+        let mut noise_state = self.x_pred;
+        noise_state.fixed_rows_mut::<3>(0).copy_from(&q_noise);
+        let mut r =
+            sensing::unit_snr_variances(params, self.config.azimuth, &noise_state, own)? / snr;
+
+        let mut p_pred = self.p_pred;
+        let mut kind = UpdateKind::Accepted;
+        let mut inn = self.innovation(z, &self.x_pred, &p_pred, own, &mut r)?;
+        let mut nis = nis_of(&inn.s, &inn.nu)?;
+        if let Some(gate) = self.config.gate {
+            if nis > gate {
+                p_pred *= self.config.inflation;
+                inn = self.innovation(z, &self.x_pred, &p_pred, own, &mut r)?;
+                nis = nis_of(&inn.s, &inn.nu)?;
+                if nis > gate {
+                    self.rejections += 1;
+                    if self.rejections <= self.config.max_rejections {
+                        self.p_pred = p_pred;
+                        self.p = p_pred;
+                        return Ok(UpdateReport {
+                            kind: UpdateKind::Rejected,
+                            nis,
+                            snr,
+                        });
+                    }
+                    kind = UpdateKind::Readmitted;
+                }
+            }
+        }
+        self.rejections = 0;
+
+        // Iterated (Gauss-Newton) update; one iteration is the plain EKF of eq. StateTracking.
+        let mut x = self.x_pred;
+        let mut k = Matrix6x4::zeros();
+        for it in 0..self.config.iterations {
+            if it > 0 {
+                inn = self.innovation(z, &x, &p_pred, own, &mut r)?;
+                // Gauss-Newton: nu_i = z - g(x_i) - G_i (x_pred - x_i)
+                inn.nu -= inn.lin.jacobian * (self.x_pred - x);
+            }
+            k = gain(&p_pred, &inn.lin.jacobian, &inn.s)?;
+            x = self.x_pred + k * inn.nu;
+        }
+        let i_kg = Matrix6::identity() - k * inn.lin.jacobian;
+        let p = i_kg * p_pred * i_kg.transpose() + k * Matrix4::from_diagonal(&r) * k.transpose();
+        let p = (p + p.transpose()) * T::lit(0.5);
+        for i in 0..6 {
+            finite(x[i], "posterior state")?;
+        }
+        check_covariance(&p, "posterior covariance")?;
+        self.x = x;
+        self.p = p;
+        Ok(UpdateReport { kind, nis, snr })
+    }
+
+    /// Linearisation at `x`, innovation (angle-wrapped) and its covariance S = G P G^T + R.
+    /// An unobservable azimuth gets zero innovation and unit variance (no information).
+    fn innovation(
+        &self,
+        z: &Measurement<T>,
+        x: &TargetState<T>,
+        p: &Matrix6<T>,
+        own: &OwnState<T>,
+        r: &mut Vector4<T>,
+    ) -> Result<Innovation<T>, Error> {
+        let lin = sensing::linearize(self.config.azimuth, x, own)?;
+        let mut nu = z - lin.g;
+        if self.config.azimuth == AzimuthModel::Full {
+            nu[2] = sensing::wrap_angle(nu[2]);
+        }
+        if !lin.azimuth_observable {
+            nu[2] = T::zero();
+            r[2] = T::one();
+        }
+        let s = lin.jacobian * p * lin.jacobian.transpose() + Matrix4::from_diagonal(r);
+        Ok(Innovation { lin, nu, s })
+    }
+}
+
+/// Linearisation, innovation nu and its covariance S at one linearisation point.
+struct Innovation<T> {
+    lin: Linearization<T>,
+    nu: Vector4<T>,
+    s: Matrix4<T>,
+}
+
+fn nis_of<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Error> {
+    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+        what: "innovation covariance",
+    })?;
+    Ok(nu.dot(&c.solve(nu)))
+}
+
+/// K = P G^T S^{-1} (eq. KalmanGain).
+fn gain<T: Real>(p: &Matrix6<T>, g: &Matrix4x6<T>, s: &Matrix4<T>) -> Result<Matrix6x4<T>, Error> {
+    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+        what: "innovation covariance",
+    })?;
+    // K^T = S^{-1} G P
+    Ok(c.solve(&(g * p)).transpose())
+}
+
+/// The E-UAV position the measurement `z` implies, clamped to the prediction (range within
+/// +-50 %, sines within [-1, 1]); the azimuth is the predicted one under the printed model.
+fn measured_position<T: Real>(
+    z: &Measurement<T>,
+    x_pred: &TargetState<T>,
+    own: &OwnState<T>,
+    model: AzimuthModel,
+) -> nalgebra::Vector3<T> {
+    let dq = position(x_pred) - own.q;
+    let r_pred = dq.norm();
+    let half = T::lit(0.5);
+    let r = z[0].max(r_pred * half).min(r_pred * T::lit(1.5));
+    let sin_phi = z[3].max(-T::one()).min(T::one());
+    let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).sqrt();
+    let theta = match model {
+        AzimuthModel::Full => z[2],
+        AzimuthModel::PrintedSine => dq.x.atan2(dq.y),
+    };
+    let (s, c) = theta.sin_cos();
+    own.q + nalgebra::Vector3::new(r * cos_phi * s, r * cos_phi * c, r * sin_phi)
+}

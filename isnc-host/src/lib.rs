@@ -1,0 +1,6 @@
+//! # isnc-host
+//!
+//! The host (std, f64) half of isnc: scenario files, the E-UAV route, the simulated world and the
+//! `isnc` command line.
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
