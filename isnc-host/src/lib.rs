@@ -1,6 +1,12 @@
 //! # isnc-host
 //!
-//! The host (std, f64) half of isnc: scenario files, the E-UAV route, the simulated world and the
-//! `isnc` command line.
+//! The host (std, f64) half of isnc: scenario files, the E-UAV route, the simulated world, figures
+//! and the `isnc` command line.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+
+pub mod commands;
+pub mod error;
+pub mod scenario;
+
+pub use error::{Error, Result};

@@ -6,7 +6,11 @@ use isnc_host::commands;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "isnc", version, about = "Integrated sensing, navigation and communication for secure UAV networks")]
+#[command(
+    name = "isnc",
+    version,
+    about = "Integrated sensing, navigation and communication for secure UAV networks"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -1,0 +1,4 @@
+//! The `isnc` subcommands, one module each. Each prints its `key=value` summary as its last
+//! stdout line.
+
+pub mod track;

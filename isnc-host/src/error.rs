@@ -1,0 +1,56 @@
+//! The host's error type: what failed, where (file, key), and why.
+
+use std::path::PathBuf;
+
+/// Errors of the host crate and the CLI.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A scenario file could not be parsed or has a bad value.
+    #[error("scenario {file}: {message}")]
+    Scenario {
+        /// The scenario file.
+        file: PathBuf,
+        /// What is wrong, naming the key.
+        message: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The core rejected an input.
+    #[error("core: {0}")]
+    Core(#[from] isnc_core::Error),
+    /// Drawing a figure failed.
+    #[error("plot {path}: {message}")]
+    Plot {
+        /// The figure file.
+        path: PathBuf,
+        /// The backend's message.
+        message: String,
+    },
+    /// A command-line argument is out of range.
+    #[error("argument {name}: {message}")]
+    Argument {
+        /// The argument.
+        name: &'static str,
+        /// Why it was rejected.
+        message: String,
+    },
+}
+
+/// Result with the host's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// An I/O error at `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}

@@ -1,0 +1,327 @@
+//! Scenario files: every Table I value, the GU layout, the E-UAV and tracker settings and the
+//! seed, as TOML (`scenarios/paper.toml`, `scenarios/table-literal.toml`). Unknown keys and bad
+//! values are errors naming the key and the file.
+//!
+//! Powers are given as in Table I (dB / dBm) and converted to SI on load: `beta0_sq_db` is the
+//! channel power gain at 1 m, noise powers and `p_max` are in dBm.
+
+use crate::error::{Error, Result};
+use isnc_core::params::Params;
+use isnc_core::sensing::AzimuthModel;
+use isnc_core::tracking::{NoiseGeometry, TrackerConfig};
+use isnc_core::K_MAX;
+use nalgebra::{Vector3, Vector6};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Folder of the shipped scenario files (the repository's `scenarios/`).
+pub fn scenarios_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+}
+
+/// The default scenario file, `scenarios/paper.toml`.
+pub fn default_path() -> PathBuf {
+    scenarios_dir().join("paper.toml")
+}
+
+/// The file as written: Table I in the paper's units.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    name: String,
+    seed: u64,
+    system: System,
+    users: Users,
+    eve: Eve,
+    tracker: Tracker,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct System {
+    users: usize,
+    slot_s: f64,
+    slots: usize,
+    v_max: f64,
+    a_max: [f64; 3],
+    beta0_sq_db: f64,
+    q_min: [f64; 3],
+    q_max: [f64; 3],
+    rcs: f64,
+    r_min: f64,
+    r_leak: f64,
+    mse_max: f64,
+    d_min: f64,
+    noise_user_dbm: f64,
+    noise_eve_dbm: f64,
+    noise_echo_dbm: f64,
+    carrier_hz: f64,
+    light_speed: f64,
+    p_max_dbm: f64,
+    g_mf: f64,
+    c_tau_us2: f64,
+    c_nu_hz2: f64,
+    c_theta: f64,
+    c_phi: f64,
+    chase: f64,
+    omega: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Users {
+    layout_seed: u64,
+    positions: Vec<[f64; 2]>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Eve {
+    initial_sd: [f64; 6],
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Tracker {
+    process_noise: [f64; 6],
+    azimuth: Azimuth,
+    noise_geometry: NoiseAt,
+    gate_nis: Option<f64>,
+    inflation: f64,
+    max_rejections: u32,
+    iterations: u32,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum Azimuth {
+    Full,
+    PrintedSine,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum NoiseAt {
+    Predicted,
+    MeasuredClamped,
+}
+
+/// A loaded, validated scenario in SI units.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// Preset name (`paper`, `table-literal`, ...).
+    pub name: String,
+    /// Where it was loaded from.
+    pub file: PathBuf,
+    /// Seed of the world's random draws.
+    pub seed: u64,
+    /// Table I, validated.
+    pub params: Params<f64>,
+    /// GU positions (z = 0); entries past `params.users` are zero.
+    pub users: [Vector3<f64>; K_MAX],
+    /// Seed the GU layout was generated from ([`random_users`]), as recorded in the file.
+    pub layout_seed: u64,
+    /// Standard deviations of the initial E-UAV estimate error (also the initial covariance).
+    pub initial_sd: Vector6<f64>,
+    /// The EKF configuration.
+    pub tracker: TrackerConfig<f64>,
+}
+
+fn dbm_to_w(x: f64) -> f64 {
+    10f64.powf((x - 30.0) / 10.0)
+}
+
+/// TOML key of a core parameter field (for error messages).
+fn key_of(field: &str) -> String {
+    let key = match field {
+        "beta0" => "beta0_sq_db",
+        "noise_user" => "noise_user_dbm",
+        "noise_eve" => "noise_eve_dbm",
+        "noise_echo" => "noise_echo_dbm",
+        "p_max" => "p_max_dbm",
+        f => f.split('.').next().unwrap_or(f),
+    };
+    format!("system.{key}")
+}
+
+impl Scenario {
+    /// Loads and validates a scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(&text, path)
+    }
+
+    /// Loads a shipped preset by name (`paper` or `table-literal`).
+    pub fn preset(name: &str) -> Result<Self> {
+        Self::load(scenarios_dir().join(format!("{name}.toml")))
+    }
+
+    /// Parses and validates scenario text; `path` names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let err = |message: String| Error::Scenario {
+            file: path.to_path_buf(),
+            message,
+        };
+        let f: File =
+            toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        let s = &f.system;
+        let v3 = |a: [f64; 3]| Vector3::new(a[0], a[1], a[2]);
+        let params = Params {
+            users: s.users,
+            slot_s: s.slot_s,
+            slots: s.slots,
+            v_max: s.v_max,
+            a_max: v3(s.a_max),
+            beta0: 10f64.powf(s.beta0_sq_db / 20.0),
+            q_min: v3(s.q_min),
+            q_max: v3(s.q_max),
+            rcs: s.rcs,
+            r_min: s.r_min,
+            r_leak: s.r_leak,
+            mse_max: s.mse_max,
+            d_min: s.d_min,
+            noise_user: dbm_to_w(s.noise_user_dbm),
+            noise_eve: dbm_to_w(s.noise_eve_dbm),
+            noise_echo: dbm_to_w(s.noise_echo_dbm),
+            carrier_hz: s.carrier_hz,
+            light_speed: s.light_speed,
+            p_max: dbm_to_w(s.p_max_dbm),
+            g_mf: s.g_mf,
+            c_tau_us2: s.c_tau_us2,
+            c_nu_hz2: s.c_nu_hz2,
+            c_theta: s.c_theta,
+            c_phi: s.c_phi,
+            chase: s.chase,
+            omega: s.omega,
+        };
+        params.validate().map_err(|e| match e {
+            isnc_core::Error::InvalidParameter { field, reason } => {
+                err(format!("{}: {reason}", key_of(field)))
+            }
+            other => err(other.to_string()),
+        })?;
+        if f.users.positions.len() != s.users {
+            return Err(err(format!(
+                "users.positions: {} positions for system.users = {}",
+                f.users.positions.len(),
+                s.users
+            )));
+        }
+        let mut users = [Vector3::zeros(); K_MAX];
+        for (i, p) in f.users.positions.iter().enumerate() {
+            if !p.iter().all(|x| x.is_finite()) {
+                return Err(err(format!("users.positions[{i}]: must be finite")));
+            }
+            users[i] = Vector3::new(p[0], p[1], 0.0);
+        }
+        if f.eve.initial_sd.iter().any(|x| !x.is_finite() || *x <= 0.0) {
+            return Err(err("eve.initial_sd: must be positive and finite".into()));
+        }
+        let t = &f.tracker;
+        let tracker = TrackerConfig {
+            slot_s: s.slot_s,
+            process_noise: Vector6::from_row_slice(&t.process_noise),
+            azimuth: match t.azimuth {
+                Azimuth::Full => AzimuthModel::Full,
+                Azimuth::PrintedSine => AzimuthModel::PrintedSine,
+            },
+            noise_geometry: match t.noise_geometry {
+                NoiseAt::Predicted => NoiseGeometry::Predicted,
+                NoiseAt::MeasuredClamped => NoiseGeometry::MeasuredClamped,
+            },
+            gate: t.gate_nis,
+            inflation: t.inflation,
+            max_rejections: t.max_rejections,
+            iterations: t.iterations,
+        };
+        // The tracker validates its config on construction; check it here to name the key.
+        isnc_core::tracking::Tracker::new(tracker, Vector6::zeros(), nalgebra::Matrix6::identity())
+            .map_err(|e| match e {
+                isnc_core::Error::InvalidParameter { field, reason } => {
+                    err(format!("tracker.{field}: {reason}"))
+                }
+                other => err(other.to_string()),
+            })?;
+        Ok(Self {
+            name: f.name,
+            file: path.to_path_buf(),
+            seed: f.seed,
+            params,
+            users,
+            layout_seed: f.users.layout_seed,
+            initial_sd: Vector6::from_row_slice(&f.eve.initial_sd),
+            tracker,
+        })
+    }
+}
+
+/// The GU layout of DESIGN §3: `k` users uniform in [50, 450]^2 from a seeded ChaCha8 stream
+/// (what the shipped scenario files hold for their `users.layout_seed`).
+pub fn random_users(seed: u64, k: usize) -> Vec<[f64; 2]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..k)
+        .map(|_| [rng.gen_range(50.0..450.0), rng.gen_range(50.0..450.0)])
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_load_and_hold_their_generated_layout() {
+        for name in ["paper", "table-literal"] {
+            let s = Scenario::preset(name).unwrap();
+            assert_eq!(s.name, name);
+            let text = std::fs::read_to_string(&s.file).unwrap();
+            let f: File = toml::from_str(&text).unwrap();
+            let expect = random_users(s.layout_seed, s.params.users);
+            for (a, b) in expect.iter().zip(f.users.positions.iter()) {
+                assert!(
+                    (a[0] - b[0]).abs() < 1e-6 && (a[1] - b[1]).abs() < 1e-6,
+                    "{name}: layout is stale"
+                );
+            }
+        }
+        let p = Scenario::preset("paper").unwrap().params;
+        let t = Scenario::preset("table-literal").unwrap().params;
+        assert!((p.noise_echo / 1.2589e-13 - 1.0).abs() < 1e-3);
+        assert!((t.noise_echo / 1e-8 - 1.0).abs() < 1e-9);
+        assert!((p.beta0 - 10f64.powf(-2.5)).abs() < 1e-15);
+    }
+
+    fn paper_text() -> String {
+        std::fs::read_to_string(default_path()).unwrap()
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_name_key_and_file() {
+        let path = Path::new("bad.toml");
+        let text = paper_text().replace("g_mf = ", "g_mff = ");
+        let e = Scenario::parse(&text, path).unwrap_err().to_string();
+        assert!(e.contains("bad.toml") && e.contains("g_mff"), "{e}");
+
+        let text = paper_text().replace("rcs = 0.1", "rcs = -0.1");
+        let e = Scenario::parse(&text, path).unwrap_err().to_string();
+        assert!(
+            e.contains("bad.toml") && e.contains("system.rcs") && e.contains("positive"),
+            "{e}"
+        );
+
+        let text = paper_text().replace("p_max_dbm = 30.0", "p_max_dbm = nan");
+        let e = Scenario::parse(&text, path).unwrap_err().to_string();
+        assert!(e.contains("system.p_max_dbm"), "{e}");
+
+        let text = paper_text().replace("inflation = 4.0", "inflation = 0.5");
+        let e = Scenario::parse(&text, path).unwrap_err().to_string();
+        assert!(e.contains("tracker.inflation"), "{e}");
+
+        let e = Scenario::load("/nonexistent/x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/nonexistent/x.toml"), "{e}");
+    }
+}
