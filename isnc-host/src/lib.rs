@@ -5,6 +5,10 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+// Link the system OpenBLAS that Clarabel's SDP cones call.
+extern crate blas_src;
+extern crate lapack_src;
+
 pub mod commands;
 pub mod error;
 pub mod scenario;
