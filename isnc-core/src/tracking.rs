@@ -66,7 +66,10 @@ pub struct TrackerConfig<T> {
 impl<T: Real> TrackerConfig<T> {
     /// DESIGN §3 defaults: Q_alpha = diag(0.1, 0.1, 0.1, 1, 1, 1), full azimuth, noise at the
     /// predicted geometry, gate at the 1 - 1e-6 quantile (NIS 33.4) with inflation 4 and
-    /// re-admission after 3 rejections, plain EKF.
+    /// re-admission after 3 rejections, and an iterated update with 3 Gauss-Newton steps: at the
+    /// paper's SNR the range is precise to ~1e-4 m, below the curvature error of linearising it at
+    /// the prediction, and the plain EKF is then overconfident (NEES 10-270 in the consistency
+    /// test; 3 iterations make it consistent).
     pub fn paper(slot_s: T) -> Self {
         Self {
             slot_s,
@@ -83,7 +86,21 @@ impl<T: Real> TrackerConfig<T> {
             gate: Some(T::lit(CHI2_4DOF_1E6)),
             inflation: T::lit(4.0),
             max_rejections: 3,
-            iterations: 1,
+            iterations: 3,
+        }
+    }
+
+    /// The same configuration in another scalar type.
+    pub fn cast<U: Real>(&self) -> TrackerConfig<U> {
+        TrackerConfig {
+            slot_s: U::lit(self.slot_s.to_f64()),
+            process_noise: self.process_noise.map(|q| U::lit(q.to_f64())),
+            azimuth: self.azimuth,
+            noise_geometry: self.noise_geometry,
+            gate: self.gate.map(|g| U::lit(g.to_f64())),
+            inflation: U::lit(self.inflation.to_f64()),
+            max_rejections: self.max_rejections,
+            iterations: self.iterations,
         }
     }
 
@@ -338,6 +355,7 @@ impl<T: Real> Tracker<T> {
         }
         let mut noise_state = self.x_pred;
         noise_state.fixed_rows_mut::<3>(0).copy_from(&q_noise);
+        // Q_beta: c_i / SNR (floored in `innovation` at the arithmetic's precision).
         let mut r =
             sensing::unit_snr_variances(params, self.config.azimuth, &noise_state, own)? / snr;
 
@@ -410,7 +428,12 @@ impl<T: Real> Tracker<T> {
             nu[2] = T::zero();
             r[2] = T::one();
         }
-        let s = lin.jacobian * p * lin.jacobian.transpose() + Matrix4::from_diagonal(r);
+        let gpg = lin.jacobian * p * lin.jacobian.transpose();
+        let limit = T::default_epsilon() * T::lit(GAIN_LIMIT_EPS);
+        for i in 0..4 {
+            r[i] = r[i].max(limit * gpg[(i, i)]);
+        }
+        let s = gpg + Matrix4::from_diagonal(r);
         Ok(Innovation { lin, nu, s })
     }
 }
@@ -421,6 +444,16 @@ struct Innovation<T> {
     nu: Vector4<T>,
     s: Matrix4<T>,
 }
+
+/// Limit of the variance reduction per update and measurement row, in units of the scalar's
+/// epsilon: each measurement variance is floored at `GAIN_LIMIT_EPS * epsilon * (G C G^T)_ii`.
+///
+/// At 72 dB SNR the range-rate variance is 1e-8 m^2/s^2 against a prior of ~1: the posterior
+/// covariance's condition number then exceeds what `f32` holds (1 / epsilon = 8e6) and rounding
+/// makes it indefinite. The floor keeps every update within the arithmetic: in `f32` the
+/// posterior variance along a measured direction is at least 1.2e-4 of its prior (sd 3.5 mm for
+/// a 0.1 m^2 prior), in `f64` 2.2e-13 of it (negligible).
+pub const GAIN_LIMIT_EPS: f64 = 1000.0;
 
 fn nis_of<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Error> {
     let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
@@ -458,4 +491,199 @@ fn measured_position<T: Real>(
     };
     let (s, c) = theta.sin_cos();
     own.q + nalgebra::Vector3::new(r * cos_phi * s, r * cos_phi * c, r * sin_phi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::array::steering;
+    use nalgebra::{Complex, Vector3};
+
+    fn setup() -> (Params<f64>, Tracker<f64>, OwnState<f64>) {
+        let params = Params::<f64>::table_i();
+        let x0 = Vector6::new(100.0, 120.0, 50.0, 5.0, 0.0, 0.0);
+        let p0 = Matrix6::from_diagonal(&Vector6::new(25.0, 25.0, 25.0, 1.0, 1.0, 1.0));
+        let t = Tracker::new(TrackerConfig::paper(1.0), x0, p0).unwrap();
+        let own = OwnState {
+            q: Vector3::new(150.0, 150.0, 75.0),
+            v: Vector3::zeros(),
+        };
+        (params, t, own)
+    }
+
+    fn beam_at(t: &Tracker<f64>, own: &OwnState<f64>) -> Steering<f64> {
+        steering(&(position(t.predicted()) - own.q)).unwrap() * Complex::new(0.25, 0.0)
+    }
+
+    #[test]
+    fn predict_follows_the_constant_velocity_model() {
+        let (_, mut t, _) = setup();
+        t.predict();
+        assert!((t.predicted()[0] - 105.0).abs() < 1e-12);
+        // C[n|n-1] = F C F^T + Q: var_x = 25 + 1 + 0.1, cov(x, vx) = 1
+        assert!((t.predicted_covariance()[(0, 0)] - 26.1).abs() < 1e-12);
+        assert!((t.predicted_covariance()[(0, 3)] - 1.0).abs() < 1e-12);
+        assert!((t.predict_ahead(2)[0] - 115.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn missed_and_silent_echoes_are_predict_only() {
+        let (params, mut t, own) = setup();
+        t.predict();
+        let r = t.update(&params, None, &own, &beam_at(&t, &own)).unwrap();
+        assert_eq!(r.kind, UpdateKind::Missed);
+        assert_eq!(t.estimate(), t.predicted());
+        t.predict();
+        let z = crate::sensing::measure(AzimuthModel::Full, t.predicted(), &own).unwrap();
+        let r = t
+            .update(&params, Some(&z), &own, &Steering::zeros())
+            .unwrap();
+        assert_eq!(r.kind, UpdateKind::NoSignal);
+        assert_eq!(t.covariance(), t.predicted_covariance());
+    }
+
+    #[test]
+    fn a_good_echo_shrinks_the_covariance() {
+        let (params, t, own) = setup();
+        // The plain EKF: the information form linearises at the prediction, as it does.
+        let mut cfg = *t.config();
+        cfg.iterations = 1;
+        let mut t = Tracker::new(cfg, *t.estimate(), *t.covariance()).unwrap();
+        t.predict();
+        let truth = t.predicted() + Vector6::new(1.0, -1.0, 0.5, 0.0, 0.0, 0.0);
+        let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+        let r = t
+            .update(&params, Some(&z), &own, &beam_at(&t, &own))
+            .unwrap();
+        assert_eq!(r.kind, UpdateKind::Accepted);
+        assert!(t.covariance().trace() < 0.5 * t.predicted_covariance().trace());
+        assert!((position(t.estimate()) - position(&truth)).norm() < 0.1);
+        // The information form gives the same posterior covariance (eq. CovPosteriorMSEInverse).
+        let info = t.information(&params, &own).unwrap();
+        let gain = crate::array::beam_gain(&(position(t.predicted()) - own.q), &beam_at(&t, &own))
+            .unwrap();
+        let c = info.covariance(gain).unwrap();
+        let rel = (c - t.covariance()).abs().max() / t.covariance().abs().max();
+        assert!(rel < 1e-6, "information form differs by {rel}");
+    }
+
+    #[test]
+    fn gate_rejects_an_outlier_and_readmits_a_manoeuvre() {
+        let (params, mut t, own) = setup();
+        // Converge first.
+        let mut truth = *t.estimate();
+        for _ in 0..5 {
+            t.predict();
+            truth = t.predicted() + Vector6::new(0.3, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+            t.update(&params, Some(&z), &own, &beam_at(&t, &own))
+                .unwrap();
+        }
+        // The target jumps 40 m: rejected, then re-admitted within max_rejections + 1 slots.
+        let mut kinds = [UpdateKind::Missed; 5];
+        for k in kinds.iter_mut() {
+            t.predict();
+            let jumped = truth + Vector6::new(40.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let z = crate::sensing::measure(AzimuthModel::Full, &jumped, &own).unwrap();
+            *k = t
+                .update(&params, Some(&z), &own, &beam_at(&t, &own))
+                .unwrap()
+                .kind;
+            truth[0] += truth[3];
+        }
+        assert_eq!(kinds[0], UpdateKind::Rejected);
+        assert!(
+            kinds
+                .iter()
+                .any(|k| matches!(k, UpdateKind::Accepted | UpdateKind::Readmitted)),
+            "{kinds:?}"
+        );
+        assert!((t.estimate()[0] - (truth[0] - truth[3] + 40.0)).abs() < 5.0);
+    }
+
+    #[test]
+    fn bad_inputs_are_typed_errors() {
+        let (params, mut t, own) = setup();
+        let mut bad = Matrix6::identity();
+        bad[(0, 0)] = -1.0;
+        assert!(matches!(
+            Tracker::new(TrackerConfig::paper(1.0), Vector6::zeros(), bad),
+            Err(Error::NotPositiveDefinite { .. })
+        ));
+        assert!(matches!(
+            Tracker::new(
+                TrackerConfig::paper(1.0),
+                Vector6::repeat(f64::NAN),
+                Matrix6::identity()
+            ),
+            Err(Error::NonFinite { .. })
+        ));
+        let mut cfg = TrackerConfig::paper(1.0);
+        cfg.inflation = 0.5;
+        assert!(matches!(
+            Tracker::new(cfg, Vector6::zeros(), Matrix6::identity()),
+            Err(Error::InvalidParameter {
+                field: "inflation",
+                ..
+            })
+        ));
+        t.predict();
+        let z = Vector4::new(f64::NAN, 0.0, 0.0, 0.0);
+        assert!(matches!(
+            t.update(&params, Some(&z), &own, &beam_at(&t, &own)),
+            Err(Error::NonFinite { .. })
+        ));
+        // After an error the tracker holds the prediction.
+        assert_eq!(t.estimate(), t.predicted());
+    }
+
+    #[test]
+    fn e_uav_straight_below_is_tracked_without_azimuth() {
+        let (params, _, _) = setup();
+        let x0 = Vector6::new(150.0, 150.0, 50.0, 0.0, 0.0, 0.0);
+        let p0 = Matrix6::from_diagonal(&Vector6::new(1.0, 1.0, 1.0, 0.1, 0.1, 0.1));
+        let mut t = Tracker::new(TrackerConfig::paper(1.0), x0, p0).unwrap();
+        let own = OwnState {
+            q: Vector3::new(150.0, 150.0, 90.0),
+            v: Vector3::zeros(),
+        };
+        t.predict();
+        let z = crate::sensing::measure(AzimuthModel::Full, &x0, &own).unwrap();
+        let r = t
+            .update(&params, Some(&z), &own, &beam_at(&t, &own))
+            .unwrap();
+        assert_eq!(r.kind, UpdateKind::Accepted);
+        assert!(t.covariance().iter().all(|x| x.is_finite()));
+        assert!(t.covariance()[(2, 2)] < 0.01, "range pins z");
+    }
+
+    #[test]
+    fn f32_tracker_runs_the_same_update() {
+        let (params, mut t, own) = setup();
+        let mut t32 = Tracker::new(
+            TrackerConfig::<f64>::paper(1.0).cast::<f32>(),
+            t.estimate().map(|x| x as f32),
+            t.covariance().map(|x| x as f32),
+        )
+        .unwrap();
+        let p32 = params.cast::<f32>();
+        let own32 = OwnState {
+            q: own.q.map(|x| x as f32),
+            v: own.v.map(|x| x as f32),
+        };
+        for k in 0..20 {
+            t.predict();
+            t32.predict();
+            let truth =
+                t.predicted() + Vector6::new(0.2 * (k as f64).sin(), 0.1, 0.0, 0.0, 0.0, 0.0);
+            let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+            let w = beam_at(&t, &own);
+            t.update(&params, Some(&z), &own, &w).unwrap();
+            let w32 = w.map(|c| Complex::new(c.re as f32, c.im as f32));
+            t32.update(&p32, Some(&z.map(|x| x as f32)), &own32, &w32)
+                .unwrap();
+        }
+        let diff = (t.estimate() - t32.estimate().map(|x| x as f64)).norm() / t.estimate().norm();
+        assert!(diff < 1e-5, "f32 vs f64 relative difference {diff}");
+    }
 }

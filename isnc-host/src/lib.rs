@@ -11,6 +11,11 @@ extern crate lapack_src;
 
 pub mod commands;
 pub mod error;
+pub mod figure;
+pub mod output;
+pub mod route;
 pub mod scenario;
+pub mod track;
+pub mod world;
 
 pub use error::{Error, Result};

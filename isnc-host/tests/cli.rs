@@ -1,0 +1,61 @@
+//! The `isnc` binary as a user runs it.
+
+use std::process::Command;
+
+fn isnc(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_isnc"))
+        .args(args)
+        .output()
+        .expect("run isnc")
+}
+
+fn summary(out: &std::process::Output) -> std::collections::HashMap<String, String> {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last = stdout.lines().last().unwrap_or_default().to_string();
+    last.split_whitespace()
+        .filter_map(|kv| {
+            kv.split_once('=')
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+        })
+        .collect()
+}
+
+#[test]
+fn track_writes_csv_figures_and_a_summary_line() {
+    let dir = std::env::temp_dir().join(format!("isnc-cli-track-{}", std::process::id()));
+    let out = isnc(&["track", "--chase", "0.95", "--out", dir.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let kv = summary(&out);
+    let err: f64 = kv["mean_pos_err_m"].parse().unwrap();
+    let nmse: f64 = kv["mean_nmse_lin"].parse().unwrap();
+    assert!(err > 0.0 && err < 1.0, "{kv:?}");
+    assert!(nmse > 0.0 && nmse.is_finite());
+    let csv = std::fs::read_to_string(dir.join("track.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 188, "header + 187 slots");
+    for f in [
+        "track_xy.png",
+        "track_xy.svg",
+        "track_nmse.png",
+        "track_nmse.svg",
+    ] {
+        assert!(std::fs::metadata(dir.join(f)).unwrap().len() > 1000, "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_input_gives_clear_errors() {
+    let out = isnc(&["track", "--chase", "1.5", "--out", "/tmp/isnc-unused"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("chase"));
+    let out = isnc(&["track", "--scenario", "/nonexistent.toml"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.toml"));
+    let out = isnc(&["track", "--out", "/proc/isnc-cannot-write"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/proc/isnc-cannot-write"));
+}

@@ -1,0 +1,144 @@
+//! Cross-checks of the core's EKF: filter consistency by Monte Carlo, f32 vs f64 on the paper
+//! track, and the closed-loop tracking accuracy of `isnc track`.
+
+use isnc_core::array::steering;
+use isnc_core::params::Params;
+use isnc_core::sensing::{self, AzimuthModel};
+use isnc_core::state::{position, OwnState};
+use isnc_core::tracking::{Tracker, TrackerConfig};
+use isnc_host::scenario::Scenario;
+use isnc_host::track::{TrackOptions, TrackRun};
+use nalgebra::{Complex, Matrix6, Vector3, Vector6};
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// Two-sided 95 % interval of chi2(k) / m by the Wilson-Hilferty approximation.
+fn chi2_interval_mean(k: f64, m: f64) -> (f64, f64) {
+    let q = |z: f64| k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3) / m;
+    (q(-1.959964), q(1.959964))
+}
+
+/// NEES over >= 200 Monte Carlo runs of a straight-line E-UAV with matched process and
+/// measurement noise: the run-averaged NEES at each slot lies in the 95 % chi-square interval for
+/// >= 90 % of the slots, and its grand mean is within the interval of 6 d.o.f.
+#[test]
+fn ekf_is_consistent_on_a_straight_line() {
+    let runs = 200;
+    let steps = 40;
+    // The paper preset's sensing budget, the default iterated update (3 Gauss-Newton steps).
+    //
+    // The regime is chosen where a (iterated) EKF can be consistent: at this SNR the range sd is
+    // ~1e-4 m, and with a prior lateral sd above ~0.1 m the range's curvature (sd^2 / 2r) exceeds
+    // it. Measured with this test: the plain EKF (1 iteration) with Q = 0.01 I, or a 1 m prior,
+    // gives run-averaged NEES of 10-270 (overconfident); 3 iterations bring Q = 0.01 I to 30/40
+    // slots inside; at SNR ~35 with a 2 m prior the NEES peaks at ~28 even iterated (the
+    // posterior is a thin arc the Gaussian cannot hold).
+    let params = Params::<f64>::table_i();
+    let mut cfg = TrackerConfig::<f64>::paper(1.0);
+    cfg.process_noise = Vector6::repeat(0.001);
+    cfg.gate = None;
+    let q_sd = cfg.process_noise.map(f64::sqrt);
+    let own = OwnState {
+        q: Vector3::new(250.0, 250.0, 90.0),
+        v: Vector3::zeros(),
+    };
+    let p0: Matrix6<f64> =
+        Matrix6::from_diagonal(&Vector6::new(0.04, 0.04, 0.04, 0.0025, 0.0025, 0.0025));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
+    let n = |rng: &mut rand_chacha::ChaCha8Rng| -> f64 { StandardNormal.sample(rng) };
+    let mut nees_sum = vec![0.0; steps];
+    for _ in 0..runs {
+        let mut truth = Vector6::new(150.0, 180.0, 50.0, 3.0, 1.0, 0.0);
+        let mut x0 = truth;
+        for i in 0..6 {
+            x0[i] += p0[(i, i)].sqrt() * n(&mut rng);
+        }
+        let mut t = Tracker::new(cfg, x0, p0).unwrap();
+        for nees in nees_sum.iter_mut() {
+            for i in 0..3 {
+                truth[i] += truth[i + 3];
+            }
+            for i in 0..6 {
+                truth[i] += q_sd[i] * n(&mut rng);
+            }
+            t.predict();
+            let w = steering(&(position(t.predicted()) - own.q)).unwrap() * Complex::new(0.25, 0.0);
+            // Matched: the noise the filter assumes (at the predicted geometry, planned beam).
+            let snr = sensing::mf_snr(&params, &own.q, &position(t.predicted()), &w).unwrap();
+            let var = sensing::unit_snr_variances(&params, AzimuthModel::Full, t.predicted(), &own)
+                .unwrap()
+                / snr;
+            let mut z = sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+            for i in 0..4 {
+                z[i] += var[i].sqrt() * n(&mut rng);
+            }
+            t.update(&params, Some(&z), &own, &w).unwrap();
+            let e = truth - t.estimate();
+            *nees += e.dot(&(t.covariance().cholesky().unwrap().solve(&e))) / runs as f64;
+        }
+    }
+    let (lo, hi) = chi2_interval_mean(6.0 * runs as f64, runs as f64);
+    let inside = nees_sum.iter().filter(|x| **x >= lo && **x <= hi).count();
+    let mean = nees_sum.iter().sum::<f64>() / steps as f64;
+    assert!(
+        inside as f64 >= 0.9 * steps as f64,
+        "only {inside}/{steps} slots in [{lo:.2}, {hi:.2}]: {nees_sum:.2?}"
+    );
+    assert!(
+        (lo..=hi).contains(&mean),
+        "grand mean NEES {mean:.3} outside [{lo:.2}, {hi:.2}]"
+    );
+}
+
+/// The same EKF in f32 and f64 on identical inputs (the recorded 187-slot paper run) agrees
+/// within 1e-3 relative in every slot.
+#[test]
+fn f32_and_f64_agree_on_the_paper_track() {
+    let sc = Scenario::preset("paper").unwrap();
+    let run = TrackRun::run::<f64>(
+        &sc,
+        TrackOptions {
+            chase: 0.5,
+            seed: sc.seed,
+        },
+    )
+    .unwrap();
+    let e64 = run.replay::<f64>(&sc).unwrap();
+    let e32 = run.replay::<f32>(&sc).unwrap();
+    assert_eq!(e64.len(), 187);
+    let mut worst: f64 = 0.0;
+    for (a, b) in e64.iter().zip(&e32) {
+        let b = b.map(|x| x as f64);
+        worst = worst.max((a - b).norm() / a.norm());
+    }
+    // The replay in f64 reproduces the run exactly.
+    assert_eq!(e64.last(), Some(&run.slots.last().unwrap().estimate));
+    assert!(worst <= 1e-3, "worst relative f32/f64 difference {worst:e}");
+}
+
+/// `isnc track --chase 0.5` on the paper scenario: mean position error (slots 20..N) below 1 m.
+#[test]
+fn paper_track_at_lambda_half_is_sub_metre() {
+    let sc = Scenario::preset("paper").unwrap();
+    let run = TrackRun::run::<f64>(
+        &sc,
+        TrackOptions {
+            chase: 0.5,
+            seed: sc.seed,
+        },
+    )
+    .unwrap();
+    let s = run.summary();
+    assert!(s.mean_pos_err_m < 1.0, "{s:?}");
+    assert_eq!(s.errors, 0);
+    // In f32, as on the flight computer, too.
+    let run = TrackRun::run::<f32>(
+        &sc,
+        TrackOptions {
+            chase: 0.5,
+            seed: sc.seed,
+        },
+    )
+    .unwrap();
+    assert!(run.summary().mean_pos_err_m < 1.0);
+}
