@@ -12,6 +12,7 @@ extern crate lapack_src;
 pub mod commands;
 pub mod error;
 pub mod figure;
+pub mod metrics;
 pub mod output;
 pub mod route;
 pub mod scenario;

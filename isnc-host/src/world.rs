@@ -47,6 +47,12 @@ impl World {
         })
     }
 
+    /// Replaces the physical parameters the world draws echoes with (e.g. SCSS's MF gain reduced
+    /// by delta_Sen, eq. MFsnrII).
+    pub fn set_params(&mut self, params: Params<f64>) {
+        self.params = params;
+    }
+
     /// The E-UAV's route.
     pub fn route(&self) -> &Route {
         &self.route

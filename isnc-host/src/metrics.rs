@@ -1,0 +1,171 @@
+//! What a closed-loop run measures (Section IV), per slot and as averages.
+//!
+//! * Tracking NMSE = Tr C_e[n] / MSE_max and estimation error = |alpha_e - alpha_hat|^2 / MSE_max
+//!   (the figures show their log10; DESIGN §3);
+//! * securely served: u_k = 1, actual R_k >= R_min and actual leakage R_e^k <= R_Leakage, both with
+//!   the TRUE channels (DESIGN §3); leakage violations are counted separately, never hidden;
+//! * CCDF of the served count F(m) = #{n : served[n] > m} / N (Section IV-B);
+//! * average data rate per user: the mean over slots and users of R_k counted when securely
+//!   served (scaled by delta_Com / delta for SCSS).
+
+use serde::{Deserialize, Serialize};
+
+/// Measurements of one slot.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SlotMetrics {
+    /// Slot n (1-based).
+    pub n: usize,
+    /// I-UAV position q_b[n].
+    pub q_b: [f64; 3],
+    /// True E-UAV position.
+    pub q_e: [f64; 3],
+    /// Estimated E-UAV position (posterior).
+    pub q_e_hat: [f64; 3],
+    /// Tr C_e[n] / MSE_max.
+    pub nmse_lin: f64,
+    /// |alpha_e - alpha_hat|^2 / MSE_max.
+    pub est_err_lin: f64,
+    /// Users scheduled (u_k = 1).
+    pub scheduled: usize,
+    /// Users securely served (judged with the true channels).
+    pub served: usize,
+    /// Sum over securely served users of their rate (bit/s/Hz), SCSS-scaled.
+    pub rate_sum: f64,
+    /// Scheduled users whose true leakage exceeds R_Leakage.
+    pub leakage_violations: usize,
+    /// Scheduled users whose true rate falls short of R_min.
+    pub rate_shortfalls: usize,
+    /// The strict navigation problem was feasible.
+    pub nav_feasible: bool,
+    /// sigma_h^2 used by the allocation (W, channel units).
+    pub sigma_h2: f64,
+    /// The core returned an error in this slot (it became predict-only / jam-only).
+    pub error: Option<String>,
+    /// Allocation solve time (us).
+    pub alloc_us: f64,
+}
+
+/// Averages of one run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RunSummary {
+    /// Mean Tr C_e / MSE_max.
+    pub mean_nmse_lin: f64,
+    /// Mean log10(Tr C_e / MSE_max) (slots with C_e = 0 are left out).
+    pub mean_nmse_log10: f64,
+    /// Mean |alpha_e - alpha_hat|^2 / MSE_max.
+    pub mean_est_err_lin: f64,
+    /// Mean position error over slots 20..=N (m).
+    pub mean_pos_err_m: f64,
+    /// Average data rate per user (bit/s/Hz).
+    pub avg_rate: f64,
+    /// Mean number of securely served users.
+    pub mean_served: f64,
+    /// CCDF F(m), m = 0..K-1.
+    pub ccdf: Vec<f64>,
+    /// Total leakage violations.
+    pub leakage_violations: usize,
+    /// Slots whose strict navigation problem was infeasible.
+    pub invalid_nav_slots: Vec<usize>,
+    /// Slots with a core error.
+    pub errors: usize,
+    /// Median allocation time (us).
+    pub alloc_us_median: f64,
+}
+
+/// Median of `v` (NaN when empty).
+pub fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
+/// Summarises the slots of a run with `users` GUs.
+pub fn summarize(slots: &[SlotMetrics], users: usize) -> RunSummary {
+    let n = slots.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&SlotMetrics) -> f64| slots.iter().map(f).sum::<f64>() / n;
+    let late: Vec<f64> = slots
+        .iter()
+        .filter(|s| s.n >= 20)
+        .map(|s| {
+            (0..3)
+                .map(|i| (s.q_e[i] - s.q_e_hat[i]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let logs: Vec<f64> = slots
+        .iter()
+        .filter(|s| s.nmse_lin > 0.0)
+        .map(|s| s.nmse_lin.log10())
+        .collect();
+    RunSummary {
+        mean_nmse_lin: mean(&|s| s.nmse_lin),
+        mean_nmse_log10: if logs.is_empty() {
+            f64::NEG_INFINITY
+        } else {
+            logs.iter().sum::<f64>() / logs.len() as f64
+        },
+        mean_est_err_lin: mean(&|s| s.est_err_lin),
+        mean_pos_err_m: late.iter().sum::<f64>() / late.len().max(1) as f64,
+        avg_rate: mean(&|s| s.rate_sum) / users.max(1) as f64,
+        mean_served: mean(&|s| s.served as f64),
+        ccdf: (0..users)
+            .map(|m| slots.iter().filter(|s| s.served > m).count() as f64 / n)
+            .collect(),
+        leakage_violations: slots.iter().map(|s| s.leakage_violations).sum(),
+        invalid_nav_slots: slots
+            .iter()
+            .filter(|s| !s.nav_feasible)
+            .map(|s| s.n)
+            .collect(),
+        errors: slots.iter().filter(|s| s.error.is_some()).count(),
+        alloc_us_median: median(slots.iter().map(|s| s.alloc_us).collect()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn slot(n: usize, served: usize, nmse: f64) -> SlotMetrics {
+        SlotMetrics {
+            n,
+            q_b: [0.0; 3],
+            q_e: [3.0, 4.0, 0.0],
+            q_e_hat: [0.0; 3],
+            nmse_lin: nmse,
+            est_err_lin: 0.0,
+            scheduled: served,
+            served,
+            rate_sum: 5.0 * served as f64,
+            leakage_violations: 0,
+            rate_shortfalls: 0,
+            nav_feasible: n != 2,
+            sigma_h2: 0.0,
+            error: None,
+            alloc_us: n as f64,
+        }
+    }
+
+    #[test]
+    fn ccdf_rates_and_invalid_slots() {
+        let slots: Vec<_> = (1..=20).map(|n| slot(n, n % 3, 0.1)).collect();
+        let s = summarize(&slots, 3);
+        // served counts cycle 1, 2, 0: F(0) = P(served > 0) = 14/20, F(1) = 7/20, F(2) = 0
+        assert!((s.ccdf[0] - 14.0 / 20.0).abs() < 1e-12);
+        assert!((s.ccdf[1] - 7.0 / 20.0).abs() < 1e-12);
+        assert_eq!(s.ccdf[2], 0.0);
+        assert!((s.avg_rate - 5.0 * (21.0 / 20.0) / 3.0).abs() < 1e-12);
+        assert_eq!(s.invalid_nav_slots, vec![2]);
+        assert!((s.mean_pos_err_m - 5.0).abs() < 1e-12);
+        assert!((s.mean_nmse_log10 + 1.0).abs() < 1e-12);
+        assert_eq!(median(vec![3.0, 1.0, 2.0, 10.0]), 2.5);
+    }
+}
