@@ -22,6 +22,12 @@ pub enum Error {
         /// Which matrix.
         what: &'static str,
     },
+    /// A finite value beyond the range the computation supports (e.g. a state of 1e12 m, whose
+    /// covariance would overflow in the next prediction).
+    OutOfRange {
+        /// The offending quantity.
+        what: &'static str,
+    },
     /// Two positions coincide (distance below the geometric tolerance): no direction exists.
     DegenerateGeometry,
 }
@@ -32,6 +38,7 @@ impl fmt::Display for Error {
             Error::NonFinite { what } => write!(f, "{what} is not finite"),
             Error::InvalidParameter { field, reason } => write!(f, "parameter `{field}`: {reason}"),
             Error::NotPositiveDefinite { what } => write!(f, "{what} is not positive definite"),
+            Error::OutOfRange { what } => write!(f, "{what} is out of the supported range"),
             Error::DegenerateGeometry => write!(f, "degenerate geometry: the two UAVs coincide"),
         }
     }

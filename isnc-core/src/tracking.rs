@@ -202,9 +202,28 @@ pub struct Tracker<T: Real> {
     rejections: u32,
 }
 
+/// Largest |state component| (m, m/s) the tracker accepts: beyond it the track is meaningless and
+/// the covariance would overflow `f32` within a few predictions.
+pub const MAX_STATE: f64 = 1e9;
+/// Largest covariance entry the tracker accepts.
+pub const MAX_COVARIANCE: f64 = 1e18;
+
+fn check_state<T: Real>(x: &Vector6<T>, what: &'static str) -> Result<(), Error> {
+    for v in x.iter() {
+        finite(*v, what)?;
+        if v.abs() > T::lit(MAX_STATE) {
+            return Err(Error::OutOfRange { what });
+        }
+    }
+    Ok(())
+}
+
 fn check_covariance<T: Real>(p: &Matrix6<T>, what: &'static str) -> Result<(), Error> {
     if p.iter().any(|x| !x.is_finite()) {
         return Err(Error::NonFinite { what });
+    }
+    if p.iter().any(|x| x.abs() > T::lit(MAX_COVARIANCE)) {
+        return Err(Error::OutOfRange { what });
     }
     let asym = (p - p.transpose()).abs().max();
     if asym > T::lit(1e-6) * p.abs().max() {
@@ -223,9 +242,7 @@ impl<T: Real> Tracker<T> {
         p0: Matrix6<T>,
     ) -> Result<Self, Error> {
         config.validate()?;
-        for i in 0..6 {
-            finite(x0[i], "initial state")?;
-        }
+        check_state(&x0, "initial state")?;
         check_covariance(&p0, "initial covariance")?;
         let mut f = Matrix6::identity();
         for i in 0..3 {
@@ -400,9 +417,7 @@ impl<T: Real> Tracker<T> {
         let i_kg = Matrix6::identity() - k * inn.lin.jacobian;
         let p = i_kg * p_pred * i_kg.transpose() + k * Matrix4::from_diagonal(&r) * k.transpose();
         let p = (p + p.transpose()) * T::lit(0.5);
-        for i in 0..6 {
-            finite(x[i], "posterior state")?;
-        }
+        check_state(&x, "posterior state")?;
         check_covariance(&p, "posterior covariance")?;
         self.x = x;
         self.p = p;
