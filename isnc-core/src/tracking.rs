@@ -22,7 +22,10 @@
 //! on a rejection the predicted covariance is inflated by [`TrackerConfig::inflation`] and kept, so
 //! the next gate is wider; after [`TrackerConfig::max_rejections`] consecutive rejections the
 //! measurement is accepted anyway (with the inflated covariance). A missed echo or an echo without
-//! signal (SNR = 0, e.g. zero AN power) is a predict-only slot, never an error.
+//! signal (SNR = 0, e.g. zero AN power) is a predict-only slot, never an error. A track whose
+//! predicted position variance exceeds [`TrackerConfig::lost_position_trace`] counts as lost and is
+//! re-initialised from the next confident measurement (`Tracker::reinitialize` documents the
+//! policy).
 
 use crate::array::Steering;
 use crate::params::Params;
@@ -61,6 +64,12 @@ pub struct TrackerConfig<T> {
     pub max_rejections: u32,
     /// Gauss-Newton iterations of the update (1 = the plain EKF).
     pub iterations: u32,
+    /// Track-loss threshold on the predicted position variance Tr C_pos[n|n-1] (m^2); `None`
+    /// disables re-initialisation.
+    pub lost_position_trace: Option<T>,
+    /// SNR a measurement must have, evaluated at its own (measured) geometry with the beam
+    /// transmitted, to re-initialise a lost track.
+    pub reinit_snr: T,
 }
 
 impl<T: Real> TrackerConfig<T> {
@@ -87,6 +96,8 @@ impl<T: Real> TrackerConfig<T> {
             inflation: T::lit(4.0),
             max_rejections: 3,
             iterations: 3,
+            lost_position_trace: Some(T::lit(1e4)),
+            reinit_snr: T::lit(10.0),
         }
     }
 
@@ -101,6 +112,8 @@ impl<T: Real> TrackerConfig<T> {
             inflation: U::lit(self.inflation.to_f64()),
             max_rejections: self.max_rejections,
             iterations: self.iterations,
+            lost_position_trace: self.lost_position_trace.map(|t| U::lit(t.to_f64())),
+            reinit_snr: U::lit(self.reinit_snr.to_f64()),
         }
     }
 
@@ -127,6 +140,14 @@ impl<T: Real> TrackerConfig<T> {
         if self.iterations == 0 {
             return bad("iterations", "must be at least 1");
         }
+        if let Some(t) = self.lost_position_trace {
+            if !(t.is_finite() && t > T::zero()) {
+                return bad("lost_position_trace", "must be positive and finite");
+            }
+        }
+        if !(self.reinit_snr.is_finite() && self.reinit_snr > T::zero()) {
+            return bad("reinit_snr", "must be positive and finite");
+        }
         Ok(())
     }
 }
@@ -150,6 +171,9 @@ pub enum UpdateKind {
     Readmitted,
     /// Rejected by the gate: predict-only slot with the covariance inflated.
     Rejected,
+    /// The track was lost (predicted position variance above
+    /// [`TrackerConfig::lost_position_trace`]) and this confident measurement re-initialised it.
+    Reinitialized,
 }
 
 /// Report of one update.
@@ -201,6 +225,10 @@ pub struct Tracker<T: Real> {
     p_pred: Matrix6<T>,
     rejections: u32,
 }
+
+/// Velocity variance (m^2/s^2) of a re-initialised track: sd 10 m/s per axis, the scale of a
+/// small UAV's cruise speed (the echo measures only the line-of-sight component).
+pub const REINIT_VELOCITY_VAR: f64 = 100.0;
 
 /// Largest |state component| (m, m/s) the tracker accepts: beyond it the track is meaningless and
 /// the covariance would overflow `f32` within a few predictions.
@@ -355,6 +383,14 @@ impl<T: Real> Tracker<T> {
         for i in 0..4 {
             finite(z[i], "measurement")?;
         }
+        if let Some(limit) = self.config.lost_position_trace {
+            let trace = self.p_pred[(0, 0)] + self.p_pred[(1, 1)] + self.p_pred[(2, 2)];
+            if trace > limit {
+                if let Some(report) = self.reinitialize(params, z, own, w_e)? {
+                    return Ok(report);
+                }
+            }
+        }
         let q_pred = position(&self.x_pred);
         let q_noise = match self.config.noise_geometry {
             NoiseGeometry::Predicted => q_pred,
@@ -422,6 +458,65 @@ impl<T: Real> Tracker<T> {
         self.x = x;
         self.p = p;
         Ok(UpdateReport { kind, nis, snr })
+    }
+
+    /// Track re-initialisation (documented policy): when the track is lost, a measurement whose
+    /// SNR at its own geometry (measured range and angles, the transmitted beam) reaches
+    /// [`TrackerConfig::reinit_snr`] restarts the filter at the measured position, with the
+    /// velocity v_b + r_dot u along the line of sight (u the measured direction), position
+    /// variance sigma_r^2 + r^2 (c_theta + c_phi) / SNR per axis and velocity variance
+    /// [`REINIT_VELOCITY_VAR`]. Under the printed sin(theta) model the front/back sign is taken
+    /// from the prediction. Returns `None` (no re-initialisation) for a weak measurement.
+    fn reinitialize(
+        &mut self,
+        params: &Params<T>,
+        z: &Measurement<T>,
+        own: &OwnState<T>,
+        w_e: &Steering<T>,
+    ) -> Result<Option<UpdateReport<T>>, Error> {
+        let r = z[0];
+        if !(r > T::lit(crate::array::MIN_DISTANCE_M)) {
+            return Ok(None);
+        }
+        let sin_phi = z[3].max(-T::one()).min(T::one());
+        let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).sqrt();
+        let theta = match self.config.azimuth {
+            AzimuthModel::Full => z[2],
+            AzimuthModel::PrintedSine => {
+                let s = z[2].max(-T::one()).min(T::one());
+                let c = (T::one() - s * s).max(T::zero()).sqrt();
+                let front = (position(&self.x_pred) - own.q).y >= T::zero();
+                s.atan2(if front { c } else { -c })
+            }
+        };
+        let (st, ct) = theta.sin_cos();
+        let u = nalgebra::Vector3::new(cos_phi * st, cos_phi * ct, sin_phi);
+        let q = own.q + u * r;
+        let snr = sensing::mf_snr(params, &own.q, &q, w_e)?;
+        if !(snr >= self.config.reinit_snr) {
+            return Ok(None);
+        }
+        let mut x = Vector6::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&q);
+        x.fixed_rows_mut::<3>(3).copy_from(&(own.v + u * z[1]));
+        let mut state = x;
+        state.fixed_rows_mut::<3>(3).copy_from(&own.v);
+        let v = sensing::unit_snr_variances(params, self.config.azimuth, &state, own)? / snr;
+        let pos_var = v[0] + r * r * (params.c_theta + params.c_phi) / snr;
+        let vel_var = T::lit(REINIT_VELOCITY_VAR);
+        let p = Matrix6::from_diagonal(&Vector6::new(
+            pos_var, pos_var, pos_var, vel_var, vel_var, vel_var,
+        ));
+        check_state(&x, "re-initialised state")?;
+        check_covariance(&p, "re-initialised covariance")?;
+        self.x = x;
+        self.p = p;
+        self.rejections = 0;
+        Ok(Some(UpdateReport {
+            kind: UpdateKind::Reinitialized,
+            nis: T::zero(),
+            snr,
+        }))
     }
 
     /// Linearisation at `x`, innovation (angle-wrapped) and its covariance S = G P G^T + R.
@@ -614,6 +709,36 @@ mod tests {
             "{kinds:?}"
         );
         assert!((t.estimate()[0] - (truth[0] - truth[3] + 40.0)).abs() < 5.0);
+    }
+
+    #[test]
+    fn a_lost_track_restarts_from_a_confident_echo() {
+        let (params, _, own) = setup();
+        let truth = Vector6::new(100.0, 120.0, 50.0, 5.0, 0.0, 0.0);
+        // An estimate 200 m off with a huge covariance: lost.
+        let p0 = Matrix6::from_diagonal(&Vector6::new(1e4, 1e4, 1e4, 10.0, 10.0, 10.0));
+        let mut t = Tracker::new(
+            TrackerConfig::paper(1.0),
+            truth + Vector6::new(200.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            p0,
+        )
+        .unwrap();
+        t.predict();
+        let moved = Vector6::new(105.0, 120.0, 50.0, 5.0, 0.0, 0.0); // the truth one slot on
+        let z = crate::sensing::measure(AzimuthModel::Full, &moved, &own).unwrap();
+        // The beam points at the truth (e.g. a search pattern found it): confident echo.
+        let w = steering(&(position(&moved) - own.q)).unwrap() * Complex::new(0.25, 0.0);
+        let r = t.update(&params, Some(&z), &own, &w).unwrap();
+        assert_eq!(r.kind, UpdateKind::Reinitialized);
+        assert!((position(t.estimate()) - position(&moved)).norm() < 1e-6);
+        // Angular precision sets the position variance: r^2 (c_theta + c_phi) / SNR ~ 5 m^2 here.
+        assert!(t.covariance()[(0, 0)] < 10.0 && t.covariance()[(3, 3)] == REINIT_VELOCITY_VAR);
+        // A weak echo (beam pointing away) does not restart a lost track.
+        let mut t2 = Tracker::new(TrackerConfig::paper(1.0), truth, p0 * 10.0).unwrap();
+        t2.predict();
+        let away = steering(&Vector3::new(-1.0, -1.0, 0.0)).unwrap() * Complex::new(1e-6, 0.0);
+        let r = t2.update(&params, Some(&z), &own, &away).unwrap();
+        assert_ne!(r.kind, UpdateKind::Reinitialized);
     }
 
     #[test]

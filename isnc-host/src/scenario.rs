@@ -92,6 +92,8 @@ struct Tracker {
     inflation: f64,
     max_rejections: u32,
     iterations: u32,
+    lost_position_trace: Option<f64>,
+    reinit_snr: f64,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -236,6 +238,8 @@ impl Scenario {
             inflation: t.inflation,
             max_rejections: t.max_rejections,
             iterations: t.iterations,
+            lost_position_trace: t.lost_position_trace,
+            reinit_snr: t.reinit_snr,
         };
         // The tracker validates its config on construction; check it here to name the key.
         isnc_core::tracking::Tracker::new(tracker, Vector6::zeros(), nalgebra::Matrix6::identity())
