@@ -475,7 +475,7 @@ impl<T: Real> Tracker<T> {
         w_e: &Steering<T>,
     ) -> Result<Option<UpdateReport<T>>, Error> {
         let r = z[0];
-        if r.is_nan() || r <= T::lit(crate::array::MIN_DISTANCE_M) {
+        if r <= T::lit(crate::array::MIN_DISTANCE_M) {
             return Ok(None);
         }
         let sin_phi = z[3].max(-T::one()).min(T::one());
@@ -493,7 +493,7 @@ impl<T: Real> Tracker<T> {
         let u = nalgebra::Vector3::new(cos_phi * st, cos_phi * ct, sin_phi);
         let q = own.q + u * r;
         let snr = sensing::mf_snr(params, &own.q, &q, w_e)?;
-        if snr.is_nan() || snr < self.config.reinit_snr {
+        if !snr.is_finite() || snr < self.config.reinit_snr {
             return Ok(None);
         }
         let mut x = Vector6::zeros();
