@@ -16,6 +16,8 @@
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
+//! * [`navigation`]: destination point and multi-step navigation (eq. Navigation_Destination,
+//!   NavProblemFormulationII, fallback NavProblemFormulationIII).
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
@@ -23,6 +25,7 @@
 pub mod array;
 pub mod channel;
 pub mod error;
+pub mod navigation;
 pub mod params;
 pub mod sensing;
 pub mod state;
