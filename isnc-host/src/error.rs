@@ -32,6 +32,14 @@ pub enum Error {
         /// The backend's message.
         message: String,
     },
+    /// A reference solver failed (status other than solved or infeasible).
+    #[error("{solver}: {message}")]
+    Solver {
+        /// Which solver and problem.
+        solver: &'static str,
+        /// The status or error it returned.
+        message: String,
+    },
     /// A command-line argument is out of range.
     #[error("argument {name}: {message}")]
     Argument {

@@ -11,6 +11,7 @@ extern crate lapack_src;
 
 pub mod commands;
 pub mod error;
+pub mod reference;
 pub mod scenario;
 
 pub use error::{Error, Result};

@@ -20,12 +20,15 @@ struct Cli {
 enum Command {
     /// Track the E-UAV with the EKF against the simulated world; CSV, plots, summary.
     Track(commands::track::TrackArgs),
+    /// Check the core's solvers against the host's references.
+    Check(commands::check::CheckArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Track(args) => commands::track::run(&args),
+        Command::Check(args) => commands::check::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,36 @@
+//! `isnc check <what>`: the core's fixed-size solvers against the host's references. One
+//! subcommand per check; each prints its `key=value` summary as the last stdout line and exits
+//! non-zero when the check fails.
+
+use std::process::ExitCode;
+
+/// Arguments of `isnc check`.
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    /// Which check to run.
+    #[command(subcommand)]
+    pub command: CheckCommand,
+}
+
+/// The checks.
+#[derive(Debug, clap::Subcommand)]
+pub enum CheckCommand {
+    /// Core navigation vs the Clarabel SOCP reference on random states.
+    Navigation(super::check_navigation::NavigationArgs),
+}
+
+/// Scalar the core runs in during a check (the reference is always f64).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Precision {
+    /// Single precision, as on the flight computer.
+    F32,
+    /// Double precision.
+    F64,
+}
+
+/// Runs `isnc check`.
+pub fn run(args: &CheckArgs) -> crate::Result<ExitCode> {
+    match &args.command {
+        CheckCommand::Navigation(a) => super::check_navigation::run(a),
+    }
+}
