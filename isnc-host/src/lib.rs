@@ -14,6 +14,7 @@ pub mod error;
 pub mod figure;
 pub mod metrics;
 pub mod output;
+pub mod reference;
 pub mod route;
 pub mod scenario;
 pub mod track;
