@@ -16,10 +16,13 @@
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
+//! * [`allocation`]: correlation scheduling and robust zero-forcing precoding (eq.
+//!   ProblemFormulation, C3 of the robust resource allocation), fixed-size, no SDP.
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod allocation;
 pub mod array;
 pub mod channel;
 pub mod error;

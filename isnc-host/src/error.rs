@@ -32,6 +32,17 @@ pub enum Error {
         /// The backend's message.
         message: String,
     },
+    /// A reference solver could not be set up or run.
+    #[error("solver: {0}")]
+    Solver(String),
+    /// A slot-problem file is malformed.
+    #[error("slot {path}: {message}")]
+    Slot {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// A command-line argument is out of range.
     #[error("argument {name}: {message}")]
     Argument {

@@ -11,6 +11,9 @@ extern crate lapack_src;
 
 pub mod commands;
 pub mod error;
+pub mod reference;
 pub mod scenario;
+pub mod slot;
+pub mod verify;
 
 pub use error::{Error, Result};

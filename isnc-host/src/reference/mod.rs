@@ -1,0 +1,7 @@
+//! The paper's full methods as reference solvers on the host (f64, Clarabel): what the core's
+//! fixed-size algorithms are measured against.
+//!
+//! * [`sdp`]: the robust resource allocation SDP (eq. ProblemFormulationRAIII) over the
+//!   correlation-sorted schedules.
+
+pub mod sdp;

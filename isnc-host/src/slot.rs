@@ -1,0 +1,500 @@
+//! Slot allocation problems as data.
+//!
+//! A [`SlotFile`] is one slot's robust resource allocation problem as JSON: the user channels
+//! h_k[n], the predicted wiretap channel h^_be[n|n-1] and its error bound sigma_h^2, the steering
+//! vector a toward the predicted E-UAV, the prediction covariance C_e[n|n-1], the Jacobian G_n
+//! (eq. SensingMatrix), the information weights D (Q_beta^{-1} = SNR D) and the SNR coefficient
+//! kappa (SNR = kappa |a^H w_e|^2, eq. MFsnr), and the parameters. Complex vectors are
+//! `{"re": [...], "im": [...]}`. [`SlotFile::to_problem`] rebuilds the core's [`SlotProblem`]
+//! with C_e^{-1}[n](g) = C_e^{-1}[n|n-1] + g kappa G^T D G (eq. CovPosteriorMSEInverse).
+//!
+//! **Where slots come from.** [`paper_slots`] is the one slot source of `isnc check allocation`.
+//! Until the closed-loop world is on this branch it draws *synthetic* slots from the paper
+//! scenario's geometry: the scenario's GUs and parameters; the E-UAV at z = z_min with a speed
+//! of 5-10 m/s (the route over the GUs in N slots); a posterior C_e[n-1] with position
+//! variances log-uniform in [0.01, 5] m^2 and velocity variances in [0.01, 1] (m/s)^2, the
+//! estimate drawn from it, predicted by the scenario's EKF ([`Tracker::predict`]); the I-UAV at
+//! the navigation destination (1 - lambda) q_Com + lambda q^_e (eq. Navigation_Destination)
+//! plus 10 m of horizontal jitter, at a uniform altitude in the box, at least d_min from the
+//! E-UAV; sigma_h^2 = scale x |h^_be|^2 (the DNN bound is another module's).
+
+use crate::error::{Error, Result};
+use crate::scenario::Scenario;
+use isnc_core::allocation::SlotProblem;
+use isnc_core::array::{steering, Steering};
+use isnc_core::channel::los;
+use isnc_core::params::{Params, M_TX};
+use isnc_core::sensing::{information_weights, linearize, snr_coefficient};
+use isnc_core::state::{position, OwnState};
+use isnc_core::tracking::{PosteriorInformation, Tracker};
+use isnc_core::K_MAX;
+use nalgebra::{Complex, Matrix4, Matrix4x6, Matrix6, Vector3, Vector4, Vector6};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A complex vector as JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CVec {
+    /// Real parts.
+    pub re: Vec<f64>,
+    /// Imaginary parts.
+    pub im: Vec<f64>,
+}
+
+impl CVec {
+    /// From a transmit-space vector.
+    pub fn from_steering(v: &Steering<f64>) -> Self {
+        Self {
+            re: v.iter().map(|c| c.re).collect(),
+            im: v.iter().map(|c| c.im).collect(),
+        }
+    }
+
+    /// To a transmit-space vector (16 entries), naming `what` in errors.
+    pub fn to_steering(&self, what: &str) -> std::result::Result<Steering<f64>, String> {
+        if self.re.len() != M_TX || self.im.len() != M_TX {
+            return Err(format!(
+                "{what}: expected {M_TX} re and im entries, got {} and {}",
+                self.re.len(),
+                self.im.len()
+            ));
+        }
+        Ok(Steering::from_fn(|i, _| {
+            Complex::new(self.re[i], self.im[i])
+        }))
+    }
+}
+
+/// [`Params`] as JSON (SI units, the core's field names).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct ParamsJson {
+    pub users: usize,
+    pub slot_s: f64,
+    pub slots: usize,
+    pub v_max: f64,
+    pub a_max: [f64; 3],
+    pub beta0: f64,
+    pub q_min: [f64; 3],
+    pub q_max: [f64; 3],
+    pub rcs: f64,
+    pub r_min: f64,
+    pub r_leak: f64,
+    pub mse_max: f64,
+    pub d_min: f64,
+    pub noise_user: f64,
+    pub noise_eve: f64,
+    pub noise_echo: f64,
+    pub carrier_hz: f64,
+    pub light_speed: f64,
+    pub p_max: f64,
+    pub g_mf: f64,
+    pub c_tau_us2: f64,
+    pub c_nu_hz2: f64,
+    pub c_theta: f64,
+    pub c_phi: f64,
+    pub chase: f64,
+    pub omega: f64,
+}
+
+fn a3(v: &Vector3<f64>) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+impl From<&Params<f64>> for ParamsJson {
+    fn from(p: &Params<f64>) -> Self {
+        Self {
+            users: p.users,
+            slot_s: p.slot_s,
+            slots: p.slots,
+            v_max: p.v_max,
+            a_max: a3(&p.a_max),
+            beta0: p.beta0,
+            q_min: a3(&p.q_min),
+            q_max: a3(&p.q_max),
+            rcs: p.rcs,
+            r_min: p.r_min,
+            r_leak: p.r_leak,
+            mse_max: p.mse_max,
+            d_min: p.d_min,
+            noise_user: p.noise_user,
+            noise_eve: p.noise_eve,
+            noise_echo: p.noise_echo,
+            carrier_hz: p.carrier_hz,
+            light_speed: p.light_speed,
+            p_max: p.p_max,
+            g_mf: p.g_mf,
+            c_tau_us2: p.c_tau_us2,
+            c_nu_hz2: p.c_nu_hz2,
+            c_theta: p.c_theta,
+            c_phi: p.c_phi,
+            chase: p.chase,
+            omega: p.omega,
+        }
+    }
+}
+
+impl From<&ParamsJson> for Params<f64> {
+    fn from(p: &ParamsJson) -> Self {
+        let v = |a: [f64; 3]| Vector3::new(a[0], a[1], a[2]);
+        Params {
+            users: p.users,
+            slot_s: p.slot_s,
+            slots: p.slots,
+            v_max: p.v_max,
+            a_max: v(p.a_max),
+            beta0: p.beta0,
+            q_min: v(p.q_min),
+            q_max: v(p.q_max),
+            rcs: p.rcs,
+            r_min: p.r_min,
+            r_leak: p.r_leak,
+            mse_max: p.mse_max,
+            d_min: p.d_min,
+            noise_user: p.noise_user,
+            noise_eve: p.noise_eve,
+            noise_echo: p.noise_echo,
+            carrier_hz: p.carrier_hz,
+            light_speed: p.light_speed,
+            p_max: p.p_max,
+            g_mf: p.g_mf,
+            c_tau_us2: p.c_tau_us2,
+            c_nu_hz2: p.c_nu_hz2,
+            c_theta: p.c_theta,
+            c_phi: p.c_phi,
+            chase: p.chase,
+            omega: p.omega,
+        }
+    }
+}
+
+/// Where the slot came from (provenance only; the allocation does not read it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Geometry {
+    /// I-UAV position q_b[n] (m).
+    pub q_b: [f64; 3],
+    /// I-UAV velocity (m/s).
+    pub v_b: [f64; 3],
+    /// Predicted E-UAV state alpha_e[n|n-1].
+    pub alpha_e_pred: [f64; 6],
+    /// True E-UAV position q_e[n] (m).
+    pub q_e_true: [f64; 3],
+}
+
+/// One slot's allocation problem as written to / read from JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlotFile {
+    /// Free text: how the slot was made.
+    pub source: String,
+    /// System parameters.
+    pub params: ParamsJson,
+    /// User channels h_k[n], one per user (K entries).
+    pub channels: Vec<CVec>,
+    /// Predicted wiretap channel h^_be[n|n-1].
+    pub h_be: CVec,
+    /// Bound on the squared prediction error |dh|^2.
+    pub sigma_h2: f64,
+    /// Steering vector a toward the predicted E-UAV.
+    pub a_e: CVec,
+    /// Prediction covariance C_e[n|n-1] (6 x 6, rows).
+    pub c_pred: Vec<Vec<f64>>,
+    /// Jacobian G_n of the measurement model at the prediction (4 x 6, rows).
+    pub jacobian: Vec<Vec<f64>>,
+    /// Information weights D: Q_beta^{-1} = SNR D.
+    pub info_weights: Vec<f64>,
+    /// kappa with SNR = kappa |a^H w_e|^2 (eq. MFsnr) at the predicted distance.
+    pub snr_coefficient: f64,
+    /// Provenance.
+    #[serde(default)]
+    pub geometry: Option<Geometry>,
+}
+
+fn matrix<const R: usize, const C: usize>(
+    rows: &[Vec<f64>],
+    what: &str,
+) -> std::result::Result<nalgebra::SMatrix<f64, R, C>, String> {
+    if rows.len() != R || rows.iter().any(|r| r.len() != C) {
+        return Err(format!("{what}: expected {R} rows of {C} numbers"));
+    }
+    Ok(nalgebra::SMatrix::from_fn(|i, j| rows[i][j]))
+}
+
+fn rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
+    (0..R)
+        .map(|i| (0..C).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+impl SlotFile {
+    /// Reads a slot file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::Slot {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The core's problem; `path` names the file in errors.
+    pub fn to_problem(&self, path: &Path) -> Result<SlotProblem<f64>> {
+        let err = |message: String| Error::Slot {
+            path: path.to_path_buf(),
+            message,
+        };
+        let params = Params::from(&self.params);
+        params.validate().map_err(|e| err(format!("params: {e}")))?;
+        if self.channels.len() != params.users {
+            return Err(err(format!(
+                "channels: {} channels for params.users = {}",
+                self.channels.len(),
+                params.users
+            )));
+        }
+        let mut h = [Steering::zeros(); K_MAX];
+        for (i, c) in self.channels.iter().enumerate() {
+            h[i] = c.to_steering(&format!("channels[{i}]")).map_err(err)?;
+        }
+        let c_pred: Matrix6<f64> = matrix(&self.c_pred, "c_pred").map_err(err)?;
+        let g: Matrix4x6<f64> = matrix(&self.jacobian, "jacobian").map_err(err)?;
+        if self.info_weights.len() != 4 {
+            return Err(err("info_weights: expected 4 numbers".into()));
+        }
+        let d = Vector4::from_column_slice(&self.info_weights);
+        let prior = c_pred
+            .cholesky()
+            .ok_or_else(|| err("c_pred: not positive definite".into()))?
+            .inverse();
+        let per_gain = g.transpose() * Matrix4::from_diagonal(&d) * g * self.snr_coefficient;
+        let problem = SlotProblem {
+            params,
+            h,
+            h_be: self.h_be.to_steering("h_be").map_err(err)?,
+            sigma_h2: self.sigma_h2,
+            info: PosteriorInformation { prior, per_gain },
+            a_e: self.a_e.to_steering("a_e").map_err(err)?,
+        };
+        problem.validate().map_err(|e| err(e.to_string()))?;
+        Ok(problem)
+    }
+}
+
+/// One kind of synthetic slot: the navigation trade-off lambda and the uncertainty scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlotSpec {
+    /// lambda of eq. Navigation_Destination, in (-1, 1).
+    pub chase: f64,
+    /// sigma_h^2 / |h^_be|^2.
+    pub sigma_scale: f64,
+}
+
+/// A slot with its label.
+#[derive(Debug, Clone)]
+pub struct LabeledSlot {
+    /// The spec it was drawn with.
+    pub spec: SlotSpec,
+    /// The problem.
+    pub file: SlotFile,
+}
+
+fn log_uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    (rng.gen_range(lo.ln()..hi.ln())).exp()
+}
+
+/// One synthetic slot of the paper scenario (see the module doc for the distribution).
+pub fn synthetic(scenario: &Scenario, spec: &SlotSpec, rng: &mut ChaCha8Rng) -> Result<SlotFile> {
+    if !(spec.chase.abs() < 1.0) || !(spec.sigma_scale >= 0.0 && spec.sigma_scale.is_finite()) {
+        return Err(Error::Argument {
+            name: "spec",
+            message: format!(
+                "lambda {} must be in (-1, 1), scale {} >= 0",
+                spec.chase, spec.sigma_scale
+            ),
+        });
+    }
+    let p = scenario.params;
+    let std = Normal::new(0.0, 1.0).map_err(|e| Error::Argument {
+        name: "normal",
+        message: e.to_string(),
+    })?;
+    // E-UAV truth at n-1 and the posterior estimate around it.
+    let heading: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
+    let speed = rng.gen_range(5.0..10.0);
+    let truth = Vector6::new(
+        rng.gen_range(50.0..450.0),
+        rng.gen_range(50.0..450.0),
+        p.q_min.z,
+        speed * heading.sin(),
+        speed * heading.cos(),
+        0.0,
+    );
+    let pv = log_uniform(rng, 0.01, 5.0);
+    let vv = log_uniform(rng, 0.01, 1.0);
+    let c_post = Matrix6::from_diagonal(&Vector6::new(pv, pv, pv, vv, vv, vv));
+    let est = truth + Vector6::from_fn(|i, _| c_post[(i, i)].sqrt() * std.sample(rng));
+    let mut tracker = Tracker::new(scenario.tracker, est, c_post)?;
+    tracker.predict();
+    let x_pred = *tracker.predicted();
+    let c_pred = *tracker.predicted_covariance();
+    let q_true = position(&truth) + Vector3::new(truth[3], truth[4], truth[5]) * p.slot_s;
+    let q_pred = position(&x_pred);
+    let q_com = p.communication_point(&scenario.users);
+    let dest = q_com * (1.0 - spec.chase) + q_pred * spec.chase;
+    let mut q_b = dest;
+    for attempt in 0..1000 {
+        q_b = Vector3::new(
+            dest.x + 10.0 * std.sample(rng),
+            dest.y + 10.0 * std.sample(rng),
+            rng.gen_range(p.q_min.z..p.q_max.z),
+        );
+        for i in 0..3 {
+            q_b[i] = q_b[i].clamp(p.q_min[i], p.q_max[i]);
+        }
+        if (q_b - q_pred).norm() >= p.d_min && (q_b - q_true).norm() >= p.d_min {
+            break;
+        }
+        if attempt == 999 {
+            return Err(Error::Argument {
+                name: "spec",
+                message: "no I-UAV position at least d_min from the E-UAV".into(),
+            });
+        }
+    }
+    let v_b = Vector3::new(5.0 * std.sample(rng), 5.0 * std.sample(rng), 0.0);
+    let own = OwnState { q: q_b, v: v_b };
+    let mut channels = Vec::with_capacity(p.users);
+    for q in scenario.users.iter().take(p.users) {
+        channels.push(CVec::from_steering(&los(p.beta0, &q_b, q)?));
+    }
+    let h_be = los(p.beta0, &q_b, &q_pred)?;
+    let a_e = steering(&(q_pred - q_b))?;
+    let lin = linearize(scenario.tracker.azimuth, &x_pred, &own)?;
+    let mut d = information_weights(&p, scenario.tracker.azimuth, &x_pred, &own)?;
+    if !lin.azimuth_observable {
+        d[2] = 0.0;
+    }
+    let kappa = snr_coefficient(&p, (q_pred - q_b).norm());
+    Ok(SlotFile {
+        source: format!(
+            "synthetic {} slot: lambda = {}, sigma_h^2 = {} |h_be|^2",
+            scenario.name, spec.chase, spec.sigma_scale
+        ),
+        params: ParamsJson::from(&p),
+        channels,
+        h_be: CVec::from_steering(&h_be),
+        sigma_h2: spec.sigma_scale * h_be.norm_squared(),
+        a_e: CVec::from_steering(&a_e),
+        c_pred: rows(&c_pred),
+        jacobian: rows(&lin.jacobian),
+        info_weights: d.iter().copied().collect(),
+        snr_coefficient: kappa,
+        geometry: Some(Geometry {
+            q_b: a3(&q_b),
+            v_b: a3(&v_b),
+            alpha_e_pred: std::array::from_fn(|i| x_pred[i]),
+            q_e_true: a3(&q_true),
+        }),
+    })
+}
+
+/// The lambda values and uncertainty scales `isnc check allocation` sweeps.
+pub const CHECK_CHASE: [f64; 4] = [0.95, 0.5, 0.1, -0.95];
+/// sigma_h^2 / |h^_be|^2 of the check.
+pub const CHECK_SIGMA_SCALES: [f64; 3] = [0.01, 0.1, 0.5];
+
+/// The slots of `isnc check allocation`: `n` slots cycling over [`CHECK_CHASE`] x
+/// [`CHECK_SIGMA_SCALES`], drawn from the paper scenario with seed `seed`. The single slot
+/// source of the check (closed-loop slots plug in here).
+pub fn paper_slots(scenario: &Scenario, n: usize, seed: u64) -> Result<Vec<LabeledSlot>> {
+    use rand::SeedableRng;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let spec = SlotSpec {
+            chase: CHECK_CHASE[i % CHECK_CHASE.len()],
+            sigma_scale: CHECK_SIGMA_SCALES[(i / CHECK_CHASE.len()) % CHECK_SIGMA_SCALES.len()],
+        };
+        out.push(LabeledSlot {
+            spec,
+            file: synthetic(scenario, &spec, &mut rng)?,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn json_round_trip_and_information_matches_the_tracker() {
+        let s = Scenario::preset("paper").unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let spec = SlotSpec {
+            chase: 0.5,
+            sigma_scale: 0.1,
+        };
+        let f = synthetic(&s, &spec, &mut rng).unwrap();
+        let text = f.to_json();
+        let back: SlotFile = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, f);
+        let p = back.to_problem(Path::new("x.json")).unwrap();
+        // Independent path: the tracker's own information form at the same prediction.
+        let g = f.geometry.as_ref().unwrap();
+        let own = OwnState {
+            q: Vector3::from(g.q_b),
+            v: Vector3::from(g.v_b),
+        };
+        let c_pred: Matrix6<f64> = matrix(&f.c_pred, "c").unwrap();
+        // A tracker whose prediction is exactly (alpha_pred, c_pred): zero process noise and
+        // F^{-1} applied to the prediction.
+        let mut cfg = s.tracker;
+        cfg.process_noise = Vector6::zeros();
+        let mut finv = Matrix6::identity();
+        for i in 0..3 {
+            finv[(i, i + 3)] = -s.params.slot_s;
+        }
+        let x_prev = finv * Vector6::from(g.alpha_e_pred);
+        let c_prev = finv * c_pred * finv.transpose();
+        let mut t = Tracker::new(cfg, x_prev, (c_prev + c_prev.transpose()) * 0.5).unwrap();
+        t.predict();
+        let info = t.information(&s.params, &own).unwrap();
+        let rel = |a: &Matrix6<f64>, b: &Matrix6<f64>| (a - b).norm() / b.norm();
+        assert!(rel(&p.info.per_gain, &info.per_gain) < 1e-9);
+        assert!(rel(&p.info.prior, &info.prior) < 1e-6);
+        assert!((p.sigma_h2 / p.h_be.norm_squared() - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn malformed_files_name_the_problem() {
+        let s = Scenario::preset("paper").unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let spec = SlotSpec {
+            chase: 0.1,
+            sigma_scale: 0.01,
+        };
+        let mut f = synthetic(&s, &spec, &mut rng).unwrap();
+        f.channels.pop();
+        let e = f.to_problem(Path::new("bad.json")).unwrap_err().to_string();
+        assert!(e.contains("bad.json") && e.contains("channels"), "{e}");
+        let mut f = synthetic(&s, &spec, &mut rng).unwrap();
+        f.h_be.re.pop();
+        let e = f.to_problem(Path::new("bad.json")).unwrap_err().to_string();
+        assert!(e.contains("h_be"), "{e}");
+        let mut f = synthetic(&s, &spec, &mut rng).unwrap();
+        f.c_pred[0][0] = -1.0;
+        let e = f.to_problem(Path::new("bad.json")).unwrap_err().to_string();
+        assert!(e.contains("c_pred"), "{e}");
+    }
+}
