@@ -18,10 +18,13 @@
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
 //! * [`navigation`]: destination point and multi-step navigation (eq. Navigation_Destination,
 //!   NavProblemFormulationII, fallback NavProblemFormulationIII).
+//! * [`allocation`]: correlation scheduling and robust zero-forcing precoding (eq.
+//!   ProblemFormulation, C3 of the robust resource allocation), fixed-size, no SDP.
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod allocation;
 pub mod array;
 pub mod channel;
 pub mod error;

@@ -32,12 +32,21 @@ pub enum Error {
         /// The backend's message.
         message: String,
     },
-    /// A reference solver failed (status other than solved or infeasible).
+    /// A reference solver failed (could not be set up, or a status other than solved or
+    /// infeasible).
     #[error("{solver}: {message}")]
     Solver {
         /// Which solver and problem.
         solver: &'static str,
         /// The status or error it returned.
+        message: String,
+    },
+    /// A slot-problem file is malformed.
+    #[error("slot {path}: {message}")]
+    Slot {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
         message: String,
     },
     /// A command-line argument is out of range.

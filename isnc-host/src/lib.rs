@@ -17,7 +17,9 @@ pub mod output;
 pub mod reference;
 pub mod route;
 pub mod scenario;
+pub mod slot;
 pub mod track;
+pub mod verify;
 pub mod world;
 
 pub use error::{Error, Result};

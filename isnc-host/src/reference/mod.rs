@@ -1,4 +1,10 @@
-//! Reference solvers of the host (f64, Clarabel): the paper's problems solved as written, against
-//! which the core's fixed-size solvers are checked.
+//! The paper's full methods as reference solvers on the host (f64, Clarabel): what the core's
+//! fixed-size algorithms are measured against.
+//!
+//! * [`navigation`]: the strict and penalized navigation problems (eq. NavProblemFormulationII,
+//!   III) as SOCPs.
+//! * [`sdp`]: the robust resource allocation SDP (eq. ProblemFormulationRAIII) over the
+//!   correlation-sorted schedules.
 
 pub mod navigation;
+pub mod sdp;
