@@ -16,11 +16,14 @@
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
+//! * [`bound`]: the int8 DNN bound sigma_h^2 on the wiretap-channel prediction error
+//!   (Section III-B, Fig. ChannelPredictModel).
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod array;
+pub mod bound;
 pub mod channel;
 pub mod error;
 pub mod params;

@@ -32,6 +32,18 @@ pub enum Error {
         /// The backend's message.
         message: String,
     },
+    /// A model file is malformed or a model cannot be quantized.
+    #[error("model: {message}")]
+    Model {
+        /// What is wrong.
+        message: String,
+    },
+    /// The training library failed.
+    #[error("training: {message}")]
+    Training {
+        /// The library's message.
+        message: String,
+    },
     /// A command-line argument is out of range.
     #[error("argument {name}: {message}")]
     Argument {

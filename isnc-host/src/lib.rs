@@ -9,6 +9,7 @@
 extern crate blas_src;
 extern crate lapack_src;
 
+pub mod bound;
 pub mod commands;
 pub mod error;
 pub mod scenario;

@@ -20,12 +20,18 @@ struct Cli {
 enum Command {
     /// Track the E-UAV with the EKF against the simulated world; CSV, plots, summary.
     Track(commands::track::TrackArgs),
+    /// Train the channel-prediction error-bound DNN, quantize it to int8 and export it to the core.
+    Train(commands::train::TrainArgs),
+    /// Check a component against its reference on held-out data.
+    Check(commands::check::CheckArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Track(args) => commands::track::run(&args),
+        Command::Train(args) => commands::train::run(&args),
+        Command::Check(args) => commands::check::run(&args),
     };
     match result {
         Ok(code) => code,

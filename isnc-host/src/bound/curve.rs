@@ -1,0 +1,86 @@
+//! The training curve (loss per epoch, as the paper's Fig. ChannelPredictModel_Training), PNG and
+//! SVG, and its CSV.
+
+use super::training::EpochLoss;
+use crate::error::{Error, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, curve: &[EpochLoss]) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let finite = curve
+        .iter()
+        .flat_map(|e| [e.train, e.heldout])
+        .filter(|x| x.is_finite() && *x > 0.0);
+    let lo = finite.clone().fold(f64::INFINITY, f64::min).max(1e-6);
+    let hi = finite.fold(0.0, f64::max).max(lo * 10.0);
+    let epochs = curve.len().max(2);
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Training of the error-bound DNN", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(1..epochs, (lo * 0.8..hi * 1.25).log_scale())
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("epoch")
+        .y_desc("loss 1/2 |t~ - t|^2")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let series = |f: fn(&EpochLoss) -> f64| {
+        curve
+            .iter()
+            .enumerate()
+            .map(move |(i, e)| (i + 1, f(e)))
+            .filter(|(_, y)| y.is_finite() && *y > 0.0)
+            .collect::<Vec<_>>()
+    };
+    chart
+        .draw_series(LineSeries::new(series(|e| e.train), BLUE.stroke_width(2)))
+        .map_err(|e| e.to_string())?
+        .label("training")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart
+        .draw_series(LineSeries::new(series(|e| e.heldout), RED.stroke_width(2)))
+        .map_err(|e| e.to_string())?
+        .label("held-out")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Writes `training-curve.png`, `training-curve.svg` and `training-loss.csv` into `dir`.
+pub fn write(dir: &Path, curve: &[EpochLoss]) -> Result<()> {
+    let png = dir.join("training-curve.png");
+    let svg = dir.join("training-curve.svg");
+    draw(
+        BitMapBackend::new(&png, (800, 500)).into_drawing_area(),
+        curve,
+    )
+    .map_err(|message| Error::Plot {
+        path: png.clone(),
+        message,
+    })?;
+    draw(SVGBackend::new(&svg, (800, 500)).into_drawing_area(), curve).map_err(|message| {
+        Error::Plot {
+            path: svg.clone(),
+            message,
+        }
+    })?;
+    let csv = dir.join("training-loss.csv");
+    let mut text = String::from("epoch,train_loss,heldout_loss\n");
+    for (i, e) in curve.iter().enumerate() {
+        text.push_str(&format!("{},{:.6e},{:.6e}\n", i + 1, e.train, e.heldout));
+    }
+    std::fs::write(&csv, text).map_err(|e| Error::io(&csv, e))
+}

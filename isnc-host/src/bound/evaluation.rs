@@ -1,0 +1,117 @@
+//! Held-out evaluation of the bound, float and int8 (`isnc check bound`).
+//!
+//! For held-out episode i with label sigma~^2_i (eq. TrainingData, a max over J draws):
+//! * relative error |sigma^2_i - sigma~^2_i| / sigma~^2_i, averaged over episodes;
+//! * int8 vs float: max_i |sigma^2_int8 - sigma^2_float| / sigma^2_float;
+//! * coverage: the fraction of fresh single draws v ~ N(0, diag(sigma^2_i)) (an independent
+//!   stream) with ||h_be(q_e) - h_be(q_e + v)||^2 <= sigma^2_i, the bounded-error model's
+//!   promise;
+//! * deployed coverage (a diagnostic): the same with the bound evaluated where the core evaluates
+//!   it, at the prediction q_e + v (the truth q_e is unknown on board).
+
+use super::data::{self, channel_error, position_error, Episode, Stream};
+use super::model::FloatModel;
+use crate::error::Result;
+use isnc_core::bound::{error_bound_with, QuantizedNet};
+use isnc_core::params::Params;
+use rayon::prelude::*;
+
+/// What `isnc check bound` measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// Held-out episodes.
+    pub episodes: usize,
+    /// Mean relative error of the float bound against the label.
+    pub rel_err_float: f64,
+    /// Mean relative error of the int8 bound against the label.
+    pub rel_err_int8: f64,
+    /// Median relative error of the float bound.
+    pub median_rel_err_float: f64,
+    /// Largest relative deviation of the int8 bound from the float bound.
+    pub int8_vs_float_max_rel: f64,
+    /// Mean relative deviation of the int8 bound from the float bound.
+    pub int8_vs_float_mean_rel: f64,
+    /// Fraction of episodes whose float bound is below the label.
+    pub under_label_float: f64,
+    /// Coverage of fresh single draws by the float bound.
+    pub coverage_float: f64,
+    /// Coverage of fresh single draws by the int8 bound.
+    pub coverage_int8: f64,
+    /// Coverage with the bound evaluated at the prediction (int8, as on board).
+    pub coverage_deployed_int8: f64,
+}
+
+struct PerEpisode {
+    rel_f: f64,
+    rel_q: f64,
+    dev: f64,
+    under: bool,
+    cov_f: usize,
+    cov_q: usize,
+    cov_dep: usize,
+    draws: usize,
+    deployed: usize,
+}
+
+/// Evaluates both models on `heldout`; `fresh` single draws per episode for the coverage
+/// (the deployed coverage uses the first `fresh / 10`).
+pub fn evaluate(
+    params: &Params<f64>,
+    float: &FloatModel,
+    int8: &QuantizedNet,
+    heldout: &[Episode],
+    seed: u64,
+    fresh: usize,
+) -> Result<Evaluation> {
+    let beta0 = params.beta0;
+    let per: Vec<PerEpisode> = heldout
+        .par_iter()
+        .enumerate()
+        .map(|(i, e)| -> Result<PerEpisode> {
+            let bf = error_bound_with(float, params, &e.q_e, &e.variances, &e.q_b)?;
+            let bq = error_bound_with(int8, params, &e.q_e, &e.variances, &e.q_b)?;
+            let mut rng = data::rng(seed, Stream::Coverage, i as u64);
+            let (mut cov_f, mut cov_q, mut cov_dep) = (0, 0, 0);
+            let deployed = fresh / 10;
+            for j in 0..fresh {
+                let v = position_error(&mut rng, &e.variances);
+                let err = channel_error(beta0, &e.q_b, &e.q_e, &v)?;
+                cov_f += usize::from(err <= bf);
+                cov_q += usize::from(err <= bq);
+                if j < deployed {
+                    let q_pred = e.q_e + v;
+                    let b = error_bound_with(int8, params, &q_pred, &e.variances, &e.q_b)?;
+                    cov_dep += usize::from(err <= b);
+                }
+            }
+            Ok(PerEpisode {
+                rel_f: (bf - e.label).abs() / e.label,
+                rel_q: (bq - e.label).abs() / e.label,
+                dev: (bq - bf).abs() / bf,
+                under: bf < e.label,
+                cov_f,
+                cov_q,
+                cov_dep,
+                draws: fresh,
+                deployed,
+            })
+        })
+        .collect::<Result<_>>()?;
+    let n = per.len().max(1) as f64;
+    let draws = per.iter().map(|p| p.draws).sum::<usize>().max(1) as f64;
+    let deployed = per.iter().map(|p| p.deployed).sum::<usize>().max(1) as f64;
+    let mut rel: Vec<f64> = per.iter().map(|p| p.rel_f).collect();
+    rel.sort_by(f64::total_cmp);
+    Ok(Evaluation {
+        episodes: per.len(),
+        rel_err_float: per.iter().map(|p| p.rel_f).sum::<f64>() / n,
+        rel_err_int8: per.iter().map(|p| p.rel_q).sum::<f64>() / n,
+        median_rel_err_float: rel.get(rel.len() / 2).copied().unwrap_or(f64::NAN),
+        int8_vs_float_max_rel: per.iter().map(|p| p.dev).fold(0.0, f64::max),
+        int8_vs_float_mean_rel: per.iter().map(|p| p.dev).sum::<f64>() / n,
+        under_label_float: per.iter().filter(|p| p.under).count() as f64 / n,
+        coverage_float: per.iter().map(|p| p.cov_f).sum::<usize>() as f64 / draws,
+        coverage_int8: per.iter().map(|p| p.cov_q).sum::<usize>() as f64 / draws,
+        coverage_deployed_int8: per.iter().map(|p| p.cov_dep).sum::<usize>() as f64 / deployed,
+    })
+}

@@ -1,0 +1,161 @@
+//! The channel-prediction error bound on the host (Section III-B): training data (eq.
+//! TrainingData), the float model and its training with candle, int8 quantization and its export
+//! into `isnc-core` as Rust source, and the held-out evaluation. The on-board inference is
+//! `isnc_core::bound`.
+
+pub mod curve;
+pub mod data;
+pub mod evaluation;
+pub mod export;
+pub mod model;
+pub mod quantize;
+pub mod training;
+
+use std::path::{Path, PathBuf};
+
+/// The workspace root (where `models/` and `isnc-core/` live).
+pub fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::data::{episodes, Domain, Stream};
+    use super::model::{FloatModel, TrainingRecord};
+    use super::training::{train, Dataset, TrainConfig};
+    use super::*;
+    use isnc_core::bound::{error_bound_with, Normalization, RelativeBoundModel};
+    use isnc_core::params::Params;
+    use nalgebra::Vector3;
+
+    fn committed() -> FloatModel {
+        FloatModel::load(workspace_root().join(export::FLOAT_MODEL)).unwrap()
+    }
+
+    #[test]
+    fn committed_weights_match_the_committed_float_model() {
+        let model = committed();
+        let net = quantize::quantize(&model).unwrap();
+        assert_eq!(
+            net,
+            isnc_core::bound::weights::NET,
+            "regenerate: isnc train"
+        );
+        let source = export::rust_source(&model, &net);
+        let path = workspace_root().join(export::CORE_WEIGHTS);
+        let file = std::fs::read_to_string(path).unwrap();
+        assert!(
+            source == file,
+            "weights.rs is stale: regenerate with `isnc train`"
+        );
+    }
+
+    #[test]
+    fn int8_matches_float_on_fixed_vectors() {
+        let model = committed();
+        let net = &isnc_core::bound::weights::NET;
+        let p = Params::<f64>::table_i();
+        // Fixed queries across the box: near and far, small and large variances.
+        let cases = [
+            ([0.5, 0.5, 0.5], [100.0, 100.0, 50.0], [400.0, 400.0, 100.0]),
+            ([9.0, 1.0, 5.0], [250.0, 260.0, 70.0], [240.0, 230.0, 90.0]),
+            ([3.0, 3.0, 3.0], [10.0, 480.0, 60.0], [490.0, 20.0, 55.0]),
+            ([7.5, 8.5, 0.2], [300.0, 120.0, 99.0], [320.0, 150.0, 51.0]),
+            ([1.0, 6.0, 2.0], [60.0, 60.0, 80.0], [20.0, 90.0, 80.0]),
+            (
+                [10.0, 10.0, 10.0],
+                [250.0, 250.0, 75.0],
+                [250.0, 200.0, 75.0],
+            ),
+        ];
+        let mut total = 0.0;
+        for (v, qe, qb) in cases {
+            let (v, qe, qb) = (Vector3::from(v), Vector3::from(qe), Vector3::from(qb));
+            let f = error_bound_with(&model, &p, &qe, &v, &qb).unwrap();
+            let q = error_bound_with(net, &p, &qe, &v, &qb).unwrap();
+            let q32 = error_bound_with(
+                net,
+                &p.cast::<f32>(),
+                &qe.map(|x| x as f32),
+                &v.map(|x| x as f32),
+                &qb.map(|x| x as f32),
+            )
+            .unwrap();
+            // PTQ int8 deviates ~2 % on average and up to ~15 % at worst on the held-out set
+            // (see `isnc check bound`); a broken int8 path would be off by factors.
+            let dev = (q / f - 1.0).abs();
+            eprintln!("int8 vs float {dev:.4} at {v:?} {qe:?} {qb:?}");
+            assert!(dev < 0.1, "{v:?} {qe:?} {qb:?}: {q} vs {f}");
+            total += dev;
+            assert!(
+                (f64::from(q32) / q - 1.0).abs() < 1e-3,
+                "f32 {q32} vs f64 {q}"
+            );
+        }
+        assert!(
+            total / (cases.len() as f64) < 0.04,
+            "mean deviation {total}"
+        );
+    }
+
+    fn tiny(seed: u64) -> FloatModel {
+        let p = Params::<f64>::table_i();
+        let domain = Domain::paper(&p);
+        let norm = Normalization::for_domain(domain.var_max, &p.q_min, &p.q_max);
+        let ep = episodes(&domain, seed, Stream::Train, 120, 30, &|| {}).unwrap();
+        let held = episodes(&domain, seed, Stream::HeldOut, 20, 30, &|| {}).unwrap();
+        let train_set = Dataset::new(&p, &norm, &ep).unwrap();
+        let held_set = Dataset::new(&p, &norm, &held).unwrap();
+        let config = TrainConfig {
+            seed,
+            epochs: 3,
+            batch: 16,
+            learning_rate: 1e-3,
+            weight_decay: 0.0,
+        };
+        let record = TrainingRecord {
+            seed,
+            episodes: 120,
+            draws: 30,
+            epochs: 0,
+            batch: 0,
+            learning_rate: 0.0,
+            weight_decay: 0.0,
+            final_train_loss: 0.0,
+            final_heldout_loss: 0.0,
+        };
+        train(
+            &train_set,
+            &held_set,
+            &norm,
+            &config,
+            record,
+            &mut |_, _| {},
+        )
+        .unwrap()
+        .model
+    }
+
+    #[test]
+    fn training_is_deterministic_from_the_seed() {
+        let a = tiny(7);
+        let b = tiny(7);
+        assert_eq!(a, b);
+        let c = tiny(8);
+        assert_ne!(a.layers, c.layers);
+        // Training moved the weights and the losses are finite.
+        assert!(a.training.final_train_loss.is_finite());
+        // The tiny model quantizes, and round-trips through the file format.
+        let net = quantize::quantize(&a).unwrap();
+        let z = [0.1; isnc_core::bound::INPUTS];
+        let lf = RelativeBoundModel::<f64>::log_ratio(&a, &z);
+        let lq = RelativeBoundModel::<f64>::log_ratio(&net, &z);
+        assert!((lf - lq).abs() < 0.1, "{lf} vs {lq}");
+        let dir = std::env::temp_dir().join(format!("isnc-bound-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("m.json");
+        a.save(&path).unwrap();
+        assert_eq!(FloatModel::load(&path).unwrap(), a);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,231 @@
+//! The float (reference) model of the error bound: the trained 9 -> 20 -> 100 -> 20 -> 1 ReLU network
+//! as committed in `models/bound-float.json`, its f64 evaluation on the host, and the activation
+//! calibration the int8 export uses.
+//!
+//! Target (DESIGN §3): the network output t is the **standardized natural log of the relative
+//! label**, t = (ln(sigma~^2 / ||h_be(q_e)||^2) - mean) / std, with mean and std of the training
+//! set fixed and stored with the weights; the paper's loss 1/2 |label - output|^2 is applied to t.
+
+use crate::error::{Error, Result};
+use isnc_core::bound::{Normalization, RelativeBoundModel, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Identifies the file format.
+pub const FORMAT: &str = "isnc-bound-float-v1";
+
+/// Layer widths of Fig. ChannelPredictModel: inputs, three hidden layers, one output.
+pub const WIDTHS: [usize; 5] = [INPUTS, HIDDEN1, HIDDEN2, HIDDEN3, 1];
+
+/// A fully connected layer y = W x + b, W stored by output row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dense {
+    /// W[o][i].
+    pub weights: Vec<Vec<f32>>,
+    /// b[o].
+    pub bias: Vec<f32>,
+}
+
+impl Dense {
+    fn forward(&self, x: &[f64], relu: bool) -> Vec<f64> {
+        self.weights
+            .iter()
+            .zip(&self.bias)
+            .map(|(w, b)| {
+                let y = w
+                    .iter()
+                    .zip(x)
+                    .fold(f64::from(*b), |s, (w, x)| s + f64::from(*w) * x);
+                if relu {
+                    y.max(0.0)
+                } else {
+                    y
+                }
+            })
+            .collect()
+    }
+}
+
+/// How the model was trained (recorded for the report; not used by inference).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingRecord {
+    /// Seed of data, initialization and shuffling.
+    pub seed: u64,
+    /// Training episodes.
+    pub episodes: usize,
+    /// Draws J per episode.
+    pub draws: usize,
+    /// Epochs.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Adam's initial learning rate (cosine-decayed to 1 % at the last epoch).
+    pub learning_rate: f64,
+    /// Decoupled weight decay (0: plain Adam).
+    pub weight_decay: f64,
+    /// Mean training loss of the last epoch (on t).
+    pub final_train_loss: f64,
+    /// Loss on the held-out set after the last epoch (on t).
+    pub final_heldout_loss: f64,
+}
+
+/// The float model file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FloatModel {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Input normalization (the training domain).
+    pub offset: [f32; INPUTS],
+    /// Input half-widths.
+    pub scale: [f32; INPUTS],
+    /// Mean of ln(label / ||h||^2) over the training set.
+    pub target_mean: f32,
+    /// Standard deviation of ln(label / ||h||^2) over the training set.
+    pub target_std: f32,
+    /// The four layers.
+    pub layers: Vec<Dense>,
+    /// Largest ReLU output of each neuron of each hidden layer over the training inputs (the int8
+    /// calibration: one activation scale per neuron).
+    pub activation_max: Vec<Vec<f32>>,
+    /// How it was trained.
+    pub training: TrainingRecord,
+    /// Normalization as the core type (derived from `offset`, `scale`).
+    #[serde(skip)]
+    normalization: Option<Normalization>,
+}
+
+impl FloatModel {
+    /// Assembles and validates a model.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        normalization: Normalization,
+        target_mean: f32,
+        target_std: f32,
+        layers: Vec<Dense>,
+        activation_max: Vec<Vec<f32>>,
+        training: TrainingRecord,
+    ) -> Result<Self> {
+        let m = Self {
+            format: FORMAT.to_string(),
+            offset: normalization.offset,
+            scale: normalization.scale,
+            target_mean,
+            target_std,
+            layers,
+            activation_max,
+            training,
+            normalization: Some(normalization),
+        };
+        m.validate()?;
+        Ok(m)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let bad = |message: String| Err(Error::Model { message });
+        if self.format != FORMAT {
+            return bad(format!("format `{}`, expected `{FORMAT}`", self.format));
+        }
+        if self.layers.len() != 4 {
+            return bad(format!("{} layers, expected 4", self.layers.len()));
+        }
+        for (l, layer) in self.layers.iter().enumerate() {
+            let (fan_in, fan_out) = (WIDTHS[l], WIDTHS[l + 1]);
+            if layer.weights.len() != fan_out
+                || layer.bias.len() != fan_out
+                || layer.weights.iter().any(|r| r.len() != fan_in)
+            {
+                return bad(format!("layer {l} is not {fan_in} -> {fan_out}"));
+            }
+            let all = layer.weights.iter().flatten().chain(&layer.bias);
+            if all.into_iter().any(|w| !w.is_finite()) {
+                return bad(format!("layer {l} has a non-finite weight"));
+            }
+        }
+        let positive = |x: f32| x.is_finite() && x > 0.0;
+        if !self.scale.iter().all(|s| positive(*s)) || !positive(self.target_std) {
+            return bad("scales must be positive".into());
+        }
+        if self.activation_max.len() != 3
+            || (0..3).any(|l| self.activation_max[l].len() != WIDTHS[l + 1])
+        {
+            return bad("activation maxima must be given per hidden neuron".into());
+        }
+        if self
+            .activation_max
+            .iter()
+            .flatten()
+            .any(|a| !(a.is_finite() && *a >= 0.0))
+        {
+            return bad("activation maxima must be finite and not negative".into());
+        }
+        Ok(())
+    }
+
+    /// Reads and validates a model file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let mut m: FloatModel = serde_json::from_str(&text).map_err(|e| Error::Model {
+            message: format!("{}: {e}", path.display()),
+        })?;
+        m.validate().map_err(|e| Error::Model {
+            message: format!("{}: {e}", path.display()),
+        })?;
+        m.normalization = Some(Normalization {
+            offset: m.offset,
+            scale: m.scale,
+        });
+        Ok(m)
+    }
+
+    /// Writes the model as JSON.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        let path = path.as_ref();
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Model {
+            message: e.to_string(),
+        })?;
+        std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
+    }
+
+    /// The hidden activations (after ReLU) and the output t at the normalized input `z`.
+    pub fn forward(&self, z: &[f64; INPUTS]) -> ([Vec<f64>; 3], f64) {
+        let a1 = self.layers[0].forward(z, true);
+        let a2 = self.layers[1].forward(&a1, true);
+        let a3 = self.layers[2].forward(&a2, true);
+        let t = self.layers[3].forward(&a3, false)[0];
+        ([a1, a2, a3], t)
+    }
+
+    /// Largest ReLU output of each hidden neuron over the normalized inputs `zs`.
+    pub fn calibrate(&self, zs: &[[f64; INPUTS]]) -> Vec<Vec<f32>> {
+        let mut m: Vec<Vec<f64>> = (1..4).map(|l| vec![0.0; WIDTHS[l]]).collect();
+        for z in zs {
+            let (acts, _) = self.forward(z);
+            for (ml, al) in m.iter_mut().zip(acts.iter()) {
+                for (mi, a) in ml.iter_mut().zip(al) {
+                    *mi = mi.max(*a);
+                }
+            }
+        }
+        m.into_iter()
+            .map(|l| l.into_iter().map(|x| x as f32).collect())
+            .collect()
+    }
+}
+
+impl RelativeBoundModel<f64> for FloatModel {
+    fn normalization(&self) -> &Normalization {
+        // Set by `new` and `load`, the only constructors.
+        self.normalization.as_ref().unwrap_or(&FALLBACK)
+    }
+
+    fn log_ratio(&self, z: &[f64; INPUTS]) -> f64 {
+        let (_, t) = self.forward(z);
+        f64::from(self.target_mean) + f64::from(self.target_std) * t
+    }
+}
+
+static FALLBACK: Normalization = Normalization {
+    offset: [0.0; INPUTS],
+    scale: [1.0; INPUTS],
+};

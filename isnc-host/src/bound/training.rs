@@ -1,0 +1,285 @@
+//! Training of the error-bound DNN with candle (CPU, f32): the paper's 9 -> 20 -> 100 -> 20 -> 1
+//! network with ReLU after each hidden layer (Fig. ChannelPredictModel), Adam, and the paper's loss
+//! L = 1/2 |t~ - t|^2 averaged over a minibatch, on the standardized log-ratio target t of
+//! [`super::model`].
+//!
+//! Reproducible from the seed: the initialization (PyTorch's default, U(-1/sqrt(fan_in),
+//! 1/sqrt(fan_in)) for weights and biases) and the minibatch order come from seeded ChaCha8
+//! streams; candle's CPU kernels are deterministic for a fixed thread count.
+//! Learning rate: cosine decay from `learning_rate` at the first epoch to 1 % of it at the last.
+
+use super::data::{self, Episode, Stream};
+use super::model::{Dense, FloatModel, TrainingRecord, WIDTHS};
+use crate::error::{Error, Result};
+use candle_core::{Device, Tensor, Var};
+use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
+use isnc_core::bound::{features, predicted_gain, Normalization, INPUTS};
+use isnc_core::params::Params;
+use rand::seq::SliceRandom;
+use rand::Rng;
+
+/// Training hyper-parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainConfig {
+    /// Seed of the initialization and the minibatch order.
+    pub seed: u64,
+    /// Passes over the training set.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Adam's initial learning rate.
+    pub learning_rate: f64,
+    /// Decoupled weight decay (AdamW); 0 is plain Adam.
+    pub weight_decay: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            epochs: 400,
+            batch: 64,
+            learning_rate: 2e-3,
+            weight_decay: 0.0,
+        }
+    }
+}
+
+/// Network inputs and log-ratio targets of a set of episodes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    /// Normalized inputs z (as the core computes them).
+    pub z: Vec<[f64; INPUTS]>,
+    /// ln(label / ||h_be(q_e)||^2).
+    pub log_ratio: Vec<f64>,
+}
+
+impl Dataset {
+    /// Normalizes the episodes with `norm` (the core's [`features`]) and takes the log of the label
+    /// relative to ||h_be(q_e)||^2 = beta0^2 M / d^2.
+    pub fn new(params: &Params<f64>, norm: &Normalization, episodes: &[Episode]) -> Result<Self> {
+        let mut z = Vec::with_capacity(episodes.len());
+        let mut log_ratio = Vec::with_capacity(episodes.len());
+        for e in episodes {
+            let f = features(norm, &e.q_e, &e.variances, &e.q_b)?;
+            let gain = predicted_gain(params, &e.q_e, &e.q_b)?;
+            // A label of 0 (all variances ~0) would be -inf: floor it at 1e-12 of the gain.
+            z.push(f.z);
+            log_ratio.push((e.label / gain).max(1e-12).ln());
+        }
+        Ok(Self { z, log_ratio })
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.z.len()
+    }
+
+    /// No samples.
+    pub fn is_empty(&self) -> bool {
+        self.z.is_empty()
+    }
+}
+
+/// Loss of one epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochLoss {
+    /// Mean minibatch loss during the epoch.
+    pub train: f64,
+    /// Loss on the held-out set after the epoch (reported only, never used for a decision).
+    pub heldout: f64,
+}
+
+/// A trained model and its training curve.
+#[derive(Debug, Clone)]
+pub struct Trained {
+    /// The float model, calibrated on the training inputs.
+    pub model: FloatModel,
+    /// Loss per epoch.
+    pub curve: Vec<EpochLoss>,
+}
+
+fn candle(e: candle_core::Error) -> Error {
+    Error::Training {
+        message: e.to_string(),
+    }
+}
+
+struct Net {
+    layers: Vec<(Var, Var)>,
+}
+
+impl Net {
+    fn init(rng: &mut rand_chacha::ChaCha8Rng, device: &Device) -> Result<Self> {
+        let mut layers = Vec::new();
+        for l in 0..4 {
+            let (fan_in, fan_out) = (WIDTHS[l], WIDTHS[l + 1]);
+            let bound = 1.0 / (fan_in as f32).sqrt();
+            let w: Vec<f32> = (0..fan_in * fan_out)
+                .map(|_| rng.gen_range(-bound..bound))
+                .collect();
+            let b: Vec<f32> = (0..fan_out).map(|_| rng.gen_range(-bound..bound)).collect();
+            let w = Var::from_vec(w, (fan_out, fan_in), device).map_err(candle)?;
+            let b = Var::from_vec(b, fan_out, device).map_err(candle)?;
+            layers.push((w, b));
+        }
+        Ok(Self { layers })
+    }
+
+    fn vars(&self) -> Vec<Var> {
+        self.layers
+            .iter()
+            .flat_map(|(w, b)| [w.clone(), b.clone()])
+            .collect()
+    }
+
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let mut h = x.clone();
+        for (l, (w, b)) in self.layers.iter().enumerate() {
+            let lin = Linear::new(w.as_tensor().clone(), Some(b.as_tensor().clone()));
+            h = lin.forward(&h)?;
+            if l < 3 {
+                h = h.relu()?;
+            }
+        }
+        Ok(h)
+    }
+
+    fn dense(&self) -> candle_core::Result<Vec<Dense>> {
+        self.layers
+            .iter()
+            .map(|(w, b)| {
+                Ok(Dense {
+                    weights: w.as_tensor().to_vec2::<f32>()?,
+                    bias: b.as_tensor().to_vec1::<f32>()?,
+                })
+            })
+            .collect()
+    }
+}
+
+/// 1/2 mean |t~ - t|^2 (the paper's loss, averaged over the batch).
+fn loss(out: &Tensor, target: &Tensor) -> candle_core::Result<Tensor> {
+    (out - target)?.sqr()?.mean_all()? * 0.5
+}
+
+fn tensors(
+    set: &Dataset,
+    mean: f64,
+    std: f64,
+    device: &Device,
+) -> candle_core::Result<(Tensor, Tensor)> {
+    let x: Vec<f32> = set.z.iter().flatten().map(|v| *v as f32).collect();
+    let t: Vec<f32> = set
+        .log_ratio
+        .iter()
+        .map(|y| ((y - mean) / std) as f32)
+        .collect();
+    Ok((
+        Tensor::from_vec(x, (set.len(), INPUTS), device)?,
+        Tensor::from_vec(t, (set.len(), 1), device)?,
+    ))
+}
+
+/// Trains on `train`, reports the loss on `heldout` per epoch (`progress(epoch, loss)` after each),
+/// and returns the calibrated float model. `record` fills the model's training record (its losses
+/// are overwritten with the final ones).
+pub fn train(
+    train: &Dataset,
+    heldout: &Dataset,
+    norm: &Normalization,
+    config: &TrainConfig,
+    mut record: TrainingRecord,
+    progress: &mut dyn FnMut(usize, &EpochLoss),
+) -> Result<Trained> {
+    if train.len() < 2 || config.epochs == 0 || config.batch == 0 {
+        return Err(Error::Argument {
+            name: "training",
+            message: "needs at least 2 episodes, 1 epoch and a batch of 1".into(),
+        });
+    }
+    let n = train.len() as f64;
+    let mean = train.log_ratio.iter().sum::<f64>() / n;
+    let var = train
+        .log_ratio
+        .iter()
+        .map(|y| (y - mean).powi(2))
+        .sum::<f64>()
+        / n;
+    let std = var.sqrt().max(1e-6);
+    let device = Device::Cpu;
+    let (x, t) = tensors(train, mean, std, &device).map_err(candle)?;
+    let (xh, th) = tensors(heldout, mean, std, &device).map_err(candle)?;
+    let mut rng = data::rng(config.seed, Stream::Training, 0);
+    let net = Net::init(&mut rng, &device)?;
+    let mut opt = AdamW::new(
+        net.vars(),
+        ParamsAdamW {
+            lr: config.learning_rate,
+            weight_decay: config.weight_decay,
+            ..ParamsAdamW::default()
+        },
+    )
+    .map_err(candle)?;
+    let mut order: Vec<u32> = (0..train.len() as u32).collect();
+    let mut curve = Vec::with_capacity(config.epochs);
+    for epoch in 0..config.epochs {
+        let progress_frac = if config.epochs > 1 {
+            epoch as f64 / (config.epochs - 1) as f64
+        } else {
+            0.0
+        };
+        let cosine = 0.5 * (1.0 + (std::f64::consts::PI * progress_frac).cos());
+        opt.set_learning_rate(config.learning_rate * (0.01 + 0.99 * cosine));
+        order.shuffle(&mut rng);
+        let mut sum = 0.0;
+        for chunk in order.chunks(config.batch) {
+            let idx = Tensor::from_slice(chunk, chunk.len(), &device).map_err(candle)?;
+            let xb = x.index_select(&idx, 0).map_err(candle)?;
+            let tb = t.index_select(&idx, 0).map_err(candle)?;
+            let l = loss(&net.forward(&xb).map_err(candle)?, &tb).map_err(candle)?;
+            opt.backward_step(&l).map_err(candle)?;
+            sum += f64::from(l.to_scalar::<f32>().map_err(candle)?) * chunk.len() as f64;
+        }
+        let heldout_loss = if heldout.is_empty() {
+            f64::NAN
+        } else {
+            let out = net.forward(&xh).map_err(candle)?;
+            f64::from(
+                loss(&out, &th)
+                    .map_err(candle)?
+                    .to_scalar::<f32>()
+                    .map_err(candle)?,
+            )
+        };
+        let e = EpochLoss {
+            train: sum / n,
+            heldout: heldout_loss,
+        };
+        progress(epoch, &e);
+        curve.push(e);
+    }
+    let layers = net.dense().map_err(candle)?;
+    let last = curve.last().copied().unwrap_or(EpochLoss {
+        train: f64::NAN,
+        heldout: f64::NAN,
+    });
+    record.final_train_loss = last.train;
+    record.final_heldout_loss = last.heldout;
+    record.epochs = config.epochs;
+    record.batch = config.batch;
+    record.learning_rate = config.learning_rate;
+    record.weight_decay = config.weight_decay;
+    record.seed = config.seed;
+    let uncalibrated = FloatModel::new(
+        *norm,
+        mean as f32,
+        std as f32,
+        layers,
+        (1..4).map(|l| vec![1.0; WIDTHS[l]]).collect(),
+        record,
+    )?;
+    let mut model = uncalibrated;
+    model.activation_max = model.calibrate(&train.z);
+    Ok(Trained { model, curve })
+}
