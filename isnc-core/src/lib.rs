@@ -18,6 +18,8 @@
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
 //! * [`navigation`]: destination point and multi-step navigation (eq. Navigation_Destination,
 //!   NavProblemFormulationII, fallback NavProblemFormulationIII).
+//! * [`bound`]: the int8 DNN bound sigma_h^2 on the wiretap-channel prediction error
+//!   (Section III-B, Fig. ChannelPredictModel).
 //! * [`allocation`]: correlation scheduling and robust zero-forcing precoding (eq.
 //!   ProblemFormulation, C3 of the robust resource allocation), fixed-size, no SDP.
 #![no_std]
@@ -26,6 +28,7 @@
 
 pub mod allocation;
 pub mod array;
+pub mod bound;
 pub mod channel;
 pub mod error;
 pub mod navigation;

@@ -20,7 +20,9 @@ struct Cli {
 enum Command {
     /// Track the E-UAV with the EKF against the simulated world; CSV, plots, summary.
     Track(commands::track::TrackArgs),
-    /// Check the core's solvers against the host's references.
+    /// Train the channel-prediction error-bound DNN, quantize it to int8 and export it to the core.
+    Train(commands::train::TrainArgs),
+    /// Check the core's solvers and models against the host's references.
     Check(commands::check::CheckArgs),
 }
 
@@ -28,6 +30,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Track(args) => commands::track::run(&args),
+        Command::Train(args) => commands::train::run(&args),
         Command::Check(args) => commands::check::run(&args),
     };
     match result {

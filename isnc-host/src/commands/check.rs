@@ -1,6 +1,7 @@
-//! `isnc check <what>`: the core's fixed-size solvers against the host's references. One
-//! subcommand per check; each prints its `key=value` summary as the last stdout line and exits
-//! non-zero when the check fails.
+//! `isnc check <what>`: the core's fixed-size solvers and models against the host's references.
+//! One subcommand per check; each prints its `key=value` summary as the last stdout line and
+//! exits non-zero when the check fails.
+
 
 use std::process::ExitCode;
 
@@ -17,6 +18,8 @@ pub struct CheckArgs {
 pub enum CheckCommand {
     /// Core navigation vs the Clarabel SOCP reference on random states.
     Navigation(super::check_navigation::NavigationArgs),
+    /// The channel-prediction error bound, float and int8, on held-out data.
+    Bound(super::check_bound::BoundArgs),
 }
 
 /// Scalar the core runs in during a check (the reference is always f64).
@@ -32,5 +35,6 @@ pub enum Precision {
 pub fn run(args: &CheckArgs) -> crate::Result<ExitCode> {
     match &args.command {
         CheckCommand::Navigation(a) => super::check_navigation::run(a),
+        CheckCommand::Bound(a) => super::check_bound::run(a),
     }
 }

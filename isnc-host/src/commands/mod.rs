@@ -2,5 +2,7 @@
 //! stdout line.
 
 pub mod check;
+pub mod check_bound;
 pub mod check_navigation;
 pub mod track;
+pub mod train;
