@@ -21,8 +21,7 @@
 //!   components of a, so together a box [lo, hi]; C1 is the ball ||a - c|| <= r with
 //!   c = -v_b[n-1] / delta, r = V_max / delta. The strict problem is the Euclidean projection of
 //!   a* onto box ∩ ball. It is feasible iff lo <= hi on every axis and dist(c, box) <= r (exact
-//!   comparisons in the working precision, no tolerance). Its solution is exact
-//!   ([`project_box_ball`] below): with d = a* - c, the KKT point is
+//!   comparisons in the working precision, no tolerance). Its solution is exact: with d = a* - c, the KKT point is
 //!   a(tau) = clip(c + tau d, lo, hi) for the tau in [0, 1] where ||a(tau) - c|| = r (tau = 1 if
 //!   clip(a*) already lies in the ball; tau = 1 / (1 + mu) for the ball multiplier mu).
 //!   ||a(tau) - c||^2 is nondecreasing and, between the at most six breakpoints where a
@@ -52,6 +51,27 @@
 //!
 //! Penalty weights omega_C3, omega_C4 are not given in the paper: defaults 10 and 100
 //! (DESIGN §3), configurable in [`NavConfig`].
+//!
+//! One slot, after [`Tracker::predict`]:
+//!
+//! ```
+//! use isnc_core::navigation::{destination, NavConfig, Navigator};
+//! use isnc_core::params::Params;
+//! use isnc_core::state::OwnState;
+//! use nalgebra::Vector3;
+//!
+//! let params = Params::<f32>::table_i();
+//! let nav = Navigator::new(NavConfig::paper())?; // L = 5
+//! let own = OwnState { q: Vector3::new(250.0, 250.0, 75.0), v: Vector3::new(5.0, 0.0, 0.0) };
+//! // q_e[n+l|n-1], l < L_MAX: `eve_horizon(&tracker)` in the loop; a hovering E-UAV here.
+//! let eve = [Vector3::new(300.0, 260.0, 50.0); isnc_core::L_MAX];
+//! let q_com = Vector3::new(250.0, 250.0, 50.0); // params.communication_point(&users)
+//! let q_des = destination(&params, &q_com, &eve[0]);
+//! let plan = nav.plan(&params, &own, &q_des, &eve)?;
+//! assert!(plan.feasible && plan.iterations <= 7);
+//! // Fly plan.acceleration for one slot: plan.position, plan.velocity are q_b[n], v_b[n].
+//! # Ok::<(), isnc_core::Error>(())
+//! ```
 
 use crate::params::Params;
 use crate::state::{position, OwnState};
@@ -209,7 +229,8 @@ impl<T: Real> Navigator<T> {
     ///
     /// Solves the strict problem exactly; if it is infeasible, the penalized fallback by the
     /// nested bisections of the module docs; see [`NavPlan::iterations`] for the bound.
-    /// Errors: non-finite inputs, fewer than L predictions.
+    /// Errors: non-finite inputs, fewer than L predictions, a non-finite result (inputs so
+    /// large that the arithmetic overflows).
     pub fn plan(
         &self,
         params: &Params<T>,
@@ -236,6 +257,9 @@ impl<T: Real> Navigator<T> {
         }
         let problem = Problem::new(params, own, destination, eve, &self.config)?;
         let (acceleration, mode, iterations) = problem.solve(&self.config);
+        for x in acceleration.iter() {
+            finite(*x, "planned acceleration")?;
+        }
         let objective = match mode {
             NavMode::Strict => problem.alpha * (acceleration - problem.a_star).norm(),
             _ => problem.penalized_objective(&acceleration),

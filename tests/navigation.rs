@@ -1,0 +1,179 @@
+//! Navigation: properties of the core's plans over many random states, and the core against the
+//! Clarabel reference (a short run of `isnc check navigation` in both precisions).
+
+use isnc_core::navigation::{NavConfig, NavMode, NavPlan, Navigator};
+use isnc_core::params::Params;
+use isnc_core::state::OwnState;
+use isnc_core::{Real, L_MAX};
+use isnc_host::commands::check::Precision;
+use isnc_host::commands::check_navigation::check;
+use nalgebra::Vector3;
+use proptest::prelude::*;
+
+/// A random slot: own position near the box (up to 20 m outside, where a fallback slot may have
+/// left it), velocity in the C1 ball, destination in the box, E-UAV near or far with a constant
+/// velocity, look-ahead 1 ..= L_MAX.
+#[derive(Debug, Clone)]
+struct Slot {
+    q: [f64; 3],
+    v: [f64; 3],
+    dest: [f64; 3],
+    eve: [f64; 3],
+    eve_v: [f64; 3],
+    look_ahead: usize,
+}
+
+fn unit3() -> impl Strategy<Value = [f64; 3]> {
+    prop::array::uniform3(0.0f64..=1.0)
+}
+
+fn slot() -> impl Strategy<Value = Slot> {
+    (
+        unit3(),
+        prop::array::uniform3(-1.0f64..=1.0),
+        unit3(),
+        prop::array::uniform3(-1.0f64..=1.0),
+        any::<bool>(),
+        prop::array::uniform3(-1.0f64..=1.0),
+        1..=L_MAX,
+    )
+        .prop_map(|(q, v, dest, e, near, ev, look_ahead)| {
+            let p = Params::<f64>::table_i();
+            let lerp = |u: f64, i: usize, pad: f64| {
+                p.q_min[i] - pad + u * (p.q_max[i] - p.q_min[i] + 2.0 * pad)
+            };
+            let q = [
+                lerp(q[0], 0, 20.0),
+                lerp(q[1], 1, 20.0),
+                lerp(q[2], 2, 20.0),
+            ];
+            let mut v = Vector3::from(v) * p.v_max;
+            if v.norm() > p.v_max {
+                v *= p.v_max / v.norm();
+            }
+            let dest = [
+                lerp(dest[0], 0, 0.0),
+                lerp(dest[1], 1, 0.0),
+                lerp(dest[2], 2, 0.0),
+            ];
+            let spread = if near { 2.0 * p.d_min } else { 500.0 };
+            let eve = [
+                q[0] + spread * e[0],
+                q[1] + spread * e[1],
+                q[2] + spread * e[2],
+            ];
+            Slot {
+                q,
+                v: v.into(),
+                dest,
+                eve,
+                eve_v: [10.0 * ev[0], 10.0 * ev[1], 10.0 * ev[2]],
+                look_ahead,
+            }
+        })
+}
+
+struct Planned<T> {
+    params: Params<T>,
+    own: OwnState<T>,
+    eve: [Vector3<T>; L_MAX],
+    plan: NavPlan<T>,
+}
+
+fn plan<T: Real>(s: &Slot) -> Planned<T> {
+    let c = |x: &[f64; 3]| Vector3::new(T::lit(x[0]), T::lit(x[1]), T::lit(x[2]));
+    let params = Params::<f64>::table_i().cast::<T>();
+    let own = OwnState {
+        q: c(&s.q),
+        v: c(&s.v),
+    };
+    let (q_e, v_e) = (c(&s.eve), c(&s.eve_v));
+    let eve = core::array::from_fn(|l| q_e + v_e * (T::lit((l + 1) as f64) * params.slot_s));
+    let nav = Navigator::new(NavConfig::<T>::paper().with_look_ahead(s.look_ahead)).unwrap();
+    let plan = nav.plan(&params, &own, &c(&s.dest), &eve).unwrap();
+    Planned {
+        params,
+        own,
+        eve,
+        plan,
+    }
+}
+
+/// C1 and C2 for every plan; C3, printed C4 over the horizon for strict plans. `rel` is the
+/// rounding tolerance relative to V_max, `metres` the one on positions.
+fn check_plan<T: Real>(s: &Slot, rel: f64, metres: f64) -> Result<(), TestCaseError> {
+    let Planned {
+        params: p,
+        own,
+        eve,
+        plan,
+    } = plan::<T>(s);
+    let a = plan.acceleration;
+    prop_assert!(
+        plan.mode != NavMode::Braking,
+        "speed within V_max never brakes"
+    );
+    for i in 0..3 {
+        prop_assert!(a[i].abs() <= p.a_max[i], "C2 axis {i}: {a:?}");
+    }
+    let speed = (own.v + a * p.slot_s).norm().to_f64();
+    prop_assert!(
+        speed <= p.v_max.to_f64() * (1.0 + rel),
+        "C1: speed {speed} > V_max"
+    );
+    if plan.feasible {
+        for (l, q_e) in eve.iter().take(s.look_ahead).enumerate() {
+            let t = T::lit((l + 1) as f64) * p.slot_s;
+            let q = own.q + own.v * t + a * (t * t * T::lit(0.5));
+            for i in 0..3 {
+                prop_assert!(
+                    q[i].to_f64() >= p.q_min[i].to_f64() - metres
+                        && q[i].to_f64() <= p.q_max[i].to_f64() + metres,
+                    "C3 at l = {l}, axis {i}: {}",
+                    q[i].to_f64()
+                );
+            }
+            let sep = (q - q_e).amax().to_f64();
+            prop_assert!(
+                sep >= p.d_min.to_f64() - metres,
+                "C4 at l = {l}: separation {sep}"
+            );
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: 100_000,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
+
+    #[test]
+    fn constraints_hold_f64(s in slot()) {
+        check_plan::<f64>(&s, 1e-12, 1e-9)?;
+    }
+
+    #[test]
+    fn constraints_hold_f32(s in slot()) {
+        check_plan::<f32>(&s, 1e-6, 1e-3)?;
+    }
+}
+
+#[test]
+fn core_agrees_with_clarabel_f64() {
+    let p = Params::<f64>::table_i();
+    let s = check(&p, 1000, 42, Precision::F64).unwrap();
+    assert!(s.passes(Precision::F64), "{}", s.line());
+    assert!(s.both_feasible > 200 && s.both_infeasible > 200, "{s:?}");
+    assert!(s.max_penalized_obj_gap < 1e-6, "{}", s.line());
+}
+
+#[test]
+fn core_agrees_with_clarabel_f32() {
+    let p = Params::<f64>::table_i();
+    let s = check(&p, 1000, 43, Precision::F32).unwrap();
+    assert!(s.passes(Precision::F32), "{}", s.line());
+    assert!(s.max_penalized_obj_gap < 1e-3, "{}", s.line());
+}
