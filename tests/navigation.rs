@@ -177,3 +177,108 @@ fn core_agrees_with_clarabel_f32() {
     assert!(s.passes(Precision::F32), "{}", s.line());
     assert!(s.max_penalized_obj_gap < 1e-3, "{}", s.line());
 }
+
+/// Feasibility at the boundary. Along v -> s v (s in [0, 1]) of "toward a wall" states, find
+/// by bisection the states whose exact feasibility margin
+/// ([`NavProblem::feasibility_margin`], m/s^2) is +-m for m = 1e-3, 1e-5, 1e-7, 1e-9, and
+/// require the core in f64 to follow the margin's sign at every level, the core in f32 (inputs
+/// rounded to f32) at 1e-3, and Clarabel at |m| >= 1e-5 (its infeasibility detection works at
+/// ~1e-8 relative tolerances). The misses below those levels are printed.
+#[test]
+fn feasibility_agrees_near_the_boundary() {
+    use isnc_host::commands::check_navigation::{sample, StateKind};
+    use isnc_host::reference::navigation::NavProblem;
+    use rand::SeedableRng;
+    let p = Params::<f64>::table_i();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let scaled = |pr: &NavProblem, s: f64| {
+        let mut q = pr.clone();
+        q.own.v *= s;
+        q
+    };
+    let core_feasible = |pr: &NavProblem| {
+        let nav =
+            Navigator::new(NavConfig::<f64>::paper().with_look_ahead(pr.look_ahead())).unwrap();
+        nav.plan(&pr.params, &pr.own, &pr.destination, &pr.eve)
+            .unwrap()
+            .feasible
+    };
+    let core32_feasible = |pr: &NavProblem| {
+        let c = |v: &Vector3<f64>| v.map(|x| x as f32);
+        let nav =
+            Navigator::new(NavConfig::<f32>::paper().with_look_ahead(pr.look_ahead())).unwrap();
+        let own = OwnState {
+            q: c(&pr.own.q),
+            v: c(&pr.own.v),
+        };
+        let eve: Vec<_> = pr.eve.iter().map(c).collect();
+        nav.plan(&pr.params.cast(), &own, &c(&pr.destination), &eve)
+            .unwrap()
+            .feasible
+    };
+    let (mut cases, mut jumps) = (0, 0);
+    let (mut clarabel_small, mut f32_small) = ([0usize; 2], [0usize; 3]);
+    for _ in 0..400 {
+        let pr = sample(&mut rng, &p, StateKind::TowardWall, 1 + cases % L_MAX);
+        if scaled(&pr, 0.0).feasibility_margin() <= 0.0 || pr.feasibility_margin() >= 0.0 {
+            continue;
+        }
+        cases += 1;
+        for m in [1e-3, 1e-5, 1e-7, 1e-9] {
+            for target in [m, -m] {
+                // margin(0) > 0 > margin(1): bisect margin(s) = target.
+                let (mut lo, mut hi) = (0.0, 1.0);
+                for _ in 0..200 {
+                    let mid = 0.5 * (lo + hi);
+                    if scaled(&pr, mid).feasibility_margin() > target {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                let q = scaled(&pr, if target > 0.0 { lo } else { hi });
+                let margin = q.feasibility_margin();
+                assert!(margin.signum() == target.signum(), "{margin} vs {target}");
+                if margin.abs() > 10.0 * m {
+                    // The margin jumps here: the C4 restriction's axis switches at a tie of the
+                    // largest coasting separation. Not a boundary of a fixed problem.
+                    jumps += 1;
+                    continue;
+                }
+                assert_eq!(core_feasible(&q), margin > 0.0, "core at margin {margin:e}");
+                let f32_ok = core32_feasible(&q) == (margin > 0.0);
+                match m {
+                    1e-3 => assert!(f32_ok, "f32 core at margin {margin:e}"),
+                    _ if !f32_ok => {
+                        f32_small[[1e-5, 1e-7, 1e-9].iter().position(|x| *x == m).unwrap_or(2)] += 1
+                    }
+                    _ => {}
+                }
+                // Near the boundary Clarabel may also stop with a numerical error: no verdict.
+                let clarabel = q.solve_strict().map(|s| s.is_some());
+                if m >= 1e-5 {
+                    let verdict = clarabel.unwrap_or_else(|e| panic!("margin {margin:e}: {e}"));
+                    assert_eq!(verdict, margin > 0.0, "Clarabel at margin {margin:e}");
+                } else if clarabel.map_or(true, |c| c != (margin > 0.0)) {
+                    clarabel_small[usize::from(m < 1e-8)] += 1;
+                }
+            }
+        }
+        if cases == 60 {
+            break;
+        }
+    }
+    assert!(cases >= 50, "only {cases} boundary cases");
+    assert!(jumps < cases, "{jumps} jumps in {cases} cases");
+    eprintln!(
+        "boundary: {cases} cases ({jumps} levels skipped at jumps); Clarabel wrong or undecided at |margin| = 1e-7: {} and 1e-9: {} \
+         (of {} states each)",
+        clarabel_small[0],
+        clarabel_small[1],
+        2 * cases
+    );
+    eprintln!(
+        "boundary: f32 core wrong at |margin| = 1e-5: {}, 1e-7: {}, 1e-9: {}",
+        f32_small[0], f32_small[1], f32_small[2]
+    );
+}
