@@ -21,8 +21,8 @@
 //!   components of a, so together a box [lo, hi]; C1 is the ball ||a - c|| <= r with
 //!   c = -v_b[n-1] / delta, r = V_max / delta. The strict problem is the Euclidean projection of
 //!   a* onto box ∩ ball. It is feasible iff lo <= hi on every axis and dist(c, box) <= r (exact
-//!   comparisons in the working precision, no tolerance). Its solution is exact: with d = a* - c, the KKT point is
-//!   a(tau) = clip(c + tau d, lo, hi) for the tau in [0, 1] where ||a(tau) - c|| = r (tau = 1 if
+//!   comparisons in the working precision, no tolerance). Its solution is exact: with
+//!   d = a* - c, the KKT point is a(tau) = clip(c + tau d, lo, hi) for the tau in [0, 1] where ||a(tau) - c|| = r (tau = 1 if
 //!   clip(a*) already lies in the ball; tau = 1 / (1 + mu) for the ball multiplier mu).
 //!   ||a(tau) - c||^2 is nondecreasing and, between the at most six breakpoints where a
 //!   coordinate hits a face, equals K + tau^2 D: the breakpoints bracket the root and one square
@@ -34,15 +34,17 @@
 //!   (q_b,i[n+l] - q_max,i)^+] + omega_C4 sum_l (d_min - s (q_b[n+l] - q_e[n+l|n-1])_k)^+.
 //!   In a this is F(a) = alpha ||a - a*|| + sum_i Phi_i(a_i) over box C2 ∩ ball C1, Phi_i convex
 //!   piecewise linear. Solved by two nested bisections on monotone scalar conditions with an
-//!   exact separable inner step ([`Navigator::plan`] documents the bound):
+//!   exact separable inner step ([`NavPlan::iterations`] states the bound):
 //!   - the norm through its variational form alpha ||x|| = min_{t>0} alpha (||x||^2 / (2t) + t/2):
 //!     for fixed t the problem is separable and each coordinate is the exact prox of the
 //!     piecewise-linear Phi_i, clipped to C2; the value is convex in t and
 //!     ||a(t) - a*|| / t is nonincreasing, so bisection on ||a(t) - a*|| <= t finds t* over
 //!     [dist(a*, C2), max distance from a* to C2];
 //!   - the ball through its multiplier mu >= 0 (the term mu/2 ||a - c||^2 joins the separable
-//!     quadratic); ||a(mu) - c|| is nonincreasing in mu, so bisection on ||a(mu) - c|| <= r
-//!     (skipped when mu = 0 already satisfies C1). The returned point is always on the C1 side.
+//!     quadratic); ||a(mu) - c|| is nonincreasing in mu (skipped when mu = 0 already satisfies
+//!     C1), so mu* is bracketed from alpha / r by factors of 16 and bisected geometrically until
+//!     the feasible end is within `tolerance` of the sphere. The returned point is always on
+//!     the C1 side.
 //!
 //!   If C1 ∩ C2 is itself empty (only when the current speed exceeds V_max by more than the
 //!   braking authority, e.g. an INS reading above the limit), the plan is the defined fallback
