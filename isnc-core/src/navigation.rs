@@ -21,9 +21,8 @@
 //!   components of a, so together a box [lo, hi]; C1 is the ball ||a - c|| <= r with
 //!   c = -v_b[n-1] / delta, r = V_max / delta. The strict problem is the Euclidean projection of
 //!   a* onto box ∩ ball. It is feasible iff lo <= hi on every axis and dist(c, box) <= r (exact
-//!   comparisons in the working precision, no tolerance). Its solution is exact
-//!   ([`project_box_ball`] below): with d = a* - c, the KKT point is
-//!   a(tau) = clip(c + tau d, lo, hi) for the tau in [0, 1] where ||a(tau) - c|| = r (tau = 1 if
+//!   comparisons in the working precision, no tolerance). Its solution is exact: with
+//!   d = a* - c, the KKT point is a(tau) = clip(c + tau d, lo, hi) for the tau in [0, 1] where ||a(tau) - c|| = r (tau = 1 if
 //!   clip(a*) already lies in the ball; tau = 1 / (1 + mu) for the ball multiplier mu).
 //!   ||a(tau) - c||^2 is nondecreasing and, between the at most six breakpoints where a
 //!   coordinate hits a face, equals K + tau^2 D: the breakpoints bracket the root and one square
@@ -35,15 +34,17 @@
 //!   (q_b,i[n+l] - q_max,i)^+] + omega_C4 sum_l (d_min - s (q_b[n+l] - q_e[n+l|n-1])_k)^+.
 //!   In a this is F(a) = alpha ||a - a*|| + sum_i Phi_i(a_i) over box C2 ∩ ball C1, Phi_i convex
 //!   piecewise linear. Solved by two nested bisections on monotone scalar conditions with an
-//!   exact separable inner step ([`Navigator::plan`] documents the bound):
+//!   exact separable inner step ([`NavPlan::iterations`] states the bound):
 //!   - the norm through its variational form alpha ||x|| = min_{t>0} alpha (||x||^2 / (2t) + t/2):
 //!     for fixed t the problem is separable and each coordinate is the exact prox of the
 //!     piecewise-linear Phi_i, clipped to C2; the value is convex in t and
 //!     ||a(t) - a*|| / t is nonincreasing, so bisection on ||a(t) - a*|| <= t finds t* over
 //!     [dist(a*, C2), max distance from a* to C2];
 //!   - the ball through its multiplier mu >= 0 (the term mu/2 ||a - c||^2 joins the separable
-//!     quadratic); ||a(mu) - c|| is nonincreasing in mu, so bisection on ||a(mu) - c|| <= r
-//!     (skipped when mu = 0 already satisfies C1). The returned point is always on the C1 side.
+//!     quadratic); ||a(mu) - c|| is nonincreasing in mu (skipped when mu = 0 already satisfies
+//!     C1), so mu* is bracketed from alpha / r by factors of 16 and bisected geometrically until
+//!     the feasible end is within `tolerance` of the sphere. The returned point is always on
+//!     the C1 side.
 //!
 //!   If C1 ∩ C2 is itself empty (only when the current speed exceeds V_max by more than the
 //!   braking authority, e.g. an INS reading above the limit), the plan is the defined fallback
@@ -52,6 +53,27 @@
 //!
 //! Penalty weights omega_C3, omega_C4 are not given in the paper: defaults 10 and 100
 //! (DESIGN §3), configurable in [`NavConfig`].
+//!
+//! One slot, after [`Tracker::predict`]:
+//!
+//! ```
+//! use isnc_core::navigation::{destination, NavConfig, Navigator};
+//! use isnc_core::params::Params;
+//! use isnc_core::state::OwnState;
+//! use nalgebra::Vector3;
+//!
+//! let params = Params::<f32>::table_i();
+//! let nav = Navigator::new(NavConfig::paper())?; // L = 5
+//! let own = OwnState { q: Vector3::new(250.0, 250.0, 75.0), v: Vector3::new(5.0, 0.0, 0.0) };
+//! // q_e[n+l|n-1], l < L_MAX: `eve_horizon(&tracker)` in the loop; a hovering E-UAV here.
+//! let eve = [Vector3::new(300.0, 260.0, 50.0); isnc_core::L_MAX];
+//! let q_com = Vector3::new(250.0, 250.0, 50.0); // params.communication_point(&users)
+//! let q_des = destination(&params, &q_com, &eve[0]);
+//! let plan = nav.plan(&params, &own, &q_des, &eve)?;
+//! assert!(plan.feasible && plan.iterations <= 7);
+//! // Fly plan.acceleration for one slot: plan.position, plan.velocity are q_b[n], v_b[n].
+//! # Ok::<(), isnc_core::Error>(())
+//! ```
 
 use crate::params::Params;
 use crate::state::{position, OwnState};
@@ -209,7 +231,8 @@ impl<T: Real> Navigator<T> {
     ///
     /// Solves the strict problem exactly; if it is infeasible, the penalized fallback by the
     /// nested bisections of the module docs; see [`NavPlan::iterations`] for the bound.
-    /// Errors: non-finite inputs, fewer than L predictions.
+    /// Errors: non-finite inputs, fewer than L predictions, a non-finite result (inputs so
+    /// large that the arithmetic overflows).
     pub fn plan(
         &self,
         params: &Params<T>,
@@ -236,6 +259,9 @@ impl<T: Real> Navigator<T> {
         }
         let problem = Problem::new(params, own, destination, eve, &self.config)?;
         let (acceleration, mode, iterations) = problem.solve(&self.config);
+        for x in acceleration.iter() {
+            finite(*x, "planned acceleration")?;
+        }
         let objective = match mode {
             NavMode::Strict => problem.alpha * (acceleration - problem.a_star).norm(),
             _ => problem.penalized_objective(&acceleration),
