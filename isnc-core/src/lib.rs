@@ -15,6 +15,7 @@
 //! * [`channel`]: LoS channels and the rates (eq. DownlinkRate, EavesdroppingUAVRate).
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).
+//! * [`slot`]: the whole per-slot pipeline (DESIGN §2) as `plan` and `feed`.
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
 //! * [`navigation`]: destination point and multi-step navigation (eq. Navigation_Destination,
 //!   NavProblemFormulationII, fallback NavProblemFormulationIII).
@@ -34,6 +35,7 @@ pub mod error;
 pub mod navigation;
 pub mod params;
 pub mod sensing;
+pub mod slot;
 pub mod state;
 pub mod tracking;
 

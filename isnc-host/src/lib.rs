@@ -10,12 +10,15 @@ extern crate blas_src;
 extern crate lapack_src;
 
 pub mod bound;
+pub mod claims;
+pub mod closed_loop;
 pub mod commands;
 pub mod error;
 pub mod figure;
 pub mod metrics;
 pub mod output;
 pub mod reference;
+pub mod reproduce;
 pub mod route;
 pub mod scenario;
 pub mod slot;

@@ -22,6 +22,10 @@ enum Command {
     Track(commands::track::TrackArgs),
     /// Train the channel-prediction error-bound DNN, quantize it to int8 and export it to the core.
     Train(commands::train::TrainArgs),
+    /// The paper end to end: every simulation figure, the series as CSV and summary.md.
+    Reproduce(commands::reproduce::ReproduceArgs),
+    /// The closed loop under injected faults: track losses, leakage, errors, panics.
+    Stress(commands::stress::StressArgs),
     /// Check the core's solvers and models against the host's references.
     Check(commands::check::CheckArgs),
 }
@@ -31,6 +35,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Track(args) => commands::track::run(&args),
         Command::Train(args) => commands::train::run(&args),
+        Command::Reproduce(args) => commands::reproduce::run(&args),
+        Command::Stress(args) => commands::stress::run(&args),
         Command::Check(args) => commands::check::run(&args),
     };
     match result {

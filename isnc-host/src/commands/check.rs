@@ -2,7 +2,6 @@
 //! One subcommand per check; each prints its `key=value` summary as the last stdout line and
 //! exits non-zero when the check fails.
 
-
 use std::process::ExitCode;
 
 /// Arguments of `isnc check`.

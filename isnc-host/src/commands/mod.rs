@@ -4,5 +4,7 @@
 pub mod check;
 pub mod check_bound;
 pub mod check_navigation;
+pub mod reproduce;
+pub mod stress;
 pub mod track;
 pub mod train;

@@ -676,9 +676,16 @@ impl<'a> Schedule<'a> {
             .max_threads(1)
             .chordal_decomposition_enable(settings.chordal)
             .build()
-            .map_err(|e| crate::Error::Solver { solver: "clarabel sdp", message: format!("settings: {e}") })?;
-        let mut solver = DefaultSolver::new(&pm, &q, &a, &bld.b, &bld.cones, cl)
-            .map_err(|e| crate::Error::Solver { solver: "clarabel sdp", message: format!("setup: {e:?}") })?;
+            .map_err(|e| crate::Error::Solver {
+                solver: "clarabel sdp",
+                message: format!("settings: {e}"),
+            })?;
+        let mut solver = DefaultSolver::new(&pm, &q, &a, &bld.b, &bld.cones, cl).map_err(|e| {
+            crate::Error::Solver {
+                solver: "clarabel sdp",
+                message: format!("setup: {e:?}"),
+            }
+        })?;
         solver.solve();
         let sol = &solver.solution;
         let x = &sol.x;

@@ -1,0 +1,201 @@
+//! One slot on board (DESIGN §2): the whole per-slot pipeline as two calls.
+//!
+//! ```text
+//! plan(own[n-1]):  predict (eq. StatePrediction, CovarianceMatrixPrediction)
+//!                  navigate (eq. Navigation_Destination, NavProblemFormulationII / III)
+//!                  predict the wiretap channel (eq. PredictedChannel, PredictedChannel_Para)
+//!                  bound its error: sigma_h^2 = DNN(var, q_e[n|n-1], q_b[n])  (Fig. ChannelPredictModel)
+//!                  schedule + robust precoding (eq. ProblemFormulation, correlation scheduling)
+//! feed(own[n], echo, w_e): EKF update (eq. StateTracking, KalmanGain, CovPosteriorMSE)
+//! ```
+//!
+//! Each stage is also a method of its own, so a firmware can time them one by one and a
+//! simulation can replace one (e.g. the genius baseline's perfect prediction).
+
+use crate::allocation::{self, Allocation, SlotProblem};
+use crate::array::{steering, Steering};
+use crate::bound;
+use crate::channel;
+use crate::navigation::{self, NavConfig, NavPlan, Navigator};
+use crate::params::Params;
+use crate::state::{position, OwnState, TargetState};
+use crate::tracking::{Measurement, Tracker, TrackerConfig, UpdateReport};
+use crate::{Error, Real, K_MAX};
+use nalgebra::{Matrix6, Vector3};
+
+/// The predicted wiretap channel of slot n (eq. PredictedChannel) and the steering vector
+/// toward the predicted E-UAV (the sensing direction of the AN).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WiretapPrediction<T: Real> {
+    /// h^_be[n|n-1] = beta0 / d^_e a(q^_e[n|n-1] - q_b[n]).
+    pub h_be: Steering<T>,
+    /// a(q^_e[n|n-1] - q_b[n]).
+    pub a_e: Steering<T>,
+}
+
+/// The decisions of slot n.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlotPlan<T: Real> {
+    /// Navigation: acceleration and the planned q_b[n], v_b[n].
+    pub nav: NavPlan<T>,
+    /// The predicted E-UAV state alpha_e[n|n-1].
+    pub predicted: TargetState<T>,
+    /// The predicted wiretap channel.
+    pub wiretap: WiretapPrediction<T>,
+    /// sigma_h^2, the bound on the prediction error |dh|^2.
+    pub sigma_h2: T,
+    /// Schedule, precoders and predicted tracking MSE.
+    pub allocation: Allocation<T>,
+}
+
+impl<T: Real> SlotPlan<T> {
+    /// The planned own state (q_b[n], v_b[n]).
+    pub fn own(&self) -> OwnState<T> {
+        OwnState {
+            q: self.nav.position,
+            v: self.nav.velocity,
+        }
+    }
+}
+
+/// Everything the I-UAV keeps across slots: parameters, the GU positions, the tracker and the
+/// navigator.
+#[derive(Debug, Clone, Copy)]
+pub struct Onboard<T: Real> {
+    params: Params<T>,
+    users: [Vector3<T>; K_MAX],
+    q_com: Vector3<T>,
+    tracker: Tracker<T>,
+    navigator: Navigator<T>,
+}
+
+impl<T: Real> Onboard<T> {
+    /// The on-board state for validated `params`, GU positions `users`, and the initial E-UAV
+    /// estimate `x0` with covariance `p0`.
+    pub fn new(
+        params: Params<T>,
+        users: [Vector3<T>; K_MAX],
+        tracker: TrackerConfig<T>,
+        navigation: NavConfig<T>,
+        x0: TargetState<T>,
+        p0: Matrix6<T>,
+    ) -> Result<Self, Error> {
+        params.validate()?;
+        for u in users.iter().take(params.users) {
+            for x in u.iter() {
+                crate::finite(*x, "user position")?;
+            }
+        }
+        Ok(Self {
+            params,
+            users,
+            q_com: params.communication_point(&users),
+            tracker: Tracker::new(tracker, x0, p0)?,
+            navigator: Navigator::new(navigation)?,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Params<T> {
+        &self.params
+    }
+
+    /// The tracker (posterior of the last slot, prediction of the current one).
+    pub fn tracker(&self) -> &Tracker<T> {
+        &self.tracker
+    }
+
+    /// Stage 1: the EKF prediction of slot n.
+    pub fn predict(&mut self) {
+        self.tracker.predict();
+    }
+
+    /// Stage 2: navigation from the own state (q_b[n-1], v_b[n-1]) toward the destination point.
+    pub fn navigate(&self, own_prev: &OwnState<T>) -> Result<NavPlan<T>, Error> {
+        let q_pred = position(self.tracker.predicted());
+        let dest = navigation::destination(&self.params, &self.q_com, &q_pred);
+        let eve = navigation::eve_horizon(&self.tracker);
+        self.navigator.plan(&self.params, own_prev, &dest, &eve)
+    }
+
+    /// Stage 3: the predicted wiretap channel from the planned position `q_b`.
+    pub fn predict_wiretap(&self, q_b: &Vector3<T>) -> Result<WiretapPrediction<T>, Error> {
+        let q_pred = position(self.tracker.predicted());
+        Ok(WiretapPrediction {
+            h_be: channel::los(self.params.beta0, q_b, &q_pred)?,
+            a_e: steering(&(q_pred - q_b))?,
+        })
+    }
+
+    /// Stage 4: the bound sigma_h^2 on the wiretap prediction error (the int8 network).
+    pub fn error_bound(&self, q_b: &Vector3<T>) -> Result<T, Error> {
+        bound::error_bound_from_prediction(
+            &self.params,
+            self.tracker.predicted(),
+            self.tracker.predicted_covariance(),
+            q_b,
+        )
+    }
+
+    /// The allocation problem of the slot for the planned own state.
+    pub fn allocation_problem(
+        &self,
+        own: &OwnState<T>,
+        wiretap: &WiretapPrediction<T>,
+        sigma_h2: T,
+    ) -> Result<SlotProblem<T>, Error> {
+        Ok(SlotProblem {
+            params: self.params,
+            h: channel::user_channels(&self.params, &own.q, &self.users)?,
+            h_be: wiretap.h_be,
+            sigma_h2,
+            info: self.tracker.information(&self.params, own)?,
+            a_e: wiretap.a_e,
+        })
+    }
+
+    /// Stages 1-5: plans slot n from the own state (q_b[n-1], v_b[n-1]) read from the INS.
+    pub fn plan(&mut self, own_prev: &OwnState<T>) -> Result<SlotPlan<T>, Error> {
+        self.predict();
+        let nav = self.navigate(own_prev)?;
+        let own = OwnState {
+            q: nav.position,
+            v: nav.velocity,
+        };
+        let wiretap = self.predict_wiretap(&own.q)?;
+        let sigma_h2 = self.error_bound(&own.q)?;
+        let problem = self.allocation_problem(&own, &wiretap, sigma_h2)?;
+        let allocation = allocation::allocate(&problem)?;
+        Ok(SlotPlan {
+            nav,
+            predicted: *self.tracker.predicted(),
+            wiretap,
+            sigma_h2,
+            allocation,
+        })
+    }
+
+    /// Stage 6: feeds slot n's echo (None when missed), received at own state `own` with the AN
+    /// beam `w_e` actually transmitted. With `params` other than the planning ones (e.g. a
+    /// reduced MF gain) use [`Onboard::feed_with`].
+    pub fn feed(
+        &mut self,
+        own: &OwnState<T>,
+        echo: Option<&Measurement<T>>,
+        w_e: &Steering<T>,
+    ) -> Result<UpdateReport<T>, Error> {
+        let params = self.params;
+        self.tracker.update(&params, echo, own, w_e)
+    }
+
+    /// [`Onboard::feed`] with other sensing parameters (SCSS: G_MF scaled by delta_Sen).
+    pub fn feed_with(
+        &mut self,
+        params: &Params<T>,
+        own: &OwnState<T>,
+        echo: Option<&Measurement<T>>,
+        w_e: &Steering<T>,
+    ) -> Result<UpdateReport<T>, Error> {
+        self.tracker.update(params, echo, own, w_e)
+    }
+}
