@@ -100,6 +100,7 @@ fn f32_and_f64_agree_on_the_paper_track() {
         TrackOptions {
             chase: 0.5,
             seed: sc.seed,
+            look_ahead: 5,
         },
     )
     .unwrap();
@@ -125,6 +126,7 @@ fn paper_track_at_lambda_half_is_sub_metre() {
         TrackOptions {
             chase: 0.5,
             seed: sc.seed,
+            look_ahead: 5,
         },
     )
     .unwrap();
@@ -137,6 +139,7 @@ fn paper_track_at_lambda_half_is_sub_metre() {
         TrackOptions {
             chase: 0.5,
             seed: sc.seed,
+            look_ahead: 5,
         },
     )
     .unwrap();

@@ -1,10 +1,10 @@
 //! The tracking experiment: the EKF of `isnc-core` against the simulated [`World`].
 //!
-//! Per slot n (DESIGN §2, until the navigation QP drives the flight): predict; fly toward the
-//! destination point q_Des = (1 - lambda) q_Com + lambda q_e[n|n-1] (eq. Navigation_Destination)
-//! with a damped controller inside the V_max and acceleration limits, keeping d_min from the
-//! predicted E-UAV; transmit all power as AN aimed at the predicted E-UAV; draw the echo from the
-//! world; update.
+//! Per slot n (DESIGN §2): predict; plan the flight toward the destination point
+//! q_Des = (1 - lambda) q_Com + lambda q_e[n|n-1] (eq. Navigation_Destination) with the core's
+//! multi-step navigation (eq. NavProblemFormulationII, fallback III) and fly it; transmit all
+//! power as AN aimed at the predicted E-UAV (no users: the tracking experiment); draw the echo
+//! from the world; update. `isnc reproduce` runs the full pipeline with the allocation.
 //!
 //! The tracker runs in any [`Real`] scalar (the world stays `f64`), so the same run can be made in
 //! `f32` (the firmware's arithmetic) and `f64`.
@@ -13,6 +13,7 @@ use crate::error::Result;
 use crate::scenario::Scenario;
 use crate::world::World;
 use isnc_core::array::{steering, Steering};
+use isnc_core::navigation::{self, NavConfig, Navigator};
 use isnc_core::params::{Params, M_TX};
 use isnc_core::state::{position, OwnState, TargetState};
 use isnc_core::tracking::{Measurement, Tracker, UpdateKind};
@@ -26,6 +27,8 @@ pub struct TrackOptions {
     pub chase: f64,
     /// Seed of the world's noise and the initial estimate.
     pub seed: u64,
+    /// Navigation look-ahead L (1 ..= 8).
+    pub look_ahead: usize,
 }
 
 /// What happened in one slot.
@@ -45,6 +48,8 @@ pub struct SlotRecord {
     pub estimate: TargetState<f64>,
     /// Posterior covariance C_e[n].
     pub covariance: Matrix6<f64>,
+    /// The strict navigation problem was feasible (else the penalized fallback flew).
+    pub nav_feasible: bool,
     /// Update outcome, or the core error that made it a predict-only slot.
     pub outcome: std::result::Result<UpdateKind, isnc_core::Error>,
     /// NIS of the update (0 without one).
@@ -74,7 +79,7 @@ pub struct TrackRun {
 }
 
 /// Averages of a run (the `isnc track` summary).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TrackSummary {
     /// Mean position error over slots 20..=N (m).
     pub mean_pos_err_m: f64,
@@ -92,6 +97,8 @@ pub struct TrackSummary {
     pub missed: usize,
     /// Slots where the core returned an error (predict-only).
     pub errors: usize,
+    /// Slots whose strict navigation problem was infeasible.
+    pub invalid_slots: Vec<usize>,
 }
 
 fn cast3<T: Real>(v: &Vector3<f64>) -> Vector3<T> {
@@ -109,38 +116,6 @@ fn steering_cast<T: Real>(w: &Steering<f64>) -> Steering<T> {
     w.map(|c| Complex::new(T::lit(c.re), T::lit(c.im)))
 }
 
-/// Damped approach to `q_des` (clamped to the box): a = k_p (q_des - q) - k_d v, clipped to the
-/// acceleration box, the speed limited to V_max, and pushed away along the axis of largest
-/// separation when the next position would come within d_min (max-norm) of `eve_next`.
-fn damped_approach(
-    p: &Params<f64>,
-    own: &OwnState<f64>,
-    q_des: &Vector3<f64>,
-    eve_next: &Vector3<f64>,
-) -> Vector3<f64> {
-    const KP: f64 = 0.1;
-    const KD: f64 = 0.63; // 2 sqrt(KP): critically damped
-    let dt = p.slot_s;
-    let target = q_des.zip_zip_map(&p.q_min, &p.q_max, |x, lo, hi| x.clamp(lo, hi));
-    let clip = |a: Vector3<f64>| a.zip_map(&p.a_max, |x, m| x.clamp(-m, m));
-    let mut a = clip((target - own.q) * KP - own.v * KD);
-    let v_next = own.v + a * dt;
-    if v_next.norm() > p.v_max {
-        a = clip((v_next * (p.v_max / v_next.norm()) - own.v) / dt);
-    }
-    let q_next = own.q + own.v * dt + a * (0.5 * dt * dt);
-    let sep = q_next - eve_next;
-    if sep.amax() < p.d_min {
-        let axis = sep.iamax();
-        a[axis] = if sep[axis] >= 0.0 {
-            p.a_max[axis]
-        } else {
-            -p.a_max[axis]
-        };
-    }
-    a
-}
-
 impl TrackRun {
     /// Runs the experiment with the tracker in scalar `T`.
     pub fn run<T: Real>(scenario: &Scenario, opts: TrackOptions) -> Result<Self> {
@@ -152,8 +127,8 @@ impl TrackRun {
         let (x0, p0) = world.initial_estimate(&scenario.initial_sd);
         let mut tracker =
             Tracker::new(scenario.tracker.cast::<T>(), x0.map(T::lit), p0.map(T::lit))?;
-        let q_com = params.communication_point(&scenario.users);
-        let dt = params.slot_s;
+        let q_com: Vector3<T> = cast3(&params.communication_point(&scenario.users));
+        let navigator = Navigator::new(NavConfig::<T>::paper().with_look_ahead(opts.look_ahead))?;
         let mut own = OwnState {
             q: (params.q_min + params.q_max) * 0.5,
             v: Vector3::zeros(),
@@ -164,12 +139,16 @@ impl TrackRun {
             tracker.predict();
             let pred: TargetState<f64> = tracker.predicted().map(|x| x.to_f64());
             let q_e_hat = position(&pred);
-            let q_des = q_com * (1.0 - opts.chase) + q_e_hat * opts.chase;
-            let eve_next = q_e_hat; // alpha_e[n|n-1]: where the E-UAV is predicted in slot n
-            let a = damped_approach(&params, &own, &q_des, &eve_next);
+            let dest = navigation::destination(&pt, &q_com, &position(tracker.predicted()));
+            let plan = navigator.plan(
+                &pt,
+                &own_cast(&own),
+                &dest,
+                &navigation::eve_horizon(&tracker),
+            )?;
             own = OwnState {
-                q: own.q + own.v * dt + a * (0.5 * dt * dt),
-                v: own.v + a * dt,
+                q: plan.position.map(|x| x.to_f64()),
+                v: plan.velocity.map(|x| x.to_f64()),
             };
             let w_e = match steering(&(q_e_hat - own.q)) {
                 Ok(s) => s * Complex::new(amplitude, 0.0),
@@ -194,6 +173,7 @@ impl TrackRun {
                 truth: world.eve(n),
                 estimate: tracker.estimate().map(|x| x.to_f64()),
                 covariance: tracker.covariance().map(|x| x.to_f64()),
+                nav_feasible: plan.feasible,
                 outcome: kind,
                 nis,
                 snr,
@@ -264,6 +244,12 @@ impl TrackRun {
             rejected: count(UpdateKind::Rejected),
             missed: count(UpdateKind::Missed) + count(UpdateKind::NoSignal),
             errors: self.slots.iter().filter(|s| s.outcome.is_err()).count(),
+            invalid_slots: self
+                .slots
+                .iter()
+                .filter(|s| !s.nav_feasible)
+                .map(|s| s.n)
+                .collect(),
         }
     }
 }

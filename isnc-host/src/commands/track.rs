@@ -37,6 +37,9 @@ pub struct TrackArgs {
     /// Scalar type of the tracker.
     #[arg(long, value_enum, default_value = "f64")]
     pub precision: Precision,
+    /// Navigation look-ahead L (1 ..= 8).
+    #[arg(long, default_value_t = 5)]
+    pub look_ahead: usize,
 }
 
 /// Runs `isnc track`.
@@ -46,6 +49,7 @@ pub fn run(args: &TrackArgs) -> Result<ExitCode> {
     let opts = TrackOptions {
         chase: args.chase.unwrap_or(sc.params.chase),
         seed: args.seed.unwrap_or(sc.seed),
+        look_ahead: args.look_ahead,
     };
     ensure_dir(&args.out)?;
     eprintln!(
@@ -69,7 +73,7 @@ pub fn run(args: &TrackArgs) -> Result<ExitCode> {
     );
     println!(
         "scenario={} chase={} seed={} slots={} mean_pos_err_m={:.4} mean_nmse_lin={:.4} mean_nmse_log10={:.3} \
-         mean_est_err_lin={:.4} final_pos_err_m={:.4} rejected={} missed={} errors={}",
+         mean_est_err_lin={:.4} final_pos_err_m={:.4} rejected={} missed={} errors={} invalid_slots={}",
         sc.name,
         opts.chase,
         opts.seed,
@@ -81,8 +85,15 @@ pub fn run(args: &TrackArgs) -> Result<ExitCode> {
         s.final_pos_err_m,
         s.rejected,
         s.missed,
-        s.errors
+        s.errors,
+        s.invalid_slots.len()
     );
+    if !s.invalid_slots.is_empty() {
+        eprintln!(
+            "isnc track: infeasible navigation (penalized fallback) in slots {:?}",
+            s.invalid_slots
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 
