@@ -304,10 +304,10 @@ pub fn run(sc: &Scenario, cfg: &RunConfig) -> Result<Vec<SlotMetrics>> {
         let start = std::time::Instant::now();
         let (pre, sigma_h2) =
             match problem.and_then(|p| Ok((allocate(&p, cfg.allocator)?, p.sigma_h2))) {
-                Ok((a, s)) => (a.precoders, s),
+                Ok((a, s)) => (a.precoders, Some(s)),
                 Err(e) => {
                     note(e);
-                    (Precoders::jam_only(&toward_eve, params.p_max), f64::NAN)
+                    (Precoders::jam_only(&toward_eve, params.p_max), None)
                 }
             };
         let alloc_us = start.elapsed().as_secs_f64() * 1e6;

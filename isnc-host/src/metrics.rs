@@ -37,8 +37,8 @@ pub struct SlotMetrics {
     pub rate_shortfalls: usize,
     /// The strict navigation problem was feasible.
     pub nav_feasible: bool,
-    /// sigma_h^2 used by the allocation (W, channel units).
-    pub sigma_h2: f64,
+    /// sigma_h^2 used by the allocation (W, channel units); None when the slot had none.
+    pub sigma_h2: Option<f64>,
     /// The core returned an error in this slot (it became predict-only / jam-only).
     pub error: Option<String>,
     /// Allocation solve time (us).
@@ -50,8 +50,8 @@ pub struct SlotMetrics {
 pub struct RunSummary {
     /// Mean Tr C_e / MSE_max.
     pub mean_nmse_lin: f64,
-    /// Mean log10(Tr C_e / MSE_max) (slots with C_e = 0 are left out).
-    pub mean_nmse_log10: f64,
+    /// Mean log10(Tr C_e / MSE_max) over the slots with C_e != 0 (None if there are none: GS).
+    pub mean_nmse_log10: Option<f64>,
     /// Mean |alpha_e - alpha_hat|^2 / MSE_max.
     pub mean_est_err_lin: f64,
     /// Mean position error over slots 20..=N (m).
@@ -107,11 +107,7 @@ pub fn summarize(slots: &[SlotMetrics], users: usize) -> RunSummary {
         .collect();
     RunSummary {
         mean_nmse_lin: mean(&|s| s.nmse_lin),
-        mean_nmse_log10: if logs.is_empty() {
-            f64::NEG_INFINITY
-        } else {
-            logs.iter().sum::<f64>() / logs.len() as f64
-        },
+        mean_nmse_log10: (!logs.is_empty()).then(|| logs.iter().sum::<f64>() / logs.len() as f64),
         mean_est_err_lin: mean(&|s| s.est_err_lin),
         mean_pos_err_m: late.iter().sum::<f64>() / late.len().max(1) as f64,
         avg_rate: mean(&|s| s.rate_sum) / users.max(1) as f64,
@@ -148,7 +144,7 @@ mod tests {
             leakage_violations: 0,
             rate_shortfalls: 0,
             nav_feasible: n != 2,
-            sigma_h2: 0.0,
+            sigma_h2: Some(0.0),
             error: None,
             alloc_us: n as f64,
         }
@@ -165,7 +161,7 @@ mod tests {
         assert!((s.avg_rate - 5.0 * (21.0 / 20.0) / 3.0).abs() < 1e-12);
         assert_eq!(s.invalid_nav_slots, vec![2]);
         assert!((s.mean_pos_err_m - 5.0).abs() < 1e-12);
-        assert!((s.mean_nmse_log10 + 1.0).abs() < 1e-12);
+        assert!((s.mean_nmse_log10.unwrap() + 1.0).abs() < 1e-12);
         assert_eq!(median(vec![3.0, 1.0, 2.0, 10.0]), 2.5);
     }
 }

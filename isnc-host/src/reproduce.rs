@@ -132,12 +132,17 @@ pub fn run_all(
                     message: format!("no scenario named {}", c.scenario),
                 })?;
             let path = cache_path(cache, c, &texts[idx].1);
-            if let Some(r) = std::fs::read(&path)
-                .ok()
-                .and_then(|b| serde_json::from_slice::<RunResult>(&b).ok())
-            {
-                bar.inc(1);
-                return Ok(r);
+            if let Ok(bytes) = std::fs::read(&path) {
+                match serde_json::from_slice::<RunResult>(&bytes) {
+                    Ok(r) => {
+                        bar.inc(1);
+                        return Ok(r);
+                    }
+                    Err(e) => bar.println(format!(
+                        "isnc reproduce: cache entry {} unreadable ({e}); running again",
+                        path.display()
+                    )),
+                }
             }
             let start = std::time::Instant::now();
             let slots = closed_loop::run(&scenarios[idx], c)?;
@@ -510,7 +515,7 @@ pub fn write_series(results: &[RunResult], dir: &Path) -> Result<()> {
             }
             let _ = writeln!(
                 csv,
-                ",{:.6e},{:.6e},{},{},{:.4},{},{},{:.4e}",
+                ",{:.6e},{:.6e},{},{},{:.4},{},{},{}",
                 m.nmse_lin,
                 m.est_err_lin,
                 m.scheduled,
@@ -518,7 +523,7 @@ pub fn write_series(results: &[RunResult], dir: &Path) -> Result<()> {
                 m.rate_sum,
                 m.leakage_violations,
                 m.nav_feasible,
-                m.sigma_h2
+                m.sigma_h2.map(|x| format!("{x:.4e}")).unwrap_or_default()
             );
         }
         write_atomic(&series.join(format!("{}.csv", c.slug())), csv.as_bytes())?;

@@ -59,3 +59,61 @@ fn bad_input_gives_clear_errors() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/proc/isnc-cannot-write"));
 }
+
+#[test]
+fn reproduce_writes_figures_summary_and_the_summary_line() {
+    let dir = std::env::temp_dir().join(format!("isnc-cli-reproduce-{}", std::process::id()));
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        "paper",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let kv = summary(&out);
+    for k in [
+        "claims_hold",
+        "isnc_rate",
+        "gs_rate",
+        "isnc_nmse_lin",
+        "leakage_violations",
+        "wall_s",
+    ] {
+        assert!(kv.contains_key(k), "missing {k} in {kv:?}");
+    }
+    let held: usize = kv["claims_hold"].parse().unwrap();
+    assert!(held <= 9);
+    assert_eq!(kv["leakage_violations"], "0");
+    let md = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    assert!(md.contains("| 9 |") && md.contains("holds"));
+    for f in [
+        "paper-tradeoff.png",
+        "paper-tradeoff.svg",
+        "paper-ccdf-lambda.png",
+        "runs.csv",
+    ] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn stress_reports_no_panics() {
+    let dir = std::env::temp_dir().join(format!("isnc-cli-stress-{}", std::process::id()));
+    let out = isnc(&["stress", "--out", dir.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let kv = summary(&out);
+    assert_eq!(kv["panics"], "0");
+    assert!(kv["runs"].parse::<usize>().unwrap() >= 10);
+    assert!(dir.join("stress.md").exists() && dir.join("stress-error.png").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
