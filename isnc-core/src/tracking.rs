@@ -418,7 +418,12 @@ impl<T: Real> Tracker<T> {
         let mut nis = nis_of(&inn.s, &inn.nu)?;
         if let Some(gate) = self.config.gate {
             if nis > gate {
-                p_pred *= self.config.inflation;
+                // Inflate, but not past the track-loss level: a lost track gains nothing from a
+                // wider gate, and repeated cycles would grow the covariance geometrically.
+                let trace = p_pred[(0, 0)] + p_pred[(1, 1)] + p_pred[(2, 2)];
+                let cap = self.config.lost_position_trace.unwrap_or(T::lit(MAX_COVARIANCE));
+                let factor = self.config.inflation.min((cap / trace).max(T::one()));
+                p_pred *= factor;
                 inn = self.innovation(z, &self.x_pred, &p_pred, own, &mut r)?;
                 nis = nis_of(&inn.s, &inn.nu)?;
                 if nis > gate {
