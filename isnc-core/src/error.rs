@@ -24,6 +24,12 @@ pub enum Error {
     },
     /// Two positions coincide (distance below the geometric tolerance): no direction exists.
     DegenerateGeometry,
+    /// A recorded scenario ([`crate::recording`]) is malformed: truncated, wrong magic or
+    /// version, an undefined code or a non-finite value.
+    Recording {
+        /// What is wrong.
+        reason: &'static str,
+    },
 }
 
 impl fmt::Display for Error {
@@ -33,6 +39,7 @@ impl fmt::Display for Error {
             Error::InvalidParameter { field, reason } => write!(f, "parameter `{field}`: {reason}"),
             Error::NotPositiveDefinite { what } => write!(f, "{what} is not positive definite"),
             Error::DegenerateGeometry => write!(f, "degenerate geometry: the two UAVs coincide"),
+            Error::Recording { reason } => write!(f, "recording: {reason}"),
         }
     }
 }

@@ -15,6 +15,8 @@
 //! * [`channel`]: LoS channels and the rates (eq. DownlinkRate, EavesdroppingUAVRate).
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).
+//! * [`recording`]: the binary format of a recorded scenario (host writes, firmware reads).
+//! * [`pipeline`]: the per-slot stages, separately metered, run on a recording.
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
 #![no_std]
 #![forbid(unsafe_code)]
@@ -24,6 +26,8 @@ pub mod array;
 pub mod channel;
 pub mod error;
 pub mod params;
+pub mod pipeline;
+pub mod recording;
 pub mod sensing;
 pub mod state;
 pub mod tracking;

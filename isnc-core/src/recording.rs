@@ -1,0 +1,465 @@
+//! A recorded scenario: the inputs the flight code sees, slot by slot, in a compact little-endian
+//! binary format. The host writes it from a simulated run (own state from the INS, the echo
+//! measurement or a missed detection); the firmware reads it (over semihosting under QEMU) and
+//! runs the per-slot pipeline ([`crate::pipeline`]) on it, so the host can replay the same bytes
+//! through the same code and compare the decisions.
+//!
+//! # Format (version 1)
+//!
+//! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
+//!
+//! **Header** ([`HEADER_LEN`] = 488 bytes):
+//!
+//! | offset | field |
+//! |-------:|-------|
+//! | 0 | magic `b"ISNCREC\0"` ([`MAGIC`]) |
+//! | 8 | format version `u32` ([`VERSION`]) |
+//! | 12 | number of slots N `u32` |
+//! | 16 | [`Params`]: `users` `u32`, `slot_s`, `slots` `u32`, `v_max`, `a_max`\[3\], `beta0`, `q_min`\[3\], `q_max`\[3\], `rcs`, `r_min`, `r_leak`, `mse_max`, `d_min`, `noise_user`, `noise_eve`, `noise_echo`, `carrier_hz`, `light_speed`, `p_max`, `g_mf`, `c_tau_us2`, `c_nu_hz2`, `c_theta`, `c_phi`, `chase`, `omega` (32 words) |
+//! | 144 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
+//! | 264 | [`TrackerConfig`]: `slot_s`, `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32` (14 words) |
+//! | 320 | initial estimate alpha_e\[0\] (6 words) |
+//! | 344 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//!
+//! **Slot record** ([`SLOT_LEN`] = 48 bytes), N of them after the header:
+//!
+//! | offset | field |
+//! |-------:|-------|
+//! | 0 | slot index n `u32` (1-based) |
+//! | 4 | own position q_b\[n\] (3 words) |
+//! | 16 | own velocity v_b\[n\] (3 words) |
+//! | 28 | echo flag `u32` (0 = missed detection, 1 = echo) |
+//! | 32 | measurement beta_e\[n\] = \[r, r_dot, azimuth, sin(phi)\] (4 words; zero without an echo) |
+//!
+//! Decoding never panics: a short buffer, a wrong magic or version, an undefined enum code or a
+//! non-finite real is an [`Error::Recording`].
+
+use crate::params::Params;
+use crate::sensing::AzimuthModel;
+use crate::state::{OwnState, TargetState};
+use crate::tracking::{Measurement, NoiseGeometry, TrackerConfig};
+use crate::{Error, K_MAX};
+use nalgebra::{Matrix6, Vector3, Vector4, Vector6};
+
+/// First 8 bytes of every recording.
+pub const MAGIC: [u8; 8] = *b"ISNCREC\0";
+/// Format version this module reads and writes.
+pub const VERSION: u32 = 1;
+/// Length of the header in bytes.
+pub const HEADER_LEN: usize = 16 + 4 * (32 + 3 * K_MAX + 14 + 6 + 36);
+/// Length of one slot record in bytes.
+pub const SLOT_LEN: usize = 4 * 12;
+
+/// The scenario part of a recording: everything the pipeline needs before slot 1.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Header {
+    /// Number of slot records that follow.
+    pub slots: u32,
+    /// Table I (as the run used it, lambda included).
+    pub params: Params<f32>,
+    /// GU positions q_k (entries past `params.users` are zero).
+    pub users: [Vector3<f32>; K_MAX],
+    /// The EKF configuration.
+    pub tracker: TrackerConfig<f32>,
+    /// Initial estimate alpha_e[0].
+    pub x0: TargetState<f32>,
+    /// Initial covariance C_e[0].
+    pub p0: Matrix6<f32>,
+}
+
+/// What the flight code receives in slot n: its own state from the INS and the echo.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlotInput {
+    /// Slot index n (1-based).
+    pub n: u32,
+    /// I-UAV state alpha_b[n] = (q_b[n], v_b[n]).
+    pub own: OwnState<f32>,
+    /// The echo measurement beta_e[n], or `None` for a missed detection.
+    pub echo: Option<Measurement<f32>>,
+}
+
+fn bad(reason: &'static str) -> Error {
+    Error::Recording { reason }
+}
+
+/// Little-endian reader over a byte slice; every read is bounds-checked.
+struct Reader<'a> {
+    buf: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn new(buf: &'a [u8]) -> Self {
+        Self { buf, pos: 0 }
+    }
+
+    fn word(&mut self) -> Result<[u8; 4], Error> {
+        let end = self.pos + 4;
+        let w = self
+            .buf
+            .get(self.pos..end)
+            .and_then(|s| <[u8; 4]>::try_from(s).ok())
+            .ok_or(bad("truncated"))?;
+        self.pos = end;
+        Ok(w)
+    }
+
+    fn u32(&mut self) -> Result<u32, Error> {
+        Ok(u32::from_le_bytes(self.word()?))
+    }
+
+    fn f32(&mut self) -> Result<f32, Error> {
+        let x = f32::from_le_bytes(self.word()?);
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            Err(bad("a real is not finite"))
+        }
+    }
+
+    fn vec3(&mut self) -> Result<Vector3<f32>, Error> {
+        Ok(Vector3::new(self.f32()?, self.f32()?, self.f32()?))
+    }
+
+    fn flag(&mut self, what: &'static str) -> Result<bool, Error> {
+        match self.u32()? {
+            0 => Ok(false),
+            1 => Ok(true),
+            _ => Err(bad(what)),
+        }
+    }
+}
+
+/// Little-endian writer into a fixed buffer; the layout tests check every byte is written.
+struct Writer<'a> {
+    buf: &'a mut [u8],
+    pos: usize,
+}
+
+impl<'a> Writer<'a> {
+    fn new(buf: &'a mut [u8]) -> Self {
+        Self { buf, pos: 0 }
+    }
+
+    fn bytes(&mut self, b: &[u8]) {
+        let end = self.pos + b.len();
+        if let Some(dst) = self.buf.get_mut(self.pos..end) {
+            dst.copy_from_slice(b);
+        }
+        self.pos = end;
+    }
+
+    fn u32(&mut self, x: u32) {
+        self.bytes(&x.to_le_bytes());
+    }
+
+    fn f32(&mut self, x: f32) {
+        self.bytes(&x.to_le_bytes());
+    }
+
+    fn reals<'b>(&mut self, xs: impl IntoIterator<Item = &'b f32>) {
+        for x in xs {
+            self.f32(*x);
+        }
+    }
+}
+
+/// A count that must fit a `u32` field.
+fn count(x: usize) -> u32 {
+    u32::try_from(x).unwrap_or(u32::MAX)
+}
+
+impl Header {
+    /// The header's bytes.
+    pub fn encode(&self) -> [u8; HEADER_LEN] {
+        let mut out = [0u8; HEADER_LEN];
+        let mut w = Writer::new(&mut out);
+        let p = &self.params;
+        w.bytes(&MAGIC);
+        w.u32(VERSION);
+        w.u32(self.slots);
+        w.u32(count(p.users));
+        w.f32(p.slot_s);
+        w.u32(count(p.slots));
+        w.f32(p.v_max);
+        w.reals(p.a_max.iter());
+        w.f32(p.beta0);
+        w.reals(p.q_min.iter());
+        w.reals(p.q_max.iter());
+        w.reals(&[
+            p.rcs,
+            p.r_min,
+            p.r_leak,
+            p.mse_max,
+            p.d_min,
+            p.noise_user,
+            p.noise_eve,
+            p.noise_echo,
+            p.carrier_hz,
+            p.light_speed,
+            p.p_max,
+            p.g_mf,
+            p.c_tau_us2,
+            p.c_nu_hz2,
+            p.c_theta,
+            p.c_phi,
+            p.chase,
+            p.omega,
+        ]);
+        for u in &self.users {
+            w.reals(u.iter());
+        }
+        let t = &self.tracker;
+        w.f32(t.slot_s);
+        w.reals(t.process_noise.iter());
+        w.u32(match t.azimuth {
+            AzimuthModel::Full => 0,
+            AzimuthModel::PrintedSine => 1,
+        });
+        w.u32(match t.noise_geometry {
+            NoiseGeometry::Predicted => 0,
+            NoiseGeometry::MeasuredClamped => 1,
+        });
+        w.u32(u32::from(t.gate.is_some()));
+        w.f32(t.gate.unwrap_or(0.0));
+        w.f32(t.inflation);
+        w.u32(t.max_rejections);
+        w.u32(t.iterations);
+        w.reals(self.x0.iter());
+        w.reals(self.p0.iter());
+        out
+    }
+
+    /// Decodes a header. The parameters are checked with [`Params::validate`]; the tracker
+    /// configuration is checked when the tracker is built from it.
+    pub fn decode(bytes: &[u8; HEADER_LEN]) -> Result<Self, Error> {
+        let mut r = Reader::new(bytes);
+        let magic = [r.word()?, r.word()?];
+        if magic[0] != MAGIC[..4] || magic[1] != MAGIC[4..] {
+            return Err(bad("not an isnc recording (magic)"));
+        }
+        if r.u32()? != VERSION {
+            return Err(bad("unsupported format version"));
+        }
+        let slots = r.u32()?;
+        let params = Params {
+            users: r.u32()? as usize,
+            slot_s: r.f32()?,
+            slots: r.u32()? as usize,
+            v_max: r.f32()?,
+            a_max: r.vec3()?,
+            beta0: r.f32()?,
+            q_min: r.vec3()?,
+            q_max: r.vec3()?,
+            rcs: r.f32()?,
+            r_min: r.f32()?,
+            r_leak: r.f32()?,
+            mse_max: r.f32()?,
+            d_min: r.f32()?,
+            noise_user: r.f32()?,
+            noise_eve: r.f32()?,
+            noise_echo: r.f32()?,
+            carrier_hz: r.f32()?,
+            light_speed: r.f32()?,
+            p_max: r.f32()?,
+            g_mf: r.f32()?,
+            c_tau_us2: r.f32()?,
+            c_nu_hz2: r.f32()?,
+            c_theta: r.f32()?,
+            c_phi: r.f32()?,
+            chase: r.f32()?,
+            omega: r.f32()?,
+        };
+        params.validate()?;
+        let mut users = [Vector3::zeros(); K_MAX];
+        for u in users.iter_mut() {
+            *u = r.vec3()?;
+        }
+        let slot_s = r.f32()?;
+        let mut process_noise = Vector6::zeros();
+        for q in process_noise.iter_mut() {
+            *q = r.f32()?;
+        }
+        let azimuth = match r.u32()? {
+            0 => AzimuthModel::Full,
+            1 => AzimuthModel::PrintedSine,
+            _ => return Err(bad("unknown azimuth model")),
+        };
+        let noise_geometry = match r.u32()? {
+            0 => NoiseGeometry::Predicted,
+            1 => NoiseGeometry::MeasuredClamped,
+            _ => return Err(bad("unknown noise geometry")),
+        };
+        let gated = r.flag("gate flag is neither 0 nor 1")?;
+        let gate = r.f32()?;
+        let tracker = TrackerConfig {
+            slot_s,
+            process_noise,
+            azimuth,
+            noise_geometry,
+            gate: gated.then_some(gate),
+            inflation: r.f32()?,
+            max_rejections: r.u32()?,
+            iterations: r.u32()?,
+        };
+        let mut x0 = Vector6::zeros();
+        for x in x0.iter_mut() {
+            *x = r.f32()?;
+        }
+        let mut p0 = Matrix6::zeros();
+        for x in p0.iter_mut() {
+            *x = r.f32()?;
+        }
+        Ok(Self {
+            slots,
+            params,
+            users,
+            tracker,
+            x0,
+            p0,
+        })
+    }
+}
+
+impl SlotInput {
+    /// The record's bytes.
+    pub fn encode(&self) -> [u8; SLOT_LEN] {
+        let mut out = [0u8; SLOT_LEN];
+        let mut w = Writer::new(&mut out);
+        w.u32(self.n);
+        w.reals(self.own.q.iter());
+        w.reals(self.own.v.iter());
+        w.u32(u32::from(self.echo.is_some()));
+        w.reals(self.echo.unwrap_or_else(Vector4::zeros).iter());
+        out
+    }
+
+    /// Decodes one slot record.
+    pub fn decode(bytes: &[u8; SLOT_LEN]) -> Result<Self, Error> {
+        let mut r = Reader::new(bytes);
+        let n = r.u32()?;
+        let own = OwnState {
+            q: r.vec3()?,
+            v: r.vec3()?,
+        };
+        let has_echo = r.flag("echo flag is neither 0 nor 1")?;
+        let z = Vector4::new(r.f32()?, r.f32()?, r.f32()?, r.f32()?);
+        Ok(Self {
+            n,
+            own,
+            echo: has_echo.then_some(z),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header() -> Header {
+        let params = Params::<f32>::table_i();
+        let mut users = [Vector3::zeros(); K_MAX];
+        for (k, u) in users.iter_mut().enumerate() {
+            *u = Vector3::new(10.0 * k as f32, 400.0 - 7.5 * k as f32, 0.0);
+        }
+        let mut tracker = TrackerConfig::paper(1.0f32);
+        tracker.azimuth = AzimuthModel::PrintedSine;
+        let mut p0 = Matrix6::from_fn(|i, j| 0.01 * (i + 2 * j) as f32);
+        p0 = p0 + p0.transpose() + Matrix6::identity() * 25.0;
+        Header {
+            slots: 3,
+            params,
+            users,
+            tracker,
+            x0: Vector6::new(100.0, 120.0, 50.0, 5.0, -1.0, 0.25),
+            p0,
+        }
+    }
+
+    #[test]
+    fn layout_lengths_match_the_documented_offsets() {
+        assert_eq!(HEADER_LEN, 488);
+        assert_eq!(SLOT_LEN, 48);
+        // The writer fills exactly the fixed buffers (a short layout would leave zeros at the
+        // end, a long one would be cut): the last word is the last covariance entry.
+        let h = header();
+        let b = h.encode();
+        assert_eq!(&b[..8], b"ISNCREC\0");
+        assert_eq!(&b[8..12], &1u32.to_le_bytes());
+        assert_eq!(&b[HEADER_LEN - 4..], &h.p0[(5, 5)].to_le_bytes());
+        assert_eq!(&b[320..324], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[264..268], &h.tracker.slot_s.to_le_bytes());
+        let s = SlotInput {
+            n: 7,
+            own: OwnState {
+                q: Vector3::new(1.0, 2.0, 3.0),
+                v: Vector3::new(4.0, 5.0, 6.0),
+            },
+            echo: Some(Vector4::new(7.0, 8.0, 9.0, 10.0)),
+        };
+        let b = s.encode();
+        assert_eq!(&b[SLOT_LEN - 4..], &10.0f32.to_le_bytes());
+        assert_eq!(&b[28..32], &1u32.to_le_bytes());
+    }
+
+    #[test]
+    fn header_and_slots_round_trip_bit_exactly() {
+        let h = header();
+        assert_eq!(Header::decode(&h.encode()).unwrap(), h);
+        let mut h2 = h;
+        h2.tracker.gate = None;
+        h2.tracker.noise_geometry = NoiseGeometry::MeasuredClamped;
+        assert_eq!(Header::decode(&h2.encode()).unwrap(), h2);
+        for echo in [None, Some(Vector4::new(123.25, -0.5, 3.1, -0.9))] {
+            let s = SlotInput {
+                n: 42,
+                own: OwnState {
+                    q: Vector3::new(250.0, 251.5, 75.125),
+                    v: Vector3::new(-1.0, 0.1, 1e-7),
+                },
+                echo,
+            };
+            assert_eq!(SlotInput::decode(&s.encode()).unwrap(), s);
+        }
+    }
+
+    #[test]
+    fn corrupt_recordings_are_typed_errors() {
+        let good = header().encode();
+        let mut b = good;
+        b[0] = b'X';
+        assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
+        let mut b = good;
+        b[8] = 2;
+        assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
+        // users = 0 fails the parameter validation, naming the field.
+        let mut b = good;
+        b[16..20].copy_from_slice(&0u32.to_le_bytes());
+        assert!(matches!(
+            Header::decode(&b),
+            Err(Error::InvalidParameter { field: "users", .. })
+        ));
+        // A NaN initial estimate.
+        let mut b = good;
+        b[320..324].copy_from_slice(&f32::NAN.to_le_bytes());
+        assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
+        // An undefined azimuth code.
+        let mut b = good;
+        b[292..296].copy_from_slice(&5u32.to_le_bytes());
+        assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
+        let mut s = SlotInput {
+            n: 1,
+            own: OwnState {
+                q: Vector3::zeros(),
+                v: Vector3::zeros(),
+            },
+            echo: None,
+        }
+        .encode();
+        s[28] = 3;
+        assert!(matches!(
+            SlotInput::decode(&s),
+            Err(Error::Recording { .. })
+        ));
+    }
+}
