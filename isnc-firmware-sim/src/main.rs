@@ -1,60 +1,193 @@
-//! isnc-core on a Cortex-M4F (QEMU mps2-an386): a smoke run of the EKF slot that proves the core
-//! links without an allocator, then exits through semihosting. The full per-slot pipeline with
-//! instruction counts is the firmware issue's work.
+//! isnc-core as Cortex-M4F flight firmware, run under QEMU (`mps2-an386`, `-icount shift=10`).
+//!
+//! Reads a recorded scenario ([`isnc_core::recording`]) over semihosting, runs the per-slot
+//! pipeline ([`isnc_core::pipeline`]) on it with every stage metered in instructions
+//! ([`meter`]), and prints, one line each:
+//!
+//! ```text
+//! start slots=<N> state_bytes=<size of the pipeline state>
+//! calib ticks_per_kinsn=<SysTick ticks per 1000 instructions> overhead_insns=<per measurement>
+//! slot <decision> | predict=<insns> wiretap=<insns> update=<insns> slot=<insns>
+//! ...
+//! stack peak_bytes=<painted-stack high-water>
+//! done slots=<N> errors=<slots with a core error>
+//! ```
+//!
+//! `<decision>` is [`isnc_core::pipeline::Decision`]'s `Display` (reals in shortest round-trip
+//! form); `slot=` is the whole [`Pipeline::run_slot`] call net of the per-stage measurement
+//! overhead. On any failure it prints `error: <what>`. It exits through semihosting: status 0
+//! when every slot ran, 1 otherwise. No heap: no allocator is linked.
+//!
+//! `cargo run -p isnc-firmware-sim --target thumbv7em-none-eabihf --profile firmware -- -append
+//! RECORDING` (write a recording with `isnc firmware-report` or `isnc_host::recording`).
 #![no_std]
 #![no_main]
+#![deny(unsafe_op_in_unsafe_fn)]
+#![warn(clippy::undocumented_unsafe_blocks)]
 
+mod io;
+mod meter;
+mod stack;
+
+use core::fmt::Write as _;
 use cortex_m_rt::entry;
-use cortex_m_semihosting::{debug, hprintln};
-use isnc_core::array::steering;
-use isnc_core::params::Params;
-use isnc_core::state::OwnState;
-use isnc_core::tracking::{Tracker, TrackerConfig};
-use nalgebra::{Matrix6, Vector3, Vector6};
+use io::{Io, IoError, Semihosting};
+use isnc_core::pipeline::{Pipeline, Stage};
+use isnc_core::recording::{Header, SlotInput, HEADER_LEN, SLOT_LEN};
+use meter::{Calibration, InstructionMeter};
 
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo) -> ! {
-    debug::exit(debug::EXIT_FAILURE);
+    cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_FAILURE);
     loop {
         cortex_m::asm::wfi();
     }
 }
 
-fn run() -> Result<f32, isnc_core::Error> {
-    let params = Params::<f32>::table_i();
-    params.validate()?;
-    let truth = Vector6::new(100.0f32, 120.0, 50.0, 5.0, 0.0, 0.0);
-    let own = OwnState {
-        q: Vector3::new(250.0f32, 250.0, 75.0),
-        v: Vector3::zeros(),
-    };
-    let mut tracker = Tracker::new(
-        TrackerConfig::paper(params.slot_s),
-        truth + Vector6::new(3.0, -2.0, 1.0, 0.5, 0.0, 0.0),
-        Matrix6::from_diagonal(&Vector6::new(25.0, 25.0, 25.0, 1.0, 1.0, 1.0)),
+/// Capacity of one output line.
+const LINE_CAP: usize = 512;
+type Line = heapless::String<LINE_CAP>;
+
+/// Why the run stopped.
+enum Failure {
+    Io(IoError),
+    Core(isnc_core::Error),
+    /// A line did not fit [`LINE_CAP`].
+    LineTooLong,
+    /// The recording's length disagrees with its header.
+    Length {
+        expected: usize,
+        actual: usize,
+    },
+    /// The pipeline state could not be placed (the singleton was taken).
+    State,
+}
+
+impl From<IoError> for Failure {
+    fn from(e: IoError) -> Self {
+        Failure::Io(e)
+    }
+}
+
+impl From<isnc_core::Error> for Failure {
+    fn from(e: isnc_core::Error) -> Self {
+        Failure::Core(e)
+    }
+}
+
+impl From<core::fmt::Error> for Failure {
+    fn from(_: core::fmt::Error) -> Self {
+        Failure::LineTooLong
+    }
+}
+
+impl core::fmt::Display for Failure {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Failure::Io(e) => write!(f, "{e}"),
+            Failure::Core(e) => write!(f, "{e}"),
+            Failure::LineTooLong => write!(f, "output line longer than {LINE_CAP} bytes"),
+            Failure::Length { expected, actual } => {
+                write!(f, "recording is {actual} bytes, its header says {expected}")
+            }
+            Failure::State => write!(f, "pipeline state already taken"),
+        }
+    }
+}
+
+fn emit(io: &mut impl Io, args: core::fmt::Arguments<'_>) -> Result<(), Failure> {
+    let mut line = Line::new();
+    line.write_fmt(args)?;
+    io.write_line(&line)?;
+    Ok(())
+}
+
+/// Runs every slot of the recording; returns (slots, slots with a core error).
+fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure> {
+    let mut head = [0u8; HEADER_LEN];
+    io.read_exact(&mut head)?;
+    let header = Header::decode(&head)?;
+    let expected = HEADER_LEN + header.slots as usize * SLOT_LEN;
+    if let Some(actual) = io.input_len() {
+        if actual != expected {
+            return Err(Failure::Length { expected, actual });
+        }
+    }
+    let pipeline = Pipeline::<f32>::new(&header)?;
+    // The pipeline state lives in a static (.bss), so the ELF's RAM sections show it.
+    let pipeline = cortex_m::singleton!(: Pipeline<f32> = pipeline).ok_or(Failure::State)?;
+    emit(
+        io,
+        format_args!(
+            "start slots={} state_bytes={}",
+            header.slots,
+            core::mem::size_of::<Pipeline<f32>>()
+        ),
     )?;
-    tracker.predict();
-    let dq = tracker.predicted().fixed_rows::<3>(0) - own.q;
-    let w_e = steering(&dq)? / nalgebra::Complex::new(4.0, 0.0);
-    let z =
-        isnc_core::sensing::measure(tracker.config().azimuth, &(tracker.predicted() * 1.0), &own)?;
-    tracker.update(&params, Some(&z), &own, &w_e)?;
-    Ok(tracker.covariance().trace())
+    emit(
+        io,
+        format_args!(
+            "calib ticks_per_kinsn={} overhead_insns={}",
+            calibration.ticks_per_kilo_instruction(),
+            calibration.overhead()
+        ),
+    )?;
+    let mut meter = InstructionMeter::new(calibration);
+    let mut errors = 0;
+    for _ in 0..header.slots {
+        let mut rec = [0u8; SLOT_LEN];
+        io.read_exact(&mut rec)?;
+        let input = SlotInput::decode(&rec)?;
+        meter.counts = [0; Stage::COUNT];
+        let (decision, ticks) = meter::span(|| pipeline.run_slot(&input, &mut meter));
+        // The stages' own measurements ran inside this span: take their overhead out.
+        let slot = calibration
+            .instructions(ticks)
+            .saturating_sub(Stage::COUNT as u64 * calibration.overhead());
+        errors += u32::from(decision.update.is_err());
+        let mut line = Line::new();
+        write!(line, "slot {decision} |")?;
+        for (stage, n) in Stage::ALL.iter().zip(meter.counts.iter()) {
+            write!(line, " {}={n}", stage.name())?;
+        }
+        write!(line, " slot={slot}")?;
+        io.write_line(&line)?;
+    }
+    emit(io, format_args!("stack peak_bytes={}", stack::peak_bytes()))?;
+    Ok((header.slots, errors))
 }
 
 #[entry]
 fn main() -> ! {
-    match run() {
-        Ok(trace) => {
-            hprintln!("isnc-firmware-sim: slot ok, trace C_e = {}", trace);
-            debug::exit(debug::EXIT_SUCCESS);
+    let calibration = match cortex_m::Peripherals::take() {
+        Some(p) => {
+            meter::start(p.SYST);
+            Calibration::measure()
+        }
+        None => loop {
+            cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_FAILURE);
+        },
+    };
+    let mut io = match Semihosting::open() {
+        Ok(io) => io,
+        Err(e) => {
+            if let Ok(mut out) = cortex_m_semihosting::hio::hstdout() {
+                let _ = writeln!(out, "error: {e}");
+            }
+            cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_FAILURE);
+            loop {
+                cortex_m::asm::wfi();
+            }
+        }
+    };
+    match run(&mut io, calibration) {
+        Ok((slots, errors)) => {
+            let ok = emit(&mut io, format_args!("done slots={slots} errors={errors}")).is_ok();
+            io.exit(ok)
         }
         Err(e) => {
-            hprintln!("isnc-firmware-sim: error: {}", e);
-            debug::exit(debug::EXIT_FAILURE);
+            let _ = emit(&mut io, format_args!("error: {e}"));
+            io.exit(false)
         }
-    }
-    loop {
-        cortex_m::asm::wfi();
     }
 }

@@ -32,6 +32,12 @@ pub enum Error {
         /// The backend's message.
         message: String,
     },
+    /// Building or running the firmware under QEMU failed, or its output was not understood.
+    #[error("firmware: {message}")]
+    Firmware {
+        /// What went wrong.
+        message: String,
+    },
     /// A command-line argument is out of range.
     #[error("argument {name}: {message}")]
     Argument {

@@ -20,12 +20,16 @@ struct Cli {
 enum Command {
     /// Track the E-UAV with the EKF against the simulated world; CSV, plots, summary.
     Track(commands::track::TrackArgs),
+    /// Run the core as Cortex-M4F firmware under QEMU on a recorded track; flash, RAM, stack and
+    /// instructions per stage as a Markdown report.
+    FirmwareReport(commands::firmware_report::FirmwareReportArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Track(args) => commands::track::run(&args),
+        Command::FirmwareReport(args) => commands::firmware_report::run(&args),
     };
     match result {
         Ok(code) => code,

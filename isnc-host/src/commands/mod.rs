@@ -1,4 +1,5 @@
 //! The `isnc` subcommands, one module each. Each prints its `key=value` summary as its last
 //! stdout line.
 
+pub mod firmware_report;
 pub mod track;
