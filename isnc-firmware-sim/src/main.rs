@@ -9,7 +9,9 @@
 //! calib ticks_per_kinsn=<SysTick ticks per 1000 instructions> overhead_insns=<per measurement>
 //! slot <decision> | predict=<insns> wiretap=<insns> update=<insns> slot=<insns>
 //! ...
-//! stack peak_bytes=<painted-stack high-water>
+//! stack peak_bytes=<painted-stack high-water> pipeline_bytes=<deepest run_slot call>
+//! kernel insns=<insns> name=<building block of a stage>
+//! ...
 //! done slots=<N> errors=<slots with a core error>
 //! ```
 //!
@@ -27,6 +29,8 @@
 
 mod io;
 mod meter;
+#[cfg(feature = "kernel-profile")]
+mod profile;
 mod stack;
 
 use core::fmt::Write as _;
@@ -43,6 +47,9 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
         cortex_m::asm::wfi();
     }
 }
+
+/// Stack below the slot loop painted before every slot to measure the pipeline's own depth.
+const PROBE_WINDOW: usize = 32 * 1024;
 
 /// Capacity of one output line.
 const LINE_CAP: usize = 512;
@@ -61,6 +68,8 @@ enum Failure {
     },
     /// The pipeline state could not be placed (the singleton was taken).
     State,
+    /// A slot used more stack than the probe's window.
+    StackWindow,
 }
 
 impl From<IoError> for Failure {
@@ -91,6 +100,7 @@ impl core::fmt::Display for Failure {
                 write!(f, "recording is {actual} bytes, its header says {expected}")
             }
             Failure::State => write!(f, "pipeline state already taken"),
+            Failure::StackWindow => write!(f, "a slot used more than {PROBE_WINDOW} B of stack"),
         }
     }
 }
@@ -134,12 +144,18 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
     )?;
     let mut meter = InstructionMeter::new(calibration);
     let mut errors = 0;
+    let mut last = None;
+    let probe = stack::Probe::new(PROBE_WINDOW);
+    let mut pipeline_stack = 0;
     for _ in 0..header.slots {
         let mut rec = [0u8; SLOT_LEN];
         io.read_exact(&mut rec)?;
         let input = SlotInput::decode(&rec)?;
+        last = Some(input);
         meter.counts = [0; Stage::COUNT];
-        let (decision, ticks) = meter::span(|| pipeline.run_slot(&input, &mut meter));
+        let ((decision, ticks), depth) =
+            probe.measure(|| meter::span(|| pipeline.run_slot(&input, &mut meter)));
+        pipeline_stack = pipeline_stack.max(depth.ok_or(Failure::StackWindow)?);
         // The stages' own measurements ran inside this span: take their overhead out.
         let slot = calibration
             .instructions(ticks)
@@ -153,7 +169,22 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
         write!(line, " slot={slot}")?;
         io.write_line(&line)?;
     }
-    emit(io, format_args!("stack peak_bytes={}", stack::peak_bytes()))?;
+    // The stack high-water of the pipeline run (the kernel profile below is not in it).
+    emit(
+        io,
+        format_args!(
+            "stack peak_bytes={} pipeline_bytes={pipeline_stack}",
+            stack::peak_bytes()
+        ),
+    )?;
+    #[cfg(feature = "kernel-profile")]
+    if let Some(last) = last {
+        for (name, n) in profile::measure(&calibration, pipeline, &last)? {
+            emit(io, format_args!("kernel insns={n} name={name}"))?;
+        }
+    }
+    #[cfg(not(feature = "kernel-profile"))]
+    let _ = last;
     Ok((header.slots, errors))
 }
 

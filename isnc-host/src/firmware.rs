@@ -50,8 +50,10 @@ pub fn qemu_available() -> bool {
 }
 
 /// Builds the firmware (`cargo build -p isnc-firmware-sim --target thumbv7em-none-eabihf
-/// --profile firmware`) and returns the ELF's path. Cargo's output goes to stderr.
-pub fn build(root: &Path) -> Result<PathBuf> {
+/// --profile firmware`, with the cargo `features` of the firmware crate, e.g. `kernel-profile`)
+/// and returns the ELF's path (the same path for every feature set: copy it to keep it). Cargo's
+/// output goes to stderr.
+pub fn build(root: &Path, features: &[&str]) -> Result<PathBuf> {
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let status = Command::new(cargo)
         .current_dir(root)
@@ -64,6 +66,7 @@ pub fn build(root: &Path) -> Result<PathBuf> {
             "--profile",
             PROFILE,
         ])
+        .args(["--features", &features.join(",")])
         .stdout(Stdio::null())
         .status()
         .map_err(|e| fw_err(format!("cannot run cargo: {e}")))?;
@@ -126,10 +129,14 @@ pub struct FirmwareRun {
     pub overhead_insns: u64,
     /// One entry per slot.
     pub slots: Vec<FirmwareSlot>,
-    /// Painted-stack high-water mark (bytes).
+    /// Painted-stack high-water mark of the whole firmware since reset (bytes).
     pub stack_bytes: u64,
+    /// Deepest stack of one `run_slot` call (the pipeline and the meter) below its caller.
+    pub pipeline_stack_bytes: u64,
     /// Slots with a core error.
     pub errors: u64,
+    /// Building blocks of the stages, metered once at the final geometry: (name, instructions).
+    pub kernels: Vec<(String, u64)>,
     /// The raw output.
     pub stdout: String,
 }
@@ -156,7 +163,9 @@ impl FirmwareRun {
             overhead_insns: 0,
             slots: Vec::new(),
             stack_bytes: 0,
+            pipeline_stack_bytes: 0,
             errors: 0,
+            kernels: Vec::new(),
             stdout: stdout.to_string(),
         };
         let mut done = false;
@@ -194,7 +203,17 @@ impl FirmwareRun {
                         .ok_or_else(|| fw_err(format!("no slot count in `{line}`")))?,
                 });
             } else if let Some(rest) = line.strip_prefix("stack ") {
-                run.stack_bytes = num(&kv(rest), "peak_bytes", line)?;
+                let m = kv(rest);
+                run.stack_bytes = num(&m, "peak_bytes", line)?;
+                run.pipeline_stack_bytes = num(&m, "pipeline_bytes", line)?;
+            } else if let Some(rest) = line.strip_prefix("kernel insns=") {
+                let (n, name) = rest
+                    .split_once(" name=")
+                    .ok_or_else(|| fw_err(format!("bad kernel line `{line}`")))?;
+                let n = n
+                    .parse()
+                    .map_err(|_| fw_err(format!("bad kernel line `{line}`")))?;
+                run.kernels.push((name.to_string(), n));
             } else if let Some(rest) = line.strip_prefix("done ") {
                 run.errors = num(&kv(rest), "errors", line)?;
                 done = true;
@@ -449,7 +468,8 @@ mod tests {
         calib ticks_per_kinsn=25600 overhead_insns=15\n\
         slot n=1 update=missed nis=0 snr=0 gain=16 tr=3.5 est=1,2,3,4,5,6 accel=- served=- | predict=100 wiretap=200 update=30 slot=340\n\
         slot n=2 update=accepted nis=0.5 snr=1e9 gain=16 tr=0.25 est=1,2,3,4,5,6.5 accel=- served=- | predict=101 wiretap=201 update=3000 slot=3310\n\
-        stack peak_bytes=2048\n\
+        stack peak_bytes=2048 pipeline_bytes=1024\n\
+        kernel insns=1300 name=libm sincosf\n\
         done slots=2 errors=0\n";
 
     #[test]
@@ -463,6 +483,8 @@ mod tests {
         assert_eq!(r.stage_names(), vec!["predict", "wiretap", "update"]);
         assert_eq!(r.slots[1].slot_insns, 3310);
         assert_eq!(r.stack_bytes, 2048);
+        assert_eq!(r.pipeline_stack_bytes, 1024);
+        assert_eq!(r.kernels, vec![("libm sincosf".to_string(), 1300)]);
         assert!(r.slots[0].decision.ends_with("served=-"));
         assert!(FirmwareRun::parse("start slots=1 state_bytes=1\n").is_err());
         assert!(FirmwareRun::parse("error: recording: truncated\n").is_err());

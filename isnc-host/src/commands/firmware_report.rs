@@ -36,7 +36,8 @@ pub struct FirmwareReportArgs {
     /// Output folder for recording.bin, firmware.log and report.md.
     #[arg(long, default_value = "out/firmware")]
     pub out: PathBuf,
-    /// Use this firmware ELF instead of building it.
+    /// Use this firmware ELF instead of building it (no kernel table unless it was built with
+    /// the `kernel-profile` feature).
     #[arg(long)]
     pub elf: Option<PathBuf>,
 }
@@ -62,16 +63,31 @@ pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
     let rec_path = out.join("recording.bin");
     rec.write(&rec_path)?;
     let root = firmware::workspace_root();
-    let elf = match &args.elf {
-        Some(e) => e.clone(),
+    let keep = |built: PathBuf, name: &str| -> Result<PathBuf> {
+        let dst = out.join(name);
+        std::fs::copy(&built, &dst).map_err(|e| Error::io(&dst, e))?;
+        Ok(dst)
+    };
+    let (elf, kernels_elf) = match &args.elf {
+        Some(e) => (e.clone(), None),
         None => {
-            eprintln!("isnc firmware-report: building the firmware");
-            firmware::build(&root)?
+            eprintln!("isnc firmware-report: building the firmware (bare, then kernel-profile)");
+            let bare = keep(firmware::build(&root, &[])?, "isnc-firmware-sim.elf")?;
+            let prof = keep(
+                firmware::build(&root, &["kernel-profile"])?,
+                "isnc-firmware-sim-kernels.elf",
+            )?;
+            (bare, Some(prof))
         }
     };
     eprintln!("isnc firmware-report: running {} under QEMU", elf.display());
-    let fw = firmware::run(&root, &elf, &rec_path)?;
+    let mut fw = firmware::run(&root, &elf, &rec_path)?;
     write_atomic(&out.join("firmware.log"), fw.stdout.as_bytes())?;
+    if let Some(prof) = kernels_elf {
+        let k = firmware::run(&root, &prof, &rec_path)?;
+        write_atomic(&out.join("firmware-kernels.log"), k.stdout.as_bytes())?;
+        fw.kernels = k.kernels;
+    }
     let host = rec.replay::<f32>()?;
     let cmp = firmware::compare(&fw, &host);
     let mem = firmware::memory_map(&elf)?;
@@ -199,6 +215,20 @@ fn markdown(
         let _ = writeln!(w, "| {k} | {n} | {lo} | {med} | {hi} |");
     }
     let _ = writeln!(w);
+    if !fw.kernels.is_empty() {
+        let _ = writeln!(
+            w,
+            "Where the instructions go (building blocks, metered once at the last slot's \
+             geometry, the update on a consistent echo; from the `kernel-profile` build, whose \
+             inlining differs slightly):\n"
+        );
+        let _ = writeln!(w, "| building block | instructions |");
+        let _ = writeln!(w, "|---|---:|");
+        for (name, n) in &fw.kernels {
+            let _ = writeln!(w, "| {} | {n} |", name.replace('|', "\\|"));
+        }
+        let _ = writeln!(w);
+    }
     let _ = writeln!(w, "| section | address | bytes | in |");
     let _ = writeln!(w, "|---|---:|---:|---|");
     for sec in &mem.sections {
@@ -233,8 +263,14 @@ fn markdown(
             true,
         ),
         (
-            "stack high-water (painted)",
+            "stack high-water, whole firmware (painted)",
             fw.stack_bytes,
+            BUDGET_STACK_BYTES,
+            true,
+        ),
+        (
+            "stack of one slot (`run_slot`, repainted per slot)",
+            fw.pipeline_stack_bytes,
             BUDGET_STACK_BYTES,
             true,
         ),
@@ -250,8 +286,10 @@ fn markdown(
     let _ = writeln!(
         w,
         "\nStatic RAM is {} B, of which the pipeline state (params, GUs, tracker) is {} B; heap: \
-         none (no allocator is linked).\n",
-        mem.ram_bytes, fw.state_bytes
+         none (no allocator is linked). The whole-firmware stack includes the harness (recording \
+         and line buffers, semihosting, formatting); one slot of the pipeline needs {} B below \
+         its caller.\n",
+        mem.ram_bytes, fw.state_bytes, fw.pipeline_stack_bytes
     );
     let _ = writeln!(
         w,

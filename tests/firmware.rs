@@ -1,0 +1,126 @@
+//! The core as Cortex-M4F flight firmware under QEMU against the host: the firmware is built
+//! (`--profile firmware`), fed the paper scenario's `isnc track` run as a recording over
+//! semihosting, and its per-slot decisions must be **bit-identical** to the host's `f32` replay
+//! of the same recording through the same core code. The host links the same libm as the firmware
+//! (`nalgebra/libm-force` in isnc-host), so no tolerance is needed: a single differing bit fails.
+//! (With the host's std trig instead, 5 of 187 slots differed by 1-2 ulp in the beam gain, SNR
+//! and covariance trace, 2.8e-7 relative, from glibc vs libm `sincosf`.)
+//!
+//! QEMU's instruction counts are deterministic, so the test bounds them: each stage by a budget
+//! set from the measurement (about 10 % above the largest count, a regression guard), the whole
+//! slot by the issue's 150 000; and flash, RAM and stack by the issue's budgets.
+//!
+//! Skipped (with a message) only when `qemu-system-arm` is not installed; `.ci/run` installs it.
+
+use isnc_host::commands::firmware_report::{
+    BUDGET_FLASH_BYTES, BUDGET_RAM_BYTES, BUDGET_SLOT_INSNS, BUDGET_STACK_BYTES,
+};
+use isnc_host::firmware::{self, compare, min_median_max};
+use isnc_host::recording::Recording;
+use isnc_host::scenario::Scenario;
+use isnc_host::track::TrackOptions;
+
+/// Per-stage instruction budgets: measured maximum on the paper scenario (rustc 1.95, opt-level
+/// 3, fat LTO) plus about 10 %. Measured: predict 1597, wiretap 5302, update 40772.
+/// A new stage needs an entry here.
+const STAGE_BUDGETS: &[(&str, u64)] = &[("predict", 1_800), ("wiretap", 5_900), ("update", 45_000)];
+
+#[test]
+fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
+    if !firmware::qemu_available() {
+        eprintln!(
+            "SKIPPED firmware test: qemu-system-arm is not installed \
+             (apt-get install qemu-system-arm; .ci/run does)"
+        );
+        return;
+    }
+    let root = firmware::workspace_root();
+    let elf = firmware::build(&root, &[]).expect("firmware builds");
+    let sc = Scenario::preset("paper").unwrap();
+    let opts = TrackOptions {
+        chase: sc.params.chase,
+        seed: sc.seed,
+    };
+    let (rec, track) = Recording::record(&sc, opts).unwrap();
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("firmware-test-{}.bin", std::process::id()));
+    rec.write(&path).unwrap();
+    let fw = firmware::run(&root, &elf, &path).expect("the firmware runs under QEMU");
+    let _ = std::fs::remove_file(&path);
+
+    // -icount shift=10: 1.024 us per instruction at the 25 MHz SysTick clock.
+    assert_eq!(fw.ticks_per_kinsn, 25_600);
+    assert_eq!(fw.slots.len(), rec.slots.len());
+    assert_eq!(fw.errors, 0);
+
+    // Decisions: bit-identical to the host's f32 replay.
+    let host = rec.replay::<f32>().unwrap();
+    let cmp = compare(&fw, &host);
+    assert!(
+        cmp.bit_identical(),
+        "{}/{} slots identical; differences {:?}; mismatches {:?}",
+        cmp.identical,
+        cmp.slots,
+        &cmp.differences[..cmp.differences.len().min(6)],
+        cmp.mismatches
+    );
+    // ... and the replay is the track it was recorded from (the run aimed its beam in f64 from
+    // the f32 prediction, the pipeline in f32: agreement to f32 rounding, not bit for bit).
+    let worst = host
+        .iter()
+        .zip(&track.slots)
+        .map(|(d, s)| (d.estimate.map(f64::from) - s.estimate).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-2, "replay vs track: {worst}");
+
+    // Instruction counts.
+    let names = fw.stage_names();
+    assert_eq!(names, ["predict", "wiretap", "update"]);
+    for name in &names {
+        let counts = fw.stage(name);
+        let (lo, med, hi) = min_median_max(&counts).unwrap();
+        eprintln!("firmware: {name}: min {lo} median {med} max {hi} instructions");
+        let budget = STAGE_BUDGETS
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, b)| *b)
+            .unwrap_or_else(|| panic!("no instruction budget for stage `{name}`"));
+        assert!(hi <= budget, "{name}: {hi} instructions > budget {budget}");
+        // The meter measures something: every stage runs hundreds of instructions.
+        assert!(lo >= 100, "{name}: {lo} instructions");
+    }
+    let slots: Vec<u64> = fw.slots.iter().map(|s| s.slot_insns).collect();
+    let (lo, med, hi) = min_median_max(&slots).unwrap();
+    eprintln!("firmware: whole slot: min {lo} median {med} max {hi} instructions");
+    assert!(hi <= BUDGET_SLOT_INSNS, "slot: {hi} instructions");
+    // The whole slot is the stages plus a little glue (casting the inputs, the decision).
+    for s in &fw.slots {
+        let sum: u64 = s.stages.iter().map(|(_, v)| v).sum();
+        assert!(
+            s.slot_insns >= sum && s.slot_insns <= sum + 1_000,
+            "slot {}: {} vs stages {sum}",
+            s.n,
+            s.slot_insns
+        );
+    }
+
+    // Memory.
+    let mem = firmware::memory_map(&elf).unwrap();
+    eprintln!(
+        "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
+        mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
+    );
+    assert!(mem.flash_bytes <= BUDGET_FLASH_BYTES);
+    assert!(mem.ram_bytes + fw.stack_bytes <= BUDGET_RAM_BYTES);
+    assert!(fw.stack_bytes <= BUDGET_STACK_BYTES);
+    eprintln!(
+        "firmware: one slot uses {} B of stack",
+        fw.pipeline_stack_bytes
+    );
+    assert!(fw.pipeline_stack_bytes > 256 && fw.pipeline_stack_bytes < fw.stack_bytes);
+    // The bare build has no kernel profile (`isnc firmware-report` builds that separately).
+    assert!(fw.kernels.is_empty());
+    // The pipeline state is in .bss and the stack was really painted and scrubbed.
+    assert!(mem.ram_bytes >= fw.state_bytes);
+    assert!(fw.stack_bytes >= 512);
+}
