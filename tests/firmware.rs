@@ -21,9 +21,9 @@ use isnc_host::scenario::Scenario;
 use isnc_host::track::TrackOptions;
 
 /// Per-stage instruction budgets: measured maximum on the paper scenario (rustc 1.95, opt-level
-/// 3, fat LTO) plus about 10 %. Measured: predict 1597, wiretap 5302, update 40772.
-/// A new stage needs an entry here.
-const STAGE_BUDGETS: &[(&str, u64)] = &[("predict", 1_800), ("wiretap", 5_900), ("update", 45_000)];
+/// 3, fat LTO) plus about 10 %. Measured: predict 1561, wiretap 5304, update 20522 (3
+/// Gauss-Newton iterations). A new stage needs an entry here.
+const STAGE_BUDGETS: &[(&str, u64)] = &[("predict", 1_750), ("wiretap", 5_850), ("update", 22_600)];
 
 #[test]
 fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {

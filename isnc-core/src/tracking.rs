@@ -203,11 +203,20 @@ pub struct Tracker<T: Real> {
 }
 
 fn check_covariance<T: Real>(p: &Matrix6<T>, what: &'static str) -> Result<(), Error> {
-    if p.iter().any(|x| !x.is_finite()) {
+    // Over the column-major slices: nalgebra's matrix iterators (`iter`, `max`) cost ~200
+    // instructions per element on the Cortex-M4F, a slice ~9 (`isnc firmware-report`).
+    let elems = p.as_slice();
+    if elems.iter().any(|x| !x.is_finite()) {
         return Err(Error::NonFinite { what });
     }
-    let asym = (p - p.transpose()).abs().max();
-    if asym > T::lit(1e-6) * p.abs().max() {
+    let pt = p.transpose();
+    let mut asym = T::zero();
+    let mut scale = T::zero();
+    for (a, b) in elems.iter().zip(pt.as_slice()) {
+        asym = asym.max((*a - *b).abs());
+        scale = scale.max(a.abs());
+    }
+    if asym > T::lit(1e-6) * scale {
         return Err(Error::NotPositiveDefinite { what });
     }
     p.cholesky()
