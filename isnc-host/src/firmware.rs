@@ -246,6 +246,9 @@ impl FirmwareRun {
 /// of `.cargo/config.toml`, then `ELF -append RECORDING`) and parses its output. Fails if QEMU
 /// exits with a failure status, times out, or the output is incomplete.
 pub fn run(root: &Path, elf: &Path, recording: &Path) -> Result<FirmwareRun> {
+    if !elf.is_file() {
+        return Err(fw_err(format!("no firmware ELF at {}", elf.display())));
+    }
     let mut cmd = runner(root)?;
     if recording.to_string_lossy().contains(char::is_whitespace) {
         return Err(fw_err(format!(
