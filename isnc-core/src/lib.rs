@@ -16,6 +16,8 @@
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).
 //! * [`slot`]: the whole per-slot pipeline (DESIGN §2) as `plan` and `feed`.
+//! * [`recording`]: the binary format of a recorded scenario (host writes, firmware reads).
+//! * [`pipeline`]: the per-slot stages, separately metered, run on a recording.
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
 //! * [`navigation`]: destination point and multi-step navigation (eq. Navigation_Destination,
 //!   NavProblemFormulationII, fallback NavProblemFormulationIII).
@@ -34,6 +36,8 @@ pub mod channel;
 pub mod error;
 pub mod navigation;
 pub mod params;
+pub mod pipeline;
+pub mod recording;
 pub mod sensing;
 pub mod slot;
 pub mod state;

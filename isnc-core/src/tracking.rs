@@ -247,14 +247,23 @@ fn check_state<T: Real>(x: &Vector6<T>, what: &'static str) -> Result<(), Error>
 }
 
 fn check_covariance<T: Real>(p: &Matrix6<T>, what: &'static str) -> Result<(), Error> {
-    if p.iter().any(|x| !x.is_finite()) {
+    // Over the column-major slices: nalgebra's matrix iterators (`iter`, `max`) cost ~200
+    // instructions per element on the Cortex-M4F, a slice ~9 (`isnc firmware-report`).
+    let elems = p.as_slice();
+    if elems.iter().any(|x| !x.is_finite()) {
         return Err(Error::NonFinite { what });
     }
-    if p.iter().any(|x| x.abs() > T::lit(MAX_COVARIANCE)) {
+    if elems.iter().any(|x| x.abs() > T::lit(MAX_COVARIANCE)) {
         return Err(Error::OutOfRange { what });
     }
-    let asym = (p - p.transpose()).abs().max();
-    if asym > T::lit(1e-6) * p.abs().max() {
+    let pt = p.transpose();
+    let mut asym = T::zero();
+    let mut scale = T::zero();
+    for (a, b) in elems.iter().zip(pt.as_slice()) {
+        asym = asym.max((*a - *b).abs());
+        scale = scale.max(a.abs());
+    }
+    if asym > T::lit(1e-6) * scale {
         return Err(Error::NotPositiveDefinite { what });
     }
     p.cholesky()
@@ -421,7 +430,10 @@ impl<T: Real> Tracker<T> {
                 // Inflate, but not past the track-loss level: a lost track gains nothing from a
                 // wider gate, and repeated cycles would grow the covariance geometrically.
                 let trace = p_pred[(0, 0)] + p_pred[(1, 1)] + p_pred[(2, 2)];
-                let cap = self.config.lost_position_trace.unwrap_or(T::lit(MAX_COVARIANCE));
+                let cap = self
+                    .config
+                    .lost_position_trace
+                    .unwrap_or(T::lit(MAX_COVARIANCE));
                 let factor = self.config.inflation.min((cap / trace).max(T::one()));
                 p_pred *= factor;
                 inn = self.innovation(z, &self.x_pred, &p_pred, own, &mut r)?;

@@ -61,6 +61,12 @@ pub enum Error {
         /// The library's message.
         message: String,
     },
+    /// Building or running the firmware under QEMU failed, or its output was not understood.
+    #[error("firmware: {message}")]
+    Firmware {
+        /// What went wrong.
+        message: String,
+    },
     /// A command-line argument is out of range.
     #[error("argument {name}: {message}")]
     Argument {

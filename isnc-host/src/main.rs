@@ -28,6 +28,9 @@ enum Command {
     Stress(commands::stress::StressArgs),
     /// Check the core's solvers and models against the host's references.
     Check(commands::check::CheckArgs),
+    /// Run the core as Cortex-M4F firmware under QEMU on a recorded track; flash, RAM, stack and
+    /// instructions per stage as a Markdown report.
+    FirmwareReport(commands::firmware_report::FirmwareReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +41,7 @@ fn main() -> ExitCode {
         Command::Reproduce(args) => commands::reproduce::run(&args),
         Command::Stress(args) => commands::stress::run(&args),
         Command::Check(args) => commands::check::run(&args),
+        Command::FirmwareReport(args) => commands::firmware_report::run(&args),
     };
     match result {
         Ok(code) => code,
