@@ -8,7 +8,7 @@
 //!
 //! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
 //!
-//! **Header** ([`HEADER_LEN`] = 488 bytes):
+//! **Header** ([`HEADER_LEN`] = 500 bytes):
 //!
 //! | offset | field |
 //! |-------:|-------|
@@ -18,8 +18,8 @@
 //! | 16 | [`Params`]: `users` `u32`, `slot_s`, `slots` `u32`, `v_max`, `a_max`\[3\], `beta0`, `q_min`\[3\], `q_max`\[3\], `rcs`, `r_min`, `r_leak`, `mse_max`, `d_min`, `noise_user`, `noise_eve`, `noise_echo`, `carrier_hz`, `light_speed`, `p_max`, `g_mf`, `c_tau_us2`, `c_nu_hz2`, `c_theta`, `c_phi`, `chase`, `omega` (32 words) |
 //! | 144 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
 //! | 264 | [`TrackerConfig`]: `slot_s`, `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr` (17 words) |
-//! | 320 | initial estimate alpha_e\[0\] (6 words) |
-//! | 344 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 332 | initial estimate alpha_e\[0\] (6 words) |
+//! | 356 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
 //!
 //! **Slot record** ([`SLOT_LEN`] = 48 bytes), N of them after the header:
 //!
@@ -396,7 +396,7 @@ mod tests {
         assert_eq!(&b[..8], b"ISNCREC\0");
         assert_eq!(&b[8..12], &1u32.to_le_bytes());
         assert_eq!(&b[HEADER_LEN - 4..], &h.p0[(5, 5)].to_le_bytes());
-        assert_eq!(&b[320..324], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[332..336], &h.x0[0].to_le_bytes());
         assert_eq!(&b[264..268], &h.tracker.slot_s.to_le_bytes());
         let s = SlotInput {
             n: 7,
