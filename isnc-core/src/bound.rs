@@ -28,8 +28,8 @@
 //!
 //! # The int8 network ([`QuantizedNet`])
 //!
-//! Weights are int8 with one scale per output channel, activations int8 with one calibrated scale per
-//! neuron (folded into the next layer's weights: W'[o][i] = W[o][i] s_in[i], then one int8 scale
+//! Weights are int8 with one scale per output channel, activations int8 (zero point -128, so the
+//! ReLU outputs use all 256 codes) with one calibrated scale per neuron (folded into the next layer's weights: W'[o][i] = W[o][i] s_in[i], then one int8 scale
 //! s_w[o] per output row, so the accumulator of output o is in units of s_w[o]), accumulation in i32, requantization between layers by an integer multiplier and shift
 //! (m = mult 2^-shift). Only the input quantization and the final dequantization are in `T`.
 //! The network **input** is int16 (z as round(32767 z)): int8 would quantize the positions to
@@ -42,7 +42,7 @@
 pub mod weights;
 
 use crate::array::MIN_DISTANCE_M;
-use crate::params::{Params, M_TX};
+use crate::params::{Params, M_TX, TX_COLS, TX_ROWS};
 use crate::state::{position, TargetState};
 use crate::{finite, Error, Real};
 use nalgebra::{Matrix6, Vector3};
@@ -55,8 +55,14 @@ pub const HIDDEN1: usize = 20;
 pub const HIDDEN2: usize = 100;
 /// Width of the third hidden layer.
 pub const HIDDEN3: usize = 20;
-/// Largest int8 code of an activation or weight (symmetric range [-127, 127]).
+/// Largest int8 code of a weight (symmetric range [-127, 127]).
 pub const QMAX: i32 = 127;
+/// Zero point of the hidden activations: a ReLU output a >= 0 is stored as the int8 code
+/// q = round(a / s) - 128 in [-128, 127] (all 256 codes for a >= 0; a = s (q + 128)). The next layer
+/// folds the +128 into its bias.
+pub const ACT_ZERO: i32 = -128;
+/// Number of activation steps above zero (255).
+pub const ACT_LEVELS: i32 = 255;
 /// Largest int16 code of a network input (symmetric range [-32767, 32767]).
 pub const INPUT_QMAX: i32 = 32767;
 
@@ -174,12 +180,25 @@ pub fn features<T: Real>(
     })
 }
 
-/// A model of the relative bound: ln(sigma_h^2 / ||h^_be||^2) from normalized inputs. Implemented by
+/// What the network's output is relative to: sigma_h^2 = reference exp(output).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reference {
+    /// The predicted channel gain ||h^_be||^2 = beta0^2 M / d^2 (DESIGN §3, the default).
+    ChannelGain,
+    /// The first-order error ||h^_be||^2 r0 = tr(J^H J Sigma) ([`first_order_ratio`]), an
+    /// alternative that leaves the network only the max-over-draws factor and the close-range
+    /// saturation to learn.
+    FirstOrder,
+}
+
+/// A model of the relative bound: ln(sigma_h^2 / reference) from normalized inputs. Implemented by
 /// the on-board [`QuantizedNet`] and by the host's float reference model.
 pub trait RelativeBoundModel<T: Real> {
     /// The input normalization the model was trained with.
     fn normalization(&self) -> &Normalization;
-    /// ln(sigma_h^2 / ||h^_be||^2) at the normalized input `z` (in [-1, 1]^9).
+    /// What the output is relative to.
+    fn reference(&self) -> Reference;
+    /// ln(sigma_h^2 / reference) at the normalized input `z` (in [-1, 1]^9).
     fn log_ratio(&self, z: &[T; INPUTS]) -> T;
 }
 
@@ -193,16 +212,17 @@ pub struct Requant {
 }
 
 impl Requant {
-    /// round(acc m) clamped to [0, [`QMAX`]] for acc > 0, and 0 for acc <= 0 (ReLU first).
+    /// The int8 code of ReLU(acc m): round(acc m) clamped to [0, [`ACT_LEVELS`]] for acc > 0, 0
+    /// for acc <= 0, shifted by the zero point [`ACT_ZERO`].
     #[inline]
     pub fn relu_requantize(self, acc: i32) -> i8 {
         if acc <= 0 {
-            return 0;
+            return ACT_ZERO as i8;
         }
         let shift = u32::from(self.shift).clamp(1, 62);
         let p = i64::from(acc) * i64::from(self.mult) + (1i64 << (shift - 1));
         let q = p >> shift;
-        q.clamp(0, i64::from(QMAX)) as i8
+        (q.clamp(0, i64::from(ACT_LEVELS)) + i64::from(ACT_ZERO)) as i8
     }
 }
 
@@ -211,7 +231,8 @@ impl Requant {
 pub struct Layer<const I: usize, const O: usize> {
     /// Weights W_q[o][i] = round(W[o][i] s_in[i] / s_w[o]) (the input scales folded in).
     pub weights: [[i8; I]; O],
-    /// Bias in accumulator units, round(b[o] / s_w[o]).
+    /// Bias in accumulator units, round(b[o] / s_w[o]), plus 128 sum_i W_q[o][i] when the inputs
+    /// are activations (their zero point).
     pub bias: [i32; O],
     /// m[o] = s_w[o] / s_out[o].
     pub requant: [Requant; O],
@@ -263,6 +284,8 @@ pub struct OutputLayer<const I: usize> {
 pub struct QuantizedNet {
     /// Input normalization (inputs enter as int16 round(32767 z)).
     pub normalization: Normalization,
+    /// What the output is relative to.
+    pub reference: Reference,
     /// 9 -> 20.
     pub layer1: Layer<INPUTS, HIDDEN1>,
     /// 20 -> 100.
@@ -294,6 +317,10 @@ impl<T: Real> RelativeBoundModel<T> for QuantizedNet {
         &self.normalization
     }
 
+    fn reference(&self) -> Reference {
+        self.reference
+    }
+
     fn log_ratio(&self, z: &[T; INPUTS]) -> T {
         let mut x = [0i16; INPUTS];
         for (q, zi) in x.iter_mut().zip(z.iter()) {
@@ -321,7 +348,64 @@ pub fn predicted_gain<T: Real>(
     Ok(params.beta0 * params.beta0 * T::lit(M_TX as f64) / d2)
 }
 
-/// sigma_h^2 by `model`: ||h^_be||^2 k exp(model(z)), see the module docs.
+/// First-order relative error r0 = E||J v||^2 / ||h||^2 of the channel h_be(q_e) = beta0 / d
+/// a(u, v) (eq. EffectiveChannel) for a position error v ~ N(0, diag(variances)), J = dh/dq_e:
+///
+/// ```text
+/// r0 = sum_k sigma_k^2 [ (n_k / d)^2 + pi^2 (E[i^2] u_k^2 + E[j^2] v_k^2 + 2 E[i] E[j] u_k v_k) ],
+/// ```
+///
+/// with n = (q_e - q_b) / d, u_k = du/dq_k = (delta_kx - u n_k) / d, v_k = (delta_ky - v n_k) / d and
+/// the moments of the element indices i < M_x, j < M_y of the UPA (the amplitude and phase parts of
+/// dh are orthogonal, so no cross term).
+pub fn first_order_ratio<T: Real>(
+    q_e: &Vector3<T>,
+    variances: &Vector3<T>,
+    q_b: &Vector3<T>,
+) -> Result<T, Error> {
+    let dq = q_e - q_b;
+    let d = finite(dq.norm(), "predicted E-UAV distance")?;
+    if d < T::lit(MIN_DISTANCE_M) {
+        return Err(Error::DegenerateGeometry);
+    }
+    let n = dq / d;
+    let moments = |m: usize| {
+        let m = m as f64;
+        ((m - 1.0) / 2.0, (m - 1.0) * (2.0 * m - 1.0) / 6.0)
+    };
+    let (ei, ei2) = moments(TX_ROWS);
+    let (ej, ej2) = moments(TX_COLS);
+    let (ei2, ej2, eij) = (T::lit(ei2), T::lit(ej2), T::lit(2.0 * ei * ej));
+    let pi2 = T::pi() * T::pi();
+    let mut r = T::zero();
+    for k in 0..3 {
+        let delta = |axis: usize| if axis == k { T::one() } else { T::zero() };
+        let uk = (delta(0) - n.x * n[k]) / d;
+        let vk = (delta(1) - n.y * n[k]) / d;
+        let amp = n[k] / d;
+        let g = amp * amp + pi2 * (ei2 * uk * uk + ej2 * vk * vk + eij * uk * vk);
+        r += variances[k] * g;
+    }
+    Ok(r)
+}
+
+/// The reference value of `reference` (see [`Reference`]).
+pub fn reference_value<T: Real>(
+    reference: Reference,
+    params: &Params<T>,
+    q_e: &Vector3<T>,
+    variances: &Vector3<T>,
+    q_b: &Vector3<T>,
+) -> Result<T, Error> {
+    let gain = predicted_gain(params, q_e, q_b)?;
+    Ok(match reference {
+        Reference::ChannelGain => gain,
+        Reference::FirstOrder => gain * first_order_ratio(q_e, variances, q_b)?,
+    })
+}
+
+/// sigma_h^2 by `model`: reference k exp(model(z)), with the reference evaluated at the scaled
+/// variances diag / k (see the module docs).
 ///
 /// Errors: those of [`features`] and [`predicted_gain`]; [`Error::NonFinite`] if the result
 /// overflows.
@@ -333,9 +417,10 @@ pub fn error_bound_with<T: Real, M: RelativeBoundModel<T> + ?Sized>(
     q_b: &Vector3<T>,
 ) -> Result<T, Error> {
     let f = features(model.normalization(), q_e, variances, q_b)?;
-    let gain = predicted_gain(params, q_e, q_b)?;
+    let k = f.variance_scale;
+    let reference = reference_value(model.reference(), params, q_e, &(variances / k), q_b)?;
     finite(
-        gain * f.variance_scale * model.log_ratio(&f.z).exp(),
+        reference * k * model.log_ratio(&f.z).exp(),
         "channel error bound",
     )
 }
@@ -379,17 +464,18 @@ mod tests {
             mult: 1 << 30,
             shift: 31,
         };
-        assert_eq!(m.relu_requantize(-5), 0);
-        assert_eq!(m.relu_requantize(0), 0);
-        assert_eq!(m.relu_requantize(3), 2); // 1.5 rounds up
-        assert_eq!(m.relu_requantize(4), 2);
+        assert_eq!(m.relu_requantize(-5), -128);
+        assert_eq!(m.relu_requantize(0), -128);
+        assert_eq!(m.relu_requantize(3), -126); // 1.5 rounds up
+        assert_eq!(m.relu_requantize(4), -126);
+        assert_eq!(m.relu_requantize(509), 127); // 254.5 -> 255
         assert_eq!(m.relu_requantize(1000), 127);
         // m = 0.75 * 2^-4
         let m = Requant {
             mult: 3 << 29,
             shift: 35,
         };
-        assert_eq!(m.relu_requantize(160), 8); // 160 * 0.046875 = 7.5
+        assert_eq!(m.relu_requantize(160), -120); // 160 * 0.046875 = 7.5
     }
 
     #[test]
@@ -419,6 +505,36 @@ mod tests {
         assert!((f.variance_scale - 2.5).abs() < 1e-12);
         assert!((f.z[0] - 1.0).abs() < 1e-12 && (f.z[1] - 0.0).abs() < 1e-12);
         assert!((f.z[2] + 0.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn first_order_ratio_matches_finite_differences() {
+        let p = paper();
+        let cases = [
+            ([250.0, 250.0, 75.0], [180.0, 320.0, 55.0], [2.0, 3.0, 9.0]),
+            ([10.0, 20.0, 50.0], [480.0, 400.0, 100.0], [1.0, 0.0, 0.5]),
+            ([100.0, 100.0, 90.0], [101.0, 103.0, 60.0], [5.0, 5.0, 5.0]),
+        ];
+        for (qb, qe, var) in cases {
+            let (qb, qe, var) = (Vector3::from(qb), Vector3::from(qe), Vector3::from(var));
+            let h2 = crate::channel::los(p.beta0, &qb, &qe)
+                .unwrap()
+                .norm_squared();
+            let mut expect = 0.0;
+            for k in 0..3 {
+                let mut e = Vector3::zeros();
+                e[k] = 1e-5;
+                let hp = crate::channel::los(p.beta0, &qb, &(qe + e)).unwrap();
+                let hm = crate::channel::los(p.beta0, &qb, &(qe - e)).unwrap();
+                expect += var[k] * ((hp - hm) / nalgebra::Complex::new(2e-5, 0.0)).norm_squared();
+            }
+            let r0 = first_order_ratio(&qe, &var, &qb).unwrap();
+            assert!(
+                (r0 / (expect / h2) - 1.0).abs() < 1e-6,
+                "{r0} vs {}",
+                expect / h2
+            );
+        }
     }
 
     #[test]

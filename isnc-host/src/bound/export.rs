@@ -57,8 +57,13 @@ pub fn rust_source(model: &FloatModel, net: &QuantizedNet) -> String {
         "//! Float model: seed {}, {} episodes x J = {}, {} epochs, batch {}, Adam lr {}, weight decay {}.",
         t.seed, t.episodes, t.draws, t.epochs, t.batch, t.learning_rate, t.weight_decay
     );
+    let _ = writeln!(
+        s,
+        "//! Target: ln(label / reference), reference {:?}, standardized (mean {:?}, std {:?}).",
+        net.reference, model.target_mean, model.target_std
+    );
     s.push_str(
-        "\nuse super::{Layer, Normalization, OutputLayer, QuantizedNet, Requant};\n\n\
+        "\nuse super::{Layer, Normalization, OutputLayer, QuantizedNet, Reference, Requant};\n\n\
          #[rustfmt::skip]\n\
          const fn r(mult: i32, shift: u8) -> Requant {\n    Requant { mult, shift }\n}\n\n\
          /// The committed int8 network of the channel-prediction error bound.\n\
@@ -70,6 +75,7 @@ pub fn rust_source(model: &FloatModel, net: &QuantizedNet) -> String {
     let _ = writeln!(s, "        offset: {},", floats(&n.offset));
     let _ = writeln!(s, "        scale: {},", floats(&n.scale));
     let _ = writeln!(s, "    }},");
+    let _ = writeln!(s, "    reference: Reference::{:?},", net.reference);
     layer(&mut s, "layer1", &net.layer1);
     layer(&mut s, "layer2", &net.layer2);
     layer(&mut s, "layer3", &net.layer3);

@@ -15,13 +15,14 @@ use std::path::{Path, PathBuf};
 
 /// The workspace root (where `models/` and `isnc-core/` live).
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    root.canonicalize().unwrap_or(root)
 }
 
 #[cfg(test)]
 mod tests {
     use super::data::{episodes, Domain, Stream};
-    use super::model::{FloatModel, TrainingRecord};
+    use super::model::{FloatModel, Target, TrainingRecord};
     use super::training::{train, Dataset, TrainConfig};
     use super::*;
     use isnc_core::bound::{error_bound_with, Normalization, RelativeBoundModel};
@@ -104,8 +105,8 @@ mod tests {
         let norm = Normalization::for_domain(domain.var_max, &p.q_min, &p.q_max);
         let ep = episodes(&domain, seed, Stream::Train, 120, 30, &|| {}).unwrap();
         let held = episodes(&domain, seed, Stream::HeldOut, 20, 30, &|| {}).unwrap();
-        let train_set = Dataset::new(&p, &norm, &ep).unwrap();
-        let held_set = Dataset::new(&p, &norm, &held).unwrap();
+        let train_set = Dataset::new(&p, &norm, Target::ChannelGain, &ep).unwrap();
+        let held_set = Dataset::new(&p, &norm, Target::ChannelGain, &held).unwrap();
         let config = TrainConfig {
             seed,
             epochs: 3,

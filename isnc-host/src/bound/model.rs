@@ -5,9 +5,13 @@
 //! Target (DESIGN §3): the network output t is the **standardized natural log of the relative
 //! label**, t = (ln(sigma~^2 / ||h_be(q_e)||^2) - mean) / std, with mean and std of the training
 //! set fixed and stored with the weights; the paper's loss 1/2 |label - output|^2 is applied to t.
+//! The alternative [`Target::FirstOrder`] divides the label by the first-order error
+//! ||h||^2 r0 instead (`isnc_core::bound::first_order_ratio`).
 
 use crate::error::{Error, Result};
-use isnc_core::bound::{Normalization, RelativeBoundModel, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS};
+use isnc_core::bound::{
+    Normalization, Reference, RelativeBoundModel, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS,
+};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -16,6 +20,26 @@ pub const FORMAT: &str = "isnc-bound-float-v1";
 
 /// Layer widths of Fig. ChannelPredictModel: inputs, three hidden layers, one output.
 pub const WIDTHS: [usize; 5] = [INPUTS, HIDDEN1, HIDDEN2, HIDDEN3, 1];
+
+/// What the target is relative to (the file's name for [`Reference`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Target {
+    /// ln(label / ||h||^2), DESIGN §3 (the default).
+    ChannelGain,
+    /// ln(label / (||h||^2 r0)), r0 the first-order relative error (`first_order_ratio`).
+    FirstOrder,
+}
+
+impl Target {
+    /// The core's reference.
+    pub fn reference(self) -> Reference {
+        match self {
+            Target::ChannelGain => Reference::ChannelGain,
+            Target::FirstOrder => Reference::FirstOrder,
+        }
+    }
+}
 
 /// A fully connected layer y = W x + b, W stored by output row.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -78,9 +102,11 @@ pub struct FloatModel {
     pub offset: [f32; INPUTS],
     /// Input half-widths.
     pub scale: [f32; INPUTS],
-    /// Mean of ln(label / ||h||^2) over the training set.
+    /// What ln(label / reference) is relative to.
+    pub target: Target,
+    /// Mean of ln(label / reference) over the training set.
     pub target_mean: f32,
-    /// Standard deviation of ln(label / ||h||^2) over the training set.
+    /// Standard deviation of ln(label / reference) over the training set.
     pub target_std: f32,
     /// The four layers.
     pub layers: Vec<Dense>,
@@ -99,6 +125,7 @@ impl FloatModel {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         normalization: Normalization,
+        target: Target,
         target_mean: f32,
         target_std: f32,
         layers: Vec<Dense>,
@@ -109,6 +136,7 @@ impl FloatModel {
             format: FORMAT.to_string(),
             offset: normalization.offset,
             scale: normalization.scale,
+            target,
             target_mean,
             target_std,
             layers,
@@ -217,6 +245,10 @@ impl RelativeBoundModel<f64> for FloatModel {
     fn normalization(&self) -> &Normalization {
         // Set by `new` and `load`, the only constructors.
         self.normalization.as_ref().unwrap_or(&FALLBACK)
+    }
+
+    fn reference(&self) -> Reference {
+        self.target.reference()
     }
 
     fn log_ratio(&self, z: &[f64; INPUTS]) -> f64 {

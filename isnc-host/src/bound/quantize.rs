@@ -1,13 +1,15 @@
 //! Post-training quantization of the float model into the core's [`QuantizedNet`].
 //!
 //! * Inputs: z in [-1, 1] as int16 round(32767 z), s_0 = 1/32767 (see `isnc_core::bound`).
-//! * Activations: one calibrated scale per hidden neuron, s_l[i] = a_max[l][i] / 127 with a_max
+//! * Activations: int8 codes q = round(a / s) - 128 (zero point -128: a ReLU output uses all 256
+//!   codes), one calibrated scale per hidden neuron, s_l[i] = a_max[l][i] / 255 with a_max
 //!   the largest ReLU output over the training inputs (stored in the float model); a dead neuron
 //!   (a_max = 0) or a tiny one (below 1e-3 of its layer's largest) takes the layer's largest / 1000.
 //! * Weights: the input scales are folded into the weights, W'[o][i] = W[o][i] s_in[i], then int8
 //!   per output channel: s_w[o] = max_i |W'[o][i]| / 127, W_q = round(W' / s_w); so the accumulator
 //!   unit of output o is s_w[o] and acc s_w[o] = sum_i W[o][i] a[i] + b[o].
-//! * Biases in accumulator units: b_q[o] = round(b[o] / s_w[o]), accumulation in i32.
+//! * Biases in accumulator units: b_q[o] = round(b[o] / s_w[o]) (+ 128 sum_i W_q[o][i] for the
+//!   zero point of activation inputs), accumulation in i32.
 //! * Requantization: m[o] = s_w[o] / s_out[o] as mult 2^-shift, mult in [2^30, 2^31).
 //! * Output: ln ratio = mean + std s_w (w_q . a_3 + b_q).
 //!
@@ -17,7 +19,8 @@
 use super::model::{Dense, FloatModel};
 use crate::error::{Error, Result};
 use isnc_core::bound::{
-    Layer, Normalization, OutputLayer, QuantizedNet, Requant, INPUT_QMAX, QMAX,
+    Layer, Normalization, OutputLayer, QuantizedNet, Requant, ACT_LEVELS, ACT_ZERO, INPUT_QMAX,
+    QMAX,
 };
 
 /// m as mult 2^-shift with mult in [2^30, 2^31).
@@ -79,7 +82,7 @@ fn activation_scales(a_max: &[f32]) -> Vec<f64> {
     let floor = if top > 0.0 { top * 1e-3 } else { 1.0 };
     a_max
         .iter()
-        .map(|a| f64::from(*a).max(floor) / f64::from(QMAX))
+        .map(|a| f64::from(*a).max(floor) / f64::from(ACT_LEVELS))
         .collect()
 }
 
@@ -99,10 +102,22 @@ fn quantize_row<const I: usize>(row: &[f32], s_in: &[f64]) -> ([i8; I], f64) {
     (q, s_w)
 }
 
+/// Bias in accumulator units, with the activation zero point folded in when `zero_point`:
+/// sum_i W_q[i] (q_i - ACT_ZERO) = sum_i W_q[i] q_i - ACT_ZERO sum_i W_q[i].
+fn folded_bias<const I: usize>(b: f32, s_w: f64, q: &[i8; I], zero_point: bool) -> Result<i32> {
+    let fold: i32 = if zero_point {
+        -ACT_ZERO * q.iter().map(|w| i32::from(*w)).sum::<i32>()
+    } else {
+        0
+    };
+    Ok(bias(b, s_w)?.saturating_add(fold))
+}
+
 fn hidden<const I: usize, const O: usize>(
     d: &Dense,
     s_in: &[f64],
     s_out: &[f64],
+    zero_point: bool,
 ) -> Result<Layer<I, O>> {
     let mut layer = Layer {
         weights: [[0i8; I]; O],
@@ -112,7 +127,7 @@ fn hidden<const I: usize, const O: usize>(
     for (o, ((row, b), s_o)) in d.weights.iter().zip(&d.bias).zip(s_out).enumerate() {
         let (q, s_w) = quantize_row::<I>(row, s_in);
         layer.weights[o] = q;
-        layer.bias[o] = bias(*b, s_w)?;
+        layer.bias[o] = folded_bias(*b, s_w, &q, zero_point)?;
         layer.requant[o] = requant(s_w / s_o)?;
     }
     Ok(layer)
@@ -133,12 +148,13 @@ pub fn quantize(model: &FloatModel) -> Result<QuantizedNet> {
             offset: model.offset,
             scale: model.scale,
         },
-        layer1: hidden(&l[0], &s0, &s[0])?,
-        layer2: hidden(&l[1], &s[0], &s[1])?,
-        layer3: hidden(&l[2], &s[1], &s[2])?,
+        reference: model.target.reference(),
+        layer1: hidden(&l[0], &s0, &s[0], false)?,
+        layer2: hidden(&l[1], &s[0], &s[1], true)?,
+        layer3: hidden(&l[2], &s[1], &s[2], true)?,
         output: OutputLayer {
             weights,
-            bias: bias(l[3].bias[0], s_w)?,
+            bias: folded_bias(l[3].bias[0], s_w, &weights, true)?,
             scale: (f64::from(model.target_std) * s_w) as f32,
             offset: model.target_mean,
         },

@@ -9,11 +9,11 @@
 //! Learning rate: cosine decay from `learning_rate` at the first epoch to 1 % of it at the last.
 
 use super::data::{self, Episode, Stream};
-use super::model::{Dense, FloatModel, TrainingRecord, WIDTHS};
+use super::model::{Dense, FloatModel, Target, TrainingRecord, WIDTHS};
 use crate::error::{Error, Result};
 use candle_core::{Device, Tensor, Var};
 use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
-use isnc_core::bound::{features, predicted_gain, Normalization, INPUTS};
+use isnc_core::bound::{features, reference_value, Normalization, INPUTS};
 use isnc_core::params::Params;
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -50,24 +50,37 @@ impl Default for TrainConfig {
 pub struct Dataset {
     /// Normalized inputs z (as the core computes them).
     pub z: Vec<[f64; INPUTS]>,
-    /// ln(label / ||h_be(q_e)||^2).
+    /// ln(label / reference), the reference ||h_be(q_e)||^2 (times r0 for
+    /// [`Target::FirstOrder`]).
     pub log_ratio: Vec<f64>,
+    /// What the labels are relative to.
+    pub target: Target,
 }
 
 impl Dataset {
     /// Normalizes the episodes with `norm` (the core's [`features`]) and takes the log of the label
-    /// relative to ||h_be(q_e)||^2 = beta0^2 M / d^2.
-    pub fn new(params: &Params<f64>, norm: &Normalization, episodes: &[Episode]) -> Result<Self> {
+    /// relative to the `target` reference (||h_be(q_e)||^2 = beta0^2 M / d^2 by default).
+    pub fn new(
+        params: &Params<f64>,
+        norm: &Normalization,
+        target: Target,
+        episodes: &[Episode],
+    ) -> Result<Self> {
         let mut z = Vec::with_capacity(episodes.len());
         let mut log_ratio = Vec::with_capacity(episodes.len());
         for e in episodes {
             let f = features(norm, &e.q_e, &e.variances, &e.q_b)?;
-            let gain = predicted_gain(params, &e.q_e, &e.q_b)?;
-            // A label of 0 (all variances ~0) would be -inf: floor it at 1e-12 of the gain.
+            let reference =
+                reference_value(target.reference(), params, &e.q_e, &e.variances, &e.q_b)?;
+            // A label of 0 (all variances ~0) would be -inf: floor the ratio at 1e-12.
             z.push(f.z);
-            log_ratio.push((e.label / gain).max(1e-12).ln());
+            log_ratio.push((e.label / reference).max(1e-12).ln());
         }
-        Ok(Self { z, log_ratio })
+        Ok(Self {
+            z,
+            log_ratio,
+            target,
+        })
     }
 
     /// Number of samples.
@@ -273,6 +286,7 @@ pub fn train(
     record.seed = config.seed;
     let uncalibrated = FloatModel::new(
         *norm,
+        train.target,
         mean as f32,
         std as f32,
         layers,

@@ -7,7 +7,7 @@
 
 use crate::bound::data::{episodes, Domain, Stream};
 use crate::bound::evaluation::evaluate;
-use crate::bound::model::TrainingRecord;
+use crate::bound::model::{Target, TrainingRecord};
 use crate::bound::training::{train, Dataset, TrainConfig};
 use crate::bound::{curve, export, quantize, workspace_root};
 use crate::error::{Error, Result};
@@ -42,6 +42,9 @@ pub struct TrainArgs {
     /// Decoupled weight decay of Adam (AdamW); 0 is plain Adam.
     #[arg(long, default_value_t = TrainConfig::default().weight_decay)]
     pub weight_decay: f64,
+    /// What the regressed ratio is relative to: `channel-gain` (DESIGN §3) or `first-order`.
+    #[arg(long, value_enum, default_value_t = Target::ChannelGain)]
+    pub target: Target,
     /// Seed of data, initialization and shuffling.
     #[arg(long, default_value_t = TrainConfig::default().seed)]
     pub seed: u64,
@@ -120,8 +123,8 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         "data: {} + {} episodes x J = {} in {data_s:.1} s",
         args.episodes, args.heldout, args.draws
     );
-    let train_set = Dataset::new(&params, &norm, &train_eps)?;
-    let held_set = Dataset::new(&params, &norm, &held_eps)?;
+    let train_set = Dataset::new(&params, &norm, args.target, &train_eps)?;
+    let held_set = Dataset::new(&params, &norm, args.target, &held_eps)?;
 
     let config = TrainConfig {
         seed: args.seed,
