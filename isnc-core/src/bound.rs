@@ -306,8 +306,8 @@ impl QuantizedNet {
     }
 }
 
-/// round(32767 z) for z in [-1, 1] (the input scale s_in = 1/32767).
-fn quantize_input<T: Real>(z: T) -> i16 {
+/// The int16 code round(32767 z) of a normalized input z in [-1, 1] (input scale 1/32767).
+pub fn quantize_input<T: Real>(z: T) -> i16 {
     let m = T::lit(f64::from(INPUT_QMAX));
     (z * m).round().clamp(-m, m).to_f64() as i16
 }

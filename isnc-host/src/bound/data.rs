@@ -123,6 +123,28 @@ pub fn label(
     Ok(worst)
 }
 
+/// The DNN input of an episode, the first draws of its stream: q_b, q_e uniform in the box, then the
+/// variances uniform in [0, var_max]. Returns (variances, q_e, q_b).
+fn draw_inputs(domain: &Domain, r: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    let q_b = domain.uniform_point(r);
+    let q_e = domain.uniform_point(r);
+    let variances = Vector3::from_fn(|_, _| r.gen_range(0.0..domain.var_max));
+    (variances, q_e, q_b)
+}
+
+/// The inputs (variances, q_e, q_b) of episodes 0..count of `stream`, without their labels (the
+/// same values as [`episodes`] gives, at no channel evaluation: the int8 calibration set).
+pub fn inputs(
+    domain: &Domain,
+    seed: u64,
+    stream: Stream,
+    count: usize,
+) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+    (0..count as u64)
+        .map(|i| draw_inputs(domain, &mut rng(seed, stream, i)))
+        .collect()
+}
+
 /// Episode `index` of `stream` with `draws` = J predictions.
 pub fn episode(
     domain: &Domain,
@@ -132,9 +154,7 @@ pub fn episode(
     draws: usize,
 ) -> Result<Episode> {
     let mut r = rng(seed, stream, index);
-    let q_b = domain.uniform_point(&mut r);
-    let q_e = domain.uniform_point(&mut r);
-    let variances = Vector3::from_fn(|_, _| r.gen_range(0.0..domain.var_max));
+    let (variances, q_e, q_b) = draw_inputs(domain, &mut r);
     let errors: Vec<Vector3<f64>> = (0..draws)
         .map(|_| position_error(&mut r, &variances))
         .collect();
@@ -223,6 +243,10 @@ mod tests {
             .map(|i| episode(&domain, 5, Stream::Train, i, 20).unwrap())
             .collect();
         assert_eq!(a, b);
+        let inp = inputs(&domain, 5, Stream::Train, 64);
+        for (e, (v, qe, qb)) in a.iter().zip(&inp) {
+            assert_eq!((e.variances, e.q_e, e.q_b), (*v, *qe, *qb));
+        }
         let c = episodes(&domain, 5, Stream::HeldOut, 64, 20, &|| {}).unwrap();
         assert_ne!(a[0], c[0]);
         for e in &a {

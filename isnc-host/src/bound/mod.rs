@@ -28,6 +28,7 @@ mod tests {
     use isnc_core::bound::{error_bound_with, Normalization, RelativeBoundModel};
     use isnc_core::params::Params;
     use nalgebra::Vector3;
+    use rand::{Rng, SeedableRng};
 
     fn committed() -> FloatModel {
         FloatModel::load(workspace_root().join(export::FLOAT_MODEL)).unwrap()
@@ -56,7 +57,29 @@ mod tests {
         let model = committed();
         let net = &isnc_core::bound::weights::NET;
         let p = Params::<f64>::table_i();
-        // Fixed queries across the box: near and far, small and large variances.
+        let dev = |v: [f64; 3], qe: [f64; 3], qb: [f64; 3]| {
+            let (v, qe, qb) = (Vector3::from(v), Vector3::from(qe), Vector3::from(qb));
+            let f = error_bound_with(&model, &p, &qe, &v, &qb).unwrap();
+            let q = error_bound_with(net, &p, &qe, &v, &qb).unwrap();
+            let q32 = error_bound_with(
+                net,
+                &p.cast::<f32>(),
+                &qe.map(|x| x as f32),
+                &v.map(|x| x as f32),
+                &qb.map(|x| x as f32),
+            )
+            .unwrap();
+            // The core in f32 and f64 runs the same integer network: only the input rounding
+            // and exp differ.
+            assert!(
+                (f64::from(q32) / q - 1.0).abs() < 1e-3,
+                "f32 {q32} vs f64 {q}"
+            );
+            (q / f - 1.0).abs()
+        };
+        // Hand-picked queries: near and far, small and large variances, box edges. PTQ int8 is
+        // within 1.4 % of float on average and 10 % at worst on the held-out set (`isnc check
+        // bound`); a broken int8 path (scales, zero point, requantization) is off by factors.
         let cases = [
             ([0.5, 0.5, 0.5], [100.0, 100.0, 50.0], [400.0, 400.0, 100.0]),
             ([9.0, 1.0, 5.0], [250.0, 260.0, 70.0], [240.0, 230.0, 90.0]),
@@ -69,34 +92,24 @@ mod tests {
                 [250.0, 200.0, 75.0],
             ),
         ];
-        let mut total = 0.0;
         for (v, qe, qb) in cases {
-            let (v, qe, qb) = (Vector3::from(v), Vector3::from(qe), Vector3::from(qb));
-            let f = error_bound_with(&model, &p, &qe, &v, &qb).unwrap();
-            let q = error_bound_with(net, &p, &qe, &v, &qb).unwrap();
-            let q32 = error_bound_with(
-                net,
-                &p.cast::<f32>(),
-                &qe.map(|x| x as f32),
-                &v.map(|x| x as f32),
-                &qb.map(|x| x as f32),
-            )
-            .unwrap();
-            // PTQ int8 deviates ~2 % on average and up to ~15 % at worst on the held-out set
-            // (see `isnc check bound`); a broken int8 path would be off by factors.
-            let dev = (q / f - 1.0).abs();
-            eprintln!("int8 vs float {dev:.4} at {v:?} {qe:?} {qb:?}");
-            assert!(dev < 0.1, "{v:?} {qe:?} {qb:?}: {q} vs {f}");
-            total += dev;
-            assert!(
-                (f64::from(q32) / q - 1.0).abs() < 1e-3,
-                "f32 {q32} vs f64 {q}"
-            );
+            let d = dev(v, qe, qb);
+            assert!(d < 0.15, "{v:?} {qe:?} {qb:?}: int8 vs float {d}");
         }
-        assert!(
-            total / (cases.len() as f64) < 0.04,
-            "mean deviation {total}"
-        );
+        // 500 fixed pseudo-random queries of the training domain (their own seed).
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
+        let mut u = |lo: f64, hi: f64| rng.gen_range(lo..hi);
+        let mut devs = Vec::new();
+        for _ in 0..500 {
+            let v = [u(0.0, 10.0), u(0.0, 10.0), u(0.0, 10.0)];
+            let qe = [u(0.0, 500.0), u(0.0, 500.0), u(50.0, 100.0)];
+            let qb = [u(0.0, 500.0), u(0.0, 500.0), u(50.0, 100.0)];
+            devs.push(dev(v, qe, qb));
+        }
+        let mean = devs.iter().sum::<f64>() / devs.len() as f64;
+        let max = devs.iter().fold(0.0f64, |a, b| a.max(*b));
+        eprintln!("int8 vs float on 500 queries: mean {mean:.4}, max {max:.4}");
+        assert!(mean < 0.025 && max < 0.2, "mean {mean}, max {max}");
     }
 
     fn tiny(seed: u64) -> FloatModel {

@@ -5,23 +5,33 @@
 //!   codes), one calibrated scale per hidden neuron, s_l[i] = a_max[l][i] / 255 with a_max
 //!   the largest ReLU output over the training inputs (stored in the float model); a dead neuron
 //!   (a_max = 0) or a tiny one (below 1e-3 of its layer's largest) takes the layer's largest / 1000.
-//! * Weights: the input scales are folded into the weights, W'[o][i] = W[o][i] s_in[i], then int8
-//!   per output channel: s_w[o] = max_i |W'[o][i]| / 127, W_q = round(W' / s_w); so the accumulator
-//!   unit of output o is s_w[o] and acc s_w[o] = sum_i W[o][i] a[i] + b[o].
-//! * Biases in accumulator units: b_q[o] = round(b[o] / s_w[o]) (+ 128 sum_i W_q[o][i] for the
-//!   zero point of activation inputs), accumulation in i32.
+//! * Weights: the input scales are folded in, W'[o][i] = W[o][i] s_in[i] (the code-space weights
+//!   acting on c_i = q_i + 128, or on the int16 input code), then int8 per output channel with
+//!   s_w[o] = max_i |W'[o][i]| / 127. The rounding is error-compensating (GPTQ, Frantar et al.
+//!   2023): the codes are chosen one input at a time and the rounding error of input i is spread
+//!   over the not yet rounded inputs j > i along the upper Cholesky factor of H^-1, H = E[c c^T]
+//!   over the calibration set (+1 % damping), which minimizes E|(W' - s_w W_q) c|^2 far better than
+//!   nearest rounding. The calibration inputs c are those the int8 layer actually sees (the
+//!   quantized upstream layers).
+//! * Biases in accumulator units, with bias correction: b_eff[o] = b[o] + E[W a_float - s_w W_q c]
+//!   (the float layer's output minus the int8 one, averaged over the calibration set), then
+//!   b_q[o] = round(b_eff[o] / s_w[o]) + 128 sum_i W_q[o][i] (the zero point of activation inputs).
+//!   Accumulation in i32.
 //! * Requantization: m[o] = s_w[o] / s_out[o] as mult 2^-shift, mult in [2^30, 2^31).
-//! * Output: ln ratio = mean + std s_w (w_q . a_3 + b_q).
+//! * Output: ln ratio = mean + std s_w (w_q . c + b_q).
 //!
-//! The mapping is a pure function of the float model, so the committed weights can be checked
-//! against the committed float model.
+//! The calibration set is the float model's training inputs, regenerated from its seed (inputs
+//! only, no labels: [`super::data::inputs`]), so the mapping is a pure function of the model file
+//! and the committed weights can be checked against the committed float model.
 
+use super::data::{inputs, Domain, Stream};
 use super::model::{Dense, FloatModel};
 use crate::error::{Error, Result};
 use isnc_core::bound::{
-    Layer, Normalization, OutputLayer, QuantizedNet, Requant, ACT_LEVELS, ACT_ZERO, INPUT_QMAX,
-    QMAX,
+    features, quantize_input, Layer, Normalization, OutputLayer, QuantizedNet, Requant, ACT_LEVELS,
+    ACT_ZERO, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS, INPUT_QMAX, QMAX,
 };
+use nalgebra::{Cholesky, DMatrix, DVector, Vector3};
 
 /// m as mult 2^-shift with mult in [2^30, 2^31).
 pub fn requant(m: f64) -> Result<Requant> {
@@ -62,21 +72,17 @@ fn max_abs(w: impl IntoIterator<Item = f64>) -> f64 {
     w.into_iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
-fn quantize_weight(w: f64, s: f64) -> i8 {
-    (w / s).round().clamp(-f64::from(QMAX), f64::from(QMAX)) as i8
-}
-
-fn bias(b: f32, s: f64) -> Result<i32> {
-    let q = (f64::from(b) / s).round();
-    if q.abs() >= f64::from(1 << 30) {
+fn bias(b: f64) -> Result<i32> {
+    let q = b.round();
+    if !q.is_finite() || q.abs() >= f64::from(1 << 30) {
         return Err(Error::Model {
-            message: format!("bias {b} overflows the accumulator scale"),
+            message: format!("bias {b} (accumulator units) overflows the accumulator"),
         });
     }
     Ok(q as i32)
 }
 
-/// Per-neuron activation scales a_max / 127 (see the module docs for dead and tiny neurons).
+/// Per-neuron activation scales a_max / 255 (see the module docs for dead and tiny neurons).
 fn activation_scales(a_max: &[f32]) -> Vec<f64> {
     let top = max_abs(a_max.iter().map(|a| f64::from(*a)));
     let floor = if top > 0.0 { top * 1e-3 } else { 1.0 };
@@ -86,76 +92,194 @@ fn activation_scales(a_max: &[f32]) -> Vec<f64> {
         .collect()
 }
 
-/// Row o of W' = W diag(s_in), its int8 codes and scale.
-fn quantize_row<const I: usize>(row: &[f32], s_in: &[f64]) -> ([i8; I], f64) {
-    let folded: Vec<f64> = row
+/// The upper Cholesky factor U of H^-1 (H^-1 = U^T U), H = E[c c^T] + 1 % of its mean diagonal.
+fn inverse_hessian_factor(c: &[Vec<f64>], dim: usize) -> Result<DMatrix<f64>> {
+    let mut h = DMatrix::<f64>::zeros(dim, dim);
+    for x in c {
+        let v = DVector::from_column_slice(x);
+        h.ger(1.0, &v, &v, 1.0);
+    }
+    h /= c.len().max(1) as f64;
+    let mean_diag = h.diagonal().mean();
+    let damp = if mean_diag > 0.0 {
+        0.01 * mean_diag
+    } else {
+        1.0
+    };
+    for i in 0..dim {
+        h[(i, i)] += damp;
+    }
+    let singular = || Error::Model {
+        message: "calibration Hessian is singular".into(),
+    };
+    let hinv = h.try_inverse().ok_or_else(singular)?;
+    let hinv = (&hinv + hinv.transpose()) * 0.5;
+    Ok(Cholesky::new(hinv).ok_or_else(singular)?.l().transpose())
+}
+
+/// One output row: GPTQ codes of W' = row diag(s_in) with the factor `u`, the scale s_w, and the
+/// corrected bias in accumulator units (without the zero-point fold).
+struct Row<const I: usize> {
+    codes: [i8; I],
+    scale: f64,
+    bias: f64,
+}
+
+fn quantize_row<const I: usize>(
+    row: &[f32],
+    b: f32,
+    s_in: &[f64],
+    u: &DMatrix<f64>,
+    c: &[Vec<f64>],
+    a: &[Vec<f64>],
+) -> Row<I> {
+    let mut w: Vec<f64> = row
         .iter()
         .zip(s_in)
         .map(|(w, s)| f64::from(*w) * s)
         .collect();
-    let m = max_abs(folded.iter().copied());
+    let m = max_abs(w.iter().copied());
     let s_w = if m > 0.0 { m / f64::from(QMAX) } else { 1.0 };
-    let mut q = [0i8; I];
-    for (qi, w) in q.iter_mut().zip(&folded) {
-        *qi = quantize_weight(*w, s_w);
+    let mut codes = [0i8; I];
+    for i in 0..I {
+        let q = (w[i] / s_w)
+            .round()
+            .clamp(-f64::from(QMAX), f64::from(QMAX));
+        codes[i] = q as i8;
+        let err = (w[i] - q * s_w) / u[(i, i)];
+        for j in i + 1..I {
+            w[j] -= err * u[(i, j)];
+        }
     }
-    (q, s_w)
+    // Bias correction: the float pre-activation minus the int8 one, averaged.
+    let mut shift = 0.0;
+    for (cn, an) in c.iter().zip(a) {
+        let float: f64 = row.iter().zip(an).map(|(w, x)| f64::from(*w) * x).sum();
+        let int: f64 = codes.iter().zip(cn).map(|(q, x)| f64::from(*q) * x).sum();
+        shift += float - s_w * int;
+    }
+    let shift = shift / c.len().max(1) as f64;
+    Row {
+        codes,
+        scale: s_w,
+        bias: (f64::from(b) + shift) / s_w,
+    }
 }
 
-/// Bias in accumulator units, with the activation zero point folded in when `zero_point`:
-/// sum_i W_q[i] (q_i - ACT_ZERO) = sum_i W_q[i] q_i - ACT_ZERO sum_i W_q[i].
-fn folded_bias<const I: usize>(b: f32, s_w: f64, q: &[i8; I], zero_point: bool) -> Result<i32> {
-    let fold: i32 = if zero_point {
-        -ACT_ZERO * q.iter().map(|w| i32::from(*w)).sum::<i32>()
+/// The zero-point fold -ACT_ZERO sum_i W_q[i] for activation inputs.
+fn fold<const I: usize>(codes: &[i8; I], zero_point: bool) -> i32 {
+    if zero_point {
+        -ACT_ZERO * codes.iter().map(|w| i32::from(*w)).sum::<i32>()
     } else {
         0
-    };
-    Ok(bias(b, s_w)?.saturating_add(fold))
+    }
 }
 
+/// A hidden layer from its float weights, input scales, calibrated output scales, the code-space
+/// calibration inputs `c` and the float inputs `a` of the same samples.
 fn hidden<const I: usize, const O: usize>(
     d: &Dense,
     s_in: &[f64],
     s_out: &[f64],
+    c: &[Vec<f64>],
+    a: &[Vec<f64>],
     zero_point: bool,
 ) -> Result<Layer<I, O>> {
+    let u = inverse_hessian_factor(c, I)?;
     let mut layer = Layer {
         weights: [[0i8; I]; O],
         bias: [0i32; O],
         requant: [Requant { mult: 0, shift: 1 }; O],
     };
     for (o, ((row, b), s_o)) in d.weights.iter().zip(&d.bias).zip(s_out).enumerate() {
-        let (q, s_w) = quantize_row::<I>(row, s_in);
-        layer.weights[o] = q;
-        layer.bias[o] = folded_bias(*b, s_w, &q, zero_point)?;
-        layer.requant[o] = requant(s_w / s_o)?;
+        let r = quantize_row::<I>(row, *b, s_in, &u, c, a);
+        layer.weights[o] = r.codes;
+        layer.bias[o] = bias(r.bias)?.saturating_add(fold(&r.codes, zero_point));
+        layer.requant[o] = requant(r.scale / s_o)?;
     }
     Ok(layer)
 }
 
-/// The int8 network of `model`.
+/// The float model's training inputs, normalized: the calibration set.
+pub fn calibration_set(model: &FloatModel) -> Result<Vec<[f64; INPUTS]>> {
+    let norm = Normalization {
+        offset: model.offset,
+        scale: model.scale,
+    };
+    let corner = |sign: f32| {
+        Vector3::from_fn(|i, _| f64::from(model.offset[3 + i] + sign * model.scale[3 + i]))
+    };
+    let domain = Domain {
+        q_min: corner(-1.0),
+        q_max: corner(1.0),
+        var_max: f64::from(norm.var_max()),
+        beta0: 1.0, // no channel is evaluated
+    };
+    let t = &model.training;
+    inputs(&domain, t.seed, Stream::Train, t.episodes)
+        .iter()
+        .map(|(v, qe, qb)| Ok(features(&norm, qe, v, qb)?.z))
+        .collect()
+}
+
+/// The int8 network of `model`, calibrated on its training inputs ([`calibration_set`]).
 pub fn quantize(model: &FloatModel) -> Result<QuantizedNet> {
-    let s0 = vec![1.0 / f64::from(INPUT_QMAX); isnc_core::bound::INPUTS];
+    let zs = calibration_set(model)?;
+    quantize_with(model, &zs)
+}
+
+/// The int8 network of `model`, calibrated on the normalized inputs `zs`.
+pub fn quantize_with(model: &FloatModel, zs: &[[f64; INPUTS]]) -> Result<QuantizedNet> {
+    if zs.is_empty() {
+        return Err(Error::Model {
+            message: "empty calibration set".into(),
+        });
+    }
+    let s0 = vec![1.0 / f64::from(INPUT_QMAX); INPUTS];
     let s: Vec<Vec<f64>> = model
         .activation_max
         .iter()
         .map(|a| activation_scales(a))
         .collect();
     let l = &model.layers;
-    let (weights, s_w) = quantize_row::<{ isnc_core::bound::HIDDEN3 }>(&l[3].weights[0], &s[2]);
+    // Float activations of every layer (the targets) and the int8 codes as the core computes them.
+    let float: Vec<[Vec<f64>; 3]> = zs.iter().map(|z| model.forward(z).0).collect();
+    let x0: Vec<[i16; INPUTS]> = zs.iter().map(|z| z.map(quantize_input)).collect();
+    let codes = |x: &[i16]| x.iter().map(|q| f64::from(*q)).collect::<Vec<_>>();
+    let shifted = |x: &[i8]| {
+        x.iter()
+            .map(|q| f64::from(i32::from(*q) - ACT_ZERO))
+            .collect::<Vec<_>>()
+    };
+    let c0: Vec<Vec<f64>> = x0.iter().map(|x| codes(x)).collect();
+    let a0: Vec<Vec<f64>> = zs.iter().map(|z| z.to_vec()).collect();
+    let layer1: Layer<INPUTS, HIDDEN1> = hidden(&l[0], &s0, &s[0], &c0, &a0, false)?;
+    let x1: Vec<[i8; HIDDEN1]> = x0.iter().map(|x| layer1.forward(x)).collect();
+    let c1: Vec<Vec<f64>> = x1.iter().map(|x| shifted(x)).collect();
+    let a1: Vec<Vec<f64>> = float.iter().map(|f| f[0].clone()).collect();
+    let layer2: Layer<HIDDEN1, HIDDEN2> = hidden(&l[1], &s[0], &s[1], &c1, &a1, true)?;
+    let x2: Vec<[i8; HIDDEN2]> = x1.iter().map(|x| layer2.forward(x)).collect();
+    let c2: Vec<Vec<f64>> = x2.iter().map(|x| shifted(x)).collect();
+    let a2: Vec<Vec<f64>> = float.iter().map(|f| f[1].clone()).collect();
+    let layer3: Layer<HIDDEN2, HIDDEN3> = hidden(&l[2], &s[1], &s[2], &c2, &a2, true)?;
+    let x3: Vec<[i8; HIDDEN3]> = x2.iter().map(|x| layer3.forward(x)).collect();
+    let c3: Vec<Vec<f64>> = x3.iter().map(|x| shifted(x)).collect();
+    let a3: Vec<Vec<f64>> = float.iter().map(|f| f[2].clone()).collect();
+    let u = inverse_hessian_factor(&c3, HIDDEN3)?;
+    let out = quantize_row::<HIDDEN3>(&l[3].weights[0], l[3].bias[0], &s[2], &u, &c3, &a3);
     Ok(QuantizedNet {
         normalization: Normalization {
             offset: model.offset,
             scale: model.scale,
         },
         reference: model.target.reference(),
-        layer1: hidden(&l[0], &s0, &s[0], false)?,
-        layer2: hidden(&l[1], &s[0], &s[1], true)?,
-        layer3: hidden(&l[2], &s[1], &s[2], true)?,
+        layer1,
+        layer2,
+        layer3,
         output: OutputLayer {
-            weights,
-            bias: folded_bias(l[3].bias[0], s_w, &weights, true)?,
-            scale: (f64::from(model.target_std) * s_w) as f32,
+            weights: out.codes,
+            bias: bias(out.bias)?.saturating_add(fold(&out.codes, true)),
+            scale: (f64::from(model.target_std) * out.scale) as f32,
             offset: model.target_mean,
         },
     })
