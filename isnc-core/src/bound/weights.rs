@@ -5,7 +5,8 @@
 //! The int8 quantization is a pure function of the float model; the isnc-host test
 //! `committed_weights_match_the_committed_float_model` fails when this file is stale.
 //!
-//! Float model: seed 1, 10000 episodes x J = 1000, 400 epochs, batch 64, Adam lr 0.002, weight decay 0.
+//! Float model: seed 1, 10000 episodes x J = 1000, 400 epochs, batch 64, Adam lr 0.002, weight decay 0,
+//! activation noise 0 int8 steps (the `isnc train` options that reproduce it).
 //! Target: ln(label / reference), reference ChannelGain, standardized (mean -3.548154, std 1.4820285).
 
 use super::{Layer, Normalization, OutputLayer, QuantizedNet, Reference, Requant};

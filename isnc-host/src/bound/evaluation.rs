@@ -39,6 +39,8 @@ pub struct Evaluation {
     pub coverage_int8: f64,
     /// Coverage with the bound evaluated at the prediction (int8, as on board).
     pub coverage_deployed_int8: f64,
+    /// Index of the episode with the largest int8 vs float deviation.
+    pub worst_episode: usize,
 }
 
 struct PerEpisode {
@@ -113,5 +115,10 @@ pub fn evaluate(
         coverage_float: per.iter().map(|p| p.cov_f).sum::<usize>() as f64 / draws,
         coverage_int8: per.iter().map(|p| p.cov_q).sum::<usize>() as f64 / draws,
         coverage_deployed_int8: per.iter().map(|p| p.cov_dep).sum::<usize>() as f64 / deployed,
+        worst_episode: per
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.dev.total_cmp(&b.1.dev))
+            .map_or(0, |(i, _)| i),
     })
 }

@@ -54,8 +54,13 @@ pub fn rust_source(model: &FloatModel, net: &QuantizedNet) -> String {
     );
     let _ = writeln!(
         s,
-        "//! Float model: seed {}, {} episodes x J = {}, {} epochs, batch {}, Adam lr {}, weight decay {}.",
+        "//! Float model: seed {}, {} episodes x J = {}, {} epochs, batch {}, Adam lr {}, weight decay {},",
         t.seed, t.episodes, t.draws, t.epochs, t.batch, t.learning_rate, t.weight_decay
+    );
+    let _ = writeln!(
+        s,
+        "//! activation noise {} int8 steps (the `isnc train` options that reproduce it).",
+        t.activation_noise
     );
     let _ = writeln!(
         s,

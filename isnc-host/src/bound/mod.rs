@@ -112,7 +112,7 @@ mod tests {
         assert!(mean < 0.025 && max < 0.2, "mean {mean}, max {max}");
     }
 
-    fn tiny(seed: u64) -> FloatModel {
+    fn tiny(seed: u64, activation_noise: f64) -> FloatModel {
         let p = Params::<f64>::table_i();
         let domain = Domain::paper(&p);
         let norm = Normalization::for_domain(domain.var_max, &p.q_min, &p.q_max);
@@ -126,6 +126,7 @@ mod tests {
             batch: 16,
             learning_rate: 1e-3,
             weight_decay: 0.0,
+            activation_noise,
         };
         let record = TrainingRecord {
             seed,
@@ -135,6 +136,7 @@ mod tests {
             batch: 0,
             learning_rate: 0.0,
             weight_decay: 0.0,
+            activation_noise: 0.0,
             final_train_loss: 0.0,
             final_heldout_loss: 0.0,
         };
@@ -152,11 +154,15 @@ mod tests {
 
     #[test]
     fn training_is_deterministic_from_the_seed() {
-        let a = tiny(7);
-        let b = tiny(7);
+        let a = tiny(7, 0.0);
+        let b = tiny(7, 0.0);
         assert_eq!(a, b);
-        let c = tiny(8);
+        let c = tiny(8, 0.0);
         assert_ne!(a.layers, c.layers);
+        // Quantization-noise injection draws from its own seeded stream: still reproducible.
+        let n1 = tiny(7, 4.0);
+        assert_eq!(n1, tiny(7, 4.0));
+        assert_ne!(n1.layers, a.layers);
         // Training moved the weights and the losses are finite.
         assert!(a.training.final_train_loss.is_finite());
         // The tiny model quantizes, and round-trips through the file format.

@@ -87,6 +87,8 @@ pub struct TrainingRecord {
     pub learning_rate: f64,
     /// Decoupled weight decay (0: plain Adam).
     pub weight_decay: f64,
+    /// Quantization-noise injection during training, in int8 steps (0: off).
+    pub activation_noise: f64,
     /// Mean training loss of the last epoch (on t).
     pub final_train_loss: f64,
     /// Loss on the held-out set after the last epoch (on t).

@@ -13,7 +13,7 @@ use super::model::{Dense, FloatModel, Target, TrainingRecord, WIDTHS};
 use crate::error::{Error, Result};
 use candle_core::{Device, Tensor, Var};
 use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
-use isnc_core::bound::{features, reference_value, Normalization, INPUTS};
+use isnc_core::bound::{features, reference_value, Normalization, ACT_LEVELS, INPUTS};
 use isnc_core::params::Params;
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -31,6 +31,9 @@ pub struct TrainConfig {
     pub learning_rate: f64,
     /// Decoupled weight decay (AdamW); 0 is plain Adam.
     pub weight_decay: f64,
+    /// Quantization-noise injection: hidden activations get this many int8 rounding steps of
+    /// uniform noise during training (0: off).
+    pub activation_noise: f64,
 }
 
 impl Default for TrainConfig {
@@ -41,6 +44,7 @@ impl Default for TrainConfig {
             batch: 64,
             learning_rate: 2e-3,
             weight_decay: 0.0,
+            activation_noise: 0.0,
         }
     }
 }
@@ -147,12 +151,31 @@ impl Net {
     }
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        self.forward_noisy(x, 0.0, None)
+    }
+
+    /// The forward pass; with `noise` > 0 every hidden ReLU output a gets `noise` times the int8
+    /// rounding error it will see on board: a + noise (a_max / 255) U(-1/2, 1/2), a_max the
+    /// neuron's largest output in the batch (no gradient through the noise).
+    fn forward_noisy(
+        &self,
+        x: &Tensor,
+        noise: f64,
+        mut rng: Option<&mut rand_chacha::ChaCha8Rng>,
+    ) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         for (l, (w, b)) in self.layers.iter().enumerate() {
             let lin = Linear::new(w.as_tensor().clone(), Some(b.as_tensor().clone()));
             h = lin.forward(&h)?;
             if l < 3 {
                 h = h.relu()?;
+                if let (true, Some(r)) = (noise > 0.0, rng.as_deref_mut()) {
+                    let (rows, cols) = h.dims2()?;
+                    let step = (h.max_keepdim(0)?.detach() * (noise / f64::from(ACT_LEVELS)))?;
+                    let u: Vec<f32> = (0..rows * cols).map(|_| r.gen_range(-0.5..0.5)).collect();
+                    let u = Tensor::from_vec(u, (rows, cols), h.device())?;
+                    h = (h + u.broadcast_mul(&step)?)?;
+                }
             }
         }
         Ok(h)
@@ -234,6 +257,7 @@ pub fn train(
         },
     )
     .map_err(candle)?;
+    let mut noise_rng = data::rng(config.seed, Stream::Training, 1);
     let mut order: Vec<u32> = (0..train.len() as u32).collect();
     let mut curve = Vec::with_capacity(config.epochs);
     for epoch in 0..config.epochs {
@@ -250,7 +274,10 @@ pub fn train(
             let idx = Tensor::from_slice(chunk, chunk.len(), &device).map_err(candle)?;
             let xb = x.index_select(&idx, 0).map_err(candle)?;
             let tb = t.index_select(&idx, 0).map_err(candle)?;
-            let l = loss(&net.forward(&xb).map_err(candle)?, &tb).map_err(candle)?;
+            let out = net
+                .forward_noisy(&xb, config.activation_noise, Some(&mut noise_rng))
+                .map_err(candle)?;
+            let l = loss(&out, &tb).map_err(candle)?;
             opt.backward_step(&l).map_err(candle)?;
             sum += f64::from(l.to_scalar::<f32>().map_err(candle)?) * chunk.len() as f64;
         }
@@ -283,6 +310,7 @@ pub fn train(
     record.batch = config.batch;
     record.learning_rate = config.learning_rate;
     record.weight_decay = config.weight_decay;
+    record.activation_noise = config.activation_noise;
     record.seed = config.seed;
     let uncalibrated = FloatModel::new(
         *norm,

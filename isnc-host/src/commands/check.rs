@@ -95,6 +95,16 @@ fn bound(args: &BoundArgs) -> Result<ExitCode> {
         100.0 * e.under_label_float,
         e.coverage_deployed_int8
     );
+    if let Some(w) = held.get(e.worst_episode) {
+        eprintln!(
+            "largest int8 vs float deviation at episode {}: d = {:.1} m, variances {:.2?}, q_e {:.1?}, q_b {:.1?}",
+            e.worst_episode,
+            (w.q_e - w.q_b).norm(),
+            w.variances.as_slice(),
+            w.q_e.as_slice(),
+            w.q_b.as_slice()
+        );
+    }
     let ok = e.int8_vs_float_max_rel <= 0.02 && e.coverage_float >= 0.99 && e.coverage_int8 >= 0.99;
     if !ok {
         eprintln!("check bound: target missed (int8 within 2 % of float, coverage >= 0.99)");

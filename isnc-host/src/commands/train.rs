@@ -45,6 +45,10 @@ pub struct TrainArgs {
     /// What the regressed ratio is relative to: `channel-gain` (DESIGN §3) or `first-order`.
     #[arg(long, value_enum, default_value_t = Target::ChannelGain)]
     pub target: Target,
+    /// Quantization-noise injection: uniform noise of this many int8 steps on the hidden
+    /// activations during training (0: off).
+    #[arg(long, default_value_t = TrainConfig::default().activation_noise)]
+    pub activation_noise: f64,
     /// Seed of data, initialization and shuffling.
     #[arg(long, default_value_t = TrainConfig::default().seed)]
     pub seed: u64,
@@ -132,6 +136,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         batch: args.batch,
         learning_rate: args.lr,
         weight_decay: args.weight_decay,
+        activation_noise: args.activation_noise,
     };
     let record = TrainingRecord {
         seed: args.seed,
@@ -141,6 +146,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         batch: args.batch,
         learning_rate: args.lr,
         weight_decay: args.weight_decay,
+        activation_noise: args.activation_noise,
         final_train_loss: f64::NAN,
         final_heldout_loss: f64::NAN,
     };
