@@ -1,10 +1,10 @@
 //! Training data of the error-bound DNN (Section III-B, eq. TrainingData).
 //!
-//! Episode i: the I-UAV q_b^i and the E-UAV q_e^i uniform in the flight box [q_min, q_max], the
-//! position variances (sigma_x^2, sigma_y^2, sigma_z^2) uniform in [0, var_max] (the paper: 10 m^2),
-//! J imperfect predictions q^_e^{ij} = q_e^i + v^{ij}, v^{ij} ~ N(0, diag(sigma^2)). With
-//! h^i = h_be(q_e^i) (eq. EffectiveChannel) and h^^{ij} = h_be(q^_e^{ij}) (eq. PredictedChannel),
-//! both `isnc_core::channel::los` from q_b^i, the label is
+//! Episode i: the I-UAV q_b^i and the E-UAV q_e^i uniform in the flight box \[q_min, q_max\], the
+//! position variances (sigma_x^2, sigma_y^2, sigma_z^2) uniform in \[0, var_max\] (the paper: 10
+//! m^2), J imperfect predictions q^_e^{ij} = q_e^i + v^{ij}, v^{ij} ~ N(0, diag(sigma^2)). With h^i
+//! = h_be(q_e^i) (eq. EffectiveChannel) and h^^{ij} = h_be(q^_e^{ij}) (eq. PredictedChannel), both
+//! `isnc_core::channel::los` from q_b^i, the label is
 //!
 //! ```text
 //! sigma~^2_i = max_j || h^i - h^^{ij} ||^2.
@@ -52,14 +52,14 @@ pub struct Domain {
     pub q_min: Vector3<f64>,
     /// Upper corner of the flight box (m).
     pub q_max: Vector3<f64>,
-    /// Variances are uniform in [0, var_max] (m^2).
+    /// Variances are uniform in \[0, var_max\] (m^2).
     pub var_max: f64,
     /// beta0 of the channel (amplitude gain at 1 m).
     pub beta0: f64,
 }
 
 impl Domain {
-    /// The paper's domain: Table I's box and beta0, variances in [0, 10].
+    /// The paper's domain: Table I's box and beta0, variances in \[0, 10\].
     pub fn paper(params: &Params<f64>) -> Self {
         Self {
             q_min: params.q_min,
@@ -123,8 +123,8 @@ pub fn label(
     Ok(worst)
 }
 
-/// The DNN input of an episode, the first draws of its stream: q_b, q_e uniform in the box, then the
-/// variances uniform in [0, var_max]. Returns (variances, q_e, q_b).
+/// The DNN input of an episode, the first draws of its stream: q_b, q_e uniform in the box, then
+/// the variances uniform in \[0, var_max\]. Returns (variances, q_e, q_b).
 fn draw_inputs(domain: &Domain, r: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
     let q_b = domain.uniform_point(r);
     let q_e = domain.uniform_point(r);
@@ -191,8 +191,8 @@ mod tests {
     use super::*;
     use num_complex::Complex;
 
-    /// The channel of eq. EffectiveChannel written out element by element: beta0 / d e^{-j pi (i u +
-    /// j v)} with (u, v) = (dx, dy) / d, element (i, j) of the 4 x 4 UPA.
+    /// The channel of eq. EffectiveChannel written out element by element: beta0 / d e^{-j pi (i u
+    /// + j v)} with (u, v) = (dx, dy) / d, element (i, j) of the 4 x 4 UPA.
     fn direct_channel(beta0: f64, q_b: &Vector3<f64>, q: &Vector3<f64>) -> Vec<Complex<f64>> {
         let dq = q - q_b;
         let d = (dq.x * dq.x + dq.y * dq.y + dq.z * dq.z).sqrt();

@@ -3,9 +3,8 @@
 //! For held-out episode i with label sigma~^2_i (eq. TrainingData, a max over J draws):
 //! * relative error |sigma^2_i - sigma~^2_i| / sigma~^2_i, averaged over episodes;
 //! * int8 vs float: max_i |sigma^2_int8 - sigma^2_float| / sigma^2_float;
-//! * coverage: the fraction of fresh single draws v ~ N(0, diag(sigma^2_i)) (an independent
-//!   stream) with ||h_be(q_e) - h_be(q_e + v)||^2 <= sigma^2_i, the bounded-error model's
-//!   promise;
+//! * coverage: the fraction of fresh single draws v ~ N(0, diag(sigma^2_i)) (an independent stream)
+//!   with ||h_be(q_e) - h_be(q_e + v)||^2 <= sigma^2_i, the bounded-error model's promise;
 //! * deployed coverage (a diagnostic): the same with the bound evaluated where the core evaluates
 //!   it, at the prediction q_e + v (the truth q_e is unknown on board).
 
@@ -55,8 +54,8 @@ struct PerEpisode {
     deployed: usize,
 }
 
-/// Evaluates both models on `heldout`; `fresh` single draws per episode for the coverage
-/// (the deployed coverage uses the first `fresh / 10`).
+/// Evaluates both models on `heldout`; `fresh` single draws per episode for the coverage (the
+/// deployed coverage uses the first `fresh / 10`).
 pub fn evaluate(
     params: &Params<f64>,
     float: &FloatModel,

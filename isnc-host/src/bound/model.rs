@@ -1,6 +1,6 @@
-//! The float (reference) model of the error bound: the trained 9 -> 20 -> 100 -> 20 -> 1 ReLU network
-//! as committed in `models/bound-float.json`, its f64 evaluation on the host, and the activation
-//! calibration the int8 export uses.
+//! The float (reference) model of the error bound: the trained 9 -> 20 -> 100 -> 20 -> 1 ReLU
+//! network as committed in `models/bound-float.json`, its f64 evaluation on the host, and the
+//! activation calibration the int8 export uses.
 //!
 //! Target (DESIGN §3): the network output t is the **standardized natural log of the relative
 //! label**, t = (ln(sigma~^2 / ||h_be(q_e)||^2) - mean) / std, with mean and std of the training
@@ -44,9 +44,9 @@ impl Target {
 /// A fully connected layer y = W x + b, W stored by output row.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Dense {
-    /// W[o][i].
+    /// W\[o\]\[i\].
     pub weights: Vec<Vec<f32>>,
-    /// b[o].
+    /// b\[o\].
     pub bias: Vec<f32>,
 }
 

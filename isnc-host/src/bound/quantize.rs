@@ -1,23 +1,23 @@
 //! Post-training quantization of the float model into the core's [`QuantizedNet`].
 //!
-//! * Inputs: z in [-1, 1] as int16 round(32767 z), s_0 = 1/32767 (see `isnc_core::bound`).
+//! * Inputs: z in \[-1, 1\] as int16 round(32767 z), s_0 = 1/32767 (see `isnc_core::bound`).
 //! * Activations: int8 codes q = round(a / s) - 128 (zero point -128: a ReLU output uses all 256
-//!   codes), one calibrated scale per hidden neuron, s_l[i] = a_max[l][i] / 255 with a_max
-//!   the largest ReLU output over the training inputs (stored in the float model); a dead neuron
-//!   (a_max = 0) or a tiny one (below 1e-3 of its layer's largest) takes the layer's largest / 1000.
-//! * Weights: the input scales are folded in, W'[o][i] = W[o][i] s_in[i] (the code-space weights
+//!   codes), one calibrated scale per hidden neuron, s_l\[i\] = a_max\[l\]\[i\] / 255 with a_max the
+//!   largest ReLU output over the training inputs (stored in the float model); a dead neuron (a_max
+//!   = 0) or a tiny one (below 1e-3 of its layer's largest) takes the layer's largest / 1000.
+//! * Weights: the input scales are folded in, W'\[o\]\[i\] = W\[o\]\[i\] s_in\[i\] (the code-space weights
 //!   acting on c_i = q_i + 128, or on the int16 input code), then int8 per output channel with
-//!   s_w[o] = max_i |W'[o][i]| / 127. The rounding is error-compensating (GPTQ, Frantar et al.
+//!   s_w\[o\] = max_i |W'\[o\]\[i\]| / 127. The rounding is error-compensating (GPTQ, Frantar et al.
 //!   2023): the codes are chosen one input at a time and the rounding error of input i is spread
-//!   over the not yet rounded inputs j > i along the upper Cholesky factor of H^-1, H = E[c c^T]
+//!   over the not yet rounded inputs j > i along the upper Cholesky factor of H^-1, H = E\[c c^T\]
 //!   over the calibration set (+1 % damping), which minimizes E|(W' - s_w W_q) c|^2 far better than
 //!   nearest rounding. The calibration inputs c are those the int8 layer actually sees (the
 //!   quantized upstream layers).
-//! * Biases in accumulator units, with bias correction: b_eff[o] = b[o] + E[W a_float - s_w W_q c]
-//!   (the float layer's output minus the int8 one, averaged over the calibration set), then
-//!   b_q[o] = round(b_eff[o] / s_w[o]) + 128 sum_i W_q[o][i] (the zero point of activation inputs).
+//! * Biases in accumulator units, with bias correction: b_eff\[o\] = b\[o\] + E\[W a_float - s_w W_q c\]
+//!   (the float layer's output minus the int8 one, averaged over the calibration set), then b_q\[o\]
+//!   = round(b_eff\[o\] / s_w\[o\]) + 128 sum_i W_q\[o\]\[i\] (the zero point of activation inputs).
 //!   Accumulation in i32.
-//! * Requantization: m[o] = s_w[o] / s_out[o] as mult 2^-shift, mult in [2^30, 2^31).
+//! * Requantization: m\[o\] = s_w\[o\] / s_out\[o\] as mult 2^-shift, mult in [2^30, 2^31).
 //! * Output: ln ratio = mean + std s_w (w_q . c + b_q).
 //!
 //! The calibration set is the float model's training inputs, regenerated from its seed (inputs
@@ -92,7 +92,7 @@ fn activation_scales(a_max: &[f32]) -> Vec<f64> {
         .collect()
 }
 
-/// The upper Cholesky factor U of H^-1 (H^-1 = U^T U), H = E[c c^T] + 1 % of its mean diagonal.
+/// The upper Cholesky factor U of H^-1 (H^-1 = U^T U), H = E\[c c^T\] + 1 % of its mean diagonal.
 fn inverse_hessian_factor(c: &[Vec<f64>], dim: usize) -> Result<DMatrix<f64>> {
     let mut h = DMatrix::<f64>::zeros(dim, dim);
     for x in c {
@@ -166,7 +166,7 @@ fn quantize_row<const I: usize>(
     }
 }
 
-/// The zero-point fold -ACT_ZERO sum_i W_q[i] for activation inputs.
+/// The zero-point fold -ACT_ZERO sum_i W_q\[i\] for activation inputs.
 fn fold<const I: usize>(codes: &[i8; I], zero_point: bool) -> i32 {
     if zero_point {
         -ACT_ZERO * codes.iter().map(|w| i32::from(*w)).sum::<i32>()

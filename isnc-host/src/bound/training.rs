@@ -5,8 +5,8 @@
 //!
 //! Reproducible from the seed: the initialization (PyTorch's default, U(-1/sqrt(fan_in),
 //! 1/sqrt(fan_in)) for weights and biases) and the minibatch order come from seeded ChaCha8
-//! streams; candle's CPU kernels are deterministic for a fixed thread count.
-//! Learning rate: cosine decay from `learning_rate` at the first epoch to 1 % of it at the last.
+//! streams; candle's CPU kernels are deterministic for a fixed thread count. Learning rate: cosine
+//! decay from `learning_rate` at the first epoch to 1 % of it at the last.
 
 use super::data::{self, Episode, Stream};
 use super::model::{Dense, FloatModel, Target, TrainingRecord, WIDTHS};
@@ -54,8 +54,7 @@ impl Default for TrainConfig {
 pub struct Dataset {
     /// Normalized inputs z (as the core computes them).
     pub z: Vec<[f64; INPUTS]>,
-    /// ln(label / reference), the reference ||h_be(q_e)||^2 (times r0 for
-    /// [`Target::FirstOrder`]).
+    /// ln(label / reference), the reference ||h_be(q_e)||^2 (times r0 for [`Target::FirstOrder`]).
     pub log_ratio: Vec<f64>,
     /// What the labels are relative to.
     pub target: Target,

@@ -1,8 +1,8 @@
 //! `isnc check ...`: components against their references on held-out data.
 //!
-//! * `isnc check bound`: the error-bound DNN, float and int8, on the held-out episodes
-//!   (see `isnc_host::bound::evaluation`). Targets: int8 within 2 % of float
-//!   (int8_vs_float_max_rel <= 0.02) and coverage >= 0.99 for both; exit code 1 if missed.
+//! * `isnc check bound`: the error-bound DNN, float and int8, on the held-out episodes (see
+//!   `isnc_host::bound::evaluation`). Targets: int8 within 2 % of float (int8_vs_float_max_rel <=
+//!   0.02) and coverage >= 0.99 for both; exit code 1 if missed.
 
 use crate::bound::data::{episodes, Domain, Stream};
 use crate::bound::evaluation::evaluate;

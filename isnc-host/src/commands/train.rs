@@ -1,5 +1,5 @@
-//! `isnc train`: generates the paper's training data (eq. TrainingData), trains the error-bound DNN,
-//! evaluates it on the held-out set, quantizes it to int8 and exports it.
+//! `isnc train`: generates the paper's training data (eq. TrainingData), trains the error-bound
+//! DNN, evaluates it on the held-out set, quantizes it to int8 and exports it.
 //!
 //! Without `--out` it writes the repository's artefacts: `models/bound-float.json`, the training
 //! curve and `isnc-core/src/bound/weights.rs`. With `--out DIR` everything goes to DIR (the int8
