@@ -31,7 +31,7 @@ where
         .x_desc("epoch")
         .y_desc("loss 1/2 |t~ - t|^2 (standardized ln ratio)")
         .y_label_formatter(&|y| format!("{y:.3}"))
-        .light_line_style(RGBColor(238, 238, 238))
+        .light_line_style(TRANSPARENT)
         .draw()
         .map_err(|e| e.to_string())?;
     let series = |f: fn(&EpochLoss) -> f64| {
