@@ -1,10 +1,10 @@
 //! Training data of the error-bound DNN (Section III-B, eq. TrainingData).
 //!
-//! Episode i: the I-UAV q_b^i and the E-UAV q_e^i uniform in the flight box [q_min, q_max], the
-//! position variances (sigma_x^2, sigma_y^2, sigma_z^2) uniform in [0, var_max] (the paper: 10 m^2),
-//! J imperfect predictions q^_e^{ij} = q_e^i + v^{ij}, v^{ij} ~ N(0, diag(sigma^2)). With
-//! h^i = h_be(q_e^i) (eq. EffectiveChannel) and h^^{ij} = h_be(q^_e^{ij}) (eq. PredictedChannel),
-//! both `isnc_core::channel::los` from q_b^i, the label is
+//! Episode i: the I-UAV q_b^i and the E-UAV q_e^i uniform in the flight box \[q_min, q_max\], the
+//! position variances (sigma_x^2, sigma_y^2, sigma_z^2) uniform in \[0, var_max\] (the paper: 10
+//! m^2), J imperfect predictions q^_e^{ij} = q_e^i + v^{ij}, v^{ij} ~ N(0, diag(sigma^2)). With h^i
+//! = h_be(q_e^i) (eq. EffectiveChannel) and h^^{ij} = h_be(q^_e^{ij}) (eq. PredictedChannel), both
+//! `isnc_core::channel::los` from q_b^i, the label is
 //!
 //! ```text
 //! sigma~^2_i = max_j || h^i - h^^{ij} ||^2.
@@ -52,14 +52,14 @@ pub struct Domain {
     pub q_min: Vector3<f64>,
     /// Upper corner of the flight box (m).
     pub q_max: Vector3<f64>,
-    /// Variances are uniform in [0, var_max] (m^2).
+    /// Variances are uniform in \[0, var_max\] (m^2).
     pub var_max: f64,
     /// beta0 of the channel (amplitude gain at 1 m).
     pub beta0: f64,
 }
 
 impl Domain {
-    /// The paper's domain: Table I's box and beta0, variances in [0, 10].
+    /// The paper's domain: Table I's box and beta0, variances in \[0, 10\].
     pub fn paper(params: &Params<f64>) -> Self {
         Self {
             q_min: params.q_min,
@@ -123,6 +123,28 @@ pub fn label(
     Ok(worst)
 }
 
+/// The DNN input of an episode, the first draws of its stream: q_b, q_e uniform in the box, then
+/// the variances uniform in \[0, var_max\]. Returns (variances, q_e, q_b).
+fn draw_inputs(domain: &Domain, r: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    let q_b = domain.uniform_point(r);
+    let q_e = domain.uniform_point(r);
+    let variances = Vector3::from_fn(|_, _| r.gen_range(0.0..domain.var_max));
+    (variances, q_e, q_b)
+}
+
+/// The inputs (variances, q_e, q_b) of episodes 0..count of `stream`, without their labels (the
+/// same values as [`episodes`] gives, at no channel evaluation: the int8 calibration set).
+pub fn inputs(
+    domain: &Domain,
+    seed: u64,
+    stream: Stream,
+    count: usize,
+) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+    (0..count as u64)
+        .map(|i| draw_inputs(domain, &mut rng(seed, stream, i)))
+        .collect()
+}
+
 /// Episode `index` of `stream` with `draws` = J predictions.
 pub fn episode(
     domain: &Domain,
@@ -132,9 +154,7 @@ pub fn episode(
     draws: usize,
 ) -> Result<Episode> {
     let mut r = rng(seed, stream, index);
-    let q_b = domain.uniform_point(&mut r);
-    let q_e = domain.uniform_point(&mut r);
-    let variances = Vector3::from_fn(|_, _| r.gen_range(0.0..domain.var_max));
+    let (variances, q_e, q_b) = draw_inputs(domain, &mut r);
     let errors: Vec<Vector3<f64>> = (0..draws)
         .map(|_| position_error(&mut r, &variances))
         .collect();
@@ -171,8 +191,8 @@ mod tests {
     use super::*;
     use num_complex::Complex;
 
-    /// The channel of eq. EffectiveChannel written out element by element: beta0 / d e^{-j pi (i u +
-    /// j v)} with (u, v) = (dx, dy) / d, element (i, j) of the 4 x 4 UPA.
+    /// The channel of eq. EffectiveChannel written out element by element: beta0 / d e^{-j pi (i u
+    /// + j v)} with (u, v) = (dx, dy) / d, element (i, j) of the 4 x 4 UPA.
     fn direct_channel(beta0: f64, q_b: &Vector3<f64>, q: &Vector3<f64>) -> Vec<Complex<f64>> {
         let dq = q - q_b;
         let d = (dq.x * dq.x + dq.y * dq.y + dq.z * dq.z).sqrt();
@@ -223,6 +243,10 @@ mod tests {
             .map(|i| episode(&domain, 5, Stream::Train, i, 20).unwrap())
             .collect();
         assert_eq!(a, b);
+        let inp = inputs(&domain, 5, Stream::Train, 64);
+        for (e, (v, qe, qb)) in a.iter().zip(&inp) {
+            assert_eq!((e.variances, e.q_e, e.q_b), (*v, *qe, *qb));
+        }
         let c = episodes(&domain, 5, Stream::HeldOut, 64, 20, &|| {}).unwrap();
         assert_ne!(a[0], c[0]);
         for e in &a {

@@ -5,15 +5,15 @@
 //!
 //! Reproducible from the seed: the initialization (PyTorch's default, U(-1/sqrt(fan_in),
 //! 1/sqrt(fan_in)) for weights and biases) and the minibatch order come from seeded ChaCha8
-//! streams; candle's CPU kernels are deterministic for a fixed thread count.
-//! Learning rate: cosine decay from `learning_rate` at the first epoch to 1 % of it at the last.
+//! streams; candle's CPU kernels are deterministic for a fixed thread count. Learning rate: cosine
+//! decay from `learning_rate` at the first epoch to 1 % of it at the last.
 
 use super::data::{self, Episode, Stream};
-use super::model::{Dense, FloatModel, TrainingRecord, WIDTHS};
+use super::model::{Dense, FloatModel, Target, TrainingRecord, WIDTHS};
 use crate::error::{Error, Result};
 use candle_core::{Device, Tensor, Var};
 use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
-use isnc_core::bound::{features, predicted_gain, Normalization, INPUTS};
+use isnc_core::bound::{features, reference_value, Normalization, ACT_LEVELS, INPUTS};
 use isnc_core::params::Params;
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -31,6 +31,9 @@ pub struct TrainConfig {
     pub learning_rate: f64,
     /// Decoupled weight decay (AdamW); 0 is plain Adam.
     pub weight_decay: f64,
+    /// Quantization-noise injection: hidden activations get this many int8 rounding steps of
+    /// uniform noise during training (0: off).
+    pub activation_noise: f64,
 }
 
 impl Default for TrainConfig {
@@ -41,6 +44,7 @@ impl Default for TrainConfig {
             batch: 64,
             learning_rate: 2e-3,
             weight_decay: 0.0,
+            activation_noise: 0.0,
         }
     }
 }
@@ -50,24 +54,36 @@ impl Default for TrainConfig {
 pub struct Dataset {
     /// Normalized inputs z (as the core computes them).
     pub z: Vec<[f64; INPUTS]>,
-    /// ln(label / ||h_be(q_e)||^2).
+    /// ln(label / reference), the reference ||h_be(q_e)||^2 (times r0 for [`Target::FirstOrder`]).
     pub log_ratio: Vec<f64>,
+    /// What the labels are relative to.
+    pub target: Target,
 }
 
 impl Dataset {
     /// Normalizes the episodes with `norm` (the core's [`features`]) and takes the log of the label
-    /// relative to ||h_be(q_e)||^2 = beta0^2 M / d^2.
-    pub fn new(params: &Params<f64>, norm: &Normalization, episodes: &[Episode]) -> Result<Self> {
+    /// relative to the `target` reference (||h_be(q_e)||^2 = beta0^2 M / d^2 by default).
+    pub fn new(
+        params: &Params<f64>,
+        norm: &Normalization,
+        target: Target,
+        episodes: &[Episode],
+    ) -> Result<Self> {
         let mut z = Vec::with_capacity(episodes.len());
         let mut log_ratio = Vec::with_capacity(episodes.len());
         for e in episodes {
             let f = features(norm, &e.q_e, &e.variances, &e.q_b)?;
-            let gain = predicted_gain(params, &e.q_e, &e.q_b)?;
-            // A label of 0 (all variances ~0) would be -inf: floor it at 1e-12 of the gain.
+            let reference =
+                reference_value(target.reference(), params, &e.q_e, &e.variances, &e.q_b)?;
+            // A label of 0 (all variances ~0) would be -inf: floor the ratio at 1e-12.
             z.push(f.z);
-            log_ratio.push((e.label / gain).max(1e-12).ln());
+            log_ratio.push((e.label / reference).max(1e-12).ln());
         }
-        Ok(Self { z, log_ratio })
+        Ok(Self {
+            z,
+            log_ratio,
+            target,
+        })
     }
 
     /// Number of samples.
@@ -134,12 +150,31 @@ impl Net {
     }
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        self.forward_noisy(x, 0.0, None)
+    }
+
+    /// The forward pass; with `noise` > 0 every hidden ReLU output a gets `noise` times the int8
+    /// rounding error it will see on board: a + noise (a_max / 255) U(-1/2, 1/2), a_max the
+    /// neuron's largest output in the batch (no gradient through the noise).
+    fn forward_noisy(
+        &self,
+        x: &Tensor,
+        noise: f64,
+        mut rng: Option<&mut rand_chacha::ChaCha8Rng>,
+    ) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         for (l, (w, b)) in self.layers.iter().enumerate() {
             let lin = Linear::new(w.as_tensor().clone(), Some(b.as_tensor().clone()));
             h = lin.forward(&h)?;
             if l < 3 {
                 h = h.relu()?;
+                if let (true, Some(r)) = (noise > 0.0, rng.as_deref_mut()) {
+                    let (rows, cols) = h.dims2()?;
+                    let step = (h.max_keepdim(0)?.detach() * (noise / f64::from(ACT_LEVELS)))?;
+                    let u: Vec<f32> = (0..rows * cols).map(|_| r.gen_range(-0.5..0.5)).collect();
+                    let u = Tensor::from_vec(u, (rows, cols), h.device())?;
+                    h = (h + u.broadcast_mul(&step)?)?;
+                }
             }
         }
         Ok(h)
@@ -221,6 +256,7 @@ pub fn train(
         },
     )
     .map_err(candle)?;
+    let mut noise_rng = data::rng(config.seed, Stream::Training, 1);
     let mut order: Vec<u32> = (0..train.len() as u32).collect();
     let mut curve = Vec::with_capacity(config.epochs);
     for epoch in 0..config.epochs {
@@ -237,7 +273,10 @@ pub fn train(
             let idx = Tensor::from_slice(chunk, chunk.len(), &device).map_err(candle)?;
             let xb = x.index_select(&idx, 0).map_err(candle)?;
             let tb = t.index_select(&idx, 0).map_err(candle)?;
-            let l = loss(&net.forward(&xb).map_err(candle)?, &tb).map_err(candle)?;
+            let out = net
+                .forward_noisy(&xb, config.activation_noise, Some(&mut noise_rng))
+                .map_err(candle)?;
+            let l = loss(&out, &tb).map_err(candle)?;
             opt.backward_step(&l).map_err(candle)?;
             sum += f64::from(l.to_scalar::<f32>().map_err(candle)?) * chunk.len() as f64;
         }
@@ -270,9 +309,11 @@ pub fn train(
     record.batch = config.batch;
     record.learning_rate = config.learning_rate;
     record.weight_decay = config.weight_decay;
+    record.activation_noise = config.activation_noise;
     record.seed = config.seed;
     let uncalibrated = FloatModel::new(
         *norm,
+        train.target,
         mean as f32,
         std as f32,
         layers,

@@ -1,5 +1,5 @@
-//! `isnc train`: generates the paper's training data (eq. TrainingData), trains the error-bound DNN,
-//! evaluates it on the held-out set, quantizes it to int8 and exports it.
+//! `isnc train`: generates the paper's training data (eq. TrainingData), trains the error-bound
+//! DNN, evaluates it on the held-out set, quantizes it to int8 and exports it.
 //!
 //! Without `--out` it writes the repository's artefacts: `models/bound-float.json`, the training
 //! curve and `isnc-core/src/bound/weights.rs`. With `--out DIR` everything goes to DIR (the int8
@@ -7,7 +7,7 @@
 
 use crate::bound::data::{episodes, Domain, Stream};
 use crate::bound::evaluation::evaluate;
-use crate::bound::model::TrainingRecord;
+use crate::bound::model::{Target, TrainingRecord};
 use crate::bound::training::{train, Dataset, TrainConfig};
 use crate::bound::{curve, export, quantize, workspace_root};
 use crate::error::{Error, Result};
@@ -42,6 +42,13 @@ pub struct TrainArgs {
     /// Decoupled weight decay of Adam (AdamW); 0 is plain Adam.
     #[arg(long, default_value_t = TrainConfig::default().weight_decay)]
     pub weight_decay: f64,
+    /// What the regressed ratio is relative to: `channel-gain` (DESIGN §3) or `first-order`.
+    #[arg(long, value_enum, default_value_t = Target::ChannelGain)]
+    pub target: Target,
+    /// Quantization-noise injection: uniform noise of this many int8 steps on the hidden
+    /// activations during training (0: off).
+    #[arg(long, default_value_t = TrainConfig::default().activation_noise)]
+    pub activation_noise: f64,
     /// Seed of data, initialization and shuffling.
     #[arg(long, default_value_t = TrainConfig::default().seed)]
     pub seed: u64,
@@ -120,8 +127,8 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         "data: {} + {} episodes x J = {} in {data_s:.1} s",
         args.episodes, args.heldout, args.draws
     );
-    let train_set = Dataset::new(&params, &norm, &train_eps)?;
-    let held_set = Dataset::new(&params, &norm, &held_eps)?;
+    let train_set = Dataset::new(&params, &norm, args.target, &train_eps)?;
+    let held_set = Dataset::new(&params, &norm, args.target, &held_eps)?;
 
     let config = TrainConfig {
         seed: args.seed,
@@ -129,6 +136,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         batch: args.batch,
         learning_rate: args.lr,
         weight_decay: args.weight_decay,
+        activation_noise: args.activation_noise,
     };
     let record = TrainingRecord {
         seed: args.seed,
@@ -138,6 +146,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         batch: args.batch,
         learning_rate: args.lr,
         weight_decay: args.weight_decay,
+        activation_noise: args.activation_noise,
         final_train_loss: f64::NAN,
         final_heldout_loss: f64::NAN,
     };
