@@ -115,3 +115,75 @@ proptest! {
         }
     }
 }
+
+mod pipeline_stages {
+    use super::*;
+    use isnc_core::allocation::{allocate, SlotProblem};
+    use isnc_core::bound::error_bound;
+    use isnc_core::navigation::{NavConfig, Navigator};
+    use isnc_core::recording::{Header, SlotInput, HEADER_LEN, SLOT_LEN};
+    use isnc_core::tracking::PosteriorInformation;
+    use isnc_core::L_MAX;
+
+    fn finite_plan(p: &isnc_core::navigation::NavPlan<f64>) -> bool {
+        p.acceleration
+            .iter()
+            .chain(p.position.iter())
+            .chain(p.velocity.iter())
+            .all(|x| x.is_finite())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 1_000, failure_persistence: None, .. ProptestConfig::default() })]
+
+        #[test]
+        fn navigation_never_panics(q in v3(), v in v3(), dest in v3(), eve in v3(), l in 1usize..=8) {
+            let params = Params::<f64>::table_i();
+            let nav = Navigator::new(NavConfig::paper().with_look_ahead(l)).unwrap();
+            let own = OwnState { q, v };
+            let horizon = [eve; L_MAX];
+            if let Ok(p) = nav.plan(&params, &own, &dest, &horizon) {
+                if q.iter().chain(v.iter()).chain(dest.iter()).chain(eve.iter()).all(|x| x.abs() < 1e12) {
+                    prop_assert!(finite_plan(&p), "{p:?}");
+                }
+            }
+        }
+
+        #[test]
+        fn error_bound_never_panics(q_e in v3(), var in v3(), q_b in v3()) {
+            let params = Params::<f64>::table_i();
+            if let Ok(s) = error_bound(&params, &q_e, &var, &q_b) {
+                prop_assert!(s.is_finite() && s >= 0.0);
+            }
+        }
+
+        #[test]
+        fn allocation_never_panics(scale in wild(), sigma in wild(), q_b in v3(), q_e in v3()) {
+            let params = Params::<f64>::table_i();
+            let users = [Vector3::new(100.0, 100.0, 0.0); isnc_core::K_MAX];
+            let Ok(h) = isnc_core::channel::user_channels(&params, &q_b, &users) else { return Ok(()) };
+            let Ok(h_be) = los(params.beta0, &q_b, &q_e) else { return Ok(()) };
+            let Ok(a_e) = steering(&(q_e - q_b)) else { return Ok(()) };
+            let problem = SlotProblem {
+                params,
+                h: h.map(|x| x * Complex::new(scale, 0.0)),
+                h_be,
+                sigma_h2: sigma,
+                info: PosteriorInformation { prior: Matrix6::identity(), per_gain: Matrix6::identity() * scale.abs().min(1e12) },
+                a_e,
+            };
+            if let Ok(a) = allocate(&problem) {
+                prop_assert!(a.precoders.power().is_finite());
+                prop_assert!(a.precoders.power() <= params.p_max * (1.0 + 1e-6));
+            }
+        }
+
+        #[test]
+        fn recording_decode_never_panics(bytes in proptest::collection::vec(any::<u8>(), HEADER_LEN + SLOT_LEN)) {
+            let head: [u8; HEADER_LEN] = bytes[..HEADER_LEN].try_into().unwrap();
+            let slot: [u8; SLOT_LEN] = bytes[HEADER_LEN..].try_into().unwrap();
+            let _ = Header::decode(&head);
+            let _ = SlotInput::decode(&slot);
+        }
+    }
+}
