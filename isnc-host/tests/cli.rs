@@ -117,3 +117,38 @@ fn stress_reports_no_panics() {
     assert!(dir.join("stress.md").exists() && dir.join("stress-error.png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn reproduce_refuses_bad_scenarios_and_unwritable_folders_clearly() {
+    let dir = std::env::temp_dir().join(format!("isnc-cli-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "name = \"x\"\nseed = 1\n[system]\nusers = 3\n").unwrap();
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("missing field"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("o").exists(),
+        "nothing written for a bad scenario"
+    );
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        "paper",
+        "--out",
+        "/proc/isnc-cannot-write",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/proc/isnc-cannot-write"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -20,7 +20,8 @@ pub struct ReproduceArgs {
     /// Seed of the world's noise (default: the scenario's seed).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Scenario presets to run (default: paper and table-literal).
+    /// Scenario presets (or `.toml` files) to run (default: paper and table-literal); the first
+    /// one's claims make the summary line.
     #[arg(long, value_delimiter = ',', default_values_t = ["paper".to_string(), "table-literal".to_string()])]
     pub scenarios: Vec<String>,
 }
@@ -31,7 +32,13 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     let scenarios: Vec<Scenario> = args
         .scenarios
         .iter()
-        .map(|s| Scenario::preset(s))
+        .map(|s| {
+            if s.ends_with(".toml") {
+                Scenario::load(s)
+            } else {
+                Scenario::preset(s)
+            }
+        })
         .collect::<Result<_>>()?;
     ensure_dir(&args.out)?;
     let mut configs = Vec::new();
