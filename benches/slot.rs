@@ -1,22 +1,23 @@
-//! Per-slot cost on the host: each stage of the pipeline and the whole slot, in `f32` (the
-//! firmware's arithmetic) and `f64`, on slot 100 of the paper scenario's recorded `isnc track`
-//! run (an accepted echo). K = 10 users; the current stages do not depend on K or on the
-//! look-ahead L (= 5 once navigation is in the pipeline).
+//! Per-slot cost on the host: each stage of the pipeline ([`isnc_core::pipeline`], the metered
+//! driver of [`isnc_core::slot::Onboard`]) and the whole slot, in `f32` (the firmware's
+//! arithmetic) and `f64`, on slot 100 of the paper scenario's recorded closed-loop ISNC run
+//! (lambda = 0.5, L = 5, core allocator, K = 10 users), and the reference allocation of the same
+//! slot (the paper's SDP, Clarabel: `isnc_host::reference::sdp::solve_slot`) for the ratio
+//! reference / core.
 //!
-//! `cargo bench --bench slot` (a few seconds per benchmark). The firmware's instruction counts
-//! of the same stages come from `isnc firmware-report`.
-//!
-//! The reference slot (Clarabel navigation SOCP + robust allocation SDP) joins these once those
-//! stages are in the pipeline; the ratio reference / core is then read off the two figures.
+//! `cargo bench --bench slot` (small samples; the SDP takes tens of milliseconds per slot). The
+//! firmware's instruction counts of the same stages come from `isnc firmware-report`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use isnc_core::pipeline::{an_beam, Pipeline, Unmetered};
+use isnc_core::allocation;
+use isnc_core::pipeline::{Pipeline, Unmetered};
 use isnc_core::recording::SlotInput;
+use isnc_core::slot::Onboard;
 use isnc_core::state::OwnState;
 use isnc_core::Real;
-use isnc_host::recording::Recording;
+use isnc_host::recording::{flight_config, Recording};
+use isnc_host::reference::sdp::{solve_slot, SdpSettings};
 use isnc_host::scenario::Scenario;
-use isnc_host::track::TrackOptions;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -25,12 +26,8 @@ const SLOT: usize = 100;
 
 fn recording() -> Recording {
     let sc = Scenario::preset("paper").expect("paper scenario");
-    let opts = TrackOptions {
-        chase: sc.params.chase,
-        seed: sc.seed,
-        look_ahead: 5,
-    };
-    Recording::record(&sc, opts).expect("record").0
+    let cfg = flight_config(&sc, 0.5, sc.seed);
+    Recording::record(&sc, &cfg).expect("record").0
 }
 
 /// The pipeline after slots 1..SLOT-1 and the input of slot SLOT.
@@ -51,34 +48,57 @@ fn own<T: Real>(s: &SlotInput) -> OwnState<T> {
 
 fn stages<T: Real>(c: &mut Criterion, rec: &Recording, label: &str) {
     let (pipeline, input) = at_slot::<T>(rec);
-    let own = own::<T>(&input);
+    let own_rec = own::<T>(&input);
     let echo = input.echo.map(|z| z.map(|x| T::lit(f64::from(x))));
-    let params = *pipeline.params();
-    let tracker = *pipeline.tracker();
-    let mut predicted = tracker;
+    let own_prev = *pipeline.own_prev();
+    let onboard: Onboard<T> = *pipeline.onboard();
+    let mut predicted = onboard;
     predicted.predict();
-    let beam = an_beam(&params, predicted.predicted(), &own);
+    let nav = predicted.navigate(&own_prev).expect("navigate");
+    let planned = OwnState {
+        q: nav.position,
+        v: nav.velocity,
+    };
+    let wiretap = predicted.predict_wiretap(&planned.q).expect("wiretap");
+    let sigma = predicted.error_bound(&planned.q).expect("bound");
+    let problem = predicted
+        .allocation_problem(&planned, &wiretap, sigma)
+        .expect("problem");
+    let alloc = allocation::allocate(&problem).expect("allocate");
+    let w_e = alloc.precoders.w_e;
 
     let mut g = c.benchmark_group(format!("slot/{label}"));
     g.bench_function("predict", |b| {
         b.iter_batched(
-            || tracker,
-            |mut t| {
-                t.predict();
-                t
+            || onboard,
+            |mut o| {
+                o.predict();
+                o
             },
             BatchSize::SmallInput,
         )
     });
+    g.bench_function("navigate", |b| {
+        b.iter(|| predicted.navigate(black_box(&own_prev)))
+    });
     g.bench_function("wiretap", |b| {
-        b.iter(|| an_beam(black_box(&params), black_box(predicted.predicted()), &own))
+        b.iter(|| predicted.predict_wiretap(black_box(&planned.q)))
+    });
+    g.bench_function("bound", |b| {
+        b.iter(|| predicted.error_bound(black_box(&planned.q)))
+    });
+    g.bench_function("allocate", |b| {
+        b.iter(|| {
+            let p = predicted.allocation_problem(black_box(&planned), &wiretap, sigma)?;
+            allocation::allocate(&p)
+        })
     });
     g.bench_function("update", |b| {
         b.iter_batched(
             || predicted,
-            |mut t| {
-                let r = t.update(&params, echo.as_ref(), &own, &beam.w_e);
-                (t, r)
+            |mut o| {
+                let r = o.feed(&own_rec, echo.as_ref(), &w_e);
+                (o, r)
             },
             BatchSize::SmallInput,
         )
@@ -96,18 +116,43 @@ fn stages<T: Real>(c: &mut Criterion, rec: &Recording, label: &str) {
     g.finish();
 }
 
+/// The reference allocation (SDP) of the same slot, f64.
+fn reference(c: &mut Criterion, rec: &Recording) {
+    let (pipeline, _) = at_slot::<f64>(rec);
+    let mut o = *pipeline.onboard();
+    o.predict();
+    let nav = o.navigate(pipeline.own_prev()).expect("navigate");
+    let planned = OwnState {
+        q: nav.position,
+        v: nav.velocity,
+    };
+    let wiretap = o.predict_wiretap(&planned.q).expect("wiretap");
+    let sigma = o.error_bound(&planned.q).expect("bound");
+    let problem = o
+        .allocation_problem(&planned, &wiretap, sigma)
+        .expect("problem");
+    let settings = SdpSettings::default();
+    let mut g = c.benchmark_group("slot/reference");
+    g.sample_size(10);
+    g.bench_function("allocate (SDP, Clarabel)", |b| {
+        b.iter(|| solve_slot(black_box(&problem), &settings))
+    });
+    g.finish();
+}
+
 fn benches(c: &mut Criterion) {
     let rec = recording();
     stages::<f32>(c, &rec, "f32");
     stages::<f64>(c, &rec, "f64");
+    reference(c, &rec);
 }
 
 criterion_group! {
     name = slot;
     config = Criterion::default()
-        .sample_size(50)
-        .warm_up_time(Duration::from_millis(500))
-        .measurement_time(Duration::from_secs(2));
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
     targets = benches
 }
 criterion_main!(slot);

@@ -114,6 +114,17 @@ impl<T: Real> NavConfig<T> {
         }
     }
 
+    /// The same configuration in scalar `U` (the weights and the tolerance rounded).
+    pub fn cast<U: Real>(&self) -> NavConfig<U> {
+        NavConfig {
+            look_ahead: self.look_ahead,
+            omega_c3: U::lit(self.omega_c3.to_f64()),
+            omega_c4: U::lit(self.omega_c4.to_f64()),
+            max_iterations: self.max_iterations,
+            tolerance: U::lit(self.tolerance.to_f64()),
+        }
+    }
+
     /// The same configuration with look-ahead `l`.
     pub fn with_look_ahead(mut self, l: usize) -> Self {
         self.look_ahead = l;

@@ -1,47 +1,85 @@
 //! The per-slot pipeline of DESIGN §2 as a sequence of separately metered stages, run on a
-//! [`recording`](crate::recording): the same code runs on the flight computer (the firmware meters
-//! each stage in instructions) and on the host (unmetered, to compare the decisions).
+//! [`recording`](crate::recording): the metered driver of [`Onboard`]'s stages. The same code
+//! runs on the flight computer (the firmware meters each stage in instructions) and on the host
+//! (unmetered, to compare the decisions). No algorithm lives here: every stage is one
+//! [`Onboard`] method (plus [`allocation::allocate`]).
 //!
-//! Per slot n, from the recorded own state alpha_b[n] and echo beta_e[n]:
+//! Per slot n, from the recorded own state alpha_b[n-1] of the previous slot (slot 1: the
+//! header's start state), the recorded alpha_b[n] and the echo beta_e[n]:
 //!
 //! 1. [`Stage::Predict`]: alpha_e[n|n-1] = F alpha_e[n-1], C_e[n|n-1] = F C_e[n-1] F^T + Q_alpha
-//!    (eq. StatePrediction, CovarianceMatrixPrediction).
-//! 2. [`Stage::Wiretap`]: the direction of the predicted wiretap channel (eq. PredictedChannel)
-//!    a_e = a(q_e[n|n-1] - q_b[n]) (eq. UPASteeringVector) and the AN beam along it with all the
-//!    power, w_e = sqrt(p_max / M_b^t) a_e, with its beam gain |a_e^H w_e|^2 ([`an_beam`]).
-//! 3. [`Stage::Update`]: the EKF update with the echo (eq. StateTracking, KalmanGain,
-//!    CovPosteriorMSE), iterated as configured; a missed echo is a predict-only slot.
+//!    (eq. StatePrediction, CovarianceMatrixPrediction) ([`Onboard::predict`]).
+//! 2. [`Stage::Navigate`]: the acceleration a[n] and the planned q_b[n], v_b[n] from alpha_b[n-1]
+//!    toward q_Des[n] (eq. Navigation_Destination, NavProblemFormulationII, fallback
+//!    NavProblemFormulationIII) ([`Onboard::navigate`]).
+//! 3. [`Stage::Wiretap`]: the predicted wiretap channel h^_be[n|n-1] = beta0 / d^_e
+//!    a(q^_e[n|n-1] - q_b[n]) and its steering vector (eq. PredictedChannel)
+//!    ([`Onboard::predict_wiretap`]), from the planned q_b[n].
+//! 4. [`Stage::Bound`]: sigma_h^2 = DNN(var, q_e[n|n-1], q_b[n]) (Fig. ChannelPredictModel, the
+//!    int8 network of [`crate::bound`]) ([`Onboard::error_bound`]).
+//! 5. [`Stage::Allocate`]: the slot's problem (user channels from q_b[n], the posterior
+//!    information) ([`Onboard::allocation_problem`]) and the schedule + robust precoders
+//!    (eq. ProblemFormulation) ([`allocation::allocate`]).
+//! 6. [`Stage::Update`]: the EKF update with the echo at the recorded alpha_b[n] and the AN beam
+//!    w_e the allocation chose (eq. StateTracking, KalmanGain, CovPosteriorMSE)
+//!    ([`Onboard::feed`]); a missed echo is a predict-only slot.
 //!
-//! **Adding a stage** (navigation, the DNN error bound, the allocation): add a variant to
-//! [`Stage`] (and to [`Stage::ALL`]), call it inside [`Pipeline::run_slot`] through
-//! `meter.measure(Stage::X, || ...)`, and put its outputs in [`Decision`] (the fields
-//! `acceleration` and `served` are already there, printed as `-` while unset). The firmware
-//! prints one instruction count per entry of [`Stage::ALL`] and the host runner compares
-//! whatever [`Decision`]'s `Display` prints, so nothing else needs to change.
+//! **Fallbacks** (the slot always goes on, the first failing stage is reported in
+//! [`Decision::fallback`]):
+//! * navigation error: [`brake`], the strongest braking within C2, a = clip(-v_b[n-1] / delta,
+//!   -a_max, a_max);
+//! * wiretap, bound or allocation error: nobody served and all of p_max as AN toward the
+//!   prediction, w_e = sqrt(p_max) a_e / ||a_e|| ([`Precoders::jam_only`]); the zero beam when
+//!   the wiretap stage failed (no direction);
+//! * update error: the tracker stays at the prediction (a predict-only slot), reported in
+//!   [`Decision::update`].
+//!
+//! **Adding a stage**: add a variant to [`Stage`] (and to [`Stage::ALL`]), call it inside
+//! [`Pipeline::run_slot`] through `meter.measure(Stage::X, || ...)`, and put its outputs in
+//! [`Decision`]. The firmware prints one instruction count per entry of [`Stage::ALL`] and the
+//! host runner compares whatever [`Decision`]'s `Display` prints, so nothing else needs to
+//! change.
 
-use crate::array::{steering, Steering};
-use crate::params::{Params, M_TX};
+use crate::allocation;
+use crate::array::Steering;
+use crate::channel::Precoders;
+use crate::navigation::{NavMode, NavPlan, Violations};
+use crate::params::Params;
 use crate::recording::{Header, SlotInput};
-use crate::state::{position, OwnState, TargetState};
-use crate::tracking::{Tracker, UpdateKind, UpdateReport};
+use crate::slot::{Onboard, WiretapPrediction};
+use crate::state::{OwnState, TargetState};
+use crate::tracking::{UpdateKind, UpdateReport};
 use crate::{Error, Real, K_MAX};
 use core::fmt;
-use nalgebra::{Complex, Vector3};
+use nalgebra::Vector3;
 
 /// One separately metered stage of the slot, in execution order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
     /// EKF prediction (eq. StatePrediction, CovarianceMatrixPrediction).
     Predict,
-    /// Predicted wiretap direction and the AN beam along it ([`an_beam`]).
+    /// Navigation (eq. NavProblemFormulationII / III).
+    Navigate,
+    /// Wiretap channel prediction and its steering vector (eq. PredictedChannel).
     Wiretap,
+    /// The DNN error bound sigma_h^2 (Fig. ChannelPredictModel).
+    Bound,
+    /// The allocation problem and the schedule + robust precoders (eq. ProblemFormulation).
+    Allocate,
     /// EKF update with the slot's echo (eq. StateTracking).
     Update,
 }
 
 impl Stage {
     /// Every stage, in execution order.
-    pub const ALL: [Stage; 3] = [Stage::Predict, Stage::Wiretap, Stage::Update];
+    pub const ALL: [Stage; 6] = [
+        Stage::Predict,
+        Stage::Navigate,
+        Stage::Wiretap,
+        Stage::Bound,
+        Stage::Allocate,
+        Stage::Update,
+    ];
     /// Number of stages.
     pub const COUNT: usize = Stage::ALL.len();
 
@@ -49,7 +87,10 @@ impl Stage {
     pub const fn name(self) -> &'static str {
         match self {
             Stage::Predict => "predict",
+            Stage::Navigate => "navigate",
             Stage::Wiretap => "wiretap",
+            Stage::Bound => "bound",
+            Stage::Allocate => "allocate",
             Stage::Update => "update",
         }
     }
@@ -77,38 +118,39 @@ impl Meter for Unmetered {
     }
 }
 
-/// The AN beam of a slot: all power as AN toward the predicted E-UAV.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AnBeam<T: Real> {
-    /// The precoder w_e = sqrt(p_max / M_b^t) a_e (zero if the direction is degenerate).
-    pub w_e: Steering<T>,
-    /// Beam gain |a_e^H w_e|^2 toward the predicted E-UAV (W); M_b^t p_max for a full beam.
-    pub gain: T,
+/// The navigation fallback: the strongest braking within C2 from own state `own`,
+/// a = clip(-v / delta, -a_max, a_max) per axis, q = q + v delta + a delta^2 / 2, v = v + a delta
+/// (mode [`NavMode::Braking`], infeasible, objective NaN, violations not evaluated: zero).
+pub fn brake<T: Real>(params: &Params<T>, own: &OwnState<T>) -> NavPlan<T> {
+    let dt = params.slot_s;
+    let a = (-own.v / dt).zip_map(&params.a_max, |x, m| x.clamp(-m, m));
+    NavPlan {
+        acceleration: a,
+        position: own.q + own.v * dt + a * (T::lit(0.5) * dt * dt),
+        velocity: own.v + a * dt,
+        feasible: false,
+        mode: NavMode::Braking,
+        objective: T::lit(f64::NAN),
+        violations: Violations {
+            c1: T::zero(),
+            c2: T::zero(),
+            c3: T::zero(),
+            c4: T::zero(),
+        },
+        iterations: 0,
+    }
 }
 
-/// The AN beam toward the predicted E-UAV position of `predicted` from own position `own.q`,
-/// with all of p_max: w_e = sqrt(p_max / M_b^t) a(q_e[n|n-1] - q_b[n]) (eq. UPASteeringVector).
-/// A degenerate direction (the UAVs coincide, or a non-finite prediction) gives the zero beam,
-/// whose echo carries no signal (the update then makes a predict-only slot).
-pub fn an_beam<T: Real>(
-    params: &Params<T>,
-    predicted: &TargetState<T>,
-    own: &OwnState<T>,
-) -> AnBeam<T> {
-    match steering(&(position(predicted) - own.q)) {
-        Ok(a) => {
-            let amplitude = (params.p_max / T::lit(M_TX as f64)).sqrt();
-            let w_e = a * Complex::new(amplitude, T::zero());
-            AnBeam {
-                gain: a.dotc(&w_e).norm_sqr(),
-                w_e,
-            }
-        }
-        Err(_) => AnBeam {
-            w_e: Steering::zeros(),
-            gain: T::zero(),
-        },
+/// The beam gain |a^H w|^2 of `w` along `a` (over the slices: no matrix iterators).
+fn beam_gain<T: Real>(a: &Steering<T>, w: &Steering<T>) -> T {
+    let mut re = T::zero();
+    let mut im = T::zero();
+    for (x, y) in a.as_slice().iter().zip(w.as_slice()) {
+        // conj(x) y
+        re += x.re * y.re + x.im * y.im;
+        im += x.re * y.im - x.im * y.re;
     }
+    re * re + im * im
 }
 
 /// What the pipeline decided in one slot (the firmware prints it; the host compares it).
@@ -116,18 +158,33 @@ pub fn an_beam<T: Real>(
 pub struct Decision<T: Real> {
     /// Slot index n.
     pub n: u32,
-    /// Commanded acceleration a[n] (`None` until the navigation stage is in the pipeline).
-    pub acceleration: Option<Vector3<T>>,
-    /// Indices of the served users (empty until the allocation stage is in the pipeline).
+    /// Which navigation problem produced the plan ([`NavMode::Braking`] after a fallback).
+    pub nav_mode: NavMode,
+    /// Commanded acceleration a[n].
+    pub acceleration: Vector3<T>,
+    /// Indices of the served users (empty after an allocation fallback).
     pub served: heapless::Vec<u8, K_MAX>,
-    /// The AN beam of the slot.
-    pub beam: AnBeam<T>,
+    /// Beam gain of the transmitted AN toward the predicted E-UAV, |a_e^H w_e|^2 (W).
+    pub gain: T,
+    /// sigma_h^2, the bound on the wiretap prediction error (`None` if the stage failed).
+    pub sigma_h2: Option<T>,
+    /// The allocation's predicted tracking MSE Tr C_e[n](g) (`None` after a fallback).
+    pub mse: Option<T>,
     /// Posterior estimate alpha_e[n].
     pub estimate: TargetState<T>,
     /// Tr C_e[n].
     pub covariance_trace: T,
     /// The update's report, or the core error that made the slot predict-only.
     pub update: Result<UpdateReport<T>, Error>,
+    /// The first stage before the update that failed and fell back, with its error.
+    pub fallback: Option<(Stage, Error)>,
+}
+
+impl<T: Real> Decision<T> {
+    /// Whether any stage failed (a fallback or an update error).
+    pub fn has_error(&self) -> bool {
+        self.fallback.is_some() || self.update.is_err()
+    }
 }
 
 fn kind_name(kind: UpdateKind) -> &'static str {
@@ -138,6 +195,14 @@ fn kind_name(kind: UpdateKind) -> &'static str {
         UpdateKind::Readmitted => "readmitted",
         UpdateKind::Rejected => "rejected",
         UpdateKind::Reinitialized => "reinitialized",
+    }
+}
+
+fn mode_name(mode: NavMode) -> &'static str {
+    match mode {
+        NavMode::Strict => "strict",
+        NavMode::Penalized => "penalized",
+        NavMode::Braking => "braking",
     }
 }
 
@@ -156,13 +221,21 @@ fn list<T: fmt::Display>(f: &mut fmt::Formatter<'_>, xs: impl Iterator<Item = T>
     Ok(())
 }
 
+fn opt<T: fmt::Display>(f: &mut fmt::Formatter<'_>, x: &Option<T>) -> fmt::Result {
+    match x {
+        Some(x) => write!(f, "{x}"),
+        None => f.write_str("-"),
+    }
+}
+
 /// One line of space-separated `key=value` tokens, reals in `{}` format (for `f32` the shortest
 /// representation that parses back to the same bits, so equal text means equal bits):
-/// `n=.. update=.. nis=.. snr=.. gain=.. tr=.. est=x,y,z,vx,vy,vz accel=.. served=..`, unset
-/// outputs as `-`; after a core error `update=error` and, last, `error=<message>`.
+/// `n=.. nav=.. update=.. nis=.. snr=.. gain=.. sigma2=.. mse=.. tr=.. est=x,y,z,vx,vy,vz
+/// accel=.. served=..`, unset outputs as `-`; after a core error `update=error` and/or, last,
+/// `error=<stage>:<message>` (the fallback first, then the update's).
 impl<T: Real + fmt::Display> fmt::Display for Decision<T> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "n={} update=", self.n)?;
+        write!(f, "n={} nav={} update=", self.n, mode_name(self.nav_mode))?;
         let (nis, snr) = match &self.update {
             Ok(r) => {
                 f.write_str(kind_name(r.kind))?;
@@ -173,100 +246,167 @@ impl<T: Real + fmt::Display> fmt::Display for Decision<T> {
                 (T::zero(), T::zero())
             }
         };
-        write!(
-            f,
-            " nis={nis} snr={snr} gain={} tr={} est=",
-            self.beam.gain, self.covariance_trace
-        )?;
+        write!(f, " nis={nis} snr={snr} gain={} sigma2=", self.gain)?;
+        opt(f, &self.sigma_h2)?;
+        f.write_str(" mse=")?;
+        opt(f, &self.mse)?;
+        write!(f, " tr={} est=", self.covariance_trace)?;
         list(f, self.estimate.iter())?;
         f.write_str(" accel=")?;
-        match &self.acceleration {
-            Some(a) => list(f, a.iter())?,
-            None => f.write_str("-")?,
-        }
+        list(f, self.acceleration.iter())?;
         f.write_str(" served=")?;
         list(f, self.served.iter())?;
+        if let Some((stage, e)) = &self.fallback {
+            write!(f, " error={}:{e}", stage.name())?;
+        }
         if let Err(e) = &self.update {
-            write!(f, " error={e}")?;
+            write!(f, " error=update:{e}")?;
         }
         Ok(())
     }
 }
 
-/// The pipeline's state across slots: the parameters, the users and the tracker.
+/// The pipeline's state across slots: the on-board state ([`Onboard`]: parameters, GUs, tracker,
+/// navigator) and the own state of the previous slot (where navigation plans from).
 #[derive(Debug, Clone, Copy)]
 pub struct Pipeline<T: Real> {
-    params: Params<T>,
-    users: [Vector3<T>; K_MAX],
-    tracker: Tracker<T>,
+    onboard: Onboard<T>,
+    own_prev: OwnState<T>,
 }
 
 fn cast3<T: Real>(v: &Vector3<f32>) -> Vector3<T> {
     v.map(|x| T::lit(f64::from(x)))
 }
 
+fn cast_own<T: Real>(own: &OwnState<f32>) -> OwnState<T> {
+    OwnState {
+        q: cast3(&own.q),
+        v: cast3(&own.v),
+    }
+}
+
 impl<T: Real> Pipeline<T> {
-    /// The pipeline at slot 0 of a recording (parameters validated, tracker at x0, p0).
+    /// The pipeline at slot 0 of a recording (parameters and configurations validated, tracker
+    /// at x0, p0, the own state at the header's start state).
     pub fn new(header: &Header) -> Result<Self, Error> {
-        let params: Params<T> = header.params.cast();
-        params.validate()?;
         let mut users = [Vector3::zeros(); K_MAX];
         for (u, h) in users.iter_mut().zip(header.users.iter()) {
             *u = cast3(h);
         }
-        let tracker = Tracker::new(
+        let onboard = Onboard::new(
+            header.params.cast(),
+            users,
             header.tracker.cast(),
+            header.navigation.cast(),
             header.x0.map(|x| T::lit(f64::from(x))),
             header.p0.map(|x| T::lit(f64::from(x))),
         )?;
         Ok(Self {
-            params,
-            users,
-            tracker,
+            onboard,
+            own_prev: cast_own(&header.start),
         })
+    }
+
+    /// The on-board state (parameters, tracker, navigator).
+    pub fn onboard(&self) -> &Onboard<T> {
+        &self.onboard
     }
 
     /// The parameters (in `T`).
     pub fn params(&self) -> &Params<T> {
-        &self.params
+        self.onboard.params()
     }
 
-    /// The GU positions (in `T`; entries past `params.users` are zero).
-    pub fn users(&self) -> &[Vector3<T>; K_MAX] {
-        &self.users
-    }
-
-    /// The tracker (posterior of the last slot).
-    pub fn tracker(&self) -> &Tracker<T> {
-        &self.tracker
+    /// The own state navigation plans the next slot from (the last recorded one).
+    pub fn own_prev(&self) -> &OwnState<T> {
+        &self.own_prev
     }
 
     /// Runs every stage of slot `input.n`, each inside `meter`, and returns the decision. Never
-    /// fails: a core error in the update leaves the tracker at the prediction (a predict-only
-    /// slot) and is reported in [`Decision::update`].
+    /// fails: a stage error takes the fallback of the module docs and is reported in
+    /// [`Decision::fallback`] (or [`Decision::update`]).
     pub fn run_slot<M: Meter>(&mut self, input: &SlotInput, meter: &mut M) -> Decision<T> {
-        let own = OwnState {
-            q: cast3(&input.own.q),
-            v: cast3(&input.own.v),
-        };
+        let own = cast_own::<T>(&input.own);
         let echo = input.echo.map(|z| z.map(|x| T::lit(f64::from(x))));
-        let tracker = &mut self.tracker;
-        meter.measure(Stage::Predict, || tracker.predict());
-        let predicted = *self.tracker.predicted();
-        let params = &self.params;
-        let beam = meter.measure(Stage::Wiretap, || an_beam(params, &predicted, &own));
-        let tracker = &mut self.tracker;
+        let own_prev = self.own_prev;
+        let onboard = &mut self.onboard;
+        meter.measure(Stage::Predict, || onboard.predict());
+        let onboard = &self.onboard;
+        let params = *onboard.params();
+        let mut fallback = None;
+        let mut note = |stage: Stage, e: Error| {
+            if fallback.is_none() {
+                fallback = Some((stage, e));
+            }
+        };
+        let nav = meter
+            .measure(Stage::Navigate, || onboard.navigate(&own_prev))
+            .unwrap_or_else(|e| {
+                note(Stage::Navigate, e);
+                brake(&params, &own_prev)
+            });
+        let planned = OwnState {
+            q: nav.position,
+            v: nav.velocity,
+        };
+        let wiretap: Option<WiretapPrediction<T>> =
+            match meter.measure(Stage::Wiretap, || onboard.predict_wiretap(&planned.q)) {
+                Ok(w) => Some(w),
+                Err(e) => {
+                    note(Stage::Wiretap, e);
+                    None
+                }
+            };
+        let sigma_h2 = match meter.measure(Stage::Bound, || onboard.error_bound(&planned.q)) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                note(Stage::Bound, e);
+                None
+            }
+        };
+        let allocation = match (&wiretap, sigma_h2) {
+            (Some(w), Some(s)) => meter
+                .measure(Stage::Allocate, || {
+                    let problem = onboard.allocation_problem(&planned, w, s)?;
+                    allocation::allocate(&problem)
+                })
+                .map_err(|e| note(Stage::Allocate, e))
+                .ok(),
+            _ => None,
+        };
+        let a_e = wiretap.map(|w| w.a_e).unwrap_or_else(Steering::zeros);
+        let (precoders, gain, mse) = match allocation {
+            Some(a) => (a.precoders, a.sensing_gain, Some(a.mse)),
+            None => {
+                let p = Precoders::jam_only(&a_e, params.p_max);
+                let g = beam_gain(&a_e, &p.w_e);
+                (p, g, None)
+            }
+        };
+        let onboard = &mut self.onboard;
         let update = meter.measure(Stage::Update, || {
-            tracker.update(params, echo.as_ref(), &own, &beam.w_e)
+            onboard.feed(&own, echo.as_ref(), &precoders.w_e)
         });
+        self.own_prev = own;
+        let mut served = heapless::Vec::new();
+        for (k, s) in precoders.served.iter().enumerate().take(params.users) {
+            if *s {
+                let _ = served.push(k as u8);
+            }
+        }
+        let tracker = self.onboard.tracker();
         Decision {
             n: input.n,
-            acceleration: None,
-            served: heapless::Vec::new(),
-            beam,
-            estimate: *self.tracker.estimate(),
-            covariance_trace: self.tracker.covariance().trace(),
+            nav_mode: nav.mode,
+            acceleration: nav.acceleration,
+            served,
+            gain,
+            sigma_h2,
+            mse,
+            estimate: *tracker.estimate(),
+            covariance_trace: tracker.covariance().trace(),
             update,
+            fallback,
         }
     }
 }
@@ -275,18 +415,29 @@ impl<T: Real> Pipeline<T> {
 mod tests {
     extern crate std;
     use super::*;
+    use crate::navigation::NavConfig;
     use crate::sensing::{measure, AzimuthModel};
+    use crate::state::position;
     use crate::tracking::TrackerConfig;
     use nalgebra::{Matrix6, Vector6};
     use std::string::ToString;
 
     fn header() -> Header {
         let params = Params::<f32>::table_i();
+        let mut users = [Vector3::zeros(); K_MAX];
+        for (k, u) in users.iter_mut().enumerate().take(params.users) {
+            *u = Vector3::new(40.0 * k as f32, 300.0 - 20.0 * k as f32, 0.0);
+        }
         Header {
             slots: 5,
             params,
-            users: [Vector3::new(100.0, 100.0, 0.0); K_MAX],
+            users,
             tracker: TrackerConfig::paper(1.0),
+            navigation: NavConfig::paper(),
+            start: OwnState {
+                q: Vector3::new(250.0, 250.0, 75.0),
+                v: Vector3::zeros(),
+            },
             x0: Vector6::new(100.0, 120.0, 50.0, 5.0, 0.0, 0.0),
             p0: Matrix6::from_diagonal(&Vector6::new(25.0, 25.0, 25.0, 1.0, 1.0, 1.0)),
         }
@@ -302,51 +453,63 @@ mod tests {
     }
 
     #[test]
-    fn every_stage_runs_once_in_order_and_the_estimate_follows_the_echo() {
+    fn every_stage_runs_once_in_order_and_matches_onboard_by_hand() {
         let h = header();
         let mut p = Pipeline::<f64>::new(&h).unwrap();
-        let own = OwnState {
-            q: Vector3::new(250.0f32, 250.0, 75.0),
-            v: Vector3::zeros(),
-        };
         let truth = Vector6::new(106.0f32, 119.0, 50.5, 5.0, 0.0, 0.0);
+        // The recorded own state of slot 1: where the I-UAV flew (here: the start, held).
+        let own = h.start;
         let z = measure(AzimuthModel::Full, &truth, &own).unwrap();
         let mut meter = Counting([0; Stage::COUNT], heapless::Vec::new());
-        let d = p.run_slot(
-            &SlotInput {
-                n: 1,
-                own,
-                echo: Some(z),
-            },
-            &mut meter,
-        );
+        let input = SlotInput {
+            n: 1,
+            own,
+            echo: Some(z),
+        };
+        let d = p.run_slot(&input, &mut meter);
         assert_eq!(meter.0, [1; Stage::COUNT]);
         assert_eq!(meter.1.as_slice(), &Stage::ALL);
+        assert!(d.fallback.is_none(), "{:?}", d.fallback);
         assert_eq!(d.update.unwrap().kind, UpdateKind::Accepted);
-        // Full beam toward the prediction: |a^H w|^2 = M (p_max / M) M = M p_max = 16 W.
-        assert!((d.beam.gain - 16.0).abs() < 1e-9, "{}", d.beam.gain);
-        // The same as driving the tracker by hand with the same beam.
-        let mut t = Tracker::new(
-            h.tracker.cast::<f64>(),
+        // The same as driving Onboard by hand: plan from the start state, feed at the recorded
+        // state with the allocation's AN beam.
+        let mut users = [Vector3::zeros(); K_MAX];
+        for (u, x) in users.iter_mut().zip(h.users.iter()) {
+            *u = x.map(f64::from);
+        }
+        let mut ob = Onboard::<f64>::new(
+            h.params.cast(),
+            users,
+            h.tracker.cast(),
+            h.navigation.cast(),
             h.x0.map(f64::from),
             h.p0.map(f64::from),
         )
         .unwrap();
-        t.predict();
-        let own64 = OwnState {
-            q: own.q.map(f64::from),
-            v: own.v.map(f64::from),
-        };
-        let w = an_beam(&h.params.cast(), t.predicted(), &own64).w_e;
-        t.update(&h.params.cast(), Some(&z.map(f64::from)), &own64, &w)
-            .unwrap();
-        assert_eq!(d.estimate, *t.estimate());
-        assert_eq!(d.covariance_trace, t.covariance().trace());
+        let own64 = cast_own::<f64>(&own);
+        let plan = ob.plan(&own64).unwrap();
+        assert_eq!(d.acceleration, plan.nav.acceleration);
+        assert_eq!(d.nav_mode, plan.nav.mode);
+        assert_eq!(d.sigma_h2, Some(plan.sigma_h2));
+        assert_eq!(d.mse, Some(plan.allocation.mse));
+        assert_eq!(d.gain, plan.allocation.sensing_gain);
+        assert_eq!(d.served.len(), plan.allocation.precoders.served_count());
+        ob.feed(
+            &own64,
+            Some(&z.map(f64::from)),
+            &plan.allocation.precoders.w_e,
+        )
+        .unwrap();
+        assert_eq!(d.estimate, *ob.tracker().estimate());
+        // The beam gain is the allocation's |a_e^H w_e|^2, at most M p_max = 16 W.
+        let g = beam_gain(&plan.wiretap.a_e, &plan.allocation.precoders.w_e);
+        assert!((g - d.gain).abs() <= 1e-9 * g.max(1.0), "{g} vs {}", d.gain);
+        assert!(d.gain > 0.0 && d.gain <= 16.0 * (1.0 + 1e-9));
         // The echo pulls the estimate toward the truth (prior error 1.5 m).
         let err = (position(&d.estimate) - position(&truth.map(f64::from))).norm();
         assert!(err < 0.75, "position error {err}");
-        assert!(d.covariance_trace < 0.5 * t.predicted_covariance().trace());
-        // A missed echo is predict-only: the estimate is the prediction.
+        // The next slot navigates from this slot's recorded own state.
+        assert_eq!(*p.own_prev(), own64);
         let d2 = p.run_slot(
             &SlotInput {
                 n: 2,
@@ -356,28 +519,27 @@ mod tests {
             &mut Unmetered,
         );
         assert_eq!(d2.update.unwrap().kind, UpdateKind::Missed);
-        assert_eq!(d2.estimate, *p.tracker().predicted());
+        assert_eq!(d2.estimate, *p.onboard().tracker().predicted());
     }
 
     #[test]
     fn the_line_format_round_trips_f32_bits_and_names_errors() {
         let h = header();
         let mut p = Pipeline::<f32>::new(&h).unwrap();
-        let own = OwnState {
-            q: Vector3::new(250.0f32, 250.0, 75.0),
-            v: Vector3::zeros(),
-        };
         let d = p.run_slot(
             &SlotInput {
                 n: 3,
-                own,
+                own: h.start,
                 echo: None,
             },
             &mut Unmetered,
         );
         let line = d.to_string();
-        assert!(line.starts_with("n=3 update=missed nis=0 snr=0 gain=16 tr="));
-        assert!(line.ends_with(" accel=- served=-"), "{line}");
+        assert!(
+            line.starts_with("n=3 nav=strict update=missed nis=0 snr=0 gain="),
+            "{line}"
+        );
+        assert!(!line.contains("error="), "{line}");
         let est = line
             .split(' ')
             .find_map(|t| t.strip_prefix("est="))
@@ -390,27 +552,74 @@ mod tests {
         let d = p.run_slot(
             &SlotInput {
                 n: 4,
-                own,
+                own: h.start,
                 echo: Some(nalgebra::Vector4::new(f32::NAN, 0.0, 0.0, 0.0)),
             },
             &mut Unmetered,
         );
         let line = d.to_string();
         assert!(line.contains("update=error"), "{line}");
-        assert!(line.ends_with("error=measurement is not finite"), "{line}");
-        assert_eq!(d.estimate, *p.tracker().predicted());
+        assert!(
+            line.ends_with("error=update:measurement is not finite"),
+            "{line}"
+        );
+        assert!(d.has_error());
+        assert_eq!(d.estimate, *p.onboard().tracker().predicted());
     }
 
     #[test]
-    fn a_degenerate_direction_gives_the_zero_beam() {
+    fn a_navigation_error_brakes_within_c2_and_the_slot_goes_on() {
+        let mut h = header();
+        // A start state so far out that the navigation's arithmetic overflows in f32.
+        h.start.q = Vector3::new(3e38, 3e38, 75.0);
+        h.start.v = Vector3::new(30.0, -1.0, 0.0);
+        let mut p = Pipeline::<f32>::new(&h).unwrap();
+        let d = p.run_slot(
+            &SlotInput {
+                n: 1,
+                own: header().start,
+                echo: None,
+            },
+            &mut Unmetered,
+        );
+        assert!(
+            matches!(d.fallback, Some((Stage::Navigate, _))),
+            "{:?}",
+            d.fallback
+        );
+        assert_eq!(d.nav_mode, NavMode::Braking);
+        // Braking: -v / delta clipped to a_max per axis.
+        let a_max = h.params.a_max;
+        assert_eq!(d.acceleration.x, -a_max.x.min(30.0));
+        assert_eq!(d.acceleration.y, a_max.y.min(1.0));
+        assert_eq!(d.acceleration.z, 0.0);
+        assert!(d.to_string().contains(" error=navigate:"), "{d}");
+        // Slot 2 plans from the recorded (sane) state again.
+        let d2 = p.run_slot(
+            &SlotInput {
+                n: 2,
+                own: header().start,
+                echo: None,
+            },
+            &mut Unmetered,
+        );
+        assert!(d2.fallback.is_none(), "{:?}", d2.fallback);
+    }
+
+    #[test]
+    fn the_allocation_fallback_jams_with_all_power_toward_the_prediction() {
         let params = Params::<f64>::table_i();
-        let x = Vector6::new(10.0, 10.0, 60.0, 0.0, 0.0, 0.0);
-        let own = OwnState {
-            q: Vector3::new(10.0, 10.0, 60.0),
-            v: Vector3::zeros(),
-        };
-        let b = an_beam(&params, &x, &own);
-        assert_eq!(b.gain, 0.0);
-        assert_eq!(b.w_e, Steering::zeros());
+        let mut a = Steering::<f64>::zeros();
+        for (i, x) in a.as_mut_slice().iter_mut().enumerate() {
+            *x = nalgebra::Complex::from_polar(1.0, 0.3 * i as f64);
+        }
+        let p = Precoders::jam_only(&a, params.p_max);
+        // |a^H w|^2 = p_max ||a||^2 = 16 p_max for a unit-modulus steering vector.
+        assert!((beam_gain(&a, &p.w_e) - 16.0 * params.p_max).abs() < 1e-12);
+        // Without a direction (the wiretap stage failed): the zero beam, gain 0.
+        let z = Precoders::jam_only(&Steering::zeros(), params.p_max);
+        assert_eq!(z.w_e, Steering::zeros());
+        assert_eq!(beam_gain(&Steering::zeros(), &z.w_e), 0.0);
+        assert!(p.served.iter().all(|s| !s));
     }
 }

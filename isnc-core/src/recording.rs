@@ -4,11 +4,11 @@
 //! runs the per-slot pipeline ([`crate::pipeline`]) on it, so the host can replay the same bytes
 //! through the same code and compare the decisions.
 //!
-//! # Format (version 1)
+//! # Format (version 2)
 //!
 //! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
 //!
-//! **Header** ([`HEADER_LEN`] = 488 bytes):
+//! **Header** ([`HEADER_LEN`] = 544 bytes):
 //!
 //! | offset | field |
 //! |-------:|-------|
@@ -18,15 +18,19 @@
 //! | 16 | [`Params`]: `users` `u32`, `slot_s`, `slots` `u32`, `v_max`, `a_max`\[3\], `beta0`, `q_min`\[3\], `q_max`\[3\], `rcs`, `r_min`, `r_leak`, `mse_max`, `d_min`, `noise_user`, `noise_eve`, `noise_echo`, `carrier_hz`, `light_speed`, `p_max`, `g_mf`, `c_tau_us2`, `c_nu_hz2`, `c_theta`, `c_phi`, `chase`, `omega` (32 words) |
 //! | 144 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
 //! | 264 | [`TrackerConfig`]: `slot_s`, `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr` (17 words) |
-//! | 320 | initial estimate alpha_e\[0\] (6 words) |
-//! | 344 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 332 | initial estimate alpha_e\[0\] (6 words) |
+//! | 356 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 500 | [`NavConfig`]: `look_ahead` L `u32`, `omega_c3`, `omega_c4`, `max_iterations` `u32`, `tolerance` (5 words) |
+//! | 520 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
+//!
+//! Version 2 added the navigation configuration and the start state (version 1 ended at 500).
 //!
 //! **Slot record** ([`SLOT_LEN`] = 48 bytes), N of them after the header:
 //!
 //! | offset | field |
 //! |-------:|-------|
 //! | 0 | slot index n `u32` (1-based) |
-//! | 4 | own position q_b\[n\] (3 words) |
+//! | 4 | own position q_b\[n\] (3 words) from the INS after slot n's flight: the update of slot n uses it, navigation of slot n + 1 plans from it |
 //! | 16 | own velocity v_b\[n\] (3 words) |
 //! | 28 | echo flag `u32` (0 = missed detection, 1 = echo) |
 //! | 32 | measurement beta_e\[n\] = \[r, r_dot, azimuth, sin(phi)\] (4 words; zero without an echo) |
@@ -34,6 +38,7 @@
 //! Decoding never panics: a short buffer, a wrong magic or version, an undefined enum code or a
 //! non-finite real is an [`Error::Recording`].
 
+use crate::navigation::NavConfig;
 use crate::params::Params;
 use crate::sensing::AzimuthModel;
 use crate::state::{OwnState, TargetState};
@@ -44,9 +49,9 @@ use nalgebra::{Matrix6, Vector3, Vector4, Vector6};
 /// First 8 bytes of every recording.
 pub const MAGIC: [u8; 8] = *b"ISNCREC\0";
 /// Format version this module reads and writes.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 /// Length of the header in bytes.
-pub const HEADER_LEN: usize = 16 + 4 * (32 + 3 * K_MAX + 17 + 6 + 36);
+pub const HEADER_LEN: usize = 16 + 4 * (32 + 3 * K_MAX + 17 + 6 + 36 + 5 + 6);
 /// Length of one slot record in bytes.
 pub const SLOT_LEN: usize = 4 * 12;
 
@@ -65,6 +70,11 @@ pub struct Header {
     pub x0: TargetState<f32>,
     /// Initial covariance C_e[0].
     pub p0: Matrix6<f32>,
+    /// The navigator's configuration (look-ahead L, penalty weights, bisection limits; the
+    /// tolerance in the flight code's precision).
+    pub navigation: NavConfig<f32>,
+    /// The own state alpha_b[0] slot 1 navigates from.
+    pub start: OwnState<f32>,
 }
 
 /// What the flight code receives in slot n: its own state from the INS and the echo.
@@ -230,6 +240,14 @@ impl Header {
         w.f32(t.reinit_snr);
         w.reals(self.x0.iter());
         w.reals(self.p0.iter());
+        let nav = &self.navigation;
+        w.u32(count(nav.look_ahead));
+        w.f32(nav.omega_c3);
+        w.f32(nav.omega_c4);
+        w.u32(nav.max_iterations);
+        w.f32(nav.tolerance);
+        w.reals(self.start.q.iter());
+        w.reals(self.start.v.iter());
         out
     }
 
@@ -319,6 +337,18 @@ impl Header {
         for x in p0.iter_mut() {
             *x = r.f32()?;
         }
+        let navigation = NavConfig {
+            look_ahead: r.u32()? as usize,
+            omega_c3: r.f32()?,
+            omega_c4: r.f32()?,
+            max_iterations: r.u32()?,
+            tolerance: r.f32()?,
+        };
+        navigation.validate()?;
+        let start = OwnState {
+            q: r.vec3()?,
+            v: r.vec3()?,
+        };
         Ok(Self {
             slots,
             params,
@@ -326,6 +356,8 @@ impl Header {
             tracker,
             x0,
             p0,
+            navigation,
+            start,
         })
     }
 }
@@ -382,21 +414,29 @@ mod tests {
             tracker,
             x0: Vector6::new(100.0, 120.0, 50.0, 5.0, -1.0, 0.25),
             p0,
+            navigation: NavConfig::paper().with_look_ahead(3),
+            start: OwnState {
+                q: Vector3::new(250.0, 250.0, 75.0),
+                v: Vector3::new(0.5, -0.25, 0.0),
+            },
         }
     }
 
     #[test]
     fn layout_lengths_match_the_documented_offsets() {
-        assert_eq!(HEADER_LEN, 500);
+        assert_eq!(HEADER_LEN, 544);
         assert_eq!(SLOT_LEN, 48);
         // The writer fills exactly the fixed buffers (a short layout would leave zeros at the
         // end, a long one would be cut): the last word is the last covariance entry.
         let h = header();
         let b = h.encode();
         assert_eq!(&b[..8], b"ISNCREC\0");
-        assert_eq!(&b[8..12], &1u32.to_le_bytes());
-        assert_eq!(&b[HEADER_LEN - 4..], &h.p0[(5, 5)].to_le_bytes());
-        assert_eq!(&b[320..324], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[8..12], &2u32.to_le_bytes());
+        assert_eq!(&b[HEADER_LEN - 4..], &h.start.v.z.to_le_bytes());
+        assert_eq!(&b[496..500], &h.p0[(5, 5)].to_le_bytes());
+        assert_eq!(&b[500..504], &3u32.to_le_bytes());
+        assert_eq!(&b[520..524], &h.start.q.x.to_le_bytes());
+        assert_eq!(&b[332..336], &h.x0[0].to_le_bytes());
         assert_eq!(&b[264..268], &h.tracker.slot_s.to_le_bytes());
         let s = SlotInput {
             n: 7,
@@ -439,7 +479,7 @@ mod tests {
         b[0] = b'X';
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         let mut b = good;
-        b[8] = 2;
+        b[8] = 1;
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // users = 0 fails the parameter validation, naming the field.
         let mut b = good;
@@ -450,12 +490,22 @@ mod tests {
         ));
         // A NaN initial estimate.
         let mut b = good;
-        b[320..324].copy_from_slice(&f32::NAN.to_le_bytes());
+        b[332..336].copy_from_slice(&f32::NAN.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined azimuth code.
         let mut b = good;
         b[292..296].copy_from_slice(&5u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
+        // A look-ahead beyond L_MAX fails the navigation validation, naming the field.
+        let mut b = good;
+        b[500..504].copy_from_slice(&9u32.to_le_bytes());
+        assert!(matches!(
+            Header::decode(&b),
+            Err(Error::InvalidParameter {
+                field: "look_ahead",
+                ..
+            })
+        ));
         let mut s = SlotInput {
             n: 1,
             own: OwnState {

@@ -7,7 +7,7 @@
 //! ```text
 //! start slots=<N> state_bytes=<size of the pipeline state>
 //! calib ticks_per_kinsn=<SysTick ticks per 1000 instructions> overhead_insns=<per measurement>
-//! slot <decision> | predict=<insns> wiretap=<insns> update=<insns> slot=<insns>
+//! slot <decision> | predict=<insns> navigate=<insns> wiretap=<insns> bound=<insns> allocate=<insns> update=<insns> slot=<insns>
 //! ...
 //! stack peak_bytes=<painted-stack high-water> pipeline_bytes=<deepest run_slot call>
 //! kernel insns=<insns> name=<building block of a stage>
@@ -160,7 +160,7 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
         let slot = calibration
             .instructions(ticks)
             .saturating_sub(Stage::COUNT as u64 * calibration.overhead());
-        errors += u32::from(decision.update.is_err());
+        errors += u32::from(decision.has_error());
         let mut line = Line::new();
         write!(line, "slot {decision} |")?;
         for (stage, n) in Stage::ALL.iter().zip(meter.counts.iter()) {
@@ -178,8 +178,8 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
         ),
     )?;
     #[cfg(feature = "kernel-profile")]
-    if let Some(last) = last {
-        for (name, n) in profile::measure(&calibration, pipeline, &last)? {
+    if last.is_some() {
+        for (name, n) in profile::measure(&calibration, pipeline)? {
             emit(io, format_args!("kernel insns={n} name={name}"))?;
         }
     }

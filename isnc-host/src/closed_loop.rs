@@ -26,7 +26,7 @@ use isnc_core::navigation::{self, NavConfig, NavMode, NavPlan, Navigator, Violat
 use isnc_core::params::{Params, M_TX};
 use isnc_core::slot::{Onboard, WiretapPrediction};
 use isnc_core::state::{position, OwnState, TargetState};
-use isnc_core::tracking::PosteriorInformation;
+use isnc_core::tracking::{Measurement, PosteriorInformation};
 use isnc_core::L_MAX;
 use nalgebra::{Complex, Matrix6, Vector3};
 use serde::{Deserialize, Serialize};
@@ -136,27 +136,6 @@ fn hold(own: &OwnState<f64>) -> NavPlan<f64> {
     }
 }
 
-/// The defined fallback when a stage fails: brake as hard as C2 allows.
-fn brake(params: &Params<f64>, own: &OwnState<f64>) -> NavPlan<f64> {
-    let dt = params.slot_s;
-    let a = (-own.v / dt).zip_map(&params.a_max, |x, m| x.clamp(-m, m));
-    NavPlan {
-        acceleration: a,
-        position: own.q + own.v * dt + a * (0.5 * dt * dt),
-        velocity: own.v + a * dt,
-        feasible: false,
-        mode: NavMode::Braking,
-        objective: f64::NAN,
-        violations: Violations {
-            c1: 0.0,
-            c2: 0.0,
-            c3: 0.0,
-            c4: 0.0,
-        },
-        iterations: 0,
-    }
-}
-
 fn allocate(problem: &SlotProblem<f64>, allocator: Allocator) -> Result<Allocation<f64>> {
     match allocator {
         Allocator::Core => Ok(allocation::allocate(problem)?),
@@ -182,8 +161,65 @@ fn allocate(problem: &SlotProblem<f64>, allocator: Allocator) -> Result<Allocati
     }
 }
 
+/// What the on-board side saw in a run: the hook [`run_observed`] calls (the inputs a flight
+/// recording needs, [`crate::recording::Recording::from_closed_loop`]).
+pub trait Observer {
+    /// Before slot 1: the on-board parameters (lambda and omega applied), the navigation
+    /// configuration, the initial estimate alpha_e[0], C_e[0] and the start own state alpha_b[0]
+    /// (the true one: the INS error fault, if any, is not applied to it).
+    fn start(
+        &mut self,
+        params: &Params<f64>,
+        navigation: &NavConfig<f64>,
+        x0: &TargetState<f64>,
+        p0: &Matrix6<f64>,
+        own: &OwnState<f64>,
+    );
+    /// Slot n: the own state fed to the update (the INS after the flight), the echo (None when
+    /// missed) and the AN beam transmitted (the allocation's w_e; SCSS: the sensing beam).
+    fn slot(
+        &mut self,
+        n: usize,
+        own: &OwnState<f64>,
+        echo: Option<&Measurement<f64>>,
+        w_e: &Steering<f64>,
+    );
+}
+
+/// The observer that keeps nothing.
+struct Ignore;
+
+impl Observer for Ignore {
+    fn start(
+        &mut self,
+        _: &Params<f64>,
+        _: &NavConfig<f64>,
+        _: &TargetState<f64>,
+        _: &Matrix6<f64>,
+        _: &OwnState<f64>,
+    ) {
+    }
+    fn slot(
+        &mut self,
+        _: usize,
+        _: &OwnState<f64>,
+        _: Option<&Measurement<f64>>,
+        _: &Steering<f64>,
+    ) {
+    }
+}
+
 /// Runs one configuration over the scenario's N slots; one [`SlotMetrics`] per slot.
 pub fn run(sc: &Scenario, cfg: &RunConfig) -> Result<Vec<SlotMetrics>> {
+    run_observed(sc, cfg, &mut Ignore)
+}
+
+/// [`run`], reporting the on-board inputs of every slot to `observer`.
+pub fn run_observed(
+    sc: &Scenario,
+    cfg: &RunConfig,
+    observer: &mut impl Observer,
+) -> Result<Vec<SlotMetrics>> {
     let mut params = sc.params;
     params.chase = cfg.chase;
     params.omega = if cfg.scheme == Scheme::Separated {
@@ -214,6 +250,7 @@ pub fn run(sc: &Scenario, cfg: &RunConfig) -> Result<Vec<SlotMetrics>> {
         q: (params.q_min + params.q_max) * 0.5,
         v: Vector3::zeros(),
     };
+    observer.start(&params, &nav_cfg, &x0, &p0, &own);
     let dt = params.slot_s;
     let amplitude = (params.p_max / M_TX as f64).sqrt();
     let mut out = Vec::with_capacity(params.slots);
@@ -236,7 +273,7 @@ pub fn run(sc: &Scenario, cfg: &RunConfig) -> Result<Vec<SlotMetrics>> {
                     .plan(&params, &ins, &dest, &eve)
                     .unwrap_or_else(|e| {
                         note(e.into());
-                        brake(&params, &ins)
+                        isnc_core::pipeline::brake(&params, &ins)
                     });
                 let q = nav.position;
                 let problem = (|| -> Result<SlotProblem<f64>> {
@@ -263,7 +300,7 @@ pub fn run(sc: &Scenario, cfg: &RunConfig) -> Result<Vec<SlotMetrics>> {
                 } else {
                     onboard.navigate(&ins).unwrap_or_else(|e| {
                         note(e.into());
-                        brake(&params, &ins)
+                        isnc_core::pipeline::brake(&params, &ins)
                     })
                 };
                 let planned = OwnState {
@@ -321,6 +358,7 @@ pub fn run(sc: &Scenario, cfg: &RunConfig) -> Result<Vec<SlotMetrics>> {
                     pre.w_e
                 };
                 let echo = world.echo(n, &own, &w_sense)?;
+                observer.slot(n, &believed, echo.as_ref(), &w_sense);
                 if let Err(e) = onboard.feed_with(&sensing, &believed, echo.as_ref(), &w_sense) {
                     note(e.into());
                 }

@@ -1,18 +1,26 @@
-//! Recordings for the firmware: an `isnc track` run's per-slot inputs (own state, echo) and its
-//! scenario (Table I, the GUs, the tracker configuration, alpha_e[0], C_e[0]) in the binary format
-//! of [`isnc_core::recording`], and the host's replay of a recording through the same
+//! Recordings for the firmware: the on-board inputs of a closed-loop ISNC run
+//! ([`crate::closed_loop::run_observed`]: own state from the INS and the echo of the AN beam the
+//! allocation chose, per slot) and its scenario (Table I with lambda and omega, the GUs, the
+//! tracker and navigation configurations, alpha_e[0], C_e[0], the start own state) in the binary
+//! format of [`isnc_core::recording`], and the host's replay of a recording through the same
 //! [`Pipeline`] the firmware runs.
 
+use crate::closed_loop::{self, Allocator, Observer, RunConfig, Scheme};
 use crate::error::{Error, Result};
+use crate::metrics::SlotMetrics;
 use crate::output::write_atomic;
 use crate::scenario::Scenario;
-use crate::track::{TrackOptions, TrackRun};
+use crate::world::Faults;
+use isnc_core::array::Steering;
+use isnc_core::navigation::NavConfig;
+use isnc_core::params::Params;
 use isnc_core::pipeline::{Decision, Meter, Pipeline, Unmetered};
 use isnc_core::recording::{Header, SlotInput, HEADER_LEN, SLOT_LEN};
-use isnc_core::state::OwnState;
+use isnc_core::state::{OwnState, TargetState};
+use isnc_core::tracking::Measurement;
 use isnc_core::Real;
 use isnc_core::K_MAX;
-use nalgebra::Vector3;
+use nalgebra::{Matrix6, Vector3};
 use std::path::Path;
 
 /// A decoded recording: the header and one input per slot.
@@ -28,50 +36,115 @@ fn f32_of(v: &Vector3<f64>) -> Vector3<f32> {
     v.map(|x| x as f32)
 }
 
+fn own_f32(own: &OwnState<f64>) -> OwnState<f32> {
+    OwnState {
+        q: f32_of(&own.q),
+        v: f32_of(&own.v),
+    }
+}
+
+/// The run a flight recording is taken from: the ISNC scheme on `scenario` with the core
+/// allocator, look-ahead L = 5, omega of the scenario, lambda = `chase`, world seed `seed`, no
+/// faults.
+pub fn flight_config(scenario: &Scenario, chase: f64, seed: u64) -> RunConfig {
+    RunConfig {
+        scenario: scenario.name.clone(),
+        scheme: Scheme::Isnc,
+        chase,
+        look_ahead: 5,
+        omega: scenario.params.omega,
+        allocator: Allocator::Core,
+        seed,
+        faults: Faults::default(),
+    }
+}
+
+/// Collects the inputs of a closed-loop run, rounded to `f32`.
+struct Collect {
+    users: [Vector3<f32>; K_MAX],
+    tracker: isnc_core::tracking::TrackerConfig<f32>,
+    header: Option<Header>,
+    slots: Vec<SlotInput>,
+}
+
+impl Observer for Collect {
+    fn start(
+        &mut self,
+        params: &Params<f64>,
+        navigation: &NavConfig<f64>,
+        x0: &TargetState<f64>,
+        p0: &Matrix6<f64>,
+        own: &OwnState<f64>,
+    ) {
+        // The bisection tolerance is relative to the arithmetic (16 machine epsilons): the
+        // flight code's is f32's, not the f64 run's.
+        let mut nav: NavConfig<f32> = navigation.cast();
+        nav.tolerance = NavConfig::<f32>::paper().tolerance;
+        self.header = Some(Header {
+            slots: 0,
+            params: params.cast(),
+            users: self.users,
+            tracker: self.tracker,
+            x0: x0.map(|x| x as f32),
+            p0: p0.map(|x| x as f32),
+            navigation: nav,
+            start: own_f32(own),
+        });
+    }
+
+    fn slot(
+        &mut self,
+        n: usize,
+        own: &OwnState<f64>,
+        echo: Option<&Measurement<f64>>,
+        _w_e: &Steering<f64>,
+    ) {
+        self.slots.push(SlotInput {
+            n: u32::try_from(n).unwrap_or(u32::MAX),
+            own: own_f32(own),
+            echo: echo.map(|z| z.map(|x| x as f32)),
+        });
+    }
+}
+
 impl Recording {
-    /// The inputs of `run` (an `isnc track` run of `scenario` with `opts`), rounded to `f32`.
-    pub fn from_track(scenario: &Scenario, opts: TrackOptions, run: &TrackRun) -> Result<Self> {
-        let mut params = scenario.params;
-        params.chase = opts.chase;
-        params.validate()?;
+    /// Runs the closed loop `cfg` on `scenario` (f64, the host's run) and records the on-board
+    /// inputs of every slot, rounded to `f32`: the own state the update was fed (the INS after
+    /// the flight) and the echo of the AN beam the run's allocation chose. Also returns the run's
+    /// metrics.
+    pub fn record(scenario: &Scenario, cfg: &RunConfig) -> Result<(Self, Vec<SlotMetrics>)> {
+        if cfg.scheme == Scheme::Genius || cfg.scheme == Scheme::Separated {
+            return Err(Error::Argument {
+                name: "scheme",
+                message: "the flight pipeline runs ISNC (or WNS) only".into(),
+            });
+        }
         let mut users = [Vector3::zeros(); K_MAX];
         for (u, s) in users.iter_mut().zip(scenario.users.iter()) {
             *u = f32_of(s);
         }
-        let slots = run
-            .slots
-            .iter()
-            .map(|s| {
-                Ok(SlotInput {
-                    n: u32::try_from(s.n).map_err(|_| Error::Argument {
-                        name: "slots",
-                        message: "more than 2^32 slots".into(),
-                    })?,
-                    own: OwnState {
-                        q: f32_of(&s.own.q),
-                        v: f32_of(&s.own.v),
-                    },
-                    echo: s.z.map(|z| z.map(|x| x as f32)),
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Self {
-            header: Header {
-                slots: slots.len() as u32,
-                params: params.cast(),
-                users,
-                tracker: scenario.tracker.cast(),
-                x0: run.x0.map(|x| x as f32),
-                p0: run.p0.map(|x| x as f32),
+        let mut c = Collect {
+            users,
+            tracker: scenario.tracker.cast(),
+            header: None,
+            slots: Vec::new(),
+        };
+        let metrics = closed_loop::run_observed(scenario, cfg, &mut c)?;
+        let mut header = c.header.ok_or_else(|| Error::Argument {
+            name: "scenario",
+            message: "the closed loop did not start".into(),
+        })?;
+        header.slots = u32::try_from(c.slots.len()).map_err(|_| Error::Argument {
+            name: "slots",
+            message: "more than 2^32 slots".into(),
+        })?;
+        Ok((
+            Self {
+                header,
+                slots: c.slots,
             },
-            slots,
-        })
-    }
-
-    /// Runs `isnc track` in `f32` (the firmware's arithmetic) and records its inputs.
-    pub fn record(scenario: &Scenario, opts: TrackOptions) -> Result<(Self, TrackRun)> {
-        let run = TrackRun::run::<f32>(scenario, opts)?;
-        Ok((Self::from_track(scenario, opts, &run)?, run))
+            metrics,
+        ))
     }
 
     /// The recording's bytes (header, then the slot records).
@@ -144,33 +217,32 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_track_run_records_and_decodes_losslessly() {
+    fn a_closed_loop_run_records_and_decodes_losslessly() {
         let sc = Scenario::preset("paper").unwrap();
         let mut sc_short = sc.clone();
         sc_short.params.slots = 12;
-        let opts = TrackOptions {
-            chase: 0.5,
-            seed: 3,
-            look_ahead: 5,
-        };
-        let (rec, run) = Recording::record(&sc_short, opts).unwrap();
+        let cfg = flight_config(&sc_short, 0.5, 3);
+        let (rec, metrics) = Recording::record(&sc_short, &cfg).unwrap();
         assert_eq!(rec.slots.len(), 12);
+        assert_eq!(rec.header.navigation.look_ahead, 5);
+        assert_eq!(rec.header.params.chase, 0.5);
         let bytes = rec.to_bytes();
         assert_eq!(bytes.len(), HEADER_LEN + 12 * SLOT_LEN);
         let back = Recording::from_bytes(&bytes).unwrap();
         assert_eq!(back, rec);
         assert!(Recording::from_bytes(&bytes[..bytes.len() - 1]).is_err());
-        // The recorded inputs are the run's, rounded to f32.
-        for (s, r) in rec.slots.iter().zip(run.slots.iter()) {
-            assert_eq!(s.own.q, r.own.q.map(|x| x as f32));
-            assert_eq!(s.echo.is_some(), r.z.is_some());
-        }
-        // The replay follows the run's track: the run aimed its beam from the f32 prediction in
-        // f64, the replay in f32, so they agree to f32 rounding, not bit for bit.
+        // The start state is the middle of the flight box; slot 1's recorded own state is one
+        // slot of flight from it.
+        let mid = (sc.params.q_min + sc.params.q_max) * 0.5;
+        assert_eq!(rec.header.start.q, mid.map(|x| x as f32));
+        // The replay (f32) follows the run (f64): the same plans up to rounding, so the estimate
+        // tracks the run's to well within a metre.
         let d = rec.replay::<f32>().unwrap();
-        for (d, r) in d.iter().zip(run.slots.iter()) {
-            let diff = (d.estimate.map(f64::from) - r.estimate).norm();
-            assert!(diff < 1e-2, "slot {}: {diff}", r.n);
+        for (d, m) in d.iter().zip(metrics.iter()) {
+            assert!(!d.has_error(), "slot {}: {d}", d.n);
+            let e = Vector3::new(d.estimate[0], d.estimate[1], d.estimate[2]).map(f64::from);
+            let diff = (e - Vector3::from(m.q_e_hat)).norm();
+            assert!(diff < 0.1, "slot {}: {diff}", m.n);
         }
     }
 }

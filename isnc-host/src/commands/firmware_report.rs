@@ -1,12 +1,12 @@
-//! `isnc firmware-report`: the core as Cortex-M4F firmware under QEMU on a recorded `isnc track`
-//! run; flash and RAM by section, stack high-water, instructions per stage per slot, and the
+//! `isnc firmware-report`: the core as Cortex-M4F firmware under QEMU on a recorded closed-loop
+//! ISNC run (the whole slot: predict, navigate, wiretap, bound, allocate, update); flash and RAM by section, stack high-water, instructions per stage per slot, and the
 //! comparison with the host's f32 replay, as a Markdown table (`report.md`).
 
+use crate::closed_loop::RunConfig;
 use crate::firmware::{self, min_median_max, Comparison, FirmwareRun, MemoryMap};
 use crate::output::{ensure_dir, write_atomic};
-use crate::recording::Recording;
+use crate::recording::{flight_config, Recording};
 use crate::scenario::{self, Scenario};
-use crate::track::TrackOptions;
 use crate::{Error, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -46,21 +46,22 @@ pub struct FirmwareReportArgs {
 pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
     let path = args.scenario.clone().unwrap_or_else(scenario::default_path);
     let sc = Scenario::load(&path)?;
-    let opts = TrackOptions {
-        chase: args.chase.unwrap_or(sc.params.chase),
-        seed: args.seed.unwrap_or(sc.seed),
-        look_ahead: 5,
-    };
+    let opts = flight_config(
+        &sc,
+        args.chase.unwrap_or(sc.params.chase),
+        args.seed.unwrap_or(sc.seed),
+    );
     ensure_dir(&args.out)?;
     let out = args
         .out
         .canonicalize()
         .map_err(|e| Error::io(&args.out, e))?;
     eprintln!(
-        "isnc firmware-report: recording isnc track on {} (lambda = {}, seed = {}, {} slots)",
-        sc.name, opts.chase, opts.seed, sc.params.slots
+        "isnc firmware-report: recording the closed loop {} ({} slots)",
+        opts.slug(),
+        sc.params.slots
     );
-    let (rec, _) = Recording::record(&sc, opts)?;
+    let (rec, _) = Recording::record(&sc, &opts)?;
     let rec_path = out.join("recording.bin");
     rec.write(&rec_path)?;
     let root = firmware::workspace_root();
@@ -93,7 +94,7 @@ pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
     let cmp = firmware::compare(&fw, &host);
     let mem = firmware::memory_map(&elf)?;
     let summary = Summary::new(&fw)?;
-    let md = markdown(&sc, opts, &fw, &mem, &cmp, &summary);
+    let md = markdown(&sc, &opts, &fw, &mem, &cmp, &summary);
     let report = out.join("report.md");
     write_atomic(&report, md.as_bytes())?;
     eprintln!(
@@ -180,7 +181,7 @@ fn outcome(decision: &str) -> String {
 
 fn markdown(
     sc: &Scenario,
-    opts: TrackOptions,
+    opts: &RunConfig,
     fw: &FirmwareRun,
     mem: &MemoryMap,
     cmp: &Comparison,
@@ -192,12 +193,14 @@ fn markdown(
     let _ = writeln!(
         w,
         "`thumbv7em-none-eabihf`, profile `firmware` (opt-level 3, fat LTO), f32, no heap; QEMU \
-         `mps2-an386` with `-icount shift=10`. Scenario `{}`, lambda = {}, seed {}, {} slots \
-         recorded from `isnc track` (own state and echo per slot). Counts are **instructions** \
+         `mps2-an386` with `-icount shift=10`. Scenario `{}`, lambda = {}, L = {}, core allocator, \
+         seed {}, {} slots recorded from the closed-loop ISNC run (own state and echo of the \
+         chosen AN beam per slot). Counts are **instructions** \
          (SysTick under `-icount`: {} ticks per 1000 instructions; the {} instructions of a \
          measurement are subtracted), not cycles.\n",
         sc.name,
         opts.chase,
+        opts.look_ahead,
         opts.seed,
         fw.slots.len(),
         fw.ticks_per_kinsn,
