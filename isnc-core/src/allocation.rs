@@ -132,7 +132,7 @@ impl<T: Real> SlotProblem<T> {
     pub fn validate(&self) -> Result<(), Error> {
         self.params.validate()?;
         let vec_finite = |v: &Steering<T>, what| -> Result<(), Error> {
-            for x in v.iter() {
+            for x in v.as_slice() {
                 finite(x.re, what)?;
                 finite(x.im, what)?;
             }
@@ -162,7 +162,13 @@ impl<T: Real> SlotProblem<T> {
                 reason: "must not be negative",
             });
         }
-        for x in self.info.prior.iter().chain(self.info.per_gain.iter()) {
+        for x in self
+            .info
+            .prior
+            .as_slice()
+            .iter()
+            .chain(self.info.per_gain.as_slice())
+        {
             finite(*x, "posterior information")?;
         }
         self.info.mse(T::zero())?;
@@ -237,13 +243,13 @@ pub fn worst_case_leakage<T: Real>(
     }
     let alpha = alpha2.sqrt();
     let q1 = w.unscale(alpha);
-    let b1 = q1.dotc(v);
+    let b1 = dotc(&q1, v);
     let r = v - q1 * b1;
     let b2 = r.norm();
-    let eta1 = q1.dotc(h);
+    let eta1 = dotc(&q1, h);
     let has_q2 = b2 > T::lit(1e-12) * v2.sqrt();
     let (b2, eta2) = if has_q2 {
-        (b2, r.unscale(b2).dotc(h))
+        (b2, dotc(&r.unscale(b2), h))
     } else {
         (zero, Complex::new(zero, zero))
     };
@@ -385,9 +391,9 @@ fn zero_forcing<T: Real>(
     let mut rhs = SMatrix::<Complex<T>, GRAM, { crate::params::M_TX }>::zeros();
     for (i, vi) in vecs.iter().enumerate().take(n) {
         for (j, vj) in vecs.iter().enumerate().take(n) {
-            g[(i, j)] = if i == j { one } else { vi.dotc(vj) };
+            g[(i, j)] = if i == j { one } else { dotc(vi, vj) };
         }
-        for (c, x) in vi.iter().enumerate() {
+        for (c, x) in vi.as_slice().iter().enumerate() {
             rhs[(i, c)] = x.conj();
         }
     }
@@ -405,14 +411,31 @@ fn zero_forcing<T: Real>(
     Some(chol.solve(&rhs))
 }
 
+/// x^H y over the storage slices (nalgebra's generic iterators cost ~20x more on the M4F).
+#[inline]
+fn dotc<T: Real>(x: &Steering<T>, y: &Steering<T>) -> Complex<T> {
+    let (mut re, mut im) = (T::zero(), T::zero());
+    for (a, b) in x.as_slice().iter().zip(y.as_slice()) {
+        re += a.re * b.re + a.im * b.im;
+        im += a.re * b.im - a.im * b.re;
+    }
+    Complex::new(re, im)
+}
+
 /// Column i of the ZF solution as a vector c_i.
 fn column<T: Real>(
     x: &SMatrix<Complex<T>, GRAM, { crate::params::M_TX }>,
     i: usize,
 ) -> Steering<T> {
+    // Column-major storage: element (i, k) at i + GRAM k.
+    let i = i.min(GRAM - 1);
     let mut c = Steering::zeros();
-    for (k, ck) in c.iter_mut().enumerate() {
-        *ck = x[(i.min(GRAM - 1), k)].conj();
+    for (ck, x) in c
+        .as_mut_slice()
+        .iter_mut()
+        .zip(x.as_slice().iter().skip(i).step_by(GRAM))
+    {
+        *ck = x.conj();
     }
     c
 }
@@ -433,13 +456,13 @@ fn sinr_of<T: Real>(
 ) -> T {
     let u = &pre.unit[pre.order[i]];
     let g = pre.gain[pre.order[i]];
-    let mut interference = u.dotc(w_e).norm_sqr();
+    let mut interference = dotc(u, w_e).norm_sqr();
     for (j, b) in beams.iter().enumerate().take(k) {
         if j != i {
-            interference += u.dotc(b).norm_sqr();
+            interference += dotc(u, b).norm_sqr();
         }
     }
-    g * beams[i].dotc(u).norm_sqr() / (T::one() + g * interference)
+    g * dotc(&beams[i], u).norm_sqr() / (T::one() + g * interference)
 }
 
 /// The design for the schedule of the first `k` users in correlation order, or `None` if this
@@ -467,7 +490,7 @@ fn design<T: Real>(problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Opt
     // AN direction: a projected onto the null space of the served users.
     let mut v = *a;
     for (i, u) in vecs.iter().enumerate().take(k) {
-        v -= column(&zf_users, i) * u.dotc(a);
+        v -= column(&zf_users, i) * dotc(u, a);
     }
     let vn2 = v.norm_squared();
     if !(vn2 > T::lit(1e-6) * a.norm_squared()) {
