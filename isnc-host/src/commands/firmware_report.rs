@@ -289,7 +289,7 @@ fn markdown(
     }
     let _ = writeln!(
         w,
-        "\nStatic RAM is {} B, of which the pipeline state (params, GUs, tracker) is {} B; heap: \
+        "\nStatic RAM is {} B, of which the pipeline state (params, GUs, tracker, navigator, last own state) is {} B; heap: \
          none (no allocator is linked). The whole-firmware stack includes the harness (recording \
          and line buffers, semihosting, formatting); one slot of the pipeline needs {} B below \
          its caller.\n",
