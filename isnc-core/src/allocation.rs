@@ -17,34 +17,48 @@
 //! **Scheduling** (channel correlation-based user scheduling): users sorted by ascending
 //! rho_k = |h_k^H h^_be| / (|h_k| |h^_be|); candidate schedules are the first K~ = 0..K of them and
 //! the answer is argmax_K~ Obj(K~). With omega = 0 the objective is K~/K, so the largest K~ with a
-//! valid design wins and the search stops there.
+//! valid design wins. The search ascends and stops after [`LOOKAHEAD`] schedules in a row without
+//! a valid design (the exact problem's feasibility is monotone in K~).
 //!
 //! **Precoder for one schedule** (a design that the exact verifier must never reject):
-//! * user beams zero-force the other served users: w_k ∝ column k of U (U^H U)^{-1}, U the unit
-//!   user directions. A user whose robust leakage fails is switched to the beam that also nulls
-//!   the predicted wiretap direction h^_be (column k of [U, e] ([U, e]^H [U, e])^{-1});
-//! * minimum power for SINR = Gamma (1 + margin): |w_k|^2 = Gamma sigma_k^2 |c_k|^2 / |h_k|^2,
-//!   refined against the actual residual interference;
 //! * the AN beam lies in the null space of the served users, aimed at the predicted E-UAV:
-//!   w_e ∝ (I - P_U) a, with all the remaining power (the AN never hurts the users, and more AN is
-//!   both more jamming margin and more sensing gain);
+//!   w_e ∝ (I - P_U) a = v, with all the power the users leave (the AN then never hurts the
+//!   users, and more AN is both more jamming margin and more sensing gain);
+//! * user beam directions, two families: zero forcing among the served users
+//!   (w_k ∝ column k of U (U^H U)^{-1}, U the unit user directions), and, if that fails, the
+//!   power-minimising beams restricted to the complement of e = h^_be / |h^_be| (uplink-downlink
+//!   duality fixed point, [`dual_beams`]);
+//! * powers for given directions by [`powers`]: every SINR exactly at Gamma (1 + margin), the AN
+//!   filling the budget (the best split for those directions; it accounts exactly for any
+//!   residual interference);
+//! * robust masking: a user whose leakage fails gets m v^ added to its beam. v^ is orthogonal to
+//!   every served channel, so no user's signal or interference changes, only the power; AN along
+//!   the beam masks the beam against every perturbation of the wiretap channel (measured: the
+//!   worst-case leakage of a failing user fell from 0.0196 to below 0.01 bit/s/Hz).
+//!   [`mask`] searches phase and size of m; the powers are re-solved; up to [`MASK_ROUNDS`]
+//!   rounds. (The beam that nulls e is on this line: c_null - c_users ∝ v.)
 //! * C3 is checked exactly, not by a triangle inequality: for A = w_k w_k^H - gamma w_e w_e^H
 //!   (rank 2) the worst case max_{|d| <= sigma} (h + d)^H A (h + d) has the dual bound
 //!   phi(mu) = mu sigma^2 + sum_i |zeta_i|^2 lambda_i mu / (mu - lambda_i), mu >= max(lambda_1, 0)
 //!   (S-lemma, exact for one ball), with lambda_i, zeta_i the eigenvalues of A and the coordinates
-//!   of h along its eigenvectors; [`worst_case_leakage`] minimises phi by bisection. Any mu gives a
-//!   valid upper bound, so the check is a certificate.
+//!   of h along its eigenvectors; [`worst_case_leakage`] minimises phi (Newton on the secular
+//!   equation). Any mu gives a valid upper bound, so the check is a certificate.
 //!
 //! All checks carry safety margins (see the constants) so that an `f32` design passes the `f64`
-//! verifier. Cost per schedule: two Cholesky factorisations of an 11 x 11 complex Gram matrix,
-//! K~^2 16-element dot products and K~ scalar bisections; at most K + 1 schedules.
+//! verifier. Cost: per schedule one Cholesky factorisation of an 11 x 11 complex Gram matrix
+//! and a 10 x 10 LU per power solve; for a failing schedule up to 2 x [`MASK_ROUNDS`] masking
+//! rounds of ~25 scalar leakage bounds per failing user and at most [`DUAL_ITERATIONS`] duality
+//! steps. At most K + 1 schedules, of which at most LOOKAHEAD fail.
+
+// Negated comparisons are deliberate: a NaN must fail every acceptance test.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use crate::array::Steering;
 use crate::channel::Precoders;
 use crate::params::{Params, M_E};
 use crate::tracking::PosteriorInformation;
 use crate::{finite, Error, Real, K_MAX};
-use nalgebra::{Complex, SMatrix};
+use nalgebra::{Complex, Matrix6, SMatrix};
 
 /// Size of the fixed Gram matrices: up to K_MAX users plus the wiretap direction.
 pub const GRAM: usize = K_MAX + 1;
@@ -59,10 +73,16 @@ pub const POWER_MARGIN: f64 = 1e-4;
 pub const LEAKAGE_MARGIN: f64 = 1e-3;
 /// Rounding allowance of the leakage certificate, relative to [`LeakageBound::scale`].
 pub const LEAKAGE_ROUNDING: f64 = 1e-4;
-/// Refinement passes of the user powers against the residual interference.
-const REFINE_PASSES: usize = 3;
-/// Bisection steps of the leakage certificate (geometric, over 9 decades).
-const BISECTION_STEPS: usize = 36;
+/// Consecutive schedules without a valid design after which [`allocate`] stops ascending.
+pub const LOOKAHEAD: usize = 2;
+/// Rounds of masking (and power re-solving) per beam family.
+pub const MASK_ROUNDS: usize = 3;
+/// Steps of the golden-section search of a user's beam between the two zero-forcing beams.
+const GOLDEN_STEPS: usize = 8;
+/// Iterations (at most) of the uplink-downlink duality fixed point (power-minimising beams).
+pub const DUAL_ITERATIONS: usize = 40;
+/// Safeguarded Newton steps of the leakage certificate.
+const NEWTON_STEPS: usize = 12;
 
 /// One slot's allocation problem, everything the allocator reads (fixed arrays).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -165,7 +185,7 @@ impl<T: Real> SlotProblem<T> {
         for x in self.info.prior.iter().chain(self.info.per_gain.iter()) {
             finite(*x, "posterior information")?;
         }
-        self.info.mse(T::zero())?;
+        MseModel::new(&self.info)?;
         Ok(())
     }
 
@@ -218,7 +238,7 @@ pub struct LeakageBound<T> {
 /// eigenvectors, the bound is phi(mu) = mu sigma^2 + sum_i |zeta_i|^2 lambda_i mu / (mu - lambda_i)
 /// for mu > max(lambda_1, 0); its minimum over mu is the exact maximum (trust-region duality).
 /// phi'(mu) = sigma^2 - sum_i |zeta_i|^2 lambda_i^2 / (mu - lambda_i)^2 is increasing; its root is
-/// found by geometric bisection on mu - max(lambda_1, 0).
+/// found by safeguarded Newton steps on the Moré-Sorensen form of the secular equation.
 pub fn worst_case_leakage<T: Real>(
     h: &Steering<T>,
     sigma: T,
@@ -247,6 +267,56 @@ pub fn worst_case_leakage<T: Real>(
     } else {
         (zero, Complex::new(zero, zero))
     };
+    trs_bound(alpha2, b1, b2, eta1, eta2, scale, sigma, gamma)
+}
+
+/// Inner products that determine the leakage bound of a beam x against the AN beam v and the
+/// wiretap direction h: |x|^2, x^H v, x^H h, |v|^2, v^H h, |h|^2.
+#[derive(Debug, Clone, Copy)]
+struct LeakageGram<T: Real> {
+    xx: T,
+    xv: Complex<T>,
+    xh: Complex<T>,
+    vv: T,
+    vh: Complex<T>,
+    hh: T,
+}
+
+/// [`worst_case_leakage`] from inner products only (b2 from |v|^2 - |b1|^2, so less accurate
+/// when v is nearly parallel to x): for searches; acceptance uses the vector form.
+fn leakage_from_gram<T: Real>(g: &LeakageGram<T>, sigma: T, gamma: T) -> LeakageBound<T> {
+    let zero = T::zero();
+    let reach = g.hh.sqrt() + sigma;
+    let scale = (g.xx + gamma * g.vv) * reach * reach;
+    if g.xx <= zero {
+        return LeakageBound { value: zero, scale };
+    }
+    let alpha = g.xx.sqrt();
+    let b1 = g.xv.unscale(alpha);
+    let eta1 = g.xh.unscale(alpha);
+    let b2sq = g.vv - b1.norm_sqr();
+    let (b2, eta2) = if b2sq > T::lit(1e-12) * g.vv {
+        let b2 = b2sq.sqrt();
+        (b2, (g.vh - b1.conj() * eta1).unscale(b2))
+    } else {
+        (zero, Complex::new(zero, zero))
+    };
+    trs_bound(g.xx, b1, b2, eta1, eta2, scale, sigma, gamma)
+}
+
+/// The trust-region bound from the 2 x 2 reduction (see [`worst_case_leakage`]).
+#[allow(clippy::too_many_arguments)]
+fn trs_bound<T: Real>(
+    alpha2: T,
+    b1: Complex<T>,
+    b2: T,
+    eta1: Complex<T>,
+    eta2: Complex<T>,
+    scale: T,
+    sigma: T,
+    gamma: T,
+) -> LeakageBound<T> {
+    let zero = T::zero();
     let b11 = alpha2 - gamma * b1.norm_sqr();
     let b22 = -gamma * b2 * b2;
     let b12 = b1 * (-gamma * b2);
@@ -309,6 +379,9 @@ pub fn worst_case_leakage<T: Real>(
             scale,
         };
     }
+    // Root of phi' by safeguarded Newton on the Moré-Sorensen form
+    // q(t) = 1/sqrt(S(t)) - 1/sigma, S(t) = sum_i p_i lambda_i^2 / (t + mu_lo - lambda_i)^2:
+    // increasing and concave, so Newton from the left climbs monotonically to the root.
     let mut hi = t_hi * T::lit(1.000_001);
     let mut lo = t_hi * T::lit(1e-9);
     if slope(mu_lo + lo) >= zero {
@@ -317,21 +390,103 @@ pub fn worst_case_leakage<T: Real>(
             scale,
         };
     }
-    for _ in 0..BISECTION_STEPS {
-        let mid = (lo * hi).sqrt();
-        if slope(mu_lo + mid) >= zero {
-            hi = mid;
+    let inv_sigma = T::one() / sigma;
+    let mut t = lo;
+    for _ in 0..NEWTON_STEPS {
+        let (mut s_sum, mut s_der) = (zero, zero);
+        for (p, l) in [(p1, l1), (p2, l2)] {
+            if l != zero {
+                let den = t + mu_lo - l;
+                let c = p * l * l / (den * den);
+                s_sum += c;
+                s_der += c / den;
+            }
+        }
+        let root = s_sum.sqrt();
+        let q = T::one() / root - inv_sigma;
+        if q >= zero {
+            hi = hi.min(t);
         } else {
-            lo = mid;
+            lo = lo.max(t);
+        }
+        // q'(t) = S^{-3/2} sum p lambda^2 / (t + c)^3
+        let dq = s_der / (s_sum * root);
+        let step = if dq > zero { t - q / dq } else { hi };
+        t = if step > lo && step < hi {
+            step
+        } else {
+            (lo * hi).sqrt()
+        };
+        if hi - lo <= T::lit(1e-7) * hi {
+            break;
         }
     }
-    let value = phi(mu_lo + lo).min(phi(mu_lo + hi));
+    let value = phi(mu_lo + t).min(phi(mu_lo + hi));
     LeakageBound { value, scale }
+}
+
+/// The tracking MSE Tr C_e[n](g) = Tr (J0 + g J1)^{-1} in a form that stays accurate in `f32`
+/// (eq. CovPosteriorMSEInverse). J1 = kappa G^T D G has rank <= 4 and entries ~1e8 times J0's,
+/// so J0 + g J1 is numerically singular in `f32`. Instead: J1 = F F^T by a pivoted Cholesky
+/// factorisation (stopped at the numerical rank), and by Woodbury
+/// Tr (J0 + g F F^T)^{-1} = Tr C0 - Tr (F^T C0)^T (I/g + F^T C0 F)^{-1} (F^T C0), C0 = J0^{-1}.
+#[derive(Debug, Clone, Copy)]
+struct MseModel<T: Real> {
+    c0: Matrix6<T>,
+    f: Matrix6<T>,
+}
+
+impl<T: Real> MseModel<T> {
+    fn new(info: &PosteriorInformation<T>) -> Result<Self, Error> {
+        let not_pd = Error::NotPositiveDefinite {
+            what: "posterior information",
+        };
+        let half = T::lit(0.5);
+        let j0 = (info.prior + info.prior.transpose()) * half;
+        let c0 = j0.cholesky().ok_or(not_pd)?.inverse();
+        let mut a = (info.per_gain + info.per_gain.transpose()) * half;
+        let mut f = Matrix6::zeros();
+        let amax = (0..6).fold(T::zero(), |m, i| m.max(a[(i, i)]));
+        // Numerical rank: pivots below 64 eps of the largest are rounding noise.
+        let tol = amax * T::default_epsilon() * T::lit(64.0);
+        for col in 0..6 {
+            let mut p = 0;
+            for i in 1..6 {
+                if a[(i, i)] > a[(p, p)] {
+                    p = i;
+                }
+            }
+            let d = a[(p, p)];
+            if !(d > tol) {
+                break;
+            }
+            let s = d.sqrt();
+            let v = a.column(p).into_owned() / s;
+            a -= v * v.transpose();
+            f.set_column(col, &v);
+        }
+        Ok(Self { c0, f })
+    }
+
+    fn mse(&self, g: T) -> Result<T, Error> {
+        let tr0 = self.c0.trace();
+        if !(g > T::zero()) {
+            return Ok(tr0);
+        }
+        let ft_c0 = self.f.transpose() * self.c0;
+        let m = Matrix6::identity() / g + ft_c0 * self.f;
+        let chol = m.cholesky().ok_or(Error::NotPositiveDefinite {
+            what: "posterior information",
+        })?;
+        let x = chol.solve(&ft_c0);
+        Ok(tr0 - ft_c0.component_mul(&x).sum())
+    }
 }
 
 /// Schedule-independent quantities, normalised for `f32`: unit user directions, user gains
 /// |h_k|^2 / sigma_k^2, the unit wiretap direction and the normalised uncertainty and limit.
 struct Prepared<T: Real> {
+    mse: MseModel<T>,
     order: [usize; K_MAX],
     unit: [Steering<T>; K_MAX],
     gain: [T; K_MAX],
@@ -344,7 +499,7 @@ struct Prepared<T: Real> {
     power: T,
 }
 
-fn prepare<T: Real>(p: &SlotProblem<T>) -> Prepared<T> {
+fn prepare<T: Real>(p: &SlotProblem<T>) -> Result<Prepared<T>, Error> {
     let params = &p.params;
     let mut unit = [Steering::zeros(); K_MAX];
     let mut gain = [T::zero(); K_MAX];
@@ -360,7 +515,8 @@ fn prepare<T: Real>(p: &SlotProblem<T>) -> Prepared<T> {
     let gamma_core = gamma * (T::one() - T::lit(LEAKAGE_MARGIN));
     let me = T::lit(M_E as f64);
     let big_gamma = sinr_target(params);
-    Prepared {
+    Ok(Prepared {
+        mse: MseModel::new(&p.info)?,
         order: p.correlation_order(),
         unit,
         gain,
@@ -371,7 +527,7 @@ fn prepare<T: Real>(p: &SlotProblem<T>) -> Prepared<T> {
         sinr_design: big_gamma * (T::one() + T::lit(SINR_DESIGN_MARGIN)),
         sinr_check: big_gamma * (T::one() + T::lit(SINR_CHECK_MARGIN)),
         power: params.p_max * (T::one() - T::lit(POWER_MARGIN)),
-    }
+    })
 }
 
 /// Zero-forcing columns c_i (i < n) for the unit vectors `vecs[0..n]`: vecs_j^H c_i = delta_ij.
@@ -442,13 +598,195 @@ fn sinr_of<T: Real>(
     g * beams[i].dotc(u).norm_sqr() / (T::one() + g * interference)
 }
 
-/// The design for the schedule of the first `k` users in correlation order, or `None` if this
-/// design finds no allocation that passes its own (conservative) checks.
-fn design<T: Real>(problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Option<Design<T>> {
+/// Powers for fixed unit directions (`dirs`, `an`): the user powers p(p_e) = p0 + p_e p1 meet
+/// every SINR at the design target exactly, (diag(g_k |u_k^H d_k|^2) - Gamma' F) p =
+/// Gamma' (1 + p_e g_k |u_k^H a^|^2), and the AN power p_e fills the budget. This is the best
+/// split for these directions (more AN is more jamming margin and more sensing gain). Returns
+/// the scaled beams and w_e, or `None` if the directions admit no positive powers within the
+/// budget.
+fn powers<T: Real>(
+    pre: &Prepared<T>,
+    k: usize,
+    dirs: &[Steering<T>; K_MAX],
+    an: &Steering<T>,
+) -> Option<([Steering<T>; K_MAX], Steering<T>)> {
     let zero = T::zero();
+    let g = pre.sinr_design;
+    let mut m = SMatrix::<T, K_MAX, K_MAX>::identity();
+    let mut r0 = SMatrix::<T, K_MAX, 1>::zeros();
+    let mut r1 = SMatrix::<T, K_MAX, 1>::zeros();
+    for i in 0..k {
+        let u = &pre.unit[pre.order[i]];
+        let gi = pre.gain[pre.order[i]];
+        for (j, d) in dirs.iter().enumerate().take(k) {
+            let c = gi * u.dotc(d).norm_sqr();
+            m[(i, j)] = if i == j { c } else { -g * c };
+        }
+        r0[i] = g;
+        r1[i] = g * gi * u.dotc(an).norm_sqr();
+    }
+    let lu = m.lu();
+    let p0 = lu.solve(&r0)?;
+    let p1 = lu.solve(&r1)?;
+    let (mut s0, mut s1) = (zero, zero);
+    for i in 0..k {
+        if !(p0[i] > zero && p1[i] >= zero) {
+            return None;
+        }
+        s0 += p0[i];
+        s1 += p1[i];
+    }
+    let p_e = (pre.power - s0) / (T::one() + s1);
+    if !(p_e > zero) {
+        return None;
+    }
+    let mut beams = [Steering::zeros(); K_MAX];
+    for (i, (b, d)) in beams.iter_mut().zip(dirs.iter()).enumerate().take(k) {
+        *b = d * Complex::new((p0[i] + p_e * p1[i]).sqrt(), zero);
+    }
+    Some((beams, an * Complex::new(p_e.sqrt(), zero)))
+}
+
+/// Robust leakage certificate of one user beam against the AN beam (C3).
+fn leakage_ok<T: Real>(pre: &Prepared<T>, w: &Steering<T>, w_e: &Steering<T>) -> bool {
+    let b = worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core);
+    b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit
+}
+
+/// Golden-section minimisation of `f` over [lo, hi] (GOLDEN_STEPS evaluations).
+fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> T {
+    let r = T::lit(0.618_033_988_749_894_8);
+    let (mut a, mut b) = (lo, hi);
+    let mut x1 = b - r * (b - a);
+    let mut x2 = a + r * (b - a);
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..GOLDEN_STEPS {
+        if f1 <= f2 {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - r * (b - a);
+            f1 = f(x1);
+        } else {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + r * (b - a);
+            f2 = f(x2);
+        }
+    }
+    if f1 <= f2 {
+        x1
+    } else {
+        x2
+    }
+}
+
+/// Unit vector of `v` (zero stays zero).
+fn unit<T: Real>(v: &Steering<T>) -> Steering<T> {
+    let n = v.norm();
+    if n > T::zero() {
+        v.unscale(n)
+    } else {
+        *v
+    }
+}
+
+/// Power-minimising beams within the orthogonal complement of the wiretap direction e:
+/// the uplink-downlink duality fixed point lambda_k = 1 / ((1 + 1/Gamma') h'_k^H (I + sum_j
+/// lambda_j h'_j h'_j^H)^{-1} h'_k) for the projected, noise-normalised channels
+/// h'_k = (I - e e^H) h_k / sigma_k (a user's SINR only sees h'_k for beams orthogonal to e),
+/// evaluated in the Gram domain: with B = Lambda^{1/2} G', M = I + B Lambda^{1/2},
+/// h'_k^H (I + H' Lambda H'^H)^{-1} h'_k = G'_kk - (B^H M^{-1} B)_kk, and the beams
+/// d_k ∝ H' Lambda^{1/2} M^{-1} e_k. `None` if the SINR-only power already exceeds the budget.
+fn dual_beams<T: Real>(pre: &Prepared<T>, k: usize) -> Option<[Steering<T>; K_MAX]> {
+    let zero = T::zero();
+    let one = Complex::new(T::one(), zero);
+    let mut hp = [Steering::<T>::zeros(); K_MAX];
+    for (i, h) in hp.iter_mut().enumerate().take(k) {
+        let u = &pre.unit[pre.order[i]];
+        let p = u - pre.e * pre.e.dotc(u);
+        *h = p * Complex::new(pre.gain[pre.order[i]].sqrt(), zero);
+    }
+    let mut gram = SMatrix::<Complex<T>, K_MAX, K_MAX>::identity();
+    for i in 0..k {
+        for j in 0..k {
+            gram[(i, j)] = hp[i].dotc(&hp[j]);
+        }
+    }
+    let factor = T::one() + T::one() / pre.sinr_design;
+    let mut lambda = [zero; K_MAX];
+    let mut last = None;
+    for _ in 0..DUAL_ITERATIONS {
+        let mut sq = [zero; K_MAX];
+        for (s, l) in sq.iter_mut().zip(lambda.iter()) {
+            *s = l.sqrt();
+        }
+        let mut b = SMatrix::<Complex<T>, K_MAX, K_MAX>::zeros();
+        let mut m = SMatrix::<Complex<T>, K_MAX, K_MAX>::identity();
+        for i in 0..k {
+            for j in 0..k {
+                b[(i, j)] = gram[(i, j)] * Complex::new(sq[i], zero);
+            }
+        }
+        for i in 0..k {
+            for j in 0..k {
+                m[(i, j)] = b[(i, j)] * Complex::new(sq[j], zero)
+                    + if i == j {
+                        one
+                    } else {
+                        Complex::new(zero, zero)
+                    };
+            }
+        }
+        let chol = m.cholesky()?;
+        let x = chol.solve(&b);
+        let mut total = zero;
+        let mut change = zero;
+        for i in 0..k {
+            let mut q = gram[(i, i)].re;
+            for j in 0..k {
+                q -= (b[(j, i)].conj() * x[(j, i)]).re;
+            }
+            if !(q > zero) {
+                return None;
+            }
+            let next = T::one() / (factor * q);
+            change = change.max((next - lambda[i]).abs() / next);
+            lambda[i] = next;
+            total += next;
+        }
+        last = Some(chol);
+        if total > pre.power {
+            return None;
+        }
+        if change < T::lit(1e-6) {
+            break;
+        }
+    }
+    // M^{-1} at the last iterate (the beams use lambda and M consistently up to the last step).
+    let m_inv = last?.inverse();
+    let mut dirs = [Steering::<T>::zeros(); K_MAX];
+    for (i, d) in dirs.iter_mut().enumerate().take(k) {
+        let mut v = Steering::<T>::zeros();
+        for (j, h) in hp.iter().enumerate().take(k) {
+            v += h * (m_inv[(j, i)] * Complex::new(lambda[j].sqrt(), zero));
+        }
+        // Keep the beam exactly orthogonal to e (rounding).
+        v -= pre.e * pre.e.dotc(&v);
+        *d = unit(&v);
+    }
+    Some(dirs)
+}
+
+/// The design for the schedule of the first `k` users in correlation order, or `None` if this
+/// design finds no allocation that passes its own (conservative) checks. Tried in order:
+/// zero-forcing beams (switching users whose leakage fails to the beam that also nulls e),
+/// then power-minimising beams orthogonal to e ([`dual_beams`]).
+fn design<T: Real>(problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Option<Design<T>> {
     let a = &problem.a_e;
-    let mut precoders = Precoders::jam_only(a, pre.power);
     if k == 0 {
+        let precoders = Precoders::jam_only(a, pre.power);
         let g = a.dotc(&precoders.w_e).norm_sqr();
         return Some(Design {
             precoders,
@@ -461,103 +799,175 @@ fn design<T: Real>(problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Opt
         *v = pre.unit[*o];
     }
     let zf_users = zero_forcing(&vecs, k)?;
-    vecs[k.min(GRAM - 1)] = pre.e;
-    let zf_null = zero_forcing(&vecs, k + 1);
+    let an_all = null_an(&vecs, k, &zf_users, a)?;
 
-    // AN direction: a projected onto the null space of the served users.
-    let mut v = *a;
-    for (i, u) in vecs.iter().enumerate().take(k) {
-        v -= column(&zf_users, i) * u.dotc(a);
+    let accept = |beams: &[Steering<T>; K_MAX], w_e: &Steering<T>| -> Option<Design<T>> {
+        for i in 0..k {
+            if !(sinr_of(pre, k, i, beams, w_e) >= pre.sinr_check) {
+                return None;
+            }
+            if !leakage_ok(pre, &beams[i], w_e) {
+                return None;
+            }
+        }
+        let mut precoders = Precoders::jam_only(a, T::zero());
+        for (i, b) in beams.iter().enumerate().take(k) {
+            let user = pre.order[i];
+            if let (Some(s), Some(w)) = (precoders.served.get_mut(user), precoders.w.get_mut(user))
+            {
+                *s = true;
+                *w = *b;
+            }
+        }
+        precoders.w_e = *w_e;
+        Some(Design {
+            precoders,
+            sensing_gain: a.dotc(w_e).norm_sqr(),
+        })
+    };
+
+    // A family of beam directions with the AN direction `an`, then robust masking of the users
+    // whose leakage fails: adding m an to a beam (an orthogonal to the served channels) changes
+    // no user's signal or interference, and AN along the beam direction masks it against every
+    // perturbation of the wiretap channel ([`mask`]); the powers are then re-solved (exactly,
+    // including any AN or masking that reaches other users). Err: the users still failing.
+    let family =
+        |mut dirs: [Steering<T>; K_MAX], an: &Steering<T>| -> Result<Design<T>, [bool; K_MAX]> {
+            let mut failing = [false; K_MAX];
+            for _round in 0..MASK_ROUNDS {
+                let Some((beams, w_e)) = powers(pre, k, &dirs, an) else {
+                    return Err(failing);
+                };
+                if let Some(d) = accept(&beams, &w_e) {
+                    return Ok(d);
+                }
+                let mut moved = false;
+                for (i, (d, b)) in dirs.iter_mut().zip(beams.iter()).enumerate().take(k) {
+                    failing[i] = !leakage_ok(pre, b, &w_e);
+                    if !failing[i] {
+                        continue;
+                    }
+                    if let Some(m) = mask(pre, b, &w_e, an) {
+                        *d = unit(&m);
+                        moved = true;
+                    }
+                }
+                if !moved {
+                    return Err(failing);
+                }
+            }
+            Err(failing)
+        };
+    let mut zf = [Steering::<T>::zeros(); K_MAX];
+    for (i, d) in zf.iter_mut().enumerate().take(k) {
+        *d = unit(&column(&zf_users, i));
     }
-    let vn2 = v.norm_squared();
-    if !(vn2 > T::lit(1e-6) * a.norm_squared()) {
+    // Zero forcing, then power-minimising beams orthogonal to e, each with masking.
+    if let Ok(d) = family(zf, &an_all) {
+        return Some(d);
+    }
+    family(dual_beams(pre, k)?, &an_all).ok()
+}
+
+/// The AN direction: `a` projected onto the null space of `vecs[0..n]` (with their ZF columns
+/// `zf`), normalised; `None` if almost nothing of `a` is left.
+fn null_an<T: Real>(
+    vecs: &[Steering<T>; GRAM],
+    n: usize,
+    zf: &SMatrix<Complex<T>, GRAM, { crate::params::M_TX }>,
+    a: &Steering<T>,
+) -> Option<Steering<T>> {
+    let mut v = *a;
+    for (i, u) in vecs.iter().enumerate().take(n) {
+        v -= column(zf, i) * u.dotc(a);
+    }
+    if !(v.norm_squared() > T::lit(1e-6) * a.norm_squared()) {
         return None;
     }
-    let v_unit = v.unscale(vn2.sqrt());
+    Some(unit(&v))
+}
 
-    let mut null = [false; K_MAX];
-    let mut beams = [Steering::<T>::zeros(); K_MAX];
-    for _round in 0..=k {
-        // Unit beams and their minimum powers (|u_i^H c_i| = 1 by construction).
-        let mut user_power = zero;
-        for (i, (b, nl)) in beams.iter_mut().zip(null.iter()).enumerate().take(k) {
-            let c = match (nl, &zf_null) {
-                (true, Some(z)) => column(z, i),
-                _ => column(&zf_users, i),
-            };
-            let cn2 = c.norm_squared();
-            let q = pre.sinr_design * cn2 / pre.gain[pre.order[i]];
-            *b = c * Complex::new((q / cn2).sqrt(), zero);
-            user_power += q;
-        }
-        let mut p_e = pre.power - user_power;
-        if !(p_e > zero) {
-            return None;
-        }
-        let mut w_e = v_unit * Complex::new(p_e.sqrt(), zero);
-        // Refine the powers against the residual interference (ZF is exact only in exact
-        // arithmetic), keeping the total at the budget.
-        for _ in 0..REFINE_PASSES {
-            let mut scale = [T::one(); K_MAX];
-            for (i, s) in scale.iter_mut().enumerate().take(k) {
-                let sinr = sinr_of(pre, k, i, &beams, &w_e);
-                if !(sinr > zero) {
-                    return None;
-                }
-                *s = (pre.sinr_design / sinr).max(T::one());
+/// Robust masking of one user beam `w` against the AN beam `w_e` (direction `an`): the beam
+/// w + s |w| phi an that minimises the leakage bound, over three phases phi (the one that cancels the
+/// beam's component along e, and +-90 degrees from it) and s in [0, 1.5 sqrt(gamma |w_e|^2) / |w|]
+/// (beyond that the added component alone would leak more than gamma allows): a coarse grid,
+/// then golden section. `None` if nothing improves on `w`.
+fn mask<T: Real>(
+    pre: &Prepared<T>,
+    w: &Steering<T>,
+    w_e: &Steering<T>,
+    an: &Steering<T>,
+) -> Option<Steering<T>> {
+    let zero = T::zero();
+    let wn = w.norm();
+    if !(wn > zero) {
+        return None;
+    }
+    // Inner products of the candidates w + c an, from a few dot products.
+    let (w_v, an_v) = (w.dotc(w_e), an.dotc(w_e));
+    let (w_h, an_h) = (w.dotc(&pre.e), an.dotc(&pre.e));
+    let (w_an, an2) = (w.dotc(an), an.norm_squared());
+    let (vv, vh, hh) = (w_e.norm_squared(), w_e.dotc(&pre.e), pre.e.norm_squared());
+    let ww = w.norm_squared();
+    let cost_c = |c: Complex<T>| {
+        let g = LeakageGram {
+            xx: ww + T::lit(2.0) * (c * w_an).re + c.norm_sqr() * an2,
+            xv: w_v + c.conj() * an_v,
+            xh: w_h + c.conj() * an_h,
+            vv,
+            vh,
+            hh,
+        };
+        let b = leakage_from_gram(&g, pre.sigma, pre.gamma_core);
+        b.value + T::lit(LEAKAGE_ROUNDING) * b.scale
+    };
+    let cost = |x: &Steering<T>| {
+        let b = worst_case_leakage(&pre.e, pre.sigma, x, w_e, pre.gamma_core);
+        b.value + T::lit(LEAKAGE_ROUNDING) * b.scale
+    };
+    let base = cost(w);
+    let ew = pre.e.dotc(w);
+    let ea = pre.e.dotc(an);
+    let cancel = -(ew * ea.conj());
+    let phi0 = if cancel.norm_sqr() > zero {
+        cancel.unscale(cancel.norm_sqr().sqrt())
+    } else {
+        Complex::new(T::one(), zero)
+    };
+    let s_max = T::lit(1.5) * (pre.gamma_core * w_e.norm_squared()).sqrt() / wn;
+    let coef = |phi: Complex<T>, s: T| phi * Complex::new(s * wn, zero);
+    let j = Complex::new(zero, T::one());
+    let mut best = (base, phi0, zero);
+    for phi in [phi0, phi0 * j, -(phi0 * j)] {
+        for f in [0.1, 0.25, 0.5, 0.75, 1.0] {
+            let s = s_max * T::lit(f);
+            let c = cost_c(coef(phi, s));
+            if c < best.0 {
+                best = (c, phi, s);
             }
-            user_power = zero;
-            for (b, s) in beams.iter_mut().zip(scale.iter()).take(k) {
-                *b *= Complex::new(s.sqrt(), zero);
-                user_power += b.norm_squared();
-            }
-            p_e = pre.power - user_power;
-            if !(p_e > zero) {
-                return None;
-            }
-            w_e = v_unit * Complex::new(p_e.sqrt(), zero);
-        }
-        for i in 0..k {
-            if !(sinr_of(pre, k, i, &beams, &w_e) >= pre.sinr_check) {
-                return None;
-            }
-        }
-        // Robust leakage (C3), certified per user.
-        let mut failed = false;
-        let mut switched = false;
-        for (b, nl) in beams.iter().zip(null.iter_mut()).take(k) {
-            let bound = worst_case_leakage(&pre.e, pre.sigma, b, &w_e, pre.gamma_core);
-            let ok = bound.value + T::lit(LEAKAGE_ROUNDING) * bound.scale <= pre.leak_limit;
-            if !ok {
-                failed = true;
-                if !*nl && zf_null.is_some() {
-                    *nl = true;
-                    switched = true;
-                }
-            }
-        }
-        if !failed {
-            for (i, b) in beams.iter().enumerate().take(k) {
-                let user = pre.order[i];
-                if let (Some(s), Some(w)) =
-                    (precoders.served.get_mut(user), precoders.w.get_mut(user))
-                {
-                    *s = true;
-                    *w = *b;
-                }
-            }
-            precoders.w_e = w_e;
-            let g = a.dotc(&w_e).norm_sqr();
-            return Some(Design {
-                precoders,
-                sensing_gain: g,
-            });
-        }
-        if !switched {
-            return None;
         }
     }
-    None
+    if !(best.0 < base) {
+        return None;
+    }
+    let (_, phi, s0) = best;
+    let s = golden_section(
+        |x| cost_c(coef(phi, x)),
+        s0 * T::lit(0.5),
+        (s0 * T::lit(1.5)).min(s_max),
+    );
+    let pick = if cost_c(coef(phi, s)) < cost_c(coef(phi, s0)) {
+        s
+    } else {
+        s0
+    };
+    let c = w + an * coef(phi, pick);
+    // The accurate bound decides; the search used the inner-product form.
+    if cost(&c) < base {
+        Some(c)
+    } else {
+        None
+    }
 }
 
 /// The design for the schedule of the first `k_tilde` users in correlation order (k_tilde = 0:
@@ -569,7 +979,7 @@ pub fn allocate_schedule<T: Real>(
     k_tilde: usize,
 ) -> Result<Option<Allocation<T>>, Error> {
     problem.validate()?;
-    let pre = prepare(problem);
+    let pre = prepare(problem)?;
     finish(problem, &pre, k_tilde)
 }
 
@@ -584,7 +994,7 @@ fn finish<T: Real>(
     let Some(d) = design(problem, pre, k) else {
         return Ok(None);
     };
-    let mse = problem.info.mse(d.sensing_gain)?;
+    let mse = pre.mse.mse(d.sensing_gain)?;
     Ok(Some(Allocation {
         precoders: d.precoders,
         served: k,
@@ -595,22 +1005,32 @@ fn finish<T: Real>(
     }))
 }
 
-/// The on-board allocation of one slot: the candidate schedules K~ = K, K-1, ..., 0 of the
-/// correlation-sorted users, each with the robust zero-forcing design of this module; the
-/// argmax of Obj(K~) (with omega = 0 the first valid K~ from the top). K~ = 0 (all power as AN)
-/// is always valid, so an allocation always exists for valid inputs.
+/// The on-board allocation of one slot: the candidate schedules K~ = 0, 1, ..., K of the
+/// correlation-sorted users, each with the robust design of this module, and the argmax of
+/// Obj(K~). Feasibility is monotone in K~ for the exact problem (dropping a user keeps an
+/// allocation feasible) and nearly so for this design, so the search ascends and stops after
+/// [`LOOKAHEAD`] consecutive schedules without a valid design: the cost is that of the
+/// successful schedules plus at most LOOKAHEAD failing ones (failing designs are the expensive
+/// ones). K~ = 0 (all power as AN) is always valid, so an allocation always exists for valid
+/// inputs.
 pub fn allocate<T: Real>(problem: &SlotProblem<T>) -> Result<Allocation<T>, Error> {
     problem.validate()?;
-    let pre = prepare(problem);
+    let pre = prepare(problem)?;
     let mut best: Option<Allocation<T>> = None;
-    for k in (0..=problem.params.users.min(K_MAX)).rev() {
-        if let Some(a) = finish(problem, &pre, k)? {
-            let better = best.is_none_or(|b| a.objective > b.objective);
-            if better {
-                best = Some(a);
+    let mut misses = 0;
+    for k in 0..=problem.params.users.min(K_MAX) {
+        match finish(problem, &pre, k)? {
+            Some(a) => {
+                misses = 0;
+                if best.is_none_or(|b| a.objective >= b.objective) {
+                    best = Some(a);
+                }
             }
-            if problem.params.omega <= T::zero() {
-                break;
+            None => {
+                misses += 1;
+                if misses >= LOOKAHEAD {
+                    break;
+                }
             }
         }
     }
@@ -812,6 +1232,55 @@ mod tests {
         assert_eq!(a.served, 0);
         assert!((a.precoders.power() / p.params.p_max - 1.0).abs() < 1e-3);
         assert!(a.sensing_gain > 15.9 * 0.99);
+    }
+
+    #[test]
+    fn f32_mse_model_matches_f64_information_form() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for _ in 0..200 {
+            // Rank-4 J1 with entries ~1e8, J0 from variances in [0.01, 10].
+            let mut g = nalgebra::Matrix4x6::<f64>::zeros();
+            for x in g.iter_mut() {
+                *x = rng.gen_range(-1.0..1.0);
+            }
+            let d = nalgebra::Vector4::from_fn(|_, _| rng.gen_range(1.0..50.0));
+            let j1 = g.transpose() * nalgebra::Matrix4::from_diagonal(&d) * g * 1e7;
+            let var = nalgebra::Vector6::from_fn(|_, _| 10f64.powf(rng.gen_range(-2.0..1.0)));
+            let j0 = Matrix6::from_diagonal(&var.map(|v| 1.0 / v));
+            let info = PosteriorInformation {
+                prior: j0,
+                per_gain: j1,
+            };
+            let info32 = PosteriorInformation {
+                prior: j0.map(|x| x as f32),
+                per_gain: j1.map(|x| x as f32),
+            };
+            let m64 = MseModel::new(&info).unwrap();
+            let m32 = MseModel::new(&info32).unwrap();
+            for gain in [0.0, 1e-3, 1.0, 16.0] {
+                // Independent, well-conditioned reference: the Kalman form
+                // C = C0 - C0 G^T (G C0 G^T + R)^{-1} G C0, R = diag(1 / (gain 1e7 d)).
+                let c0 = Matrix6::from_diagonal(&var);
+                let exact = if gain > 0.0 {
+                    let r = nalgebra::Matrix4::from_diagonal(&d.map(|x| 1.0 / (gain * 1e7 * x)));
+                    let s = g * c0 * g.transpose() + r;
+                    let k = c0 * g.transpose() * s.try_inverse().unwrap();
+                    (c0 - k * g * c0).trace()
+                } else {
+                    c0.trace()
+                };
+                let e64 = m64.mse(gain).unwrap();
+                assert!(
+                    (e64 / exact - 1.0).abs() < 1e-9,
+                    "gain {gain}: {e64} vs {exact}"
+                );
+                let e32 = m32.mse(gain as f32).unwrap() as f64;
+                assert!(
+                    (e32 / exact - 1.0).abs() < 1e-3,
+                    "gain {gain}: {e32} vs {exact}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -313,7 +313,8 @@ fn log_uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
 
 /// One synthetic slot of the paper scenario (see the module doc for the distribution).
 pub fn synthetic(scenario: &Scenario, spec: &SlotSpec, rng: &mut ChaCha8Rng) -> Result<SlotFile> {
-    if !(spec.chase.abs() < 1.0) || !(spec.sigma_scale >= 0.0 && spec.sigma_scale.is_finite()) {
+    let valid = spec.chase.abs() < 1.0 && spec.sigma_scale >= 0.0 && spec.sigma_scale.is_finite();
+    if !valid {
         return Err(Error::Argument {
             name: "spec",
             message: format!(

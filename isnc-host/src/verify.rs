@@ -139,7 +139,10 @@ pub fn worst_case_quadratic(a: &Covariance, h: &Steering<f64>, sigma: f64) -> Wo
             } else {
                 Complex::new(1.0, 0.0)
             };
-            d += ut * (phase * rest);
+            // |d + rho phase u|^2 = sigma^2: rho = -b + sqrt(b^2 + sigma^2 - |d|^2).
+            let b = (phase.conj() * ut.dotc(&d)).re;
+            let rho = -b + (b * b + rest * rest).sqrt();
+            d += ut * (phase * rho);
         }
     }
     let lower = f(&(h + d));

@@ -682,10 +682,7 @@ impl<'a> Schedule<'a> {
         solver.solve();
         let sol = &solver.solution;
         let x = &sol.x;
-        let to_w = |hv: &HermVar, s: f64| {
-            let xm = hv.value(x) * Complex::new(s, 0.0);
-            xm
-        };
+        let to_w = |hv: &HermVar, s: f64| hv.value(x) * Complex::new(s, 0.0);
         Ok(Solved {
             status: sol.status,
             iterations: sol.iterations,
@@ -757,8 +754,10 @@ fn principal(u: &[Steering<f64>], x: &DMatrix<Complex<f64>>) -> (Steering<f64>, 
     (w * Complex::new(lmax.sqrt(), 0.0), lmax / pos)
 }
 
-/// Re-solves the user powers for fixed directions and AN so that every SINR is
-/// Gamma (1 + SDP_MARGIN): (diag(|h_k^H u_k|^2) - Gamma' F) p = Gamma' (|h_k^H w_e|^2 + sigma^2).
+/// Re-solves the powers for the extracted directions: user powers p(p_e) = p0 + p_e p1 meet
+/// every SINR at Gamma (1 + SDP_MARGIN) exactly ((diag(|h_k^H u_k|^2) - Gamma' F) p =
+/// Gamma' (p_e |h_k^H u_e|^2 + sigma^2)), and the AN power p_e fills the budget
+/// sum p + p_e = p_max (1 - SDP_MARGIN). `None` if the directions admit no such powers.
 fn repair(
     problem: &SlotProblem<f64>,
     pre: &Precoders<f64>,
@@ -766,37 +765,45 @@ fn repair(
 ) -> Option<Precoders<f64>> {
     let p = &problem.params;
     let g = sinr_target(p) * (1.0 + SDP_MARGIN);
+    let budget = p.p_max * (1.0 - SDP_MARGIN);
+    let unit = |w: &Steering<f64>| {
+        let n = w.norm();
+        if n > 0.0 {
+            w / Complex::new(n, 0.0)
+        } else {
+            *w
+        }
+    };
     let k = users.len();
-    let dirs: Vec<Steering<f64>> = users
-        .iter()
-        .map(|&u| {
-            let w = pre.w[u];
-            let n = w.norm();
-            if n > 0.0 {
-                w / Complex::new(n, 0.0)
-            } else {
-                w
-            }
-        })
-        .collect();
+    let dirs: Vec<Steering<f64>> = users.iter().map(|&u| unit(&pre.w[u])).collect();
+    let an = unit(&pre.w_e);
     let mut m = DMatrix::<f64>::zeros(k, k);
-    let mut rhs = DVector::<f64>::zeros(k);
+    let mut r0 = DVector::<f64>::zeros(k);
+    let mut r1 = DVector::<f64>::zeros(k);
     for (i, &ui) in users.iter().enumerate() {
         let h = &problem.h[ui];
         for (j, dj) in dirs.iter().enumerate() {
             let c = h.dotc(dj).norm_sqr();
             m[(i, j)] = if i == j { c } else { -g * c };
         }
-        rhs[i] = g * (h.dotc(&pre.w_e).norm_sqr() + p.noise_user);
+        r0[i] = g * p.noise_user;
+        r1[i] = g * h.dotc(&an).norm_sqr();
     }
-    let powers = m.lu().solve(&rhs)?;
-    if powers.iter().any(|x| !(*x > 0.0)) {
+    let lu = m.lu();
+    let p0 = lu.solve(&r0)?;
+    let p1 = lu.solve(&r1)?;
+    if p0.iter().chain(p1.iter()).any(|x| x.is_nan() || *x < 0.0) {
+        return None;
+    }
+    let p_e = (budget - p0.sum()) / (1.0 + p1.sum());
+    if p_e.is_nan() || p_e < 0.0 {
         return None;
     }
     let mut out = *pre;
     for (j, &uj) in users.iter().enumerate() {
-        out.w[uj] = dirs[j] * Complex::new(powers[j].sqrt(), 0.0);
+        out.w[uj] = dirs[j] * Complex::new((p0[j] + p_e * p1[j]).sqrt(), 0.0);
     }
+    out.w_e = an * Complex::new(p_e.sqrt(), 0.0);
     Some(out)
 }
 
@@ -901,6 +908,20 @@ pub fn sinr_power_bound(problem: &SlotProblem<f64>, users: &[usize], cap: f64) -
     total
 }
 
+/// The phase-one SDP of schedule K~ = `k_tilde`: min s such that C1 + s >= 0, C2 + s >= 0 and
+/// LMI_k + s I >= 0 (normalised units), s >= -1. Always strictly feasible; the schedule is
+/// feasible iff s* < 0. Returns Clarabel's status and s*.
+pub fn phase_one(
+    problem: &SlotProblem<f64>,
+    k_tilde: usize,
+    settings: &SdpSettings,
+) -> crate::Result<(SolverStatus, f64)> {
+    let order = problem.correlation_order();
+    let users: Vec<usize> = order.iter().take(k_tilde).copied().collect();
+    let solved = Schedule::new(problem, &users, settings.formulation).solve(settings, true)?;
+    Ok((solved.status, solved.objective))
+}
+
 /// Decides the feasibility of schedule K~ = `k_tilde` without the main SDP where possible.
 pub fn precheck(
     problem: &SlotProblem<f64>,
@@ -917,17 +938,11 @@ pub fn precheck(
         return Ok((Feasibility::SinrBound { power: bound }, 0.0));
     }
     let start = Instant::now();
-    let solved = Schedule::new(problem, &users, settings.formulation).solve(settings, true)?;
+    let (status, slack) = phase_one(problem, k_tilde, settings)?;
     let secs = start.elapsed().as_secs_f64();
-    if !usable(solved.status) {
-        return Ok((
-            Feasibility::PhaseOneFailed {
-                status: solved.status,
-            },
-            secs,
-        ));
+    if !usable(status) {
+        return Ok((Feasibility::PhaseOneFailed { status }, secs));
     }
-    let slack = solved.objective;
     Ok((
         if slack < -1e-7 {
             Feasibility::PhaseOne { slack }
@@ -1034,4 +1049,131 @@ pub fn solve_slot(problem: &SlotProblem<f64>, settings: &SdpSettings) -> crate::
         best,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+    use crate::slot::{synthetic, SlotSpec};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use std::path::Path;
+
+    fn slot(seed: u64, chase: f64, scale: f64) -> SlotProblem<f64> {
+        let s = Scenario::preset("paper").unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let spec = SlotSpec {
+            chase,
+            sigma_scale: scale,
+        };
+        synthetic(&s, &spec, &mut rng)
+            .unwrap()
+            .to_problem(Path::new("t"))
+            .unwrap()
+    }
+
+    #[test]
+    fn reduced_equals_full_on_small_schedules() {
+        let p = slot(3, 0.5, 0.1);
+        let reduced = SdpSettings::default();
+        let full = SdpSettings {
+            formulation: Formulation::Full,
+            ..reduced
+        };
+        for k in 1..=2 {
+            let a = solve_schedule(&p, k, &reduced).unwrap();
+            let b = solve_schedule(&p, k, &full).unwrap();
+            assert!(
+                usable(a.status) && usable(b.status),
+                "{:?} {:?}",
+                a.status,
+                b.status
+            );
+            assert!(a.verification.ok() && b.verification.ok());
+            let rel = (a.xi - b.xi).abs() / b.xi;
+            assert!(rel < 1e-5, "K~ = {k}: reduced {} full {}", a.xi, b.xi);
+            // The solver's xi is the verified MSE of the extracted beams (rank one).
+            assert!((a.xi / a.verification.mse - 1.0).abs() < 1e-5);
+            assert!(a.rank_one_ratio > 0.999, "{}", a.rank_one_ratio);
+        }
+    }
+
+    #[test]
+    fn printed_c4b_agrees_with_the_diagonal_form() {
+        let p = slot(4, 0.95, 0.01);
+        let diag = SdpSettings::default();
+        let paper = SdpSettings {
+            mse_form: MseForm::PaperLmi,
+            ..diag
+        };
+        for k in 0..=2 {
+            let a = solve_schedule(&p, k, &diag).unwrap();
+            let b = solve_schedule(&p, k, &paper).unwrap();
+            assert!(a.verification.ok() && b.verification.ok());
+            let rel = (a.verification.mse - b.verification.mse).abs() / a.verification.mse;
+            assert!(
+                rel < 1e-4,
+                "K~ = {k}: {} vs {}",
+                a.verification.mse,
+                b.verification.mse
+            );
+        }
+        let (c, l) = diagonal_information(&p.info.prior, &p.info.per_gain);
+        for g in [0.0, 0.3, 7.0] {
+            let direct = p.info.mse(g).unwrap();
+            let diag: f64 = (0..6).map(|j| c[j] / (1.0 + g * l[j])).sum();
+            assert!((direct / diag - 1.0).abs() < 1e-7, "{direct} vs {diag}");
+        }
+    }
+
+    #[test]
+    fn sdp_beats_or_ties_the_core_and_is_verified() {
+        for (seed, chase, scale) in [(5, 0.5, 0.1), (6, 0.1, 0.5), (7, -0.95, 0.01)] {
+            let p = slot(seed, chase, scale);
+            for k in [1, 4] {
+                let Some(core) = allocation::allocate_schedule(&p, k).unwrap() else {
+                    continue;
+                };
+                let o = solve_schedule(&p, k, &SdpSettings::default()).unwrap();
+                assert!(o.verification.ok(), "{:?}", o.verification.violations());
+                assert!(
+                    o.verification.mse <= core.mse * (1.0 + 1e-6),
+                    "seed {seed} K~ = {k}: sdp {} core {}",
+                    o.verification.mse,
+                    core.mse
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn phase_one_and_sinr_bound_decide_feasibility() {
+        let p = slot(8, 0.5, 0.1);
+        let st = SdpSettings::default();
+        let (status, slack) = phase_one(&p, 3, &st).unwrap();
+        assert!(usable(status));
+        assert!(slack < 0.0, "{slack}");
+        // A budget of 1e-6 W cannot serve anyone.
+        let mut q = p;
+        q.params.p_max = 1e-6;
+        let order = q.correlation_order();
+        let bound = sinr_power_bound(&q, &order[..3], q.params.p_max);
+        assert!(bound > q.params.p_max);
+        let (status, slack) = phase_one(&q, 3, &st).unwrap();
+        assert!(usable(status));
+        assert!(slack > 0.0, "{slack}");
+        assert!(matches!(
+            precheck(&q, 3, &st).unwrap().0,
+            Feasibility::SinrBound { .. }
+        ));
+        // The SINR-only bound never exceeds the power the core's design needs.
+        let core = allocation::allocate_schedule(&p, 5).unwrap().unwrap();
+        let user_power: f64 = (0..K_MAX)
+            .filter(|&k| core.precoders.served[k])
+            .map(|k| core.precoders.w[k].norm_squared())
+            .sum();
+        let order = p.correlation_order();
+        assert!(sinr_power_bound(&p, &order[..5], f64::INFINITY) <= user_power);
+    }
 }

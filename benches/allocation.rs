@@ -1,0 +1,67 @@
+//! Per-slot cost of the robust resource allocation: the core allocator at K = 10 (f32 as on
+//! board, and f64) and one reference slot (the SDP over all candidate schedules, 2 cores).
+//!
+//! `cargo bench --bench allocation` (the reference slot takes seconds per sample).
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use isnc::core::allocation::allocate;
+use isnc::host::commands::slot::to_f32;
+use isnc::host::reference::sdp::{solve_slot, Schedules, SdpSettings};
+use isnc::host::scenario::Scenario;
+use isnc::host::slot::paper_slots;
+use std::path::Path;
+use std::time::Duration;
+
+fn problems() -> Vec<isnc::core::allocation::SlotProblem<f64>> {
+    let s = Scenario::preset("paper").expect("paper scenario");
+    paper_slots(&s, 12, 1)
+        .expect("slots")
+        .iter()
+        .map(|l| l.file.to_problem(Path::new("bench")).expect("slot"))
+        .collect()
+}
+
+fn core(c: &mut Criterion) {
+    let ps = problems();
+    assert_eq!(ps[0].params.users, 10);
+    let p32: Vec<_> = ps.iter().map(to_f32).collect();
+    let mut g = c.benchmark_group("core_allocation_k10");
+    g.bench_function("f32_12_slots", |b| {
+        b.iter(|| {
+            for p in &p32 {
+                black_box(allocate(black_box(p)).expect("allocation"));
+            }
+        })
+    });
+    g.bench_function("f64_12_slots", |b| {
+        b.iter(|| {
+            for p in &ps {
+                black_box(allocate(black_box(p)).expect("allocation"));
+            }
+        })
+    });
+    g.finish();
+}
+
+fn reference(c: &mut Criterion) {
+    let ps = problems();
+    let mut g = c.benchmark_group("reference_slot");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(60));
+    g.warm_up_time(Duration::from_secs(1));
+    let all = SdpSettings::default();
+    g.bench_function("all_schedules", |b| {
+        b.iter(|| black_box(solve_slot(black_box(&ps[1]), &all).expect("slot")))
+    });
+    let pruned = SdpSettings {
+        schedules: Schedules::Pruned,
+        ..all
+    };
+    g.bench_function("pruned", |b| {
+        b.iter(|| black_box(solve_slot(black_box(&ps[1]), &pruned).expect("slot")))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, core, reference);
+criterion_main!(benches);

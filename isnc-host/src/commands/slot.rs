@@ -1,0 +1,319 @@
+//! `isnc slot dump|solve`: one slot's allocation problem as data.
+//!
+//! * `isnc slot dump [--seed S] [--index I] [--out FILE]` writes slot I of the check's slot
+//!   source ([`crate::slot::paper_slots`]) as JSON (stdout without `--out`).
+//! * `isnc slot solve FILE [--allocator sdp|core]` solves one and prints the result as JSON:
+//!   served users, beams `w` and `w_e` as re/im arrays, objective, predicted MSE, the exact
+//!   verifier's verdict, timing (and, for the SDP, every schedule's status).
+
+use crate::error::{Error, Result};
+use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings};
+use crate::scenario::{self, Scenario};
+use crate::slot::{paper_slots, CVec, SlotFile};
+use crate::verify::{self, TOLERANCE};
+use isnc_core::allocation::{self, SlotProblem};
+use isnc_core::channel::Precoders;
+use isnc_core::tracking::PosteriorInformation;
+use isnc_core::K_MAX;
+use nalgebra::Complex;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Arguments of `isnc slot`.
+#[derive(Debug, clap::Args)]
+pub struct SlotArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: SlotCommand,
+}
+
+/// `isnc slot` subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum SlotCommand {
+    /// Write a slot's allocation problem as JSON.
+    Dump(DumpArgs),
+    /// Solve a slot file and print the result as JSON.
+    Solve(SolveArgs),
+}
+
+/// Arguments of `isnc slot dump`.
+#[derive(Debug, clap::Args)]
+pub struct DumpArgs {
+    /// Scenario file (default: scenarios/paper.toml).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Seed of the slot source (as `isnc check allocation --seed`).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Which slot of the source (0-based).
+    #[arg(long, default_value_t = 0)]
+    pub index: usize,
+    /// Output file (default: stdout).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Which allocator `isnc slot solve` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Allocator {
+    /// The host reference SDP (Clarabel).
+    Sdp,
+    /// The on-board fixed-size allocator.
+    Core,
+}
+
+/// Scalar type of the core allocator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Precision {
+    /// f32, as on the flight computer.
+    F32,
+    /// f64.
+    F64,
+}
+
+/// Arguments of `isnc slot solve`.
+#[derive(Debug, clap::Args)]
+pub struct SolveArgs {
+    /// The slot file (from `isnc slot dump`).
+    pub file: PathBuf,
+    /// Which allocator.
+    #[arg(long, value_enum, default_value_t = Allocator::Sdp)]
+    pub allocator: Allocator,
+    /// SDP: the full 16-antenna formulation instead of the reduced one.
+    #[arg(long)]
+    pub full: bool,
+    /// SDP: solve only the schedules that can still win (same answer).
+    #[arg(long)]
+    pub pruned: bool,
+    /// Core: scalar type.
+    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    pub precision: Precision,
+}
+
+/// The printed result of `isnc slot solve`.
+#[derive(Debug, Serialize)]
+struct SolveOutput {
+    allocator: &'static str,
+    served: usize,
+    served_users: Vec<usize>,
+    order: Vec<usize>,
+    objective: f64,
+    mse: f64,
+    sensing_gain: f64,
+    power: f64,
+    verified: bool,
+    violations: Vec<String>,
+    rates: Vec<f64>,
+    worst_leakage_rates: Vec<f64>,
+    w: Vec<UserBeam>,
+    w_e: CVec,
+    solve_ms: f64,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    schedules: Vec<ScheduleOutput>,
+}
+
+#[derive(Debug, Serialize)]
+struct UserBeam {
+    user: usize,
+    re: Vec<f64>,
+    im: Vec<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct ScheduleOutput {
+    k_tilde: usize,
+    feasibility: String,
+    status: Option<String>,
+    iterations: Option<u32>,
+    seconds: Option<f64>,
+    xi: Option<f64>,
+    rank_one_ratio: Option<f64>,
+    verified: Option<bool>,
+}
+
+/// Runs `isnc slot`.
+pub fn run(args: &SlotArgs) -> Result<ExitCode> {
+    match &args.command {
+        SlotCommand::Dump(a) => dump(a),
+        SlotCommand::Solve(a) => solve(a),
+    }
+}
+
+fn dump(args: &DumpArgs) -> Result<ExitCode> {
+    let path = args.scenario.clone().unwrap_or_else(scenario::default_path);
+    let s = Scenario::load(&path)?;
+    let slots = paper_slots(&s, args.index + 1, args.seed)?;
+    let slot = slots.last().ok_or(Error::Argument {
+        name: "index",
+        message: "no slot".into(),
+    })?;
+    let json = slot.file.to_json();
+    match &args.out {
+        Some(out) => {
+            std::fs::write(out, json + "\n").map_err(|e| Error::io(out, e))?;
+            eprintln!("isnc slot dump: {} -> {}", slot.file.source, out.display());
+        }
+        None => println!("{json}"),
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The problem in f32 (what the flight computer sees).
+pub fn to_f32(p: &SlotProblem<f64>) -> SlotProblem<f32> {
+    let c = |v: &isnc_core::array::Steering<f64>| v.map(|z| Complex::new(z.re as f32, z.im as f32));
+    SlotProblem {
+        params: p.params.cast(),
+        h: std::array::from_fn(|k| c(&p.h[k])),
+        h_be: c(&p.h_be),
+        sigma_h2: p.sigma_h2 as f32,
+        info: PosteriorInformation {
+            prior: p.info.prior.map(|x| x as f32),
+            per_gain: p.info.per_gain.map(|x| x as f32),
+        },
+        a_e: c(&p.a_e),
+    }
+}
+
+/// f32 precoders as f64 (exact).
+pub fn precoders_to_f64(p: &Precoders<f32>) -> Precoders<f64> {
+    let c = |v: &isnc_core::array::Steering<f32>| v.map(|z| Complex::new(z.re as f64, z.im as f64));
+    Precoders {
+        served: p.served,
+        w: std::array::from_fn(|k| c(&p.w[k])),
+        w_e: c(&p.w_e),
+    }
+}
+
+/// The core allocation of `problem` in the given precision, as f64 precoders, its K~ and order.
+pub fn run_core(
+    problem: &SlotProblem<f64>,
+    precision: Precision,
+) -> Result<(Precoders<f64>, usize, [usize; K_MAX])> {
+    Ok(match precision {
+        Precision::F32 => {
+            let a = allocation::allocate(&to_f32(problem))?;
+            (precoders_to_f64(&a.precoders), a.served, a.order)
+        }
+        Precision::F64 => {
+            let a = allocation::allocate(problem)?;
+            (a.precoders, a.served, a.order)
+        }
+    })
+}
+
+fn output(
+    allocator: &'static str,
+    problem: &SlotProblem<f64>,
+    pre: &Precoders<f64>,
+    order: &[usize; K_MAX],
+    solve_ms: f64,
+    schedules: Vec<ScheduleOutput>,
+) -> SolveOutput {
+    let v = verify::verify(problem, pre, TOLERANCE);
+    let served_users: Vec<usize> = (0..K_MAX).filter(|&k| pre.served[k]).collect();
+    SolveOutput {
+        allocator,
+        served: served_users.len(),
+        w: served_users
+            .iter()
+            .map(|&k| {
+                let c = CVec::from_steering(&pre.w[k]);
+                UserBeam {
+                    user: k,
+                    re: c.re,
+                    im: c.im,
+                }
+            })
+            .collect(),
+        served_users,
+        order: order.iter().take(problem.params.users).copied().collect(),
+        objective: allocation::objective(&problem.params, v.users.len(), v.mse),
+        mse: v.mse,
+        sensing_gain: v.sensing_gain,
+        power: v.power,
+        verified: v.ok(),
+        violations: v.violations(),
+        rates: v.users.iter().map(|u| u.rate).collect(),
+        worst_leakage_rates: v.users.iter().map(|u| u.worst_leakage_rate).collect(),
+        w_e: CVec::from_steering(&pre.w_e),
+        solve_ms,
+        schedules,
+    }
+}
+
+fn solve(args: &SolveArgs) -> Result<ExitCode> {
+    let file = SlotFile::load(&args.file)?;
+    let problem = file.to_problem(&args.file)?;
+    let out = match args.allocator {
+        Allocator::Core => {
+            let start = Instant::now();
+            let (pre, _, order) = run_core(&problem, args.precision)?;
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            output("core", &problem, &pre, &order, ms, Vec::new())
+        }
+        Allocator::Sdp => {
+            let settings = SdpSettings {
+                formulation: if args.full {
+                    Formulation::Full
+                } else {
+                    Formulation::Reduced
+                },
+                schedules: if args.pruned {
+                    Schedules::Pruned
+                } else {
+                    Schedules::All
+                },
+                ..SdpSettings::default()
+            };
+            let r = sdp::solve_slot(&problem, &settings)?;
+            let schedules = r
+                .schedules
+                .iter()
+                .map(|s| ScheduleOutput {
+                    k_tilde: s.k_tilde,
+                    feasibility: format!("{:?}", s.feasibility),
+                    status: s.sdp.as_ref().map(|o| format!("{:?}", o.status)),
+                    iterations: s.sdp.as_ref().map(|o| o.iterations),
+                    seconds: s.sdp.as_ref().map(|o| o.seconds),
+                    xi: s.sdp.as_ref().map(|o| o.xi),
+                    rank_one_ratio: s.sdp.as_ref().map(|o| o.rank_one_ratio),
+                    verified: s.sdp.as_ref().map(|o| o.verification.ok()),
+                })
+                .collect();
+            for s in &r.schedules {
+                eprintln!(
+                    "K~ = {:2}: {:?}{}",
+                    s.k_tilde,
+                    s.feasibility,
+                    s.sdp
+                        .as_ref()
+                        .map(|o| format!(
+                            ", {:?} in {} iterations, {:.3} s, rank-one ratio {:.6}, verified {}",
+                            o.status,
+                            o.iterations,
+                            o.seconds,
+                            o.rank_one_ratio,
+                            o.verification.ok()
+                        ))
+                        .unwrap_or_default()
+                );
+            }
+            let pre = r
+                .allocation()
+                .map(|o| o.precoders)
+                .unwrap_or_else(|| Precoders::jam_only(&isnc_core::array::Steering::zeros(), 0.0));
+            output("sdp", &problem, &pre, &r.order, r.seconds * 1e3, schedules)
+        }
+    };
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&out).map_err(|e| Error::Solver(e.to_string()))?
+    );
+    Ok(if out.verified {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
