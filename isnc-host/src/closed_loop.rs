@@ -372,11 +372,11 @@ pub fn run_observed(
         let h = world.user_channels(&own.q)?;
         let h_be = world.wiretap_channel(n, &own.q)?;
         let (mut served, mut rate_sum, mut leaks, mut short) = (0, 0.0, 0, 0);
-        for k in 0..params.users {
+        for (k, h_k) in h.iter().enumerate().take(params.users) {
             if !pre.served[k] {
                 continue;
             }
-            let r = channel::user_rate(&h[k], k, &pre, params.noise_user);
+            let r = channel::user_rate(h_k, k, &pre, params.noise_user);
             let leak = channel::leakage_rate(&h_be, k, &pre, params.noise_eve);
             let ok_rate = r >= params.r_min * (1.0 - 1e-9);
             let ok_leak = leak <= params.r_leak * (1.0 + 1e-9);

@@ -20,6 +20,8 @@ struct Cli {
 enum Command {
     /// Track the E-UAV with the EKF against the simulated world; CSV, plots, summary.
     Track(commands::track::TrackArgs),
+    /// One slot's allocation problem as data: dump it as JSON, solve a file.
+    Slot(commands::slot::SlotArgs),
     /// Train the channel-prediction error-bound DNN, quantize it to int8 and export it to the core.
     Train(commands::train::TrainArgs),
     /// The paper end to end: every simulation figure, the series as CSV and summary.md.
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Track(args) => commands::track::run(&args),
+        Command::Slot(args) => commands::slot::run(&args),
         Command::Train(args) => commands::train::run(&args),
         Command::Reproduce(args) => commands::reproduce::run(&args),
         Command::Stress(args) => commands::stress::run(&args),

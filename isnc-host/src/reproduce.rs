@@ -71,7 +71,7 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
     for s in [Scheme::Genius, Scheme::WithoutNavigation, Scheme::Separated] {
         runs.push(cfg(s, 0.5, 5, 1.0));
     }
-    runs.sort_by(|a, b| a.key().cmp(&b.key()));
+    runs.sort_by_key(RunConfig::key);
     runs.dedup_by(|a, b| a.key() == b.key());
     runs
 }

@@ -15,6 +15,8 @@ pub struct CheckArgs {
 /// The checks.
 #[derive(Debug, clap::Subcommand)]
 pub enum CheckCommand {
+    /// Core allocator vs the reference SDP, both verified exactly.
+    Allocation(super::check_allocation::AllocationArgs),
     /// Core navigation vs the Clarabel SOCP reference on random states.
     Navigation(super::check_navigation::NavigationArgs),
     /// The channel-prediction error bound, float and int8, on held-out data.
@@ -33,6 +35,7 @@ pub enum Precision {
 /// Runs `isnc check`.
 pub fn run(args: &CheckArgs) -> crate::Result<ExitCode> {
     match &args.command {
+        CheckCommand::Allocation(a) => super::check_allocation::run(a),
         CheckCommand::Navigation(a) => super::check_navigation::run(a),
         CheckCommand::Bound(a) => super::check_bound::run(a),
     }

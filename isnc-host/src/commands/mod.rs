@@ -2,10 +2,12 @@
 //! stdout line.
 
 pub mod check;
+pub mod check_allocation;
 pub mod check_bound;
 pub mod check_navigation;
 pub mod firmware_report;
 pub mod reproduce;
+pub mod slot;
 pub mod stress;
 pub mod track;
 pub mod train;
