@@ -23,23 +23,23 @@ use isnc_host::scenario::Scenario;
 
 /// Per-stage instruction budgets: measured maximum on the paper scenario's closed-loop ISNC run
 /// (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a regression
-/// guard. Measured max: predict 1555, navigate 7388, wiretap 10815, bound 21795, allocate
-/// 2 833 800, update 20793. A new stage needs an entry here.
+/// guard. Measured max (with the masking + duality allocator): predict 1564, navigate 7232,
+/// wiretap 10817, bound 21730, allocate 12 068 122, update 21032. A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
     ("navigate", 8_200),
     ("wiretap", 11_900),
     ("bound", 24_000),
-    ("allocate", 3_120_000),
-    ("update", 22_900),
+    ("allocate", 13_300_000),
+    ("update", 23_200),
 ];
 
-/// The whole slot's measured maximum (2 900 986) plus about 10 %. The budget
-/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met: the allocation stage alone takes 0.39-2.8 M
-/// instructions (K~ = K, K-1, ... schedules tried from the top, each with two 11 x 11 complex
-/// Cholesky factorisations, refinement passes and per-user leakage bisections). The test reports
-/// the gap and guards the measured figure.
-const SLOT_BUDGET_MEASURED: u64 = 3_200_000;
+/// The whole slot's measured maximum (12 132 894) plus about 10 %. The budget
+/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met: the allocation stage alone takes 1.8-12 M
+/// instructions (K~ = K, K-1, ... schedules tried from the top, each with 11 x 11 complex
+/// Cholesky factorisations, masking rounds, refinement passes and per-user leakage bisections).
+/// The test reports the gap and guards the measured figure.
+const SLOT_BUDGET_MEASURED: u64 = 13_400_000;
 
 /// Largest distance (m) between the f32 replay's position estimate and the f64 closed loop's.
 const REPLAY_TOLERANCE_M: f64 = 1.0;
@@ -151,7 +151,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 161 164 B, stack 33 968 B,
+    // The budgets are reported; the measured figures (flash 223 920 B, stack 49 392 B,
     // both over the 128 KiB / 8 KiB with the whole slot) are guarded with ~10 % margin.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
@@ -165,9 +165,9 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         let verdict = if x <= budget { "within" } else { "OVER" };
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
-    assert!(mem.flash_bytes <= 178_000, "flash {} B", mem.flash_bytes);
-    assert!(fw.stack_bytes <= 37_500, "stack {} B", fw.stack_bytes);
-    assert!(mem.ram_bytes + fw.stack_bytes <= 40_000);
+    assert!(mem.flash_bytes <= 246_000, "flash {} B", mem.flash_bytes);
+    assert!(fw.stack_bytes <= 54_500, "stack {} B", fw.stack_bytes);
+    assert!(mem.ram_bytes + fw.stack_bytes <= 56_000);
     eprintln!(
         "firmware: one slot uses {} B of stack",
         fw.pipeline_stack_bytes

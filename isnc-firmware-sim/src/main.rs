@@ -49,7 +49,7 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
 }
 
 /// Stack below the slot loop painted before every slot to measure the pipeline's own depth.
-const PROBE_WINDOW: usize = 32 * 1024;
+const PROBE_WINDOW: usize = 96 * 1024;
 
 /// Capacity of one output line.
 const LINE_CAP: usize = 512;
