@@ -29,10 +29,17 @@
 //! already exceed p_max. Feasibility is monotone in K~ (dropping a user keeps a solution
 //! feasible), which bounds the phase-one work.
 //!
+//! **C4** enters in an exactly equivalent diagonal form by default ([`MseForm`]); the printed
+//! six 7 x 7 LMIs are available and agree (test). The objective carries a tiny tie-break toward
+//! minimum user power ([`SdpSettings::power_tiebreak`]) so that the interior point returns the
+//! rank-one point of a flat optimal face. Constraints are tightened by [`SDP_MARGIN`].
+//!
 //! **Answers are verified.** The rank-one beams are the principal eigenvectors (the rank-one
-//! ratio lambda_max / Tr is reported); if extraction loses SINR the user powers are re-solved
-//! for the extracted directions; every answer goes through [`crate::verify`] and an answer that
-//! fails is no answer.
+//! ratio lambda_max / Tr is reported); if extraction loses SINR the powers are re-solved for the
+//! extracted directions (SINR exact, AN filling the budget); every answer goes through
+//! [`crate::verify`] and an answer that fails is no answer. Measured: where the robust leakage
+//! of some user is active the relaxed optimum is not exactly rank one (ratio 0.9987-0.9997,
+//! `AlmostSolved`), and a few such answers fail C2 by ~1e-4 bit/s/Hz after extraction.
 
 use crate::verify::{self, Covariance, Verification, TOLERANCE};
 use clarabel::algebra::CscMatrix;
@@ -48,9 +55,9 @@ use nalgebra::{Complex, DMatrix, DVector, Matrix6};
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// Relative margin by which the SDP tightens C1, C2 and C3 so that solver-accuracy answers pass
-/// the verifier (whose tolerance is [`TOLERANCE`]).
-pub const SDP_MARGIN: f64 = 1e-5;
+/// Relative margin by which the SDP tightens C1, C2 and C3 so that solver-accuracy answers
+/// (`AlmostSolved` is ~5e-5) pass the verifier (whose tolerance is [`TOLERANCE`]).
+pub const SDP_MARGIN: f64 = 1e-4;
 
 /// Which space the W matrices live in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -106,6 +113,12 @@ pub struct SdpSettings {
     pub mse_form: MseForm,
     /// Clarabel's chordal decomposition (no use for these dense cones).
     pub chordal: bool,
+    /// Weight delta of the tie-break delta sum_k Tr W_k / p_max added to xi / MSE_ref. The
+    /// tracking MSE is nearly flat in the AN gain, so the optimal face of the SDP is wide and
+    /// the interior point stops in its middle, where the W_k are not rank one and the extracted
+    /// beams lose SINR; the tie-break selects the minimum-power point of the face (rank one).
+    /// It moves xi by at most delta x (user power / p_max) relative. 0: the objective as printed.
+    pub power_tiebreak: f64,
 }
 
 impl Default for SdpSettings {
@@ -119,6 +132,7 @@ impl Default for SdpSettings {
             parallel: true,
             mse_form: MseForm::Diagonal,
             chordal: false,
+            power_tiebreak: 1e-3,
         }
     }
 }
@@ -663,6 +677,13 @@ impl<'a> Schedule<'a> {
             Some(s) => s,
             None => tail + 6,
         }] = 1.0;
+        if slack.is_none() {
+            for (x, c) in xs.iter().zip(&self.scale) {
+                for (v, coef) in x.trace().t {
+                    q[v] += settings.power_tiebreak * c / p.p_max * coef;
+                }
+            }
+        }
         let a = bld.matrix(n);
         let pm = CscMatrix::zeros((n, n));
         let cl = DefaultSettingsBuilder::default()
