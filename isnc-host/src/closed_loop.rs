@@ -26,7 +26,7 @@ use isnc_core::navigation::{self, NavConfig, NavMode, NavPlan, Navigator, Violat
 use isnc_core::params::{Params, M_TX};
 use isnc_core::slot::{Onboard, WiretapPrediction};
 use isnc_core::state::{position, OwnState, TargetState};
-use isnc_core::tracking::{Measurement, PosteriorInformation};
+use isnc_core::tracking::{Measurement, PosteriorInformation, Tracker};
 use isnc_core::L_MAX;
 use nalgebra::{Complex, Matrix6, Vector3};
 use serde::{Deserialize, Serialize};
@@ -184,6 +184,17 @@ pub trait Observer {
         echo: Option<&Measurement<f64>>,
         w_e: &Steering<f64>,
     );
+    /// Slot n, once planned (schemes with a tracker): the tracker holding the prediction, the
+    /// planned own state, the bound sigma_h^2 the allocation uses, and the true E-UAV state.
+    fn planned(
+        &mut self,
+        _n: usize,
+        _tracker: &Tracker<f64>,
+        _own: &OwnState<f64>,
+        _sigma_h2: f64,
+        _truth: &TargetState<f64>,
+    ) {
+    }
 }
 
 /// The observer that keeps nothing.
@@ -312,6 +323,9 @@ pub fn run_observed(
                     let sigma_h2 = onboard.error_bound(&planned.q)?;
                     Ok(onboard.allocation_problem(&planned, &wiretap, sigma_h2)?)
                 })();
+                if let Ok(p) = &problem {
+                    observer.planned(n, onboard.tracker(), &planned, p.sigma_h2, &truth);
+                }
                 (nav, problem)
             }
         };

@@ -8,7 +8,7 @@
 //! `{"re": [...], "im": [...]}`. [`SlotFile::to_problem`] rebuilds the core's [`SlotProblem`]
 //! with C_e^{-1}[n](g) = C_e^{-1}[n|n-1] + g kappa G^T D G (eq. CovPosteriorMSEInverse).
 //!
-//! **Where slots come from.** [`paper_slots`] is the one slot source of `isnc check allocation`.
+//! **Where slots come from.** [`paper_slots`] (closed-loop ISNC runs) is the one slot source of `isnc check allocation`.
 //! Until the closed-loop world is on this branch it draws *synthetic* slots from the paper
 //! scenario's geometry: the scenario's GUs and parameters; the E-UAV at z = z_min with a speed
 //! of 5-10 m/s (the route over the GUs in N slots); a posterior C_e[n-1] with position
@@ -294,7 +294,8 @@ impl SlotFile {
 pub struct SlotSpec {
     /// lambda of eq. Navigation_Destination, in (-1, 1).
     pub chase: f64,
-    /// sigma_h^2 / |h^_be|^2.
+    /// sigma_h^2 scale: relative to |h^_be|^2 for [`synthetic`] slots, to the DNN bound for
+    /// [`paper_slots`].
     pub sigma_scale: f64,
 }
 
@@ -373,29 +374,54 @@ pub fn synthetic(scenario: &Scenario, spec: &SlotSpec, rng: &mut ChaCha8Rng) -> 
     }
     let v_b = Vector3::new(5.0 * std.sample(rng), 5.0 * std.sample(rng), 0.0);
     let own = OwnState { q: q_b, v: v_b };
+    slot_file(
+        scenario,
+        &x_pred,
+        &c_pred,
+        &own,
+        &q_true,
+        spec.sigma_scale * los(p.beta0, &q_b, &q_pred)?.norm_squared(),
+        format!(
+            "synthetic {} slot: lambda = {}, sigma_h^2 = {} |h_be|^2",
+            scenario.name, spec.chase, spec.sigma_scale
+        ),
+    )
+}
+
+/// The slot file of one planned slot: the prediction alpha_e[n|n-1], C_e[n|n-1], the planned own
+/// state, the true E-UAV position (provenance) and the bound sigma_h^2.
+pub fn slot_file(
+    scenario: &Scenario,
+    x_pred: &Vector6<f64>,
+    c_pred: &Matrix6<f64>,
+    own: &OwnState<f64>,
+    q_true: &Vector3<f64>,
+    sigma_h2: f64,
+    source: String,
+) -> Result<SlotFile> {
+    let p = scenario.params;
+    let (q_b, v_b) = (own.q, own.v);
+    let q_pred = position(x_pred);
     let mut channels = Vec::with_capacity(p.users);
     for q in scenario.users.iter().take(p.users) {
         channels.push(CVec::from_steering(&los(p.beta0, &q_b, q)?));
     }
     let h_be = los(p.beta0, &q_b, &q_pred)?;
     let a_e = steering(&(q_pred - q_b))?;
-    let lin = linearize(scenario.tracker.azimuth, &x_pred, &own)?;
-    let mut d = information_weights(&p, scenario.tracker.azimuth, &x_pred, &own)?;
+    let lin = linearize(scenario.tracker.azimuth, x_pred, own)?;
+    let mut d = information_weights(&p, scenario.tracker.azimuth, x_pred, own)?;
     if !lin.azimuth_observable {
         d[2] = 0.0;
     }
     let kappa = snr_coefficient(&p, (q_pred - q_b).norm());
     Ok(SlotFile {
-        source: format!(
-            "synthetic {} slot: lambda = {}, sigma_h^2 = {} |h_be|^2",
-            scenario.name, spec.chase, spec.sigma_scale
-        ),
+        source,
         params: ParamsJson::from(&p),
         channels,
         h_be: CVec::from_steering(&h_be),
-        sigma_h2: spec.sigma_scale * h_be.norm_squared(),
+        sigma_h2,
         a_e: CVec::from_steering(&a_e),
-        c_pred: rows(&c_pred),
+        c_pred: rows(c_pred),
         jacobian: rows(&lin.jacobian),
         info_weights: d.iter().copied().collect(),
         snr_coefficient: kappa,
@@ -403,31 +429,121 @@ pub fn synthetic(scenario: &Scenario, spec: &SlotSpec, rng: &mut ChaCha8Rng) -> 
             q_b: a3(&q_b),
             v_b: a3(&v_b),
             alpha_e_pred: std::array::from_fn(|i| x_pred[i]),
-            q_e_true: a3(&q_true),
+            q_e_true: a3(q_true),
         }),
     })
 }
 
-/// The lambda values and uncertainty scales `isnc check allocation` sweeps.
+/// The lambda values of the closed-loop runs `isnc check allocation` takes its slots from.
 pub const CHECK_CHASE: [f64; 4] = [0.95, 0.5, 0.1, -0.95];
-/// sigma_h^2 / |h^_be|^2 of the check.
-pub const CHECK_SIGMA_SCALES: [f64; 3] = [0.01, 0.1, 0.5];
+/// The scales `isnc check allocation` applies to the DNN bound sigma_h^2 of each slot.
+pub const CHECK_SIGMA_SCALES: [f64; 3] = [0.5, 1.0, 2.0];
 
-/// The slots of `isnc check allocation`: `n` slots cycling over [`CHECK_CHASE`] x
-/// [`CHECK_SIGMA_SCALES`], drawn from the paper scenario with seed `seed`. The single slot
-/// source of the check (closed-loop slots plug in here).
+/// Collects the planned slots of a closed-loop run as slot files.
+struct Keep<'a> {
+    scenario: &'a Scenario,
+    chase: f64,
+    files: Vec<SlotFile>,
+    error: Option<Error>,
+}
+
+impl crate::closed_loop::Observer for Keep<'_> {
+    fn start(
+        &mut self,
+        _: &isnc_core::params::Params<f64>,
+        _: &isnc_core::navigation::NavConfig<f64>,
+        _: &Vector6<f64>,
+        _: &Matrix6<f64>,
+        _: &OwnState<f64>,
+    ) {
+    }
+    fn slot(
+        &mut self,
+        _: usize,
+        _: &OwnState<f64>,
+        _: Option<&isnc_core::tracking::Measurement<f64>>,
+        _: &Steering<f64>,
+    ) {
+    }
+    fn planned(
+        &mut self,
+        n: usize,
+        tracker: &Tracker<f64>,
+        own: &OwnState<f64>,
+        sigma_h2: f64,
+        truth: &Vector6<f64>,
+    ) {
+        let source = format!(
+            "closed-loop {} ISNC run, lambda = {}, L = 5, slot {n}",
+            self.scenario.name, self.chase
+        );
+        match slot_file(
+            self.scenario,
+            tracker.predicted(),
+            tracker.predicted_covariance(),
+            own,
+            &position(truth),
+            sigma_h2,
+            source,
+        ) {
+            Ok(f) => self.files.push(f),
+            Err(e) => self.error = self.error.take().or(Some(e)),
+        }
+    }
+}
+
+/// The slots of `isnc check allocation`: `n` slots taken from closed-loop ISNC runs of the
+/// scenario (L = 5, core allocator, world seed `seed`) at each lambda of [`CHECK_CHASE`], spread
+/// over the runs, with the DNN bound sigma_h^2 scaled by [`CHECK_SIGMA_SCALES`] in turn. The
+/// single slot source of the check.
 pub fn paper_slots(scenario: &Scenario, n: usize, seed: u64) -> Result<Vec<LabeledSlot>> {
-    use rand::SeedableRng;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    use crate::closed_loop::{run_observed, Allocator, RunConfig, Scheme};
+    let mut runs = Vec::with_capacity(CHECK_CHASE.len());
+    for chase in CHECK_CHASE {
+        let cfg = RunConfig {
+            scenario: scenario.name.clone(),
+            scheme: Scheme::Isnc,
+            chase,
+            look_ahead: 5,
+            omega: 0.0,
+            allocator: Allocator::Core,
+            seed,
+            faults: Default::default(),
+        };
+        let mut keep = Keep {
+            scenario,
+            chase,
+            files: Vec::new(),
+            error: None,
+        };
+        run_observed(scenario, &cfg, &mut keep)?;
+        if let Some(e) = keep.error {
+            return Err(e);
+        }
+        runs.push(keep.files);
+    }
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
-        let spec = SlotSpec {
-            chase: CHECK_CHASE[i % CHECK_CHASE.len()],
-            sigma_scale: CHECK_SIGMA_SCALES[(i / CHECK_CHASE.len()) % CHECK_SIGMA_SCALES.len()],
-        };
+        let lam = i % CHECK_CHASE.len();
+        let scale = CHECK_SIGMA_SCALES[(i / CHECK_CHASE.len()) % CHECK_SIGMA_SCALES.len()];
+        let files = &runs[lam];
+        if files.is_empty() {
+            return Err(Error::Argument {
+                name: "slots",
+                message: "a closed-loop run planned no slot".into(),
+            });
+        }
+        // Spread the picks over the run (a stride coprime with 187 slots).
+        let j = (i / CHECK_CHASE.len() * 37 + 11) % files.len();
+        let mut file = files[j].clone();
+        file.sigma_h2 *= scale;
+        file.source = format!("{}, sigma_h^2 x {scale}", file.source);
         out.push(LabeledSlot {
-            spec,
-            file: synthetic(scenario, &spec, &mut rng)?,
+            spec: SlotSpec {
+                chase: CHECK_CHASE[lam],
+                sigma_scale: scale,
+            },
+            file,
         });
     }
     Ok(out)

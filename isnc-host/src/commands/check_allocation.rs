@@ -1,4 +1,4 @@
-//! `isnc check allocation [--slots N] [--seed S]`: slots from the paper scenario at several
+//! `isnc check allocation [--slots N] [--seed S]`: slots from closed-loop runs of the paper scenario at several
 //! lambda and sigma_h scales ([`crate::slot::paper_slots`]); on each, the core allocator (f32,
 //! as on board) and the reference SDP, both checked by the exact verifier. Last stdout line:
 //!
