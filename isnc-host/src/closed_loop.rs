@@ -169,21 +169,23 @@ pub trait Observer {
     /// (the true one: the INS error fault, if any, is not applied to it).
     fn start(
         &mut self,
-        params: &Params<f64>,
-        navigation: &NavConfig<f64>,
-        x0: &TargetState<f64>,
-        p0: &Matrix6<f64>,
-        own: &OwnState<f64>,
-    );
+        _params: &Params<f64>,
+        _navigation: &NavConfig<f64>,
+        _x0: &TargetState<f64>,
+        _p0: &Matrix6<f64>,
+        _own: &OwnState<f64>,
+    ) {
+    }
     /// Slot n: the own state fed to the update (the INS after the flight), the echo (None when
     /// missed) and the AN beam transmitted (the allocation's w_e; SCSS: the sensing beam).
     fn slot(
         &mut self,
-        n: usize,
-        own: &OwnState<f64>,
-        echo: Option<&Measurement<f64>>,
-        w_e: &Steering<f64>,
-    );
+        _n: usize,
+        _own: &OwnState<f64>,
+        _echo: Option<&Measurement<f64>>,
+        _w_e: &Steering<f64>,
+    ) {
+    }
     /// Slot n, once planned (schemes with a tracker): the tracker holding the prediction, the
     /// planned own state, the bound sigma_h^2 the allocation uses, and the true E-UAV state.
     fn planned(
@@ -200,25 +202,7 @@ pub trait Observer {
 /// The observer that keeps nothing.
 struct Ignore;
 
-impl Observer for Ignore {
-    fn start(
-        &mut self,
-        _: &Params<f64>,
-        _: &NavConfig<f64>,
-        _: &TargetState<f64>,
-        _: &Matrix6<f64>,
-        _: &OwnState<f64>,
-    ) {
-    }
-    fn slot(
-        &mut self,
-        _: usize,
-        _: &OwnState<f64>,
-        _: Option<&Measurement<f64>>,
-        _: &Steering<f64>,
-    ) {
-    }
-}
+impl Observer for Ignore {}
 
 /// Runs one configuration over the scenario's N slots; one [`SlotMetrics`] per slot.
 pub fn run(sc: &Scenario, cfg: &RunConfig) -> Result<Vec<SlotMetrics>> {

@@ -448,23 +448,6 @@ struct Keep<'a> {
 }
 
 impl crate::closed_loop::Observer for Keep<'_> {
-    fn start(
-        &mut self,
-        _: &isnc_core::params::Params<f64>,
-        _: &isnc_core::navigation::NavConfig<f64>,
-        _: &Vector6<f64>,
-        _: &Matrix6<f64>,
-        _: &OwnState<f64>,
-    ) {
-    }
-    fn slot(
-        &mut self,
-        _: usize,
-        _: &OwnState<f64>,
-        _: Option<&isnc_core::tracking::Measurement<f64>>,
-        _: &Steering<f64>,
-    ) {
-    }
     fn planned(
         &mut self,
         n: usize,
