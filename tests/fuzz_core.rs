@@ -169,7 +169,7 @@ mod pipeline_stages {
                 h: h.map(|x| x * Complex::new(scale, 0.0)),
                 h_be,
                 sigma_h2: sigma,
-                info: PosteriorInformation { prior: Matrix6::identity(), per_gain: Matrix6::identity() * scale.abs().min(1e12) },
+                info: PosteriorInformation { prior_covariance: Matrix6::identity(), per_gain: Matrix6::identity() * scale.abs().min(1e12) },
                 a_e,
             };
             if let Ok(a) = allocate(&problem) {

@@ -1,5 +1,5 @@
 //! Robust resource allocation on board (Section III-C): channel-correlation scheduling and a
-//! closed-form robust precoder, fixed-size, no SDP.
+//! closed-form robust zero-forcing precoder with masking, fixed-size, no SDP.
 //!
 //! **The problem** (eq. ProblemFormulation): choose the served set u_k, the user beams w_k and the
 //! AN beam w_e to maximise
@@ -17,26 +17,23 @@
 //! **Scheduling** (channel correlation-based user scheduling): users sorted by ascending
 //! rho_k = |h_k^H h^_be| / (|h_k| |h^_be|); candidate schedules are the first K~ = 0..K of them and
 //! the answer is argmax_K~ Obj(K~). With omega = 0 the objective is K~/K, so the largest K~ with a
-//! valid design wins. The search ascends and stops after [`LOOKAHEAD`] schedules in a row without
-//! a valid design (the exact problem's feasibility is monotone in K~).
+//! valid design wins: [`allocate`] tries the largest power-feasible schedule, then bisects (the
+//! exact problem's feasibility is monotone in K~).
 //!
 //! **Precoder for one schedule** (a design that the exact verifier must never reject):
+//! * zero forcing among the served users: w_k ∝ c_k, column k of U (U^H U)^{-1} (U the unit
+//!   user directions), so no served user hears another;
 //! * the AN beam lies in the null space of the served users, aimed at the predicted E-UAV:
-//!   w_e ∝ (I - P_U) a = v, with all the power the users leave (the AN then never hurts the
-//!   users, and more AN is both more jamming margin and more sensing gain);
-//! * user beam directions, two families: zero forcing among the served users
-//!   (w_k ∝ column k of U (U^H U)^{-1}, U the unit user directions), and, if that fails, the
-//!   power-minimising beams restricted to the complement of e = h^_be / |h^_be| (uplink-downlink
-//!   duality fixed point, [`dual_beams`]);
-//! * powers for given directions by [`powers`]: every SINR exactly at Gamma (1 + margin), the AN
-//!   filling the budget (the best split for those directions; it accounts exactly for any
-//!   residual interference);
+//!   w_e ∝ (I - P_U) a = v (the AN never hurts the users, and more AN is both more jamming margin
+//!   and more sensing gain);
+//! * powers: every SINR exactly at Gamma (1 + margin), p_k = Gamma' |c_k|^2 / g_k, the AN
+//!   filling the budget;
 //! * robust masking: a user whose leakage fails gets m v^ added to its beam. v^ is orthogonal to
 //!   every served channel, so no user's signal or interference changes, only the power; AN along
 //!   the beam masks the beam against every perturbation of the wiretap channel (measured: the
-//!   worst-case leakage of a failing user fell from 0.0196 to below 0.01 bit/s/Hz).
-//!   [`mask`] searches phase and size of m; the powers are re-solved; up to [`MASK_ROUNDS`]
-//!   rounds. (The beam that nulls e is on this line: c_null - c_users ∝ v.)
+//!   worst-case leakage of a failing user fell from 0.0196 to below 0.01 bit/s/Hz). Up to
+//!   [`MASK_ROUNDS`] rounds, the mask's size found by golden section along the phase that
+//!   cancels the beam's component along the predicted wiretap channel;
 //! * C3 is checked exactly, not by a triangle inequality: for A = w_k w_k^H - gamma w_e w_e^H
 //!   (rank 2) the worst case max_{|d| <= sigma} (h + d)^H A (h + d) has the dual bound
 //!   phi(mu) = mu sigma^2 + sum_i |zeta_i|^2 lambda_i mu / (mu - lambda_i), mu >= max(lambda_1, 0)
@@ -44,21 +41,34 @@
 //!   of h along its eigenvectors; [`worst_case_leakage`] minimises phi (Newton on the secular
 //!   equation). Any mu gives a valid upper bound, so the check is a certificate.
 //!
+//! **Everything in the Gram domain.** Every schedule is a prefix of the correlation order, so one
+//! Cholesky factorisation G = U^H U = L L^H of all K users serves every schedule (its leading
+//! blocks), and with M = L^{-1} the zero-forcing norms, the AN's null-space projection and the
+//! coordinates of the wiretap direction are partial sums over M (see `Factor`). In the basis
+//! (c_k / |c_k|, v^) the beam, the AN and the wiretap direction are 2-vectors, so the schedule
+//! search, the powers and every leakage certificate of the masking cost O(K~^2) scalars, not
+//! vectors. Only the chosen schedule's beams are built as vectors, and checked as vectors (SINR
+//! with all interference, and the leakage certificate): rounding that fails them sends the
+//! search to the next smaller schedule.
+//!
 //! All checks carry safety margins (see the constants) so that an `f32` design passes the `f64`
-//! verifier. Cost: per schedule one Cholesky factorisation of an 11 x 11 complex Gram matrix
-//! and a 10 x 10 LU per power solve; for a failing schedule up to 2 x [`MASK_ROUNDS`] masking
-//! rounds of ~25 scalar leakage bounds per failing user and at most [`DUAL_ITERATIONS`] duality
-//! steps. At most K + 1 schedules, of which at most LOOKAHEAD fail.
+//! verifier. Cost per slot: 3 K + K (K - 1) / 2 vector dot products, one K x K Cholesky
+//! factorisation and its inverse; at most 1 + ceil(log2 K) schedule designs, each with at most
+//! K leakage certificates per masking round plus ~[`GOLDEN_STEPS`] + 3 per masked user; the
+//! chosen schedule's K~^2 beam combinations and K~ (K~ + 1) dot products to verify them.
+//! Measured on the Cortex-M4F: see the README's firmware section.
 
 // Negated comparisons are deliberate: a NaN must fail every acceptance test.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The triangular factorisations read most clearly with row and column indices.
+#![allow(clippy::needless_range_loop)]
 
 use crate::array::Steering;
 use crate::channel::Precoders;
 use crate::params::{Params, M_E};
 use crate::tracking::PosteriorInformation;
 use crate::{finite, Error, Real, K_MAX};
-use nalgebra::{Complex, Matrix6, SMatrix};
+use nalgebra::Complex;
 
 /// Size of the fixed Gram matrices: up to K_MAX users plus the wiretap direction.
 pub const GRAM: usize = K_MAX + 1;
@@ -73,14 +83,10 @@ pub const POWER_MARGIN: f64 = 1e-4;
 pub const LEAKAGE_MARGIN: f64 = 1e-3;
 /// Rounding allowance of the leakage certificate, relative to [`LeakageBound::scale`].
 pub const LEAKAGE_ROUNDING: f64 = 1e-4;
-/// Consecutive schedules without a valid design after which [`allocate`] stops ascending.
-pub const LOOKAHEAD: usize = 2;
-/// Rounds of masking (and power re-solving) per beam family.
+/// Rounds of robust masking per schedule.
 pub const MASK_ROUNDS: usize = 3;
-/// Steps of the golden-section search of a user's beam between the two zero-forcing beams.
-const GOLDEN_STEPS: usize = 8;
-/// Iterations (at most) of the uplink-downlink duality fixed point (power-minimising beams).
-pub const DUAL_ITERATIONS: usize = 40;
+/// Steps of the golden-section search of a user's mask size.
+pub const GOLDEN_STEPS: usize = 6;
 /// Safeguarded Newton steps of the leakage certificate.
 const NEWTON_STEPS: usize = 12;
 
@@ -150,13 +156,19 @@ impl<T: Real> SlotProblem<T> {
     /// vector, sigma_h^2 >= 0, a positive definite prior information and finite per-gain
     /// information.
     pub fn validate(&self) -> Result<(), Error> {
+        self.checked_mse_model().map(|_| ())
+    }
+
+    /// [`SlotProblem::validate`], returning the MSE model it builds.
+    fn checked_mse_model(&self) -> Result<MseModel<T>, Error> {
         self.params.validate()?;
         let vec_finite = |v: &Steering<T>, what| -> Result<(), Error> {
-            for x in v.iter() {
-                finite(x.re, what)?;
-                finite(x.im, what)?;
+            // One sum per vector: finite iff every entry is (an overflow to inf also fails).
+            let mut sum = T::zero();
+            for x in v.as_slice() {
+                sum += x.re.abs() + x.im.abs();
             }
-            Ok(())
+            finite(sum, what).map(|_| ())
         };
         for h in self.h.iter().take(self.params.users) {
             vec_finite(h, "user channel")?;
@@ -182,11 +194,18 @@ impl<T: Real> SlotProblem<T> {
                 reason: "must not be negative",
             });
         }
-        for x in self.info.prior.iter().chain(self.info.per_gain.iter()) {
-            finite(*x, "posterior information")?;
+        let mut sum = T::zero();
+        for x in self
+            .info
+            .prior_covariance
+            .as_slice()
+            .iter()
+            .chain(self.info.per_gain.as_slice())
+        {
+            sum += x.abs();
         }
-        MseModel::new(&self.info)?;
-        Ok(())
+        finite(sum, "posterior information")?;
+        MseModel::new(&self.info)
     }
 
     /// Users 0..K sorted by ascending correlation rho_k (stable); entries past K are the
@@ -267,231 +286,401 @@ pub fn worst_case_leakage<T: Real>(
     } else {
         (zero, Complex::new(zero, zero))
     };
-    trs_bound(alpha2, b1, b2, eta1, eta2, scale, sigma, gamma)
+    // B in the basis (q1, q2).
+    let b = Hermitian2 {
+        b11: alpha2 - gamma * b1.norm_sqr(),
+        b12: b1 * (-gamma * b2),
+        b22: -gamma * b2 * b2,
+        det: -gamma * alpha2 * b2 * b2,
+    };
+    LeakageBound {
+        value: b.trust_region_max(eta1, eta2, sigma),
+        scale,
+    }
 }
 
-/// Inner products that determine the leakage bound of a beam x against the AN beam v and the
-/// wiretap direction h: |x|^2, x^H v, x^H h, |v|^2, v^H h, |h|^2.
+/// A 2 x 2 Hermitian matrix B = [[b11, b12], [conj(b12), b22]] with det(B) = `det` <= 0 given
+/// separately (the callers know it in a form without cancellation).
 #[derive(Debug, Clone, Copy)]
-struct LeakageGram<T: Real> {
-    xx: T,
-    xv: Complex<T>,
-    xh: Complex<T>,
-    vv: T,
-    vh: Complex<T>,
-    hh: T,
+struct Hermitian2<T: Real> {
+    b11: T,
+    b12: Complex<T>,
+    b22: T,
+    det: T,
 }
 
-/// [`worst_case_leakage`] from inner products only (b2 from |v|^2 - |b1|^2, so less accurate
-/// when v is nearly parallel to x): for searches; acceptance uses the vector form.
-fn leakage_from_gram<T: Real>(g: &LeakageGram<T>, sigma: T, gamma: T) -> LeakageBound<T> {
-    let zero = T::zero();
-    let reach = g.hh.sqrt() + sigma;
-    let scale = (g.xx + gamma * g.vv) * reach * reach;
-    if g.xx <= zero {
-        return LeakageBound { value: zero, scale };
-    }
-    let alpha = g.xx.sqrt();
-    let b1 = g.xv.unscale(alpha);
-    let eta1 = g.xh.unscale(alpha);
-    let b2sq = g.vv - b1.norm_sqr();
-    let (b2, eta2) = if b2sq > T::lit(1e-12) * g.vv {
-        let b2 = b2sq.sqrt();
-        (b2, (g.vh - b1.conj() * eta1).unscale(b2))
-    } else {
-        (zero, Complex::new(zero, zero))
-    };
-    trs_bound(g.xx, b1, b2, eta1, eta2, scale, sigma, gamma)
-}
+impl<T: Real> Hermitian2<T> {
+    /// max_{|d| <= sigma} (z + d)^H B (z + d) for z = (z1, z2), from the dual (see
+    /// [`worst_case_leakage`]): the minimum over mu of phi(mu), or an upper bound near it.
+    fn trust_region_max(&self, eta1: Complex<T>, eta2: Complex<T>, sigma: T) -> T {
+        let zero = T::zero();
+        let (b11, b12, b22, det) = (self.b11, self.b12, self.b22, self.det);
 
-/// The trust-region bound from the 2 x 2 reduction (see [`worst_case_leakage`]).
-#[allow(clippy::too_many_arguments)]
-fn trs_bound<T: Real>(
-    alpha2: T,
-    b1: Complex<T>,
-    b2: T,
-    eta1: Complex<T>,
-    eta2: Complex<T>,
-    scale: T,
-    sigma: T,
-    gamma: T,
-) -> LeakageBound<T> {
-    let zero = T::zero();
-    let b11 = alpha2 - gamma * b1.norm_sqr();
-    let b22 = -gamma * b2 * b2;
-    let b12 = b1 * (-gamma * b2);
-    let det = -gamma * alpha2 * b2 * b2;
-    let half = T::lit(0.5);
-    let m = (b11 + b22) * half;
-    let dd = (b11 - b22) * half;
-    let delta = (dd * dd + b12.norm_sqr()).sqrt();
-    let (l1, l2) = if m >= zero {
-        let l1 = m + delta;
-        (l1, if l1 > zero { det / l1 } else { zero })
-    } else {
-        let l2 = m - delta;
-        (det / l2, l2)
-    };
-    // Eigenvector of lambda_1: the larger of (b12, l1 - b11) and (l1 - b22, conj(b12)).
-    let c = |x: T| Complex::new(x, zero);
-    let (x1, x2) = {
-        let (a1, a2) = (b12, c(l1 - b11));
-        let (c1, c2) = (c(l1 - b22), b12.conj());
-        let na = a1.norm_sqr() + a2.norm_sqr();
-        let nc = c1.norm_sqr() + c2.norm_sqr();
-        let (y1, y2, n) = if na >= nc { (a1, a2, na) } else { (c1, c2, nc) };
-        if n > zero {
-            let s = n.sqrt();
-            (y1.unscale(s), y2.unscale(s))
+        let half = T::lit(0.5);
+        let m = (b11 + b22) * half;
+        let dd = (b11 - b22) * half;
+        let delta = (dd * dd + b12.norm_sqr()).sqrt();
+        let (l1, l2) = if m >= zero {
+            let l1 = m + delta;
+            (l1, if l1 > zero { det / l1 } else { zero })
         } else {
-            (c(T::one()), c(zero))
+            let l2 = m - delta;
+            (det / l2, l2)
+        };
+        // Eigenvector of lambda_1: the larger of (b12, l1 - b11) and (l1 - b22, conj(b12)).
+        let c = |x: T| Complex::new(x, zero);
+        let (x1, x2) = {
+            let (a1, a2) = (b12, c(l1 - b11));
+            let (c1, c2) = (c(l1 - b22), b12.conj());
+            let na = a1.norm_sqr() + a2.norm_sqr();
+            let nc = c1.norm_sqr() + c2.norm_sqr();
+            let (y1, y2, n) = if na >= nc { (a1, a2, na) } else { (c1, c2, nc) };
+            if n > zero {
+                let s = n.sqrt();
+                (y1.unscale(s), y2.unscale(s))
+            } else {
+                (c(T::one()), c(zero))
+            }
+        };
+        let zeta1 = x1.conj() * eta1 + x2.conj() * eta2;
+        let zeta2 = -x2 * eta1 + x1 * eta2;
+        let (p1, p2) = (zeta1.norm_sqr(), zeta2.norm_sqr());
+        let s2 = sigma * sigma;
+        if s2 <= zero {
+            return p1 * l1 + p2 * l2;
         }
-    };
-    let zeta1 = x1.conj() * eta1 + x2.conj() * eta2;
-    let zeta2 = -x2 * eta1 + x1 * eta2;
-    let (p1, p2) = (zeta1.norm_sqr(), zeta2.norm_sqr());
-    let s2 = sigma * sigma;
-    if s2 <= zero {
-        return LeakageBound {
-            value: p1 * l1 + p2 * l2,
-            scale,
+        let term = |p: T, l: T, mu: T| {
+            if l == zero {
+                zero
+            } else {
+                p * l * mu / (mu - l)
+            }
         };
-    }
-    let term = |p: T, l: T, mu: T| {
-        if l == zero {
-            zero
-        } else {
-            p * l * mu / (mu - l)
+        let phi = |mu: T| mu * s2 + term(p1, l1, mu) + term(p2, l2, mu);
+        let slope = |mu: T| {
+            let d1 = if l1 == zero { zero } else { l1 / (mu - l1) };
+            let d2 = if l2 == zero { zero } else { l2 / (mu - l2) };
+            s2 - p1 * d1 * d1 - p2 * d2 * d2
+        };
+        let mu_lo = l1.max(zero);
+        // Every mu - lambda_i >= t, so slope(mu_lo + t) >= 0 for t >= sqrt(sum p_i lambda_i^2) / sigma.
+        let t_hi = (p1 * l1 * l1 + p2 * l2 * l2).sqrt() / sigma;
+        if t_hi <= zero {
+            return phi(mu_lo);
         }
-    };
-    let phi = |mu: T| mu * s2 + term(p1, l1, mu) + term(p2, l2, mu);
-    let slope = |mu: T| {
-        let d1 = if l1 == zero { zero } else { l1 / (mu - l1) };
-        let d2 = if l2 == zero { zero } else { l2 / (mu - l2) };
-        s2 - p1 * d1 * d1 - p2 * d2 * d2
-    };
-    let mu_lo = l1.max(zero);
-    // Every mu - lambda_i >= t, so slope(mu_lo + t) >= 0 for t >= sqrt(sum p_i lambda_i^2) / sigma.
-    let t_hi = (p1 * l1 * l1 + p2 * l2 * l2).sqrt() / sigma;
-    if t_hi <= zero {
-        return LeakageBound {
-            value: phi(mu_lo),
-            scale,
-        };
-    }
-    // Root of phi' by safeguarded Newton on the Moré-Sorensen form
-    // q(t) = 1/sqrt(S(t)) - 1/sigma, S(t) = sum_i p_i lambda_i^2 / (t + mu_lo - lambda_i)^2:
-    // increasing and concave, so Newton from the left climbs monotonically to the root.
-    let mut hi = t_hi * T::lit(1.000_001);
-    let mut lo = t_hi * T::lit(1e-9);
-    if slope(mu_lo + lo) >= zero {
-        return LeakageBound {
-            value: phi(mu_lo + lo),
-            scale,
-        };
-    }
-    let inv_sigma = T::one() / sigma;
-    let mut t = lo;
-    for _ in 0..NEWTON_STEPS {
-        let (mut s_sum, mut s_der) = (zero, zero);
+        // Root of phi' by safeguarded Newton on the Moré-Sorensen form
+        // q(t) = 1/sqrt(S(t)) - 1/sigma, S(t) = sum_i p_i lambda_i^2 / (t + mu_lo - lambda_i)^2:
+        // increasing and concave, so Newton from the left climbs monotonically to the root.
+        let mut hi = t_hi * T::lit(1.000_001);
+        let mut lo = t_hi * T::lit(1e-9);
+        if slope(mu_lo + lo) >= zero {
+            return phi(mu_lo + lo);
+        }
+        let inv_sigma = T::one() / sigma;
+        // Start at the largest one-term root, t_i = sqrt(p_i) |lambda_i| / sigma - (mu_lo - lambda_i):
+        // every term is at most S, so S(t_i) >= sigma^2 there and t_i is left of the root (exact
+        // when one term dominates).
+        let mut t = lo;
         for (p, l) in [(p1, l1), (p2, l2)] {
-            if l != zero {
-                let den = t + mu_lo - l;
-                let c = p * l * l / (den * den);
-                s_sum += c;
-                s_der += c / den;
+            let ti = p.sqrt() * l.abs() * inv_sigma - (mu_lo - l);
+            if ti > t && ti < hi {
+                t = ti;
             }
         }
-        let root = s_sum.sqrt();
-        let q = T::one() / root - inv_sigma;
-        if q >= zero {
-            hi = hi.min(t);
-        } else {
-            lo = lo.max(t);
+        lo = t;
+        for _ in 0..NEWTON_STEPS {
+            let (mut s_sum, mut s_der) = (zero, zero);
+            for (p, l) in [(p1, l1), (p2, l2)] {
+                if l != zero {
+                    let den = t + mu_lo - l;
+                    let c = p * l * l / (den * den);
+                    s_sum += c;
+                    s_der += c / den;
+                }
+            }
+            let root = s_sum.sqrt();
+            let q = T::one() / root - inv_sigma;
+            if q >= zero {
+                hi = hi.min(t);
+            } else {
+                lo = lo.max(t);
+            }
+            // q'(t) = S^{-3/2} sum p lambda^2 / (t + c)^3
+            let dq = s_der / (s_sum * root);
+            let step = if dq > zero { t - q / dq } else { hi };
+            let next = if step > lo && step < hi {
+                step
+            } else {
+                (lo * hi).sqrt()
+            };
+            // Newton climbs to the root from the left; phi is flat (quadratic) at its minimum, so
+            // a relative step of 1e-5 leaves ~1e-10 of the bound.
+            let done = (next - t).abs() <= T::lit(1e-5) * next || hi - lo <= T::lit(1e-7) * hi;
+            t = next;
+            if done {
+                break;
+            }
         }
-        // q'(t) = S^{-3/2} sum p lambda^2 / (t + c)^3
-        let dq = s_der / (s_sum * root);
-        let step = if dq > zero { t - q / dq } else { hi };
-        t = if step > lo && step < hi {
-            step
-        } else {
-            (lo * hi).sqrt()
-        };
-        if hi - lo <= T::lit(1e-7) * hi {
-            break;
-        }
+        phi(mu_lo + t).min(phi(mu_lo + hi))
     }
-    let value = phi(mu_lo + t).min(phi(mu_lo + hi));
-    LeakageBound { value, scale }
 }
 
-/// The tracking MSE Tr C_e[n](g) = Tr (J0 + g J1)^{-1} in a form that stays accurate in `f32`
-/// (eq. CovPosteriorMSEInverse). J1 = kappa G^T D G has rank <= 4 and entries ~1e8 times J0's,
-/// so J0 + g J1 is numerically singular in `f32`. Instead: J1 = F F^T by a pivoted Cholesky
-/// factorisation (stopped at the numerical rank), and by Woodbury
-/// Tr (J0 + g F F^T)^{-1} = Tr C0 - Tr (F^T C0)^T (I/g + F^T C0 F)^{-1} (F^T C0), C0 = J0^{-1}.
+/// The tracking MSE Tr C_e[n](g) = Tr (C0^{-1} + g J1)^{-1}, C0 = C_e[n|n-1], in a form that
+/// stays accurate in `f32` (eq. CovPosteriorMSEInverse). J1 = kappa G^T D G has rank r <= 4
+/// and entries ~1e8 times C0^{-1}'s, so C0^{-1} + g J1 is numerically singular in `f32`.
+/// Instead: J1 = F F^T by a pivoted Cholesky factorisation (stopped at the numerical rank), and
+/// by Woodbury
+///
+/// Tr C(g) = Tr C0 - Tr B^T (I/g + B F)^{-1} B = Tr C0 - |L^{-1} B|_F^2,  B = F^T C0 (r x 6),
+///
+/// with L L^T = I/g + B F (r x r). B and B F are computed once per slot; an evaluation is an
+/// r x r Cholesky factorisation and r x 6 forward substitutions.
 #[derive(Debug, Clone, Copy)]
 struct MseModel<T: Real> {
-    c0: Matrix6<T>,
-    f: Matrix6<T>,
+    tr0: T,
+    rank: usize,
+    /// Rows j < rank: B = F^T C0.
+    b: [[T; 6]; 6],
+    /// S = B F (rank x rank).
+    s: [[T; 6]; 6],
 }
 
 impl<T: Real> MseModel<T> {
     fn new(info: &PosteriorInformation<T>) -> Result<Self, Error> {
-        let not_pd = Error::NotPositiveDefinite {
-            what: "posterior information",
-        };
+        let zero = T::zero();
         let half = T::lit(0.5);
-        let j0 = (info.prior + info.prior.transpose()) * half;
-        let c0 = j0.cholesky().ok_or(not_pd)?.inverse();
-        let mut a = (info.per_gain + info.per_gain.transpose()) * half;
-        let mut f = Matrix6::zeros();
-        let amax = (0..6).fold(T::zero(), |m, i| m.max(a[(i, i)]));
+        let c0 = (info.prior_covariance + info.prior_covariance.transpose()) * half;
+        if c0.cholesky().is_none() {
+            return Err(Error::NotPositiveDefinite {
+                what: "predicted covariance",
+            });
+        }
+        let mut a = [[zero; 6]; 6];
+        for (i, row) in a.iter_mut().enumerate() {
+            for (j, x) in row.iter_mut().enumerate() {
+                *x = (info.per_gain[(i, j)] + info.per_gain[(j, i)]) * half;
+            }
+        }
+        // Pivoted Cholesky J1 = F F^T; columns f_j as rows of `f`.
+        let mut f = [[zero; 6]; 6];
+        let amax = (0..6).fold(zero, |m, i| m.max(a[i][i]));
         // Numerical rank: pivots below 64 eps of the largest are rounding noise.
         let tol = amax * T::default_epsilon() * T::lit(64.0);
-        for col in 0..6 {
-            let mut p = 0;
-            for i in 1..6 {
-                if a[(i, i)] > a[(p, p)] {
-                    p = i;
-                }
-            }
-            let d = a[(p, p)];
+        let mut rank = 0;
+        for fj in f.iter_mut() {
+            let p = (1..6).fold(0, |p, i| if a[i][i] > a[p][p] { i } else { p });
+            let d = a[p][p];
             if !(d > tol) {
                 break;
             }
-            let s = d.sqrt();
-            let v = a.column(p).into_owned() / s;
-            a -= v * v.transpose();
-            f.set_column(col, &v);
+            let inv = T::one() / d.sqrt();
+            for (x, row) in fj.iter_mut().zip(a.iter()) {
+                *x = row[p] * inv;
+            }
+            for (i, row) in a.iter_mut().enumerate() {
+                for (j, x) in row.iter_mut().enumerate() {
+                    *x -= fj[i] * fj[j];
+                }
+            }
+            rank += 1;
         }
-        Ok(Self { c0, f })
+        let mut b = [[zero; 6]; 6];
+        let mut s = [[zero; 6]; 6];
+        for j in 0..rank {
+            for c in 0..6 {
+                let mut t = zero;
+                for i in 0..6 {
+                    t += f[j][i] * c0[(i, c)];
+                }
+                b[j][c] = t;
+            }
+        }
+        for j in 0..rank {
+            for l in 0..rank {
+                let mut t = zero;
+                for c in 0..6 {
+                    t += b[j][c] * f[l][c];
+                }
+                s[j][l] = t;
+            }
+        }
+        Ok(Self {
+            tr0: c0.trace(),
+            rank,
+            b,
+            s,
+        })
     }
 
     fn mse(&self, g: T) -> Result<T, Error> {
-        let tr0 = self.c0.trace();
         if !(g > T::zero()) {
-            return Ok(tr0);
+            return Ok(self.tr0);
         }
-        let ft_c0 = self.f.transpose() * self.c0;
-        let m = Matrix6::identity() / g + ft_c0 * self.f;
-        let chol = m.cholesky().ok_or(Error::NotPositiveDefinite {
+        let r = self.rank;
+        let not_pd = Error::NotPositiveDefinite {
             what: "posterior information",
-        })?;
-        let x = chol.solve(&ft_c0);
-        Ok(tr0 - ft_c0.component_mul(&x).sum())
+        };
+        // L L^T = I/g + S, in place (lower triangle).
+        let mut l = self.s;
+        let inv_g = T::one() / g;
+        for j in 0..r {
+            for k in 0..j {
+                let ljk = l[j][k];
+                for i in j..r {
+                    l[i][j] -= l[i][k] * ljk;
+                }
+            }
+            let d = l[j][j] + inv_g;
+            if !(d > T::zero()) {
+                return Err(not_pd);
+            }
+            let ljj = d.sqrt();
+            l[j][j] = ljj;
+            for row in l.iter_mut().take(r).skip(j + 1) {
+                row[j] /= ljj;
+            }
+        }
+        // |L^{-1} B|_F^2, column by column.
+        let mut sum = T::zero();
+        for c in 0..6 {
+            let mut x = [T::zero(); 6];
+            for j in 0..r {
+                let mut t = self.b[j][c];
+                for k in 0..j {
+                    t -= l[j][k] * x[k];
+                }
+                x[j] = t / l[j][j];
+                sum += x[j] * x[j];
+            }
+        }
+        Ok(self.tr0 - sum)
     }
 }
 
-/// Schedule-independent quantities, normalised for `f32`: unit user directions, user gains
-/// |h_k|^2 / sigma_k^2, the unit wiretap direction and the normalised uncertainty and limit.
+/// Smallest Cholesky pivot L_ii of the users' Gram matrix a schedule may have: below it the
+/// zero-forcing beams are numerically meaningless (their power grows as 1 / L_ii^2).
+const PIVOT_MIN: f64 = 1e-3;
+/// Smallest fraction |(I - P_U) a|^2 / |a|^2 of the steering vector left for the AN.
+const NULL_SPACE_MIN: f64 = 1e-6;
+
+/// Conjugated dot product x^H y over the slices, in real arithmetic (on the Cortex-M4F
+/// nalgebra's iterators cost ~20x more per element).
+fn dotc<T: Real>(x: &Steering<T>, y: &Steering<T>) -> Complex<T> {
+    let (mut re, mut im) = (T::zero(), T::zero());
+    for (a, b) in x.as_slice().iter().zip(y.as_slice()) {
+        re += a.re * b.re + a.im * b.im;
+        im += a.re * b.im - a.im * b.re;
+    }
+    Complex::new(re, im)
+}
+
+/// x s over the slices (nalgebra's element-wise operations are as slow as its iterators there).
+fn scaled<T: Real>(x: &Steering<T>, s: T) -> Steering<T> {
+    let mut y = *x;
+    for a in y.as_mut_slice() {
+        *a = Complex::new(a.re * s, a.im * s);
+    }
+    y
+}
+
+/// y += x c over the slices.
+fn axpy<T: Real>(y: &mut Steering<T>, x: &Steering<T>, c: Complex<T>) {
+    for (a, b) in y.as_mut_slice().iter_mut().zip(x.as_slice()) {
+        *a += b * c;
+    }
+}
+
+/// The schedules in the Gram domain. With U = [u_0 .. u_{K-1}] the unit user directions in
+/// correlation order, the schedule of K~ users uses the first K~ columns U_K~, so its Gram matrix
+/// G_K~ = U_K~^H U_K~ is the leading block of G = U^H U = L L^H, its Cholesky factor is the
+/// leading block of L and G_K~^{-1} = M_K~^H M_K~ with M = L^{-1} (lower triangular, its leading
+/// blocks are the inverses of L's). One factorisation serves every schedule:
+///
+/// * zero forcing: c_i = U G^{-1} e_i has u_j^H c_i = delta_ij and |c_i|^2 = (G^{-1})_ii =
+///   sum_{l = i}^{K~-1} |M_li|^2;
+/// * the AN direction v = (I - P_U) a has |v|^2 = |a|^2 - |y_{<K~}|^2 with y = M U^H a;
+/// * the wiretap direction e enters through x = M U^H e: c_i^H e = (M^H x)_i over the prefix and
+///   v^H e = conj(a^H e - y^H x).
+struct Factor<T: Real> {
+    /// M = L^{-1}, row-major, lower triangle.
+    m: [[Complex<T>; K_MAX]; K_MAX],
+    /// x = M U^H e.
+    x: [Complex<T>; K_MAX],
+    /// y = M U^H a.
+    y: [Complex<T>; K_MAX],
+    /// |a|^2.
+    a2: T,
+    /// a^H e.
+    ae: Complex<T>,
+    /// Schedules 0..=valid have every pivot L_ii > PIVOT_MIN.
+    valid: usize,
+}
+
+impl<T: Real> Factor<T> {
+    fn new(unit: &[Steering<T>; K_MAX], k: usize, e: &Steering<T>, a: &Steering<T>) -> Self {
+        let zero = Complex::new(T::zero(), T::zero());
+        let mut l = [[zero; K_MAX]; K_MAX];
+        let mut f = Self {
+            m: [[zero; K_MAX]; K_MAX],
+            x: [zero; K_MAX],
+            y: [zero; K_MAX],
+            a2: a.norm_squared(),
+            ae: dotc(a, e),
+            valid: 0,
+        };
+        for r in 0..k.min(K_MAX) {
+            let ur = &unit[r];
+            // Row r of L: G_rc = sum_l L_rl conj(L_cl).
+            let mut d = ur.norm_squared();
+            for c in 0..r {
+                let mut s = dotc(ur, &unit[c]);
+                for t in 0..c {
+                    s -= l[r][t] * l[c][t].conj();
+                }
+                let lrc = s.unscale(l[c][c].re);
+                d -= lrc.norm_sqr();
+                l[r][c] = lrc;
+            }
+            if !(d > T::lit(PIVOT_MIN * PIVOT_MIN)) {
+                break;
+            }
+            let lrr = d.sqrt();
+            l[r][r] = Complex::new(lrr, T::zero());
+            // Row r of M = L^{-1}, and the forward substitutions for x and y.
+            let (mut sx, mut sy) = (dotc(ur, e), dotc(ur, a));
+            for c in 0..r {
+                sx -= l[r][c] * f.x[c];
+                sy -= l[r][c] * f.y[c];
+            }
+            f.x[r] = sx.unscale(lrr);
+            f.y[r] = sy.unscale(lrr);
+            f.m[r][r] = Complex::new(T::one() / lrr, T::zero());
+            for c in 0..r {
+                let mut s = zero;
+                for t in c..r {
+                    s += l[r][t] * f.m[t][c];
+                }
+                f.m[r][c] = -s.unscale(lrr);
+            }
+            f.valid = r + 1;
+        }
+        f
+    }
+}
+
+/// Schedule-independent quantities, normalised for `f32`, users in correlation order: unit
+/// directions u_i, gains g_i = |h_i|^2 / sigma_i^2, the unit wiretap direction e, the
+/// normalised uncertainty sigma_h / |h^_be| and leakage limit, and the Gram-domain [`Factor`].
 struct Prepared<T: Real> {
     mse: MseModel<T>,
     order: [usize; K_MAX],
     unit: [Steering<T>; K_MAX],
     gain: [T; K_MAX],
     e: Steering<T>,
+    factor: Factor<T>,
     sigma: T,
+    /// (|e| + sigma)^2 = (1 + sigma)^2: the rounding scale of the leakage bounds.
+    reach2: T,
     leak_limit: T,
     gamma_core: T,
     sinr_design: T,
@@ -499,29 +688,39 @@ struct Prepared<T: Real> {
     power: T,
 }
 
+/// Validates the problem and prepares it.
 fn prepare<T: Real>(p: &SlotProblem<T>) -> Result<Prepared<T>, Error> {
+    let mse = p.checked_mse_model()?;
     let params = &p.params;
+    let order = p.correlation_order();
+    let users = params.users.min(K_MAX);
     let mut unit = [Steering::zeros(); K_MAX];
     let mut gain = [T::zero(); K_MAX];
-    for ((u, g), h) in unit.iter_mut().zip(gain.iter_mut()).zip(p.h.iter()) {
-        let n = h.norm();
-        if n > T::zero() {
-            *u = h.unscale(n);
-            *g = n * n / params.noise_user;
+    for ((u, g), o) in unit.iter_mut().zip(gain.iter_mut()).zip(order.iter()) {
+        if let Some(h) = p.h.get(*o) {
+            let n2 = dotc(h, h).re;
+            if n2 > T::zero() {
+                *u = scaled(h, T::one() / n2.sqrt());
+                *g = n2 / params.noise_user;
+            }
         }
     }
-    let hn = p.h_be.norm();
+    let hn = dotc(&p.h_be, &p.h_be).re.sqrt();
+    let e = scaled(&p.h_be, T::one() / hn);
+    let sigma = p.sigma_h2.sqrt() / hn;
     let gamma = leakage_target(params);
     let gamma_core = gamma * (T::one() - T::lit(LEAKAGE_MARGIN));
     let me = T::lit(M_E as f64);
     let big_gamma = sinr_target(params);
     Ok(Prepared {
-        mse: MseModel::new(&p.info)?,
-        order: p.correlation_order(),
+        mse,
+        order,
+        factor: Factor::new(&unit, users, &e, &p.a_e),
         unit,
         gain,
-        e: p.h_be.unscale(hn),
-        sigma: p.sigma_h2.sqrt() / hn,
+        e,
+        sigma,
+        reach2: (T::one() + sigma) * (T::one() + sigma),
         leak_limit: gamma_core * params.noise_eve / (me * hn * hn),
         gamma_core,
         sinr_design: big_gamma * (T::one() + T::lit(SINR_DESIGN_MARGIN)),
@@ -530,127 +729,200 @@ fn prepare<T: Real>(p: &SlotProblem<T>) -> Result<Prepared<T>, Error> {
     })
 }
 
-/// Zero-forcing columns c_i (i < n) for the unit vectors `vecs[0..n]`: vecs_j^H c_i = delta_ij.
-/// `None` if the Gram matrix is singular.
-fn zero_forcing<T: Real>(
-    vecs: &[Steering<T>; GRAM],
-    n: usize,
-) -> Option<SMatrix<Complex<T>, GRAM, { crate::params::M_TX }>> {
-    let one = Complex::new(T::one(), T::zero());
-    let mut g = SMatrix::<Complex<T>, GRAM, GRAM>::identity();
-    let mut rhs = SMatrix::<Complex<T>, GRAM, { crate::params::M_TX }>::zeros();
-    for (i, vi) in vecs.iter().enumerate().take(n) {
-        for (j, vj) in vecs.iter().enumerate().take(n) {
-            g[(i, j)] = if i == j { one } else { vi.dotc(vj) };
-        }
-        for (c, x) in vi.iter().enumerate() {
-            rhs[(i, c)] = x.conj();
-        }
-    }
-    let chol = g.cholesky()?;
-    // Reject near-singular Gram matrices: the ZF beams would be numerically meaningless.
-    let l = chol.l_dirty();
-    let mut min_diag = T::one();
-    for i in 0..n.min(GRAM) {
-        min_diag = min_diag.min(l[(i, i)].re);
-    }
-    if !(min_diag > T::lit(1e-3)) {
-        return None;
-    }
-    // Row i of G^{-1} V^H is c_i^H.
-    Some(chol.solve(&rhs))
-}
-
-/// Column i of the ZF solution as a vector c_i.
-fn column<T: Real>(
-    x: &SMatrix<Complex<T>, GRAM, { crate::params::M_TX }>,
-    i: usize,
-) -> Steering<T> {
-    let mut c = Steering::zeros();
-    for (k, ck) in c.iter_mut().enumerate() {
-        *ck = x[(i.min(GRAM - 1), k)].conj();
-    }
-    c
-}
-
-/// A valid design for one schedule.
-struct Design<T: Real> {
-    precoders: Precoders<T>,
-    sensing_gain: T,
-}
-
-/// SINR of served slot `i` (position in the schedule) in noise-normalised units.
-fn sinr_of<T: Real>(
-    pre: &Prepared<T>,
+/// One schedule's zero-forcing design in the Gram domain: user i gets the beam
+/// w_i = sqrt(p_i) c_i / |c_i| + m_i v^ (m_i its robust mask, v^ the unit AN direction), the AN
+/// beam is sqrt(p_e) v^. Since v^ is orthogonal to every served channel, user i's SINR is
+/// g_i p_i / |c_i|^2 whatever the masks, so p_i = Gamma' |c_i|^2 / g_i meets C2 exactly, and the
+/// AN takes the rest of the budget: p_e = p_max - sum_i (p_i + |m_i|^2).
+struct Schedule<T: Real> {
     k: usize,
-    i: usize,
-    beams: &[Steering<T>; K_MAX],
-    w_e: &Steering<T>,
-) -> T {
-    let u = &pre.unit[pre.order[i]];
-    let g = pre.gain[pre.order[i]];
-    let mut interference = u.dotc(w_e).norm_sqr();
-    for (j, b) in beams.iter().enumerate().take(k) {
-        if j != i {
-            interference += u.dotc(b).norm_sqr();
-        }
-    }
-    g * beams[i].dotc(u).norm_sqr() / (T::one() + g * interference)
+    /// User powers p_i (W) and their square roots.
+    p: [T; K_MAX],
+    sqrt_p: [T; K_MAX],
+    /// |c_i|^2 = (G^{-1})_ii.
+    c2: [T; K_MAX],
+    /// Mask coefficients m_i.
+    mask: [Complex<T>; K_MAX],
+    /// (c_i / |c_i|)^H e.
+    eta1: [Complex<T>; K_MAX],
+    /// v^^H e.
+    eta2: Complex<T>,
+    /// |v|^2 (the sensing gain is p_e |v|^2).
+    v2: T,
 }
 
-/// Powers for fixed unit directions (`dirs`, `an`): the user powers p(p_e) = p0 + p_e p1 meet
-/// every SINR at the design target exactly, (diag(g_k |u_k^H d_k|^2) - Gamma' F) p =
-/// Gamma' (1 + p_e g_k |u_k^H a^|^2), and the AN power p_e fills the budget. This is the best
-/// split for these directions (more AN is more jamming margin and more sensing gain). Returns
-/// the scaled beams and w_e, or `None` if the directions admit no positive powers within the
-/// budget.
-fn powers<T: Real>(
-    pre: &Prepared<T>,
-    k: usize,
-    dirs: &[Steering<T>; K_MAX],
-    an: &Steering<T>,
-) -> Option<([Steering<T>; K_MAX], Steering<T>)> {
-    let zero = T::zero();
-    let g = pre.sinr_design;
-    let mut m = SMatrix::<T, K_MAX, K_MAX>::identity();
-    let mut r0 = SMatrix::<T, K_MAX, 1>::zeros();
-    let mut r1 = SMatrix::<T, K_MAX, 1>::zeros();
-    for i in 0..k {
-        let u = &pre.unit[pre.order[i]];
-        let gi = pre.gain[pre.order[i]];
-        for (j, d) in dirs.iter().enumerate().take(k) {
-            let c = gi * u.dotc(d).norm_sqr();
-            m[(i, j)] = if i == j { c } else { -g * c };
-        }
-        r0[i] = g;
-        r1[i] = g * gi * u.dotc(an).norm_sqr();
-    }
-    let lu = m.lu();
-    let p0 = lu.solve(&r0)?;
-    let p1 = lu.solve(&r1)?;
-    let (mut s0, mut s1) = (zero, zero);
-    for i in 0..k {
-        if !(p0[i] > zero && p1[i] >= zero) {
+impl<T: Real> Schedule<T> {
+    /// The zero-forcing schedule of the first `k` users, or `None` if its Gram matrix is
+    /// ill-conditioned, the AN has no null space left or the SINRs alone exceed the budget.
+    fn new(pre: &Prepared<T>, k: usize) -> Option<Self> {
+        let f = &pre.factor;
+        if k > f.valid {
             return None;
         }
-        s0 += p0[i];
-        s1 += p1[i];
+        let zero = Complex::new(T::zero(), T::zero());
+        let mut s = Self {
+            k,
+            p: [T::zero(); K_MAX],
+            sqrt_p: [T::zero(); K_MAX],
+            c2: [T::zero(); K_MAX],
+            mask: [zero; K_MAX],
+            eta1: [zero; K_MAX],
+            eta2: zero,
+            v2: f.a2,
+        };
+        let mut yx = zero;
+        for l in 0..k {
+            s.v2 -= f.y[l].norm_sqr();
+            yx += f.y[l].conj() * f.x[l];
+        }
+        if !(s.v2 > T::lit(NULL_SPACE_MIN) * f.a2) {
+            return None;
+        }
+        s.eta2 = (f.ae - yx).unscale(s.v2.sqrt());
+        for i in 0..k {
+            let (mut c2, mut ce) = (T::zero(), zero);
+            for l in i..k {
+                c2 += f.m[l][i].norm_sqr();
+                ce += f.m[l][i].conj() * f.x[l];
+            }
+            s.c2[i] = c2;
+            s.eta1[i] = ce.unscale(c2.sqrt());
+            s.p[i] = pre.sinr_design * c2 / pre.gain[i];
+            s.sqrt_p[i] = s.p[i].sqrt();
+        }
+        (s.an_power(pre) > T::zero()).then_some(s)
     }
-    let p_e = (pre.power - s0) / (T::one() + s1);
-    if !(p_e > zero) {
-        return None;
-    }
-    let mut beams = [Steering::zeros(); K_MAX];
-    for (i, (b, d)) in beams.iter_mut().zip(dirs.iter()).enumerate().take(k) {
-        *b = d * Complex::new((p0[i] + p_e * p1[i]).sqrt(), zero);
-    }
-    Some((beams, an * Complex::new(p_e.sqrt(), zero)))
-}
 
-/// Robust leakage certificate of one user beam against the AN beam (C3).
-fn leakage_ok<T: Real>(pre: &Prepared<T>, w: &Steering<T>, w_e: &Steering<T>) -> bool {
-    let b = worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core);
-    b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit
+    /// p_e = p_max - sum_i (p_i + |m_i|^2).
+    fn an_power(&self, pre: &Prepared<T>) -> T {
+        let mut p = pre.power;
+        for i in 0..self.k {
+            p -= self.p[i] + self.mask[i].norm_sqr();
+        }
+        p
+    }
+
+    /// Robust leakage bound of user i with its mask plus `extra`, with the rounding allowance.
+    /// In the orthonormal basis (q_i = c_i / |c_i|, v^) the beam is x = (sqrt(p_i), c), the AN
+    /// beam (0, sqrt(p_e)) and e has the coordinates (eta1_i, eta2), so
+    /// A = x x^H - gamma w_e w_e^H = [[p_i, sqrt(p_i) conj(c)], [.., |c|^2 - gamma p_e]] with
+    /// det A = -gamma p_i p_e ([`worst_case_leakage`] in this basis).
+    fn leakage(&self, pre: &Prepared<T>, i: usize, p_e: T, extra: Complex<T>) -> T {
+        let c = self.mask[i] + extra;
+        let (p, c2) = (self.p[i], c.norm_sqr());
+        let a = Hermitian2 {
+            b11: p,
+            b12: c.conj() * Complex::new(self.sqrt_p[i], T::zero()),
+            b22: c2 - pre.gamma_core * p_e,
+            det: -pre.gamma_core * p * p_e,
+        };
+        let value = a.trust_region_max(self.eta1[i], self.eta2, pre.sigma);
+        let scale = (p + c2 + pre.gamma_core * p_e) * pre.reach2;
+        value + T::lit(LEAKAGE_ROUNDING) * scale
+    }
+
+    /// Robust masking: up to [`MASK_ROUNDS`] rounds, each masking every user whose leakage
+    /// fails ([`Schedule::mask_one`]); the AN power shrinks by the masks' power. `Some(p_e)`
+    /// once every user passes. The worst-case leakage of a beam only grows as the AN power
+    /// shrinks, so the schedule is rejected at once when a failing user's mask cannot improve
+    /// it, or in the last masking round cannot make it pass (users are visited from the most
+    /// correlated with the wiretap channel, the likeliest to fail).
+    fn make_robust(&mut self, pre: &Prepared<T>) -> Option<T> {
+        let zero = Complex::new(T::zero(), T::zero());
+        for round in 0..=MASK_ROUNDS {
+            let p_e = self.an_power(pre);
+            if !(p_e > T::zero()) {
+                return None;
+            }
+            let mut all_pass = true;
+            for i in (0..self.k).rev() {
+                let leak = self.leakage(pre, i, p_e, zero);
+                if leak <= pre.leak_limit {
+                    continue;
+                }
+                all_pass = false;
+                if round == MASK_ROUNDS {
+                    return None;
+                }
+                let (d, after) = self.mask_one(pre, i, p_e, leak)?;
+                if round + 1 == MASK_ROUNDS && !(after <= pre.leak_limit) {
+                    return None;
+                }
+                self.mask[i] += d;
+            }
+            if all_pass {
+                return Some(p_e);
+            }
+        }
+        None
+    }
+
+    /// The mask increment d for user i (beam x = w_i + m_i v^, leakage bound `leak`) that
+    /// minimises its leakage bound over x + d v^, with d along the phase that cancels the beam's
+    /// component along e and |d| in [0, 1.5 sqrt(gamma p_e)] (beyond that the added AN alone
+    /// would leak more than gamma allows), by golden section. AN along the beam masks it
+    /// against every perturbation of the wiretap channel; v^ is orthogonal to every served
+    /// channel, so no user's signal or interference changes, only the power. Returns the
+    /// increment and the leakage bound with it, `None` if nothing improves on `leak`.
+    fn mask_one(&self, pre: &Prepared<T>, i: usize, p_e: T, leak: T) -> Option<(Complex<T>, T)> {
+        let zero = T::zero();
+        // e^H x and e^H v^: the phase that cancels x's component along e.
+        let ex = (self.eta1[i] * Complex::new(self.sqrt_p[i], zero)
+            + self.mask[i].conj() * self.eta2)
+            .conj();
+        let cancel = -(ex * self.eta2);
+        let phi0 = if cancel.norm_sqr() > zero {
+            cancel.unscale(cancel.norm_sqr().sqrt())
+        } else {
+            Complex::new(T::one(), zero)
+        };
+        let s_max = T::lit(1.5) * (pre.gamma_core * p_e).sqrt();
+        let coef = |s: T| phi0 * Complex::new(s, zero);
+        let s = golden_section(|x| self.leakage(pre, i, p_e, coef(x)), zero, s_max);
+        let best = self.leakage(pre, i, p_e, coef(s));
+        (best < leak).then(|| (coef(s), best))
+    }
+
+    /// The beams as vectors: c_i = U G^{-1} e_i with G^{-1} = M^H M over the prefix,
+    /// v = a - U G^{-1} U^H a (G^{-1} U^H a = M^H y).
+    fn beams(&self, pre: &Prepared<T>, a: &Steering<T>, p_e: T) -> Option<Precoders<T>> {
+        let f = &pre.factor;
+        let k = self.k;
+        let zero = Complex::new(T::zero(), T::zero());
+        let mut v = *a;
+        for j in 0..k {
+            let mut t = zero;
+            for l in j..k {
+                t += f.m[l][j].conj() * f.y[l];
+            }
+            axpy(&mut v, &pre.unit[j], -t);
+        }
+        let vn = v.norm();
+        if !(vn > zero.re) {
+            return None;
+        }
+        let v_hat = v.unscale(vn);
+        let mut precoders = Precoders::jam_only(&v_hat, p_e);
+        for i in 0..k {
+            let scale = (self.p[i] / self.c2[i]).sqrt();
+            let mut w = v_hat * self.mask[i];
+            for j in 0..k {
+                // (G^{-1})_ji = sum_{l >= max(i, j)} conj(M_lj) M_li.
+                let mut g = zero;
+                for l in i.max(j)..k {
+                    g += f.m[l][j].conj() * f.m[l][i];
+                }
+                axpy(&mut w, &pre.unit[j], g * Complex::new(scale, zero.re));
+            }
+            let user = pre.order[i];
+            if let (Some(s), Some(x)) = (precoders.served.get_mut(user), precoders.w.get_mut(user))
+            {
+                *s = true;
+                *x = w;
+            }
+        }
+        Some(precoders)
+    }
 }
 
 /// Golden-section minimisation of `f` over [lo, hi] (GOLDEN_STEPS evaluations).
@@ -682,292 +954,83 @@ fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> T {
     }
 }
 
-/// Unit vector of `v` (zero stays zero).
-fn unit<T: Real>(v: &Steering<T>) -> Steering<T> {
-    let n = v.norm();
-    if n > T::zero() {
-        v.unscale(n)
-    } else {
-        *v
-    }
+/// A valid design for one schedule.
+struct Design<T: Real> {
+    precoders: Precoders<T>,
+    sensing_gain: T,
 }
 
-/// Power-minimising beams within the orthogonal complement of the wiretap direction e:
-/// the uplink-downlink duality fixed point lambda_k = 1 / ((1 + 1/Gamma') h'_k^H (I + sum_j
-/// lambda_j h'_j h'_j^H)^{-1} h'_k) for the projected, noise-normalised channels
-/// h'_k = (I - e e^H) h_k / sigma_k (a user's SINR only sees h'_k for beams orthogonal to e),
-/// evaluated in the Gram domain: with B = Lambda^{1/2} G', M = I + B Lambda^{1/2},
-/// h'_k^H (I + H' Lambda H'^H)^{-1} h'_k = G'_kk - (B^H M^{-1} B)_kk, and the beams
-/// d_k ∝ H' Lambda^{1/2} M^{-1} e_k. `None` if the SINR-only power already exceeds the budget.
-fn dual_beams<T: Real>(pre: &Prepared<T>, k: usize) -> Option<[Steering<T>; K_MAX]> {
-    let zero = T::zero();
-    let one = Complex::new(T::one(), zero);
-    let mut hp = [Steering::<T>::zeros(); K_MAX];
-    for (i, h) in hp.iter_mut().enumerate().take(k) {
-        let u = &pre.unit[pre.order[i]];
-        let p = u - pre.e * pre.e.dotc(u);
-        *h = p * Complex::new(pre.gain[pre.order[i]].sqrt(), zero);
-    }
-    let mut gram = SMatrix::<Complex<T>, K_MAX, K_MAX>::identity();
+/// The acceptance test on the vectors (what the exact verifier checks, with margins): every
+/// served user's SINR, interference included, at least Gamma (1 + SINR_CHECK_MARGIN), and its
+/// robust leakage certificate ([`worst_case_leakage`]) within the limit.
+fn accept<T: Real>(pre: &Prepared<T>, k: usize, precoders: &Precoders<T>) -> bool {
+    let w_e = &precoders.w_e;
     for i in 0..k {
-        for j in 0..k {
-            gram[(i, j)] = hp[i].dotc(&hp[j]);
+        let user = pre.order[i];
+        let (u, g) = (&pre.unit[i], pre.gain[i]);
+        let Some(w) = precoders.w.get(user) else {
+            return false;
+        };
+        let mut interference = dotc(u, w_e).norm_sqr();
+        for j in (0..k).filter(|j| *j != i) {
+            if let Some(x) = precoders.w.get(pre.order[j]) {
+                interference += dotc(u, x).norm_sqr();
+            }
+        }
+        let sinr = g * dotc(u, w).norm_sqr() / (T::one() + g * interference);
+        if !(sinr >= pre.sinr_check) {
+            return false;
+        }
+        let b = worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core);
+        if !(b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit) {
+            return false;
         }
     }
-    let factor = T::one() + T::one() / pre.sinr_design;
-    let mut lambda = [zero; K_MAX];
-    let mut last = None;
-    for _ in 0..DUAL_ITERATIONS {
-        let mut sq = [zero; K_MAX];
-        for (s, l) in sq.iter_mut().zip(lambda.iter()) {
-            *s = l.sqrt();
-        }
-        let mut b = SMatrix::<Complex<T>, K_MAX, K_MAX>::zeros();
-        let mut m = SMatrix::<Complex<T>, K_MAX, K_MAX>::identity();
-        for i in 0..k {
-            for j in 0..k {
-                b[(i, j)] = gram[(i, j)] * Complex::new(sq[i], zero);
-            }
-        }
-        for i in 0..k {
-            for j in 0..k {
-                m[(i, j)] = b[(i, j)] * Complex::new(sq[j], zero)
-                    + if i == j {
-                        one
-                    } else {
-                        Complex::new(zero, zero)
-                    };
-            }
-        }
-        let chol = m.cholesky()?;
-        let x = chol.solve(&b);
-        let mut total = zero;
-        let mut change = zero;
-        for i in 0..k {
-            let mut q = gram[(i, i)].re;
-            for j in 0..k {
-                q -= (b[(j, i)].conj() * x[(j, i)]).re;
-            }
-            if !(q > zero) {
-                return None;
-            }
-            let next = T::one() / (factor * q);
-            change = change.max((next - lambda[i]).abs() / next);
-            lambda[i] = next;
-            total += next;
-        }
-        last = Some(chol);
-        if total > pre.power {
-            return None;
-        }
-        if change < T::lit(1e-6) {
-            break;
-        }
-    }
-    // M^{-1} at the last iterate (the beams use lambda and M consistently up to the last step).
-    let m_inv = last?.inverse();
-    let mut dirs = [Steering::<T>::zeros(); K_MAX];
-    for (i, d) in dirs.iter_mut().enumerate().take(k) {
-        let mut v = Steering::<T>::zeros();
-        for (j, h) in hp.iter().enumerate().take(k) {
-            v += h * (m_inv[(j, i)] * Complex::new(lambda[j].sqrt(), zero));
-        }
-        // Keep the beam exactly orthogonal to e (rounding).
-        v -= pre.e * pre.e.dotc(&v);
-        *d = unit(&v);
-    }
-    Some(dirs)
+    true
 }
 
-/// The design for the schedule of the first `k` users in correlation order, or `None` if this
-/// design finds no allocation that passes its own (conservative) checks. Tried in order:
-/// zero-forcing beams (switching users whose leakage fails to the beam that also nulls e),
-/// then power-minimising beams orthogonal to e ([`dual_beams`]).
-fn design<T: Real>(problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Option<Design<T>> {
+/// The robust zero-forcing schedule of the first `k >= 1` users in the Gram domain, or `None`:
+/// zero forcing with the AN in the users' null space ([`Schedule::new`]) and robust masking
+/// ([`Schedule::make_robust`]). Returns the schedule and its AN power.
+fn robust_schedule<T: Real>(pre: &Prepared<T>, k: usize) -> Option<(Schedule<T>, T)> {
+    let mut s = Schedule::new(pre, k)?;
+    let p_e = s.make_robust(pre)?;
+    Some((s, p_e))
+}
+
+/// The beams of a robust schedule as vectors, if they pass the acceptance test on the vectors
+/// ([`accept`]): the Gram-domain design is exact in exact arithmetic, the test catches rounding.
+fn materialize<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    (s, p_e): &(Schedule<T>, T),
+) -> Option<Design<T>> {
     let a = &problem.a_e;
+    let precoders = s.beams(pre, a, *p_e)?;
+    if !accept(pre, s.k, &precoders) {
+        return None;
+    }
+    let sensing_gain = dotc(a, &precoders.w_e).norm_sqr();
+    Some(Design {
+        precoders,
+        sensing_gain,
+    })
+}
+
+/// The design for the schedule of the first `k` users in correlation order, or `None` if it
+/// finds no allocation that passes its own (conservative) checks ([`robust_schedule`], then
+/// [`materialize`]); k = 0 is all power as AN toward the predicted E-UAV.
+fn design<T: Real>(problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Option<Design<T>> {
     if k == 0 {
+        let a = &problem.a_e;
         let precoders = Precoders::jam_only(a, pre.power);
-        let g = a.dotc(&precoders.w_e).norm_sqr();
+        let g = dotc(a, &precoders.w_e).norm_sqr();
         return Some(Design {
             precoders,
             sensing_gain: g,
         });
     }
-    let k = k.min(problem.params.users).min(K_MAX);
-    let mut vecs = [Steering::zeros(); GRAM];
-    for (v, o) in vecs.iter_mut().zip(pre.order.iter()).take(k) {
-        *v = pre.unit[*o];
-    }
-    let zf_users = zero_forcing(&vecs, k)?;
-    let an_all = null_an(&vecs, k, &zf_users, a)?;
-
-    let accept = |beams: &[Steering<T>; K_MAX], w_e: &Steering<T>| -> Option<Design<T>> {
-        for i in 0..k {
-            if !(sinr_of(pre, k, i, beams, w_e) >= pre.sinr_check) {
-                return None;
-            }
-            if !leakage_ok(pre, &beams[i], w_e) {
-                return None;
-            }
-        }
-        let mut precoders = Precoders::jam_only(a, T::zero());
-        for (i, b) in beams.iter().enumerate().take(k) {
-            let user = pre.order[i];
-            if let (Some(s), Some(w)) = (precoders.served.get_mut(user), precoders.w.get_mut(user))
-            {
-                *s = true;
-                *w = *b;
-            }
-        }
-        precoders.w_e = *w_e;
-        Some(Design {
-            precoders,
-            sensing_gain: a.dotc(w_e).norm_sqr(),
-        })
-    };
-
-    // A family of beam directions with the AN direction `an`, then robust masking of the users
-    // whose leakage fails: adding m an to a beam (an orthogonal to the served channels) changes
-    // no user's signal or interference, and AN along the beam direction masks it against every
-    // perturbation of the wiretap channel ([`mask`]); the powers are then re-solved (exactly,
-    // including any AN or masking that reaches other users). Err: the users still failing.
-    let family =
-        |mut dirs: [Steering<T>; K_MAX], an: &Steering<T>| -> Result<Design<T>, [bool; K_MAX]> {
-            let mut failing = [false; K_MAX];
-            for _round in 0..MASK_ROUNDS {
-                let Some((beams, w_e)) = powers(pre, k, &dirs, an) else {
-                    return Err(failing);
-                };
-                if let Some(d) = accept(&beams, &w_e) {
-                    return Ok(d);
-                }
-                let mut moved = false;
-                for (i, (d, b)) in dirs.iter_mut().zip(beams.iter()).enumerate().take(k) {
-                    failing[i] = !leakage_ok(pre, b, &w_e);
-                    if !failing[i] {
-                        continue;
-                    }
-                    if let Some(m) = mask(pre, b, &w_e, an) {
-                        *d = unit(&m);
-                        moved = true;
-                    }
-                }
-                if !moved {
-                    return Err(failing);
-                }
-            }
-            Err(failing)
-        };
-    let mut zf = [Steering::<T>::zeros(); K_MAX];
-    for (i, d) in zf.iter_mut().enumerate().take(k) {
-        *d = unit(&column(&zf_users, i));
-    }
-    // Zero forcing, then power-minimising beams orthogonal to e, each with masking.
-    if let Ok(d) = family(zf, &an_all) {
-        return Some(d);
-    }
-    family(dual_beams(pre, k)?, &an_all).ok()
-}
-
-/// The AN direction: `a` projected onto the null space of `vecs[0..n]` (with their ZF columns
-/// `zf`), normalised; `None` if almost nothing of `a` is left.
-fn null_an<T: Real>(
-    vecs: &[Steering<T>; GRAM],
-    n: usize,
-    zf: &SMatrix<Complex<T>, GRAM, { crate::params::M_TX }>,
-    a: &Steering<T>,
-) -> Option<Steering<T>> {
-    let mut v = *a;
-    for (i, u) in vecs.iter().enumerate().take(n) {
-        v -= column(zf, i) * u.dotc(a);
-    }
-    if !(v.norm_squared() > T::lit(1e-6) * a.norm_squared()) {
-        return None;
-    }
-    Some(unit(&v))
-}
-
-/// Robust masking of one user beam `w` against the AN beam `w_e` (direction `an`): the beam
-/// w + s |w| phi an that minimises the leakage bound, over three phases phi (the one that cancels the
-/// beam's component along e, and +-90 degrees from it) and s in [0, 1.5 sqrt(gamma |w_e|^2) / |w|]
-/// (beyond that the added component alone would leak more than gamma allows): a coarse grid,
-/// then golden section. `None` if nothing improves on `w`.
-fn mask<T: Real>(
-    pre: &Prepared<T>,
-    w: &Steering<T>,
-    w_e: &Steering<T>,
-    an: &Steering<T>,
-) -> Option<Steering<T>> {
-    let zero = T::zero();
-    let wn = w.norm();
-    if !(wn > zero) {
-        return None;
-    }
-    // Inner products of the candidates w + c an, from a few dot products.
-    let (w_v, an_v) = (w.dotc(w_e), an.dotc(w_e));
-    let (w_h, an_h) = (w.dotc(&pre.e), an.dotc(&pre.e));
-    let (w_an, an2) = (w.dotc(an), an.norm_squared());
-    let (vv, vh, hh) = (w_e.norm_squared(), w_e.dotc(&pre.e), pre.e.norm_squared());
-    let ww = w.norm_squared();
-    let cost_c = |c: Complex<T>| {
-        let g = LeakageGram {
-            xx: ww + T::lit(2.0) * (c * w_an).re + c.norm_sqr() * an2,
-            xv: w_v + c.conj() * an_v,
-            xh: w_h + c.conj() * an_h,
-            vv,
-            vh,
-            hh,
-        };
-        let b = leakage_from_gram(&g, pre.sigma, pre.gamma_core);
-        b.value + T::lit(LEAKAGE_ROUNDING) * b.scale
-    };
-    let cost = |x: &Steering<T>| {
-        let b = worst_case_leakage(&pre.e, pre.sigma, x, w_e, pre.gamma_core);
-        b.value + T::lit(LEAKAGE_ROUNDING) * b.scale
-    };
-    let base = cost(w);
-    let ew = pre.e.dotc(w);
-    let ea = pre.e.dotc(an);
-    let cancel = -(ew * ea.conj());
-    let phi0 = if cancel.norm_sqr() > zero {
-        cancel.unscale(cancel.norm_sqr().sqrt())
-    } else {
-        Complex::new(T::one(), zero)
-    };
-    let s_max = T::lit(1.5) * (pre.gamma_core * w_e.norm_squared()).sqrt() / wn;
-    let coef = |phi: Complex<T>, s: T| phi * Complex::new(s * wn, zero);
-    let j = Complex::new(zero, T::one());
-    let mut best = (base, phi0, zero);
-    for phi in [phi0, phi0 * j, -(phi0 * j)] {
-        for f in [0.1, 0.25, 0.5, 0.75, 1.0] {
-            let s = s_max * T::lit(f);
-            let c = cost_c(coef(phi, s));
-            if c < best.0 {
-                best = (c, phi, s);
-            }
-        }
-    }
-    if !(best.0 < base) {
-        return None;
-    }
-    let (_, phi, s0) = best;
-    let s = golden_section(
-        |x| cost_c(coef(phi, x)),
-        s0 * T::lit(0.5),
-        (s0 * T::lit(1.5)).min(s_max),
-    );
-    let pick = if cost_c(coef(phi, s)) < cost_c(coef(phi, s0)) {
-        s
-    } else {
-        s0
-    };
-    let c = w + an * coef(phi, pick);
-    // The accurate bound decides; the search used the inner-product form.
-    if cost(&c) < base {
-        Some(c)
-    } else {
-        None
-    }
+    materialize(problem, pre, &robust_schedule(pre, k)?)
 }
 
 /// The design for the schedule of the first `k_tilde` users in correlation order (k_tilde = 0:
@@ -978,7 +1041,6 @@ pub fn allocate_schedule<T: Real>(
     problem: &SlotProblem<T>,
     k_tilde: usize,
 ) -> Result<Option<Allocation<T>>, Error> {
-    problem.validate()?;
     let pre = prepare(problem)?;
     finish(problem, &pre, k_tilde)
 }
@@ -988,63 +1050,107 @@ fn finish<T: Real>(
     pre: &Prepared<T>,
     k: usize,
 ) -> Result<Option<Allocation<T>>, Error> {
-    if k > problem.params.users {
+    if k > problem.params.users.min(K_MAX) {
         return Ok(None);
     }
-    let Some(d) = design(problem, pre, k) else {
-        return Ok(None);
-    };
+    design(problem, pre, k)
+        .map(|d| complete(problem, pre, k, d))
+        .transpose()
+}
+
+/// The allocation of a valid design for `k` users: its tracking MSE and objective.
+fn complete<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    k: usize,
+    d: Design<T>,
+) -> Result<Allocation<T>, Error> {
     let mse = pre.mse.mse(d.sensing_gain)?;
-    Ok(Some(Allocation {
+    Ok(Allocation {
         precoders: d.precoders,
         served: k,
         objective: objective(&problem.params, k, mse),
         mse,
         sensing_gain: d.sensing_gain,
         order: pre.order,
-    }))
+    })
 }
 
-/// The on-board allocation of one slot: the candidate schedules K~ = 0, 1, ..., K of the
-/// correlation-sorted users, each with the robust design of this module, and the argmax of
-/// Obj(K~). Feasibility is monotone in K~ for the exact problem (dropping a user keeps an
-/// allocation feasible) and nearly so for this design, so the search ascends and stops after
-/// [`LOOKAHEAD`] consecutive schedules without a valid design: the cost is that of the
-/// successful schedules plus at most LOOKAHEAD failing ones (failing designs are the expensive
-/// ones). K~ = 0 (all power as AN) is always valid, so an allocation always exists for valid
-/// inputs.
+/// The on-board allocation of one slot: the argmax of Obj(K~) over the candidate schedules
+/// K~ = 0, 1, ..., K of the correlation-sorted users, each with the robust design of this module.
+///
+/// The largest schedule whose zero-forcing powers fit the budget, K_p, is found in the Gram
+/// domain (cheap). With omega = 0 the objective is K~ / K, so the answer is the largest valid
+/// schedule: K_p is tried first, then the largest valid K~ < K_p by bisection (the exact
+/// problem's feasibility is monotone in K~: dropping a user keeps an allocation feasible; this
+/// design's is nearly so). At most 1 + ceil(log2(K_p)) designs. With omega > 0 every schedule
+/// up to K_p is designed and compared. K~ = 0 (all power as AN) is always valid, so an
+/// allocation always exists for valid inputs.
 pub fn allocate<T: Real>(problem: &SlotProblem<T>) -> Result<Allocation<T>, Error> {
-    problem.validate()?;
     let pre = prepare(problem)?;
-    let mut best: Option<Allocation<T>> = None;
-    let mut misses = 0;
-    for k in 0..=problem.params.users.min(K_MAX) {
-        match finish(problem, &pre, k)? {
-            Some(a) => {
-                misses = 0;
+    let users = problem.params.users.min(K_MAX);
+    let k_p = (1..=users)
+        .take_while(|k| Schedule::new(&pre, *k).is_some())
+        .last()
+        .unwrap_or(0);
+    let none = Error::InvalidParameter {
+        field: "params",
+        reason: "no schedule admits an allocation",
+    };
+    if problem.params.omega > T::zero() {
+        let mut best: Option<Allocation<T>> = None;
+        for k in 0..=k_p {
+            if let Some(a) = finish(problem, &pre, k)? {
                 if best.is_none_or(|b| a.objective >= b.objective) {
                     best = Some(a);
                 }
             }
-            None => {
-                misses += 1;
-                if misses >= LOOKAHEAD {
-                    break;
-                }
+        }
+        return best.ok_or(none);
+    }
+    // The search runs in the Gram domain; only the winner's beams are built and tested as
+    // vectors (if rounding fails them, the next smaller schedule is tried).
+    let mut hi = k_p + 1;
+    loop {
+        let Some((k, s)) = largest_robust(&pre, hi) else {
+            let d = design(problem, &pre, 0).ok_or(none)?;
+            return complete(problem, &pre, 0, d);
+        };
+        if let Some(d) = materialize(problem, &pre, &s) {
+            return complete(problem, &pre, k, d);
+        }
+        hi = k;
+    }
+}
+
+/// The largest K~ in 1..hi with a robust schedule: hi - 1 first, then bisection (see
+/// [`allocate`]).
+fn largest_robust<T: Real>(pre: &Prepared<T>, hi: usize) -> Option<(usize, (Schedule<T>, T))> {
+    let top = hi.checked_sub(1).filter(|k| *k >= 1)?;
+    if let Some(s) = robust_schedule(pre, top) {
+        return Some((top, s));
+    }
+    // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
+    let (mut lo, mut hi) = (0, top);
+    let mut best = None;
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        match robust_schedule(pre, mid) {
+            Some(s) => {
+                lo = mid;
+                best = Some((mid, s));
             }
+            None => hi = mid,
         }
     }
-    best.ok_or(Error::InvalidParameter {
-        field: "params",
-        reason: "no schedule admits an allocation",
-    })
+    best
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::channel::{leakage_rate, los, user_rate};
-    use nalgebra::{Matrix6, Vector3};
+    use nalgebra::{Matrix6, SMatrix, Vector3};
     use rand::{Rng, SeedableRng};
 
     fn problem(seed: u64, scale: f64) -> SlotProblem<f64> {
@@ -1067,7 +1173,8 @@ mod tests {
         );
         let h_be = los(params.beta0, &q_b, &q_e).unwrap();
         let a_e = crate::array::steering(&(q_e - q_b)).unwrap();
-        let prior = Matrix6::from_diagonal(&nalgebra::Vector6::new(1.0, 1.0, 1.0, 0.5, 0.5, 0.5));
+        let prior_covariance =
+            Matrix6::from_diagonal(&nalgebra::Vector6::new(1.0, 1.0, 1.0, 2.0, 2.0, 2.0));
         let mut per_gain = Matrix6::zeros();
         for i in 0..3 {
             per_gain[(i, i)] = 100.0;
@@ -1077,7 +1184,10 @@ mod tests {
             h,
             h_be,
             sigma_h2: scale * h_be.norm_squared(),
-            info: PosteriorInformation { prior, per_gain },
+            info: PosteriorInformation {
+                prior_covariance,
+                per_gain,
+            },
             a_e,
         }
     }
@@ -1181,7 +1291,7 @@ mod tests {
                 h_be: p.h_be.map(|c| Complex::new(c.re as f32, c.im as f32)),
                 sigma_h2: p.sigma_h2 as f32,
                 info: PosteriorInformation {
-                    prior: p.info.prior.cast(),
+                    prior_covariance: p.info.prior_covariance.cast(),
                     per_gain: p.info.per_gain.cast(),
                 },
                 a_e: p.a_e.map(|c| Complex::new(c.re as f32, c.im as f32)),
@@ -1217,7 +1327,7 @@ mod tests {
             Err(Error::InvalidParameter { field: "h_be", .. })
         ));
         let mut p = problem(1, 0.05);
-        p.info.prior = Matrix6::zeros();
+        p.info.prior_covariance = Matrix6::zeros();
         assert!(matches!(
             allocate(&p),
             Err(Error::NotPositiveDefinite { .. })
@@ -1246,13 +1356,13 @@ mod tests {
             let d = nalgebra::Vector4::from_fn(|_, _| rng.gen_range(1.0..50.0));
             let j1 = g.transpose() * nalgebra::Matrix4::from_diagonal(&d) * g * 1e7;
             let var = nalgebra::Vector6::from_fn(|_, _| 10f64.powf(rng.gen_range(-2.0..1.0)));
-            let j0 = Matrix6::from_diagonal(&var.map(|v| 1.0 / v));
+            let c0 = Matrix6::from_diagonal(&var);
             let info = PosteriorInformation {
-                prior: j0,
+                prior_covariance: c0,
                 per_gain: j1,
             };
             let info32 = PosteriorInformation {
-                prior: j0.map(|x| x as f32),
+                prior_covariance: c0.map(|x| x as f32),
                 per_gain: j1.map(|x| x as f32),
             };
             let m64 = MseModel::new(&info).unwrap();
@@ -1290,5 +1400,75 @@ mod tests {
         for w in o.windows(2) {
             assert!(correlation(&p.h[w[0]], &p.h_be) <= correlation(&p.h[w[1]], &p.h_be));
         }
+    }
+
+    /// The Gram-domain schedule against zero forcing computed directly from the vectors
+    /// (nalgebra's inverse of U^H U, the projection of a, the masked 2 x 2 leakage against the
+    /// vector certificate).
+    #[test]
+    fn gram_domain_schedule_matches_the_vectors() {
+        type Mat = SMatrix<Complex<f64>, { crate::params::M_TX }, 4>;
+        for seed in 0..30 {
+            let p = problem(seed, 0.05);
+            let pre = prepare(&p).unwrap();
+            let k = 4;
+            let Some(mut s) = Schedule::new(&pre, k) else {
+                continue;
+            };
+            let u = Mat::from_fn(|r, c| pre.unit[c][r]);
+            let g_inv = (u.adjoint() * u).try_inverse().unwrap();
+            let zf = u * g_inv;
+            let v = p.a_e - u * (g_inv * (u.adjoint() * p.a_e));
+            let v_hat = v.unscale(v.norm());
+            assert!((s.v2 / v.norm_squared() - 1.0).abs() < 1e-9);
+            assert!((s.eta2 - v_hat.dotc(&pre.e)).norm() < 1e-9);
+            for i in 0..k {
+                let c = zf.column(i).into_owned();
+                assert!((s.c2[i] / c.norm_squared() - 1.0).abs() < 1e-9);
+                let eta1 = c.unscale(c.norm()).dotc(&pre.e);
+                assert!((s.eta1[i] - eta1).norm() < 1e-9);
+            }
+            // A mask on user 0, the AN at 30 % of the budget: both certificates agree.
+            s.mask[0] = Complex::new(0.3, -0.2) * s.sqrt_p[0];
+            let p_e = 0.3 * p.params.p_max;
+            let c = zf.column(0).into_owned();
+            let w = c * Complex::new(s.sqrt_p[0] / c.norm(), 0.0) + v_hat * s.mask[0];
+            let w_e = v_hat * Complex::new(p_e.sqrt(), 0.0);
+            let b = worst_case_leakage(&pre.e, pre.sigma, &w, &w_e, pre.gamma_core);
+            let exact = b.value + LEAKAGE_ROUNDING * b.scale;
+            let gram = s.leakage(&pre, 0, p_e, Complex::new(0.0, 0.0));
+            assert!((gram - exact).abs() <= 1e-9 * b.scale, "{gram} vs {exact}");
+        }
+    }
+
+    /// allocate returns the largest schedule the design validates (omega = 0), and the argmax
+    /// of the objective over every schedule (omega > 0), against an exhaustive search.
+    #[test]
+    fn allocate_finds_the_best_valid_schedule() {
+        let mut largest = 0;
+        for seed in 0..40 {
+            let mut p = problem(seed, [0.01, 0.05, 0.2][seed as usize % 3]);
+            let valid: [Option<Allocation<f64>>; K_MAX + 1] =
+                core::array::from_fn(|k| allocate_schedule(&p, k).unwrap());
+            let best = (0..=K_MAX).rev().find(|k| valid[*k].is_some()).unwrap();
+            let a = allocate(&p).unwrap();
+            assert!(valid[a.served].is_some());
+            if a.served == best {
+                largest += 1;
+            }
+            p.params.omega = 2.0;
+            let a = allocate(&p).unwrap();
+            let top = (0..=K_MAX)
+                .filter_map(|k| allocate_schedule(&p, k).unwrap())
+                .map(|x| x.objective)
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert!(
+                (a.objective - top).abs() < 1e-12,
+                "{} vs {top}",
+                a.objective
+            );
+        }
+        // Feasibility of this design is nearly monotone in K~: bisection rarely stops short.
+        assert!(largest >= 38, "{largest} of 40");
     }
 }

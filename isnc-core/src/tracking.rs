@@ -188,24 +188,37 @@ pub struct UpdateReport<T> {
 }
 
 /// The posterior information as a function of the AN beam gain g = |a^H w_e|^2 (eq.
-/// CovPosteriorMSEInverse): C^{-1}[n](g) = `prior` + g `per_gain`. What the allocation needs.
+/// CovPosteriorMSEInverse): C^{-1}[n](g) = C^{-1}[n|n-1] + g `per_gain`. What the allocation
+/// needs. The prior is kept as the covariance C[n|n-1] itself: its inverse is ~1e8 times
+/// smaller than `per_gain` at the paper's SNR, and inverting it twice loses `f32` precision.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PosteriorInformation<T> {
-    /// C^{-1}[n|n-1].
-    pub prior: Matrix6<T>,
+    /// C[n|n-1], the predicted covariance.
+    pub prior_covariance: Matrix6<T>,
     /// kappa(d) G^T D G: information per unit of beam gain (W).
     pub per_gain: Matrix6<T>,
 }
 
 impl<T: Real> PosteriorInformation<T> {
-    /// Posterior covariance C[n] for beam gain `gain` (W).
-    pub fn covariance(&self, gain: T) -> Result<Matrix6<T>, Error> {
-        let info = self.prior + self.per_gain * gain;
-        info.cholesky()
+    /// The prior information C^{-1}[n|n-1].
+    pub fn prior_information(&self) -> Result<Matrix6<T>, Error> {
+        self.prior_covariance
+            .cholesky()
             .map(|c| c.inverse())
             .ok_or(Error::NotPositiveDefinite {
-                what: "posterior information",
+                what: "predicted covariance",
             })
+    }
+
+    /// Posterior covariance C[n] = (C0^{-1} + g J1)^{-1} = (I + g C0 J1)^{-1} C0 for beam gain
+    /// `gain` (W), C0 = C[n|n-1], J1 = `per_gain` (no inverse of C0 needed).
+    pub fn covariance(&self, gain: T) -> Result<Matrix6<T>, Error> {
+        let c0 = self.prior_covariance;
+        let m = Matrix6::identity() + c0 * self.per_gain * gain;
+        let c = m.lu().solve(&c0).ok_or(Error::NotPositiveDefinite {
+            what: "posterior information",
+        })?;
+        Ok((c + c.transpose()) * T::lit(0.5))
     }
 
     /// Tracking MSE Tr C[n] for beam gain `gain`.
@@ -360,14 +373,10 @@ impl<T: Real> Tracker<T> {
         let kappa = sensing::snr_coefficient(params, (position(&self.x_pred) - own.q).norm());
         let gt_d = lin.jacobian.transpose() * Matrix4::from_diagonal(&d);
         let per_gain = gt_d * lin.jacobian * kappa;
-        let prior =
-            self.p_pred
-                .cholesky()
-                .map(|c| c.inverse())
-                .ok_or(Error::NotPositiveDefinite {
-                    what: "predicted covariance",
-                })?;
-        Ok(PosteriorInformation { prior, per_gain })
+        Ok(PosteriorInformation {
+            prior_covariance: self.p_pred,
+            per_gain,
+        })
     }
 
     /// Ends slot n: the EKF update with the echo `z` (None = missed), taken from own state `own`

@@ -278,9 +278,9 @@ pub fn run_observed(
                         h: world.user_channels(&q)?,
                         h_be: world.wiretap_channel(n, &q)?,
                         sigma_h2: 0.0,
-                        // Perfect knowledge: an information that no echo changes.
+                        // Perfect knowledge: a covariance that no echo changes.
                         info: PosteriorInformation {
-                            prior: Matrix6::identity() * 1e12,
+                            prior_covariance: Matrix6::identity() * 1e-12,
                             per_gain: Matrix6::zeros(),
                         },
                         a_e: steering(&dq)?,

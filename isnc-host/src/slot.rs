@@ -271,17 +271,19 @@ impl SlotFile {
             return Err(err("info_weights: expected 4 numbers".into()));
         }
         let d = Vector4::from_column_slice(&self.info_weights);
-        let prior = c_pred
-            .cholesky()
-            .ok_or_else(|| err("c_pred: not positive definite".into()))?
-            .inverse();
+        if c_pred.cholesky().is_none() {
+            return Err(err("c_pred: not positive definite".into()));
+        }
         let per_gain = g.transpose() * Matrix4::from_diagonal(&d) * g * self.snr_coefficient;
         let problem = SlotProblem {
             params,
             h,
             h_be: self.h_be.to_steering("h_be").map_err(err)?,
             sigma_h2: self.sigma_h2,
-            info: PosteriorInformation { prior, per_gain },
+            info: PosteriorInformation {
+                prior_covariance: c_pred,
+                per_gain,
+            },
             a_e: self.a_e.to_steering("a_e").map_err(err)?,
         };
         problem.validate().map_err(|e| err(e.to_string()))?;
@@ -572,7 +574,7 @@ mod tests {
         let info = t.information(&s.params, &own).unwrap();
         let rel = |a: &Matrix6<f64>, b: &Matrix6<f64>| (a - b).norm() / b.norm();
         assert!(rel(&p.info.per_gain, &info.per_gain) < 1e-9);
-        assert!(rel(&p.info.prior, &info.prior) < 1e-6);
+        assert!(rel(&p.info.prior_covariance, &info.prior_covariance) < 1e-9);
         assert!((p.sigma_h2 / p.h_be.norm_squared() - 0.1).abs() < 1e-12);
     }
 

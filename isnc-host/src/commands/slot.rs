@@ -169,7 +169,7 @@ pub fn to_f32(p: &SlotProblem<f64>) -> SlotProblem<f32> {
         h_be: c(&p.h_be),
         sigma_h2: p.sigma_h2 as f32,
         info: PosteriorInformation {
-            prior: p.info.prior.map(|x| x as f32),
+            prior_covariance: p.info.prior_covariance.map(|x| x as f32),
             per_gain: p.info.per_gain.map(|x| x as f32),
         },
         a_e: c(&p.a_e),

@@ -581,11 +581,12 @@ impl<'a> Schedule<'a> {
         // Sensing gain as a fraction of g_ref = p_max |a|^2.
         let gain_frac = xe.quad(&a_r).scale(1.0 / a2);
         let info = &self.problem.info;
+        let prior = info.prior_information()?;
         let g_ref = p.p_max * a2;
-        let j_ref = info.prior + info.per_gain * g_ref;
+        let j_ref = prior + info.per_gain * g_ref;
         let d: [f64; 6] = std::array::from_fn(|i| 1.0 / j_ref[(i, i)].max(1e-300).sqrt());
         let dm = Matrix6::from_fn(|i, j| d[i] * d[j]);
-        let j0 = info.prior.component_mul(&dm);
+        let j0 = prior.component_mul(&dm);
         let j1 = (info.per_gain * g_ref).component_mul(&dm);
         let mse_ref = j_ref
             .cholesky()
@@ -594,7 +595,7 @@ impl<'a> Schedule<'a> {
             .max(1e-300);
         // Diagonal form: T^T J(g) T = I + g diag(lambda); with g = gain_frac g_ref, row j is
         // 1 + gain_frac mu_j (mu_j = g_ref lambda_j); t_j = tau_j / (1 + mu_j) keeps tau O(1).
-        let diag = diagonal_information(&info.prior, &info.per_gain);
+        let diag = diagonal_information(&prior, &info.per_gain);
         let mu: [f64; 6] = std::array::from_fn(|j| g_ref * diag.1[j]);
         if let Some(s) = slack {
             scalars.push(Lin::var(s, 1.0).add(&Lin::constant(1.0), 1.0));
@@ -1147,7 +1148,7 @@ mod tests {
                 b.verification.mse
             );
         }
-        let (c, l) = diagonal_information(&p.info.prior, &p.info.per_gain);
+        let (c, l) = diagonal_information(&p.info.prior_information().unwrap(), &p.info.per_gain);
         for g in [0.0, 0.3, 7.0] {
             let direct = p.info.mse(g).unwrap();
             let diag: f64 = (0..6).map(|j| c[j] / (1.0 + g * l[j])).sum();
