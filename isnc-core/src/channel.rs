@@ -33,18 +33,24 @@ pub struct Precoders<T: Real> {
 }
 
 impl<T: Real> Precoders<T> {
-    /// Nobody served and all power `p` as AN along the unit-norm direction `beam`.
+    /// Nobody served and all power `p` as AN along the unit-norm direction `beam`
+    /// (w_e = [`Precoders::jam_beam`]).
     pub fn jam_only(beam: &Steering<T>, p: T) -> Self {
-        let n = beam.norm();
-        let w_e = if n > T::zero() {
-            beam * nalgebra::Complex::new(p.sqrt() / n, T::zero())
-        } else {
-            Steering::zeros()
-        };
         Self {
             served: [false; K_MAX],
             w: [Steering::zeros(); K_MAX],
-            w_e,
+            w_e: Self::jam_beam(beam, p),
+        }
+    }
+
+    /// The AN beam of [`Precoders::jam_only`]: w_e = sqrt(p) beam / ||beam||, the zero beam for
+    /// a zero `beam`.
+    pub fn jam_beam(beam: &Steering<T>, p: T) -> Steering<T> {
+        let n = beam.norm();
+        if n > T::zero() {
+            beam * nalgebra::Complex::new(p.sqrt() / n, T::zero())
+        } else {
+            Steering::zeros()
         }
     }
 
@@ -105,10 +111,26 @@ pub fn user_channels<T: Real>(
     users: &[Vector3<T>; K_MAX],
 ) -> Result<[Steering<T>; K_MAX], Error> {
     let mut h = [Steering::zeros(); K_MAX];
-    for (hk, q) in h.iter_mut().zip(users.iter()).take(params.users) {
-        *hk = los(params.beta0, q_b, q)?;
-    }
+    user_channels_into(params, q_b, users, &mut h)?;
     Ok(h)
+}
+
+/// [`user_channels`] written into `h` (no copy of the K_MAX channels through the stack); on an
+/// error `h` holds the channels computed so far.
+pub fn user_channels_into<T: Real>(
+    params: &Params<T>,
+    q_b: &Vector3<T>,
+    users: &[Vector3<T>; K_MAX],
+    h: &mut [Steering<T>; K_MAX],
+) -> Result<(), Error> {
+    for (k, (hk, q)) in h.iter_mut().zip(users.iter()).enumerate() {
+        *hk = if k < params.users {
+            los(params.beta0, q_b, q)?
+        } else {
+            Steering::zeros()
+        };
+    }
+    Ok(())
 }
 
 #[cfg(test)]

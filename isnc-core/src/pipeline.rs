@@ -325,14 +325,17 @@ impl<T: Real> Pipeline<T> {
     /// Runs every stage of slot `input.n`, each inside `meter`, and returns the decision. Never
     /// fails: a stage error takes the fallback of the module docs and is reported in
     /// [`Decision::fallback`] (or [`Decision::update`]).
+    ///
+    /// Stack: each stage is one out-of-line call (`#[inline(never)]`), so its scratch (the
+    /// allocation problem, the allocator's work space, the filter's matrices) is live only while
+    /// it runs; what crosses stages is small (the plan, the wiretap prediction, and of the
+    /// allocation only the [`Transmit`] summary: served set, AN beam, gain, MSE).
     pub fn run_slot<M: Meter>(&mut self, input: &SlotInput, meter: &mut M) -> Decision<T> {
         let own = cast_own::<T>(&input.own);
-        let echo = input.echo.map(|z| z.map(|x| T::lit(f64::from(x))));
-        let own_prev = self.own_prev;
         let onboard = &mut self.onboard;
-        meter.measure(Stage::Predict, || onboard.predict());
+        meter.measure(Stage::Predict, || stage_predict(onboard));
         let onboard = &self.onboard;
-        let params = *onboard.params();
+        let own_prev = &self.own_prev;
         let mut fallback = None;
         let mut note = |stage: Stage, e: Error| {
             if fallback.is_none() {
@@ -340,56 +343,40 @@ impl<T: Real> Pipeline<T> {
             }
         };
         let nav = meter
-            .measure(Stage::Navigate, || onboard.navigate(&own_prev))
+            .measure(Stage::Navigate, || stage_navigate(onboard, own_prev))
             .unwrap_or_else(|e| {
                 note(Stage::Navigate, e);
-                brake(&params, &own_prev)
+                brake(onboard.params(), own_prev)
             });
         let planned = OwnState {
             q: nav.position,
             v: nav.velocity,
         };
-        let wiretap: Option<WiretapPrediction<T>> =
-            match meter.measure(Stage::Wiretap, || onboard.predict_wiretap(&planned.q)) {
-                Ok(w) => Some(w),
-                Err(e) => {
-                    note(Stage::Wiretap, e);
-                    None
-                }
-            };
-        let sigma_h2 = match meter.measure(Stage::Bound, || onboard.error_bound(&planned.q)) {
-            Ok(s) => Some(s),
-            Err(e) => {
-                note(Stage::Bound, e);
-                None
-            }
-        };
-        let allocation = match (&wiretap, sigma_h2) {
+        let wiretap = meter
+            .measure(Stage::Wiretap, || stage_wiretap(onboard, &planned.q))
+            .map_err(|e| note(Stage::Wiretap, e))
+            .ok();
+        let sigma_h2 = meter
+            .measure(Stage::Bound, || stage_bound(onboard, &planned.q))
+            .map_err(|e| note(Stage::Bound, e))
+            .ok();
+        let transmit = match (&wiretap, sigma_h2) {
             (Some(w), Some(s)) => meter
-                .measure(Stage::Allocate, || {
-                    let problem = onboard.allocation_problem(&planned, w, s)?;
-                    allocation::allocate(&problem)
-                })
+                .measure(Stage::Allocate, || stage_allocate(onboard, &planned, w, s))
                 .map_err(|e| note(Stage::Allocate, e))
                 .ok(),
             _ => None,
         };
-        let a_e = wiretap.map(|w| w.a_e).unwrap_or_else(Steering::zeros);
-        let (precoders, gain, mse) = match allocation {
-            Some(a) => (a.precoders, a.sensing_gain, Some(a.mse)),
-            None => {
-                let p = Precoders::jam_only(&a_e, params.p_max);
-                let g = beam_gain(&a_e, &p.w_e);
-                (p, g, None)
-            }
-        };
+        let transmit = transmit.unwrap_or_else(|| Transmit::jam_only(onboard.params(), &wiretap));
         let onboard = &mut self.onboard;
+        let echo = input.echo.map(|z| z.map(|x| T::lit(f64::from(x))));
         let update = meter.measure(Stage::Update, || {
-            onboard.feed(&own, echo.as_ref(), &precoders.w_e)
+            stage_update(onboard, &own, echo.as_ref(), &transmit.w_e)
         });
         self.own_prev = own;
         let mut served = heapless::Vec::new();
-        for (k, s) in precoders.served.iter().enumerate().take(params.users) {
+        let users = self.onboard.params().users;
+        for (k, s) in transmit.served.iter().enumerate().take(users) {
             if *s {
                 let _ = served.push(k as u8);
             }
@@ -400,15 +387,108 @@ impl<T: Real> Pipeline<T> {
             nav_mode: nav.mode,
             acceleration: nav.acceleration,
             served,
-            gain,
+            gain: transmit.gain,
             sigma_h2,
-            mse,
+            mse: transmit.mse,
             estimate: *tracker.estimate(),
             covariance_trace: tracker.covariance().trace(),
             update,
             fallback,
         }
     }
+}
+
+/// What the slot transmits, as far as the rest of the slot needs it: the served set and the AN
+/// beam of the allocation (or of the fallback), its gain toward the prediction and the
+/// allocation's predicted MSE (`None` after a fallback). The users' beams stay in the allocation
+/// stage.
+#[derive(Debug, Clone, Copy)]
+struct Transmit<T: Real> {
+    served: [bool; K_MAX],
+    w_e: Steering<T>,
+    gain: T,
+    mse: Option<T>,
+}
+
+impl<T: Real> Transmit<T> {
+    /// The fallback: nobody served, all of p_max as AN toward the prediction (the zero beam
+    /// without a wiretap prediction).
+    fn jam_only(params: &Params<T>, wiretap: &Option<WiretapPrediction<T>>) -> Self {
+        let zero = Steering::zeros();
+        let a_e = wiretap.as_ref().map_or(&zero, |w| &w.a_e);
+        let w_e = Precoders::jam_beam(a_e, params.p_max);
+        Self {
+            served: [false; K_MAX],
+            gain: beam_gain(a_e, &w_e),
+            w_e,
+            mse: None,
+        }
+    }
+}
+
+// The stages, each out of line so that its scratch is only on the stack while it runs (see
+// `Pipeline::run_slot`).
+
+#[inline(never)]
+fn stage_predict<T: Real>(onboard: &mut Onboard<T>) {
+    onboard.predict();
+}
+
+#[inline(never)]
+fn stage_navigate<T: Real>(
+    onboard: &Onboard<T>,
+    own_prev: &OwnState<T>,
+) -> Result<NavPlan<T>, Error> {
+    onboard.navigate(own_prev)
+}
+
+#[inline(never)]
+fn stage_wiretap<T: Real>(
+    onboard: &Onboard<T>,
+    q_b: &Vector3<T>,
+) -> Result<WiretapPrediction<T>, Error> {
+    onboard.predict_wiretap(q_b)
+}
+
+#[inline(never)]
+fn stage_bound<T: Real>(onboard: &Onboard<T>, q_b: &Vector3<T>) -> Result<T, Error> {
+    onboard.error_bound(q_b)
+}
+
+#[inline(never)]
+fn stage_allocate<T: Real>(
+    onboard: &Onboard<T>,
+    planned: &OwnState<T>,
+    wiretap: &WiretapPrediction<T>,
+    sigma_h2: T,
+) -> Result<Transmit<T>, Error> {
+    let problem = onboard.allocation_problem(planned, wiretap, sigma_h2)?;
+    let a = allocator(&problem)?;
+    Ok(Transmit {
+        served: a.precoders.served,
+        w_e: a.precoders.w_e,
+        gain: a.sensing_gain,
+        mse: Some(a.mse),
+    })
+}
+
+/// The allocator on its own frame (so the firmware's stack figures separate it from the
+/// problem's).
+#[inline(never)]
+fn allocator<T: Real>(
+    problem: &allocation::SlotProblem<T>,
+) -> Result<allocation::Allocation<T>, Error> {
+    allocation::allocate(problem)
+}
+
+#[inline(never)]
+fn stage_update<T: Real>(
+    onboard: &mut Onboard<T>,
+    own: &OwnState<T>,
+    echo: Option<&crate::tracking::Measurement<T>>,
+    w_e: &Steering<T>,
+) -> Result<UpdateReport<T>, Error> {
+    onboard.feed(own, echo, w_e)
 }
 
 #[cfg(test)]

@@ -144,14 +144,17 @@ impl<T: Real> Onboard<T> {
         wiretap: &WiretapPrediction<T>,
         sigma_h2: T,
     ) -> Result<SlotProblem<T>, Error> {
-        Ok(SlotProblem {
+        let mut problem = SlotProblem {
             params: self.params,
-            h: channel::user_channels(&self.params, &own.q, &self.users)?,
+            h: [Steering::zeros(); K_MAX],
             h_be: wiretap.h_be,
             sigma_h2,
             info: self.tracker.information(&self.params, own)?,
             a_e: wiretap.a_e,
-        })
+        };
+        // The channels straight into the problem (no K_MAX-beam temporary on the stack).
+        channel::user_channels_into(&self.params, &own.q, &self.users, &mut problem.h)?;
+        Ok(problem)
     }
 
     /// Stages 1-5: plans slot n from the own state (q_b[n-1], v_b[n-1]) read from the INS.

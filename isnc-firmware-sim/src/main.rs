@@ -9,7 +9,7 @@
 //! calib ticks_per_kinsn=<SysTick ticks per 1000 instructions> overhead_insns=<per measurement>
 //! slot <decision> | predict=<insns> navigate=<insns> wiretap=<insns> bound=<insns> allocate=<insns> update=<insns> slot=<insns>
 //! ...
-//! stack peak_bytes=<painted-stack high-water> pipeline_bytes=<deepest run_slot call>
+//! stack peak_bytes=<painted-stack high-water> pipeline_bytes=<deepest run_slot call> predict=<bytes> ... update=<bytes>
 //! kernel insns=<insns> name=<building block of a stage>
 //! ...
 //! done slots=<N> errors=<slots with a core error>
@@ -142,23 +142,35 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
             calibration.overhead()
         ),
     )?;
-    let mut meter = InstructionMeter::new(calibration);
+    let mut meter = InstructionMeter::new(calibration, PROBE_WINDOW);
     let mut errors = 0;
     let mut last = None;
     let probe = stack::Probe::new(PROBE_WINDOW);
     let mut pipeline_stack = 0;
+    let mut peak = stack::peak_bytes();
     for _ in 0..header.slots {
         let mut rec = [0u8; SLOT_LEN];
         io.read_exact(&mut rec)?;
         let input = SlotInput::decode(&rec)?;
         last = Some(input);
         meter.counts = [0; Stage::COUNT];
+        meter.probe_ticks = 0;
+        let sp = cortex_m::register::msp::read() as usize;
         let ((decision, ticks), depth) =
             probe.measure(|| meter::span(|| pipeline.run_slot(&input, &mut meter)));
-        pipeline_stack = pipeline_stack.max(depth.ok_or(Failure::StackWindow)?);
+        // The deepest of: what the slot's probe saw, and the deepest stage.
+        let stages = sp.saturating_sub(meter.lowest);
+        pipeline_stack = pipeline_stack
+            .max(depth.ok_or(Failure::StackWindow)?)
+            .max(stages);
+        // The stages' repainting erased older marks of the whole run: keep the deepest.
+        peak = peak
+            .max(stack::peak_bytes())
+            .max(stack::depth_of(meter.lowest));
         // The stages' own measurements ran inside this span: take their overhead out.
+        // The stages' stack probes too.
         let slot = calibration
-            .instructions(ticks)
+            .instructions(ticks.saturating_sub(meter.probe_ticks))
             .saturating_sub(Stage::COUNT as u64 * calibration.overhead());
         errors += u32::from(decision.has_error());
         let mut line = Line::new();
@@ -169,14 +181,23 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
         write!(line, " slot={slot}")?;
         io.write_line(&line)?;
     }
-    // The stack high-water of the pipeline run (the kernel profile below is not in it).
-    emit(
-        io,
-        format_args!(
-            "stack peak_bytes={} pipeline_bytes={pipeline_stack}",
-            stack::peak_bytes()
-        ),
+    // The stack high-water of the pipeline run (the kernel profile below is not in it), then
+    // the deepest stack of each stage.
+    let mut line = Line::new();
+    write!(
+        line,
+        "stack peak_bytes={} pipeline_bytes={pipeline_stack}",
+        peak.max(stack::peak_bytes())
     )?;
+    for (stage, depth) in Stage::ALL.iter().zip(meter.stack.iter()) {
+        write!(
+            line,
+            " {}={}",
+            stage.name(),
+            depth.ok_or(Failure::StackWindow)?
+        )?;
+    }
+    io.write_line(&line)?;
     #[cfg(feature = "kernel-profile")]
     if last.is_some() {
         for (name, n) in profile::measure(&calibration, pipeline)? {

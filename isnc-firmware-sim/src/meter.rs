@@ -11,6 +11,7 @@
 //! instruction and the overhead of a measurement are calibrated once at start with an empty span
 //! and a block of [`CALIBRATION_NOPS`] NOPs.
 
+use crate::stack::Probe;
 use core::sync::atomic::{compiler_fence, AtomicU32, Ordering};
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::{SCB, SYST};
@@ -117,20 +118,35 @@ impl Calibration {
     }
 }
 
-/// The pipeline meter: instructions of each stage of the current slot.
+/// The pipeline meter: instructions of each stage of the current slot, and the deepest stack
+/// of each stage over every slot so far.
 pub struct InstructionMeter {
     /// The calibration.
     pub calibration: Calibration,
     /// Instructions per stage (index [`Stage::index`]); 0 for a stage that did not run.
     pub counts: [u64; Stage::COUNT],
+    /// Deepest stack of each stage below the pipeline's frame (bytes; the stage repainted before
+    /// every run, outside its instruction count); `None` once a stage went past the window.
+    pub stack: [Option<usize>; Stage::COUNT],
+    /// Lowest stack address any stage reached (a stage's repainting erases the marks of earlier
+    /// ones, so the caller's probe alone would miss a deep early stage).
+    pub lowest: usize,
+    /// Ticks spent painting and scanning the stages' stacks (outside the stages' own counts):
+    /// the caller takes them out of the slot's count.
+    pub probe_ticks: u64,
+    probe: Probe,
 }
 
 impl InstructionMeter {
-    /// A meter with the given calibration.
-    pub fn new(calibration: Calibration) -> Self {
+    /// A meter with the given calibration, measuring up to `window` bytes of stack per stage.
+    pub fn new(calibration: Calibration, window: usize) -> Self {
         Self {
             calibration,
             counts: [0; Stage::COUNT],
+            stack: [Some(0); Stage::COUNT],
+            lowest: usize::MAX,
+            probe_ticks: 0,
+            probe: Probe::new(window),
         }
     }
 }
@@ -138,9 +154,18 @@ impl InstructionMeter {
 impl Meter for InstructionMeter {
     #[inline(always)]
     fn measure<R>(&mut self, stage: Stage, f: impl FnOnce() -> R) -> R {
-        let (r, t) = span(f);
+        let sp = cortex_m::register::msp::read() as usize;
+        let t0 = ticks();
+        let ((r, t), depth) = self.probe.measure(|| span(f));
+        self.probe_ticks += ticks().saturating_sub(t0).saturating_sub(t);
+        if let Some(d) = depth {
+            self.lowest = self.lowest.min(sp - d);
+        }
         if let Some(c) = self.counts.get_mut(stage.index()) {
             *c = self.calibration.instructions(t);
+        }
+        if let Some(s) = self.stack.get_mut(stage.index()) {
+            *s = s.zip(depth).map(|(a, b)| a.max(b));
         }
         r
     }

@@ -29,6 +29,11 @@ pub fn peak_bytes() -> usize {
     top - p
 }
 
+/// Bytes of stack in use when the stack pointer is at `address` (0 above the stack).
+pub fn depth_of(address: usize) -> usize {
+    ((&raw const _stack_start) as usize).saturating_sub(address)
+}
+
 /// Stack depth of one call: the region below the caller's stack pointer is painted again
 /// (interrupts masked, so no exception frame lands in it meanwhile), the call runs, and the lowest
 /// scrubbed word gives its depth. The first [`Probe::GUARD`] bytes below the stack pointer are not
