@@ -8,7 +8,7 @@
 //! no arcsin, so no left-right ambiguity enters the model. Element (i, j) is stored at i M_y + j.
 //!
 //! Cost: one sincos per axis, then a phase recursion (complex multiplications), never per-element
-//! trigonometry. With the `fast-math` feature the two sincos use micromath after range reduction to
+//! trigonometry; in `f32` the sincos is a short polynomial (`phase_sincos`), not libm's. With the `fast-math` feature the two sincos use micromath after range reduction to
 //! [-pi, pi]; the tests bound the resulting error.
 
 use crate::params::{M_TX, TX_COLS, TX_ROWS};
@@ -42,7 +42,63 @@ fn phasor<T: Real>(c: T) -> Complex<T> {
 #[cfg(not(feature = "fast-math"))]
 #[inline]
 fn sincos<T: Real>(x: T) -> (T, T) {
-    x.sin_cos()
+    if T::default_epsilon().to_f64() > 1e-10 {
+        phase_sincos(x)
+    } else {
+        x.sin_cos()
+    }
+}
+
+/// sin and cos of a steering phase x in single precision (the firmware's arithmetic), without
+/// libm's `sinf`/`cosf` (they compute in `f64`, software on the Cortex-M4F: ~2 300 instructions a
+/// pair against ~60 here). For |x| <= 2.5 pi (the phases are in [-pi, pi]) the quadrant
+/// k = round(2 x / pi) in [-5, 5] is found by comparisons and r = x - k pi/2 with pi/2 in two
+/// parts (k C1 is exact for |k| <= 8, C1 having 24 significant bits; C2 = pi/2 - C1), so
+/// |r| <= pi/4 (1 + eps); then the Taylor series sin r = r - r^3/3! + ... - r^11/11! and
+/// cos r = 1 - r^2/2! + ... + r^12/12!, whose truncation error at |r| = pi/4 (< 1e-11 and 2e-12) is far
+/// below the f32 rounding (6e-8), and the quadrant's symmetry. Larger |x| use `sin_cos`.
+/// The error is a few f32 ulp (the tests bound it against `f64`).
+fn phase_sincos<T: Real>(x: T) -> (T, T) {
+    const HALF_PI: f64 = core::f64::consts::FRAC_PI_2;
+    if !(x.abs() <= T::lit(5.0 * HALF_PI)) {
+        return x.sin_cos();
+    }
+    let c1 = T::lit(HALF_PI);
+    let c2 = T::lit(HALF_PI - c1.to_f64());
+    // k = round(x / (pi/2)) by comparisons (|k| <= 5).
+    let q = x * T::lit(1.0 / HALF_PI);
+    let mut k = 0i32;
+    let mut kf = T::zero();
+    while k < 5 && q >= kf + T::lit(0.5) {
+        k += 1;
+        kf += T::one();
+    }
+    while k > -5 && q < kf - T::lit(0.5) {
+        k -= 1;
+        kf -= T::one();
+    }
+    let r = (x - kf * c1) - kf * c2;
+    let r2 = r * r;
+    // Horner: sin r = r (1 - r^2/6 (1 - r^2/20 (1 - r^2/42 (1 - r^2/72 (1 - r^2/110)))))
+    let mut sp = T::one() - r2 * T::lit(1.0 / 110.0);
+    sp = T::one() - r2 * T::lit(1.0 / 72.0) * sp;
+    sp = T::one() - r2 * T::lit(1.0 / 42.0) * sp;
+    sp = T::one() - r2 * T::lit(1.0 / 20.0) * sp;
+    sp = T::one() - r2 * T::lit(1.0 / 6.0) * sp;
+    let sin_r = r * sp;
+    // cos r = 1 - r^2/2 (1 - r^2/12 (1 - r^2/30 (1 - r^2/56 (1 - r^2/90 (1 - r^2/132)))))
+    let mut cp = T::one() - r2 * T::lit(1.0 / 132.0);
+    cp = T::one() - r2 * T::lit(1.0 / 90.0) * cp;
+    cp = T::one() - r2 * T::lit(1.0 / 56.0) * cp;
+    cp = T::one() - r2 * T::lit(1.0 / 30.0) * cp;
+    cp = T::one() - r2 * T::lit(1.0 / 12.0) * cp;
+    let cos_r = T::one() - r2 * T::lit(0.5) * cp;
+    match k.rem_euclid(4) {
+        0 => (sin_r, cos_r),
+        1 => (cos_r, -sin_r),
+        2 => (-sin_r, -cos_r),
+        _ => (-cos_r, sin_r),
+    }
 }
 
 #[cfg(feature = "fast-math")]
@@ -129,6 +185,41 @@ mod tests {
         // by at most 6 (3 steps per axis): bound the channel error here.
         #[cfg(feature = "fast-math")]
         assert!(worst <= 2e-2, "worst per-element error {worst}");
+    }
+
+    #[test]
+    #[cfg(not(feature = "fast-math"))]
+    fn f32_phase_sincos_is_within_a_few_ulp_of_f64() {
+        let mut worst = 0.0f64;
+        let n = 200_000;
+        let span = 5.0 * core::f64::consts::FRAC_PI_2 + 0.1;
+        for i in 0..=n {
+            let x = (-span + 2.0 * span * i as f64 / n as f64) as f32;
+            let (s, c) = sincos(x);
+            let (s64, c64) = f64::from(x).sin_cos();
+            worst = worst.max((f64::from(s) - s64).abs().max((f64::from(c) - c64).abs()));
+        }
+        // f32 ulp at 1 is 1.2e-7: within ~2 ulp.
+        assert!(worst <= 2.5e-7, "worst sincos error {worst}");
+        // The quadrant boundaries and the ends of the phase range.
+        for x in [
+            0.0f32,
+            0.785_398_2,
+            1.570_796_4,
+            3.141_592_7,
+            -3.141_592_7,
+            7.853_982,
+        ] {
+            let (s, c) = sincos(x);
+            let (s64, c64) = f64::from(x).sin_cos();
+            assert!((f64::from(s) - s64).abs() <= 2.5e-7, "sin {x}");
+            assert!((f64::from(c) - c64).abs() <= 2.5e-7, "cos {x}");
+        }
+        // Outside |x| <= 2.5 pi and for NaN: libm.
+        assert_eq!(sincos(100.0f32), 100.0f32.sin_cos());
+        assert!(sincos(f32::NAN).0.is_nan());
+        // f64 keeps libm's sin_cos exactly.
+        assert_eq!(sincos(1.234f64), 1.234f64.sin_cos());
     }
 
     #[test]

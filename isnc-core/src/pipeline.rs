@@ -221,6 +221,42 @@ fn list<T: fmt::Display>(f: &mut fmt::Formatter<'_>, xs: impl Iterator<Item = T>
     Ok(())
 }
 
+/// A real printed by its bits: `nan`, or the IEEE-754 bits in hex (`0x` and 8 digits when the
+/// value is an `f32`, 16 digits of the `f64` otherwise). Exact, and needs no float formatting.
+#[derive(Debug, Clone, Copy)]
+struct Bits<T>(T);
+
+impl<T: Real> fmt::Display for Bits<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let d = self.0.to_f64();
+        if d.is_nan() {
+            return f.write_str("nan");
+        }
+        let s = d as f32;
+        if f64::from(s) == d {
+            write!(f, "0x{:08x}", s.to_bits())
+        } else {
+            write!(f, "0x{:016x}", d.to_bits())
+        }
+    }
+}
+
+/// Parses a real of [`Decision::exact`]'s format (`nan`, `0x` + 8 hex digits of `f32` bits or 16
+/// of `f64` bits); `None` for anything else.
+pub fn parse_exact_real(text: &str) -> Option<f64> {
+    if text == "nan" {
+        return Some(f64::NAN);
+    }
+    let hex = text.strip_prefix("0x")?;
+    match hex.len() {
+        8 => u32::from_str_radix(hex, 16)
+            .ok()
+            .map(|b| f64::from(f32::from_bits(b))),
+        16 => u64::from_str_radix(hex, 16).ok().map(f64::from_bits),
+        _ => None,
+    }
+}
+
 fn opt<T: fmt::Display>(f: &mut fmt::Formatter<'_>, x: &Option<T>) -> fmt::Result {
     match x {
         Some(x) => write!(f, "{x}"),
@@ -235,6 +271,33 @@ fn opt<T: fmt::Display>(f: &mut fmt::Formatter<'_>, x: &Option<T>) -> fmt::Resul
 /// `error=<stage>:<message>` (the fallback first, then the update's).
 impl<T: Real + fmt::Display> fmt::Display for Decision<T> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.write(f, |x| x)
+    }
+}
+
+/// [`Decision::exact`]: the decision line with every real as its bits.
+#[derive(Debug, Clone, Copy)]
+pub struct Exact<'a, T: Real>(&'a Decision<T>);
+
+impl<T: Real> fmt::Display for Exact<'_, T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.0.write(f, Bits)
+    }
+}
+
+impl<T: Real> Decision<T> {
+    /// The decision line of `Display` with every real as its bits ([`parse_exact_real`] reads
+    /// them back): what the firmware prints, since equal text is then equal bits by
+    /// construction, and it links no float formatting (~18 KiB of flash on the Cortex-M4F).
+    pub fn exact(&self) -> Exact<'_, T> {
+        Exact(self)
+    }
+
+    fn write<R: fmt::Display>(
+        &self,
+        f: &mut fmt::Formatter<'_>,
+        real: impl Fn(T) -> R,
+    ) -> fmt::Result {
         write!(f, "n={} nav={} update=", self.n, mode_name(self.nav_mode))?;
         let (nis, snr) = match &self.update {
             Ok(r) => {
@@ -246,14 +309,20 @@ impl<T: Real + fmt::Display> fmt::Display for Decision<T> {
                 (T::zero(), T::zero())
             }
         };
-        write!(f, " nis={nis} snr={snr} gain={} sigma2=", self.gain)?;
-        opt(f, &self.sigma_h2)?;
+        write!(
+            f,
+            " nis={} snr={} gain={} sigma2=",
+            real(nis),
+            real(snr),
+            real(self.gain)
+        )?;
+        opt(f, &self.sigma_h2.map(&real))?;
         f.write_str(" mse=")?;
-        opt(f, &self.mse)?;
-        write!(f, " tr={} est=", self.covariance_trace)?;
-        list(f, self.estimate.iter())?;
+        opt(f, &self.mse.map(&real))?;
+        write!(f, " tr={} est=", real(self.covariance_trace))?;
+        list(f, self.estimate.iter().map(|x| real(*x)))?;
         f.write_str(" accel=")?;
-        list(f, self.acceleration.iter())?;
+        list(f, self.acceleration.iter().map(|x| real(*x)))?;
         f.write_str(" served=")?;
         list(f, self.served.iter())?;
         if let Some((stage, e)) = &self.fallback {

@@ -13,7 +13,7 @@
 //! simulation can replace one (e.g. the genius baseline's perfect prediction).
 
 use crate::allocation::{self, Allocation, SlotProblem};
-use crate::array::{steering, Steering};
+use crate::array::{direction_cosines, steering_from_cosines, Steering};
 use crate::bound;
 use crate::channel;
 use crate::navigation::{self, NavConfig, NavPlan, Navigator};
@@ -21,7 +21,7 @@ use crate::params::Params;
 use crate::state::{position, OwnState, TargetState};
 use crate::tracking::{Measurement, Tracker, TrackerConfig, UpdateReport};
 use crate::{Error, Real, K_MAX};
-use nalgebra::{Matrix6, Vector3};
+use nalgebra::{Complex, Matrix6, Vector3};
 
 /// The predicted wiretap channel of slot n (eq. PredictedChannel) and the steering vector
 /// toward the predicted E-UAV (the sensing direction of the AN).
@@ -118,12 +118,15 @@ impl<T: Real> Onboard<T> {
         self.navigator.plan(&self.params, own_prev, &dest, &eve)
     }
 
-    /// Stage 3: the predicted wiretap channel from the planned position `q_b`.
+    /// Stage 3: the predicted wiretap channel from the planned position `q_b`: one steering
+    /// vector a_e, and h^_be = beta0 / d^_e a_e (exactly [`channel::los`]'s arithmetic).
     pub fn predict_wiretap(&self, q_b: &Vector3<T>) -> Result<WiretapPrediction<T>, Error> {
         let q_pred = position(self.tracker.predicted());
+        let (u, v, d) = direction_cosines(&(q_pred - q_b))?;
+        let a_e = steering_from_cosines(u, v);
         Ok(WiretapPrediction {
-            h_be: channel::los(self.params.beta0, q_b, &q_pred)?,
-            a_e: steering(&(q_pred - q_b))?,
+            h_be: a_e * Complex::new(self.params.beta0 / d, T::zero()),
+            a_e,
         })
     }
 

@@ -71,7 +71,9 @@ unsafe fn semihost(op: usize, args: &mut [usize]) -> usize {
 }
 
 impl Semihosting {
-    /// Opens the recording named on the command line and the host's stdout.
+    /// Opens the recording named on the command line and the host's stdout. Out of line: its
+    /// path buffers are off the stack afterwards.
+    #[inline(never)]
     pub fn open() -> Result<Self, IoError> {
         let stdout = hio::hstdout().ok();
         let mut cmdline = [0u8; PATH_CAP];

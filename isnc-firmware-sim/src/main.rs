@@ -15,8 +15,8 @@
 //! done slots=<N> errors=<slots with a core error>
 //! ```
 //!
-//! `<decision>` is [`isnc_core::pipeline::Decision`]'s `Display` (reals in shortest round-trip
-//! form); `slot=` is the whole [`Pipeline::run_slot`] call net of the per-stage measurement
+//! `<decision>` is [`isnc_core::pipeline::Decision::exact`] (the decision line with every real as
+//! its bits in hex: exact, and no float formatting is linked); `slot=` is the whole [`Pipeline::run_slot`] call net of the per-stage measurement
 //! overhead. On any failure it prints `error: <what>`. It exits through semihosting: status 0
 //! when every slot ran, 1 otherwise. No heap: no allocator is linked.
 //!
@@ -36,7 +36,7 @@ mod stack;
 use core::fmt::Write as _;
 use cortex_m_rt::entry;
 use io::{Io, IoError, Semihosting};
-use isnc_core::pipeline::{Pipeline, Stage};
+use isnc_core::pipeline::{Decision, Pipeline, Stage};
 use isnc_core::recording::{Header, SlotInput, HEADER_LEN, SLOT_LEN};
 use meter::{Calibration, InstructionMeter};
 
@@ -112,8 +112,10 @@ fn emit(io: &mut impl Io, args: core::fmt::Arguments<'_>) -> Result<(), Failure>
     Ok(())
 }
 
-/// Runs every slot of the recording; returns (slots, slots with a core error).
-fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure> {
+/// Reads and checks the header, places the pipeline state in a static. Out of line, so the
+/// header and the pipeline's temporary are off the stack while the slots run.
+#[inline(never)]
+fn setup(io: &mut impl Io) -> Result<(u32, &'static mut Pipeline<f32>), Failure> {
     let mut head = [0u8; HEADER_LEN];
     io.read_exact(&mut head)?;
     let header = Header::decode(&head)?;
@@ -126,11 +128,36 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
     let pipeline = Pipeline::<f32>::new(&header)?;
     // The pipeline state lives in a static (.bss), so the ELF's RAM sections show it.
     let pipeline = cortex_m::singleton!(: Pipeline<f32> = pipeline).ok_or(Failure::State)?;
+    Ok((header.slots, pipeline))
+}
+
+/// Prints one slot's line (out of line: the line buffer and the formatting are off the stack
+/// while the pipeline runs).
+#[inline(never)]
+fn report_slot(
+    io: &mut impl Io,
+    decision: &Decision<f32>,
+    counts: &[u64; Stage::COUNT],
+    slot: u64,
+) -> Result<(), Failure> {
+    let mut line = Line::new();
+    write!(line, "slot {} |", decision.exact())?;
+    for (stage, n) in Stage::ALL.iter().zip(counts.iter()) {
+        write!(line, " {}={n}", stage.name())?;
+    }
+    write!(line, " slot={slot}")?;
+    io.write_line(&line)?;
+    Ok(())
+}
+
+/// Runs every slot of the recording; returns (slots, slots with a core error).
+fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure> {
+    let (slots, pipeline) = setup(io)?;
     emit(
         io,
         format_args!(
             "start slots={} state_bytes={}",
-            header.slots,
+            slots,
             core::mem::size_of::<Pipeline<f32>>()
         ),
     )?;
@@ -148,7 +175,7 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
     let probe = stack::Probe::new(PROBE_WINDOW);
     let mut pipeline_stack = 0;
     let mut peak = stack::peak_bytes();
-    for _ in 0..header.slots {
+    for _ in 0..slots {
         let mut rec = [0u8; SLOT_LEN];
         io.read_exact(&mut rec)?;
         let input = SlotInput::decode(&rec)?;
@@ -173,13 +200,7 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
             .instructions(ticks.saturating_sub(meter.probe_ticks))
             .saturating_sub(Stage::COUNT as u64 * calibration.overhead());
         errors += u32::from(decision.has_error());
-        let mut line = Line::new();
-        write!(line, "slot {decision} |")?;
-        for (stage, n) in Stage::ALL.iter().zip(meter.counts.iter()) {
-            write!(line, " {}={n}", stage.name())?;
-        }
-        write!(line, " slot={slot}")?;
-        io.write_line(&line)?;
+        report_slot(io, &decision, &meter.counts, slot)?;
     }
     // The stack high-water of the pipeline run (the kernel profile below is not in it), then
     // the deepest stack of each stage.
@@ -206,7 +227,7 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
     }
     #[cfg(not(feature = "kernel-profile"))]
     let _ = last;
-    Ok((header.slots, errors))
+    Ok((slots, errors))
 }
 
 #[entry]

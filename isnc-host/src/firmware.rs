@@ -4,11 +4,12 @@
 //! the ELF's flash and RAM.
 //!
 //! The firmware prints one line per slot, `slot <decision> | <stage>=<insns> ... slot=<insns>`,
-//! where `<decision>` is [`isnc_core::pipeline::Decision`]'s `Display`: reals in `{}` format, the
-//! shortest text that parses back to the same `f32`, so equal text means bit-identical results.
+//! where `<decision>` is [`isnc_core::pipeline::Decision::exact`]: the decision line with every
+//! real as its bits in hex, so equal text means bit-identical results (and the firmware links no
+//! float formatting).
 
 use crate::error::{Error, Result};
-use isnc_core::pipeline::Decision;
+use isnc_core::pipeline::{parse_exact_real, Decision};
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -110,7 +111,7 @@ pub fn runner(root: &Path) -> Result<Vec<String>> {
 pub struct FirmwareSlot {
     /// Slot index n.
     pub n: u32,
-    /// The decision text (compare with the host's `Decision` `Display`).
+    /// The decision text (compare with the host's `Decision::exact`).
     pub decision: String,
     /// Instructions per stage, in pipeline order (`predict`, `wiretap`, `update`, ...).
     pub stages: Vec<(String, u64)>,
@@ -133,6 +134,9 @@ pub struct FirmwareRun {
     pub stack_bytes: u64,
     /// Deepest stack of one `run_slot` call (the pipeline and the meter) below its caller.
     pub pipeline_stack_bytes: u64,
+    /// Deepest stack of each stage below the pipeline's frame, over every slot: (stage, bytes),
+    /// in pipeline order.
+    pub stage_stack_bytes: Vec<(String, u64)>,
     /// Slots with a core error.
     pub errors: u64,
     /// Building blocks of the stages, metered once at the final geometry: (name, instructions).
@@ -164,6 +168,7 @@ impl FirmwareRun {
             slots: Vec::new(),
             stack_bytes: 0,
             pipeline_stack_bytes: 0,
+            stage_stack_bytes: Vec::new(),
             errors: 0,
             kernels: Vec::new(),
             stdout: stdout.to_string(),
@@ -206,6 +211,15 @@ impl FirmwareRun {
                 let m = kv(rest);
                 run.stack_bytes = num(&m, "peak_bytes", line)?;
                 run.pipeline_stack_bytes = num(&m, "pipeline_bytes", line)?;
+                // The stages, in the printed order (kv() sorts by key).
+                for (k, v) in rest.split_whitespace().filter_map(|t| t.split_once('=')) {
+                    if k != "peak_bytes" && k != "pipeline_bytes" {
+                        let v = v
+                            .parse()
+                            .map_err(|_| fw_err(format!("bad stack `{k}={v}` in `{line}`")))?;
+                        run.stage_stack_bytes.push((k.to_string(), v));
+                    }
+                }
             } else if let Some(rest) = line.strip_prefix("kernel insns=") {
                 let (n, name) = rest
                     .split_once(" name=")
@@ -330,7 +344,7 @@ impl Comparison {
 }
 
 fn reals(v: &str) -> Option<Vec<f64>> {
-    v.split(',').map(|x| x.parse::<f64>().ok()).collect()
+    v.split(',').map(parse_exact_real).collect()
 }
 
 /// Compares the firmware's decisions with the host's replay, slot by slot.
@@ -350,7 +364,7 @@ pub fn compare(fw: &FirmwareRun, host: &[Decision<f32>]) -> Comparison {
         ));
     }
     for (f, h) in fw.slots.iter().zip(host) {
-        let ht = h.to_string();
+        let ht = h.exact().to_string();
         if f.decision == ht {
             c.identical += 1;
             continue;
@@ -471,7 +485,7 @@ mod tests {
         calib ticks_per_kinsn=25600 overhead_insns=15\n\
         slot n=1 update=missed nis=0 snr=0 gain=16 tr=3.5 est=1,2,3,4,5,6 accel=- served=- | predict=100 wiretap=200 update=30 slot=340\n\
         slot n=2 update=accepted nis=0.5 snr=1e9 gain=16 tr=0.25 est=1,2,3,4,5,6.5 accel=- served=- | predict=101 wiretap=201 update=3000 slot=3310\n\
-        stack peak_bytes=2048 pipeline_bytes=1024\n\
+        stack peak_bytes=2048 pipeline_bytes=1024 predict=300 wiretap=500 update=700\n\
         kernel insns=1300 name=libm sincosf\n\
         done slots=2 errors=0\n";
 
@@ -487,6 +501,14 @@ mod tests {
         assert_eq!(r.slots[1].slot_insns, 3310);
         assert_eq!(r.stack_bytes, 2048);
         assert_eq!(r.pipeline_stack_bytes, 1024);
+        assert_eq!(
+            r.stage_stack_bytes,
+            vec![
+                ("predict".to_string(), 300),
+                ("wiretap".to_string(), 500),
+                ("update".to_string(), 700)
+            ]
+        );
         assert_eq!(r.kernels, vec![("libm sincosf".to_string(), 1300)]);
         assert!(r.slots[0].decision.ends_with("served=-"));
         assert!(FirmwareRun::parse("start slots=1 state_bytes=1\n").is_err());
