@@ -23,23 +23,29 @@ use isnc_host::scenario::Scenario;
 
 /// Per-stage instruction budgets: measured maximum on the paper scenario's closed-loop ISNC run
 /// (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a regression
-/// guard. Measured max (with the masking + duality allocator): predict 1564, navigate 7232,
-/// wiretap 10817, bound 21730, allocate 12 068 122, update 21032. A new stage needs an entry here.
+/// guard. Measured max (masking + duality allocator; steering phases by the f32 Taylor sincos, one
+/// steering vector in the wiretap stage): predict 1569, navigate 7185, wiretap 680, bound 21725,
+/// allocate 12 155 420, update 17165. A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
     ("navigate", 8_200),
-    ("wiretap", 11_900),
+    ("wiretap", 750),
     ("bound", 24_000),
-    ("allocate", 13_300_000),
-    ("update", 23_200),
+    ("allocate", 13_400_000),
+    ("update", 18_900),
 ];
 
-/// The whole slot's measured maximum (12 132 894) plus about 10 %. The budget
+/// The whole slot's measured maximum (12 201 797) plus about 10 %. The budget
 /// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met: the allocation stage alone takes 1.8-12 M
 /// instructions (K~ = K, K-1, ... schedules tried from the top, each with 11 x 11 complex
 /// Cholesky factorisations, masking rounds, refinement passes and per-user leakage bisections).
 /// The test reports the gap and guards the measured figure.
-const SLOT_BUDGET_MEASURED: u64 = 13_400_000;
+const SLOT_BUDGET_MEASURED: u64 = 13_450_000;
+
+/// Stack of each stage except the allocation below the pipeline's frame: measured at most 2 576 B
+/// (the update), guarded at about +15 %. The allocation stage (measured 37 864 B: the slot
+/// problem 2 KiB, the allocation 1.5 KiB, the allocator's own work space the rest) is reported.
+const STAGE_STACK_BUDGET: u64 = 3_000;
 
 /// Largest distance (m) between the f32 replay's position estimate and the f64 closed loop's.
 const REPLAY_TOLERANCE_M: f64 = 1.0;
@@ -133,8 +139,8 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         }
     );
     assert!(hi <= SLOT_BUDGET_MEASURED, "slot: {hi} instructions");
-    // The whole slot is the stages plus glue: casting the inputs, moving the allocation
-    // (11 beams of 16 complex values) and building the decision; measured ~6.4k.
+    // The whole slot is the stages plus glue: casting the inputs, the fallback's beam and
+    // building the decision; measured ~5k.
     for s in &fw.slots {
         let sum: u64 = s.stages.iter().map(|(_, v)| v).sum();
         assert!(
@@ -151,7 +157,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 223 920 B, stack 49 392 B,
+    // The budgets are reported; the measured figures (flash 202 940 B, stack 40 064 B,
     // both over the 128 KiB / 8 KiB with the whole slot) are guarded with ~10 % margin.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
@@ -165,14 +171,28 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         let verdict = if x <= budget { "within" } else { "OVER" };
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
-    assert!(mem.flash_bytes <= 246_000, "flash {} B", mem.flash_bytes);
-    assert!(fw.stack_bytes <= 54_500, "stack {} B", fw.stack_bytes);
-    assert!(mem.ram_bytes + fw.stack_bytes <= 56_000);
+    assert!(mem.flash_bytes <= 223_000, "flash {} B", mem.flash_bytes);
+    assert!(fw.stack_bytes <= 44_100, "stack {} B", fw.stack_bytes);
+    assert!(mem.ram_bytes + fw.stack_bytes <= 45_000);
+    // Per stage: every stage measured, each but the allocation within its guard.
+    let stacks: Vec<&str> = fw
+        .stage_stack_bytes
+        .iter()
+        .map(|(k, _)| k.as_str())
+        .collect();
+    assert_eq!(stacks, names);
+    for (stage, bytes) in &fw.stage_stack_bytes {
+        eprintln!("firmware: stack of stage {stage}: {bytes} B");
+        assert!(*bytes > 0 && *bytes < fw.pipeline_stack_bytes.max(1) + 1);
+        if stage != "allocate" {
+            assert!(*bytes <= STAGE_STACK_BUDGET, "{stage}: {bytes} B of stack");
+        }
+    }
     eprintln!(
         "firmware: one slot uses {} B of stack",
         fw.pipeline_stack_bytes
     );
-    assert!(fw.pipeline_stack_bytes > 256 && fw.pipeline_stack_bytes < fw.stack_bytes);
+    assert!(fw.pipeline_stack_bytes > 256 && fw.pipeline_stack_bytes <= fw.stack_bytes);
     // The bare build has no kernel profile (`isnc firmware-report` builds that separately).
     assert!(fw.kernels.is_empty());
     // The pipeline state is in .bss and the stack was really painted and scrubbed.

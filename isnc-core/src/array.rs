@@ -60,7 +60,7 @@ fn sincos<T: Real>(x: T) -> (T, T) {
 /// The error is a few f32 ulp (the tests bound it against `f64`).
 fn phase_sincos<T: Real>(x: T) -> (T, T) {
     const HALF_PI: f64 = core::f64::consts::FRAC_PI_2;
-    if !(x.abs() <= T::lit(5.0 * HALF_PI)) {
+    if !x.is_finite() || x.abs() > T::lit(5.0 * HALF_PI) {
         return x.sin_cos();
     }
     let c1 = T::lit(HALF_PI);

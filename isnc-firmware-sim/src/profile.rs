@@ -50,7 +50,12 @@ pub fn measure(
     let wiretap = wiretap?;
     let (sigma, bound) = span(|| ob.error_bound(black_box(&own.q)));
     let sigma = sigma?;
-    let (_, chans) = span(|| channel::user_channels(&params, black_box(&own.q), &[own.q; 10]));
+    // Ten GUs on the ground around the I-UAV (distinct directions; co-located ones would
+    // measure the degenerate-geometry error path).
+    let users: [nalgebra::Vector3<f32>; 10] = core::array::from_fn(|k| {
+        own.q + nalgebra::Vector3::new(30.0 + 15.0 * k as f32, 40.0 - 9.0 * k as f32, -75.0)
+    });
+    let (_, chans) = span(|| channel::user_channels(&params, black_box(&own.q), &users));
     let (_, info) = span(|| ob.tracker().information(&params, black_box(&own)));
     let (problem, prob) = span(|| ob.allocation_problem(black_box(&own), &wiretap, sigma));
     let problem = problem?;

@@ -295,6 +295,17 @@ fn markdown(
          its caller.\n",
         mem.ram_bytes, fw.state_bytes, fw.pipeline_stack_bytes
     );
+    if !fw.stage_stack_bytes.is_empty() {
+        let _ = writeln!(
+            w,
+            "| stack per stage (deepest over the slots, below the pipeline's frame; each stage is \
+             repainted before it runs) | bytes |\n|---|---:|"
+        );
+        for (stage, bytes) in &fw.stage_stack_bytes {
+            let _ = writeln!(w, "| {stage} | {bytes} |");
+        }
+        let _ = writeln!(w);
+    }
     let _ = writeln!(
         w,
         "Firmware vs host (`f32`, same core code, same recording): {}/{} slots bit-identical{}.\n",
