@@ -24,8 +24,8 @@ use isnc_host::scenario::Scenario;
 /// Per-stage instruction budgets: measured maximum on the paper scenario's closed-loop ISNC run
 /// (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a regression
 /// guard. Measured max (masking + duality allocator; steering phases by the f32 Taylor sincos, one
-/// steering vector in the wiretap stage): predict 1569, navigate 7185, wiretap 680, bound 21725,
-/// allocate 12 155 420, update 17165. A new stage needs an entry here.
+/// steering vector in the wiretap stage): predict 1569, navigate 7185, wiretap 688, bound 21725,
+/// allocate 12 155 500, update 17173. A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
     ("navigate", 8_200),
@@ -35,14 +35,14 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("update", 18_900),
 ];
 
-/// The whole slot's measured maximum (12 201 797) plus about 10 %. The budget
+/// The whole slot's measured maximum (12 201 893) plus about 10 %. The budget
 /// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met: the allocation stage alone takes 1.8-12 M
 /// instructions (K~ = K, K-1, ... schedules tried from the top, each with 11 x 11 complex
 /// Cholesky factorisations, masking rounds, refinement passes and per-user leakage bisections).
 /// The test reports the gap and guards the measured figure.
 const SLOT_BUDGET_MEASURED: u64 = 13_450_000;
 
-/// Stack of each stage except the allocation below the pipeline's frame: measured at most 2 576 B
+/// Stack of each stage except the allocation below the pipeline's frame: measured at most 2 592 B
 /// (the update), guarded at about +15 %. The allocation stage (measured 37 864 B: the slot
 /// problem 2 KiB, the allocation 1.5 KiB, the allocator's own work space the rest) is reported.
 const STAGE_STACK_BUDGET: u64 = 3_000;
@@ -70,8 +70,13 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     let fw = firmware::run(&root, &elf, &path).expect("the firmware runs under QEMU");
     let _ = std::fs::remove_file(&path);
 
-    // -icount shift=10: 1.024 us per instruction at the 25 MHz SysTick clock.
-    assert_eq!(fw.ticks_per_kinsn, 25_600);
+    // -icount shift=10: 1.024 us per instruction at the 25 MHz SysTick clock, 25.6 ticks per
+    // instruction; each reading is whole ticks, so the calibration may be one tick off.
+    assert!(
+        fw.ticks_per_kinsn.abs_diff(25_600) <= 2,
+        "{} ticks per 1000 instructions",
+        fw.ticks_per_kinsn
+    );
     assert_eq!(fw.slots.len(), rec.slots.len());
     for s in fw.slots.iter().filter(|s| s.decision.contains("error=")) {
         eprintln!("firmware: slot {} fell back: {}", s.n, s.decision);
@@ -157,7 +162,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 202 940 B, stack 40 064 B,
+    // The budgets are reported; the measured figures (flash 202 956 B, stack 40 064 B,
     // both over the 128 KiB / 8 KiB with the whole slot) are guarded with ~10 % margin.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
