@@ -202,14 +202,8 @@ mod tests {
         // f32 ulp at 1 is 1.2e-7: within ~2 ulp.
         assert!(worst <= 2.5e-7, "worst sincos error {worst}");
         // The quadrant boundaries and the ends of the phase range.
-        for x in [
-            0.0f32,
-            0.785_398_2,
-            1.570_796_4,
-            3.141_592_7,
-            -3.141_592_7,
-            7.853_982,
-        ] {
+        use core::f32::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+        for x in [0.0f32, FRAC_PI_4, FRAC_PI_2, PI, -PI, 2.5 * PI] {
             let (s, c) = sincos(x);
             let (s64, c64) = f64::from(x).sin_cos();
             assert!((f64::from(s) - s64).abs() <= 2.5e-7, "sin {x}");
