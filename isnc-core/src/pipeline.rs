@@ -221,6 +221,42 @@ fn list<T: fmt::Display>(f: &mut fmt::Formatter<'_>, xs: impl Iterator<Item = T>
     Ok(())
 }
 
+/// A real printed by its bits: `nan`, or the IEEE-754 bits in hex (`0x` and 8 digits when the
+/// value is an `f32`, 16 digits of the `f64` otherwise). Exact, and needs no float formatting.
+#[derive(Debug, Clone, Copy)]
+struct Bits<T>(T);
+
+impl<T: Real> fmt::Display for Bits<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let d = self.0.to_f64();
+        if d.is_nan() {
+            return f.write_str("nan");
+        }
+        let s = d as f32;
+        if f64::from(s) == d {
+            write!(f, "0x{:08x}", s.to_bits())
+        } else {
+            write!(f, "0x{:016x}", d.to_bits())
+        }
+    }
+}
+
+/// Parses a real of [`Decision::exact`]'s format (`nan`, `0x` + 8 hex digits of `f32` bits or 16
+/// of `f64` bits); `None` for anything else.
+pub fn parse_exact_real(text: &str) -> Option<f64> {
+    if text == "nan" {
+        return Some(f64::NAN);
+    }
+    let hex = text.strip_prefix("0x")?;
+    match hex.len() {
+        8 => u32::from_str_radix(hex, 16)
+            .ok()
+            .map(|b| f64::from(f32::from_bits(b))),
+        16 => u64::from_str_radix(hex, 16).ok().map(f64::from_bits),
+        _ => None,
+    }
+}
+
 fn opt<T: fmt::Display>(f: &mut fmt::Formatter<'_>, x: &Option<T>) -> fmt::Result {
     match x {
         Some(x) => write!(f, "{x}"),
@@ -235,6 +271,33 @@ fn opt<T: fmt::Display>(f: &mut fmt::Formatter<'_>, x: &Option<T>) -> fmt::Resul
 /// `error=<stage>:<message>` (the fallback first, then the update's).
 impl<T: Real + fmt::Display> fmt::Display for Decision<T> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.write(f, |x| x)
+    }
+}
+
+/// [`Decision::exact`]: the decision line with every real as its bits.
+#[derive(Debug, Clone, Copy)]
+pub struct Exact<'a, T: Real>(&'a Decision<T>);
+
+impl<T: Real> fmt::Display for Exact<'_, T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.0.write(f, Bits)
+    }
+}
+
+impl<T: Real> Decision<T> {
+    /// The decision line of `Display` with every real as its bits ([`parse_exact_real`] reads
+    /// them back): what the firmware prints, since equal text is then equal bits by
+    /// construction, and it links no float formatting (~18 KiB of flash on the Cortex-M4F).
+    pub fn exact(&self) -> Exact<'_, T> {
+        Exact(self)
+    }
+
+    fn write<R: fmt::Display>(
+        &self,
+        f: &mut fmt::Formatter<'_>,
+        real: impl Fn(T) -> R,
+    ) -> fmt::Result {
         write!(f, "n={} nav={} update=", self.n, mode_name(self.nav_mode))?;
         let (nis, snr) = match &self.update {
             Ok(r) => {
@@ -246,14 +309,20 @@ impl<T: Real + fmt::Display> fmt::Display for Decision<T> {
                 (T::zero(), T::zero())
             }
         };
-        write!(f, " nis={nis} snr={snr} gain={} sigma2=", self.gain)?;
-        opt(f, &self.sigma_h2)?;
+        write!(
+            f,
+            " nis={} snr={} gain={} sigma2=",
+            real(nis),
+            real(snr),
+            real(self.gain)
+        )?;
+        opt(f, &self.sigma_h2.map(&real))?;
         f.write_str(" mse=")?;
-        opt(f, &self.mse)?;
-        write!(f, " tr={} est=", self.covariance_trace)?;
-        list(f, self.estimate.iter())?;
+        opt(f, &self.mse.map(&real))?;
+        write!(f, " tr={} est=", real(self.covariance_trace))?;
+        list(f, self.estimate.iter().map(|x| real(*x)))?;
         f.write_str(" accel=")?;
-        list(f, self.acceleration.iter())?;
+        list(f, self.acceleration.iter().map(|x| real(*x)))?;
         f.write_str(" served=")?;
         list(f, self.served.iter())?;
         if let Some((stage, e)) = &self.fallback {
@@ -325,14 +394,17 @@ impl<T: Real> Pipeline<T> {
     /// Runs every stage of slot `input.n`, each inside `meter`, and returns the decision. Never
     /// fails: a stage error takes the fallback of the module docs and is reported in
     /// [`Decision::fallback`] (or [`Decision::update`]).
+    ///
+    /// Stack: each stage is one out-of-line call (`#[inline(never)]`), so its scratch (the
+    /// allocation problem, the allocator's work space, the filter's matrices) is live only while
+    /// it runs; what crosses stages is small (the plan, the wiretap prediction, and of the
+    /// allocation only the [`Transmit`] summary: served set, AN beam, gain, MSE).
     pub fn run_slot<M: Meter>(&mut self, input: &SlotInput, meter: &mut M) -> Decision<T> {
         let own = cast_own::<T>(&input.own);
-        let echo = input.echo.map(|z| z.map(|x| T::lit(f64::from(x))));
-        let own_prev = self.own_prev;
         let onboard = &mut self.onboard;
-        meter.measure(Stage::Predict, || onboard.predict());
+        meter.measure(Stage::Predict, || stage_predict(onboard));
         let onboard = &self.onboard;
-        let params = *onboard.params();
+        let own_prev = &self.own_prev;
         let mut fallback = None;
         let mut note = |stage: Stage, e: Error| {
             if fallback.is_none() {
@@ -340,56 +412,40 @@ impl<T: Real> Pipeline<T> {
             }
         };
         let nav = meter
-            .measure(Stage::Navigate, || onboard.navigate(&own_prev))
+            .measure(Stage::Navigate, || stage_navigate(onboard, own_prev))
             .unwrap_or_else(|e| {
                 note(Stage::Navigate, e);
-                brake(&params, &own_prev)
+                brake(onboard.params(), own_prev)
             });
         let planned = OwnState {
             q: nav.position,
             v: nav.velocity,
         };
-        let wiretap: Option<WiretapPrediction<T>> =
-            match meter.measure(Stage::Wiretap, || onboard.predict_wiretap(&planned.q)) {
-                Ok(w) => Some(w),
-                Err(e) => {
-                    note(Stage::Wiretap, e);
-                    None
-                }
-            };
-        let sigma_h2 = match meter.measure(Stage::Bound, || onboard.error_bound(&planned.q)) {
-            Ok(s) => Some(s),
-            Err(e) => {
-                note(Stage::Bound, e);
-                None
-            }
-        };
-        let allocation = match (&wiretap, sigma_h2) {
+        let wiretap = meter
+            .measure(Stage::Wiretap, || stage_wiretap(onboard, &planned.q))
+            .map_err(|e| note(Stage::Wiretap, e))
+            .ok();
+        let sigma_h2 = meter
+            .measure(Stage::Bound, || stage_bound(onboard, &planned.q))
+            .map_err(|e| note(Stage::Bound, e))
+            .ok();
+        let transmit = match (&wiretap, sigma_h2) {
             (Some(w), Some(s)) => meter
-                .measure(Stage::Allocate, || {
-                    let problem = onboard.allocation_problem(&planned, w, s)?;
-                    allocation::allocate(&problem)
-                })
+                .measure(Stage::Allocate, || stage_allocate(onboard, &planned, w, s))
                 .map_err(|e| note(Stage::Allocate, e))
                 .ok(),
             _ => None,
         };
-        let a_e = wiretap.map(|w| w.a_e).unwrap_or_else(Steering::zeros);
-        let (precoders, gain, mse) = match allocation {
-            Some(a) => (a.precoders, a.sensing_gain, Some(a.mse)),
-            None => {
-                let p = Precoders::jam_only(&a_e, params.p_max);
-                let g = beam_gain(&a_e, &p.w_e);
-                (p, g, None)
-            }
-        };
+        let transmit = transmit.unwrap_or_else(|| Transmit::jam_only(onboard.params(), &wiretap));
         let onboard = &mut self.onboard;
+        let echo = input.echo.map(|z| z.map(|x| T::lit(f64::from(x))));
         let update = meter.measure(Stage::Update, || {
-            onboard.feed(&own, echo.as_ref(), &precoders.w_e)
+            stage_update(onboard, &own, echo.as_ref(), &transmit.w_e)
         });
         self.own_prev = own;
         let mut served = heapless::Vec::new();
-        for (k, s) in precoders.served.iter().enumerate().take(params.users) {
+        let users = self.onboard.params().users;
+        for (k, s) in transmit.served.iter().enumerate().take(users) {
             if *s {
                 let _ = served.push(k as u8);
             }
@@ -400,15 +456,108 @@ impl<T: Real> Pipeline<T> {
             nav_mode: nav.mode,
             acceleration: nav.acceleration,
             served,
-            gain,
+            gain: transmit.gain,
             sigma_h2,
-            mse,
+            mse: transmit.mse,
             estimate: *tracker.estimate(),
             covariance_trace: tracker.covariance().trace(),
             update,
             fallback,
         }
     }
+}
+
+/// What the slot transmits, as far as the rest of the slot needs it: the served set and the AN
+/// beam of the allocation (or of the fallback), its gain toward the prediction and the
+/// allocation's predicted MSE (`None` after a fallback). The users' beams stay in the allocation
+/// stage.
+#[derive(Debug, Clone, Copy)]
+struct Transmit<T: Real> {
+    served: [bool; K_MAX],
+    w_e: Steering<T>,
+    gain: T,
+    mse: Option<T>,
+}
+
+impl<T: Real> Transmit<T> {
+    /// The fallback: nobody served, all of p_max as AN toward the prediction (the zero beam
+    /// without a wiretap prediction).
+    fn jam_only(params: &Params<T>, wiretap: &Option<WiretapPrediction<T>>) -> Self {
+        let zero = Steering::zeros();
+        let a_e = wiretap.as_ref().map_or(&zero, |w| &w.a_e);
+        let w_e = Precoders::jam_beam(a_e, params.p_max);
+        Self {
+            served: [false; K_MAX],
+            gain: beam_gain(a_e, &w_e),
+            w_e,
+            mse: None,
+        }
+    }
+}
+
+// The stages, each out of line so that its scratch is only on the stack while it runs (see
+// `Pipeline::run_slot`).
+
+#[inline(never)]
+fn stage_predict<T: Real>(onboard: &mut Onboard<T>) {
+    onboard.predict();
+}
+
+#[inline(never)]
+fn stage_navigate<T: Real>(
+    onboard: &Onboard<T>,
+    own_prev: &OwnState<T>,
+) -> Result<NavPlan<T>, Error> {
+    onboard.navigate(own_prev)
+}
+
+#[inline(never)]
+fn stage_wiretap<T: Real>(
+    onboard: &Onboard<T>,
+    q_b: &Vector3<T>,
+) -> Result<WiretapPrediction<T>, Error> {
+    onboard.predict_wiretap(q_b)
+}
+
+#[inline(never)]
+fn stage_bound<T: Real>(onboard: &Onboard<T>, q_b: &Vector3<T>) -> Result<T, Error> {
+    onboard.error_bound(q_b)
+}
+
+#[inline(never)]
+fn stage_allocate<T: Real>(
+    onboard: &Onboard<T>,
+    planned: &OwnState<T>,
+    wiretap: &WiretapPrediction<T>,
+    sigma_h2: T,
+) -> Result<Transmit<T>, Error> {
+    let problem = onboard.allocation_problem(planned, wiretap, sigma_h2)?;
+    let a = allocator(&problem)?;
+    Ok(Transmit {
+        served: a.precoders.served,
+        w_e: a.precoders.w_e,
+        gain: a.sensing_gain,
+        mse: Some(a.mse),
+    })
+}
+
+/// The allocator on its own frame (so the firmware's stack figures separate it from the
+/// problem's).
+#[inline(never)]
+fn allocator<T: Real>(
+    problem: &allocation::SlotProblem<T>,
+) -> Result<allocation::Allocation<T>, Error> {
+    allocation::allocate(problem)
+}
+
+#[inline(never)]
+fn stage_update<T: Real>(
+    onboard: &mut Onboard<T>,
+    own: &OwnState<T>,
+    echo: Option<&crate::tracking::Measurement<T>>,
+    w_e: &Steering<T>,
+) -> Result<UpdateReport<T>, Error> {
+    onboard.feed(own, echo, w_e)
 }
 
 #[cfg(test)]
