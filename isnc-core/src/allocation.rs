@@ -617,17 +617,14 @@ struct Factor<T: Real> {
 }
 
 impl<T: Real> Factor<T> {
-    fn new(unit: &[Steering<T>; K_MAX], k: usize, e: &Steering<T>, a: &Steering<T>) -> Self {
+    #[inline(never)]
+    fn build(&mut self, unit: &[Steering<T>; K_MAX], k: usize, e: &Steering<T>, a: &Steering<T>) {
         let zero = Complex::new(T::zero(), T::zero());
         let mut l = [[zero; K_MAX]; K_MAX];
-        let mut f = Self {
-            m: [[zero; K_MAX]; K_MAX],
-            x: [zero; K_MAX],
-            y: [zero; K_MAX],
-            a2: a.norm_squared(),
-            ae: dotc(a, e),
-            valid: 0,
-        };
+        let f = self;
+        f.a2 = dotc(a, a).re;
+        f.ae = dotc(a, e);
+        f.valid = 0;
         for r in 0..k.min(K_MAX) {
             let ur = &unit[r];
             // Row r of L: G_rc = sum_l L_rl conj(L_cl).
@@ -664,7 +661,6 @@ impl<T: Real> Factor<T> {
             }
             f.valid = r + 1;
         }
-        f
     }
 }
 
@@ -689,15 +685,17 @@ struct Prepared<T: Real> {
 }
 
 /// Validates the problem and prepares it.
-fn prepare<T: Real>(p: &SlotProblem<T>) -> Result<Prepared<T>, Error> {
-    let mse = p.checked_mse_model()?;
+#[inline(never)]
+fn prepare<T: Real>(p: &SlotProblem<T>, pre: &mut Prepared<T>) -> Result<(), Error> {
+    pre.mse = p.checked_mse_model()?;
     let params = &p.params;
-    let order = p.correlation_order();
+    pre.order = p.correlation_order();
     let users = params.users.min(K_MAX);
-    let mut unit = [Steering::zeros(); K_MAX];
-    let mut gain = [T::zero(); K_MAX];
-    for ((u, g), o) in unit.iter_mut().zip(gain.iter_mut()).zip(order.iter()) {
-        if let Some(h) = p.h.get(*o) {
+    for i in 0..K_MAX {
+        let (u, g) = (&mut pre.unit[i], &mut pre.gain[i]);
+        *u = Steering::zeros();
+        *g = T::zero();
+        if let Some(h) = p.h.get(pre.order[i]) {
             let n2 = dotc(h, h).re;
             if n2 > T::zero() {
                 *u = scaled(h, T::one() / n2.sqrt());
@@ -706,27 +704,57 @@ fn prepare<T: Real>(p: &SlotProblem<T>) -> Result<Prepared<T>, Error> {
         }
     }
     let hn = dotc(&p.h_be, &p.h_be).re.sqrt();
-    let e = scaled(&p.h_be, T::one() / hn);
+    pre.e = scaled(&p.h_be, T::one() / hn);
+    pre.factor.build(&pre.unit, users, &pre.e, &p.a_e);
     let sigma = p.sigma_h2.sqrt() / hn;
     let gamma = leakage_target(params);
     let gamma_core = gamma * (T::one() - T::lit(LEAKAGE_MARGIN));
     let me = T::lit(M_E as f64);
     let big_gamma = sinr_target(params);
-    Ok(Prepared {
-        mse,
-        order,
-        factor: Factor::new(&unit, users, &e, &p.a_e),
-        unit,
-        gain,
-        e,
-        sigma,
-        reach2: (T::one() + sigma) * (T::one() + sigma),
-        leak_limit: gamma_core * params.noise_eve / (me * hn * hn),
-        gamma_core,
-        sinr_design: big_gamma * (T::one() + T::lit(SINR_DESIGN_MARGIN)),
-        sinr_check: big_gamma * (T::one() + T::lit(SINR_CHECK_MARGIN)),
-        power: params.p_max * (T::one() - T::lit(POWER_MARGIN)),
-    })
+    pre.sigma = sigma;
+    pre.reach2 = (T::one() + sigma) * (T::one() + sigma);
+    pre.leak_limit = gamma_core * params.noise_eve / (me * hn * hn);
+    pre.gamma_core = gamma_core;
+    pre.sinr_design = big_gamma * (T::one() + T::lit(SINR_DESIGN_MARGIN));
+    pre.sinr_check = big_gamma * (T::one() + T::lit(SINR_CHECK_MARGIN));
+    pre.power = params.p_max * (T::one() - T::lit(POWER_MARGIN));
+    Ok(())
+}
+
+impl<T: Real> Prepared<T> {
+    /// Validates and prepares `p` (built in place: the firmware's stack is small).
+    fn new(p: &SlotProblem<T>) -> Result<Self, Error> {
+        let zero = Complex::new(T::zero(), T::zero());
+        let mut pre = Self {
+            mse: MseModel {
+                tr0: T::zero(),
+                rank: 0,
+                b: [[T::zero(); 6]; 6],
+                s: [[T::zero(); 6]; 6],
+            },
+            order: [0; K_MAX],
+            unit: [Steering::zeros(); K_MAX],
+            gain: [T::zero(); K_MAX],
+            e: Steering::zeros(),
+            factor: Factor {
+                m: [[zero; K_MAX]; K_MAX],
+                x: [zero; K_MAX],
+                y: [zero; K_MAX],
+                a2: T::zero(),
+                ae: zero,
+                valid: 0,
+            },
+            sigma: T::zero(),
+            reach2: T::zero(),
+            leak_limit: T::zero(),
+            gamma_core: T::zero(),
+            sinr_design: T::zero(),
+            sinr_check: T::zero(),
+            power: T::zero(),
+        };
+        prepare(p, &mut pre)?;
+        Ok(pre)
+    }
 }
 
 /// One schedule's zero-forcing design in the Gram domain: user i gets the beam
@@ -883,9 +911,9 @@ impl<T: Real> Schedule<T> {
         (best < leak).then(|| (coef(s), best))
     }
 
-    /// The beams as vectors: c_i = U G^{-1} e_i with G^{-1} = M^H M over the prefix,
-    /// v = a - U G^{-1} U^H a (G^{-1} U^H a = M^H y).
-    fn beams(&self, pre: &Prepared<T>, a: &Steering<T>, p_e: T) -> Option<Precoders<T>> {
+    /// The beams as vectors into `out`: c_i = U G^{-1} e_i with G^{-1} = M^H M over the prefix,
+    /// v = a - U G^{-1} U^H a (G^{-1} U^H a = M^H y). `false` if v vanished.
+    fn beams(&self, pre: &Prepared<T>, a: &Steering<T>, p_e: T, out: &mut Precoders<T>) -> bool {
         let f = &pre.factor;
         let k = self.k;
         let zero = Complex::new(T::zero(), T::zero());
@@ -897,31 +925,30 @@ impl<T: Real> Schedule<T> {
             }
             axpy(&mut v, &pre.unit[j], -t);
         }
-        let vn = v.norm();
+        let vn = dotc(&v, &v).re.sqrt();
         if !(vn > zero.re) {
-            return None;
+            return false;
         }
-        let v_hat = v.unscale(vn);
-        let mut precoders = Precoders::jam_only(&v_hat, p_e);
+        let v_hat = scaled(&v, T::one() / vn);
+        *out = Precoders::jam_only(&v_hat, p_e);
         for i in 0..k {
+            let user = pre.order[i];
+            let (Some(s), Some(w)) = (out.served.get_mut(user), out.w.get_mut(user)) else {
+                return false;
+            };
+            *s = true;
+            *w = v_hat * self.mask[i];
             let scale = (self.p[i] / self.c2[i]).sqrt();
-            let mut w = v_hat * self.mask[i];
             for j in 0..k {
                 // (G^{-1})_ji = sum_{l >= max(i, j)} conj(M_lj) M_li.
                 let mut g = zero;
                 for l in i.max(j)..k {
                     g += f.m[l][j].conj() * f.m[l][i];
                 }
-                axpy(&mut w, &pre.unit[j], g * Complex::new(scale, zero.re));
-            }
-            let user = pre.order[i];
-            if let (Some(s), Some(x)) = (precoders.served.get_mut(user), precoders.w.get_mut(user))
-            {
-                *s = true;
-                *x = w;
+                axpy(w, &pre.unit[j], g * Complex::new(scale, zero.re));
             }
         }
-        Some(precoders)
+        true
     }
 }
 
@@ -952,12 +979,6 @@ fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> T {
     } else {
         x2
     }
-}
-
-/// A valid design for one schedule.
-struct Design<T: Real> {
-    precoders: Precoders<T>,
-    sensing_gain: T,
 }
 
 /// The acceptance test on the vectors (what the exact verifier checks, with margins): every
@@ -992,45 +1013,86 @@ fn accept<T: Real>(pre: &Prepared<T>, k: usize, precoders: &Precoders<T>) -> boo
 /// The robust zero-forcing schedule of the first `k >= 1` users in the Gram domain, or `None`:
 /// zero forcing with the AN in the users' null space ([`Schedule::new`]) and robust masking
 /// ([`Schedule::make_robust`]). Returns the schedule and its AN power.
+#[inline(never)]
 fn robust_schedule<T: Real>(pre: &Prepared<T>, k: usize) -> Option<(Schedule<T>, T)> {
     let mut s = Schedule::new(pre, k)?;
     let p_e = s.make_robust(pre)?;
     Some((s, p_e))
 }
 
-/// The beams of a robust schedule as vectors, if they pass the acceptance test on the vectors
-/// ([`accept`]): the Gram-domain design is exact in exact arithmetic, the test catches rounding.
+impl<T: Real> Allocation<T> {
+    /// Nobody served, no power: the slot an allocation is built into.
+    fn empty(order: [usize; K_MAX]) -> Self {
+        Self {
+            precoders: Precoders::jam_only(&Steering::zeros(), T::zero()),
+            served: 0,
+            objective: T::zero(),
+            mse: T::zero(),
+            sensing_gain: T::zero(),
+            order,
+        }
+    }
+
+    /// Completes an allocation of `k` users whose precoders are set: sensing gain, tracking MSE
+    /// and objective.
+    fn complete(&mut self, problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Result<(), Error> {
+        let g = dotc(&problem.a_e, &self.precoders.w_e).norm_sqr();
+        self.served = k;
+        self.sensing_gain = g;
+        self.mse = pre.mse.mse(g)?;
+        self.objective = objective(&problem.params, k, self.mse);
+        Ok(())
+    }
+}
+
+/// The beams of a robust schedule as vectors into `out`, if they pass the acceptance test on
+/// the vectors ([`accept`]): the Gram-domain design is exact in exact arithmetic, the test
+/// catches rounding. `Ok(false)` if they fail.
+#[inline(never)]
 fn materialize<T: Real>(
     problem: &SlotProblem<T>,
     pre: &Prepared<T>,
     (s, p_e): &(Schedule<T>, T),
-) -> Option<Design<T>> {
-    let a = &problem.a_e;
-    let precoders = s.beams(pre, a, *p_e)?;
-    if !accept(pre, s.k, &precoders) {
-        return None;
+    out: &mut Allocation<T>,
+) -> Result<bool, Error> {
+    if !s.beams(pre, &problem.a_e, *p_e, &mut out.precoders) || !accept(pre, s.k, &out.precoders)
+    {
+        return Ok(false);
     }
-    let sensing_gain = dotc(a, &precoders.w_e).norm_sqr();
-    Some(Design {
-        precoders,
-        sensing_gain,
-    })
+    out.complete(problem, pre, s.k)?;
+    Ok(true)
 }
 
-/// The design for the schedule of the first `k` users in correlation order, or `None` if it
-/// finds no allocation that passes its own (conservative) checks ([`robust_schedule`], then
-/// [`materialize`]); k = 0 is all power as AN toward the predicted E-UAV.
-fn design<T: Real>(problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Option<Design<T>> {
-    if k == 0 {
-        let a = &problem.a_e;
-        let precoders = Precoders::jam_only(a, pre.power);
-        let g = dotc(a, &precoders.w_e).norm_sqr();
-        return Some(Design {
-            precoders,
-            sensing_gain: g,
-        });
+/// All power as AN toward the predicted E-UAV, nobody served (K~ = 0, always valid).
+fn jam_only<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
+    out.precoders = Precoders::jam_only(&problem.a_e, pre.power);
+    out.complete(problem, pre, 0)
+}
+
+/// The design for the schedule of the first `k` users in correlation order into `out`, or
+/// `Ok(false)` if it finds no allocation that passes its own (conservative) checks
+/// ([`robust_schedule`], then [`materialize`]).
+fn design<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    k: usize,
+    out: &mut Allocation<T>,
+) -> Result<bool, Error> {
+    if k > problem.params.users.min(K_MAX) {
+        return Ok(false);
     }
-    materialize(problem, pre, &robust_schedule(pre, k)?)
+    if k == 0 {
+        jam_only(problem, pre, out)?;
+        return Ok(true);
+    }
+    match robust_schedule(pre, k) {
+        Some(s) => materialize(problem, pre, &s, out),
+        None => Ok(false),
+    }
 }
 
 /// The design for the schedule of the first `k_tilde` users in correlation order (k_tilde = 0:
@@ -1041,39 +1103,9 @@ pub fn allocate_schedule<T: Real>(
     problem: &SlotProblem<T>,
     k_tilde: usize,
 ) -> Result<Option<Allocation<T>>, Error> {
-    let pre = prepare(problem)?;
-    finish(problem, &pre, k_tilde)
-}
-
-fn finish<T: Real>(
-    problem: &SlotProblem<T>,
-    pre: &Prepared<T>,
-    k: usize,
-) -> Result<Option<Allocation<T>>, Error> {
-    if k > problem.params.users.min(K_MAX) {
-        return Ok(None);
-    }
-    design(problem, pre, k)
-        .map(|d| complete(problem, pre, k, d))
-        .transpose()
-}
-
-/// The allocation of a valid design for `k` users: its tracking MSE and objective.
-fn complete<T: Real>(
-    problem: &SlotProblem<T>,
-    pre: &Prepared<T>,
-    k: usize,
-    d: Design<T>,
-) -> Result<Allocation<T>, Error> {
-    let mse = pre.mse.mse(d.sensing_gain)?;
-    Ok(Allocation {
-        precoders: d.precoders,
-        served: k,
-        objective: objective(&problem.params, k, mse),
-        mse,
-        sensing_gain: d.sensing_gain,
-        order: pre.order,
-    })
+    let pre = Prepared::new(problem)?;
+    let mut out = Allocation::empty(pre.order);
+    Ok(design(problem, &pre, k_tilde, &mut out)?.then_some(out))
 }
 
 /// The on-board allocation of one slot: the argmax of Obj(K~) over the candidate schedules
@@ -1087,40 +1119,57 @@ fn complete<T: Real>(
 /// up to K_p is designed and compared. K~ = 0 (all power as AN) is always valid, so an
 /// allocation always exists for valid inputs.
 pub fn allocate<T: Real>(problem: &SlotProblem<T>) -> Result<Allocation<T>, Error> {
-    let pre = prepare(problem)?;
+    let pre = Prepared::new(problem)?;
     let users = problem.params.users.min(K_MAX);
     let k_p = (1..=users)
         .take_while(|k| Schedule::new(&pre, *k).is_some())
         .last()
         .unwrap_or(0);
-    let none = Error::InvalidParameter {
-        field: "params",
-        reason: "no schedule admits an allocation",
-    };
+    let mut out = Allocation::empty(pre.order);
     if problem.params.omega > T::zero() {
-        let mut best: Option<Allocation<T>> = None;
-        for k in 0..=k_p {
-            if let Some(a) = finish(problem, &pre, k)? {
-                if best.is_none_or(|b| a.objective >= b.objective) {
-                    best = Some(a);
-                }
-            }
-        }
-        return best.ok_or(none);
+        best_objective(problem, &pre, k_p, &mut out)?;
+    } else {
+        largest_valid(problem, &pre, k_p, &mut out)?;
     }
-    // The search runs in the Gram domain; only the winner's beams are built and tested as
-    // vectors (if rounding fails them, the next smaller schedule is tried).
+    Ok(out)
+}
+
+/// omega > 0: the argmax of Obj(K~) over every schedule up to `k_p`.
+#[inline(never)]
+fn best_objective<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    k_p: usize,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
+    jam_only(problem, pre, out)?;
+    let mut candidate = Allocation::empty(pre.order);
+    for k in 1..=k_p {
+        if design(problem, pre, k, &mut candidate)? && candidate.objective >= out.objective {
+            *out = candidate;
+        }
+    }
+    Ok(())
+}
+
+/// omega = 0: the largest valid schedule up to `k_p`. The search runs in the Gram domain; only
+/// the winner's beams are built and tested as vectors (if rounding fails them, the next smaller
+/// schedule is tried).
+#[inline(never)]
+fn largest_valid<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    k_p: usize,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
     let mut hi = k_p + 1;
-    loop {
-        let Some((k, s)) = largest_robust(&pre, hi) else {
-            let d = design(problem, &pre, 0).ok_or(none)?;
-            return complete(problem, &pre, 0, d);
-        };
-        if let Some(d) = materialize(problem, &pre, &s) {
-            return complete(problem, &pre, k, d);
+    while let Some((k, s)) = largest_robust(pre, hi) {
+        if materialize(problem, pre, &s, out)? {
+            return Ok(());
         }
         hi = k;
     }
+    jam_only(problem, pre, out)
 }
 
 /// The largest K~ in 1..hi with a robust schedule: hi - 1 first, then bisection (see

@@ -79,7 +79,6 @@ use crate::params::Params;
 use crate::state::{position, OwnState};
 use crate::tracking::Tracker;
 use crate::{finite, Error, Real, L_MAX};
-use core::cmp::Ordering;
 use nalgebra::Vector3;
 
 /// Penalty kinks per axis: two C3 bounds and at most one C4 bound per look-ahead step.
@@ -364,8 +363,15 @@ impl<T: Real> Axis<T> {
     }
 
     fn finish(&mut self) {
-        self.kinks
-            .sort_unstable_by(|a, b| a.at.partial_cmp(&b.at).unwrap_or(Ordering::Equal));
+        // Insertion sort: at most KINKS entries, and core's sort would add ~4 KiB of flash.
+        let kinks = self.kinks.as_mut_slice();
+        for i in 1..kinks.len() {
+            let mut j = i;
+            while j > 0 && kinks[j].at < kinks[j - 1].at {
+                kinks.swap(j - 1, j);
+                j -= 1;
+            }
+        }
         self.slope0 = T::zero();
         for k in self.kinks.iter().filter(|k| k.lower) {
             self.slope0 -= k.weight;
