@@ -19,7 +19,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// Bump when a change of the code changes results: invalidates every cached run.
-pub const RESULTS_VERSION: u32 = 2;
+pub const RESULTS_VERSION: u32 = 3;
 
 /// The lambdas of the paper's figures.
 pub const LAMBDAS: [f64; 4] = [0.95, 0.5, 0.1, -0.95];

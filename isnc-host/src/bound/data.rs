@@ -36,6 +36,8 @@ pub enum Stream {
     Coverage = 2,
     /// Network initialization and minibatch shuffling.
     Training = 3,
+    /// Extra inputs (no labels) of the int8 activation calibration.
+    Calibration = 4,
 }
 
 /// The ChaCha8 generator of item `index` in `stream` under `seed`.
@@ -130,6 +132,47 @@ fn draw_inputs(domain: &Domain, r: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f6
     let q_e = domain.uniform_point(r);
     let variances = Vector3::from_fn(|_, _| r.gen_range(0.0..domain.var_max));
     (variances, q_e, q_b)
+}
+
+/// Inputs (variances, q_e, q_b) 0..count of `stream` that stress the domain's boundary, for the
+/// int8 activation calibration (a ReLU network's largest activations lie at the edges of its
+/// input domain, which uniform draws rarely reach): each variance is 0, var_max or uniform (1/3
+/// each), each coordinate of either UAV is on a face of the box with probability 1/4, and in half
+/// of the draws the E-UAV is within a log-uniform 1..100 m of the I-UAV per axis.
+pub fn boundary_inputs(
+    domain: &Domain,
+    seed: u64,
+    stream: Stream,
+    count: usize,
+) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+    (0..count as u64)
+        .map(|i| {
+            let r = &mut rng(seed, stream, i);
+            let variances = Vector3::from_fn(|_, _| match r.gen_range(0..3) {
+                0 => 0.0,
+                1 => domain.var_max,
+                _ => r.gen_range(0.0..domain.var_max),
+            });
+            let point = |r: &mut ChaCha8Rng| {
+                Vector3::from_fn(|k, _| match r.gen_range(0..8) {
+                    0 => domain.q_min[k],
+                    1 => domain.q_max[k],
+                    _ => r.gen_range(domain.q_min[k]..domain.q_max[k]),
+                })
+            };
+            let q_b = point(r);
+            let q_e = if r.gen_bool(0.5) {
+                point(r)
+            } else {
+                Vector3::from_fn(|k, _| {
+                    let reach = 10f64.powf(r.gen_range(0.0..2.0));
+                    let x = q_b[k] + r.gen_range(-reach..reach);
+                    x.clamp(domain.q_min[k], domain.q_max[k])
+                })
+            };
+            (variances, q_e, q_b)
+        })
+        .collect()
 }
 
 /// The inputs (variances, q_e, q_b) of episodes 0..count of `stream`, without their labels (the

@@ -59,9 +59,10 @@ pub fn rust_source(model: &FloatModel, net: &QuantizedNet) -> String {
     );
     let _ = writeln!(
         s,
-        "//! activation noise {} int8 steps (the `isnc train` options that reproduce it).",
-        t.activation_noise
+        "//! activation noise {} int8 steps, quantization-aware fine-tuning {} epochs at lr {}, mu {}",
+        t.activation_noise, t.qat_epochs, t.qat_learning_rate, t.qat_consistency
     );
+    s.push_str("//! (the `isnc train` options that reproduce it).\n");
     let _ = writeln!(
         s,
         "//! Target: ln(label / reference), reference {:?}, standardized (mean {:?}, std {:?}).",

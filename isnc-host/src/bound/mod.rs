@@ -77,9 +77,10 @@ mod tests {
             );
             (q / f - 1.0).abs()
         };
-        // Hand-picked queries: near and far, small and large variances, box edges. PTQ int8 is
-        // within 1.4 % of float on average and 10 % at worst on the held-out set (`isnc check
-        // bound`); a broken int8 path (scales, zero point, requantization) is off by factors.
+        // Hand-picked queries: near and far, small and large variances, box edges. The int8
+        // network is within 0.9 % of float on average and 5.7 % at worst on the held-out set
+        // (`isnc check bound`); a broken int8 path (scales, zero point, requantization) is off by
+        // factors.
         let cases = [
             ([0.5, 0.5, 0.5], [100.0, 100.0, 50.0], [400.0, 400.0, 100.0]),
             ([9.0, 1.0, 5.0], [250.0, 260.0, 70.0], [240.0, 230.0, 90.0]),
@@ -94,7 +95,7 @@ mod tests {
         ];
         for (v, qe, qb) in cases {
             let d = dev(v, qe, qb);
-            assert!(d < 0.15, "{v:?} {qe:?} {qb:?}: int8 vs float {d}");
+            assert!(d < 0.08, "{v:?} {qe:?} {qb:?}: int8 vs float {d}");
         }
         // 500 fixed pseudo-random queries of the training domain (their own seed).
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
@@ -109,7 +110,7 @@ mod tests {
         let mean = devs.iter().sum::<f64>() / devs.len() as f64;
         let max = devs.iter().fold(0.0f64, |a, b| a.max(*b));
         eprintln!("int8 vs float on 500 queries: mean {mean:.4}, max {max:.4}");
-        assert!(mean < 0.025 && max < 0.2, "mean {mean}, max {max}");
+        assert!(mean < 0.015 && max < 0.08, "mean {mean}, max {max}");
     }
 
     fn tiny(seed: u64, activation_noise: f64) -> FloatModel {
@@ -127,6 +128,9 @@ mod tests {
             learning_rate: 1e-3,
             weight_decay: 0.0,
             activation_noise,
+            qat_epochs: 2,
+            qat_learning_rate: 1e-4,
+            qat_consistency: 10.0,
         };
         let record = TrainingRecord {
             seed,
@@ -137,12 +141,17 @@ mod tests {
             learning_rate: 0.0,
             weight_decay: 0.0,
             activation_noise: 0.0,
+            qat_epochs: 0,
+            qat_learning_rate: 0.0,
+            qat_consistency: 0.0,
             final_train_loss: 0.0,
             final_heldout_loss: 0.0,
         };
+        let calibration = quantize::calibration_inputs(&norm, seed, 120).unwrap();
         train(
             &train_set,
             &held_set,
+            &calibration,
             &norm,
             &config,
             record,

@@ -89,6 +89,15 @@ pub struct TrainingRecord {
     pub weight_decay: f64,
     /// Quantization-noise injection during training, in int8 steps (0: off).
     pub activation_noise: f64,
+    /// Quantization-aware fine-tuning epochs after the float epochs (0: none).
+    #[serde(default)]
+    pub qat_epochs: usize,
+    /// Adam's initial learning rate of the fine-tuning.
+    #[serde(default)]
+    pub qat_learning_rate: f64,
+    /// Weight of the fine-tuning's int8-vs-float consistency term.
+    #[serde(default)]
+    pub qat_consistency: f64,
     /// Mean training loss of the last epoch (on t).
     pub final_train_loss: f64,
     /// Loss on the held-out set after the last epoch (on t).

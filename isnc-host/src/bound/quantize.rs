@@ -3,7 +3,7 @@
 //! * Inputs: z in \[-1, 1\] as int16 round(32767 z), s_0 = 1/32767 (see `isnc_core::bound`).
 //! * Activations: int8 codes q = round(a / s) - 128 (zero point -128: a ReLU output uses all 256
 //!   codes), one calibrated scale per hidden neuron, s_l\[i\] = a_max\[l\]\[i\] / 255 with a_max the
-//!   largest ReLU output over the training inputs (stored in the float model); a dead neuron (a_max
+//!   largest ReLU output over the calibration set (stored in the float model); a dead neuron (a_max
 //!   = 0) or a tiny one (below 1e-3 of its layer's largest) takes the layer's largest / 1000.
 //! * Weights: the input scales are folded in, W'\[o\]\[i\] = W\[o\]\[i\] s_in\[i\] (the code-space weights
 //!   acting on c_i = q_i + 128, or on the int16 input code), then int8 per output channel with
@@ -12,7 +12,9 @@
 //!   over the not yet rounded inputs j > i along the upper Cholesky factor of H^-1, H = E\[c c^T\]
 //!   over the calibration set (+1 % damping), which minimizes E|(W' - s_w W_q) c|^2 far better than
 //!   nearest rounding. The calibration inputs c are those the int8 layer actually sees (the
-//!   quantized upstream layers).
+//!   quantized upstream layers). A model fine-tuned by quantization-aware training has its
+//!   weights on this grid already ([`snap_to_grid`]): every rounding error is then ~0 and GPTQ
+//!   returns the nearest codes.
 //! * Biases in accumulator units, with bias correction: b_eff\[o\] = b\[o\] + E\[W a_float - s_w W_q c\]
 //!   (the float layer's output minus the int8 one, averaged over the calibration set), then b_q\[o\]
 //!   = round(b_eff\[o\] / s_w\[o\]) + 128 sum_i W_q\[o\]\[i\] (the zero point of activation inputs).
@@ -20,11 +22,12 @@
 //! * Requantization: m\[o\] = s_w\[o\] / s_out\[o\] as mult 2^-shift, mult in [2^30, 2^31).
 //! * Output: ln ratio = mean + std s_w (w_q . c + b_q).
 //!
-//! The calibration set is the float model's training inputs, regenerated from its seed (inputs
-//! only, no labels: [`super::data::inputs`]), so the mapping is a pure function of the model file
-//! and the committed weights can be checked against the committed float model.
+//! The calibration set ([`calibration_inputs`]) is the float model's training inputs and
+//! [`CALIBRATION_EXTRA`] more inputs of the domain, regenerated from its seed (inputs only, no
+//! labels: [`super::data::inputs`]), so the mapping is a pure function of the model file and the
+//! committed weights can be checked against the committed float model.
 
-use super::data::{inputs, Domain, Stream};
+use super::data::{boundary_inputs, inputs, Domain, Stream};
 use super::model::{Dense, FloatModel};
 use crate::error::{Error, Result};
 use isnc_core::bound::{
@@ -83,7 +86,7 @@ fn bias(b: f64) -> Result<i32> {
 }
 
 /// Per-neuron activation scales a_max / 255 (see the module docs for dead and tiny neurons).
-fn activation_scales(a_max: &[f32]) -> Vec<f64> {
+pub fn activation_scales(a_max: &[f32]) -> Vec<f64> {
     let top = max_abs(a_max.iter().map(|a| f64::from(*a)));
     let floor = if top > 0.0 { top * 1e-3 } else { 1.0 };
     a_max
@@ -200,14 +203,22 @@ fn hidden<const I: usize, const O: usize>(
     Ok(layer)
 }
 
-/// The float model's training inputs, normalized: the calibration set.
-pub fn calibration_set(model: &FloatModel) -> Result<Vec<[f64; INPUTS]>> {
-    let norm = Normalization {
-        offset: model.offset,
-        scale: model.scale,
-    };
+/// Extra calibration inputs beyond the training inputs ([`super::data::boundary_inputs`]): the
+/// activation maxima over the 10 000 uniform training inputs alone are exceeded on held-out
+/// inputs, and a clipped activation is a large error (measured: with int16 activations the
+/// held-out int8-vs-float maximum was 7.5 %, all of it clipping; with these extra inputs 0.02 %).
+pub const CALIBRATION_EXTRA: usize = 50_000;
+
+/// The calibration set of a model trained on `episodes` episodes from `seed` in the domain of
+/// `norm`: the normalized training inputs and [`CALIBRATION_EXTRA`] more inputs of the domain
+/// stressing the domain's boundary (their own stream, inputs only).
+pub fn calibration_inputs(
+    norm: &Normalization,
+    seed: u64,
+    episodes: usize,
+) -> Result<Vec<[f64; INPUTS]>> {
     let corner = |sign: f32| {
-        Vector3::from_fn(|i, _| f64::from(model.offset[3 + i] + sign * model.scale[3 + i]))
+        Vector3::from_fn(|i, _| f64::from(norm.offset[3 + i] + sign * norm.scale[3 + i]))
     };
     let domain = Domain {
         q_min: corner(-1.0),
@@ -215,11 +226,56 @@ pub fn calibration_set(model: &FloatModel) -> Result<Vec<[f64; INPUTS]>> {
         var_max: f64::from(norm.var_max()),
         beta0: 1.0, // no channel is evaluated
     };
-    let t = &model.training;
-    inputs(&domain, t.seed, Stream::Train, t.episodes)
+    inputs(&domain, seed, Stream::Train, episodes)
         .iter()
-        .map(|(v, qe, qb)| Ok(features(&norm, qe, v, qb)?.z))
+        .chain(boundary_inputs(&domain, seed, Stream::Calibration, CALIBRATION_EXTRA).iter())
+        .map(|(v, qe, qb)| Ok(features(norm, qe, v, qb)?.z))
         .collect()
+}
+
+/// The calibration set of `model` ([`calibration_inputs`] of its seed and training episodes).
+pub fn calibration_set(model: &FloatModel) -> Result<Vec<[f64; INPUTS]>> {
+    let norm = Normalization {
+        offset: model.offset,
+        scale: model.scale,
+    };
+    calibration_inputs(&norm, model.training.seed, model.training.episodes)
+}
+
+/// `model` with its weights and biases moved onto the int8 grid of the export (nearest rounding),
+/// layer by layer: W~ = round(W' / s_w) s_w diag(s_in)^-1 with W' = W diag(s_in), s_w = max |W'| /
+/// 127 per output and s_in the activation scales of the layer's input calibrated on `zs` with the
+/// layers before already on their grid; b~ = round(b / s_w) s_w. The result is an ordinary float
+/// model whose int8 export represents its weights exactly (up to f32 rounding): int8 and float
+/// then differ only by the activation rounding. Quantization-aware fine-tuning trains toward it.
+pub fn snap_to_grid(model: &FloatModel, zs: &[[f64; INPUTS]]) -> Result<FloatModel> {
+    let mut m = model.clone();
+    for l in 0..4 {
+        let s_in = match l {
+            0 => vec![1.0; INPUTS],
+            _ => activation_scales(&m.calibrate(zs)[l - 1]),
+        };
+        let d = &mut m.layers[l];
+        for (row, b) in d.weights.iter_mut().zip(d.bias.iter_mut()) {
+            let wp: Vec<f64> = row
+                .iter()
+                .zip(&s_in)
+                .map(|(w, s)| f64::from(*w) * s)
+                .collect();
+            let top = max_abs(wp.iter().copied());
+            let s_w = if top > 0.0 {
+                top / f64::from(QMAX)
+            } else {
+                1.0
+            };
+            for ((w, p), s) in row.iter_mut().zip(&wp).zip(&s_in) {
+                *w = ((p / s_w).round() * s_w / s) as f32;
+            }
+            *b = ((f64::from(*b) / s_w).round() * s_w) as f32;
+        }
+    }
+    m.activation_max = m.calibrate(zs);
+    Ok(m)
 }
 
 /// The int8 network of `model`, calibrated on its training inputs ([`calibration_set`]).

@@ -7,13 +7,32 @@
 //! 1/sqrt(fan_in)) for weights and biases) and the minibatch order come from seeded ChaCha8
 //! streams; candle's CPU kernels are deterministic for a fixed thread count. Learning rate: cosine
 //! decay from `learning_rate` at the first epoch to 1 % of it at the last.
+//!
+//! **Quantization-aware fine-tuning** (`qat_epochs` > 0, the default) continues from the float
+//! weights with the int8 network of `super::quantize` in float arithmetic: weights fake-quantized
+//! per output channel (the input scales folded in), hidden activations on their per-neuron grid of
+//! 255 steps, the scales recalibrated on the calibration set before every epoch, gradients by the
+//! straight-through estimator x + (fq(x) - x) detached. The loss is
+//!
+//! ```text
+//! L = 1/2 |t~_float - t|^2 + mu 1/2 |t~_int8 - t~_float|^2,
+//! ```
+//!
+//! t~_float the exported float model (grid weights, float activations), t~_int8 the int8 network:
+//! the paper's loss on the float model plus a consistency term that teaches the network to be
+//! insensitive to its own activation rounding. At the end the weights are moved onto the grid
+//! (`super::quantize::snap_to_grid`): the exported float model is the network the fine-tuning
+//! trained, and its int8 export holds the same weights.
 
 use super::data::{self, Episode, Stream};
 use super::model::{Dense, FloatModel, Target, TrainingRecord, WIDTHS};
+use super::quantize::{activation_scales, snap_to_grid};
 use crate::error::{Error, Result};
 use candle_core::{Device, Tensor, Var};
 use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
-use isnc_core::bound::{features, reference_value, Normalization, ACT_LEVELS, INPUTS};
+use isnc_core::bound::{
+    features, quantize_input, reference_value, Normalization, ACT_LEVELS, INPUTS, INPUT_QMAX, QMAX,
+};
 use isnc_core::params::Params;
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -34,6 +53,12 @@ pub struct TrainConfig {
     /// Quantization-noise injection: hidden activations get this many int8 rounding steps of
     /// uniform noise during training (0: off).
     pub activation_noise: f64,
+    /// Quantization-aware fine-tuning epochs after the float epochs (0: off), see [`train`].
+    pub qat_epochs: usize,
+    /// Adam's initial learning rate of the fine-tuning (cosine-decayed like the float phase).
+    pub qat_learning_rate: f64,
+    /// Weight mu of the fine-tuning's consistency term (see [`train`]).
+    pub qat_consistency: f64,
 }
 
 impl Default for TrainConfig {
@@ -45,6 +70,9 @@ impl Default for TrainConfig {
             learning_rate: 2e-3,
             weight_decay: 0.0,
             activation_noise: 0.0,
+            qat_epochs: 40,
+            qat_learning_rate: 2e-4,
+            qat_consistency: 10.0,
         }
     }
 }
@@ -180,6 +208,87 @@ impl Net {
         Ok(h)
     }
 
+    /// The fake-quantized weights and bias of layer `l` for the input scales `s_in` (1 x fan_in;
+    /// `None` for the int16 network input, one common scale that per-channel quantization does
+    /// not see): `super::quantize` with nearest rounding, W' = W diag(s_in), s_w = max |W'| / 127
+    /// per output, W~ = round(W' / s_w) s_w diag(s_in)^-1, b~ = round(b / s_w) s_w, with the
+    /// straight-through estimator (the value of W~, the gradient of W).
+    fn fake_quant_layer(
+        &self,
+        l: usize,
+        s_in: Option<&Tensor>,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        let (w, b) = (self.layers[l].0.as_tensor(), self.layers[l].1.as_tensor());
+        let ones = Tensor::ones((1, WIDTHS[l]), w.dtype(), w.device())?;
+        let s_in = s_in.unwrap_or(&ones);
+        let wp = w.broadcast_mul(s_in)?;
+        let s_w = (wp.abs()?.max_keepdim(1)? / f64::from(QMAX))?
+            .clamp(1e-30f32, f32::MAX)?
+            .detach();
+        let codes = wp
+            .broadcast_div(&s_w)?
+            .round()?
+            .clamp(-(QMAX as f32), QMAX as f32)?;
+        let wq = straight_through(w, &codes.broadcast_mul(&s_w)?.broadcast_div(s_in)?)?;
+        let s_w = s_w.flatten_all()?;
+        let bq = straight_through(b, &((b / &s_w)?.round()? * &s_w)?)?;
+        Ok((wq, bq))
+    }
+
+    /// The forward pass with fake-quantized weights (see [`Net::fake_quant_layer`]); with
+    /// `quantize_activations` also the hidden activations on their int8 grid,
+    /// s_l clamp(round(a / s_l), 0, 255): the int8 network in float arithmetic. Without, it is the
+    /// float model that is exported. `act_scales[l]` (1 x width) are the per-neuron activation
+    /// scales of hidden layer l.
+    fn forward_fake_quant(
+        &self,
+        x: &Tensor,
+        act_scales: &[Tensor],
+        quantize_activations: bool,
+    ) -> candle_core::Result<Tensor> {
+        let mut h = x.clone();
+        for l in 0..4 {
+            let (wq, bq) = self.fake_quant_layer(l, l.checked_sub(1).map(|k| &act_scales[k]))?;
+            h = h.matmul(&wq.t()?)?.broadcast_add(&bq)?;
+            if l < 3 {
+                let a = h.relu()?;
+                h = if quantize_activations {
+                    let s = &act_scales[l];
+                    let q = a
+                        .broadcast_div(s)?
+                        .round()?
+                        .clamp(0f32, ACT_LEVELS as f32)?
+                        .broadcast_mul(s)?;
+                    straight_through(&a, &q)?
+                } else {
+                    a
+                };
+            }
+        }
+        Ok(h)
+    }
+
+    /// The int8 activation scales of the export, `super::quantize::activation_scales` of the
+    /// largest ReLU output of each hidden neuron over the calibration inputs `x`, layer by layer
+    /// with the fake-quantized weights (each layer's weight grid depends on the scales of its
+    /// input), as 1 x width tensors.
+    fn activation_scales(&self, x: &Tensor) -> candle_core::Result<Vec<Tensor>> {
+        let mut h = x.clone();
+        let mut scales: Vec<Tensor> = Vec::with_capacity(3);
+        for l in 0..3 {
+            let (wq, bq) = self.fake_quant_layer(l, l.checked_sub(1).map(|k| &scales[k]))?;
+            h = h.matmul(&wq.t()?)?.broadcast_add(&bq)?.relu()?.detach();
+            let a_max = h.max_keepdim(0)?.flatten_all()?.to_vec1::<f32>()?;
+            let s: Vec<f32> = activation_scales(&a_max)
+                .into_iter()
+                .map(|s| s as f32)
+                .collect();
+            let len = s.len();
+            scales.push(Tensor::from_vec(s, (1, len), x.device())?);
+        }
+        Ok(scales)
+    }
+
     fn dense(&self) -> candle_core::Result<Vec<Dense>> {
         self.layers
             .iter()
@@ -191,6 +300,11 @@ impl Net {
             })
             .collect()
     }
+}
+
+/// x + (q - x) detached: the value of `q`, the gradient of `x`.
+fn straight_through(x: &Tensor, q: &Tensor) -> candle_core::Result<Tensor> {
+    x + (q - x)?.detach()
 }
 
 /// 1/2 mean |t~ - t|^2 (the paper's loss, averaged over the batch).
@@ -216,12 +330,33 @@ fn tensors(
     ))
 }
 
+/// The learning-rate factor of `epoch` of `epochs`: cosine from 1 to 0.01.
+fn cosine(epoch: usize, epochs: usize) -> f64 {
+    let frac = if epochs > 1 {
+        epoch as f64 / (epochs - 1) as f64
+    } else {
+        0.0
+    };
+    0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos())
+}
+
+/// The float model's loss on the held-out set (NaN without one).
+fn heldout_loss(net: &Net, xh: &Tensor, th: &Tensor, empty: bool) -> Result<f64> {
+    if empty {
+        return Ok(f64::NAN);
+    }
+    let out = net.forward(xh).map_err(candle)?;
+    let l = loss(&out, th).map_err(candle)?;
+    Ok(f64::from(l.to_scalar::<f32>().map_err(candle)?))
+}
+
 /// Trains on `train`, reports the loss on `heldout` per epoch (`progress(epoch, loss)` after each),
 /// and returns the calibrated float model. `record` fills the model's training record (its losses
 /// are overwritten with the final ones).
 pub fn train(
     train: &Dataset,
     heldout: &Dataset,
+    calibration: &[[f64; INPUTS]],
     norm: &Normalization,
     config: &TrainConfig,
     mut record: TrainingRecord,
@@ -260,13 +395,7 @@ pub fn train(
     let mut order: Vec<u32> = (0..train.len() as u32).collect();
     let mut curve = Vec::with_capacity(config.epochs);
     for epoch in 0..config.epochs {
-        let progress_frac = if config.epochs > 1 {
-            epoch as f64 / (config.epochs - 1) as f64
-        } else {
-            0.0
-        };
-        let cosine = 0.5 * (1.0 + (std::f64::consts::PI * progress_frac).cos());
-        opt.set_learning_rate(config.learning_rate * (0.01 + 0.99 * cosine));
+        opt.set_learning_rate(config.learning_rate * cosine(epoch, config.epochs));
         order.shuffle(&mut rng);
         let mut sum = 0.0;
         for chunk in order.chunks(config.batch) {
@@ -280,23 +409,72 @@ pub fn train(
             opt.backward_step(&l).map_err(candle)?;
             sum += f64::from(l.to_scalar::<f32>().map_err(candle)?) * chunk.len() as f64;
         }
-        let heldout_loss = if heldout.is_empty() {
-            f64::NAN
-        } else {
-            let out = net.forward(&xh).map_err(candle)?;
-            f64::from(
-                loss(&out, &th)
-                    .map_err(candle)?
-                    .to_scalar::<f32>()
-                    .map_err(candle)?,
-            )
-        };
         let e = EpochLoss {
             train: sum / n,
-            heldout: heldout_loss,
+            heldout: heldout_loss(&net, &xh, &th, heldout.is_empty())?,
         };
         progress(epoch, &e);
         curve.push(e);
+    }
+    if config.qat_epochs > 0 {
+        // Quantization-aware fine-tuning from the float weights: the inputs on the int16 grid,
+        // the activation scales recalibrated (as the export does) before every epoch.
+        let xq: Vec<f32> = train
+            .z
+            .iter()
+            .flatten()
+            .map(|v| f32::from(quantize_input(*v)) / INPUT_QMAX as f32)
+            .collect();
+        let xq = Tensor::from_vec(xq, (train.len(), INPUTS), &device).map_err(candle)?;
+        let xc: Vec<f32> = calibration.iter().flatten().map(|v| *v as f32).collect();
+        let xc = Tensor::from_vec(xc, (calibration.len(), INPUTS), &device).map_err(candle)?;
+        let mut opt = AdamW::new(
+            net.vars(),
+            ParamsAdamW {
+                lr: config.qat_learning_rate,
+                weight_decay: config.weight_decay,
+                ..ParamsAdamW::default()
+            },
+        )
+        .map_err(candle)?;
+        for epoch in 0..config.qat_epochs {
+            opt.set_learning_rate(config.qat_learning_rate * cosine(epoch, config.qat_epochs));
+            let scales = net.activation_scales(&xc).map_err(candle)?;
+            order.shuffle(&mut rng);
+            let mut sum = 0.0;
+            for chunk in order.chunks(config.batch) {
+                let idx = Tensor::from_slice(chunk, chunk.len(), &device).map_err(candle)?;
+                let xb = xq.index_select(&idx, 0).map_err(candle)?;
+                let tb = t.index_select(&idx, 0).map_err(candle)?;
+                // The exported float model (grid weights, float activations) fits the target;
+                // the int8 network is pulled toward it.
+                let float = net
+                    .forward_fake_quant(&xb, &scales, false)
+                    .map_err(candle)?;
+                let int8 = net.forward_fake_quant(&xb, &scales, true).map_err(candle)?;
+                let fit = loss(&float, &tb).map_err(candle)?;
+                let gap = (loss(&int8, &float).map_err(candle)? * config.qat_consistency)
+                    .map_err(candle)?;
+                let l = (fit + gap).map_err(candle)?;
+                opt.backward_step(&l).map_err(candle)?;
+                sum += f64::from(l.to_scalar::<f32>().map_err(candle)?) * chunk.len() as f64;
+            }
+            let heldout = if heldout.is_empty() {
+                f64::NAN
+            } else {
+                let out = net
+                    .forward_fake_quant(&xh, &scales, false)
+                    .map_err(candle)?;
+                let l = loss(&out, &th).map_err(candle)?;
+                f64::from(l.to_scalar::<f32>().map_err(candle)?)
+            };
+            let e = EpochLoss {
+                train: sum / n,
+                heldout,
+            };
+            progress(config.epochs + epoch, &e);
+            curve.push(e);
+        }
     }
     let layers = net.dense().map_err(candle)?;
     let last = curve.last().copied().unwrap_or(EpochLoss {
@@ -310,6 +488,9 @@ pub fn train(
     record.learning_rate = config.learning_rate;
     record.weight_decay = config.weight_decay;
     record.activation_noise = config.activation_noise;
+    record.qat_epochs = config.qat_epochs;
+    record.qat_learning_rate = config.qat_learning_rate;
+    record.qat_consistency = config.qat_consistency;
     record.seed = config.seed;
     let uncalibrated = FloatModel::new(
         *norm,
@@ -321,6 +502,9 @@ pub fn train(
         record,
     )?;
     let mut model = uncalibrated;
-    model.activation_max = model.calibrate(&train.z);
+    if config.qat_epochs > 0 {
+        model = snap_to_grid(&model, calibration)?;
+    }
+    model.activation_max = model.calibrate(calibration);
     Ok(Trained { model, curve })
 }

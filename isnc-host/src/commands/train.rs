@@ -49,6 +49,16 @@ pub struct TrainArgs {
     /// activations during training (0: off).
     #[arg(long, default_value_t = TrainConfig::default().activation_noise)]
     pub activation_noise: f64,
+    /// Quantization-aware fine-tuning epochs after the float epochs (fake-quantized int8
+    /// weights and activations, straight-through estimator); 0 is off.
+    #[arg(long, default_value_t = TrainConfig::default().qat_epochs)]
+    pub qat_epochs: usize,
+    /// Adam's initial learning rate of the quantization-aware fine-tuning.
+    #[arg(long, default_value_t = TrainConfig::default().qat_learning_rate)]
+    pub qat_lr: f64,
+    /// Weight of the fine-tuning's consistency term mu |int8 - float|^2.
+    #[arg(long, default_value_t = TrainConfig::default().qat_consistency)]
+    pub qat_consistency: f64,
     /// Seed of data, initialization and shuffling.
     #[arg(long, default_value_t = TrainConfig::default().seed)]
     pub seed: u64,
@@ -137,6 +147,9 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         learning_rate: args.lr,
         weight_decay: args.weight_decay,
         activation_noise: args.activation_noise,
+        qat_epochs: args.qat_epochs,
+        qat_learning_rate: args.qat_lr,
+        qat_consistency: args.qat_consistency,
     };
     let record = TrainingRecord {
         seed: args.seed,
@@ -147,14 +160,19 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         learning_rate: args.lr,
         weight_decay: args.weight_decay,
         activation_noise: args.activation_noise,
+        qat_epochs: args.qat_epochs,
+        qat_learning_rate: args.qat_lr,
+        qat_consistency: args.qat_consistency,
         final_train_loss: f64::NAN,
         final_heldout_loss: f64::NAN,
     };
+    let calibration = quantize::calibration_inputs(&norm, args.seed, args.episodes)?;
     let t0 = Instant::now();
-    let b = bar(args.epochs, "epochs");
+    let b = bar(args.epochs + args.qat_epochs, "epochs");
     let trained = train(
         &train_set,
         &held_set,
+        &calibration,
         &norm,
         &config,
         record,
@@ -167,8 +185,8 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     let train_s = t0.elapsed().as_secs_f64();
     let model = trained.model;
     eprintln!(
-        "training: {} epochs in {train_s:.1} s, final loss {:.5} (held-out {:.5})",
-        args.epochs, model.training.final_train_loss, model.training.final_heldout_loss
+        "training: {} + {} quantization-aware epochs in {train_s:.1} s, final loss {:.5} (held-out {:.5})",
+        args.epochs, args.qat_epochs, model.training.final_train_loss, model.training.final_heldout_loss
     );
 
     let net = quantize::quantize(&model)?;
