@@ -19,10 +19,14 @@
 //! ```
 //!
 //! t~_float the exported float model (grid weights, float activations), t~_int8 the int8 network:
-//! the paper's loss on the float model plus a consistency term that teaches the network to be
+//! the paper's loss on the float model plus a consistency term meant to make the network
 //! insensitive to its own activation rounding. At the end the weights are moved onto the grid
 //! (`super::quantize::snap_to_grid`): the exported float model is the network the fine-tuning
-//! trained, and its int8 export holds the same weights.
+//! trained, and its int8 export holds the same weights. Measured on the held-out set (seed 1):
+//! the grid weights take the mean int8-vs-float gap from 1.4 % to 0.9 %. The consistency term
+//! does not move the mean (mu = 0 and mu = 10 both 0.93 %); the worst case varies from run to run
+//! (7.4 % and 5.7 %; 100 epochs at lr 5e-4: 9.4 %). Fitting the int8 network alone (the usual QAT
+//! loss, latent weights exported) left the float model 18 % away.
 
 use super::data::{self, Episode, Stream};
 use super::model::{Dense, FloatModel, Target, TrainingRecord, WIDTHS};
