@@ -266,23 +266,24 @@ pub fn worst_case_leakage<T: Real>(
     gamma: T,
 ) -> LeakageBound<T> {
     let zero = T::zero();
-    let alpha2 = w.norm_squared();
-    let v2 = v.norm_squared();
-    let reach = h.norm() + sigma;
+    let alpha2 = dotc(w, w).re;
+    let v2 = dotc(v, v).re;
+    let reach = dotc(h, h).re.sqrt() + sigma;
     let scale = (alpha2 + gamma * v2) * reach * reach;
     if alpha2 <= zero {
         // A = -gamma v v^H is negative semidefinite: the maximum is at most 0.
         return LeakageBound { value: zero, scale };
     }
     let alpha = alpha2.sqrt();
-    let q1 = w.unscale(alpha);
-    let b1 = q1.dotc(v);
-    let r = v - q1 * b1;
-    let b2 = r.norm();
-    let eta1 = q1.dotc(h);
+    let q1 = scaled(w, T::one() / alpha);
+    let b1 = dotc(&q1, v);
+    let mut r = *v;
+    axpy(&mut r, &q1, -b1);
+    let b2 = dotc(&r, &r).re.sqrt();
+    let eta1 = dotc(&q1, h);
     let has_q2 = b2 > T::lit(1e-12) * v2.sqrt();
     let (b2, eta2) = if has_q2 {
-        (b2, r.unscale(b2).dotc(h))
+        (b2, dotc(&r, h).unscale(b2))
     } else {
         (zero, Complex::new(zero, zero))
     };
@@ -722,10 +723,30 @@ fn prepare<T: Real>(p: &SlotProblem<T>, pre: &mut Prepared<T>) -> Result<(), Err
 }
 
 impl<T: Real> Prepared<T> {
-    /// Validates and prepares `p` (built in place: the firmware's stack is small).
-    fn new(p: &SlotProblem<T>) -> Result<Self, Error> {
+    /// K_p: the largest schedule (at most `users`) whose zero-forcing powers and AN null space
+    /// pass [`Schedule::new`]'s tests, incrementally: adding user r raises |c_i|^2 by |M_ri|^2
+    /// for every i <= r and lowers |v|^2 by |y_r|^2, so all schedules cost O(K^2).
+    fn power_feasible(&self, users: usize) -> usize {
+        let f = &self.factor;
+        let (mut p_users, mut v2) = (T::zero(), f.a2);
+        let mut k_p = 0;
+        for r in 0..users.min(f.valid) {
+            for i in 0..=r {
+                p_users += self.sinr_design * f.m[r][i].norm_sqr() / self.gain[i];
+            }
+            v2 -= f.y[r].norm_sqr();
+            if !(v2 > T::lit(NULL_SPACE_MIN) * f.a2 && self.power - p_users > T::zero()) {
+                break;
+            }
+            k_p = r + 1;
+        }
+        k_p
+    }
+
+    /// All zero, to be filled in place by [`prepare`] (the firmware's stack is small).
+    fn zeroed() -> Self {
         let zero = Complex::new(T::zero(), T::zero());
-        let mut pre = Self {
+        Self {
             mse: MseModel {
                 tr0: T::zero(),
                 rank: 0,
@@ -751,9 +772,7 @@ impl<T: Real> Prepared<T> {
             sinr_design: T::zero(),
             sinr_check: T::zero(),
             power: T::zero(),
-        };
-        prepare(p, &mut pre)?;
-        Ok(pre)
+        }
     }
 }
 
@@ -937,7 +956,8 @@ impl<T: Real> Schedule<T> {
                 return false;
             };
             *s = true;
-            *w = v_hat * self.mask[i];
+            *w = Steering::zeros();
+            axpy(w, &v_hat, self.mask[i]);
             let scale = (self.p[i] / self.c2[i]).sqrt();
             for j in 0..k {
                 // (G^{-1})_ji = sum_{l >= max(i, j)} conj(M_lj) M_li.
@@ -1021,21 +1041,26 @@ fn robust_schedule<T: Real>(pre: &Prepared<T>, k: usize) -> Option<(Schedule<T>,
 }
 
 impl<T: Real> Allocation<T> {
-    /// Nobody served, no power: the slot an allocation is built into.
-    fn empty(order: [usize; K_MAX]) -> Self {
+    /// Nobody served, no power: a slot for [`allocate_into`].
+    pub fn empty() -> Self {
         Self {
             precoders: Precoders::jam_only(&Steering::zeros(), T::zero()),
             served: 0,
             objective: T::zero(),
             mse: T::zero(),
             sensing_gain: T::zero(),
-            order,
+            order: core::array::from_fn(|i| i),
         }
     }
 
     /// Completes an allocation of `k` users whose precoders are set: sensing gain, tracking MSE
     /// and objective.
-    fn complete(&mut self, problem: &SlotProblem<T>, pre: &Prepared<T>, k: usize) -> Result<(), Error> {
+    fn complete(
+        &mut self,
+        problem: &SlotProblem<T>,
+        pre: &Prepared<T>,
+        k: usize,
+    ) -> Result<(), Error> {
         let g = dotc(&problem.a_e, &self.precoders.w_e).norm_sqr();
         self.served = k;
         self.sensing_gain = g;
@@ -1055,8 +1080,7 @@ fn materialize<T: Real>(
     (s, p_e): &(Schedule<T>, T),
     out: &mut Allocation<T>,
 ) -> Result<bool, Error> {
-    if !s.beams(pre, &problem.a_e, *p_e, &mut out.precoders) || !accept(pre, s.k, &out.precoders)
-    {
+    if !s.beams(pre, &problem.a_e, *p_e, &mut out.precoders) || !accept(pre, s.k, &out.precoders) {
         return Ok(false);
     }
     out.complete(problem, pre, s.k)?;
@@ -1103,8 +1127,10 @@ pub fn allocate_schedule<T: Real>(
     problem: &SlotProblem<T>,
     k_tilde: usize,
 ) -> Result<Option<Allocation<T>>, Error> {
-    let pre = Prepared::new(problem)?;
-    let mut out = Allocation::empty(pre.order);
+    let mut pre = Prepared::zeroed();
+    prepare(problem, &mut pre)?;
+    let mut out = Allocation::empty();
+    out.order = pre.order;
     Ok(design(problem, &pre, k_tilde, &mut out)?.then_some(out))
 }
 
@@ -1119,19 +1145,26 @@ pub fn allocate_schedule<T: Real>(
 /// up to K_p is designed and compared. K~ = 0 (all power as AN) is always valid, so an
 /// allocation always exists for valid inputs.
 pub fn allocate<T: Real>(problem: &SlotProblem<T>) -> Result<Allocation<T>, Error> {
-    let pre = Prepared::new(problem)?;
-    let users = problem.params.users.min(K_MAX);
-    let k_p = (1..=users)
-        .take_while(|k| Schedule::new(&pre, *k).is_some())
-        .last()
-        .unwrap_or(0);
-    let mut out = Allocation::empty(pre.order);
-    if problem.params.omega > T::zero() {
-        best_objective(problem, &pre, k_p, &mut out)?;
-    } else {
-        largest_valid(problem, &pre, k_p, &mut out)?;
-    }
+    let mut out = Allocation::empty();
+    allocate_into(problem, &mut out)?;
     Ok(out)
+}
+
+/// [`allocate`] into `out` (overwritten), for callers that keep the ~1.5 KiB allocation off
+/// the return path (the firmware's stack).
+pub fn allocate_into<T: Real>(
+    problem: &SlotProblem<T>,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
+    let mut pre = Prepared::zeroed();
+    prepare(problem, &mut pre)?;
+    let k_p = pre.power_feasible(problem.params.users.min(K_MAX));
+    out.order = pre.order;
+    if problem.params.omega > T::zero() {
+        best_objective(problem, &pre, k_p, out)
+    } else {
+        largest_valid(problem, &pre, k_p, out)
+    }
 }
 
 /// omega > 0: the argmax of Obj(K~) over every schedule up to `k_p`.
@@ -1143,7 +1176,7 @@ fn best_objective<T: Real>(
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
     jam_only(problem, pre, out)?;
-    let mut candidate = Allocation::empty(pre.order);
+    let mut candidate = *out;
     for k in 1..=k_p {
         if design(problem, pre, k, &mut candidate)? && candidate.objective >= out.objective {
             *out = candidate;
@@ -1459,7 +1492,8 @@ mod tests {
         type Mat = SMatrix<Complex<f64>, { crate::params::M_TX }, 4>;
         for seed in 0..30 {
             let p = problem(seed, 0.05);
-            let pre = prepare(&p).unwrap();
+            let mut pre = Prepared::zeroed();
+            prepare(&p, &mut pre).unwrap();
             let k = 4;
             let Some(mut s) = Schedule::new(&pre, k) else {
                 continue;

@@ -532,7 +532,8 @@ fn stage_allocate<T: Real>(
     sigma_h2: T,
 ) -> Result<Transmit<T>, Error> {
     let problem = onboard.allocation_problem(planned, wiretap, sigma_h2)?;
-    let a = allocator(&problem)?;
+    let mut a = allocation::Allocation::empty();
+    allocator(&problem, &mut a)?;
     Ok(Transmit {
         served: a.precoders.served,
         w_e: a.precoders.w_e,
@@ -546,8 +547,9 @@ fn stage_allocate<T: Real>(
 #[inline(never)]
 fn allocator<T: Real>(
     problem: &allocation::SlotProblem<T>,
-) -> Result<allocation::Allocation<T>, Error> {
-    allocation::allocate(problem)
+    out: &mut allocation::Allocation<T>,
+) -> Result<(), Error> {
+    allocation::allocate_into(problem, out)
 }
 
 #[inline(never)]
