@@ -76,7 +76,7 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
         ..SdpSettings::default()
     };
     eprintln!(
-        "isnc check allocation: {} synthetic slots of scenario {} (seed {}), core in {:?}, reference {:?}",
+        "isnc check allocation: {} slots from closed-loop ISNC runs of scenario {} (seed {}), core in {:?}, reference {:?}",
         slots.len(),
         scenario.name,
         args.seed,
