@@ -17,8 +17,8 @@
 //! **Scheduling** (channel correlation-based user scheduling): users sorted by ascending
 //! rho_k = |h_k^H h^_be| / (|h_k| |h^_be|); candidate schedules are the first K~ = 0..K of them and
 //! the answer is argmax_K~ Obj(K~). With omega = 0 the objective is K~/K, so the largest K~ with a
-//! valid design wins: [`allocate`] tries the largest power-feasible schedule, then bisects (the
-//! exact problem's feasibility is monotone in K~).
+//! valid design wins: [`allocate`] bisects over the power-feasible schedules (the exact
+//! problem's feasibility is monotone in K~).
 //!
 //! **Precoder for one schedule** (a design that the exact verifier must never reject):
 //! * zero forcing among the served users: w_k ∝ c_k, column k of U (U^H U)^{-1} (U the unit
@@ -53,7 +53,7 @@
 //!
 //! All checks carry safety margins (see the constants) so that an `f32` design passes the `f64`
 //! verifier. Cost per slot: 3 K + K (K - 1) / 2 vector dot products, one K x K Cholesky
-//! factorisation and its inverse; at most 1 + ceil(log2 K) schedule designs, each with at most
+//! factorisation and its inverse; at most ceil(log2 (K + 1)) schedule designs, each with at most
 //! K leakage certificates per masking round plus ~[`GOLDEN_STEPS`] + 3 per masked user; the
 //! chosen schedule's K~^2 beam combinations and K~ (K~ + 1) dot products to verify them.
 //! Measured on the Cortex-M4F: see the README's firmware section.
@@ -925,8 +925,7 @@ impl<T: Real> Schedule<T> {
         };
         let s_max = T::lit(1.5) * (pre.gamma_core * p_e).sqrt();
         let coef = |s: T| phi0 * Complex::new(s, zero);
-        let s = golden_section(|x| self.leakage(pre, i, p_e, coef(x)), zero, s_max);
-        let best = self.leakage(pre, i, p_e, coef(s));
+        let (s, best) = golden_section(|x| self.leakage(pre, i, p_e, coef(x)), zero, s_max);
         (best < leak).then(|| (coef(s), best))
     }
 
@@ -972,8 +971,9 @@ impl<T: Real> Schedule<T> {
     }
 }
 
-/// Golden-section minimisation of `f` over [lo, hi] (GOLDEN_STEPS evaluations).
-fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> T {
+/// Golden-section minimisation of `f` over [lo, hi] (GOLDEN_STEPS + 2 evaluations): the best
+/// point found and its value.
+fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> (T, T) {
     let r = T::lit(0.618_033_988_749_894_8);
     let (mut a, mut b) = (lo, hi);
     let mut x1 = b - r * (b - a);
@@ -995,9 +995,9 @@ fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> T {
         }
     }
     if f1 <= f2 {
-        x1
+        (x1, f1)
     } else {
-        x2
+        (x2, f2)
     }
 }
 
@@ -1139,9 +1139,10 @@ pub fn allocate_schedule<T: Real>(
 ///
 /// The largest schedule whose zero-forcing powers fit the budget, K_p, is found in the Gram
 /// domain (cheap). With omega = 0 the objective is K~ / K, so the answer is the largest valid
-/// schedule: K_p is tried first, then the largest valid K~ < K_p by bisection (the exact
-/// problem's feasibility is monotone in K~: dropping a user keeps an allocation feasible; this
-/// design's is nearly so). At most 1 + ceil(log2(K_p)) designs. With omega > 0 every schedule
+/// schedule, found by bisection over 0..=K_p (the exact problem's feasibility is monotone in
+/// K~: dropping a user keeps an allocation feasible; this design's is nearly so). At most
+/// ceil(log2(K_p + 1)) designs; measured, trying K_p first (usually infeasible) cost 25 % more
+/// at the median slot. With omega > 0 every schedule
 /// up to K_p is designed and compared. K~ = 0 (all power as AN) is always valid, so an
 /// allocation always exists for valid inputs.
 pub fn allocate<T: Real>(problem: &SlotProblem<T>) -> Result<Allocation<T>, Error> {
@@ -1205,15 +1206,10 @@ fn largest_valid<T: Real>(
     jam_only(problem, pre, out)
 }
 
-/// The largest K~ in 1..hi with a robust schedule: hi - 1 first, then bisection (see
-/// [`allocate`]).
+/// The largest K~ in 1..hi with a robust schedule, by bisection (see [`allocate`]).
 fn largest_robust<T: Real>(pre: &Prepared<T>, hi: usize) -> Option<(usize, (Schedule<T>, T))> {
-    let top = hi.checked_sub(1).filter(|k| *k >= 1)?;
-    if let Some(s) = robust_schedule(pre, top) {
-        return Some((top, s));
-    }
     // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
-    let (mut lo, mut hi) = (0, top);
+    let (mut lo, mut hi) = (0, hi);
     let mut best = None;
     while hi - lo > 1 {
         let mid = (lo + hi) / 2;
