@@ -4,12 +4,12 @@
 //! **The problem** (eq. ProblemFormulation): choose the served set u_k, the user beams w_k and the
 //! AN beam w_e to maximise
 //!
-//! Obj = 1/(1+omega) sum_k u_k / K - omega/(1+omega) Tr C_e[n] / MSE_max
+//! Obj = 1/(1+omega) sum_k u_k / K - omega/(1+omega) Tr C_e\[n\] / MSE_max
 //!
 //! subject to C1 (sum_k u_k |w_k|^2 + |w_e|^2 <= p_max), C2 (SINR_k >= Gamma = 2^R_min - 1 for
 //! served users, eq. DownlinkRate) and C3 (the leakage SINR of eq. EavesdroppingUAVRate stays
 //! below gamma = 2^R_leak - 1 for every wiretap channel h = h^_be + dh, |dh| <= sigma_h). The
-//! tracking MSE is Tr C_e[n](g) with C_e^{-1}[n] = C_e^{-1}[n|n-1] + g kappa G^T D G
+//! tracking MSE is Tr C_e\[n\](g) with C_e^{-1}\[n\] = C_e^{-1}\[n|n-1\] + g kappa G^T D G
 //! (eq. CovPosteriorMSEInverse), g = |a^H w_e|^2 the AN gain toward the predicted E-UAV
 //! ([`PosteriorInformation`]). Since the MSE falls as g grows, for a fixed schedule the problem is
 //! "maximise g".
@@ -49,12 +49,12 @@
 //! search, the powers and every leakage certificate of the masking cost O(K~^2) scalars, not
 //! vectors. Only the chosen schedule's beams are built as vectors, and checked as vectors (SINR
 //! with all interference, and the leakage certificate): rounding that fails them sends the
-//! search to the next smaller schedule.
+//! search to a smaller schedule.
 //!
 //! All checks carry safety margins (see the constants) so that an `f32` design passes the `f64`
 //! verifier. Cost per slot: 3 K + K (K - 1) / 2 vector dot products, one K x K Cholesky
 //! factorisation and its inverse; at most ceil(log2 (K + 1)) schedule designs, each with at most
-//! K leakage certificates per masking round plus ~[`GOLDEN_STEPS`] + 3 per masked user; the
+//! K leakage certificates per masking round plus [`GOLDEN_STEPS`] + 2 per masked user; the
 //! chosen schedule's K~^2 beam combinations and K~ (K~ + 1) dot products to verify them.
 //! Measured on the Cortex-M4F: see the README's firmware section.
 
@@ -95,9 +95,9 @@ const NEWTON_STEPS: usize = 12;
 pub struct SlotProblem<T: Real> {
     /// System parameters (p_max, R_min, R_Leakage, noise powers, MSE_max, omega, K = `users`).
     pub params: Params<T>,
-    /// User channels h_k[n] (eq. ReceivedSignalModelI_LoS); entries past `params.users` unused.
+    /// User channels h_k\[n\] (eq. ReceivedSignalModelI_LoS); entries past `params.users` unused.
     pub h: [Steering<T>; K_MAX],
-    /// Predicted wiretap channel h^_be[n|n-1] (eq. PredictedChannel).
+    /// Predicted wiretap channel h^_be\[n|n-1\] (eq. PredictedChannel).
     pub h_be: Steering<T>,
     /// Bound sigma_h^2 on |dh|^2 of the wiretap prediction error (W / W units of |h|^2).
     pub sigma_h2: T,
@@ -116,7 +116,7 @@ pub struct Allocation<T: Real> {
     pub served: usize,
     /// Obj(K~) of eq. ProblemFormulation.
     pub objective: T,
-    /// Predicted tracking MSE Tr C_e[n] at the chosen AN beam.
+    /// Predicted tracking MSE Tr C_e\[n\] at the chosen AN beam.
     pub mse: T,
     /// AN gain g = |a^H w_e|^2 toward the predicted E-UAV.
     pub sensing_gain: T,
@@ -426,7 +426,7 @@ impl<T: Real> Hermitian2<T> {
     }
 }
 
-/// The tracking MSE Tr C_e[n](g) = Tr (C0^{-1} + g J1)^{-1}, C0 = C_e[n|n-1], in a form that
+/// The tracking MSE Tr C_e\[n\](g) = Tr (C0^{-1} + g J1)^{-1}, C0 = C_e\[n|n-1\], in a form that
 /// stays accurate in `f32` (eq. CovPosteriorMSEInverse). J1 = kappa G^T D G has rank r <= 4
 /// and entries ~1e8 times C0^{-1}'s, so C0^{-1} + g J1 is numerically singular in `f32`.
 /// Instead: J1 = F F^T by a pivoted Cholesky factorisation (stopped at the numerical rank), and

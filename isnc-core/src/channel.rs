@@ -2,7 +2,7 @@
 //!
 //! * h_k = beta0 / d_k a(q_k - q_b) (eq. ReceivedSignalModelI_LoS), the I-UAV -> GU k channel;
 //! * h_be = beta0 / d_e a(q_e - q_b) (eq. EffectiveChannel), the effective wiretap channel after the
-//!   E-UAV's MRC; the predicted h^_be[n|n-1] (eq. PredictedChannel) is the same formula at the
+//!   E-UAV's MRC; the predicted h^_be\[n|n-1\] (eq. PredictedChannel) is the same formula at the
 //!   predicted position;
 //! * R_k = log2(1 + u_k |h_k^H w_k|^2 / (sum_{k' != k} u_k' |h_k^H w_k'|^2 + |h_k^H w_e|^2 + sigma_k^2))
 //!   (eq. DownlinkRate);

@@ -11,7 +11,7 @@
 //!
 //! * [`params`]: Table I as a validated struct.
 //! * [`state`]: the UAV states alpha_b (own, from the INS) and alpha_e (the E-UAV).
-//! * [`array`]: UPA steering vectors (eq. UPASteeringVector).
+//! * [`array`](mod@array): UPA steering vectors (eq. UPASteeringVector).
 //! * [`channel`]: LoS channels and the rates (eq. DownlinkRate, EavesdroppingUAVRate).
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).

@@ -1,25 +1,25 @@
 //! Online navigation of the I-UAV (Section III-A): the destination point, the strict multi-step
 //! problem and its penalized fallback.
 //!
-//! * **Destination** (eq. Navigation_Destination): q_Des[n] = (1 - lambda) q_Com + lambda
-//!   q_e[n|n-1] ([`destination`]).
+//! * **Destination** (eq. Navigation_Destination): q_Des\[n\] = (1 - lambda) q_Com + lambda
+//!   q_e\[n|n-1\] ([`destination`]).
 //! * **Motion model** (eq. StatePredictionMulti-Step, constant acceleration a over the look-ahead):
-//!   v_b[n+l] = v_b[n-1] + a (l+1) delta and
-//!   q_b[n+l] = q_b[n-1] + v_b[n-1] (l+1) delta + a (l+1)^2 delta^2 / 2, for l = 0 .. L-1.
-//!   Each component of q_b[n+l] is affine in the same component of a, with the positive
+//!   v_b\[n+l\] = v_b\[n-1\] + a (l+1) delta and
+//!   q_b\[n+l\] = q_b\[n-1\] + v_b\[n-1\] (l+1) delta + a (l+1)^2 delta^2 / 2, for l = 0 .. L-1.
+//!   Each component of q_b\[n+l\] is affine in the same component of a, with the positive
 //!   coefficient c_l = (l+1)^2 delta^2 / 2.
-//! * **Strict problem** (eq. NavProblemFormulationII): minimize ||q_Des - q_b[n]|| subject to
-//!   C1 ||v_b[n]|| <= V_max, C2 |a_i| <= A_cc^i, C3 q_min <= q_b[n+l] <= q_max and C4 (collision)
+//! * **Strict problem** (eq. NavProblemFormulationII): minimize ||q_Des - q_b\[n\]|| subject to
+//!   C1 ||v_b\[n\]|| <= V_max, C2 |a_i| <= A_cc^i, C3 q_min <= q_b\[n+l\] <= q_max and C4 (collision)
 //!   for every l < L. C4 as printed (max_i |q_e,i - q_b,i| >= d_min) is not convex; we impose its
 //!   standard convex restriction (DESIGN §3): for each l take the axis k and sign s of the largest
-//!   separation |q_b[n+l] - q_e[n+l|n-1]| predicted with zero acceleration (first axis on ties,
-//!   s = +1 for a zero separation) and require s (q_b[n+l] - q_e[n+l|n-1])_k >= d_min, which
+//!   separation |q_b\[n+l\] - q_e\[n+l|n-1\]| predicted with zero acceleration (first axis on ties,
+//!   s = +1 for a zero separation) and require s (q_b\[n+l\] - q_e\[n+l|n-1\])_k >= d_min, which
 //!   implies the printed C4.
 //!
-//!   With alpha = delta^2 / 2 the objective is alpha ||a - a*||, a* = (q_Des - q_b[n-1] -
-//!   v_b[n-1] delta) / alpha the unconstrained optimum. C2, C3 and C4 are intervals on single
+//!   With alpha = delta^2 / 2 the objective is alpha ||a - a*||, a* = (q_Des - q_b\[n-1\] -
+//!   v_b\[n-1\] delta) / alpha the unconstrained optimum. C2, C3 and C4 are intervals on single
 //!   components of a, so together a box [lo, hi]; C1 is the ball ||a - c|| <= r with
-//!   c = -v_b[n-1] / delta, r = V_max / delta. The strict problem is the Euclidean projection of
+//!   c = -v_b\[n-1\] / delta, r = V_max / delta. The strict problem is the Euclidean projection of
 //!   a* onto box ∩ ball. It is feasible iff lo <= hi on every axis and dist(c, box) <= r (exact
 //!   comparisons in the working precision, no tolerance). Its solution is exact: with
 //!   d = a* - c, the KKT point is a(tau) = clip(c + tau d, lo, hi) for the tau in [0, 1] where ||a(tau) - c|| = r (tau = 1 if
@@ -30,8 +30,8 @@
 //! * **Fallback** (eq. NavProblemFormulationIII) when the strict problem is infeasible: C1 and C2
 //!   stay hard; C3 and C4 become L1 penalties on their violations in metres, per step and per
 //!   axis:
-//!   minimize ||q_Des - q_b[n]|| + omega_C3 sum_l sum_i [(q_min,i - q_b,i[n+l])^+ +
-//!   (q_b,i[n+l] - q_max,i)^+] + omega_C4 sum_l (d_min - s (q_b[n+l] - q_e[n+l|n-1])_k)^+.
+//!   minimize ||q_Des - q_b\[n\]|| + omega_C3 sum_l sum_i [(q_min,i - q_b,i\[n+l\])^+ +
+//!   (q_b,i\[n+l\] - q_max,i)^+] + omega_C4 sum_l (d_min - s (q_b\[n+l\] - q_e\[n+l|n-1\])_k)^+.
 //!   In a this is F(a) = alpha ||a - a*|| + sum_i Phi_i(a_i) over box C2 ∩ ball C1, Phi_i convex
 //!   piecewise linear. Solved by two nested bisections on monotone scalar conditions with an
 //!   exact separable inner step ([`NavPlan::iterations`] states the bound):
@@ -48,7 +48,7 @@
 //!
 //!   If C1 ∩ C2 is itself empty (only when the current speed exceeds V_max by more than the
 //!   braking authority, e.g. an INS reading above the limit), the plan is the defined fallback
-//!   [`NavMode::Braking`]: a = clip(-v_b[n-1] / delta) on C2, the point of C2 that brings the
+//!   [`NavMode::Braking`]: a = clip(-v_b\[n-1\] / delta) on C2, the point of C2 that brings the
 //!   speed closest to V_max.
 //!
 //! Penalty weights omega_C3, omega_C4 are not given in the paper: defaults 10 and 100
@@ -168,30 +168,30 @@ pub enum NavMode {
 /// Constraint violations of a plan (0 = satisfied), evaluated on the motion model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Violations<T> {
-    /// C1: (||v_b[n]|| - V_max)^+ in m/s.
+    /// C1: (||v_b\[n\]|| - V_max)^+ in m/s.
     pub c1: T,
     /// C2: max_i (|a_i| - A_cc^i)^+ in m/s^2.
     pub c2: T,
-    /// C3: largest excursion of q_b[n+l] outside [q_min, q_max] over l < L and the axes, in m.
+    /// C3: largest excursion of q_b\[n+l\] outside [q_min, q_max] over l < L and the axes, in m.
     pub c3: T,
-    /// C4 as printed: max over l < L of (d_min - max_i |q_b,i[n+l] - q_e,i[n+l|n-1]|)^+ in m.
+    /// C4 as printed: max over l < L of (d_min - max_i |q_b,i\[n+l\] - q_e,i\[n+l|n-1\]|)^+ in m.
     pub c4: T,
 }
 
 /// The navigation decision of one slot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NavPlan<T> {
-    /// Acceleration a = q_b''[n] (m/s^2), held over the slot.
+    /// Acceleration a = q_b''\[n\] (m/s^2), held over the slot.
     pub acceleration: Vector3<T>,
-    /// Predicted position q_b[n] = q_b[n-1] + v_b[n-1] delta + a delta^2 / 2 (m).
+    /// Predicted position q_b\[n\] = q_b\[n-1\] + v_b\[n-1\] delta + a delta^2 / 2 (m).
     pub position: Vector3<T>,
-    /// Predicted velocity v_b[n] = v_b[n-1] + a delta (m/s).
+    /// Predicted velocity v_b\[n\] = v_b\[n-1\] + a delta (m/s).
     pub velocity: Vector3<T>,
     /// The strict problem was feasible (`mode == NavMode::Strict`).
     pub feasible: bool,
     /// Which problem produced the plan.
     pub mode: NavMode,
-    /// Objective value at the plan: ||q_Des - q_b[n]|| (m), plus the fallback's penalties
+    /// Objective value at the plan: ||q_Des - q_b\[n\]|| (m), plus the fallback's penalties
     /// (with the collision restriction that is penalized) when `mode` is not strict.
     pub objective: T,
     /// Constraint violations at the plan.
@@ -207,7 +207,7 @@ pub struct Navigator<T> {
     config: NavConfig<T>,
 }
 
-/// eq. Navigation_Destination: q_Des[n] = (1 - lambda) q_Com + lambda q_e[n|n-1], lambda =
+/// eq. Navigation_Destination: q_Des\[n\] = (1 - lambda) q_Com + lambda q_e\[n|n-1\], lambda =
 /// [`Params::chase`].
 pub fn destination<T: Real>(
     params: &Params<T>,
@@ -217,7 +217,7 @@ pub fn destination<T: Real>(
     q_com * (T::one() - params.chase) + q_e_pred * params.chase
 }
 
-/// The E-UAV positions q_e[n+l|n-1] for l = 0 .. L_MAX-1 (eq. StatePredictionMulti-Step) from the
+/// The E-UAV positions q_e\[n+l|n-1\] for l = 0 .. L_MAX-1 (eq. StatePredictionMulti-Step) from the
 /// tracker's posterior of slot n-1.
 pub fn eve_horizon<T: Real>(tracker: &Tracker<T>) -> [Vector3<T>; L_MAX] {
     core::array::from_fn(|l| position(&tracker.predict_ahead(l)))
@@ -235,8 +235,8 @@ impl<T: Real> Navigator<T> {
         &self.config
     }
 
-    /// Plans slot n from the own state `own` = (q_b[n-1], v_b[n-1]), the destination q_Des[n]
-    /// ([`destination`]) and the predicted E-UAV positions `eve[l]` = q_e[n+l|n-1] (at least L of
+    /// Plans slot n from the own state `own` = (q_b\[n-1\], v_b\[n-1\]), the destination q_Des\[n\]
+    /// ([`destination`]) and the predicted E-UAV positions `eve[l]` = q_e\[n+l|n-1\] (at least L of
     /// them; [`eve_horizon`]). `params` must be validated ([`Params::validate`]).
     ///
     /// Solves the strict problem exactly; if it is infeasible, the penalized fallback by the
@@ -414,7 +414,7 @@ fn clip<T: Real>(x: &Vector3<T>, lo: &Vector3<T>, hi: &Vector3<T>) -> Vector3<T>
 
 /// The navigation problem of one slot in acceleration coordinates.
 struct Problem<T> {
-    /// alpha = delta^2 / 2: q_b[n] = q_b[n-1] + v delta + alpha a.
+    /// alpha = delta^2 / 2: q_b\[n\] = q_b\[n-1\] + v delta + alpha a.
     alpha: T,
     /// Unconstrained optimum a*.
     a_star: Vector3<T>,

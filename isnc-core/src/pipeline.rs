@@ -4,29 +4,29 @@
 //! (unmetered, to compare the decisions). No algorithm lives here: every stage is one
 //! [`Onboard`] method (plus [`allocation::allocate`]).
 //!
-//! Per slot n, from the recorded own state alpha_b[n-1] of the previous slot (slot 1: the
-//! header's start state), the recorded alpha_b[n] and the echo beta_e[n]:
+//! Per slot n, from the recorded own state alpha_b\[n-1\] of the previous slot (slot 1: the
+//! header's start state), the recorded alpha_b\[n\] and the echo beta_e\[n\]:
 //!
-//! 1. [`Stage::Predict`]: alpha_e[n|n-1] = F alpha_e[n-1], C_e[n|n-1] = F C_e[n-1] F^T + Q_alpha
+//! 1. [`Stage::Predict`]: alpha_e\[n|n-1\] = F alpha_e\[n-1\], C_e\[n|n-1\] = F C_e\[n-1\] F^T + Q_alpha
 //!    (eq. StatePrediction, CovarianceMatrixPrediction) ([`Onboard::predict`]).
-//! 2. [`Stage::Navigate`]: the acceleration a[n] and the planned q_b[n], v_b[n] from alpha_b[n-1]
-//!    toward q_Des[n] (eq. Navigation_Destination, NavProblemFormulationII, fallback
+//! 2. [`Stage::Navigate`]: the acceleration a\[n\] and the planned q_b\[n\], v_b\[n\] from alpha_b\[n-1\]
+//!    toward q_Des\[n\] (eq. Navigation_Destination, NavProblemFormulationII, fallback
 //!    NavProblemFormulationIII) ([`Onboard::navigate`]).
-//! 3. [`Stage::Wiretap`]: the predicted wiretap channel h^_be[n|n-1] = beta0 / d^_e
-//!    a(q^_e[n|n-1] - q_b[n]) and its steering vector (eq. PredictedChannel)
-//!    ([`Onboard::predict_wiretap`]), from the planned q_b[n].
-//! 4. [`Stage::Bound`]: sigma_h^2 = DNN(var, q_e[n|n-1], q_b[n]) (Fig. ChannelPredictModel, the
+//! 3. [`Stage::Wiretap`]: the predicted wiretap channel h^_be\[n|n-1\] = beta0 / d^_e
+//!    a(q^_e\[n|n-1\] - q_b\[n\]) and its steering vector (eq. PredictedChannel)
+//!    ([`Onboard::predict_wiretap`]), from the planned q_b\[n\].
+//! 4. [`Stage::Bound`]: sigma_h^2 = DNN(var, q_e\[n|n-1\], q_b\[n\]) (Fig. ChannelPredictModel, the
 //!    int8 network of [`crate::bound`]) ([`Onboard::error_bound`]).
-//! 5. [`Stage::Allocate`]: the slot's problem (user channels from q_b[n], the posterior
+//! 5. [`Stage::Allocate`]: the slot's problem (user channels from q_b\[n\], the posterior
 //!    information) ([`Onboard::allocation_problem`]) and the schedule + robust precoders
 //!    (eq. ProblemFormulation) ([`allocation::allocate`]).
-//! 6. [`Stage::Update`]: the EKF update with the echo at the recorded alpha_b[n] and the AN beam
+//! 6. [`Stage::Update`]: the EKF update with the echo at the recorded alpha_b\[n\] and the AN beam
 //!    w_e the allocation chose (eq. StateTracking, KalmanGain, CovPosteriorMSE)
 //!    ([`Onboard::feed`]); a missed echo is a predict-only slot.
 //!
 //! **Fallbacks** (the slot always goes on, the first failing stage is reported in
 //! [`Decision::fallback`]):
-//! * navigation error: [`brake`], the strongest braking within C2, a = clip(-v_b[n-1] / delta,
+//! * navigation error: [`brake`], the strongest braking within C2, a = clip(-v_b\[n-1\] / delta,
 //!   -a_max, a_max);
 //! * wiretap, bound or allocation error: nobody served and all of p_max as AN toward the
 //!   prediction, w_e = sqrt(p_max) a_e / ||a_e|| ([`Precoders::jam_only`]); the zero beam when
@@ -160,7 +160,7 @@ pub struct Decision<T: Real> {
     pub n: u32,
     /// Which navigation problem produced the plan ([`NavMode::Braking`] after a fallback).
     pub nav_mode: NavMode,
-    /// Commanded acceleration a[n].
+    /// Commanded acceleration a\[n\].
     pub acceleration: Vector3<T>,
     /// Indices of the served users (empty after an allocation fallback).
     pub served: heapless::Vec<u8, K_MAX>,
@@ -168,11 +168,11 @@ pub struct Decision<T: Real> {
     pub gain: T,
     /// sigma_h^2, the bound on the wiretap prediction error (`None` if the stage failed).
     pub sigma_h2: Option<T>,
-    /// The allocation's predicted tracking MSE Tr C_e[n](g) (`None` after a fallback).
+    /// The allocation's predicted tracking MSE Tr C_e\[n\](g) (`None` after a fallback).
     pub mse: Option<T>,
-    /// Posterior estimate alpha_e[n].
+    /// Posterior estimate alpha_e\[n\].
     pub estimate: TargetState<T>,
-    /// Tr C_e[n].
+    /// Tr C_e\[n\].
     pub covariance_trace: T,
     /// The update's report, or the core error that made the slot predict-only.
     pub update: Result<UpdateReport<T>, Error>,
@@ -398,7 +398,7 @@ impl<T: Real> Pipeline<T> {
     /// Stack: each stage is one out-of-line call (`#[inline(never)]`), so its scratch (the
     /// allocation problem, the allocator's work space, the filter's matrices) is live only while
     /// it runs; what crosses stages is small (the plan, the wiretap prediction, and of the
-    /// allocation only the [`Transmit`] summary: served set, AN beam, gain, MSE).
+    /// allocation only the `Transmit` summary: served set, AN beam, gain, MSE).
     pub fn run_slot<M: Meter>(&mut self, input: &SlotInput, meter: &mut M) -> Decision<T> {
         let own = cast_own::<T>(&input.own);
         let onboard = &mut self.onboard;

@@ -66,14 +66,14 @@ pub struct Header {
     pub users: [Vector3<f32>; K_MAX],
     /// The EKF configuration.
     pub tracker: TrackerConfig<f32>,
-    /// Initial estimate alpha_e[0].
+    /// Initial estimate alpha_e\[0\].
     pub x0: TargetState<f32>,
-    /// Initial covariance C_e[0].
+    /// Initial covariance C_e\[0\].
     pub p0: Matrix6<f32>,
     /// The navigator's configuration (look-ahead L, penalty weights, bisection limits; the
     /// tolerance in the flight code's precision).
     pub navigation: NavConfig<f32>,
-    /// The own state alpha_b[0] slot 1 navigates from.
+    /// The own state alpha_b\[0\] slot 1 navigates from.
     pub start: OwnState<f32>,
 }
 
@@ -82,9 +82,9 @@ pub struct Header {
 pub struct SlotInput {
     /// Slot index n (1-based).
     pub n: u32,
-    /// I-UAV state alpha_b[n] = (q_b[n], v_b[n]).
+    /// I-UAV state alpha_b\[n\] = (q_b\[n\], v_b\[n\]).
     pub own: OwnState<f32>,
-    /// The echo measurement beta_e[n], or `None` for a missed detection.
+    /// The echo measurement beta_e\[n\], or `None` for a missed detection.
     pub echo: Option<Measurement<f32>>,
 }
 

@@ -27,18 +27,18 @@ use nalgebra::{Complex, Matrix6, Vector3};
 /// toward the predicted E-UAV (the sensing direction of the AN).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WiretapPrediction<T: Real> {
-    /// h^_be[n|n-1] = beta0 / d^_e a(q^_e[n|n-1] - q_b[n]).
+    /// h^_be\[n|n-1\] = beta0 / d^_e a(q^_e\[n|n-1\] - q_b\[n\]).
     pub h_be: Steering<T>,
-    /// a(q^_e[n|n-1] - q_b[n]).
+    /// a(q^_e\[n|n-1\] - q_b\[n\]).
     pub a_e: Steering<T>,
 }
 
 /// The decisions of slot n.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlotPlan<T: Real> {
-    /// Navigation: acceleration and the planned q_b[n], v_b[n].
+    /// Navigation: acceleration and the planned q_b\[n\], v_b\[n\].
     pub nav: NavPlan<T>,
-    /// The predicted E-UAV state alpha_e[n|n-1].
+    /// The predicted E-UAV state alpha_e\[n|n-1\].
     pub predicted: TargetState<T>,
     /// The predicted wiretap channel.
     pub wiretap: WiretapPrediction<T>,
@@ -49,7 +49,7 @@ pub struct SlotPlan<T: Real> {
 }
 
 impl<T: Real> SlotPlan<T> {
-    /// The planned own state (q_b[n], v_b[n]).
+    /// The planned own state (q_b\[n\], v_b\[n\]).
     pub fn own(&self) -> OwnState<T> {
         OwnState {
             q: self.nav.position,
@@ -110,7 +110,7 @@ impl<T: Real> Onboard<T> {
         self.tracker.predict();
     }
 
-    /// Stage 2: navigation from the own state (q_b[n-1], v_b[n-1]) toward the destination point.
+    /// Stage 2: navigation from the own state (q_b\[n-1\], v_b\[n-1\]) toward the destination point.
     pub fn navigate(&self, own_prev: &OwnState<T>) -> Result<NavPlan<T>, Error> {
         let q_pred = position(self.tracker.predicted());
         let dest = navigation::destination(&self.params, &self.q_com, &q_pred);
@@ -160,7 +160,7 @@ impl<T: Real> Onboard<T> {
         Ok(problem)
     }
 
-    /// Stages 1-5: plans slot n from the own state (q_b[n-1], v_b[n-1]) read from the INS.
+    /// Stages 1-5: plans slot n from the own state (q_b\[n-1\], v_b\[n-1\]) read from the INS.
     pub fn plan(&mut self, own_prev: &OwnState<T>) -> Result<SlotPlan<T>, Error> {
         self.predict();
         let nav = self.navigate(own_prev)?;

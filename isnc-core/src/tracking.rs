@@ -1,14 +1,14 @@
 //! E-UAV tracking by an extended Kalman filter on the constant-velocity model.
 //!
-//! * State evolution (eq. StateEvolution): alpha_e[n] = F alpha_e[n-1] + v, F = [[I, delta I], [0, I]],
+//! * State evolution (eq. StateEvolution): alpha_e\[n\] = F alpha_e\[n-1\] + v, F = [[I, delta I], [0, I]],
 //!   v ~ N(0, Q_alpha).
-//! * Prediction (eq. StatePrediction, CovarianceMatrixPrediction): alpha[n|n-1] = F alpha[n-1],
-//!   C[n|n-1] = F C[n-1] F^T + Q_alpha; L-step look-ahead alpha[n+l|n-1] = F^{l+1} alpha[n-1]
+//! * Prediction (eq. StatePrediction, CovarianceMatrixPrediction): alpha\[n|n-1\] = F alpha\[n-1\],
+//!   C\[n|n-1\] = F C\[n-1\] F^T + Q_alpha; L-step look-ahead alpha\[n+l|n-1\] = F^{l+1} alpha\[n-1\]
 //!   (eq. StatePredictionMulti-Step).
 //! * Update (eq. StateTracking, KalmanGain, CovPosteriorMSE), in Joseph form
-//!   C = (I - K G) C[n|n-1] (I - K G)^T + K Q_beta K^T, symmetrised; optionally iterated
+//!   C = (I - K G) C\[n|n-1\] (I - K G)^T + K Q_beta K^T, symmetrised; optionally iterated
 //!   (Gauss-Newton on g_n), which helps when a lagging prediction sits far from the truth.
-//! * Information form (eq. CovPosteriorMSEInverse): C^{-1}[n] = C^{-1}[n|n-1] + G^T Q^{-1} G with
+//! * Information form (eq. CovPosteriorMSEInverse): C^{-1}\[n\] = C^{-1}\[n|n-1\] + G^T Q^{-1} G with
 //!   Q^{-1} = kappa(d) |a^H w_e|^2 D, affine in the AN beam gain ([`PosteriorInformation`]).
 //!
 //! **Measurement noise** is evaluated at the *predicted* geometry and the *planned* AN beam
@@ -64,7 +64,7 @@ pub struct TrackerConfig<T> {
     pub max_rejections: u32,
     /// Gauss-Newton iterations of the update (1 = the plain EKF).
     pub iterations: u32,
-    /// Track-loss threshold on the predicted position variance Tr C_pos[n|n-1] (m^2); `None`
+    /// Track-loss threshold on the predicted position variance Tr C_pos\[n|n-1\] (m^2); `None`
     /// disables re-initialisation.
     pub lost_position_trace: Option<T>,
     /// SNR a measurement must have, evaluated at its own (measured) geometry with the beam
@@ -155,7 +155,7 @@ impl<T: Real> TrackerConfig<T> {
 /// Upper 1e-6 tail of the chi-square distribution with 4 degrees of freedom.
 pub const CHI2_4DOF_1E6: f64 = 33.3768;
 
-/// A measurement beta_e[n] in internal units (see [`crate::sensing`]): [r, r_dot, azimuth, sin(phi)].
+/// A measurement beta_e\[n\] in internal units (see [`crate::sensing`]): [r, r_dot, azimuth, sin(phi)].
 pub type Measurement<T> = Vector4<T>;
 
 /// What the update did with the slot's echo.
@@ -188,19 +188,19 @@ pub struct UpdateReport<T> {
 }
 
 /// The posterior information as a function of the AN beam gain g = |a^H w_e|^2 (eq.
-/// CovPosteriorMSEInverse): C^{-1}[n](g) = C^{-1}[n|n-1] + g `per_gain`. What the allocation
-/// needs. The prior is kept as the covariance C[n|n-1] itself: its inverse is ~1e8 times
+/// CovPosteriorMSEInverse): C^{-1}\[n\](g) = C^{-1}\[n|n-1\] + g `per_gain`. What the allocation
+/// needs. The prior is kept as the covariance C\[n|n-1\] itself: its inverse is ~1e8 times
 /// smaller than `per_gain` at the paper's SNR, and inverting it twice loses `f32` precision.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PosteriorInformation<T> {
-    /// C[n|n-1], the predicted covariance.
+    /// C\[n|n-1\], the predicted covariance.
     pub prior_covariance: Matrix6<T>,
     /// kappa(d) G^T D G: information per unit of beam gain (W).
     pub per_gain: Matrix6<T>,
 }
 
 impl<T: Real> PosteriorInformation<T> {
-    /// The prior information C^{-1}[n|n-1].
+    /// The prior information C^{-1}\[n|n-1\].
     pub fn prior_information(&self) -> Result<Matrix6<T>, Error> {
         self.prior_covariance
             .cholesky()
@@ -210,8 +210,8 @@ impl<T: Real> PosteriorInformation<T> {
             })
     }
 
-    /// Posterior covariance C[n] = (C0^{-1} + g J1)^{-1} = (I + g C0 J1)^{-1} C0 for beam gain
-    /// `gain` (W), C0 = C[n|n-1], J1 = `per_gain` (no inverse of C0 needed).
+    /// Posterior covariance C\[n\] = (C0^{-1} + g J1)^{-1} = (I + g C0 J1)^{-1} C0 for beam gain
+    /// `gain` (W), C0 = C\[n|n-1\], J1 = `per_gain` (no inverse of C0 needed).
     pub fn covariance(&self, gain: T) -> Result<Matrix6<T>, Error> {
         let c0 = self.prior_covariance;
         let m = Matrix6::identity() + c0 * self.per_gain * gain;
@@ -221,7 +221,7 @@ impl<T: Real> PosteriorInformation<T> {
         Ok((c + c.transpose()) * T::lit(0.5))
     }
 
-    /// Tracking MSE Tr C[n] for beam gain `gain`.
+    /// Tracking MSE Tr C\[n\] for beam gain `gain`.
     pub fn mse(&self, gain: T) -> Result<T, Error> {
         Ok(self.covariance(gain)?.trace())
     }
@@ -314,22 +314,22 @@ impl<T: Real> Tracker<T> {
         &self.config
     }
 
-    /// Posterior estimate alpha_e[n] (after the last update).
+    /// Posterior estimate alpha_e\[n\] (after the last update).
     pub fn estimate(&self) -> &TargetState<T> {
         &self.x
     }
 
-    /// Posterior covariance C_e[n].
+    /// Posterior covariance C_e\[n\].
     pub fn covariance(&self) -> &Matrix6<T> {
         &self.p
     }
 
-    /// Prediction alpha_e[n|n-1] of the current slot (valid after [`Tracker::predict`]).
+    /// Prediction alpha_e\[n|n-1\] of the current slot (valid after [`Tracker::predict`]).
     pub fn predicted(&self) -> &TargetState<T> {
         &self.x_pred
     }
 
-    /// Prediction covariance C_e[n|n-1].
+    /// Prediction covariance C_e\[n|n-1\].
     pub fn predicted_covariance(&self) -> &Matrix6<T> {
         &self.p_pred
     }
@@ -347,7 +347,7 @@ impl<T: Real> Tracker<T> {
         self.p_pred = (self.p_pred + self.p_pred.transpose()) * T::lit(0.5);
     }
 
-    /// alpha_e[n+l|n-1] = F^{l+1} alpha_e[n-1] (eq. StatePredictionMulti-Step): the
+    /// alpha_e\[n+l|n-1\] = F^{l+1} alpha_e\[n-1\] (eq. StatePredictionMulti-Step): the
     /// constant-velocity extrapolation l slots past the current prediction.
     pub fn predict_ahead(&self, l: usize) -> TargetState<T> {
         let steps = T::lit((l + 1) as f64) * self.config.slot_s;

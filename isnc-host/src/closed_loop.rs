@@ -162,10 +162,10 @@ fn allocate(problem: &SlotProblem<f64>, allocator: Allocator) -> Result<Allocati
 }
 
 /// What the on-board side saw in a run: the hook [`run_observed`] calls (the inputs a flight
-/// recording needs, [`crate::recording::Recording::from_closed_loop`]).
+/// recording needs, [`crate::recording::Recording::record`]).
 pub trait Observer {
     /// Before slot 1: the on-board parameters (lambda and omega applied), the navigation
-    /// configuration, the initial estimate alpha_e[0], C_e[0] and the start own state alpha_b[0]
+    /// configuration, the initial estimate alpha_e\[0\], C_e\[0\] and the start own state alpha_b\[0\]
     /// (the true one: the INS error fault, if any, is not applied to it).
     fn start(
         &mut self,

@@ -1,10 +1,10 @@
 //! What a closed-loop run measures (Section IV), per slot and as averages.
 //!
-//! * Tracking NMSE = Tr C_e[n] / MSE_max and estimation error = |alpha_e - alpha_hat|^2 / MSE_max
+//! * Tracking NMSE = Tr C_e\[n\] / MSE_max and estimation error = |alpha_e - alpha_hat|^2 / MSE_max
 //!   (the figures show their log10; DESIGN §3);
 //! * securely served: u_k = 1, actual R_k >= R_min and actual leakage R_e^k <= R_Leakage, both with
 //!   the TRUE channels (DESIGN §3); leakage violations are counted separately, never hidden;
-//! * CCDF of the served count F(m) = #{n : served[n] > m} / N (Section IV-B);
+//! * CCDF of the served count F(m) = #{n : served\[n\] > m} / N (Section IV-B);
 //! * average data rate per user: the mean over slots and users of R_k counted when securely
 //!   served (scaled by delta_Com / delta for SCSS).
 
@@ -15,13 +15,13 @@ use serde::{Deserialize, Serialize};
 pub struct SlotMetrics {
     /// Slot n (1-based).
     pub n: usize,
-    /// I-UAV position q_b[n].
+    /// I-UAV position q_b\[n\].
     pub q_b: [f64; 3],
     /// True E-UAV position.
     pub q_e: [f64; 3],
     /// Estimated E-UAV position (posterior).
     pub q_e_hat: [f64; 3],
-    /// Tr C_e[n] / MSE_max.
+    /// Tr C_e\[n\] / MSE_max.
     pub nmse_lin: f64,
     /// |alpha_e - alpha_hat|^2 / MSE_max.
     pub est_err_lin: f64,

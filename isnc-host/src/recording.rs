@@ -1,7 +1,7 @@
 //! Recordings for the firmware: the on-board inputs of a closed-loop ISNC run
 //! ([`crate::closed_loop::run_observed`]: own state from the INS and the echo of the AN beam the
 //! allocation chose, per slot) and its scenario (Table I with lambda and omega, the GUs, the
-//! tracker and navigation configurations, alpha_e[0], C_e[0], the start own state) in the binary
+//! tracker and navigation configurations, alpha_e\[0\], C_e\[0\], the start own state) in the binary
 //! format of [`isnc_core::recording`], and the host's replay of a recording through the same
 //! [`Pipeline`] the firmware runs.
 

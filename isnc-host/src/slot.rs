@@ -1,17 +1,17 @@
 //! Slot allocation problems as data.
 //!
 //! A [`SlotFile`] is one slot's robust resource allocation problem as JSON: the user channels
-//! h_k[n], the predicted wiretap channel h^_be[n|n-1] and its error bound sigma_h^2, the steering
-//! vector a toward the predicted E-UAV, the prediction covariance C_e[n|n-1], the Jacobian G_n
+//! h_k\[n\], the predicted wiretap channel h^_be\[n|n-1\] and its error bound sigma_h^2, the steering
+//! vector a toward the predicted E-UAV, the prediction covariance C_e\[n|n-1\], the Jacobian G_n
 //! (eq. SensingMatrix), the information weights D (Q_beta^{-1} = SNR D) and the SNR coefficient
 //! kappa (SNR = kappa |a^H w_e|^2, eq. MFsnr), and the parameters. Complex vectors are
 //! `{"re": [...], "im": [...]}`. [`SlotFile::to_problem`] rebuilds the core's [`SlotProblem`]
-//! with C_e^{-1}[n](g) = C_e^{-1}[n|n-1] + g kappa G^T D G (eq. CovPosteriorMSEInverse).
+//! with C_e^{-1}\[n\](g) = C_e^{-1}\[n|n-1\] + g kappa G^T D G (eq. CovPosteriorMSEInverse).
 //!
 //! **Where slots come from.** [`paper_slots`] (closed-loop ISNC runs) is the one slot source of `isnc check allocation`.
 //! Until the closed-loop world is on this branch it draws *synthetic* slots from the paper
 //! scenario's geometry: the scenario's GUs and parameters; the E-UAV at z = z_min with a speed
-//! of 5-10 m/s (the route over the GUs in N slots); a posterior C_e[n-1] with position
+//! of 5-10 m/s (the route over the GUs in N slots); a posterior C_e\[n-1\] with position
 //! variances log-uniform in [0.01, 5] m^2 and velocity variances in [0.01, 1] (m/s)^2, the
 //! estimate drawn from it, predicted by the scenario's EKF ([`Tracker::predict`]); the I-UAV at
 //! the navigation destination (1 - lambda) q_Com + lambda q^_e (eq. Navigation_Destination)
@@ -175,13 +175,13 @@ impl From<&ParamsJson> for Params<f64> {
 /// Where the slot came from (provenance only; the allocation does not read it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Geometry {
-    /// I-UAV position q_b[n] (m).
+    /// I-UAV position q_b\[n\] (m).
     pub q_b: [f64; 3],
     /// I-UAV velocity (m/s).
     pub v_b: [f64; 3],
-    /// Predicted E-UAV state alpha_e[n|n-1].
+    /// Predicted E-UAV state alpha_e\[n|n-1\].
     pub alpha_e_pred: [f64; 6],
-    /// True E-UAV position q_e[n] (m).
+    /// True E-UAV position q_e\[n\] (m).
     pub q_e_true: [f64; 3],
 }
 
@@ -193,15 +193,15 @@ pub struct SlotFile {
     pub source: String,
     /// System parameters.
     pub params: ParamsJson,
-    /// User channels h_k[n], one per user (K entries).
+    /// User channels h_k\[n\], one per user (K entries).
     pub channels: Vec<CVec>,
-    /// Predicted wiretap channel h^_be[n|n-1].
+    /// Predicted wiretap channel h^_be\[n|n-1\].
     pub h_be: CVec,
     /// Bound on the squared prediction error |dh|^2.
     pub sigma_h2: f64,
     /// Steering vector a toward the predicted E-UAV.
     pub a_e: CVec,
-    /// Prediction covariance C_e[n|n-1] (6 x 6, rows).
+    /// Prediction covariance C_e\[n|n-1\] (6 x 6, rows).
     pub c_pred: Vec<Vec<f64>>,
     /// Jacobian G_n of the measurement model at the prediction (4 x 6, rows).
     pub jacobian: Vec<Vec<f64>>,
@@ -390,7 +390,7 @@ pub fn synthetic(scenario: &Scenario, spec: &SlotSpec, rng: &mut ChaCha8Rng) -> 
     )
 }
 
-/// The slot file of one planned slot: the prediction alpha_e[n|n-1], C_e[n|n-1], the planned own
+/// The slot file of one planned slot: the prediction alpha_e\[n|n-1\], C_e\[n|n-1\], the planned own
 /// state, the true E-UAV position (provenance) and the bound sigma_h^2.
 pub fn slot_file(
     scenario: &Scenario,

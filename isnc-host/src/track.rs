@@ -1,7 +1,7 @@
 //! The tracking experiment: the EKF of `isnc-core` against the simulated [`World`].
 //!
 //! Per slot n (DESIGN §2): predict; plan the flight toward the destination point
-//! q_Des = (1 - lambda) q_Com + lambda q_e[n|n-1] (eq. Navigation_Destination) with the core's
+//! q_Des = (1 - lambda) q_Com + lambda q_e\[n|n-1\] (eq. Navigation_Destination) with the core's
 //! multi-step navigation (eq. NavProblemFormulationII, fallback III) and fly it; transmit all
 //! power as AN aimed at the predicted E-UAV (no users: the tracking experiment); draw the echo
 //! from the world; update. `isnc reproduce` runs the full pipeline with the allocation.
@@ -36,17 +36,17 @@ pub struct TrackOptions {
 pub struct SlotRecord {
     /// Slot index n (1-based).
     pub n: usize,
-    /// I-UAV state q_b[n], v_b[n].
+    /// I-UAV state q_b\[n\], v_b\[n\].
     pub own: OwnState<f64>,
-    /// AN beam w_e[n].
+    /// AN beam w_e\[n\].
     pub w_e: Steering<f64>,
     /// The echo measurement (None: no detection).
     pub z: Option<Measurement<f64>>,
     /// True E-UAV state.
     pub truth: TargetState<f64>,
-    /// Posterior estimate alpha_e[n].
+    /// Posterior estimate alpha_e\[n\].
     pub estimate: TargetState<f64>,
-    /// Posterior covariance C_e[n].
+    /// Posterior covariance C_e\[n\].
     pub covariance: Matrix6<f64>,
     /// The strict navigation problem was feasible (else the penalized fallback flew).
     pub nav_feasible: bool,
@@ -68,9 +68,9 @@ impl SlotRecord {
 /// A finished run: the initial estimate and one record per slot.
 #[derive(Debug, Clone)]
 pub struct TrackRun {
-    /// Initial estimate alpha_e[0].
+    /// Initial estimate alpha_e\[0\].
     pub x0: TargetState<f64>,
-    /// Initial covariance C_e[0].
+    /// Initial covariance C_e\[0\].
     pub p0: Matrix6<f64>,
     /// Slots 1..=N.
     pub slots: Vec<SlotRecord>,
@@ -83,9 +83,9 @@ pub struct TrackRun {
 pub struct TrackSummary {
     /// Mean position error over slots 20..=N (m).
     pub mean_pos_err_m: f64,
-    /// Mean of Tr C_e[n] / MSE_max over all slots (linear tracking NMSE).
+    /// Mean of Tr C_e\[n\] / MSE_max over all slots (linear tracking NMSE).
     pub mean_nmse_lin: f64,
-    /// Mean of log10(Tr C_e[n] / MSE_max).
+    /// Mean of log10(Tr C_e\[n\] / MSE_max).
     pub mean_nmse_log10: f64,
     /// Mean of |alpha_e - alpha_hat|^2 / MSE_max (linear estimation error).
     pub mean_est_err_lin: f64,

@@ -211,7 +211,7 @@ pub struct Verification {
     pub power_ok: bool,
     /// One entry per served user.
     pub users: Vec<UserCheck>,
-    /// Predicted tracking MSE Tr C_e[n] at the AN gain a^H W_e a.
+    /// Predicted tracking MSE Tr C_e\[n\] at the AN gain a^H W_e a.
     pub mse: f64,
     /// The AN gain a^H W_e a.
     pub sensing_gain: f64,

@@ -158,7 +158,7 @@ impl World {
         x
     }
 
-    /// Initial estimate alpha_e[0] = truth + N(0, diag(sd^2)) and its covariance diag(sd^2).
+    /// Initial estimate alpha_e\[0\] = truth + N(0, diag(sd^2)) and its covariance diag(sd^2).
     pub fn initial_estimate(
         &mut self,
         sd: &nalgebra::Vector6<f64>,

@@ -2,13 +2,13 @@
 //! fallback (eq. NavProblemFormulationIII) as second-order cone programs solved by Clarabel, f64.
 //!
 //! Written from the paper's formulas, independently of the core's interval form: the horizon
-//! positions q_b[n+l] = q_b[n-1] + v_b[n-1] (l+1) delta + a (l+1)^2 delta^2 / 2
+//! positions q_b\[n+l\] = q_b\[n-1\] + v_b\[n-1\] (l+1) delta + a (l+1)^2 delta^2 / 2
 //! (eq. StatePredictionMulti-Step) enter C3 and C4 as linear rows G a <= h in metres, and
 //!
-//! * strict: minimize ||q_Des - q_b[n]||^2 / 2 (the same minimizer as the norm, but strongly
+//! * strict: minimize ||q_Des - q_b\[n\]||^2 / 2 (the same minimizer as the norm, but strongly
 //!   convex: with the norm's epigraph, Clarabel's default 1e-8 gap left up to 7e-3 m/s^2 in a on
 //!   random states, because the norm of a far destination is flat to first order around its
-//!   minimizer) s.t. ||v_b[n-1] + a delta|| <= V_max (SOC, C1), |a_i| <= A_cc^i (C2), the C3
+//!   minimizer) s.t. ||v_b\[n-1\] + a delta|| <= V_max (SOC, C1), |a_i| <= A_cc^i (C2), the C3
 //!   rows and the C4 rows;
 //! * penalized: minimize t + omega_C3 sum s_C3 + omega_C4 sum s_C4 with the same cones, C2, and
 //!   for every C3/C4 row G_j a - h_j <= s_j, s_j >= 0 (L1 penalty on the violation in metres).
@@ -20,8 +20,8 @@
 //! (7e-3 m/s^2 off, with a worse objective than the core's).
 //!
 //! C4 is DESIGN §3's convex restriction of the printed (non-convex) constraint: per step the axis
-//! of the largest coasting separation |q_b - q_e[n+l|n-1]| (zero acceleration, first axis on
-//! ties) with its sign (+ for a zero separation), s (q_b[n+l] - q_e[n+l|n-1])_k >= d_min.
+//! of the largest coasting separation |q_b - q_e\[n+l|n-1\]| (zero acceleration, first axis on
+//! ties) with its sign (+ for a zero separation), s (q_b\[n+l\] - q_e\[n+l|n-1\])_k >= d_min.
 
 use crate::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -43,11 +43,11 @@ pub const FALLBACK_TOLERANCE: f64 = 1e-9;
 pub struct NavProblem {
     /// Table I (slot, V_max, A_cc, box, d_min).
     pub params: Params<f64>,
-    /// q_b[n-1], v_b[n-1].
+    /// q_b\[n-1\], v_b\[n-1\].
     pub own: OwnState<f64>,
-    /// q_Des[n] (eq. Navigation_Destination).
+    /// q_Des\[n\] (eq. Navigation_Destination).
     pub destination: Vector3<f64>,
-    /// q_e[n+l|n-1] for l = 0 .. L-1 (its length is the look-ahead L).
+    /// q_e\[n+l|n-1\] for l = 0 .. L-1 (its length is the look-ahead L).
     pub eve: Vec<Vector3<f64>>,
     /// Penalty weight on C3 violations (per metre).
     pub omega_c3: f64,
@@ -82,7 +82,7 @@ pub struct ReferencePlan {
     pub acceleration: Vector3<f64>,
     /// The strict problem was feasible.
     pub feasible: bool,
-    /// The objective: ||q_Des - q_b[n]|| at the solution if feasible, else Clarabel's value of
+    /// The objective: ||q_Des - q_b\[n\]|| at the solution if feasible, else Clarabel's value of
     /// the penalized objective (m).
     pub objective: f64,
     /// Interior-point iterations of the last solve.
@@ -97,7 +97,7 @@ impl NavProblem {
         self.eve.len()
     }
 
-    /// q_b[n+l] for acceleration `a`.
+    /// q_b\[n+l\] for acceleration `a`.
     pub fn position(&self, l: usize, a: &Vector3<f64>) -> Vector3<f64> {
         let t = (l + 1) as f64 * self.params.slot_s;
         self.own.q + self.own.v * t + a * (0.5 * t * t)
@@ -146,7 +146,7 @@ impl NavProblem {
         rows
     }
 
-    /// ||q_Des - q_b[n]|| at `a` (m): the strict objective.
+    /// ||q_Des - q_b\[n\]|| at `a` (m): the strict objective.
     pub fn distance(&self, a: &Vector3<f64>) -> f64 {
         (self.destination - self.position(0, a)).norm()
     }
@@ -234,7 +234,7 @@ impl NavProblem {
 
     /// Strict: variables x = a, objective (1/2) ||free - alpha a||^2 with free = q_Des - q - v
     /// delta. Penalized: x = [a (3), t, s (one per row)], objective t + sum w_j s_j with
-    /// (t, q_Des - q_b[n]) in SOC(4). Constraints A x + s = b with cones [nonnegative (C2, rows,
+    /// (t, q_Des - q_b\[n\]) in SOC(4). Constraints A x + s = b with cones [nonnegative (C2, rows,
     /// slacks), (objective SOC(4)), SOC(4) C1].
     fn solve(&self, rows: &[Row], penalized: bool, tol: f64) -> Result<Option<ReferencePlan>> {
         let p = &self.params;

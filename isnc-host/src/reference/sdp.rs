@@ -80,10 +80,10 @@ pub enum Schedules {
     Pruned,
 }
 
-/// How C4 (Tr C_e[n] <= xi) enters the SDP.
+/// How C4 (Tr C_e\[n\] <= xi) enters the SDP.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum MseForm {
-    /// C4b taken congruent to the basis T = L^{-T} V that whitens J0 = C^{-1}[n|n-1] (J0 = L L^T)
+    /// C4b taken congruent to the basis T = L^{-T} V that whitens J0 = C^{-1}\[n|n-1\] (J0 = L L^T)
     /// and diagonalises L^{-1} J1 L^{-T} = V diag(lambda) V^T: then T^T J(g) T = I + g diag(lambda)
     /// and Tr J(g)^{-1} = sum_j c_j / (1 + g lambda_j), c_j = |T e_j|^2, so C4a/C4b become
     /// xi >= sum_j c_j t_j with the 2 x 2 LMIs [[1 + g lambda_j, 1], [1, t_j]] >= 0. Exactly
