@@ -133,17 +133,9 @@ mod tests {
             qat_consistency: 10.0,
         };
         let record = TrainingRecord {
-            seed,
             episodes: 120,
             draws: 30,
-            epochs: 0,
-            batch: 0,
-            learning_rate: 0.0,
-            weight_decay: 0.0,
-            activation_noise: 0.0,
-            qat_epochs: 0,
-            qat_learning_rate: 0.0,
-            qat_consistency: 0.0,
+            config,
             final_train_loss: 0.0,
             final_heldout_loss: 0.0,
         };
@@ -153,7 +145,6 @@ mod tests {
             &held_set,
             &calibration,
             &norm,
-            &config,
             record,
             &mut |_, _| {},
         )

@@ -8,6 +8,7 @@
 //! The alternative [`Target::FirstOrder`] divides the label by the first-order error
 //! ||h||^2 r0 instead (`isnc_core::bound::first_order_ratio`).
 
+use super::training::TrainConfig;
 use crate::error::{Error, Result};
 use isnc_core::bound::{
     Normalization, Reference, RelativeBoundModel, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS,
@@ -73,31 +74,13 @@ impl Dense {
 /// How the model was trained (recorded for the report; not used by inference).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainingRecord {
-    /// Seed of data, initialization and shuffling.
-    pub seed: u64,
     /// Training episodes.
     pub episodes: usize,
     /// Draws J per episode.
     pub draws: usize,
-    /// Epochs.
-    pub epochs: usize,
-    /// Minibatch size.
-    pub batch: usize,
-    /// Adam's initial learning rate (cosine-decayed to 1 % at the last epoch).
-    pub learning_rate: f64,
-    /// Decoupled weight decay (0: plain Adam).
-    pub weight_decay: f64,
-    /// Quantization-noise injection during training, in int8 steps (0: off).
-    pub activation_noise: f64,
-    /// Quantization-aware fine-tuning epochs after the float epochs (0: none).
-    #[serde(default)]
-    pub qat_epochs: usize,
-    /// Adam's initial learning rate of the fine-tuning.
-    #[serde(default)]
-    pub qat_learning_rate: f64,
-    /// Weight of the fine-tuning's int8-vs-float consistency term.
-    #[serde(default)]
-    pub qat_consistency: f64,
+    /// The hyper-parameters (their keys sit at the top level of the model file).
+    #[serde(flatten)]
+    pub config: TrainConfig,
     /// Mean training loss of the last epoch (on t).
     pub final_train_loss: f64,
     /// Loss on the held-out set after the last epoch (on t).

@@ -239,7 +239,7 @@ pub fn calibration_set(model: &FloatModel) -> Result<Vec<[f64; INPUTS]>> {
         offset: model.offset,
         scale: model.scale,
     };
-    calibration_inputs(&norm, model.training.seed, model.training.episodes)
+    calibration_inputs(&norm, model.training.config.seed, model.training.episodes)
 }
 
 /// `model` with its weights and biases moved onto the int8 grid of the export (nearest rounding),

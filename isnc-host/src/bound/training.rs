@@ -40,9 +40,10 @@ use isnc_core::bound::{
 use isnc_core::params::Params;
 use rand::seq::SliceRandom;
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 /// Training hyper-parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     /// Seed of the initialization and the minibatch order.
     pub seed: u64,
@@ -58,10 +59,13 @@ pub struct TrainConfig {
     /// uniform noise during training (0: off).
     pub activation_noise: f64,
     /// Quantization-aware fine-tuning epochs after the float epochs (0: off), see [`train`].
+    #[serde(default)]
     pub qat_epochs: usize,
     /// Adam's initial learning rate of the fine-tuning (cosine-decayed like the float phase).
+    #[serde(default)]
     pub qat_learning_rate: f64,
     /// Weight mu of the fine-tuning's consistency term (see [`train`]).
+    #[serde(default)]
     pub qat_consistency: f64,
 }
 
@@ -362,10 +366,10 @@ pub fn train(
     heldout: &Dataset,
     calibration: &[[f64; INPUTS]],
     norm: &Normalization,
-    config: &TrainConfig,
     mut record: TrainingRecord,
     progress: &mut dyn FnMut(usize, &EpochLoss),
 ) -> Result<Trained> {
+    let config = record.config;
     if train.len() < 2 || config.epochs == 0 || config.batch == 0 {
         return Err(Error::Argument {
             name: "training",
@@ -487,15 +491,6 @@ pub fn train(
     });
     record.final_train_loss = last.train;
     record.final_heldout_loss = last.heldout;
-    record.epochs = config.epochs;
-    record.batch = config.batch;
-    record.learning_rate = config.learning_rate;
-    record.weight_decay = config.weight_decay;
-    record.activation_noise = config.activation_noise;
-    record.qat_epochs = config.qat_epochs;
-    record.qat_learning_rate = config.qat_learning_rate;
-    record.qat_consistency = config.qat_consistency;
-    record.seed = config.seed;
     let uncalibrated = FloatModel::new(
         *norm,
         train.target,

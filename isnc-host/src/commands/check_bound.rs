@@ -49,13 +49,13 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
     eprintln!(
         "model {} (seed {}, {} epochs); its int8 export {} the core's committed weights",
         path.display(),
-        model.training.seed,
-        model.training.epochs,
+        model.training.config.seed,
+        model.training.config.epochs,
         if current { "equals" } else { "DIFFERS FROM" }
     );
     let params = load_scenario(&args.scenario)?.params;
     let domain = Domain::paper(&params);
-    let seed = model.training.seed;
+    let seed = model.training.config.seed;
     let held = episodes(
         &domain,
         seed,

@@ -152,17 +152,9 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         qat_consistency: args.qat_consistency,
     };
     let record = TrainingRecord {
-        seed: args.seed,
         episodes: args.episodes,
         draws: args.draws,
-        epochs: args.epochs,
-        batch: args.batch,
-        learning_rate: args.lr,
-        weight_decay: args.weight_decay,
-        activation_noise: args.activation_noise,
-        qat_epochs: args.qat_epochs,
-        qat_learning_rate: args.qat_lr,
-        qat_consistency: args.qat_consistency,
+        config,
         final_train_loss: f64::NAN,
         final_heldout_loss: f64::NAN,
     };
@@ -174,7 +166,6 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         &held_set,
         &calibration,
         &norm,
-        &config,
         record,
         &mut |_, e| {
             b.set_prefix(format!("loss {:.4} held-out {:.4}", e.train, e.heldout));
