@@ -5,14 +5,14 @@
 //! slot (the paper's SDP, Clarabel: `isnc_host::reference::sdp::solve_slot`) for the ratio
 //! reference / core.
 //!
-//! `cargo bench --bench slot` (small samples; the SDP takes tens of milliseconds per slot). The
+//! `cargo bench --bench slot` (small samples; the SDP takes 0.5-1.4 s per slot). The
 //! firmware's instruction counts of the same stages come from `isnc firmware-report`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use isnc_core::allocation;
+use isnc_core::allocation::{self, SlotProblem};
 use isnc_core::pipeline::{Pipeline, Unmetered};
 use isnc_core::recording::SlotInput;
-use isnc_core::slot::Onboard;
+use isnc_core::slot::{Onboard, WiretapPrediction};
 use isnc_core::state::OwnState;
 use isnc_core::Real;
 use isnc_host::recording::{flight_config, Recording};
@@ -46,24 +46,51 @@ fn own<T: Real>(s: &SlotInput) -> OwnState<T> {
     }
 }
 
+/// The stages' inputs at the pipeline's slot: the on-board state after the prediction, the
+/// planned own state, the wiretap prediction, sigma_h^2 and the allocation problem.
+struct Planned<T: Real> {
+    predicted: Onboard<T>,
+    own: OwnState<T>,
+    wiretap: WiretapPrediction<T>,
+    sigma_h2: T,
+    problem: SlotProblem<T>,
+}
+
+fn planned<T: Real>(pipeline: &Pipeline<T>) -> Planned<T> {
+    let mut predicted = *pipeline.onboard();
+    predicted.predict();
+    let nav = predicted.navigate(pipeline.own_prev()).expect("navigate");
+    let own = OwnState {
+        q: nav.position,
+        v: nav.velocity,
+    };
+    let wiretap = predicted.predict_wiretap(&own.q).expect("wiretap");
+    let sigma_h2 = predicted.error_bound(&own.q).expect("bound");
+    let problem = predicted
+        .allocation_problem(&own, &wiretap, sigma_h2)
+        .expect("problem");
+    Planned {
+        predicted,
+        own,
+        wiretap,
+        sigma_h2,
+        problem,
+    }
+}
+
 fn stages<T: Real>(c: &mut Criterion, rec: &Recording, label: &str) {
     let (pipeline, input) = at_slot::<T>(rec);
     let own_rec = own::<T>(&input);
     let echo = input.echo.map(|z| z.map(|x| T::lit(f64::from(x))));
     let own_prev = *pipeline.own_prev();
     let onboard: Onboard<T> = *pipeline.onboard();
-    let mut predicted = onboard;
-    predicted.predict();
-    let nav = predicted.navigate(&own_prev).expect("navigate");
-    let planned = OwnState {
-        q: nav.position,
-        v: nav.velocity,
-    };
-    let wiretap = predicted.predict_wiretap(&planned.q).expect("wiretap");
-    let sigma = predicted.error_bound(&planned.q).expect("bound");
-    let problem = predicted
-        .allocation_problem(&planned, &wiretap, sigma)
-        .expect("problem");
+    let Planned {
+        predicted,
+        own: planned,
+        wiretap,
+        sigma_h2: sigma,
+        problem,
+    } = planned(&pipeline);
     let alloc = allocation::allocate(&problem).expect("allocate");
     let w_e = alloc.precoders.w_e;
 
@@ -119,18 +146,7 @@ fn stages<T: Real>(c: &mut Criterion, rec: &Recording, label: &str) {
 /// The reference allocation (SDP) of the same slot, f64.
 fn reference(c: &mut Criterion, rec: &Recording) {
     let (pipeline, _) = at_slot::<f64>(rec);
-    let mut o = *pipeline.onboard();
-    o.predict();
-    let nav = o.navigate(pipeline.own_prev()).expect("navigate");
-    let planned = OwnState {
-        q: nav.position,
-        v: nav.velocity,
-    };
-    let wiretap = o.predict_wiretap(&planned.q).expect("wiretap");
-    let sigma = o.error_bound(&planned.q).expect("bound");
-    let problem = o
-        .allocation_problem(&planned, &wiretap, sigma)
-        .expect("problem");
+    let problem = planned(&pipeline).problem;
     let settings = SdpSettings::default();
     let mut g = c.benchmark_group("slot/reference");
     g.sample_size(10);
