@@ -90,20 +90,25 @@ fn ekf_is_consistent_on_a_straight_line() {
     );
 }
 
-/// The same EKF in f32 and f64 on identical inputs (the recorded 187-slot paper run) agrees
-/// within 1e-3 relative in every slot.
-#[test]
-fn f32_and_f64_agree_on_the_paper_track() {
-    let sc = Scenario::preset("paper").unwrap();
-    let run = TrackRun::run::<f64>(
-        &sc,
+/// `isnc track --chase 0.5` on a scenario (seed from the scenario, L = 5), in precision `T`.
+fn paper_run<T: isnc_core::Real>(sc: &Scenario) -> TrackRun {
+    TrackRun::run::<T>(
+        sc,
         TrackOptions {
             chase: 0.5,
             seed: sc.seed,
             look_ahead: 5,
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// The same EKF in f32 and f64 on identical inputs (the recorded 187-slot paper run) agrees
+/// within 1e-3 relative in every slot.
+#[test]
+fn f32_and_f64_agree_on_the_paper_track() {
+    let sc = Scenario::preset("paper").unwrap();
+    let run = paper_run::<f64>(&sc);
     let e64 = run.replay::<f64>(&sc).unwrap();
     let e32 = run.replay::<f32>(&sc).unwrap();
     assert_eq!(e64.len(), 187);
@@ -121,27 +126,11 @@ fn f32_and_f64_agree_on_the_paper_track() {
 #[test]
 fn paper_track_at_lambda_half_is_sub_metre() {
     let sc = Scenario::preset("paper").unwrap();
-    let run = TrackRun::run::<f64>(
-        &sc,
-        TrackOptions {
-            chase: 0.5,
-            seed: sc.seed,
-            look_ahead: 5,
-        },
-    )
-    .unwrap();
+    let run = paper_run::<f64>(&sc);
     let s = run.summary();
     assert!(s.mean_pos_err_m < 1.0, "{s:?}");
     assert_eq!(s.errors, 0);
     // In f32, as on the flight computer, too.
-    let run = TrackRun::run::<f32>(
-        &sc,
-        TrackOptions {
-            chase: 0.5,
-            seed: sc.seed,
-            look_ahead: 5,
-        },
-    )
-    .unwrap();
+    let run = paper_run::<f32>(&sc);
     assert!(run.summary().mean_pos_err_m < 1.0);
 }
