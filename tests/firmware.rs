@@ -24,7 +24,7 @@ use isnc_host::scenario::Scenario;
 /// Per-stage instruction budgets: measured maximum on the paper scenario's closed-loop ISNC run
 /// (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a regression
 /// guard. Measured max (Gram-domain zero forcing + masking allocator; steering phases by the f32
-/// Taylor sincos): predict 1559, navigate 7126, wiretap 688, bound 21676, allocate 376 259,
+/// Taylor sincos): predict 1559, navigate 7126, wiretap 688, bound 21676, allocate 379 368,
 /// update 17166. A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
@@ -35,14 +35,14 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("update", 18_900),
 ];
 
-/// The whole slot's measured maximum (422 416) plus about 10 %. The budget
-/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met: the allocation stage takes 67-376 k
+/// The whole slot's measured maximum (425 525) plus about 10 %. The budget
+/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met: the allocation stage takes 64-379 k
 /// instructions (the Gram matrix of the users and its factor ~40 k, up to 5 schedule designs with
 /// masking, the chosen beams built and verified as vectors ~75 k). The test reports the gap and
 /// guards the measured figure.
 const SLOT_BUDGET_MEASURED: u64 = 465_000;
 
-/// Stack of each stage except the allocation below the pipeline's frame: measured at most 2 592 B
+/// Stack of each stage except the allocation below the pipeline's frame: measured at most 2 552 B
 /// (the update), guarded at about +15 %. The allocation stage (measured 12 556 B: the slot
 /// problem 2 KiB, the allocation 1.5 KiB, the allocator's prepared problem 2.6 KiB and its work
 /// space) is reported.
@@ -163,7 +163,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 122 356 B, within 128 KiB;
+    // The budgets are reported; the measured figures (flash 121 668 B, within 128 KiB;
     // stack 14 756 B, over 8 KiB; static RAM + stack 15 620 B, within 16 KiB) are guarded with
     // ~10 % margin.
     for (what, x, budget) in [

@@ -143,12 +143,30 @@ pub fn objective<T: Real>(params: &Params<T>, served: usize, mse: T) -> T {
 
 /// Channel correlation rho = |h_k^H h^_be| / (|h_k| |h^_be|) (0 for a zero channel).
 pub fn correlation<T: Real>(h_k: &Steering<T>, h_be: &Steering<T>) -> T {
-    let n = h_k.norm() * h_be.norm();
+    rho(
+        dotc(h_k, h_k).re,
+        dotc(h_k, h_be),
+        dotc(h_be, h_be).re.sqrt(),
+    )
+}
+
+/// rho = |h_k^H h^_be| / (|h_k| |h^_be|) from |h_k|^2, h_k^H h^_be and |h^_be|.
+fn rho<T: Real>(n2: T, zb: Complex<T>, hn: T) -> T {
+    let n = n2.sqrt() * hn;
     if n > T::zero() {
-        h_k.dotc(h_be).norm_sqr().sqrt() / n
+        zb.norm_sqr().sqrt() / n
     } else {
         T::zero()
     }
+}
+
+/// The inner products the scheduling reads, per user (original index): |h_k|^2 and
+/// h_k^H h^_be, with |h^_be| and the correlation order (see [`SlotProblem::correlation_order`]).
+struct Correlations<T: Real> {
+    n2: [T; K_MAX],
+    zb: [Complex<T>; K_MAX],
+    hn: T,
+    order: [usize; K_MAX],
 }
 
 impl<T: Real> SlotProblem<T> {
@@ -211,15 +229,26 @@ impl<T: Real> SlotProblem<T> {
     /// Users 0..K sorted by ascending correlation rho_k (stable); entries past K are the
     /// identity.
     pub fn correlation_order(&self) -> [usize; K_MAX] {
+        self.correlations().order
+    }
+
+    fn correlations(&self) -> Correlations<T> {
         let k = self.params.users.min(K_MAX);
-        let mut order = [0usize; K_MAX];
-        let mut rho = [T::zero(); K_MAX];
-        for (i, (o, r)) in order.iter_mut().zip(rho.iter_mut()).enumerate() {
-            *o = i;
-            if let Some(h) = self.h.get(i) {
-                *r = correlation(h, &self.h_be);
-            }
+        let hn = dotc(&self.h_be, &self.h_be).re.sqrt();
+        let zero = Complex::new(T::zero(), T::zero());
+        let mut c = Correlations {
+            n2: [T::zero(); K_MAX],
+            zb: [zero; K_MAX],
+            hn,
+            order: core::array::from_fn(|i| i),
+        };
+        let mut rho_k = [T::zero(); K_MAX];
+        for (i, h) in self.h.iter().enumerate() {
+            c.n2[i] = dotc(h, h).re;
+            c.zb[i] = dotc(h, &self.h_be);
+            rho_k[i] = rho(c.n2[i], c.zb[i], hn);
         }
+        let (order, rho) = (&mut c.order, &rho_k);
         // Insertion sort of the first k by rho (K <= 10).
         for i in 1..k {
             let mut j = i;
@@ -233,7 +262,7 @@ impl<T: Real> SlotProblem<T> {
                 }
             }
         }
-        order
+        c
     }
 }
 
@@ -618,8 +647,16 @@ struct Factor<T: Real> {
 }
 
 impl<T: Real> Factor<T> {
+    /// Factors the first `k` of `unit`, with z = U^H e given (the correlations computed it).
     #[inline(never)]
-    fn build(&mut self, unit: &[Steering<T>; K_MAX], k: usize, e: &Steering<T>, a: &Steering<T>) {
+    fn build(
+        &mut self,
+        unit: &[Steering<T>; K_MAX],
+        k: usize,
+        e: &Steering<T>,
+        z: &[Complex<T>; K_MAX],
+        a: &Steering<T>,
+    ) {
         let zero = Complex::new(T::zero(), T::zero());
         let mut l = [[zero; K_MAX]; K_MAX];
         let f = self;
@@ -645,7 +682,7 @@ impl<T: Real> Factor<T> {
             let lrr = d.sqrt();
             l[r][r] = Complex::new(lrr, T::zero());
             // Row r of M = L^{-1}, and the forward substitutions for x and y.
-            let (mut sx, mut sy) = (dotc(ur, e), dotc(ur, a));
+            let (mut sx, mut sy) = (z[r], dotc(ur, a));
             for c in 0..r {
                 sx -= l[r][c] * f.x[c];
                 sy -= l[r][c] * f.y[c];
@@ -690,23 +727,28 @@ struct Prepared<T: Real> {
 fn prepare<T: Real>(p: &SlotProblem<T>, pre: &mut Prepared<T>) -> Result<(), Error> {
     pre.mse = p.checked_mse_model()?;
     let params = &p.params;
-    pre.order = p.correlation_order();
-    let users = params.users.min(K_MAX);
+    let c = p.correlations();
+    pre.order = c.order;
+    let (users, hn) = (params.users.min(K_MAX), c.hn);
+    // u_i^H e = h^H h^_be / (|h| |h^_be|), from the correlations' inner products.
+    let zero = Complex::new(T::zero(), T::zero());
+    let mut z = [zero; K_MAX];
     for i in 0..K_MAX {
+        let o = pre.order[i];
         let (u, g) = (&mut pre.unit[i], &mut pre.gain[i]);
         *u = Steering::zeros();
         *g = T::zero();
-        if let Some(h) = p.h.get(pre.order[i]) {
-            let n2 = dotc(h, h).re;
-            if n2 > T::zero() {
-                *u = scaled(h, T::one() / n2.sqrt());
-                *g = n2 / params.noise_user;
+        if let (Some(h), Some(n2), Some(zb)) = (p.h.get(o), c.n2.get(o), c.zb.get(o)) {
+            if *n2 > T::zero() {
+                let inv = T::one() / n2.sqrt();
+                *u = scaled(h, inv);
+                *g = *n2 / params.noise_user;
+                z[i] = zb.scale(inv / hn);
             }
         }
     }
-    let hn = dotc(&p.h_be, &p.h_be).re.sqrt();
     pre.e = scaled(&p.h_be, T::one() / hn);
-    pre.factor.build(&pre.unit, users, &pre.e, &p.a_e);
+    pre.factor.build(&pre.unit, users, &pre.e, &z, &p.a_e);
     let sigma = p.sigma_h2.sqrt() / hn;
     let gamma = leakage_target(params);
     let gamma_core = gamma * (T::one() - T::lit(LEAKAGE_MARGIN));
