@@ -42,11 +42,7 @@ fn phasor<T: Real>(c: T) -> Complex<T> {
 #[cfg(not(feature = "fast-math"))]
 #[inline]
 fn sincos<T: Real>(x: T) -> (T, T) {
-    if T::default_epsilon().to_f64() > 1e-10 {
-        phase_sincos(x)
-    } else {
-        x.sin_cos()
-    }
+    x.phase_sin_cos()
 }
 
 /// sin and cos of a steering phase x in single precision (the firmware's arithmetic), without
@@ -58,7 +54,7 @@ fn sincos<T: Real>(x: T) -> (T, T) {
 /// cos r = 1 - r^2/2! + ... + r^12/12!, whose truncation error at |r| = pi/4 (< 1e-11 and 2e-12) is far
 /// below the f32 rounding (6e-8), and the quadrant's symmetry. Larger |x| use `sin_cos`.
 /// The error is a few f32 ulp (the tests bound it against `f64`).
-fn phase_sincos<T: Real>(x: T) -> (T, T) {
+pub(crate) fn phase_sincos<T: Real>(x: T) -> (T, T) {
     const HALF_PI: f64 = core::f64::consts::FRAC_PI_2;
     if !x.is_finite() || x.abs() > T::lit(5.0 * HALF_PI) {
         return x.sin_cos();

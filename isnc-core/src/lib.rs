@@ -65,9 +65,21 @@ pub trait Real: RealField + Copy {
     fn to_f64(self) -> f64 {
         self.to_subset_unchecked()
     }
+    /// sin and cos of a steering phase (|x| <= pi where the arrays use it): libm's `sin_cos`,
+    /// except in `f32`, where a short polynomial replaces libm's (which computes in `f64`,
+    /// software on the Cortex-M4F; see `array`).
+    #[inline]
+    fn phase_sin_cos(self) -> (Self, Self) {
+        self.sin_cos()
+    }
 }
 
-impl Real for f32 {}
+impl Real for f32 {
+    #[inline]
+    fn phase_sin_cos(self) -> (Self, Self) {
+        array::phase_sincos(self)
+    }
+}
 impl Real for f64 {}
 
 /// `Ok(x)` if `x` is finite, otherwise [`Error::NonFinite`] naming `what`.
