@@ -75,7 +75,7 @@ pub const GRAM: usize = K_MAX + 1;
 
 /// Design SINR target: Gamma (1 + SINR_DESIGN_MARGIN).
 pub const SINR_DESIGN_MARGIN: f64 = 2e-3;
-/// Accepted SINR: at least Gamma (1 + SINR_CHECK_MARGIN) after refinement.
+/// Accepted SINR: at least Gamma (1 + SINR_CHECK_MARGIN) on the built beams, interference included.
 pub const SINR_CHECK_MARGIN: f64 = 1e-3;
 /// Power used: p_max (1 - POWER_MARGIN).
 pub const POWER_MARGIN: f64 = 1e-4;
