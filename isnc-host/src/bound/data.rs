@@ -12,6 +12,15 @@
 //!
 //! Randomness: episode i of a set draws from its own ChaCha8 stream (seed, stream = set << 32 | i),
 //! so generation is parallel (rayon) and reproducible independent of the thread count.
+//!
+//! **Stratified sampling** ([`Sampling::Stratified`], the default of `isnc train`): the paper's
+//! uniform draws rarely reach where the bound matters on board. The E-UAV is within 20 m of the
+//! I-UAV in ~0.3 % of uniform episodes (where the label is largest relative to the channel), and
+//! all three variances are below 1 m^2 in 0.1 % (the tracker's steady state: 0.1-1 m position
+//! error). So half of the episodes are the paper's, a quarter put the E-UAV at a log-uniform
+//! distance in \[[`CLOSE_MIN_M`], 100\] m of the I-UAV, and a quarter draw each variance
+//! log-uniform in \[1e-4 var_max, var_max\]. [`Band`] names the strata `isnc check bound` reports
+//! coverage for.
 
 use crate::Result;
 use isnc_core::channel::los;
@@ -21,6 +30,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 /// The paper's upper end of the sampled prediction variances (m^2).
 pub const PAPER_VAR_MAX: f64 = 10.0;
@@ -38,6 +48,185 @@ pub enum Stream {
     Training = 3,
     /// Extra inputs (no labels) of the int8 activation calibration.
     Calibration = 4,
+    /// The per-band coverage episodes of `isnc check bound` (band b: index b << 24 | i).
+    BandHeldOut = 5,
+    /// The per-band episodes the margin is calibrated on (`super::margin`), disjoint from
+    /// [`Stream::BandHeldOut`].
+    BandCalibration = 6,
+}
+
+/// How the training episodes are drawn (recorded in the model file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sampling {
+    /// The paper's: both UAVs and the variances uniform.
+    #[default]
+    Paper,
+    /// By episode index i mod 4: 0, 1 the paper's; 2 the E-UAV near the I-UAV; 3 log-uniform
+    /// variances (module docs).
+    Stratified,
+}
+
+/// The smallest E-UAV distance of the close-range strata (m): half the paper's safety distance
+/// d_min = 10 m (the planned distance to the *predicted* E-UAV may fall below d_min).
+pub const CLOSE_MIN_M: f64 = 5.0;
+/// The largest distance of the close-range training stratum (m).
+pub const CLOSE_MAX_M: f64 = 100.0;
+/// Smallest variance of the log-uniform stratum, relative to var_max.
+pub const LOG_VARIANCE_MIN: f64 = 1e-4;
+
+/// A stratum of the coverage check: a range of the distance |q_e - q_b| (the variances as the
+/// paper's) or of the largest variance max_k sigma_k^2 (the positions as the paper's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Band {
+    /// lo <= |q_e - q_b| < hi (m); `hi` infinite: beyond `lo` anywhere in the box.
+    Distance {
+        /// Lower end (m).
+        lo: f64,
+        /// Upper end (m).
+        hi: f64,
+    },
+    /// lo <= max_k sigma_k^2 < hi (m^2), drawn log-uniform if `log`, else uniform.
+    Variance {
+        /// Lower end (m^2).
+        lo: f64,
+        /// Upper end (m^2).
+        hi: f64,
+        /// Log-uniform draw of the largest variance.
+        log: bool,
+    },
+}
+
+/// The bands of `isnc check bound`. Distance: < 20 m (from [`CLOSE_MIN_M`]), 20-50, 50-100,
+/// > 100 m (issue 14). Largest variance: 1e-3..0.1 m^2 and 0.1..1 m^2 (the tracker's steady
+/// state: position errors 0.03-1 m, README "Tracking"), 1..10 m^2 (the rest of the paper's
+/// range) and 10..25 m^2 (beyond the training range, the first slots: C_e\[0\] = 25 I, served by
+/// the variance scaling of `isnc_core::bound`).
+pub const BANDS: [Band; 8] = [
+    Band::Distance {
+        lo: CLOSE_MIN_M,
+        hi: 20.0,
+    },
+    Band::Distance { lo: 20.0, hi: 50.0 },
+    Band::Distance {
+        lo: 50.0,
+        hi: 100.0,
+    },
+    Band::Distance {
+        lo: 100.0,
+        hi: f64::INFINITY,
+    },
+    Band::Variance {
+        lo: 1e-3,
+        hi: 0.1,
+        log: true,
+    },
+    Band::Variance {
+        lo: 0.1,
+        hi: 1.0,
+        log: true,
+    },
+    Band::Variance {
+        lo: 1.0,
+        hi: 10.0,
+        log: false,
+    },
+    Band::Variance {
+        lo: 10.0,
+        hi: 25.0,
+        log: false,
+    },
+];
+
+impl Band {
+    /// A short name for reports, e.g. `d<20m`, `d=20..50m`, `var=0.1..1`.
+    pub fn name(&self) -> String {
+        match *self {
+            Band::Distance { hi, .. } if hi == 20.0 => "d<20m".into(),
+            Band::Distance { lo, hi } if hi.is_infinite() => format!("d>{lo}m"),
+            Band::Distance { lo, hi } => format!("d={lo}..{hi}m"),
+            Band::Variance { lo, hi, .. } => format!("var={lo}..{hi}"),
+        }
+    }
+
+    /// Draws the inputs (variances, q_e, q_b) of one episode of the band.
+    pub fn draw(
+        &self,
+        domain: &Domain,
+        r: &mut ChaCha8Rng,
+    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        match *self {
+            Band::Distance { lo, hi } => {
+                let (variances, mut q_e, q_b) = draw_inputs(domain, r);
+                if hi.is_finite() {
+                    q_e = near(domain, r, &q_b, |r| r.gen_range(lo..hi));
+                } else {
+                    // Rejection from the uniform draw; the box is 707 m across, so > 100 m is
+                    // the common case and 64 tries always suffice in practice.
+                    for _ in 0..64 {
+                        if (q_e - q_b).norm() >= lo {
+                            break;
+                        }
+                        q_e = domain.uniform_point(r);
+                    }
+                }
+                (variances, q_e, q_b)
+            }
+            Band::Variance { lo, hi, log } => {
+                let q_b = domain.uniform_point(r);
+                let q_e = domain.uniform_point(r);
+                let top = if log {
+                    (r.gen_range(lo.ln()..hi.ln())).exp()
+                } else {
+                    r.gen_range(lo..hi)
+                };
+                // One axis (uniform) at the top, the others uniform below it.
+                let axis = r.gen_range(0..3);
+                let variances =
+                    Vector3::from_fn(|k, _| if k == axis { top } else { top * r.gen::<f64>() });
+                (variances, q_e, q_b)
+            }
+        }
+    }
+
+    /// Whether the inputs fall in the band.
+    pub fn contains(
+        &self,
+        variances: &Vector3<f64>,
+        q_e: &Vector3<f64>,
+        q_b: &Vector3<f64>,
+    ) -> bool {
+        match *self {
+            Band::Distance { lo, hi } => {
+                let d = (q_e - q_b).norm();
+                d >= lo && d < hi
+            }
+            Band::Variance { lo, hi, .. } => {
+                let m = variances.max();
+                m >= lo && m < hi
+            }
+        }
+    }
+}
+
+/// A point at distance `distance(r)` from `q_b` in a uniform direction, inside the box: up to 64
+/// directions are tried, then the last is clamped into the box (which may shorten it).
+fn near(
+    domain: &Domain,
+    r: &mut ChaCha8Rng,
+    q_b: &Vector3<f64>,
+    distance: impl Fn(&mut ChaCha8Rng) -> f64,
+) -> Vector3<f64> {
+    let d = distance(r);
+    let mut q = *q_b;
+    for _ in 0..64 {
+        let u = Vector3::from_fn(|_, _| StandardNormal.sample(r)).normalize();
+        q = q_b + u * d;
+        if (0..3).all(|k| q[k] >= domain.q_min[k] && q[k] <= domain.q_max[k]) {
+            return q;
+        }
+    }
+    Vector3::from_fn(|k, _| q[k].clamp(domain.q_min[k], domain.q_max[k]))
 }
 
 /// The ChaCha8 generator of item `index` in `stream` under `seed`.
@@ -134,6 +323,33 @@ fn draw_inputs(domain: &Domain, r: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f6
     (variances, q_e, q_b)
 }
 
+/// The inputs of training episode `index` under `sampling` (module docs): the paper's draw, then
+/// for the strata of [`Sampling::Stratified`] the E-UAV moved near the I-UAV (index mod 4 = 2) or
+/// the variances redrawn log-uniform (index mod 4 = 3).
+fn draw_sampled(
+    domain: &Domain,
+    sampling: Sampling,
+    index: u64,
+    r: &mut ChaCha8Rng,
+) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    let (mut variances, mut q_e, q_b) = draw_inputs(domain, r);
+    if sampling == Sampling::Stratified {
+        match index % 4 {
+            2 => {
+                let (lo, hi) = (CLOSE_MIN_M.ln(), CLOSE_MAX_M.ln());
+                q_e = near(domain, r, &q_b, |r| r.gen_range(lo..hi).exp());
+            }
+            3 => {
+                let lo = (LOG_VARIANCE_MIN * domain.var_max).ln();
+                let hi = domain.var_max.ln();
+                variances = Vector3::from_fn(|_, _| r.gen_range(lo..hi).exp());
+            }
+            _ => {}
+        }
+    }
+    (variances, q_e, q_b)
+}
+
 /// Inputs (variances, q_e, q_b) 0..count of `stream` that stress the domain's boundary, for the
 /// int8 activation calibration (a ReLU network's largest activations lie at the edges of its
 /// input domain, which uniform draws rarely reach): each variance is 0, var_max or uniform (1/3
@@ -179,25 +395,27 @@ pub fn boundary_inputs(
 /// same values as [`episodes`] gives, at no channel evaluation: the int8 calibration set).
 pub fn inputs(
     domain: &Domain,
+    sampling: Sampling,
     seed: u64,
     stream: Stream,
     count: usize,
 ) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
     (0..count as u64)
-        .map(|i| draw_inputs(domain, &mut rng(seed, stream, i)))
+        .map(|i| draw_sampled(domain, sampling, i, &mut rng(seed, stream, i)))
         .collect()
 }
 
-/// Episode `index` of `stream` with `draws` = J predictions.
+/// Episode `index` of `stream` with `draws` = J predictions, its inputs drawn by `sampling`.
 pub fn episode(
     domain: &Domain,
+    sampling: Sampling,
     seed: u64,
     stream: Stream,
     index: u64,
     draws: usize,
 ) -> Result<Episode> {
     let mut r = rng(seed, stream, index);
-    let (variances, q_e, q_b) = draw_inputs(domain, &mut r);
+    let (variances, q_e, q_b) = draw_sampled(domain, sampling, index, &mut r);
     let errors: Vec<Vector3<f64>> = (0..draws)
         .map(|_| position_error(&mut r, &variances))
         .collect();
@@ -210,9 +428,11 @@ pub fn episode(
     })
 }
 
-/// Episodes 0..count of `stream` in parallel; `progress` is called once per finished episode.
+/// Episodes 0..count of `stream` in parallel, drawn by `sampling`; `progress` is called once per
+/// finished episode.
 pub fn episodes(
     domain: &Domain,
+    sampling: Sampling,
     seed: u64,
     stream: Stream,
     count: usize,
@@ -222,7 +442,7 @@ pub fn episodes(
     (0..count as u64)
         .into_par_iter()
         .map(|i| {
-            let e = episode(domain, seed, stream, i, draws);
+            let e = episode(domain, sampling, seed, stream, i, draws);
             progress();
             e
         })
@@ -281,16 +501,16 @@ mod tests {
     #[test]
     fn episodes_are_reproducible_in_the_box_and_in_parallel() {
         let domain = Domain::paper(&Params::table_i());
-        let a = episodes(&domain, 5, Stream::Train, 64, 20, &|| {}).unwrap();
+        let a = episodes(&domain, Sampling::Paper, 5, Stream::Train, 64, 20, &|| {}).unwrap();
         let b: Vec<_> = (0..64)
-            .map(|i| episode(&domain, 5, Stream::Train, i, 20).unwrap())
+            .map(|i| episode(&domain, Sampling::Paper, 5, Stream::Train, i, 20).unwrap())
             .collect();
         assert_eq!(a, b);
-        let inp = inputs(&domain, 5, Stream::Train, 64);
+        let inp = inputs(&domain, Sampling::Paper, 5, Stream::Train, 64);
         for (e, (v, qe, qb)) in a.iter().zip(&inp) {
             assert_eq!((e.variances, e.q_e, e.q_b), (*v, *qe, *qb));
         }
-        let c = episodes(&domain, 5, Stream::HeldOut, 64, 20, &|| {}).unwrap();
+        let c = episodes(&domain, Sampling::Paper, 5, Stream::HeldOut, 64, 20, &|| {}).unwrap();
         assert_ne!(a[0], c[0]);
         for e in &a {
             for i in 0..3 {
@@ -331,5 +551,56 @@ mod tests {
             mean += channel_error(beta0, &q_b, &q_e, &v).unwrap() / n as f64;
         }
         assert!((mean / trace - 1.0).abs() < 0.03, "{mean} vs {trace}");
+    }
+
+    #[test]
+    fn strata_and_bands_draw_what_they_claim() {
+        let domain = Domain::paper(&Params::table_i());
+        let n = 400;
+        let s = inputs(&domain, Sampling::Stratified, 9, Stream::Train, n);
+        let p = inputs(&domain, Sampling::Paper, 9, Stream::Train, n);
+        // The paper's strata are the paper's draws; the others are moved.
+        for (i, (a, b)) in s.iter().zip(&p).enumerate() {
+            match i % 4 {
+                0 | 1 => assert_eq!(a, b),
+                2 => {
+                    let d = (a.1 - a.2).norm();
+                    assert!(
+                        (CLOSE_MIN_M - 1e-9..=CLOSE_MAX_M + 1e-9).contains(&d),
+                        "{d}"
+                    );
+                    assert_eq!((a.0, a.2), (b.0, b.2));
+                }
+                _ => {
+                    for v in a.0.iter() {
+                        assert!(*v >= 1e-4 * 10.0 - 1e-12 && *v <= 10.0, "{v}");
+                    }
+                    assert_eq!((a.1, a.2), (b.1, b.2));
+                }
+            }
+        }
+        // A quarter of the stratified episodes are within 100 m; of the paper's, few are within
+        // 20 m (the reason for the strata).
+        let close = |set: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)]| {
+            set.iter().filter(|e| (e.1 - e.2).norm() < 20.0).count()
+        };
+        assert!(close(&s) >= n / 16, "{}", close(&s));
+        assert!(close(&p) <= n / 50, "{}", close(&p));
+        // Every band draws inside itself and inside the box.
+        for band in BANDS {
+            let mut r = rng(3, Stream::BandHeldOut, 0);
+            for _ in 0..200 {
+                let (v, qe, qb) = band.draw(&domain, &mut r);
+                assert!(
+                    band.contains(&v, &qe, &qb),
+                    "{} {v:?} {qe:?} {qb:?}",
+                    band.name()
+                );
+                for k in 0..3 {
+                    assert!(qe[k] >= domain.q_min[k] && qe[k] <= domain.q_max[k]);
+                    assert!(qb[k] >= domain.q_min[k] && qb[k] <= domain.q_max[k]);
+                }
+            }
+        }
     }
 }

@@ -6,12 +6,17 @@
 //! * coverage: the fraction of fresh single draws v ~ N(0, diag(sigma^2_i)) (an independent stream)
 //!   with ||h_be(q_e) - h_be(q_e + v)||^2 <= sigma^2_i, the bounded-error model's promise;
 //! * deployed coverage (a diagnostic): the same with the bound evaluated where the core evaluates
-//!   it, at the prediction q_e + v (the truth q_e is unknown on board).
+//!   it, at the prediction q_e + v (the truth q_e is unknown on board);
+//! * coverage per band ([`evaluate_bands`]): the same fresh-draw coverage on episodes drawn inside
+//!   each distance and variance band of [`BANDS`] (`super::margin`).
+//!
+//! "int8" is the shipped quantized network (int8 weights, int16 activations).
 
-use super::data::{self, channel_error, position_error, Episode, Stream};
+use super::data::{self, channel_error, position_error, Band, Domain, Episode, Stream, BANDS};
+use super::margin::{band_episodes, bounds, coverage};
 use super::model::FloatModel;
 use crate::error::Result;
-use isnc_core::bound::{error_bound_with, QuantizedNet};
+use isnc_core::bound::{error_bound_with, predicted_gain, QuantizedNet};
 use isnc_core::params::Params;
 use rayon::prelude::*;
 
@@ -120,4 +125,53 @@ pub fn evaluate(
             .max_by(|a, b| a.1.dev.total_cmp(&b.1.dev))
             .map_or(0, |(i, _)| i),
     })
+}
+
+/// Coverage of one band of [`BANDS`] on the held-out band stream.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandCoverage {
+    /// The band.
+    pub band: Band,
+    /// Its episodes.
+    pub episodes: usize,
+    /// Fresh draws per episode.
+    pub draws: usize,
+    /// Coverage of the fresh draws by the float bound.
+    pub float: f64,
+    /// Coverage of the fresh draws by the quantized (shipped) bound.
+    pub int8: f64,
+    /// Mean of sigma_h^2 / ||h^_be||^2 (quantized): what the coverage costs.
+    pub mean_relative_bound: f64,
+}
+
+/// Coverage per band ([`BANDS`]): `episodes` episodes of each band from [`Stream::BandHeldOut`]
+/// (disjoint from the margin's calibration stream), `draws` fresh draws each.
+pub fn evaluate_bands(
+    params: &Params<f64>,
+    float: &FloatModel,
+    int8: &QuantizedNet,
+    domain: &Domain,
+    seed: u64,
+    episodes: usize,
+    draws: usize,
+) -> Result<Vec<BandCoverage>> {
+    (0..BANDS.len())
+        .map(|b| {
+            let eps = band_episodes(domain, seed, Stream::BandHeldOut, b, episodes, draws)?;
+            let bf = bounds(params, float, &eps)?;
+            let bq = bounds(params, int8, &eps)?;
+            let mut rel = 0.0;
+            for (e, s) in eps.iter().zip(&bq) {
+                rel += s / predicted_gain(params, &e.q_e, &e.q_b)?;
+            }
+            Ok(BandCoverage {
+                band: BANDS[b],
+                episodes,
+                draws,
+                float: coverage(&eps, &bf),
+                int8: coverage(&eps, &bq),
+                mean_relative_bound: rel / eps.len().max(1) as f64,
+            })
+        })
+        .collect()
 }

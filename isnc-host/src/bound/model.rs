@@ -7,8 +7,11 @@
 //! set fixed and stored with the weights; the paper's loss 1/2 |label - output|^2 is applied to t.
 //! The alternative [`Target::FirstOrder`] divides the label by the first-order error
 //! ||h||^2 r0 instead (`isnc_core::bound::first_order_ratio`).
+//!
+//! The model's output includes the calibrated margin ln c ([`FloatModel::margin_ln`], see
+//! `super::margin`): ln(sigma_h^2 / reference) = mean + std t + ln c.
 
-use super::training::TrainConfig;
+use super::data::Sampling;
 use crate::error::{Error, Result};
 use isnc_core::bound::{
     Normalization, Reference, RelativeBoundModel, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS,
@@ -71,13 +74,54 @@ impl Dense {
     }
 }
 
-/// How the model was trained (recorded for the report; not used by inference).
+/// Training hyper-parameters (recorded in the model file; `isnc train`'s options).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Seed of the data, the initialization and the minibatch order.
+    pub seed: u64,
+    /// Passes over the training set.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Adam's initial learning rate (cosine-decayed to 1 % at the last epoch).
+    pub learning_rate: f64,
+    /// Quantization-aware fine-tuning epochs after the float epochs (0: off), see
+    /// `super::training::train`.
+    #[serde(default)]
+    pub qat_epochs: usize,
+    /// Adam's initial learning rate of the fine-tuning (cosine-decayed like the float phase).
+    #[serde(default)]
+    pub qat_learning_rate: f64,
+    /// Weight mu of the fine-tuning's consistency term (see `super::training::train`).
+    #[serde(default)]
+    pub qat_consistency: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            epochs: 400,
+            batch: 64,
+            learning_rate: 2e-3,
+            qat_epochs: 40,
+            qat_learning_rate: 2e-4,
+            qat_consistency: 10.0,
+        }
+    }
+}
+
+/// How the model was trained (recorded for the report; the sampling and the seed also regenerate
+/// the calibration inputs of the int8 export).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainingRecord {
     /// Training episodes.
     pub episodes: usize,
     /// Draws J per episode.
     pub draws: usize,
+    /// How the training episodes were sampled (absent in older files: the paper's).
+    #[serde(default)]
+    pub sampling: Sampling,
     /// The hyper-parameters (their keys sit at the top level of the model file).
     #[serde(flatten)]
     pub config: TrainConfig,
@@ -104,6 +148,10 @@ pub struct FloatModel {
     pub target_std: f32,
     /// The four layers.
     pub layers: Vec<Dense>,
+    /// Calibrated margin ln c >= 0 added to the output (sigma_h^2 = c x the regressed bound), see
+    /// `super::margin` (absent in older files: 0).
+    #[serde(default)]
+    pub margin_ln: f32,
     /// Largest ReLU output of each neuron of each hidden layer over the training inputs (the int8
     /// calibration: one activation scale per neuron).
     pub activation_max: Vec<Vec<f32>>,
@@ -134,6 +182,7 @@ impl FloatModel {
             target_mean,
             target_std,
             layers,
+            margin_ln: 0.0,
             activation_max,
             training,
             normalization: Some(normalization),
@@ -166,6 +215,12 @@ impl FloatModel {
         let positive = |x: f32| x.is_finite() && x > 0.0;
         if !self.scale.iter().all(|s| positive(*s)) || !positive(self.target_std) {
             return bad("scales must be positive".into());
+        }
+        if !(self.margin_ln.is_finite() && self.margin_ln >= 0.0) {
+            return bad(format!(
+                "margin_ln {} must be finite and >= 0",
+                self.margin_ln
+            ));
         }
         if self.activation_max.len() != 3
             || (0..3).any(|l| self.activation_max[l].len() != WIDTHS[l + 1])
@@ -200,13 +255,12 @@ impl FloatModel {
         Ok(m)
     }
 
-    /// Writes the model as JSON.
+    /// Writes the model as JSON, atomically (temporary file, then rename).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
         let text = serde_json::to_string_pretty(self).map_err(|e| Error::Model {
             message: e.to_string(),
         })?;
-        std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
+        crate::output::write_atomic(path.as_ref(), (text + "\n").as_bytes())
     }
 
     /// The hidden activations (after ReLU) and the output t at the normalized input `z`.
@@ -247,7 +301,7 @@ impl RelativeBoundModel<f64> for FloatModel {
 
     fn log_ratio(&self, z: &[f64; INPUTS]) -> f64 {
         let (_, t) = self.forward(z);
-        f64::from(self.target_mean) + f64::from(self.target_std) * t
+        f64::from(self.target_mean) + f64::from(self.target_std) * t + f64::from(self.margin_ln)
     }
 }
 

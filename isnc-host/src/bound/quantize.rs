@@ -1,12 +1,14 @@
-//! Post-training quantization of the float model into the core's [`QuantizedNet`].
+//! Post-training quantization of the float model into the core's [`QuantizedNet`] (int8 weights,
+//! int16 activations).
 //!
 //! * Inputs: z in \[-1, 1\] as int16 round(32767 z), s_0 = 1/32767 (see `isnc_core::bound`).
-//! * Activations: int8 codes q = round(a / s) - 128 (zero point -128: a ReLU output uses all 256
-//!   codes), one calibrated scale per hidden neuron, s_l\[i\] = a_max\[l\]\[i\] / 255 with a_max the
-//!   largest ReLU output over the calibration set (stored in the float model); a dead neuron (a_max
-//!   = 0) or a tiny one (below 1e-3 of its layer's largest) takes the layer's largest / 1000.
-//! * Weights: the input scales are folded in, W'\[o\]\[i\] = W\[o\]\[i\] s_in\[i\] (the code-space weights
-//!   acting on c_i = q_i + 128, or on the int16 input code), then int8 per output channel with
+//! * Activations: int16 codes q = round(a / s) in \[0, 32767\] (symmetric, zero point 0), one
+//!   calibrated scale per hidden neuron, s_l\[i\] = h a_max\[l\]\[i\] / 32767 (headroom h =
+//!   [`ACT_HEADROOM`] = 1) with a_max the largest ReLU output over the calibration set (stored in the
+//!   float model); a dead neuron (a_max = 0) or a tiny one (below 1e-3 of its layer's largest)
+//!   takes the layer's largest / 1000.
+//! * Weights: the input scales are folded in, W'\[o\]\[i\] = W\[o\]\[i\] s_in\[i\] (the code-space
+//!   weights acting on the int16 codes c_i of the inputs), then int8 per output channel with
 //!   s_w\[o\] = max_i |W'\[o\]\[i\]| / 127. The rounding is error-compensating (GPTQ, Frantar et al.
 //!   2023): the codes are chosen one input at a time and the rounding error of input i is spread
 //!   over the not yet rounded inputs j > i along the upper Cholesky factor of H^-1, H = E\[c c^T\]
@@ -16,23 +18,24 @@
 //!   weights on this grid already ([`snap_to_grid`]): every rounding error is then ~0 and GPTQ
 //!   returns the nearest codes.
 //! * Biases in accumulator units, with bias correction: b_eff\[o\] = b\[o\] + E\[W a_float - s_w W_q c\]
-//!   (the float layer's output minus the int8 one, averaged over the calibration set), then b_q\[o\]
-//!   = round(b_eff\[o\] / s_w\[o\]) + 128 sum_i W_q\[o\]\[i\] (the zero point of activation inputs).
-//!   Accumulation in i32.
+//!   (the float layer's output minus the quantized one, averaged over the calibration set), then
+//!   b_q\[o\] = round(b_eff\[o\] / s_w\[o\]), refused if |b_q| >= 2^30 ([`BIAS_LIMIT`]: with it the
+//!   i32 accumulator cannot overflow, `isnc_core::bound`).
 //! * Requantization: m\[o\] = s_w\[o\] / s_out\[o\] as mult 2^-shift, mult in [2^30, 2^31).
-//! * Output: ln ratio = mean + std s_w (w_q . c + b_q).
+//! * Output: ln ratio = (mean + ln c) + std s_w (w_q . c + b_q), ln c the float model's calibrated
+//!   margin.
 //!
 //! The calibration set ([`calibration_inputs`]) is the float model's training inputs and
 //! [`CALIBRATION_EXTRA`] more inputs of the domain, regenerated from its seed (inputs only, no
 //! labels: [`super::data::inputs`]), so the mapping is a pure function of the model file and the
 //! committed weights can be checked against the committed float model.
 
-use super::data::{boundary_inputs, inputs, Domain, Stream};
+use super::data::{boundary_inputs, inputs, Domain, Sampling, Stream};
 use super::model::{Dense, FloatModel};
 use crate::error::{Error, Result};
 use isnc_core::bound::{
-    features, quantize_input, Layer, Normalization, OutputLayer, QuantizedNet, Requant, ACT_LEVELS,
-    ACT_ZERO, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS, INPUT_QMAX, QMAX,
+    features, quantize_input, Layer, Normalization, OutputLayer, QuantizedNet, Requant,
+    ACT_HEADROOM, ACT_QMAX, BIAS_LIMIT, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS, INPUT_QMAX, QMAX,
 };
 use nalgebra::{Cholesky, DMatrix, DVector, Vector3};
 
@@ -77,7 +80,7 @@ fn max_abs(w: impl IntoIterator<Item = f64>) -> f64 {
 
 fn bias(b: f64) -> Result<i32> {
     let q = b.round();
-    if !q.is_finite() || q.abs() >= f64::from(1 << 30) {
+    if !q.is_finite() || q.abs() >= BIAS_LIMIT as f64 {
         return Err(Error::Model {
             message: format!("bias {b} (accumulator units) overflows the accumulator"),
         });
@@ -85,13 +88,14 @@ fn bias(b: f64) -> Result<i32> {
     Ok(q as i32)
 }
 
-/// Per-neuron activation scales a_max / 255 (see the module docs for dead and tiny neurons).
+/// Per-neuron activation scales [`ACT_HEADROOM`] a_max / 32767 (see the module docs for dead and
+/// tiny neurons).
 pub fn activation_scales(a_max: &[f32]) -> Vec<f64> {
     let top = max_abs(a_max.iter().map(|a| f64::from(*a)));
     let floor = if top > 0.0 { top * 1e-3 } else { 1.0 };
     a_max
         .iter()
-        .map(|a| f64::from(*a).max(floor) / f64::from(ACT_LEVELS))
+        .map(|a| ACT_HEADROOM * f64::from(*a).max(floor) / f64::from(ACT_QMAX))
         .collect()
 }
 
@@ -121,7 +125,7 @@ fn inverse_hessian_factor(c: &[Vec<f64>], dim: usize) -> Result<DMatrix<f64>> {
 }
 
 /// One output row: GPTQ codes of W' = row diag(s_in) with the factor `u`, the scale s_w, and the
-/// corrected bias in accumulator units (without the zero-point fold).
+/// corrected bias in accumulator units.
 struct Row<const I: usize> {
     codes: [i8; I],
     scale: f64,
@@ -169,15 +173,6 @@ fn quantize_row<const I: usize>(
     }
 }
 
-/// The zero-point fold -ACT_ZERO sum_i W_q\[i\] for activation inputs.
-fn fold<const I: usize>(codes: &[i8; I], zero_point: bool) -> i32 {
-    if zero_point {
-        -ACT_ZERO * codes.iter().map(|w| i32::from(*w)).sum::<i32>()
-    } else {
-        0
-    }
-}
-
 /// A hidden layer from its float weights, input scales, calibrated output scales, the code-space
 /// calibration inputs `c` and the float inputs `a` of the same samples.
 fn hidden<const I: usize, const O: usize>(
@@ -186,7 +181,6 @@ fn hidden<const I: usize, const O: usize>(
     s_out: &[f64],
     c: &[Vec<f64>],
     a: &[Vec<f64>],
-    zero_point: bool,
 ) -> Result<Layer<I, O>> {
     let u = inverse_hessian_factor(c, I)?;
     let mut layer = Layer {
@@ -197,7 +191,7 @@ fn hidden<const I: usize, const O: usize>(
     for (o, ((row, b), s_o)) in d.weights.iter().zip(&d.bias).zip(s_out).enumerate() {
         let r = quantize_row::<I>(row, *b, s_in, &u, c, a);
         layer.weights[o] = r.codes;
-        layer.bias[o] = bias(r.bias)?.saturating_add(fold(&r.codes, zero_point));
+        layer.bias[o] = bias(r.bias)?;
         layer.requant[o] = requant(r.scale / s_o)?;
     }
     Ok(layer)
@@ -209,11 +203,12 @@ fn hidden<const I: usize, const O: usize>(
 /// held-out int8-vs-float maximum was 7.5 %, all of it clipping; with these extra inputs 0.02 %).
 pub const CALIBRATION_EXTRA: usize = 50_000;
 
-/// The calibration set of a model trained on `episodes` episodes from `seed` in the domain of
-/// `norm`: the normalized training inputs and [`CALIBRATION_EXTRA`] more inputs of the domain
-/// stressing the domain's boundary (their own stream, inputs only).
+/// The calibration set of a model trained on `episodes` episodes drawn by `sampling` from `seed`
+/// in the domain of `norm`: the normalized training inputs and [`CALIBRATION_EXTRA`] more inputs
+/// of the domain stressing the domain's boundary (their own stream, inputs only).
 pub fn calibration_inputs(
     norm: &Normalization,
+    sampling: Sampling,
     seed: u64,
     episodes: usize,
 ) -> Result<Vec<[f64; INPUTS]>> {
@@ -226,7 +221,7 @@ pub fn calibration_inputs(
         var_max: f64::from(norm.var_max()),
         beta0: 1.0, // no channel is evaluated
     };
-    inputs(&domain, seed, Stream::Train, episodes)
+    inputs(&domain, sampling, seed, Stream::Train, episodes)
         .iter()
         .chain(boundary_inputs(&domain, seed, Stream::Calibration, CALIBRATION_EXTRA).iter())
         .map(|(v, qe, qb)| Ok(features(norm, qe, v, qb)?.z))
@@ -239,7 +234,8 @@ pub fn calibration_set(model: &FloatModel) -> Result<Vec<[f64; INPUTS]>> {
         offset: model.offset,
         scale: model.scale,
     };
-    calibration_inputs(&norm, model.training.config.seed, model.training.episodes)
+    let t = &model.training;
+    calibration_inputs(&norm, t.sampling, t.config.seed, t.episodes)
 }
 
 /// `model` with its weights and biases moved onto the int8 grid of the export (nearest rounding),
@@ -278,13 +274,13 @@ pub fn snap_to_grid(model: &FloatModel, zs: &[[f64; INPUTS]]) -> Result<FloatMod
     Ok(m)
 }
 
-/// The int8 network of `model`, calibrated on its training inputs ([`calibration_set`]).
+/// The quantized network of `model`, calibrated on its training inputs ([`calibration_set`]).
 pub fn quantize(model: &FloatModel) -> Result<QuantizedNet> {
     let zs = calibration_set(model)?;
     quantize_with(model, &zs)
 }
 
-/// The int8 network of `model`, calibrated on the normalized inputs `zs`.
+/// The quantized network of `model`, calibrated on the normalized inputs `zs`.
 pub fn quantize_with(model: &FloatModel, zs: &[[f64; INPUTS]]) -> Result<QuantizedNet> {
     if zs.is_empty() {
         return Err(Error::Model {
@@ -302,24 +298,19 @@ pub fn quantize_with(model: &FloatModel, zs: &[[f64; INPUTS]]) -> Result<Quantiz
     let float: Vec<[Vec<f64>; 3]> = zs.iter().map(|z| model.forward(z).0).collect();
     let x0: Vec<[i16; INPUTS]> = zs.iter().map(|z| z.map(quantize_input)).collect();
     let codes = |x: &[i16]| x.iter().map(|q| f64::from(*q)).collect::<Vec<_>>();
-    let shifted = |x: &[i8]| {
-        x.iter()
-            .map(|q| f64::from(i32::from(*q) - ACT_ZERO))
-            .collect::<Vec<_>>()
-    };
     let c0: Vec<Vec<f64>> = x0.iter().map(|x| codes(x)).collect();
     let a0: Vec<Vec<f64>> = zs.iter().map(|z| z.to_vec()).collect();
-    let layer1: Layer<INPUTS, HIDDEN1> = hidden(&l[0], &s0, &s[0], &c0, &a0, false)?;
-    let x1: Vec<[i8; HIDDEN1]> = x0.iter().map(|x| layer1.forward(x)).collect();
-    let c1: Vec<Vec<f64>> = x1.iter().map(|x| shifted(x)).collect();
+    let layer1: Layer<INPUTS, HIDDEN1> = hidden(&l[0], &s0, &s[0], &c0, &a0)?;
+    let x1: Vec<[i16; HIDDEN1]> = x0.iter().map(|x| layer1.forward(x)).collect();
+    let c1: Vec<Vec<f64>> = x1.iter().map(|x| codes(x)).collect();
     let a1: Vec<Vec<f64>> = float.iter().map(|f| f[0].clone()).collect();
-    let layer2: Layer<HIDDEN1, HIDDEN2> = hidden(&l[1], &s[0], &s[1], &c1, &a1, true)?;
-    let x2: Vec<[i8; HIDDEN2]> = x1.iter().map(|x| layer2.forward(x)).collect();
-    let c2: Vec<Vec<f64>> = x2.iter().map(|x| shifted(x)).collect();
+    let layer2: Layer<HIDDEN1, HIDDEN2> = hidden(&l[1], &s[0], &s[1], &c1, &a1)?;
+    let x2: Vec<[i16; HIDDEN2]> = x1.iter().map(|x| layer2.forward(x)).collect();
+    let c2: Vec<Vec<f64>> = x2.iter().map(|x| codes(x)).collect();
     let a2: Vec<Vec<f64>> = float.iter().map(|f| f[1].clone()).collect();
-    let layer3: Layer<HIDDEN2, HIDDEN3> = hidden(&l[2], &s[1], &s[2], &c2, &a2, true)?;
-    let x3: Vec<[i8; HIDDEN3]> = x2.iter().map(|x| layer3.forward(x)).collect();
-    let c3: Vec<Vec<f64>> = x3.iter().map(|x| shifted(x)).collect();
+    let layer3: Layer<HIDDEN2, HIDDEN3> = hidden(&l[2], &s[1], &s[2], &c2, &a2)?;
+    let x3: Vec<[i16; HIDDEN3]> = x2.iter().map(|x| layer3.forward(x)).collect();
+    let c3: Vec<Vec<f64>> = x3.iter().map(|x| codes(x)).collect();
     let a3: Vec<Vec<f64>> = float.iter().map(|f| f[2].clone()).collect();
     let u = inverse_hessian_factor(&c3, HIDDEN3)?;
     let out = quantize_row::<HIDDEN3>(&l[3].weights[0], l[3].bias[0], &s[2], &u, &c3, &a3);
@@ -334,9 +325,9 @@ pub fn quantize_with(model: &FloatModel, zs: &[[f64; INPUTS]]) -> Result<Quantiz
         layer3,
         output: OutputLayer {
             weights: out.codes,
-            bias: bias(out.bias)?.saturating_add(fold(&out.codes, true)),
+            bias: bias(out.bias)?,
             scale: (f64::from(model.target_std) * out.scale) as f32,
-            offset: model.target_mean,
+            offset: (f64::from(model.target_mean) + f64::from(model.margin_ln)) as f32,
         },
     })
 }

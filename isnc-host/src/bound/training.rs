@@ -9,25 +9,29 @@
 //! decay from `learning_rate` at the first epoch to 1 % of it at the last.
 //!
 //! **Quantization-aware fine-tuning** (`qat_epochs` > 0, the default) continues from the float
-//! weights with the int8 network of `super::quantize` in float arithmetic: weights fake-quantized
-//! per output channel (the input scales folded in), hidden activations on their per-neuron grid of
-//! 255 steps, the scales recalibrated on the calibration set before every epoch, gradients by the
-//! straight-through estimator x + (fq(x) - x) detached. The loss is
+//! weights with the quantized network of `super::quantize` in float arithmetic: weights
+//! fake-quantized per output channel (the input scales folded in), hidden activations on their
+//! per-neuron int16 grid, the scales recalibrated on the calibration set before every epoch,
+//! gradients by the straight-through estimator x + (fq(x) - x) detached. The loss is
 //!
 //! ```text
-//! L = 1/2 |t~_float - t|^2 + mu 1/2 |t~_int8 - t~_float|^2,
+//! L = 1/2 |t~_float - t|^2 + mu 1/2 |t~_q - t~_float|^2,
 //! ```
 //!
-//! t~_float the exported float model (grid weights, float activations), t~_int8 the int8 network:
-//! the paper's loss on the float model plus a consistency term meant to make the network
+//! t~_float the exported float model (grid weights, float activations), t~_q the quantized
+//! network: the paper's loss on the float model plus a consistency term that keeps the network
 //! insensitive to its own activation rounding. At the end the weights are moved onto the grid
 //! (`super::quantize::snap_to_grid`): the exported float model is the network the fine-tuning
-//! trained, and its int8 export holds the same weights. Measured on the held-out set (seed 1):
-//! the grid weights take the mean int8-vs-float gap from 1.4 % to 0.9 %. The consistency term
-//! does not move the mean (mu = 0 and mu = 10 both 0.93 %); the worst case varies from run to run
-//! (7.4 % and 5.7 %; 100 epochs at lr 5e-4: 9.4 %). Fitting the int8 network alone (the usual QAT
-//! loss, latent weights exported) left the float model 18 % away.
+//! trained, and its int8 export holds the same weights, so the quantized network and float differ
+//! only by the input and activation rounding. (Measured with int8 activations, seed 1: the grid
+//! weights took the mean gap from 1.4 % to 0.9 %; fitting the quantized network alone, the usual
+//! QAT loss with latent weights exported, left the float model 18 % away.)
+//!
+//! Removed options (issue 12): AdamW weight decay and quantization-noise injection on the
+//! activations both defaulted to 0; the noise modelled int8 activation rounding, which int16
+//! activations no longer have.
 
+use super::curve::EpochLoss;
 use super::data::{self, Episode, Stream};
 use super::model::{Dense, FloatModel, Target, TrainingRecord, WIDTHS};
 use super::quantize::{activation_scales, snap_to_grid};
@@ -35,55 +39,11 @@ use crate::error::{Error, Result};
 use candle_core::{Device, Tensor, Var};
 use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
 use isnc_core::bound::{
-    features, quantize_input, reference_value, Normalization, ACT_LEVELS, INPUTS, INPUT_QMAX, QMAX,
+    features, quantize_input, reference_value, Normalization, ACT_QMAX, INPUTS, INPUT_QMAX, QMAX,
 };
 use isnc_core::params::Params;
 use rand::seq::SliceRandom;
 use rand::Rng;
-use serde::{Deserialize, Serialize};
-
-/// Training hyper-parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct TrainConfig {
-    /// Seed of the initialization and the minibatch order.
-    pub seed: u64,
-    /// Passes over the training set.
-    pub epochs: usize,
-    /// Minibatch size.
-    pub batch: usize,
-    /// Adam's initial learning rate.
-    pub learning_rate: f64,
-    /// Decoupled weight decay (AdamW); 0 is plain Adam.
-    pub weight_decay: f64,
-    /// Quantization-noise injection: hidden activations get this many int8 rounding steps of
-    /// uniform noise during training (0: off).
-    pub activation_noise: f64,
-    /// Quantization-aware fine-tuning epochs after the float epochs (0: off), see [`train`].
-    #[serde(default)]
-    pub qat_epochs: usize,
-    /// Adam's initial learning rate of the fine-tuning (cosine-decayed like the float phase).
-    #[serde(default)]
-    pub qat_learning_rate: f64,
-    /// Weight mu of the fine-tuning's consistency term (see [`train`]).
-    #[serde(default)]
-    pub qat_consistency: f64,
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        Self {
-            seed: 1,
-            epochs: 400,
-            batch: 64,
-            learning_rate: 2e-3,
-            weight_decay: 0.0,
-            activation_noise: 0.0,
-            qat_epochs: 40,
-            qat_learning_rate: 2e-4,
-            qat_consistency: 10.0,
-        }
-    }
-}
 
 /// Network inputs and log-ratio targets of a set of episodes.
 #[derive(Debug, Clone, PartialEq)]
@@ -133,15 +93,6 @@ impl Dataset {
     }
 }
 
-/// Loss of one epoch.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EpochLoss {
-    /// Mean minibatch loss during the epoch.
-    pub train: f64,
-    /// Loss on the held-out set after the epoch (reported only, never used for a decision).
-    pub heldout: f64,
-}
-
 /// A trained model and its training curve.
 #[derive(Debug, Clone)]
 pub struct Trained {
@@ -186,31 +137,12 @@ impl Net {
     }
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        self.forward_noisy(x, 0.0, None)
-    }
-
-    /// The forward pass; with `noise` > 0 every hidden ReLU output a gets `noise` times the int8
-    /// rounding error it will see on board: a + noise (a_max / 255) U(-1/2, 1/2), a_max the
-    /// neuron's largest output in the batch (no gradient through the noise).
-    fn forward_noisy(
-        &self,
-        x: &Tensor,
-        noise: f64,
-        mut rng: Option<&mut rand_chacha::ChaCha8Rng>,
-    ) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         for (l, (w, b)) in self.layers.iter().enumerate() {
             let lin = Linear::new(w.as_tensor().clone(), Some(b.as_tensor().clone()));
             h = lin.forward(&h)?;
             if l < 3 {
                 h = h.relu()?;
-                if let (true, Some(r)) = (noise > 0.0, rng.as_deref_mut()) {
-                    let (rows, cols) = h.dims2()?;
-                    let step = (h.max_keepdim(0)?.detach() * (noise / f64::from(ACT_LEVELS)))?;
-                    let u: Vec<f32> = (0..rows * cols).map(|_| r.gen_range(-0.5..0.5)).collect();
-                    let u = Tensor::from_vec(u, (rows, cols), h.device())?;
-                    h = (h + u.broadcast_mul(&step)?)?;
-                }
             }
         }
         Ok(h)
@@ -244,8 +176,8 @@ impl Net {
     }
 
     /// The forward pass with fake-quantized weights (see [`Net::fake_quant_layer`]); with
-    /// `quantize_activations` also the hidden activations on their int8 grid,
-    /// s_l clamp(round(a / s_l), 0, 255): the int8 network in float arithmetic. Without, it is the
+    /// `quantize_activations` also the hidden activations on their int16 grid,
+    /// s_l clamp(round(a / s_l), 0, 32767): the quantized network in float arithmetic. Without, it is the
     /// float model that is exported. `act_scales[l]` (1 x width) are the per-neuron activation
     /// scales of hidden layer l.
     fn forward_fake_quant(
@@ -265,7 +197,7 @@ impl Net {
                     let q = a
                         .broadcast_div(s)?
                         .round()?
-                        .clamp(0f32, ACT_LEVELS as f32)?
+                        .clamp(0f32, ACT_QMAX as f32)?
                         .broadcast_mul(s)?;
                     straight_through(&a, &q)?
                 } else {
@@ -276,7 +208,7 @@ impl Net {
         Ok(h)
     }
 
-    /// The int8 activation scales of the export, `super::quantize::activation_scales` of the
+    /// The int16 activation scales of the export, `super::quantize::activation_scales` of the
     /// largest ReLU output of each hidden neuron over the calibration inputs `x`, layer by layer
     /// with the fake-quantized weights (each layer's weight grid depends on the scales of its
     /// input), as 1 x width tensors.
@@ -390,16 +322,19 @@ pub fn train(
     let (xh, th) = tensors(heldout, mean, std, &device).map_err(candle)?;
     let mut rng = data::rng(config.seed, Stream::Training, 0);
     let net = Net::init(&mut rng, &device)?;
-    let mut opt = AdamW::new(
-        net.vars(),
-        ParamsAdamW {
-            lr: config.learning_rate,
-            weight_decay: config.weight_decay,
-            ..ParamsAdamW::default()
-        },
-    )
-    .map_err(candle)?;
-    let mut noise_rng = data::rng(config.seed, Stream::Training, 1);
+    // Plain Adam: AdamW without weight decay.
+    let adam = |lr: f64| {
+        AdamW::new(
+            net.vars(),
+            ParamsAdamW {
+                lr,
+                weight_decay: 0.0,
+                ..ParamsAdamW::default()
+            },
+        )
+        .map_err(candle)
+    };
+    let mut opt = adam(config.learning_rate)?;
     let mut order: Vec<u32> = (0..train.len() as u32).collect();
     let mut curve = Vec::with_capacity(config.epochs);
     for epoch in 0..config.epochs {
@@ -410,9 +345,7 @@ pub fn train(
             let idx = Tensor::from_slice(chunk, chunk.len(), &device).map_err(candle)?;
             let xb = x.index_select(&idx, 0).map_err(candle)?;
             let tb = t.index_select(&idx, 0).map_err(candle)?;
-            let out = net
-                .forward_noisy(&xb, config.activation_noise, Some(&mut noise_rng))
-                .map_err(candle)?;
+            let out = net.forward(&xb).map_err(candle)?;
             let l = loss(&out, &tb).map_err(candle)?;
             opt.backward_step(&l).map_err(candle)?;
             sum += f64::from(l.to_scalar::<f32>().map_err(candle)?) * chunk.len() as f64;
@@ -436,15 +369,7 @@ pub fn train(
         let xq = Tensor::from_vec(xq, (train.len(), INPUTS), &device).map_err(candle)?;
         let xc: Vec<f32> = calibration.iter().flatten().map(|v| *v as f32).collect();
         let xc = Tensor::from_vec(xc, (calibration.len(), INPUTS), &device).map_err(candle)?;
-        let mut opt = AdamW::new(
-            net.vars(),
-            ParamsAdamW {
-                lr: config.qat_learning_rate,
-                weight_decay: config.weight_decay,
-                ..ParamsAdamW::default()
-            },
-        )
-        .map_err(candle)?;
+        let mut opt = adam(config.qat_learning_rate)?;
         for epoch in 0..config.qat_epochs {
             opt.set_learning_rate(config.qat_learning_rate * cosine(epoch, config.qat_epochs));
             let scales = net.activation_scales(&xc).map_err(candle)?;
@@ -455,13 +380,13 @@ pub fn train(
                 let xb = xq.index_select(&idx, 0).map_err(candle)?;
                 let tb = t.index_select(&idx, 0).map_err(candle)?;
                 // The exported float model (grid weights, float activations) fits the target;
-                // the int8 network is pulled toward it.
+                // the quantized network is pulled toward it.
                 let float = net
                     .forward_fake_quant(&xb, &scales, false)
                     .map_err(candle)?;
-                let int8 = net.forward_fake_quant(&xb, &scales, true).map_err(candle)?;
+                let quant = net.forward_fake_quant(&xb, &scales, true).map_err(candle)?;
                 let fit = loss(&float, &tb).map_err(candle)?;
-                let gap = (loss(&int8, &float).map_err(candle)? * config.qat_consistency)
+                let gap = (loss(&quant, &float).map_err(candle)? * config.qat_consistency)
                     .map_err(candle)?;
                 let l = (fit + gap).map_err(candle)?;
                 opt.backward_step(&l).map_err(candle)?;

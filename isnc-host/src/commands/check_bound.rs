@@ -1,9 +1,12 @@
-//! `isnc check bound`: the error-bound DNN, float and int8, on the held-out episodes
-//! (see `isnc_host::bound::evaluation`). Targets: int8 within 2 % of float
-//! (int8_vs_float_max_rel <= 0.02) and coverage >= 0.99 for both; exit code 1 if missed.
+//! `isnc check bound`: the error-bound DNN, float and the shipped quantized network (int8 weights,
+//! int16 activations; "int8" in the keys), on the held-out episodes and per distance and variance
+//! band (see `isnc_host::bound::evaluation`). Targets (issue 14): int8 within 0.1 % of float
+//! (int8_vs_float_max_rel <= 0.001), coverage of fresh draws >= 0.999 for both on the held-out
+//! set and in every band (coverage_min_band, the quantized network's smallest band coverage);
+//! exit code 1 if missed.
 
-use crate::bound::data::{episodes, Domain, Stream};
-use crate::bound::evaluation::evaluate;
+use crate::bound::data::{episodes, Domain, Sampling, Stream};
+use crate::bound::evaluation::{evaluate, evaluate_bands};
 use crate::bound::model::FloatModel;
 use crate::bound::{export, quantize, workspace_root};
 use crate::commands::train::load_scenario;
@@ -26,6 +29,9 @@ pub struct BoundArgs {
     /// Fresh single draws per episode for the coverage.
     #[arg(long, default_value_t = 1000)]
     pub fresh: usize,
+    /// Episodes per band for the per-band coverage (each with `--fresh` draws).
+    #[arg(long, default_value_t = 500)]
+    pub band_episodes: usize,
     /// Scenario preset or file (box and beta0).
     #[arg(long, default_value = "paper")]
     pub scenario: String,
@@ -33,10 +39,17 @@ pub struct BoundArgs {
 
 /// Runs `isnc check bound`.
 pub fn run(args: &BoundArgs) -> Result<ExitCode> {
-    if args.episodes == 0 || args.draws == 0 || args.fresh == 0 {
+    if args.episodes == 0 || args.draws == 0 || args.fresh == 0 || args.band_episodes == 0 {
         return Err(Error::Argument {
             name: "check bound",
-            message: "episodes, draws and fresh must be at least 1".into(),
+            message: "episodes, draws, fresh and band-episodes must be at least 1".into(),
+        });
+    }
+    const MAX: usize = 1 << 20;
+    if args.episodes > MAX || args.draws > MAX || args.fresh > MAX || args.band_episodes > MAX {
+        return Err(Error::Argument {
+            name: "check bound",
+            message: format!("episodes, draws, fresh and band-episodes are at most {MAX}"),
         });
     }
     let path = args
@@ -47,10 +60,11 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
     let net = quantize::quantize(&model)?;
     let current = net == isnc_core::bound::weights::NET;
     eprintln!(
-        "model {} (seed {}, {} epochs); its int8 export {} the core's committed weights",
+        "model {} (seed {}, {} epochs, margin x{:.3}); its int8 export {} the core's committed weights",
         path.display(),
         model.training.config.seed,
         model.training.config.epochs,
+        f64::from(model.margin_ln).exp(),
         if current { "equals" } else { "DIFFERS FROM" }
     );
     let params = load_scenario(&args.scenario)?.params;
@@ -58,6 +72,7 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
     let seed = model.training.config.seed;
     let held = episodes(
         &domain,
+        Sampling::Paper,
         seed,
         Stream::HeldOut,
         args.episodes,
@@ -82,13 +97,56 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
             w.q_b.as_slice()
         );
     }
-    let ok = e.int8_vs_float_max_rel <= 0.02 && e.coverage_float >= 0.99 && e.coverage_int8 >= 0.99;
+    let bands = evaluate_bands(
+        &params,
+        &model,
+        &net,
+        &domain,
+        seed,
+        args.band_episodes,
+        args.fresh,
+    )?;
+    eprintln!(
+        "coverage per band ({} episodes x {} fresh draws each):",
+        args.band_episodes, args.fresh
+    );
+    eprintln!(
+        "  {:<14} {:>8} {:>8} {:>18}",
+        "band", "float", "int8", "mean bound / gain"
+    );
+    for b in &bands {
+        eprintln!(
+            "  {:<14} {:>8.5} {:>8.5} {:>18.3e}",
+            b.band.name(),
+            b.float,
+            b.int8,
+            b.mean_relative_bound
+        );
+    }
+    let worst = bands
+        .iter()
+        .min_by(|a, b| a.int8.total_cmp(&b.int8).then(a.float.total_cmp(&b.float)));
+    let min_band = worst.map_or(f64::NAN, |b| b.int8);
+    let min_band_float = bands.iter().map(|b| b.float).fold(f64::INFINITY, f64::min);
+    let ok = e.int8_vs_float_max_rel <= 0.001
+        && e.coverage_float >= 0.999
+        && e.coverage_int8 >= 0.999
+        && min_band >= 0.999
+        && min_band_float >= 0.999;
     if !ok {
-        eprintln!("check bound: target missed (int8 within 2 % of float, coverage >= 0.99)");
+        eprintln!(
+            "check bound: target missed (int8 within 0.1 % of float, coverage >= 0.999 overall and in every band)"
+        );
     }
     println!(
-        "rel_err_float={:.4} rel_err_int8={:.4} int8_vs_float_max_rel={:.4} coverage_float={:.4} coverage_int8={:.4}",
-        e.rel_err_float, e.rel_err_int8, e.int8_vs_float_max_rel, e.coverage_float, e.coverage_int8
+        "rel_err_float={:.4} rel_err_int8={:.4} int8_vs_float_max_rel={:.5} coverage_float={:.4} coverage_int8={:.4} coverage_min_band={:.5} worst_band={}",
+        e.rel_err_float,
+        e.rel_err_int8,
+        e.int8_vs_float_max_rel,
+        e.coverage_float,
+        e.coverage_int8,
+        min_band,
+        worst.map_or("-".to_string(), |b| b.band.name())
     );
     Ok(if ok {
         ExitCode::SUCCESS
