@@ -1,11 +1,20 @@
 //! The training curve (loss per epoch, as the paper's Fig. ChannelPredictModel_Training), PNG and
 //! SVG, and its CSV.
 
-use super::training::EpochLoss;
 use crate::error::{Error, Result};
+use crate::output::write_atomic;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
+
+/// Loss of one training epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochLoss {
+    /// Mean minibatch loss during the epoch.
+    pub train: f64,
+    /// Loss on the held-out set after the epoch (reported only, never used for a decision).
+    pub heldout: f64,
+}
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, curve: &[EpochLoss]) -> Result<(), String>
 where
@@ -61,28 +70,39 @@ where
     root.present().map_err(|e| e.to_string())
 }
 
-/// Writes `training-curve.png`, `training-curve.svg` and `training-loss.csv` into `dir`.
+/// Writes `training-curve.png`, `training-curve.svg` and `training-loss.csv` into `dir`, each
+/// atomically (the PNG is drawn into a temporary file in `dir` and renamed).
 pub fn write(dir: &Path, curve: &[EpochLoss]) -> Result<()> {
     let png = dir.join("training-curve.png");
-    let svg = dir.join("training-curve.svg");
+    let tmp = dir.join(format!(".training-curve.png.tmp{}.png", std::process::id()));
+    let plot = |path: &Path, message| Error::Plot {
+        path: path.to_path_buf(),
+        message,
+    };
     draw(
-        BitMapBackend::new(&png, (800, 500)).into_drawing_area(),
+        BitMapBackend::new(&tmp, (800, 500)).into_drawing_area(),
         curve,
     )
-    .map_err(|message| Error::Plot {
-        path: png.clone(),
-        message,
+    .map_err(|m| {
+        let _ = std::fs::remove_file(&tmp);
+        plot(&png, m)
     })?;
-    draw(SVGBackend::new(&svg, (800, 500)).into_drawing_area(), curve).map_err(|message| {
-        Error::Plot {
-            path: svg.clone(),
-            message,
-        }
+    std::fs::rename(&tmp, &png).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(&png, e)
     })?;
+    let svg = dir.join("training-curve.svg");
+    let mut text = String::new();
+    draw(
+        SVGBackend::with_string(&mut text, (800, 500)).into_drawing_area(),
+        curve,
+    )
+    .map_err(|m| plot(&svg, m))?;
+    write_atomic(&svg, text.as_bytes())?;
     let csv = dir.join("training-loss.csv");
     let mut text = String::from("epoch,train_loss,heldout_loss\n");
     for (i, e) in curve.iter().enumerate() {
         text.push_str(&format!("{},{:.6e},{:.6e}\n", i + 1, e.train, e.heldout));
     }
-    std::fs::write(&csv, text).map_err(|e| Error::io(&csv, e))
+    write_atomic(&csv, text.as_bytes())
 }

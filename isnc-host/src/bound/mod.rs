@@ -1,14 +1,21 @@
 //! The channel-prediction error bound on the host (Section III-B): training data (eq.
-//! TrainingData), the float model and its training with candle, int8 quantization and its export
-//! into `isnc-core` as Rust source, and the held-out evaluation. The on-board inference is
+//! TrainingData), the float model and its training with candle (cargo feature `train`), the
+//! calibrated margin, quantization (int8 weights, int16 activations) and its export into
+//! `isnc-core` as Rust source, and the held-out evaluation. The on-board inference is
 //! `isnc_core::bound`.
+//!
+//! Module layering (no cycles): `data` <- `model` <- `quantize`, `margin` <- `evaluation`,
+//! `export`; `training` (feature `train`) uses `data`, `model` and `quantize`, and nothing uses it
+//! but `isnc train`.
 
 pub mod curve;
 pub mod data;
 pub mod evaluation;
 pub mod export;
+pub mod margin;
 pub mod model;
 pub mod quantize;
+#[cfg(feature = "train")]
 pub mod training;
 
 use std::path::{Path, PathBuf};
@@ -21,11 +28,9 @@ pub fn workspace_root() -> PathBuf {
 
 #[cfg(test)]
 mod tests {
-    use super::data::{episodes, Domain, Stream};
-    use super::model::{FloatModel, Target, TrainingRecord};
-    use super::training::{train, Dataset, TrainConfig};
+    use super::model::FloatModel;
     use super::*;
-    use isnc_core::bound::{error_bound_with, Normalization, RelativeBoundModel};
+    use isnc_core::bound::error_bound_with;
     use isnc_core::params::Params;
     use nalgebra::Vector3;
     use rand::{Rng, SeedableRng};
@@ -77,10 +82,10 @@ mod tests {
             );
             (q / f - 1.0).abs()
         };
-        // Hand-picked queries: near and far, small and large variances, box edges. The int8
-        // network is within 0.9 % of float on average and 5.7 % at worst on the held-out set
-        // (`isnc check bound`); a broken int8 path (scales, zero point, requantization) is off by
-        // factors.
+        // Hand-picked queries: near and far, small and large variances, box edges. The quantized
+        // network (int8 weights, int16 activations) is within 0.1 % of float on the held-out set
+        // (`isnc check bound`); int8 activations were 5.7 % away, a broken path (scales,
+        // requantization) is off by factors.
         let cases = [
             ([0.5, 0.5, 0.5], [100.0, 100.0, 50.0], [400.0, 400.0, 100.0]),
             ([9.0, 1.0, 5.0], [250.0, 260.0, 70.0], [240.0, 230.0, 90.0]),
@@ -95,7 +100,7 @@ mod tests {
         ];
         for (v, qe, qb) in cases {
             let d = dev(v, qe, qb);
-            assert!(d < 0.08, "{v:?} {qe:?} {qb:?}: int8 vs float {d}");
+            assert!(d < 1e-3, "{v:?} {qe:?} {qb:?}: int8 vs float {d}");
         }
         // 500 fixed pseudo-random queries of the training domain (their own seed).
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
@@ -109,16 +114,86 @@ mod tests {
         }
         let mean = devs.iter().sum::<f64>() / devs.len() as f64;
         let max = devs.iter().fold(0.0f64, |a, b| a.max(*b));
-        eprintln!("int8 vs float on 500 queries: mean {mean:.4}, max {max:.4}");
-        assert!(mean < 0.015 && max < 0.08, "mean {mean}, max {max}");
+        eprintln!("int8 vs float on 500 queries: mean {mean:.6}, max {max:.6}");
+        assert!(mean < 2e-4 && max < 1e-3, "mean {mean}, max {max}");
+    }
+    /// An f64 model of the quantized arithmetic, written from the scheme's definition rather than
+    /// the export: the float model's (grid) weights, the inputs rounded to 1/32767, every hidden
+    /// activation rounded to its grid s = a_max / 32767 (headroom 1) and clipped at 32767 s.
+    fn simulate(model: &FloatModel, z: &[f64; isnc_core::bound::INPUTS]) -> f64 {
+        let scales: Vec<Vec<f64>> = model
+            .activation_max
+            .iter()
+            .map(|a| quantize::activation_scales(a))
+            .collect();
+        let mut x: Vec<f64> = z
+            .iter()
+            .map(|v| (v * 32767.0).round().clamp(-32767.0, 32767.0) / 32767.0)
+            .collect();
+        let affine = |w: &[f32], b: f32, x: &[f64]| {
+            w.iter().zip(x).map(|(w, x)| f64::from(*w) * x).sum::<f64>() + f64::from(b)
+        };
+        for (layer, s) in model.layers[..3].iter().zip(&scales) {
+            x = layer
+                .weights
+                .iter()
+                .zip(&layer.bias)
+                .zip(s)
+                .map(|((w, b), s)| (affine(w, *b, &x).max(0.0) / s).round().min(32767.0) * s)
+                .collect();
+        }
+        let out = &model.layers[3];
+        let t = affine(&out.weights[0], out.bias[0], &x);
+        f64::from(model.target_mean) + f64::from(model.target_std) * t + f64::from(model.margin_ln)
     }
 
-    fn tiny(seed: u64, activation_noise: f64) -> FloatModel {
+    #[test]
+    fn integer_network_is_the_rounding_it_documents() {
+        use isnc_core::bound::RelativeBoundModel;
+        let model = committed();
+        let net = &isnc_core::bound::weights::NET;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
+        let (mut sim_gap, mut float_gap) = (0.0f64, 0.0f64);
+        for _ in 0..500 {
+            let z: [f64; isnc_core::bound::INPUTS] =
+                std::array::from_fn(|_| rng.gen_range(-1.0..1.0));
+            let q = RelativeBoundModel::<f64>::log_ratio(net, &z);
+            let f = RelativeBoundModel::<f64>::log_ratio(&model, &z);
+            sim_gap = sim_gap.max((q - simulate(&model, &z)).abs());
+            float_gap = float_gap.max((q - f).abs());
+        }
+        eprintln!("ln gap: integer vs f64 simulation {sim_gap:.2e}, vs float {float_gap:.2e}");
+        // Both are far inside the 0.1 % target (ln 1.001 = 1e-3); the simulation, which rounds
+        // like the integer network, is closer than float.
+        assert!(sim_gap < 2e-4 && float_gap < 1e-3, "{sim_gap} {float_gap}");
+        assert!(sim_gap <= float_gap, "{sim_gap} {float_gap}");
+    }
+}
+
+#[cfg(all(test, feature = "train"))]
+mod training_tests {
+    use super::data::{episodes, Domain, Sampling, Stream};
+    use super::model::{FloatModel, Target, TrainConfig, TrainingRecord};
+    use super::training::{train, Dataset};
+    use super::*;
+    use isnc_core::bound::{Normalization, RelativeBoundModel};
+    use isnc_core::params::Params;
+
+    fn tiny(seed: u64, sampling: Sampling) -> FloatModel {
         let p = Params::<f64>::table_i();
         let domain = Domain::paper(&p);
         let norm = Normalization::for_domain(domain.var_max, &p.q_min, &p.q_max);
-        let ep = episodes(&domain, seed, Stream::Train, 120, 30, &|| {}).unwrap();
-        let held = episodes(&domain, seed, Stream::HeldOut, 20, 30, &|| {}).unwrap();
+        let ep = episodes(&domain, sampling, seed, Stream::Train, 120, 30, &|| {}).unwrap();
+        let held = episodes(
+            &domain,
+            Sampling::Paper,
+            seed,
+            Stream::HeldOut,
+            20,
+            30,
+            &|| {},
+        )
+        .unwrap();
         let train_set = Dataset::new(&p, &norm, Target::ChannelGain, &ep).unwrap();
         let held_set = Dataset::new(&p, &norm, Target::ChannelGain, &held).unwrap();
         let config = TrainConfig {
@@ -126,8 +201,6 @@ mod tests {
             epochs: 3,
             batch: 16,
             learning_rate: 1e-3,
-            weight_decay: 0.0,
-            activation_noise,
             qat_epochs: 2,
             qat_learning_rate: 1e-4,
             qat_consistency: 10.0,
@@ -135,11 +208,12 @@ mod tests {
         let record = TrainingRecord {
             episodes: 120,
             draws: 30,
+            sampling,
             config,
             final_train_loss: 0.0,
             final_heldout_loss: 0.0,
         };
-        let calibration = quantize::calibration_inputs(&norm, seed, 120).unwrap();
+        let calibration = quantize::calibration_inputs(&norm, sampling, seed, 120).unwrap();
         train(
             &train_set,
             &held_set,
@@ -154,15 +228,14 @@ mod tests {
 
     #[test]
     fn training_is_deterministic_from_the_seed() {
-        let a = tiny(7, 0.0);
-        let b = tiny(7, 0.0);
+        let a = tiny(7, Sampling::Stratified);
+        let b = tiny(7, Sampling::Stratified);
         assert_eq!(a, b);
-        let c = tiny(8, 0.0);
+        let c = tiny(8, Sampling::Stratified);
         assert_ne!(a.layers, c.layers);
-        // Quantization-noise injection draws from its own seeded stream: still reproducible.
-        let n1 = tiny(7, 4.0);
-        assert_eq!(n1, tiny(7, 4.0));
-        assert_ne!(n1.layers, a.layers);
+        // The sampling is part of the data: another sampling, another model.
+        let p = tiny(7, Sampling::Paper);
+        assert_ne!(p.layers, a.layers);
         // Training moved the weights and the losses are finite.
         assert!(a.training.final_train_loss.is_finite());
         // The tiny model quantizes, and round-trips through the file format.
@@ -170,7 +243,7 @@ mod tests {
         let z = [0.1; isnc_core::bound::INPUTS];
         let lf = RelativeBoundModel::<f64>::log_ratio(&a, &z);
         let lq = RelativeBoundModel::<f64>::log_ratio(&net, &z);
-        assert!((lf - lq).abs() < 0.1, "{lf} vs {lq}");
+        assert!((lf - lq).abs() < 0.01, "{lf} vs {lq}");
         let dir = std::env::temp_dir().join(format!("isnc-bound-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("m.json");

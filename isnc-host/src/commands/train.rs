@@ -1,22 +1,23 @@
-//! `isnc train`: generates the paper's training data (eq. TrainingData), trains the error-bound
-//! DNN, evaluates it on the held-out set, quantizes it to int8 and exports it.
+//! `isnc train`: generates the training data (eq. TrainingData, stratified by default), trains the
+//! error-bound DNN, calibrates its margin, evaluates it on the held-out set, quantizes it (int8
+//! weights, int16 activations) and exports it.
 //!
-//! Without `--out` it writes the repository's artefacts: `models/bound-float.json`, the training
-//! curve and `isnc-core/src/bound/weights.rs`. With `--out DIR` everything goes to DIR (the int8
-//! source as `DIR/bound_weights.rs`), for experiments.
+//! Training needs the cargo feature `train` of isnc-host (candle); a build without it exits 2
+//! saying so (`cargo run --release --features isnc-host/train --bin isnc -- train`). The workspace
+//! tests (`cargo test --release` at the root) enable it through the root package's dev-dependency.
+//!
+//! Output: by default a fresh folder `isnc-train-seed<seed>-<unix time>` in the working directory
+//! (never the repository's artefacts); `--out DIR` names it (created, must not exist or be
+//! empty). `--install` instead writes the repository's `models/bound-float.json`, the training
+//! curve and `isnc-core/src/bound/weights.rs`. Every file is written atomically (temporary file
+//! in the same folder, then a rename).
 
-use crate::bound::data::{episodes, Domain, Stream};
-use crate::bound::evaluation::evaluate;
-use crate::bound::model::{Target, TrainingRecord};
-use crate::bound::training::{train, Dataset, TrainConfig};
-use crate::bound::{curve, export, quantize, workspace_root};
+use crate::bound::data::Sampling;
+use crate::bound::model::{Target, TrainConfig};
 use crate::error::{Error, Result};
 use crate::scenario::Scenario;
-use indicatif::{ProgressBar, ProgressStyle};
-use isnc_core::bound::Normalization;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 /// Arguments of `isnc train`.
 #[derive(Debug, clap::Args)]
@@ -39,16 +40,17 @@ pub struct TrainArgs {
     /// Adam's initial learning rate.
     #[arg(long, default_value_t = TrainConfig::default().learning_rate)]
     pub lr: f64,
-    /// Decoupled weight decay of Adam (AdamW); 0 is plain Adam.
-    #[arg(long, default_value_t = TrainConfig::default().weight_decay)]
-    pub weight_decay: f64,
     /// What the regressed ratio is relative to: `channel-gain` (DESIGN §3) or `first-order`.
     #[arg(long, value_enum, default_value_t = Target::ChannelGain)]
     pub target: Target,
-    /// Quantization-noise injection: uniform noise of this many int8 steps on the hidden
-    /// activations during training (0: off).
-    #[arg(long, default_value_t = TrainConfig::default().activation_noise)]
-    pub activation_noise: f64,
+    /// How the training episodes are drawn: `stratified` (half the paper's, a quarter near the
+    /// I-UAV, a quarter log-uniform variances) or `paper` (all uniform).
+    #[arg(long, value_enum, default_value_t = Sampling::Stratified)]
+    pub sampling: Sampling,
+    /// Calibrate the margin (the smallest factor on the bound that gives coverage 0.9995 in every
+    /// band); without, the margin is 1.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub margin: bool,
     /// Quantization-aware fine-tuning epochs after the float epochs (fake-quantized int8
     /// weights and activations, straight-through estimator); 0 is off.
     #[arg(long, default_value_t = TrainConfig::default().qat_epochs)]
@@ -65,9 +67,13 @@ pub struct TrainArgs {
     /// Scenario preset or file (box and beta0).
     #[arg(long, default_value = "paper")]
     pub scenario: String,
-    /// Output folder; default: the repository's `models/` and the core's weights.rs.
-    #[arg(long)]
+    /// Output folder (created; must not exist or be empty); default: a fresh
+    /// `isnc-train-seed<seed>-<unix time>` in the working directory.
+    #[arg(long, conflicts_with = "install")]
     pub out: Option<PathBuf>,
+    /// Write the repository's artefacts instead: `models/` and `isnc-core/src/bound/weights.rs`.
+    #[arg(long)]
+    pub install: bool,
 }
 
 /// Loads a scenario given as a preset name or a file path.
@@ -80,7 +86,93 @@ pub fn load_scenario(name: &str) -> Result<Scenario> {
     }
 }
 
-fn bar(len: usize, what: &str) -> ProgressBar {
+/// Runs `isnc train` (exit 2 with a hint in a build without the `train` feature).
+pub fn run(args: &TrainArgs) -> Result<ExitCode> {
+    check(args)?;
+    #[cfg(feature = "train")]
+    {
+        run_training(args)
+    }
+    #[cfg(not(feature = "train"))]
+    {
+        eprintln!(
+            "isnc: error: this build has no training (cargo feature `train` of isnc-host, off by \
+             default so the main job does not build candle); rebuild with it:\n  cargo run \
+             --release --features isnc-host/train --bin isnc -- train ..."
+        );
+        Ok(ExitCode::from(2))
+    }
+}
+
+/// The argument checks (the same with and without the `train` feature).
+fn check(args: &TrainArgs) -> Result<()> {
+    if args.episodes < 2 || args.draws == 0 || args.epochs == 0 || args.batch == 0 {
+        return Err(Error::Argument {
+            name: "train",
+            message: "episodes >= 2, draws, epochs and batch >= 1 are required".into(),
+        });
+    }
+    const MAX: usize = 1 << 24;
+    if args.episodes > MAX || args.heldout > MAX || args.draws > MAX || args.epochs > MAX {
+        return Err(Error::Argument {
+            name: "train",
+            message: format!("episodes, heldout, draws and epochs are at most {MAX}"),
+        });
+    }
+    for (name, lr) in [("--lr", args.lr), ("--qat-lr", args.qat_lr)] {
+        if !(lr.is_finite() && lr > 0.0) {
+            return Err(Error::Argument {
+                name,
+                message: "must be positive".into(),
+            });
+        }
+    }
+    if !(args.qat_consistency.is_finite() && args.qat_consistency >= 0.0) {
+        return Err(Error::Argument {
+            name: "--qat-consistency",
+            message: "must be finite and >= 0".into(),
+        });
+    }
+    Ok(())
+}
+
+/// Where `isnc train` writes: the folder of the model and curve, and the weights source.
+#[cfg(feature = "train")]
+fn destination(args: &TrainArgs) -> Result<(PathBuf, PathBuf)> {
+    use crate::bound::{export, workspace_root};
+    if args.install {
+        return Ok((
+            workspace_root().join("models"),
+            workspace_root().join(export::CORE_WEIGHTS),
+        ));
+    }
+    let dir = match &args.out {
+        Some(d) => d.clone(),
+        None => {
+            let t = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs());
+            PathBuf::from(format!("isnc-train-seed{}-{t}", args.seed))
+        }
+    };
+    let occupied = std::fs::read_dir(&dir).is_ok_and(|mut d| d.next().is_some());
+    if occupied {
+        return Err(Error::Argument {
+            name: "--out",
+            message: format!(
+                "{} exists and is not empty (isnc train writes a fresh folder; --install writes \
+                 the repository's model and weights)",
+                dir.display()
+            ),
+        });
+    }
+    let weights = dir.join("bound_weights.rs");
+    Ok((dir, weights))
+}
+
+#[cfg(feature = "train")]
+fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
+    use indicatif::{ProgressBar, ProgressStyle};
     let b = ProgressBar::new(len as u64);
     b.set_style(
         ProgressStyle::with_template(
@@ -93,20 +185,17 @@ fn bar(len: usize, what: &str) -> ProgressBar {
     b
 }
 
-/// Runs `isnc train`.
-pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    if args.episodes < 2 || args.draws == 0 || args.epochs == 0 || args.batch == 0 {
-        return Err(Error::Argument {
-            name: "train",
-            message: "episodes >= 2, draws, epochs and batch >= 1 are required".into(),
-        });
-    }
-    if !(args.lr.is_finite() && args.lr > 0.0) {
-        return Err(Error::Argument {
-            name: "--lr",
-            message: "must be positive".into(),
-        });
-    }
+#[cfg(feature = "train")]
+fn run_training(args: &TrainArgs) -> Result<ExitCode> {
+    use crate::bound::data::{episodes, Domain, Stream};
+    use crate::bound::evaluation::evaluate;
+    use crate::bound::model::TrainingRecord;
+    use crate::bound::training::{train, Dataset};
+    use crate::bound::{curve, export, margin, quantize};
+    use isnc_core::bound::Normalization;
+    use std::time::Instant;
+
+    let (dir, weights) = destination(args)?;
     let scenario = load_scenario(&args.scenario)?;
     let params = scenario.params;
     let domain = Domain::paper(&params);
@@ -117,6 +206,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     let tick = || b.inc(1);
     let train_eps = episodes(
         &domain,
+        args.sampling,
         args.seed,
         Stream::Train,
         args.episodes,
@@ -125,6 +215,7 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     )?;
     let held_eps = episodes(
         &domain,
+        Sampling::Paper,
         args.seed,
         Stream::HeldOut,
         args.heldout,
@@ -145,8 +236,6 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         epochs: args.epochs,
         batch: args.batch,
         learning_rate: args.lr,
-        weight_decay: args.weight_decay,
-        activation_noise: args.activation_noise,
         qat_epochs: args.qat_epochs,
         qat_learning_rate: args.qat_lr,
         qat_consistency: args.qat_consistency,
@@ -154,11 +243,12 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     let record = TrainingRecord {
         episodes: args.episodes,
         draws: args.draws,
+        sampling: args.sampling,
         config,
         final_train_loss: f64::NAN,
         final_heldout_loss: f64::NAN,
     };
-    let calibration = quantize::calibration_inputs(&norm, args.seed, args.episodes)?;
+    let calibration = quantize::calibration_inputs(&norm, args.sampling, args.seed, args.episodes)?;
     let t0 = Instant::now();
     let b = bar(args.epochs + args.qat_epochs, "epochs");
     let trained = train(
@@ -174,12 +264,29 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     )?;
     b.finish();
     let train_s = t0.elapsed().as_secs_f64();
-    let model = trained.model;
+    let mut model = trained.model;
     eprintln!(
         "training: {} + {} quantization-aware epochs in {train_s:.1} s, final loss {:.5} (held-out {:.5})",
         args.epochs, args.qat_epochs, model.training.final_train_loss, model.training.final_heldout_loss
     );
 
+    if args.margin {
+        let t = Instant::now();
+        let cal = margin::calibrate(&params, &domain, &model, args.seed)?;
+        model.margin_ln = cal.margin_ln as f32;
+        let required: Vec<String> = cal
+            .bands
+            .iter()
+            .zip(crate::bound::data::BANDS.iter())
+            .map(|((m, c), b)| format!("{} x{:.3} (cov {:.5})", b.name(), m.exp(), c))
+            .collect();
+        eprintln!(
+            "margin: x{:.4} in {:.1} s; required per band (coverage without margin): {}",
+            f64::from(model.margin_ln).exp(),
+            t.elapsed().as_secs_f64(),
+            required.join(", ")
+        );
+    }
     let net = quantize::quantize(&model)?;
     let eval = evaluate(&params, &model, &net, &held_eps, args.seed, 100)?;
     eprintln!(
@@ -191,19 +298,12 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
         eval.coverage_int8
     );
 
-    let (dir, weights) = match &args.out {
-        Some(d) => (d.clone(), d.join("bound_weights.rs")),
-        None => (
-            workspace_root().join("models"),
-            workspace_root().join(export::CORE_WEIGHTS),
-        ),
-    };
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    crate::output::ensure_dir(&dir)?;
     let model_path = dir.join("bound-float.json");
     model.save(&model_path)?;
     curve::write(&dir, &trained.curve)?;
     let source = export::rust_source(&model, &net);
-    std::fs::write(&weights, source).map_err(|e| Error::io(&weights, e))?;
+    crate::output::write_atomic(&weights, source.as_bytes())?;
     eprintln!(
         "wrote {}, {}, {}/training-curve.{{png,svg}}",
         model_path.display(),
