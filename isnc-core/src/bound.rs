@@ -644,7 +644,12 @@ mod tests {
         // Relative to the channel gain, below the triangle-inequality limit ||h - h^||^2 <=
         // (||h|| + ||h^||)^2 ~ 4 ||h||^2 at ~100 m (the calibrated margin, x3.65, included).
         let g = predicted_gain(&p, &qe, &qb).unwrap();
-        assert!(large / g < 4.0 && small / g < 0.5, "{} {}", large / g, small / g);
+        assert!(
+            large / g < 4.0 && small / g < 0.5,
+            "{} {}",
+            large / g,
+            small / g
+        );
         let s32 = error_bound(
             &pf,
             &qe.map(|x| x as f32),
