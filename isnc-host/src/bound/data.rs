@@ -97,8 +97,8 @@ pub enum Band {
     },
 }
 
-/// The bands of `isnc check bound`. Distance: < 20 m (from [`CLOSE_MIN_M`]), 20-50, 50-100,
-/// > 100 m (issue 14). Largest variance: 1e-3..0.1 m^2 and 0.1..1 m^2 (the tracker's steady
+/// The bands of `isnc check bound`. Distance: below 20 m (from [`CLOSE_MIN_M`]), 20-50, 50-100
+/// and beyond 100 m (issue 14). Largest variance: 1e-3..0.1 m^2 and 0.1..1 m^2 (the tracker's steady
 /// state: position errors 0.03-1 m, README "Tracking"), 1..10 m^2 (the rest of the paper's
 /// range) and 10..25 m^2 (beyond the training range, the first slots: C_e\[0\] = 25 I, served by
 /// the variance scaling of `isnc_core::bound`).
@@ -142,7 +142,7 @@ impl Band {
     /// A short name for reports, e.g. `d<20m`, `d=20..50m`, `var=0.1..1`.
     pub fn name(&self) -> String {
         match *self {
-            Band::Distance { hi, .. } if hi == 20.0 => "d<20m".into(),
+            Band::Distance { hi, .. } if hi <= 20.0 => format!("d<{hi}m"),
             Band::Distance { lo, hi } if hi.is_infinite() => format!("d>{lo}m"),
             Band::Distance { lo, hi } => format!("d={lo}..{hi}m"),
             Band::Variance { lo, hi, .. } => format!("var={lo}..{hi}"),
