@@ -304,7 +304,7 @@ pub fn run_observed(
                 };
                 let problem = (|| -> Result<SlotProblem<f64>> {
                     let wiretap: WiretapPrediction<f64> = onboard.predict_wiretap(&planned.q)?;
-                    let sigma_h2 = onboard.error_bound(&planned.q)?;
+                    let sigma_h2 = onboard.error_bound(&planned.q)? * sc.bound_margin;
                     Ok(onboard.allocation_problem(&planned, &wiretap, sigma_h2)?)
                 })();
                 if let Ok(p) = &problem {

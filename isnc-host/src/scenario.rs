@@ -36,6 +36,22 @@ struct File {
     users: Users,
     eve: Eve,
     tracker: Tracker,
+    #[serde(default)]
+    bound: Bound,
+}
+
+/// The error bound's coverage setting (optional table).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Bound {
+    /// Factor on the DNN's sigma_h^2 (1 = the network as trained).
+    margin: f64,
+}
+
+impl Default for Bound {
+    fn default() -> Self {
+        Self { margin: 1.0 }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -129,6 +145,9 @@ pub struct Scenario {
     pub initial_sd: Vector6<f64>,
     /// The EKF configuration.
     pub tracker: TrackerConfig<f64>,
+    /// Factor on the DNN error bound sigma_h^2 (`[bound] margin`, default 1): a coverage
+    /// setting, traded against securely served users.
+    pub bound_margin: f64,
 }
 
 fn dbm_to_w(x: f64) -> f64 {
@@ -249,6 +268,9 @@ impl Scenario {
                 }
                 other => err(other.to_string()),
             })?;
+        if !(f.bound.margin.is_finite() && f.bound.margin > 0.0) {
+            return Err(err("bound.margin: must be positive and finite".into()));
+        }
         Ok(Self {
             name: f.name,
             file: path.to_path_buf(),
@@ -258,6 +280,7 @@ impl Scenario {
             layout_seed: f.users.layout_seed,
             initial_sd: Vector6::from_row_slice(&f.eve.initial_sd),
             tracker,
+            bound_margin: f.bound.margin,
         })
     }
 }
