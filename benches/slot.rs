@@ -1,5 +1,5 @@
-//! Per-slot cost on the host: each stage of the pipeline ([`isnc_core::pipeline`], the metered
-//! driver of [`isnc_core::slot::Onboard`]) and the whole slot, in `f32` (the firmware's
+//! Per-slot cost on the host: each stage of the pipeline ([`isnc_core::pipeline`]; the stages are
+//! [`isnc_core::onboard::Onboard`]'s methods) and the whole slot, in `f32` (the firmware's
 //! arithmetic) and `f64`, on slot 100 of the paper scenario's recorded closed-loop ISNC run
 //! (lambda = 0.5, L = 5, core allocator, K = 10 users), and the reference allocation of the same
 //! slot (the paper's SDP, Clarabel: `isnc_host::reference::sdp::solve_slot`) for the ratio
@@ -10,9 +10,9 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use isnc_core::allocation::{self, SlotProblem};
-use isnc_core::pipeline::{Pipeline, Unmetered};
-use isnc_core::recording::SlotInput;
-use isnc_core::slot::{Onboard, WiretapPrediction};
+use isnc_core::onboard::{Onboard, WiretapPrediction};
+use isnc_core::pipeline::Unmetered;
+use isnc_core::recording::{Replay, SlotInput};
 use isnc_core::state::OwnState;
 use isnc_core::Real;
 use isnc_host::recording::{flight_config, Recording};
@@ -31,19 +31,12 @@ fn recording() -> Recording {
 }
 
 /// The pipeline after slots 1..SLOT-1 and the input of slot SLOT.
-fn at_slot<T: Real>(rec: &Recording) -> (Pipeline<T>, SlotInput) {
-    let mut p = Pipeline::<T>::new(&rec.header).expect("pipeline");
+fn at_slot<T: Real>(rec: &Recording) -> (Replay<T>, SlotInput) {
+    let mut p = Replay::<T>::new(&rec.header).expect("pipeline");
     for s in &rec.slots[..SLOT - 1] {
         p.run_slot(s, &mut Unmetered);
     }
     (p, rec.slots[SLOT - 1])
-}
-
-fn own<T: Real>(s: &SlotInput) -> OwnState<T> {
-    OwnState {
-        q: s.own.q.map(|x| T::lit(f64::from(x))),
-        v: s.own.v.map(|x| T::lit(f64::from(x))),
-    }
 }
 
 /// The stages' inputs at the pipeline's slot: the on-board state after the prediction, the
@@ -56,7 +49,7 @@ struct Planned<T: Real> {
     problem: SlotProblem<T>,
 }
 
-fn planned<T: Real>(pipeline: &Pipeline<T>) -> Planned<T> {
+fn planned<T: Real>(pipeline: &Replay<T>) -> Planned<T> {
     let mut predicted = *pipeline.onboard();
     predicted.predict();
     let nav = predicted.navigate(pipeline.own_prev()).expect("navigate");
@@ -66,8 +59,12 @@ fn planned<T: Real>(pipeline: &Pipeline<T>) -> Planned<T> {
     };
     let wiretap = predicted.predict_wiretap(&own.q).expect("wiretap");
     let sigma_h2 = predicted.error_bound(&own.q).expect("bound");
+    let info = predicted
+        .tracker()
+        .information(predicted.params(), &own)
+        .expect("information");
     let problem = predicted
-        .allocation_problem(&own, &wiretap, sigma_h2)
+        .allocation_problem(&own, &wiretap, sigma_h2, info)
         .expect("problem");
     Planned {
         predicted,
@@ -80,8 +77,8 @@ fn planned<T: Real>(pipeline: &Pipeline<T>) -> Planned<T> {
 
 fn stages<T: Real>(c: &mut Criterion, rec: &Recording, label: &str) {
     let (pipeline, input) = at_slot::<T>(rec);
-    let own_rec = own::<T>(&input);
-    let echo = input.echo.map(|z| z.map(|x| T::lit(f64::from(x))));
+    let own_rec: OwnState<T> = input.own.cast();
+    let echo = input.echo.map(|z| z.map(isnc_core::cast));
     let own_prev = *pipeline.own_prev();
     let onboard: Onboard<T> = *pipeline.onboard();
     let Planned {
@@ -116,7 +113,10 @@ fn stages<T: Real>(c: &mut Criterion, rec: &Recording, label: &str) {
     });
     g.bench_function("allocate", |b| {
         b.iter(|| {
-            let p = predicted.allocation_problem(black_box(&planned), &wiretap, sigma)?;
+            let info = predicted
+                .tracker()
+                .information(predicted.params(), black_box(&planned))?;
+            let p = predicted.allocation_problem(&planned, &wiretap, sigma, info)?;
             allocation::allocate(&p)
         })
     });

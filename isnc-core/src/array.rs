@@ -8,8 +8,7 @@
 //! no arcsin, so no left-right ambiguity enters the model. Element (i, j) is stored at i M_y + j.
 //!
 //! Cost: one sincos per axis, then a phase recursion (complex multiplications), never per-element
-//! trigonometry; in `f32` the sincos is a short polynomial (`phase_sincos`), not libm's. With the `fast-math` feature the two sincos use micromath after range reduction to
-//! [-pi, pi]; the tests bound the resulting error.
+//! trigonometry; in `f32` the sincos is a short polynomial (`phase_sincos`), not libm's.
 
 use crate::params::{M_TX, TX_COLS, TX_ROWS};
 use crate::{Error, Real};
@@ -39,7 +38,6 @@ fn phasor<T: Real>(c: T) -> Complex<T> {
     Complex::new(co, s)
 }
 
-#[cfg(not(feature = "fast-math"))]
 #[inline]
 fn sincos<T: Real>(x: T) -> (T, T) {
     x.phase_sin_cos()
@@ -97,17 +95,6 @@ pub(crate) fn phase_sincos<T: Real>(x: T) -> (T, T) {
     }
 }
 
-#[cfg(feature = "fast-math")]
-#[inline]
-fn sincos<T: Real>(x: T) -> (T, T) {
-    use micromath::F32Ext;
-    // Range reduction to [-pi, pi] (the argument is already there for |c| <= 1; keep it exact).
-    let two_pi = T::two_pi();
-    let r = x - two_pi * (x / two_pi).round();
-    let r = r.to_f64() as f32;
-    (T::lit(F32Ext::sin(r) as f64), T::lit(F32Ext::cos(r) as f64))
-}
-
 /// Steering vector from direction cosines (u, v) (eq. UPASteeringVector), by phase recursion.
 pub fn steering_from_cosines<T: Real>(u: T, v: T) -> Steering<T> {
     let ex = phasor(u);
@@ -131,6 +118,18 @@ pub fn steering_from_cosines<T: Real>(u: T, v: T) -> Steering<T> {
 pub fn steering<T: Real>(dq: &Vector3<T>) -> Result<Steering<T>, Error> {
     let (u, v, _) = direction_cosines(dq)?;
     Ok(steering_from_cosines(u, v))
+}
+
+/// The conjugated dot product x^H y over the slices, in real arithmetic (on the Cortex-M4F
+/// nalgebra's iterators cost ~20x more per element): the one complex inner-product kernel.
+#[inline]
+pub fn dotc<T: Real>(x: &Steering<T>, y: &Steering<T>) -> Complex<T> {
+    let (mut re, mut im) = (T::zero(), T::zero());
+    for (a, b) in x.as_slice().iter().zip(y.as_slice()) {
+        re += a.re * b.re + a.im * b.im;
+        im += a.re * b.im - a.im * b.re;
+    }
+    Complex::new(re, im)
 }
 
 /// Beam gain |a^H w|^2 of the precoder `w` toward the direction `dq`.
@@ -175,16 +174,10 @@ mod tests {
                 worst = worst.max(e);
             }
         }
-        #[cfg(not(feature = "fast-math"))]
         assert!(worst <= 1e-5, "worst per-element error {worst}");
-        // micromath's sin/cos err up to ~1e-3 after range reduction; the recursion multiplies it
-        // by at most 6 (3 steps per axis): bound the channel error here.
-        #[cfg(feature = "fast-math")]
-        assert!(worst <= 2e-2, "worst per-element error {worst}");
     }
 
     #[test]
-    #[cfg(not(feature = "fast-math"))]
     fn f32_phase_sincos_is_within_a_few_ulp_of_f64() {
         let mut worst = 0.0f64;
         let n = 200_000;

@@ -30,6 +30,11 @@ pub enum Error {
     },
     /// Two positions coincide (distance below the geometric tolerance): no direction exists.
     DegenerateGeometry,
+    /// A stage that a client replaced (e.g. the host's reference allocator) found no answer.
+    NoSolution {
+        /// Which stage or solver.
+        what: &'static str,
+    },
     /// A recorded scenario ([`crate::recording`]) is malformed: truncated, wrong magic or
     /// version, an undefined code or a non-finite value.
     Recording {
@@ -46,6 +51,7 @@ impl fmt::Display for Error {
             Error::NotPositiveDefinite { what } => write!(f, "{what} is not positive definite"),
             Error::OutOfRange { what } => write!(f, "{what} is out of the supported range"),
             Error::DegenerateGeometry => write!(f, "degenerate geometry: the two UAVs coincide"),
+            Error::NoSolution { what } => write!(f, "{what} found no solution"),
             Error::Recording { reason } => write!(f, "recording: {reason}"),
         }
     }

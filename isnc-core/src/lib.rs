@@ -15,9 +15,11 @@
 //! * [`channel`]: LoS channels and the rates (eq. DownlinkRate, EavesdroppingUAVRate).
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).
-//! * [`slot`]: the whole per-slot pipeline (DESIGN §2) as `plan` and `feed`.
-//! * [`recording`]: the binary format of a recorded scenario (host writes, firmware reads).
-//! * [`pipeline`]: the per-slot stages, separately metered, run on a recording.
+//! * [`onboard`]: what the I-UAV keeps across slots, and the on-board stages of a slot.
+//! * [`pipeline`]: the slot (DESIGN §2), the one composition of the stages, each metered; a
+//!   scheme that differs replaces one stage.
+//! * [`recording`]: a recorded flight (host writes, firmware reads), its replay through the
+//!   pipeline and the exact decision lines.
 //! * [`tracking`]: the constant-velocity EKF (eq. StateEvolution ... CovPosteriorMSEInverse).
 //! * [`navigation`]: destination point and multi-step navigation (eq. Navigation_Destination,
 //!   NavProblemFormulationII, fallback NavProblemFormulationIII).
@@ -35,11 +37,11 @@ pub mod bound;
 pub mod channel;
 pub mod error;
 pub mod navigation;
+pub mod onboard;
 pub mod params;
 pub mod pipeline;
 pub mod recording;
 pub mod sensing;
-pub mod slot;
 pub mod state;
 pub mod tracking;
 
@@ -81,6 +83,14 @@ impl Real for f32 {
     }
 }
 impl Real for f64 {}
+
+/// `x` in another scalar type: exact from `f32` to `f64`, rounded to nearest from `f64` to
+/// `f32`. The one conversion between the host's and the flight code's arithmetic (use it with
+/// nalgebra's `map` for vectors and matrices).
+#[inline]
+pub fn cast<S: Real, T: Real>(x: S) -> T {
+    T::lit(x.to_f64())
+}
 
 /// `Ok(x)` if `x` is finite, otherwise [`Error::NonFinite`] naming `what`.
 #[inline]

@@ -178,6 +178,18 @@ pub struct Violations<T> {
     pub c4: T,
 }
 
+impl<T: Real> Violations<T> {
+    /// No violation (or none evaluated).
+    pub fn none() -> Self {
+        Self {
+            c1: T::zero(),
+            c2: T::zero(),
+            c3: T::zero(),
+            c4: T::zero(),
+        }
+    }
+}
+
 /// The navigation decision of one slot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NavPlan<T> {
@@ -199,6 +211,50 @@ pub struct NavPlan<T> {
     /// Evaluations of the separable subproblem: at most 7 for the strict problem; for the
     /// fallback at most (max_iterations + 1)^2 + 1 (two nested bisections, one feasibility test).
     pub iterations: u32,
+}
+
+impl<T: Real> NavPlan<T> {
+    /// The navigation stage's fallback: the strongest braking within C2 from own state `own`,
+    /// a = clip(-v / delta, -a_max, a_max) per axis, q = q + v delta + a delta^2 / 2,
+    /// v = v + a delta (mode [`NavMode::Braking`], infeasible, objective NaN, violations not
+    /// evaluated: zero).
+    pub fn braking(params: &Params<T>, own: &OwnState<T>) -> Self {
+        let dt = params.slot_s;
+        let a = (-own.v / dt).zip_map(&params.a_max, |x, m| x.clamp(-m, m));
+        Self {
+            acceleration: a,
+            position: own.q + own.v * dt + a * (T::lit(0.5) * dt * dt),
+            velocity: own.v + a * dt,
+            feasible: false,
+            mode: NavMode::Braking,
+            objective: T::lit(f64::NAN),
+            violations: Violations::none(),
+            iterations: 0,
+        }
+    }
+
+    /// Hovering where the I-UAV is (the WNS baseline, Section IV-C): zero acceleration, the
+    /// position held and the velocity zero (mode [`NavMode::Strict`], feasible, objective 0).
+    pub fn hold(own: &OwnState<T>) -> Self {
+        Self {
+            acceleration: Vector3::zeros(),
+            position: own.q,
+            velocity: Vector3::zeros(),
+            feasible: true,
+            mode: NavMode::Strict,
+            objective: T::zero(),
+            violations: Violations::none(),
+            iterations: 0,
+        }
+    }
+
+    /// The planned own state (q_b\[n\], v_b\[n\]).
+    pub fn own(&self) -> OwnState<T> {
+        OwnState {
+            q: self.position,
+            v: self.velocity,
+        }
+    }
 }
 
 /// The on-board navigator (eq. NavProblemFormulationII with fallback NavProblemFormulationIII).

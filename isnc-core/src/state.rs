@@ -15,6 +15,16 @@ pub struct OwnState<T> {
     pub v: Vector3<T>,
 }
 
+impl<T: crate::Real> OwnState<T> {
+    /// The state in another scalar type ([`crate::cast`]).
+    pub fn cast<U: crate::Real>(&self) -> OwnState<U> {
+        OwnState {
+            q: self.q.map(crate::cast),
+            v: self.v.map(crate::cast),
+        }
+    }
+}
+
 /// Position part q of a target state.
 #[inline]
 pub fn position<T: crate::Real>(alpha: &TargetState<T>) -> Vector3<T> {

@@ -16,7 +16,7 @@
 //! ```
 //!
 //! `<decision>` is [`isnc_core::pipeline::Decision::exact`] (the decision line with every real as
-//! its bits in hex: exact, and no float formatting is linked); `slot=` is the whole [`Pipeline::run_slot`] call net of the per-stage measurement
+//! its bits in hex: exact, and no float formatting is linked); `slot=` is the whole [`Replay::run_slot`] call net of the per-stage measurement
 //! overhead. On any failure it prints `error: <what>`. It exits through semihosting: status 0
 //! when every slot ran, 1 otherwise. No heap: no allocator is linked.
 //!
@@ -36,7 +36,8 @@ mod stack;
 use core::fmt::Write as _;
 use cortex_m_rt::entry;
 use io::{Io, IoError, Semihosting};
-use isnc_core::pipeline::{Decision, Pipeline, Stage};
+use isnc_core::pipeline::{Decision, Stage};
+use isnc_core::recording::Replay;
 use isnc_core::recording::{Header, SlotInput, HEADER_LEN, SLOT_LEN};
 use meter::{Calibration, InstructionMeter};
 
@@ -115,7 +116,7 @@ fn emit(io: &mut impl Io, args: core::fmt::Arguments<'_>) -> Result<(), Failure>
 /// Reads and checks the header, places the pipeline state in a static. Out of line, so the
 /// header and the pipeline's temporary are off the stack while the slots run.
 #[inline(never)]
-fn setup(io: &mut impl Io) -> Result<(u32, &'static mut Pipeline<f32>), Failure> {
+fn setup(io: &mut impl Io) -> Result<(u32, &'static mut Replay<f32>), Failure> {
     let mut head = [0u8; HEADER_LEN];
     io.read_exact(&mut head)?;
     let header = Header::decode(&head)?;
@@ -125,9 +126,9 @@ fn setup(io: &mut impl Io) -> Result<(u32, &'static mut Pipeline<f32>), Failure>
             return Err(Failure::Length { expected, actual });
         }
     }
-    let pipeline = Pipeline::<f32>::new(&header)?;
+    let pipeline = Replay::<f32>::new(&header)?;
     // The pipeline state lives in a static (.bss), so the ELF's RAM sections show it.
-    let pipeline = cortex_m::singleton!(: Pipeline<f32> = pipeline).ok_or(Failure::State)?;
+    let pipeline = cortex_m::singleton!(: Replay<f32> = pipeline).ok_or(Failure::State)?;
     Ok((header.slots, pipeline))
 }
 
@@ -158,7 +159,7 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
         format_args!(
             "start slots={} state_bytes={}",
             slots,
-            core::mem::size_of::<Pipeline<f32>>()
+            core::mem::size_of::<Replay<f32>>()
         ),
     )?;
     emit(

@@ -10,9 +10,9 @@ use core::hint::black_box;
 use isnc_core::allocation;
 use isnc_core::array::steering;
 use isnc_core::channel;
-use isnc_core::pipeline::Pipeline;
+use isnc_core::recording::Replay;
 use isnc_core::sensing;
-use isnc_core::state::{position, OwnState};
+use isnc_core::state::position;
 use isnc_core::tracking::Tracker;
 use nalgebra::{Matrix4, Vector6};
 
@@ -24,19 +24,16 @@ pub const KERNELS: usize = 19;
 #[inline(never)]
 pub fn measure(
     calibration: &Calibration,
-    pipeline: &Pipeline<f32>,
+    pipeline: &Replay<f32>,
 ) -> Result<[(&'static str, u64); KERNELS], isnc_core::Error> {
     let n = |t: u64| calibration.instructions(t);
-    let params = *pipeline.params();
+    let params = *pipeline.onboard().params();
     let mut ob = *pipeline.onboard();
     let own_prev = *pipeline.own_prev();
     ob.predict();
     let (nav, navigate) = span(|| ob.navigate(black_box(&own_prev)));
     let nav = nav?;
-    let own = OwnState {
-        q: nav.position,
-        v: nav.velocity,
-    };
+    let own = nav.own();
     let x = *ob.tracker().predicted();
     let az = ob.tracker().config().azimuth;
     let dq = position(&x) - own.q;
@@ -56,8 +53,10 @@ pub fn measure(
         own.q + nalgebra::Vector3::new(30.0 + 15.0 * k as f32, 40.0 - 9.0 * k as f32, -75.0)
     });
     let (_, chans) = span(|| channel::user_channels(&params, black_box(&own.q), &users));
-    let (_, info) = span(|| ob.tracker().information(&params, black_box(&own)));
-    let (problem, prob) = span(|| ob.allocation_problem(black_box(&own), &wiretap, sigma));
+    let (posterior, info) = span(|| ob.tracker().information(&params, black_box(&own)));
+    let posterior = posterior?;
+    let (problem, prob) =
+        span(|| ob.allocation_problem(black_box(&own), &wiretap, sigma, posterior));
     let problem = problem?;
     let (alloc, allocate) = span(|| allocation::allocate(black_box(&problem)));
     let alloc = alloc?;
@@ -94,7 +93,7 @@ pub fn measure(
         ("error_bound (int8 DNN)", n(bound)),
         ("user_channels (K = 10)", n(chans)),
         ("tracker.information (posterior information)", n(info)),
-        ("allocation_problem (channels + information)", n(prob)),
+        ("allocation_problem (channels)", n(prob)),
         ("allocate (all schedules tried)", n(allocate)),
         ("allocate_schedule(K~ = chosen)", n(sched_k)),
         ("allocate_schedule(K~ = 0)", n(sched_0)),

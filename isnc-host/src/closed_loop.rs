@@ -1,6 +1,6 @@
-//! The closed loop of Section IV, slot by slot (DESIGN §2): the on-board pipeline of
-//! `isnc-core` ([`isnc_core::slot::Onboard`]) against the simulated [`World`], for the proposed
-//! scheme and the baselines of Section IV-C.
+//! The closed loop of Section IV, slot by slot (DESIGN §2): the flight pipeline of `isnc-core`
+//! ([`isnc_core::pipeline::Pipeline`]) against the simulated [`World`], for the proposed scheme
+//! and the baselines of Section IV-C, each of which replaces one or more stages.
 //!
 //! * **ISNC**: the paper's design (navigation, channel prediction, DNN bound, robust allocation,
 //!   EKF on the AN echoes).
@@ -21,12 +21,16 @@ use crate::scenario::Scenario;
 use crate::world::{Faults, World};
 use isnc_core::allocation::{self, Allocation, SlotProblem};
 use isnc_core::array::{steering, Steering};
-use isnc_core::channel::{self, Precoders};
-use isnc_core::navigation::{self, NavConfig, NavMode, NavPlan, Navigator, Violations};
+use isnc_core::channel;
+use isnc_core::navigation::{self, NavConfig, NavPlan};
+use isnc_core::onboard::{Onboard, WiretapPrediction};
 use isnc_core::params::{Params, M_TX};
-use isnc_core::slot::{Onboard, WiretapPrediction};
+use isnc_core::pipeline::{
+    Link, Pipeline, Reception, Stage as PipelineStage, Stages, Transmission, Unmetered,
+};
 use isnc_core::state::{position, OwnState, TargetState};
-use isnc_core::tracking::{Measurement, PosteriorInformation, Tracker};
+use isnc_core::tracking::{Measurement, PosteriorInformation, Tracker, UpdateKind, UpdateReport};
+use isnc_core::Error as CoreError;
 use isnc_core::L_MAX;
 use nalgebra::{Complex, Matrix6, Vector3};
 use serde::{Deserialize, Serialize};
@@ -117,50 +121,6 @@ impl RunConfig {
     }
 }
 
-/// Where the I-UAV ends up without navigation: at rest where it is.
-fn hold(own: &OwnState<f64>) -> NavPlan<f64> {
-    NavPlan {
-        acceleration: Vector3::zeros(),
-        position: own.q,
-        velocity: Vector3::zeros(),
-        feasible: true,
-        mode: NavMode::Strict,
-        objective: 0.0,
-        violations: Violations {
-            c1: 0.0,
-            c2: 0.0,
-            c3: 0.0,
-            c4: 0.0,
-        },
-        iterations: 0,
-    }
-}
-
-fn allocate(problem: &SlotProblem<f64>, allocator: Allocator) -> Result<Allocation<f64>> {
-    match allocator {
-        Allocator::Core => Ok(allocation::allocate(problem)?),
-        Allocator::Sdp => {
-            let settings = crate::reference::sdp::SdpSettings::default();
-            let slot = crate::reference::sdp::solve_slot(problem, &settings)?;
-            match slot.allocation() {
-                Some(o) => Ok(Allocation {
-                    precoders: o.precoders,
-                    served: o.precoders.served_count(),
-                    objective: o.objective,
-                    mse: o.xi,
-                    sensing_gain: problem.a_e.dotc(&o.precoders.w_e).norm_sqr(),
-                    order: slot.order,
-                }),
-                // No verified SDP answer: the always-valid K~ = 0 (all power as AN).
-                None => allocation::allocate_schedule(problem, 0)?.ok_or(Error::Solver {
-                    solver: "clarabel sdp",
-                    message: "no verified allocation, not even K~ = 0".into(),
-                }),
-            }
-        }
-    }
-}
-
 /// What the on-board side saw in a run: the hook [`run_observed`] calls (the inputs a flight
 /// recording needs, [`crate::recording::Recording::record`]).
 pub trait Observer {
@@ -209,6 +169,274 @@ pub fn run(sc: &Scenario, cfg: &RunConfig) -> Result<Vec<SlotMetrics>> {
     run_observed(sc, cfg, &mut Ignore)
 }
 
+/// The closed loop's client of the [`Pipeline`]: the scheme's stages ([`Stages`]) and the world
+/// behind the [`Link`]: it flies the I-UAV, draws the echo of the beam sensed with, and judges
+/// the slot with the true channels.
+struct Client<'a, O: Observer> {
+    cfg: &'a RunConfig,
+    world: World,
+    /// The parameters the echo is sensed with (SCSS: G_MF scaled by delta_Sen).
+    sensing: Params<f64>,
+    /// Factor on the users' rates (SCSS: delta_Com).
+    rate_scale: f64,
+    /// The TRUE own state; the pipeline sees it through the INS ([`World::ins`]).
+    own: OwnState<f64>,
+    observer: &'a mut O,
+    /// Slot n and the true E-UAV state alpha_e\[n\].
+    n: usize,
+    truth: TargetState<f64>,
+    /// The slot's metrics as far as the transmission decides them.
+    slot: Option<SlotMetrics>,
+    /// The host error of a failed reference allocation (the core sees [`CoreError::NoSolution`]).
+    allocator_error: Option<Error>,
+    alloc_us: f64,
+}
+
+impl<O: Observer> Client<'_, O> {
+    fn genius(&self) -> bool {
+        self.cfg.scheme == Scheme::Genius
+    }
+}
+
+impl<O: Observer> Stages<f64> for Client<'_, O> {
+    fn predict(&mut self, onboard: &mut Onboard<f64>) {
+        if !self.genius() {
+            onboard.predict();
+        }
+    }
+
+    fn navigate(
+        &mut self,
+        onboard: &Onboard<f64>,
+        own: &OwnState<f64>,
+    ) -> std::result::Result<NavPlan<f64>, CoreError> {
+        match self.cfg.scheme {
+            Scheme::Genius => {
+                let n = self.n;
+                let eve: [Vector3<f64>; L_MAX] =
+                    core::array::from_fn(|l| position(&self.world.eve(n + l)));
+                let params = onboard.params();
+                let dest = navigation::destination(
+                    params,
+                    onboard.communication_point(),
+                    &position(&self.truth),
+                );
+                onboard.navigator().plan(params, own, &dest, &eve)
+            }
+            Scheme::WithoutNavigation => Ok(NavPlan::hold(own)),
+            _ => onboard.navigate(own),
+        }
+    }
+
+    fn wiretap(
+        &mut self,
+        onboard: &Onboard<f64>,
+        q_b: &Vector3<f64>,
+    ) -> std::result::Result<WiretapPrediction<f64>, CoreError> {
+        if self.genius() {
+            // Perfect knowledge: the true channel and direction.
+            let q_e = position(&self.truth);
+            Ok(WiretapPrediction {
+                h_be: channel::los(onboard.params().beta0, q_b, &q_e)?,
+                a_e: steering(&(q_e - q_b))?,
+            })
+        } else {
+            onboard.predict_wiretap(q_b)
+        }
+    }
+
+    fn bound(
+        &mut self,
+        onboard: &Onboard<f64>,
+        q_b: &Vector3<f64>,
+    ) -> std::result::Result<f64, CoreError> {
+        if self.genius() {
+            Ok(0.0)
+        } else {
+            onboard.error_bound(q_b)
+        }
+    }
+
+    fn information(
+        &mut self,
+        onboard: &Onboard<f64>,
+        own: &OwnState<f64>,
+    ) -> std::result::Result<PosteriorInformation<f64>, CoreError> {
+        if self.genius() {
+            // Perfect knowledge: a covariance that no echo changes.
+            Ok(PosteriorInformation {
+                prior_covariance: Matrix6::identity() * 1e-12,
+                per_gain: Matrix6::zeros(),
+            })
+        } else {
+            onboard.tracker().information(onboard.params(), own)
+        }
+    }
+
+    fn allocate(
+        &mut self,
+        problem: &SlotProblem<f64>,
+        out: &mut Allocation<f64>,
+    ) -> std::result::Result<(), CoreError> {
+        let start = std::time::Instant::now();
+        let result = match self.cfg.allocator {
+            Allocator::Core => allocation::allocate_into(problem, out),
+            Allocator::Sdp => reference_allocation(problem, out).map_err(|e| {
+                self.allocator_error = Some(e);
+                CoreError::NoSolution {
+                    what: "the reference allocator",
+                }
+            }),
+        };
+        self.alloc_us = start.elapsed().as_secs_f64() * 1e6;
+        result
+    }
+
+    fn sensing_beam(
+        &mut self,
+        onboard: &Onboard<f64>,
+        wiretap: Option<&WiretapPrediction<f64>>,
+        w_e: &Steering<f64>,
+    ) -> Steering<f64> {
+        if self.cfg.scheme == Scheme::Separated {
+            // eq. SensingVectorSCSS: w_Sen = sqrt(p_max / M) a(predicted angles).
+            let amplitude = (onboard.params().p_max / M_TX as f64).sqrt();
+            wiretap.map_or_else(Steering::zeros, |w| w.a_e * Complex::new(amplitude, 0.0))
+        } else {
+            *w_e
+        }
+    }
+
+    fn update(
+        &mut self,
+        onboard: &mut Onboard<f64>,
+        own: &OwnState<f64>,
+        echo: Option<&Measurement<f64>>,
+        w_e: &Steering<f64>,
+    ) -> std::result::Result<UpdateReport<f64>, CoreError> {
+        if self.genius() {
+            return Ok(UpdateReport {
+                kind: UpdateKind::Missed,
+                nis: 0.0,
+                snr: 0.0,
+            });
+        }
+        let sensing = self.sensing;
+        onboard.feed_with(&sensing, own, echo, w_e)
+    }
+}
+
+impl<O: Observer> Link<f64> for Client<'_, O> {
+    type Error = Error;
+
+    fn transmit(&mut self, tx: &Transmission<'_, f64>) -> Result<Reception<f64>> {
+        let n = self.n;
+        let believed = tx.plan.own();
+        if !self.genius() {
+            if let Some(p) = tx.problem {
+                let tracker = tx.onboard.tracker();
+                self.observer
+                    .planned(n, tracker, &believed, p.sigma_h2, &self.truth);
+            }
+        }
+        // Fly the planned acceleration from the TRUE state (WNS holds its position).
+        let dt = tx.onboard.params().slot_s;
+        let own = self.own;
+        self.own = if self.cfg.scheme == Scheme::WithoutNavigation {
+            OwnState {
+                q: own.q,
+                v: Vector3::zeros(),
+            }
+        } else {
+            let a = tx.plan.acceleration;
+            OwnState {
+                q: own.q + own.v * dt + a * (0.5 * dt * dt),
+                v: own.v + a * dt,
+            }
+        };
+        let own = self.own;
+        // Sense: the echo of the AN (SCSS: of the dedicated sensing beam); the INS reports the
+        // planned state, which carries the INS error.
+        let echo = if self.genius() {
+            None
+        } else {
+            let echo = self.world.echo(n, &own, tx.sensing_beam)?;
+            self.observer
+                .slot(n, &believed, echo.as_ref(), tx.sensing_beam);
+            echo
+        };
+        // Judge with the true channels.
+        let params = tx.onboard.params();
+        let pre = tx.precoders;
+        let h = self.world.user_channels(&own.q)?;
+        let h_be = self.world.wiretap_channel(n, &own.q)?;
+        let (mut served, mut rate_sum, mut leaks, mut short) = (0, 0.0, 0, 0);
+        for (k, h_k) in h.iter().enumerate().take(params.users) {
+            if !pre.served[k] {
+                continue;
+            }
+            let r = channel::user_rate(h_k, k, pre, params.noise_user);
+            let leak = channel::leakage_rate(&h_be, k, pre, params.noise_eve);
+            let ok_rate = r >= params.r_min * (1.0 - 1e-9);
+            let ok_leak = leak <= params.r_leak * (1.0 + 1e-9);
+            short += usize::from(!ok_rate);
+            leaks += usize::from(!ok_leak);
+            if ok_rate && ok_leak {
+                served += 1;
+                rate_sum += r * self.rate_scale;
+            }
+        }
+        let problem = tx.problem.filter(|_| tx.allocated);
+        let v3 = |v: Vector3<f64>| [v.x, v.y, v.z];
+        self.slot = Some(SlotMetrics {
+            n,
+            q_b: v3(own.q),
+            q_e: v3(position(&self.truth)),
+            q_e_hat: [0.0; 3],
+            nmse_lin: 0.0,
+            est_err_lin: 0.0,
+            scheduled: pre.served_count(),
+            served,
+            rate_sum,
+            leakage_violations: leaks,
+            rate_shortfalls: short,
+            nav_feasible: tx.plan.feasible,
+            sigma_h2: problem.map(|p| p.sigma_h2),
+            error: None,
+            alloc_us: self.alloc_us,
+            bound_covered: problem
+                .filter(|_| !self.genius())
+                .map(|p| (h_be - p.h_be).norm_squared() <= p.sigma_h2),
+        });
+        Ok(Reception {
+            own: believed,
+            echo,
+        })
+    }
+}
+
+/// The reference allocation (the paper's SDP, verified) written into `out`; without a verified
+/// SDP answer, the always-valid K~ = 0 (all power as AN).
+fn reference_allocation(problem: &SlotProblem<f64>, out: &mut Allocation<f64>) -> Result<()> {
+    let settings = crate::reference::sdp::SdpSettings::default();
+    let slot = crate::reference::sdp::solve_slot(problem, &settings)?;
+    *out = match slot.allocation() {
+        Some(o) => Allocation {
+            precoders: o.precoders,
+            served: o.precoders.served_count(),
+            objective: o.objective,
+            mse: o.xi,
+            sensing_gain: problem.a_e.dotc(&o.precoders.w_e).norm_sqr(),
+            order: slot.order,
+        },
+        None => allocation::allocate_schedule(problem, 0)?.ok_or(Error::Solver {
+            solver: "clarabel sdp",
+            message: "no verified allocation, not even K~ = 0".into(),
+        })?,
+    };
+    Ok(())
+}
+
 /// [`run`], reporting the on-board inputs of every slot to `observer`.
 pub fn run_observed(
     sc: &Scenario,
@@ -224,185 +452,66 @@ pub fn run_observed(
     };
     params.validate()?;
     let mut sensing = params;
+    let mut rate_scale = 1.0;
     if cfg.scheme == Scheme::Separated {
         sensing.g_mf *= DELTA_SEN;
+        rate_scale = DELTA_COM;
     }
-    let rate_scale = if cfg.scheme == Scheme::Separated {
-        DELTA_COM
-    } else {
-        1.0
-    };
     let nav_cfg = NavConfig::paper().with_look_ahead(cfg.look_ahead);
     let mut world = World::new(sc, cfg.seed)?;
     world.set_params(sensing);
     world.set_faults(cfg.faults);
     let (x0, p0) = world.initial_estimate(&sc.initial_sd);
-    let mut onboard = Onboard::new(params, sc.users, sc.tracker, nav_cfg, x0, p0)?;
-    let navigator = Navigator::new(nav_cfg)?;
-    let q_com = params.communication_point(&sc.users);
-    // The true own state; the pipeline sees it through the INS ([`World::ins`]).
-    let mut own = OwnState {
+    let onboard = Onboard::new(params, sc.users, sc.tracker, nav_cfg, x0, p0)?
+        .with_bound_margin(sc.bound_margin)?;
+    let mut pipeline = Pipeline::new(onboard);
+    let own = OwnState {
         q: (params.q_min + params.q_max) * 0.5,
         v: Vector3::zeros(),
     };
     observer.start(&params, &nav_cfg, &x0, &p0, &own);
-    let dt = params.slot_s;
-    let amplitude = (params.p_max / M_TX as f64).sqrt();
+    let mut client = Client {
+        cfg,
+        world,
+        sensing,
+        rate_scale,
+        own,
+        observer,
+        n: 0,
+        truth: x0,
+        slot: None,
+        allocator_error: None,
+        alloc_us: 0.0,
+    };
     let mut out = Vec::with_capacity(params.slots);
     for n in 1..=params.slots {
-        let truth = world.eve(n);
-        let ins = world.ins(&own);
-        let mut error = None;
-        let mut note = |e: Error| {
-            if error.is_none() {
-                error = Some(e.to_string());
+        client.n = n;
+        client.truth = client.world.eve(n);
+        client.alloc_us = 0.0;
+        let own = client.world.ins(&client.own);
+        let d = pipeline.run_slot(n as u32, &own, &mut client, &mut Unmetered)?;
+        let mut slot = client.slot.take().ok_or(Error::Argument {
+            name: "link",
+            message: "the slot transmitted nothing".into(),
+        })?;
+        let allocator_error = client.allocator_error.take();
+        let error = d.fallback.map(|(stage, e)| match (stage, e) {
+            (PipelineStage::Allocate, CoreError::NoSolution { .. }) => {
+                allocator_error.map_or_else(|| Error::from(e).to_string(), |a| a.to_string())
             }
-        };
-        // Plan: navigation, prediction, bound, allocation.
-        let (nav, problem) = match cfg.scheme {
-            Scheme::Genius => {
-                let eve: [Vector3<f64>; L_MAX] =
-                    core::array::from_fn(|l| position(&world.eve(n + l)));
-                let dest = navigation::destination(&params, &q_com, &position(&truth));
-                let nav = navigator
-                    .plan(&params, &ins, &dest, &eve)
-                    .unwrap_or_else(|e| {
-                        note(e.into());
-                        isnc_core::pipeline::brake(&params, &ins)
-                    });
-                let q = nav.position;
-                let problem = (|| -> Result<SlotProblem<f64>> {
-                    let dq = position(&truth) - q;
-                    Ok(SlotProblem {
-                        params,
-                        h: world.user_channels(&q)?,
-                        h_be: world.wiretap_channel(n, &q)?,
-                        sigma_h2: 0.0,
-                        // Perfect knowledge: a covariance that no echo changes.
-                        info: PosteriorInformation {
-                            prior_covariance: Matrix6::identity() * 1e-12,
-                            per_gain: Matrix6::zeros(),
-                        },
-                        a_e: steering(&dq)?,
-                    })
-                })();
-                (nav, problem)
-            }
-            _ => {
-                onboard.predict();
-                let nav = if cfg.scheme == Scheme::WithoutNavigation {
-                    hold(&ins)
-                } else {
-                    onboard.navigate(&ins).unwrap_or_else(|e| {
-                        note(e.into());
-                        isnc_core::pipeline::brake(&params, &ins)
-                    })
-                };
-                let planned = OwnState {
-                    q: nav.position,
-                    v: nav.velocity,
-                };
-                let problem = (|| -> Result<SlotProblem<f64>> {
-                    let wiretap: WiretapPrediction<f64> = onboard.predict_wiretap(&planned.q)?;
-                    let sigma_h2 = onboard.error_bound(&planned.q)? * sc.bound_margin;
-                    Ok(onboard.allocation_problem(&planned, &wiretap, sigma_h2)?)
-                })();
-                if let Ok(p) = &problem {
-                    observer.planned(n, onboard.tracker(), &planned, p.sigma_h2, &truth);
-                }
-                (nav, problem)
-            }
-        };
-        // Fly the planned acceleration from the TRUE state (WNS holds its position).
-        own = if cfg.scheme == Scheme::WithoutNavigation {
-            OwnState {
-                q: own.q,
-                v: Vector3::zeros(),
-            }
-        } else {
-            let a = nav.acceleration;
-            OwnState {
-                q: own.q + own.v * dt + a * (0.5 * dt * dt),
-                v: own.v + a * dt,
-            }
-        };
-        // What the INS reports after the flight: the planned state carries the INS error.
-        let believed = OwnState {
-            q: nav.position,
-            v: nav.velocity,
-        };
-        let q_pred = match cfg.scheme {
-            Scheme::Genius => position(&truth),
-            _ => position(onboard.tracker().predicted()),
-        };
-        let toward_eve = steering(&(q_pred - believed.q)).unwrap_or_else(|_| Steering::zeros());
-        let start = std::time::Instant::now();
-        let (pre, sigma_h2) =
-            match problem.and_then(|p| Ok((allocate(&p, cfg.allocator)?, p.sigma_h2))) {
-                Ok((a, s)) => (a.precoders, Some(s)),
-                Err(e) => {
-                    note(e);
-                    (Precoders::jam_only(&toward_eve, params.p_max), None)
-                }
-            };
-        let alloc_us = start.elapsed().as_secs_f64() * 1e6;
-        // Sense: the echo of the AN (SCSS: of the dedicated sensing beam).
-        let (estimate, covariance): (TargetState<f64>, Matrix6<f64>) = match cfg.scheme {
-            Scheme::Genius => (truth, Matrix6::zeros()),
-            _ => {
-                let w_sense = if cfg.scheme == Scheme::Separated {
-                    toward_eve * Complex::new(amplitude, 0.0)
-                } else {
-                    pre.w_e
-                };
-                let echo = world.echo(n, &own, &w_sense)?;
-                observer.slot(n, &believed, echo.as_ref(), &w_sense);
-                if let Err(e) = onboard.feed_with(&sensing, &believed, echo.as_ref(), &w_sense) {
-                    note(e.into());
-                }
-                (
-                    *onboard.tracker().estimate(),
-                    *onboard.tracker().covariance(),
-                )
-            }
-        };
-        // Judge with the true channels.
-        let h = world.user_channels(&own.q)?;
-        let h_be = world.wiretap_channel(n, &own.q)?;
-        let (mut served, mut rate_sum, mut leaks, mut short) = (0, 0.0, 0, 0);
-        for (k, h_k) in h.iter().enumerate().take(params.users) {
-            if !pre.served[k] {
-                continue;
-            }
-            let r = channel::user_rate(h_k, k, &pre, params.noise_user);
-            let leak = channel::leakage_rate(&h_be, k, &pre, params.noise_eve);
-            let ok_rate = r >= params.r_min * (1.0 - 1e-9);
-            let ok_leak = leak <= params.r_leak * (1.0 + 1e-9);
-            short += usize::from(!ok_rate);
-            leaks += usize::from(!ok_leak);
-            if ok_rate && ok_leak {
-                served += 1;
-                rate_sum += r * rate_scale;
-            }
-        }
-        let v3 = |v: Vector3<f64>| [v.x, v.y, v.z];
-        out.push(SlotMetrics {
-            n,
-            q_b: v3(own.q),
-            q_e: v3(position(&truth)),
-            q_e_hat: v3(position(&estimate)),
-            nmse_lin: covariance.trace() / params.mse_max,
-            est_err_lin: (truth - estimate).norm_squared() / params.mse_max,
-            scheduled: pre.served_count(),
-            served,
-            rate_sum,
-            leakage_violations: leaks,
-            rate_shortfalls: short,
-            nav_feasible: nav.feasible,
-            sigma_h2,
-            error,
-            alloc_us,
+            _ => Error::from(e).to_string(),
         });
+        let truth = client.truth;
+        let (estimate, covariance_trace) = if client.genius() {
+            (truth, 0.0)
+        } else {
+            (d.estimate, d.covariance_trace)
+        };
+        slot.q_e_hat = [estimate[0], estimate[1], estimate[2]];
+        slot.nmse_lin = covariance_trace / params.mse_max;
+        slot.est_err_lin = (truth - estimate).norm_squared() / params.mse_max;
+        slot.error = error.or_else(|| d.update.err().map(|e| Error::from(e).to_string()));
+        out.push(slot);
     }
     Ok(out)
 }

@@ -9,7 +9,8 @@
 //! float formatting).
 
 use crate::error::{Error, Result};
-use isnc_core::pipeline::{parse_exact_real, Decision};
+use isnc_core::pipeline::Decision;
+use isnc_core::recording::parse_exact_real;
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};

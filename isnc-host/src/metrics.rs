@@ -43,6 +43,10 @@ pub struct SlotMetrics {
     pub error: Option<String>,
     /// Allocation solve time (us).
     pub alloc_us: f64,
+    /// Whether the bound covered the true prediction error, |h_be - h^_be|^2 <= sigma_h^2
+    /// (None without a prediction: genius scheme, or no allocation).
+    #[serde(default)]
+    pub bound_covered: Option<bool>,
 }
 
 /// Averages of one run.
@@ -147,6 +151,7 @@ mod tests {
             sigma_h2: Some(0.0),
             error: None,
             alloc_us: n as f64,
+            bound_covered: None,
         }
     }
 

@@ -3,7 +3,7 @@
 //! allocation chose, per slot) and its scenario (Table I with lambda and omega, the GUs, the
 //! tracker and navigation configurations, alpha_e\[0\], C_e\[0\], the start own state) in the binary
 //! format of [`isnc_core::recording`], and the host's replay of a recording through the same
-//! [`Pipeline`] the firmware runs.
+//! pipeline the firmware runs ([`Replay`]).
 
 use crate::closed_loop::{self, Allocator, Observer, RunConfig, Scheme};
 use crate::error::{Error, Result};
@@ -14,12 +14,12 @@ use crate::world::Faults;
 use isnc_core::array::Steering;
 use isnc_core::navigation::NavConfig;
 use isnc_core::params::Params;
-use isnc_core::pipeline::{Decision, Meter, Pipeline, Unmetered};
-use isnc_core::recording::{Header, SlotInput, HEADER_LEN, SLOT_LEN};
+use isnc_core::pipeline::{Decision, Meter, Unmetered};
+use isnc_core::recording::{Header, Replay, SlotInput, HEADER_LEN, SLOT_LEN};
 use isnc_core::state::{OwnState, TargetState};
 use isnc_core::tracking::Measurement;
-use isnc_core::Real;
 use isnc_core::K_MAX;
+use isnc_core::{cast, Real};
 use nalgebra::{Matrix6, Vector3};
 use std::path::Path;
 
@@ -30,17 +30,6 @@ pub struct Recording {
     pub header: Header,
     /// Slots 1..=N.
     pub slots: Vec<SlotInput>,
-}
-
-fn f32_of(v: &Vector3<f64>) -> Vector3<f32> {
-    v.map(|x| x as f32)
-}
-
-fn own_f32(own: &OwnState<f64>) -> OwnState<f32> {
-    OwnState {
-        q: f32_of(&own.q),
-        v: f32_of(&own.v),
-    }
 }
 
 /// The run a flight recording is taken from: the ISNC scheme on `scenario` with the core
@@ -85,10 +74,10 @@ impl Observer for Collect {
             params: params.cast(),
             users: self.users,
             tracker: self.tracker,
-            x0: x0.map(|x| x as f32),
-            p0: p0.map(|x| x as f32),
+            x0: x0.map(cast),
+            p0: p0.map(cast),
             navigation: nav,
-            start: own_f32(own),
+            start: own.cast(),
         });
     }
 
@@ -101,8 +90,8 @@ impl Observer for Collect {
     ) {
         self.slots.push(SlotInput {
             n: u32::try_from(n).unwrap_or(u32::MAX),
-            own: own_f32(own),
-            echo: echo.map(|z| z.map(|x| x as f32)),
+            own: own.cast(),
+            echo: echo.map(|z| z.map(cast)),
         });
     }
 }
@@ -121,7 +110,7 @@ impl Recording {
         }
         let mut users = [Vector3::zeros(); K_MAX];
         for (u, s) in users.iter_mut().zip(scenario.users.iter()) {
-            *u = f32_of(s);
+            *u = s.map(cast);
         }
         let mut c = Collect {
             users,
@@ -199,10 +188,10 @@ impl Recording {
         Self::from_bytes(&bytes)
     }
 
-    /// Replays the recording through the [`Pipeline`] in scalar `T` with `meter`: the firmware's
+    /// Replays the recording through the pipeline ([`Replay`]) in scalar `T` with `meter`: the firmware's
     /// computation on the host. One decision per slot.
     pub fn replay_metered<T: Real, M: Meter>(&self, meter: &mut M) -> Result<Vec<Decision<T>>> {
-        let mut p = Pipeline::<T>::new(&self.header)?;
+        let mut p = Replay::<T>::new(&self.header)?;
         Ok(self.slots.iter().map(|s| p.run_slot(s, meter)).collect())
     }
 

@@ -9,15 +9,18 @@
 //! The tracker runs in any [`Real`] scalar (the world stays `f64`), so the same run can be made in
 //! `f32` (the firmware's arithmetic) and `f64`.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::scenario::Scenario;
 use crate::world::World;
-use isnc_core::array::{steering, Steering};
-use isnc_core::navigation::{self, NavConfig, Navigator};
+use isnc_core::allocation::{Allocation, SlotProblem};
+use isnc_core::array::Steering;
+use isnc_core::navigation::{NavConfig, NavPlan};
+use isnc_core::onboard::{Onboard, WiretapPrediction};
 use isnc_core::params::{Params, M_TX};
+use isnc_core::pipeline::{Link, Pipeline, Reception, Stages, Transmission, Unmetered};
 use isnc_core::state::{position, OwnState, TargetState};
-use isnc_core::tracking::{Measurement, Tracker, UpdateKind};
-use isnc_core::Real;
+use isnc_core::tracking::{Measurement, PosteriorInformation, UpdateKind};
+use isnc_core::{cast, Error as CoreError, Real};
 use nalgebra::{Complex, Matrix6, Vector3, Vector6};
 
 /// Options of one tracking run.
@@ -101,80 +104,182 @@ pub struct TrackSummary {
     pub invalid_slots: Vec<usize>,
 }
 
-fn cast3<T: Real>(v: &Vector3<f64>) -> Vector3<T> {
-    v.map(T::lit)
+/// The tracking experiment's client of the [`Pipeline`]: navigation, wiretap prediction and
+/// update on board; no users, so no bound and no allocation: all power as AN toward the
+/// prediction, w_e = sqrt(p_max / M) a(q^_e\[n|n-1\] - q_b\[n\]). The link flies the plan exactly
+/// and draws the echo from the world ([`Replayed`] feeds recorded inputs instead).
+struct Experiment<'a> {
+    world: &'a mut World,
+    n: usize,
+    /// What the slot transmitted (filled by the link).
+    sent: Option<Sent>,
 }
 
-fn own_cast<T: Real>(o: &OwnState<f64>) -> OwnState<T> {
-    OwnState {
-        q: cast3(&o.q),
-        v: cast3(&o.v),
+/// What the link saw of one slot: where the I-UAV flew, the AN beam, the echo, and whether the
+/// strict navigation problem was feasible.
+struct Sent {
+    own: OwnState<f64>,
+    w_e: Steering<f64>,
+    z: Option<Measurement<f64>>,
+    nav_feasible: bool,
+}
+
+/// The stages both clients share: no bound, no information, no users.
+fn jam_toward_prediction<T: Real>(problem: &SlotProblem<T>, out: &mut Allocation<T>) {
+    let amplitude = (problem.params.p_max / T::lit(M_TX as f64)).sqrt();
+    out.precoders.served = [false; isnc_core::K_MAX];
+    out.precoders.w_e = problem.a_e * Complex::new(amplitude, T::zero());
+}
+
+fn no_information<T: Real>() -> PosteriorInformation<T> {
+    PosteriorInformation {
+        prior_covariance: Matrix6::identity(),
+        per_gain: Matrix6::zeros(),
     }
 }
 
-fn steering_cast<T: Real>(w: &Steering<f64>) -> Steering<T> {
-    w.map(|c| Complex::new(T::lit(c.re), T::lit(c.im)))
+impl<T: Real> Stages<T> for Experiment<'_> {
+    fn bound(&mut self, _: &Onboard<T>, _: &Vector3<T>) -> std::result::Result<T, CoreError> {
+        Ok(T::zero())
+    }
+
+    fn information(
+        &mut self,
+        _: &Onboard<T>,
+        _: &OwnState<T>,
+    ) -> std::result::Result<PosteriorInformation<T>, CoreError> {
+        Ok(no_information())
+    }
+
+    fn allocate(
+        &mut self,
+        problem: &SlotProblem<T>,
+        out: &mut Allocation<T>,
+    ) -> std::result::Result<(), CoreError> {
+        jam_toward_prediction(problem, out);
+        Ok(())
+    }
+}
+
+impl<T: Real> Link<T> for Experiment<'_> {
+    type Error = Error;
+
+    fn transmit(&mut self, tx: &Transmission<'_, T>) -> Result<Reception<T>> {
+        let own = tx.plan.own().cast::<f64>();
+        let w_e = tx
+            .sensing_beam
+            .map(|c| Complex::new(c.re.to_f64(), c.im.to_f64()));
+        let z = self.world.echo(self.n, &own, &w_e)?;
+        self.sent = Some(Sent {
+            own,
+            w_e,
+            z,
+            nav_feasible: tx.plan.feasible,
+        });
+        Ok(Reception {
+            own: own.cast(),
+            echo: z.map(|m| m.map(cast)),
+        })
+    }
+}
+
+/// A recorded slot fed back through the [`Pipeline`]: the plan holds at the recorded own state,
+/// the recorded beam is the sensing beam and the link returns the recorded echo.
+struct Replayed<'a>(&'a SlotRecord);
+
+impl<T: Real> Stages<T> for Replayed<'_> {
+    fn navigate(
+        &mut self,
+        _: &Onboard<T>,
+        _: &OwnState<T>,
+    ) -> std::result::Result<NavPlan<T>, CoreError> {
+        Ok(NavPlan::hold(&self.0.own.cast()))
+    }
+
+    fn bound(&mut self, _: &Onboard<T>, _: &Vector3<T>) -> std::result::Result<T, CoreError> {
+        Ok(T::zero())
+    }
+
+    fn information(
+        &mut self,
+        _: &Onboard<T>,
+        _: &OwnState<T>,
+    ) -> std::result::Result<PosteriorInformation<T>, CoreError> {
+        Ok(no_information())
+    }
+
+    fn allocate(
+        &mut self,
+        problem: &SlotProblem<T>,
+        out: &mut Allocation<T>,
+    ) -> std::result::Result<(), CoreError> {
+        jam_toward_prediction(problem, out);
+        Ok(())
+    }
+
+    fn sensing_beam(
+        &mut self,
+        _: &Onboard<T>,
+        _: Option<&WiretapPrediction<T>>,
+        _: &Steering<T>,
+    ) -> Steering<T> {
+        self.0.w_e.map(|c| Complex::new(cast(c.re), cast(c.im)))
+    }
+}
+
+impl<T: Real> Link<T> for Replayed<'_> {
+    type Error = Error;
+
+    fn transmit(&mut self, _: &Transmission<'_, T>) -> Result<Reception<T>> {
+        Ok(Reception {
+            own: self.0.own.cast(),
+            echo: self.0.z.map(|m| m.map(cast)),
+        })
+    }
 }
 
 impl TrackRun {
-    /// Runs the experiment with the tracker in scalar `T`.
+    /// Runs the experiment with the pipeline in scalar `T`.
     pub fn run<T: Real>(scenario: &Scenario, opts: TrackOptions) -> Result<Self> {
         let mut params = scenario.params;
         params.chase = opts.chase;
         params.validate()?;
-        let pt: Params<T> = params.cast();
         let mut world = World::new(scenario, opts.seed)?;
         let (x0, p0) = world.initial_estimate(&scenario.initial_sd);
-        let mut tracker =
-            Tracker::new(scenario.tracker.cast::<T>(), x0.map(T::lit), p0.map(T::lit))?;
-        let q_com: Vector3<T> = cast3(&params.communication_point(&scenario.users));
-        let navigator = Navigator::new(NavConfig::<T>::paper().with_look_ahead(opts.look_ahead))?;
+        let mut pipeline = Self::pipeline::<T>(scenario, &params, opts.look_ahead, &x0, &p0)?;
         let mut own = OwnState {
             q: (params.q_min + params.q_max) * 0.5,
             v: Vector3::zeros(),
         };
-        let amplitude = (params.p_max / M_TX as f64).sqrt();
         let mut slots = Vec::with_capacity(params.slots);
+        let mut client = Experiment {
+            world: &mut world,
+            n: 0,
+            sent: None,
+        };
         for n in 1..=params.slots {
-            tracker.predict();
-            let pred: TargetState<f64> = tracker.predicted().map(|x| x.to_f64());
-            let q_e_hat = position(&pred);
-            let dest = navigation::destination(&pt, &q_com, &position(tracker.predicted()));
-            let plan = navigator.plan(
-                &pt,
-                &own_cast(&own),
-                &dest,
-                &navigation::eve_horizon(&tracker),
-            )?;
-            own = OwnState {
-                q: plan.position.map(|x| x.to_f64()),
-                v: plan.velocity.map(|x| x.to_f64()),
-            };
-            let w_e = match steering(&(q_e_hat - own.q)) {
-                Ok(s) => s * Complex::new(amplitude, 0.0),
-                Err(_) => Steering::zeros(),
-            };
-            let z = world.echo(n, &own, &w_e)?;
-            let outcome = tracker.update(
-                &pt,
-                z.map(|m| m.map(T::lit)).as_ref(),
-                &own_cast(&own),
-                &steering_cast(&w_e),
-            );
-            let (kind, nis, snr) = match outcome {
+            client.n = n;
+            let d = pipeline.run_slot(n as u32, &own.cast(), &mut client, &mut Unmetered)?;
+            let sent = client.sent.take().ok_or(Error::Argument {
+                name: "link",
+                message: "the slot transmitted nothing".into(),
+            })?;
+            own = sent.own;
+            let tracker = pipeline.onboard().tracker();
+            let (outcome, nis, snr) = match d.update {
                 Ok(r) => (Ok(r.kind), r.nis.to_f64(), r.snr.to_f64()),
                 Err(e) => (Err(e), 0.0, 0.0),
             };
             slots.push(SlotRecord {
                 n,
                 own,
-                w_e,
-                z,
-                truth: world.eve(n),
-                estimate: tracker.estimate().map(|x| x.to_f64()),
-                covariance: tracker.covariance().map(|x| x.to_f64()),
-                nav_feasible: plan.feasible,
-                outcome: kind,
+                w_e: sent.w_e,
+                z: sent.z,
+                truth: client.world.eve(n),
+                estimate: tracker.estimate().map(cast),
+                covariance: tracker.covariance().map(cast),
+                nav_feasible: sent.nav_feasible,
+                outcome,
                 nis,
                 snr,
             });
@@ -187,26 +292,36 @@ impl TrackRun {
         })
     }
 
-    /// Feeds this run's recorded inputs (own states, beams, measurements) to a fresh tracker in
-    /// scalar `T`: the same filter arithmetic on identical inputs. Returns the estimates.
-    pub fn replay<T: Real>(&self, scenario: &Scenario) -> Result<Vec<Vector6<T>>> {
-        let pt: Params<T> = scenario.params.cast();
-        let mut tracker = Tracker::new(
-            scenario.tracker.cast::<T>(),
-            self.x0.map(T::lit),
-            self.p0.map(T::lit),
+    /// The pipeline of the experiment in `T`: the scenario's tracker from x0, p0 and the
+    /// navigator with look-ahead `look_ahead`.
+    fn pipeline<T: Real>(
+        scenario: &Scenario,
+        params: &Params<f64>,
+        look_ahead: usize,
+        x0: &TargetState<f64>,
+        p0: &Matrix6<f64>,
+    ) -> Result<Pipeline<T>> {
+        let onboard = Onboard::new(
+            params.cast(),
+            scenario.users.map(|u| u.map(cast)),
+            scenario.tracker.cast(),
+            NavConfig::<T>::paper().with_look_ahead(look_ahead),
+            x0.map(cast),
+            p0.map(cast),
         )?;
+        Ok(Pipeline::new(onboard))
+    }
+
+    /// Feeds this run's recorded inputs (own states, beams, measurements) through a fresh
+    /// pipeline in scalar `T`: the same filter arithmetic on identical inputs. Returns the
+    /// estimates.
+    pub fn replay<T: Real>(&self, scenario: &Scenario) -> Result<Vec<Vector6<T>>> {
+        let mut pipeline = Self::pipeline::<T>(scenario, &scenario.params, 1, &self.x0, &self.p0)?;
         let mut out = Vec::with_capacity(self.slots.len());
         for s in &self.slots {
-            tracker.predict();
             // Errors make predict-only slots, as in the run.
-            let _ = tracker.update(
-                &pt,
-                s.z.map(|m| m.map(T::lit)).as_ref(),
-                &own_cast(&s.own),
-                &steering_cast(&s.w_e),
-            );
-            out.push(*tracker.estimate());
+            pipeline.run_slot(s.n as u32, &s.own.cast(), &mut Replayed(s), &mut Unmetered)?;
+            out.push(*pipeline.onboard().tracker().estimate());
         }
         Ok(out)
     }

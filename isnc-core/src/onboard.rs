@@ -1,25 +1,26 @@
-//! One slot on board (DESIGN §2): the whole per-slot pipeline as two calls.
+//! What the I-UAV keeps on board across slots (parameters, the GU positions, the tracker, the
+//! navigator) and the on-board stages of a slot as its methods (DESIGN §2):
 //!
 //! ```text
-//! plan(own[n-1]):  predict (eq. StatePrediction, CovarianceMatrixPrediction)
-//!                  navigate (eq. Navigation_Destination, NavProblemFormulationII / III)
-//!                  predict the wiretap channel (eq. PredictedChannel, PredictedChannel_Para)
-//!                  bound its error: sigma_h^2 = DNN(var, q_e[n|n-1], q_b[n])  (Fig. ChannelPredictModel)
-//!                  schedule + robust precoding (eq. ProblemFormulation, correlation scheduling)
-//! feed(own[n], echo, w_e): EKF update (eq. StateTracking, KalmanGain, CovPosteriorMSE)
+//! predict:         eq. StatePrediction, CovarianceMatrixPrediction
+//! navigate:        eq. Navigation_Destination, NavProblemFormulationII / III
+//! predict_wiretap: eq. PredictedChannel, PredictedChannel_Para
+//! error_bound:     sigma_h^2 = margin * DNN(var, q_e[n|n-1], q_b[n])  (Fig. ChannelPredictModel)
+//! allocation_problem + allocation::allocate: eq. ProblemFormulation, correlation scheduling
+//! feed:            eq. StateTracking, KalmanGain, CovPosteriorMSE
 //! ```
 //!
-//! Each stage is also a method of its own, so a firmware can time them one by one and a
-//! simulation can replace one (e.g. the genius baseline's perfect prediction).
+//! The slot composes them in one place, [`crate::pipeline::Pipeline::run_slot`]; a scheme that
+//! differs replaces one of them there ([`crate::pipeline::Stages`]).
 
-use crate::allocation::{self, Allocation, SlotProblem};
+use crate::allocation::SlotProblem;
 use crate::array::{direction_cosines, steering_from_cosines, Steering};
 use crate::bound;
 use crate::channel;
 use crate::navigation::{self, NavConfig, NavPlan, Navigator};
 use crate::params::Params;
 use crate::state::{position, OwnState, TargetState};
-use crate::tracking::{Measurement, Tracker, TrackerConfig, UpdateReport};
+use crate::tracking::{Measurement, PosteriorInformation, Tracker, TrackerConfig, UpdateReport};
 use crate::{Error, Real, K_MAX};
 use nalgebra::{Complex, Matrix6, Vector3};
 
@@ -33,31 +34,6 @@ pub struct WiretapPrediction<T: Real> {
     pub a_e: Steering<T>,
 }
 
-/// The decisions of slot n.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SlotPlan<T: Real> {
-    /// Navigation: acceleration and the planned q_b\[n\], v_b\[n\].
-    pub nav: NavPlan<T>,
-    /// The predicted E-UAV state alpha_e\[n|n-1\].
-    pub predicted: TargetState<T>,
-    /// The predicted wiretap channel.
-    pub wiretap: WiretapPrediction<T>,
-    /// sigma_h^2, the bound on the prediction error |dh|^2.
-    pub sigma_h2: T,
-    /// Schedule, precoders and predicted tracking MSE.
-    pub allocation: Allocation<T>,
-}
-
-impl<T: Real> SlotPlan<T> {
-    /// The planned own state (q_b\[n\], v_b\[n\]).
-    pub fn own(&self) -> OwnState<T> {
-        OwnState {
-            q: self.nav.position,
-            v: self.nav.velocity,
-        }
-    }
-}
-
 /// Everything the I-UAV keeps across slots: parameters, the GU positions, the tracker and the
 /// navigator.
 #[derive(Debug, Clone, Copy)]
@@ -67,6 +43,7 @@ pub struct Onboard<T: Real> {
     q_com: Vector3<T>,
     tracker: Tracker<T>,
     navigator: Navigator<T>,
+    bound_margin: T,
 }
 
 impl<T: Real> Onboard<T> {
@@ -92,7 +69,41 @@ impl<T: Real> Onboard<T> {
             q_com: params.communication_point(&users),
             tracker: Tracker::new(tracker, x0, p0)?,
             navigator: Navigator::new(navigation)?,
+            bound_margin: T::one(),
         })
+    }
+
+    /// With the factor `margin` (> 0, finite) on the DNN's sigma_h^2: a coverage setting of the
+    /// bound, traded against securely served users (1 = the network as trained).
+    pub fn with_bound_margin(mut self, margin: T) -> Result<Self, Error> {
+        if !(margin.is_finite() && margin > T::zero()) {
+            return Err(Error::InvalidParameter {
+                field: "bound_margin",
+                reason: "must be positive and finite",
+            });
+        }
+        self.bound_margin = margin;
+        Ok(self)
+    }
+
+    /// The factor on the DNN's sigma_h^2 ([`Onboard::with_bound_margin`]).
+    pub fn bound_margin(&self) -> T {
+        self.bound_margin
+    }
+
+    /// The GU positions (entries past `params.users` are zero).
+    pub fn users(&self) -> &[Vector3<T>; K_MAX] {
+        &self.users
+    }
+
+    /// The communication point q_Com of eq. Navigation_Destination.
+    pub fn communication_point(&self) -> &Vector3<T> {
+        &self.q_com
+    }
+
+    /// The navigator.
+    pub fn navigator(&self) -> &Navigator<T> {
+        &self.navigator
     }
 
     /// The parameters.
@@ -130,55 +141,38 @@ impl<T: Real> Onboard<T> {
         })
     }
 
-    /// Stage 4: the bound sigma_h^2 on the wiretap prediction error (the int8 network).
+    /// Stage 4: the bound sigma_h^2 on the wiretap prediction error: the int8 network times the
+    /// bound margin.
     pub fn error_bound(&self, q_b: &Vector3<T>) -> Result<T, Error> {
-        bound::error_bound_from_prediction(
+        let s = bound::error_bound_from_prediction(
             &self.params,
             self.tracker.predicted(),
             self.tracker.predicted_covariance(),
             q_b,
-        )
+        )?;
+        Ok(s * self.bound_margin)
     }
 
-    /// The allocation problem of the slot for the planned own state.
+    /// The allocation problem of the slot for the planned own state, with the posterior
+    /// information `info` (on board: [`Tracker::information`] at `own`).
     pub fn allocation_problem(
         &self,
         own: &OwnState<T>,
         wiretap: &WiretapPrediction<T>,
         sigma_h2: T,
+        info: PosteriorInformation<T>,
     ) -> Result<SlotProblem<T>, Error> {
         let mut problem = SlotProblem {
             params: self.params,
             h: [Steering::zeros(); K_MAX],
             h_be: wiretap.h_be,
             sigma_h2,
-            info: self.tracker.information(&self.params, own)?,
+            info,
             a_e: wiretap.a_e,
         };
         // The channels straight into the problem (no K_MAX-beam temporary on the stack).
         channel::user_channels_into(&self.params, &own.q, &self.users, &mut problem.h)?;
         Ok(problem)
-    }
-
-    /// Stages 1-5: plans slot n from the own state (q_b\[n-1\], v_b\[n-1\]) read from the INS.
-    pub fn plan(&mut self, own_prev: &OwnState<T>) -> Result<SlotPlan<T>, Error> {
-        self.predict();
-        let nav = self.navigate(own_prev)?;
-        let own = OwnState {
-            q: nav.position,
-            v: nav.velocity,
-        };
-        let wiretap = self.predict_wiretap(&own.q)?;
-        let sigma_h2 = self.error_bound(&own.q)?;
-        let problem = self.allocation_problem(&own, &wiretap, sigma_h2)?;
-        let allocation = allocation::allocate(&problem)?;
-        Ok(SlotPlan {
-            nav,
-            predicted: *self.tracker.predicted(),
-            wiretap,
-            sigma_h2,
-            allocation,
-        })
     }
 
     /// Stage 6: feeds slot n's echo (None when missed), received at own state `own` with the AN

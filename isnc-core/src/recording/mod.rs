@@ -35,8 +35,17 @@
 //! | 28 | echo flag `u32` (0 = missed detection, 1 = echo) |
 //! | 32 | measurement beta_e\[n\] = \[r, r_dot, azimuth, sin(phi)\] (4 words; zero without an echo) |
 //!
+//! The decision lines the firmware prints are in [`line`]; the replay of a recording through the
+//! pipeline in [`replay`].
+//!
 //! Decoding never panics: a short buffer, a wrong magic or version, an undefined enum code or a
 //! non-finite real is an [`Error::Recording`].
+
+pub mod line;
+pub mod replay;
+
+pub use line::parse_exact_real;
+pub use replay::Replay;
 
 use crate::navigation::NavConfig;
 use crate::params::Params;

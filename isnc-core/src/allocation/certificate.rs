@@ -1,0 +1,197 @@
+//! The robust leakage certificate of C3 (S-lemma dual bound, exact for one ball).
+
+// Negated comparisons are deliberate: a NaN must fail every acceptance test.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The triangular factorisations read most clearly with row and column indices.
+#![allow(clippy::needless_range_loop)]
+
+use super::*;
+
+/// An upper bound on max over |d| <= sigma of (h + d)^H (w w^H - gamma v v^H) (h + d).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LeakageBound<T> {
+    /// The bound phi(mu) at the mu found (a valid upper bound for any mu; near the minimum).
+    pub value: T,
+    /// Magnitude of the quadratic over the ball, (|w|^2 + gamma |v|^2)(|h| + sigma)^2: the scale
+    /// of rounding errors in `value`.
+    pub scale: T,
+}
+
+/// The dual (S-lemma) bound of the robust leakage constraint C3 for one user:
+/// max_{|d| <= sigma} (h + d)^H A (h + d), A = w w^H - gamma v v^H, with w = w_k, v = w_e.
+///
+/// A has rank <= 2: in the orthonormal basis q1 = w/|w|, q2 ∝ v - q1 (q1^H v) it is the 2 x 2
+/// matrix B = [[|w|^2 - gamma |b1|^2, -gamma b1 b2], [-gamma b2 conj(b1), -gamma b2^2]]
+/// (b1 = q1^H v, b2 = |v - q1 b1|), with eigenvalues lambda_1 >= 0 >= lambda_2
+/// (lambda_1 lambda_2 = -gamma |w|^2 b2^2). With zeta_i the coordinates of h along the
+/// eigenvectors, the bound is phi(mu) = mu sigma^2 + sum_i |zeta_i|^2 lambda_i mu / (mu - lambda_i)
+/// for mu > max(lambda_1, 0); its minimum over mu is the exact maximum (trust-region duality).
+/// phi'(mu) = sigma^2 - sum_i |zeta_i|^2 lambda_i^2 / (mu - lambda_i)^2 is increasing; its root is
+/// found by safeguarded Newton steps on the Moré-Sorensen form of the secular equation.
+pub fn worst_case_leakage<T: Real>(
+    h: &Steering<T>,
+    sigma: T,
+    w: &Steering<T>,
+    v: &Steering<T>,
+    gamma: T,
+) -> LeakageBound<T> {
+    let zero = T::zero();
+    let alpha2 = dotc(w, w).re;
+    let v2 = dotc(v, v).re;
+    let reach = dotc(h, h).re.sqrt() + sigma;
+    let scale = (alpha2 + gamma * v2) * reach * reach;
+    if alpha2 <= zero {
+        // A = -gamma v v^H is negative semidefinite: the maximum is at most 0.
+        return LeakageBound { value: zero, scale };
+    }
+    let alpha = alpha2.sqrt();
+    let q1 = scaled(w, T::one() / alpha);
+    let b1 = dotc(&q1, v);
+    let mut r = *v;
+    axpy(&mut r, &q1, -b1);
+    let b2 = dotc(&r, &r).re.sqrt();
+    let eta1 = dotc(&q1, h);
+    let has_q2 = b2 > T::lit(1e-12) * v2.sqrt();
+    let (b2, eta2) = if has_q2 {
+        (b2, dotc(&r, h).unscale(b2))
+    } else {
+        (zero, Complex::new(zero, zero))
+    };
+    // B in the basis (q1, q2).
+    let b = Hermitian2 {
+        b11: alpha2 - gamma * b1.norm_sqr(),
+        b12: b1 * (-gamma * b2),
+        b22: -gamma * b2 * b2,
+        det: -gamma * alpha2 * b2 * b2,
+    };
+    LeakageBound {
+        value: b.trust_region_max(eta1, eta2, sigma),
+        scale,
+    }
+}
+
+/// A 2 x 2 Hermitian matrix B = [[b11, b12], [conj(b12), b22]] with det(B) = `det` <= 0 given
+/// separately (the callers know it in a form without cancellation).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Hermitian2<T: Real> {
+    pub(super) b11: T,
+    pub(super) b12: Complex<T>,
+    pub(super) b22: T,
+    pub(super) det: T,
+}
+
+impl<T: Real> Hermitian2<T> {
+    /// max_{|d| <= sigma} (z + d)^H B (z + d) for z = (z1, z2), from the dual (see
+    /// [`worst_case_leakage`]): the minimum over mu of phi(mu), or an upper bound near it.
+    pub(super) fn trust_region_max(&self, eta1: Complex<T>, eta2: Complex<T>, sigma: T) -> T {
+        let zero = T::zero();
+        let (b11, b12, b22, det) = (self.b11, self.b12, self.b22, self.det);
+
+        let half = T::lit(0.5);
+        let m = (b11 + b22) * half;
+        let dd = (b11 - b22) * half;
+        let delta = (dd * dd + b12.norm_sqr()).sqrt();
+        let (l1, l2) = if m >= zero {
+            let l1 = m + delta;
+            (l1, if l1 > zero { det / l1 } else { zero })
+        } else {
+            let l2 = m - delta;
+            (det / l2, l2)
+        };
+        // Eigenvector of lambda_1: the larger of (b12, l1 - b11) and (l1 - b22, conj(b12)).
+        let c = |x: T| Complex::new(x, zero);
+        let (x1, x2) = {
+            let (a1, a2) = (b12, c(l1 - b11));
+            let (c1, c2) = (c(l1 - b22), b12.conj());
+            let na = a1.norm_sqr() + a2.norm_sqr();
+            let nc = c1.norm_sqr() + c2.norm_sqr();
+            let (y1, y2, n) = if na >= nc { (a1, a2, na) } else { (c1, c2, nc) };
+            if n > zero {
+                let s = n.sqrt();
+                (y1.unscale(s), y2.unscale(s))
+            } else {
+                (c(T::one()), c(zero))
+            }
+        };
+        let zeta1 = x1.conj() * eta1 + x2.conj() * eta2;
+        let zeta2 = -x2 * eta1 + x1 * eta2;
+        let (p1, p2) = (zeta1.norm_sqr(), zeta2.norm_sqr());
+        let s2 = sigma * sigma;
+        if s2 <= zero {
+            return p1 * l1 + p2 * l2;
+        }
+        let term = |p: T, l: T, mu: T| {
+            if l == zero {
+                zero
+            } else {
+                p * l * mu / (mu - l)
+            }
+        };
+        let phi = |mu: T| mu * s2 + term(p1, l1, mu) + term(p2, l2, mu);
+        let slope = |mu: T| {
+            let d1 = if l1 == zero { zero } else { l1 / (mu - l1) };
+            let d2 = if l2 == zero { zero } else { l2 / (mu - l2) };
+            s2 - p1 * d1 * d1 - p2 * d2 * d2
+        };
+        let mu_lo = l1.max(zero);
+        // Every mu - lambda_i >= t, so slope(mu_lo + t) >= 0 for t >= sqrt(sum p_i lambda_i^2) / sigma.
+        let t_hi = (p1 * l1 * l1 + p2 * l2 * l2).sqrt() / sigma;
+        if t_hi <= zero {
+            return phi(mu_lo);
+        }
+        // Root of phi' by safeguarded Newton on the Moré-Sorensen form
+        // q(t) = 1/sqrt(S(t)) - 1/sigma, S(t) = sum_i p_i lambda_i^2 / (t + mu_lo - lambda_i)^2:
+        // increasing and concave, so Newton from the left climbs monotonically to the root.
+        let mut hi = t_hi * T::lit(1.000_001);
+        let mut lo = t_hi * T::lit(1e-9);
+        if slope(mu_lo + lo) >= zero {
+            return phi(mu_lo + lo);
+        }
+        let inv_sigma = T::one() / sigma;
+        // Start at the largest one-term root, t_i = sqrt(p_i) |lambda_i| / sigma - (mu_lo - lambda_i):
+        // every term is at most S, so S(t_i) >= sigma^2 there and t_i is left of the root (exact
+        // when one term dominates).
+        let mut t = lo;
+        for (p, l) in [(p1, l1), (p2, l2)] {
+            let ti = p.sqrt() * l.abs() * inv_sigma - (mu_lo - l);
+            if ti > t && ti < hi {
+                t = ti;
+            }
+        }
+        lo = t;
+        for _ in 0..NEWTON_STEPS {
+            let (mut s_sum, mut s_der) = (zero, zero);
+            for (p, l) in [(p1, l1), (p2, l2)] {
+                if l != zero {
+                    let den = t + mu_lo - l;
+                    let c = p * l * l / (den * den);
+                    s_sum += c;
+                    s_der += c / den;
+                }
+            }
+            let root = s_sum.sqrt();
+            let q = T::one() / root - inv_sigma;
+            if q >= zero {
+                hi = hi.min(t);
+            } else {
+                lo = lo.max(t);
+            }
+            // q'(t) = S^{-3/2} sum p lambda^2 / (t + c)^3
+            let dq = s_der / (s_sum * root);
+            let step = if dq > zero { t - q / dq } else { hi };
+            let next = if step > lo && step < hi {
+                step
+            } else {
+                (lo * hi).sqrt()
+            };
+            // Newton climbs to the root from the left; phi is flat (quadratic) at its minimum, so
+            // a relative step of 1e-5 leaves ~1e-10 of the bound.
+            let done = (next - t).abs() <= T::lit(1e-5) * next || hi - lo <= T::lit(1e-7) * hi;
+            t = next;
+            if done {
+                break;
+            }
+        }
+        phi(mu_lo + t).min(phi(mu_lo + hi))
+    }
+}

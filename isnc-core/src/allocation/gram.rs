@@ -1,0 +1,505 @@
+//! Robust zero forcing in the Gram domain: one Cholesky factorisation of the users' Gram matrix
+//! serves every schedule; masking and certificates in 2 x 2 bases.
+
+// Negated comparisons are deliberate: a NaN must fail every acceptance test.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The triangular factorisations read most clearly with row and column indices.
+#![allow(clippy::needless_range_loop)]
+
+use super::*;
+
+/// Smallest Cholesky pivot L_ii of the users' Gram matrix a schedule may have: below it the
+/// zero-forcing beams are numerically meaningless (their power grows as 1 / L_ii^2).
+pub(super) const PIVOT_MIN: f64 = 1e-3;
+/// Smallest fraction |(I - P_U) a|^2 / |a|^2 of the steering vector left for the AN.
+pub(super) const NULL_SPACE_MIN: f64 = 1e-6;
+
+/// x s over the slices (nalgebra's element-wise operations are as slow as its iterators there).
+pub(super) fn scaled<T: Real>(x: &Steering<T>, s: T) -> Steering<T> {
+    let mut y = *x;
+    for a in y.as_mut_slice() {
+        *a = Complex::new(a.re * s, a.im * s);
+    }
+    y
+}
+
+/// y += x c over the slices.
+pub(super) fn axpy<T: Real>(y: &mut Steering<T>, x: &Steering<T>, c: Complex<T>) {
+    for (a, b) in y.as_mut_slice().iter_mut().zip(x.as_slice()) {
+        *a += b * c;
+    }
+}
+
+/// The schedules in the Gram domain. With U = [u_0 .. u_{K-1}] the unit user directions in
+/// correlation order, the schedule of K~ users uses the first K~ columns U_K~, so its Gram matrix
+/// G_K~ = U_K~^H U_K~ is the leading block of G = U^H U = L L^H, its Cholesky factor is the
+/// leading block of L and G_K~^{-1} = M_K~^H M_K~ with M = L^{-1} (lower triangular, its leading
+/// blocks are the inverses of L's). One factorisation serves every schedule:
+///
+/// * zero forcing: c_i = U G^{-1} e_i has u_j^H c_i = delta_ij and |c_i|^2 = (G^{-1})_ii =
+///   sum_{l = i}^{K~-1} |M_li|^2;
+/// * the AN direction v = (I - P_U) a has |v|^2 = |a|^2 - |y_{<K~}|^2 with y = M U^H a;
+/// * the wiretap direction e enters through x = M U^H e: c_i^H e = (M^H x)_i over the prefix and
+///   v^H e = conj(a^H e - y^H x).
+pub(super) struct Factor<T: Real> {
+    /// M = L^{-1}, row-major, lower triangle.
+    pub(super) m: [[Complex<T>; K_MAX]; K_MAX],
+    /// x = M U^H e.
+    pub(super) x: [Complex<T>; K_MAX],
+    /// y = M U^H a.
+    pub(super) y: [Complex<T>; K_MAX],
+    /// |a|^2.
+    pub(super) a2: T,
+    /// a^H e.
+    pub(super) ae: Complex<T>,
+    /// Schedules 0..=valid have every pivot L_ii > PIVOT_MIN.
+    pub(super) valid: usize,
+}
+
+impl<T: Real> Factor<T> {
+    /// Factors the first `k` of `unit`, with z = U^H e given (the correlations computed it).
+    #[inline(never)]
+    pub(super) fn build(
+        &mut self,
+        unit: &[Steering<T>; K_MAX],
+        k: usize,
+        e: &Steering<T>,
+        z: &[Complex<T>; K_MAX],
+        a: &Steering<T>,
+    ) {
+        let zero = Complex::new(T::zero(), T::zero());
+        let mut l = [[zero; K_MAX]; K_MAX];
+        let f = self;
+        f.a2 = dotc(a, a).re;
+        f.ae = dotc(a, e);
+        f.valid = 0;
+        for r in 0..k.min(K_MAX) {
+            let ur = &unit[r];
+            // Row r of L: G_rc = sum_l L_rl conj(L_cl).
+            let mut d = ur.norm_squared();
+            for c in 0..r {
+                let mut s = dotc(ur, &unit[c]);
+                for t in 0..c {
+                    s -= l[r][t] * l[c][t].conj();
+                }
+                let lrc = s.unscale(l[c][c].re);
+                d -= lrc.norm_sqr();
+                l[r][c] = lrc;
+            }
+            if !(d > T::lit(PIVOT_MIN * PIVOT_MIN)) {
+                break;
+            }
+            let lrr = d.sqrt();
+            l[r][r] = Complex::new(lrr, T::zero());
+            // Row r of M = L^{-1}, and the forward substitutions for x and y.
+            let (mut sx, mut sy) = (z[r], dotc(ur, a));
+            for c in 0..r {
+                sx -= l[r][c] * f.x[c];
+                sy -= l[r][c] * f.y[c];
+            }
+            f.x[r] = sx.unscale(lrr);
+            f.y[r] = sy.unscale(lrr);
+            f.m[r][r] = Complex::new(T::one() / lrr, T::zero());
+            for c in 0..r {
+                let mut s = zero;
+                for t in c..r {
+                    s += l[r][t] * f.m[t][c];
+                }
+                f.m[r][c] = -s.unscale(lrr);
+            }
+            f.valid = r + 1;
+        }
+    }
+}
+
+/// Schedule-independent quantities, normalised for `f32`, users in correlation order: unit
+/// directions u_i, gains g_i = |h_i|^2 / sigma_i^2, the unit wiretap direction e, the
+/// normalised uncertainty sigma_h / |h^_be| and leakage limit, and the Gram-domain [`Factor`].
+pub(super) struct Prepared<T: Real> {
+    pub(super) mse: MseModel<T>,
+    pub(super) order: [usize; K_MAX],
+    pub(super) unit: [Steering<T>; K_MAX],
+    pub(super) gain: [T; K_MAX],
+    pub(super) e: Steering<T>,
+    pub(super) factor: Factor<T>,
+    pub(super) sigma: T,
+    /// (|e| + sigma)^2 = (1 + sigma)^2: the rounding scale of the leakage bounds.
+    pub(super) reach2: T,
+    pub(super) leak_limit: T,
+    pub(super) gamma_core: T,
+    pub(super) sinr_design: T,
+    pub(super) sinr_check: T,
+    pub(super) power: T,
+}
+
+/// Validates the problem and prepares it.
+#[inline(never)]
+pub(super) fn prepare<T: Real>(p: &SlotProblem<T>, pre: &mut Prepared<T>) -> Result<(), Error> {
+    pre.mse = p.checked_mse_model()?;
+    let params = &p.params;
+    let c = p.correlations();
+    pre.order = c.order;
+    let (users, hn) = (params.users.min(K_MAX), c.hn);
+    // u_i^H e = h^H h^_be / (|h| |h^_be|), from the correlations' inner products.
+    let zero = Complex::new(T::zero(), T::zero());
+    let mut z = [zero; K_MAX];
+    for i in 0..K_MAX {
+        let o = pre.order[i];
+        let (u, g) = (&mut pre.unit[i], &mut pre.gain[i]);
+        *u = Steering::zeros();
+        *g = T::zero();
+        if let (Some(h), Some(n2), Some(zb)) = (p.h.get(o), c.n2.get(o), c.zb.get(o)) {
+            if *n2 > T::zero() {
+                let inv = T::one() / n2.sqrt();
+                *u = scaled(h, inv);
+                *g = *n2 / params.noise_user;
+                z[i] = zb.scale(inv / hn);
+            }
+        }
+    }
+    pre.e = scaled(&p.h_be, T::one() / hn);
+    pre.factor.build(&pre.unit, users, &pre.e, &z, &p.a_e);
+    let sigma = p.sigma_h2.sqrt() / hn;
+    let gamma = leakage_target(params);
+    let gamma_core = gamma * (T::one() - T::lit(LEAKAGE_MARGIN));
+    let me = T::lit(M_E as f64);
+    let big_gamma = sinr_target(params);
+    pre.sigma = sigma;
+    pre.reach2 = (T::one() + sigma) * (T::one() + sigma);
+    pre.leak_limit = gamma_core * params.noise_eve / (me * hn * hn);
+    pre.gamma_core = gamma_core;
+    pre.sinr_design = big_gamma * (T::one() + T::lit(SINR_DESIGN_MARGIN));
+    pre.sinr_check = big_gamma * (T::one() + T::lit(SINR_CHECK_MARGIN));
+    pre.power = params.p_max * (T::one() - T::lit(POWER_MARGIN));
+    Ok(())
+}
+
+impl<T: Real> Prepared<T> {
+    /// K_p: the largest schedule (at most `users`) whose zero-forcing powers and AN null space
+    /// pass [`Schedule::new`]'s tests, incrementally: adding user r raises |c_i|^2 by |M_ri|^2
+    /// for every i <= r and lowers |v|^2 by |y_r|^2, so all schedules cost O(K^2).
+    pub(super) fn power_feasible(&self, users: usize) -> usize {
+        let f = &self.factor;
+        let (mut p_users, mut v2) = (T::zero(), f.a2);
+        let mut k_p = 0;
+        for r in 0..users.min(f.valid) {
+            for i in 0..=r {
+                p_users += self.sinr_design * f.m[r][i].norm_sqr() / self.gain[i];
+            }
+            v2 -= f.y[r].norm_sqr();
+            if !(v2 > T::lit(NULL_SPACE_MIN) * f.a2 && self.power - p_users > T::zero()) {
+                break;
+            }
+            k_p = r + 1;
+        }
+        k_p
+    }
+
+    /// All zero, to be filled in place by [`prepare`] (the firmware's stack is small).
+    pub(super) fn zeroed() -> Self {
+        let zero = Complex::new(T::zero(), T::zero());
+        Self {
+            mse: MseModel {
+                tr0: T::zero(),
+                rank: 0,
+                b: [[T::zero(); 6]; 6],
+                s: [[T::zero(); 6]; 6],
+            },
+            order: [0; K_MAX],
+            unit: [Steering::zeros(); K_MAX],
+            gain: [T::zero(); K_MAX],
+            e: Steering::zeros(),
+            factor: Factor {
+                m: [[zero; K_MAX]; K_MAX],
+                x: [zero; K_MAX],
+                y: [zero; K_MAX],
+                a2: T::zero(),
+                ae: zero,
+                valid: 0,
+            },
+            sigma: T::zero(),
+            reach2: T::zero(),
+            leak_limit: T::zero(),
+            gamma_core: T::zero(),
+            sinr_design: T::zero(),
+            sinr_check: T::zero(),
+            power: T::zero(),
+        }
+    }
+}
+
+/// One schedule's zero-forcing design in the Gram domain: user i gets the beam
+/// w_i = sqrt(p_i) c_i / |c_i| + m_i v^ (m_i its robust mask, v^ the unit AN direction), the AN
+/// beam is sqrt(p_e) v^. Since v^ is orthogonal to every served channel, user i's SINR is
+/// g_i p_i / |c_i|^2 whatever the masks, so p_i = Gamma' |c_i|^2 / g_i meets C2 exactly, and the
+/// AN takes the rest of the budget: p_e = p_max - sum_i (p_i + |m_i|^2).
+pub(super) struct Schedule<T: Real> {
+    pub(super) k: usize,
+    /// User powers p_i (W) and their square roots.
+    pub(super) p: [T; K_MAX],
+    pub(super) sqrt_p: [T; K_MAX],
+    /// |c_i|^2 = (G^{-1})_ii.
+    pub(super) c2: [T; K_MAX],
+    /// Mask coefficients m_i.
+    pub(super) mask: [Complex<T>; K_MAX],
+    /// (c_i / |c_i|)^H e.
+    pub(super) eta1: [Complex<T>; K_MAX],
+    /// v^^H e.
+    pub(super) eta2: Complex<T>,
+    /// |v|^2 (the sensing gain is p_e |v|^2).
+    pub(super) v2: T,
+}
+
+impl<T: Real> Schedule<T> {
+    /// The zero-forcing schedule of the first `k` users, or `None` if its Gram matrix is
+    /// ill-conditioned, the AN has no null space left or the SINRs alone exceed the budget.
+    pub(super) fn new(pre: &Prepared<T>, k: usize) -> Option<Self> {
+        let f = &pre.factor;
+        if k > f.valid {
+            return None;
+        }
+        let zero = Complex::new(T::zero(), T::zero());
+        let mut s = Self {
+            k,
+            p: [T::zero(); K_MAX],
+            sqrt_p: [T::zero(); K_MAX],
+            c2: [T::zero(); K_MAX],
+            mask: [zero; K_MAX],
+            eta1: [zero; K_MAX],
+            eta2: zero,
+            v2: f.a2,
+        };
+        let mut yx = zero;
+        for l in 0..k {
+            s.v2 -= f.y[l].norm_sqr();
+            yx += f.y[l].conj() * f.x[l];
+        }
+        if !(s.v2 > T::lit(NULL_SPACE_MIN) * f.a2) {
+            return None;
+        }
+        s.eta2 = (f.ae - yx).unscale(s.v2.sqrt());
+        for i in 0..k {
+            let (mut c2, mut ce) = (T::zero(), zero);
+            for l in i..k {
+                c2 += f.m[l][i].norm_sqr();
+                ce += f.m[l][i].conj() * f.x[l];
+            }
+            s.c2[i] = c2;
+            s.eta1[i] = ce.unscale(c2.sqrt());
+            s.p[i] = pre.sinr_design * c2 / pre.gain[i];
+            s.sqrt_p[i] = s.p[i].sqrt();
+        }
+        (s.an_power(pre) > T::zero()).then_some(s)
+    }
+
+    /// p_e = p_max - sum_i (p_i + |m_i|^2).
+    pub(super) fn an_power(&self, pre: &Prepared<T>) -> T {
+        let mut p = pre.power;
+        for i in 0..self.k {
+            p -= self.p[i] + self.mask[i].norm_sqr();
+        }
+        p
+    }
+
+    /// Robust leakage bound of user i with its mask plus `extra`, with the rounding allowance.
+    /// In the orthonormal basis (q_i = c_i / |c_i|, v^) the beam is x = (sqrt(p_i), c), the AN
+    /// beam (0, sqrt(p_e)) and e has the coordinates (eta1_i, eta2), so
+    /// A = x x^H - gamma w_e w_e^H = [[p_i, sqrt(p_i) conj(c)], [.., |c|^2 - gamma p_e]] with
+    /// det A = -gamma p_i p_e ([`worst_case_leakage`] in this basis).
+    pub(super) fn leakage(&self, pre: &Prepared<T>, i: usize, p_e: T, extra: Complex<T>) -> T {
+        let c = self.mask[i] + extra;
+        let (p, c2) = (self.p[i], c.norm_sqr());
+        let a = Hermitian2 {
+            b11: p,
+            b12: c.conj() * Complex::new(self.sqrt_p[i], T::zero()),
+            b22: c2 - pre.gamma_core * p_e,
+            det: -pre.gamma_core * p * p_e,
+        };
+        let value = a.trust_region_max(self.eta1[i], self.eta2, pre.sigma);
+        let scale = (p + c2 + pre.gamma_core * p_e) * pre.reach2;
+        value + T::lit(LEAKAGE_ROUNDING) * scale
+    }
+
+    /// Robust masking: up to [`MASK_ROUNDS`] rounds, each masking every user whose leakage
+    /// fails ([`Schedule::mask_one`]); the AN power shrinks by the masks' power. `Some(p_e)`
+    /// once every user passes. The worst-case leakage of a beam only grows as the AN power
+    /// shrinks, so the schedule is rejected at once when a failing user's mask cannot improve
+    /// it, or in the last masking round cannot make it pass (users are visited from the most
+    /// correlated with the wiretap channel, the likeliest to fail).
+    pub(super) fn make_robust(&mut self, pre: &Prepared<T>) -> Option<T> {
+        let zero = Complex::new(T::zero(), T::zero());
+        for round in 0..=MASK_ROUNDS {
+            let p_e = self.an_power(pre);
+            if !(p_e > T::zero()) {
+                return None;
+            }
+            let mut all_pass = true;
+            for i in (0..self.k).rev() {
+                let leak = self.leakage(pre, i, p_e, zero);
+                if leak <= pre.leak_limit {
+                    continue;
+                }
+                all_pass = false;
+                if round == MASK_ROUNDS {
+                    return None;
+                }
+                let (d, after) = self.mask_one(pre, i, p_e, leak)?;
+                if round + 1 == MASK_ROUNDS && !(after <= pre.leak_limit) {
+                    return None;
+                }
+                self.mask[i] += d;
+            }
+            if all_pass {
+                return Some(p_e);
+            }
+        }
+        None
+    }
+
+    /// The mask increment d for user i (beam x = w_i + m_i v^, leakage bound `leak`) that
+    /// minimises its leakage bound over x + d v^, with d along the phase that cancels the beam's
+    /// component along e and |d| in [0, 1.5 sqrt(gamma p_e)] (beyond that the added AN alone
+    /// would leak more than gamma allows), by golden section. AN along the beam masks it
+    /// against every perturbation of the wiretap channel; v^ is orthogonal to every served
+    /// channel, so no user's signal or interference changes, only the power. Returns the
+    /// increment and the leakage bound with it, `None` if nothing improves on `leak`.
+    pub(super) fn mask_one(
+        &self,
+        pre: &Prepared<T>,
+        i: usize,
+        p_e: T,
+        leak: T,
+    ) -> Option<(Complex<T>, T)> {
+        let zero = T::zero();
+        // e^H x and e^H v^: the phase that cancels x's component along e.
+        let ex = (self.eta1[i] * Complex::new(self.sqrt_p[i], zero)
+            + self.mask[i].conj() * self.eta2)
+            .conj();
+        let cancel = -(ex * self.eta2);
+        let phi0 = if cancel.norm_sqr() > zero {
+            cancel.unscale(cancel.norm_sqr().sqrt())
+        } else {
+            Complex::new(T::one(), zero)
+        };
+        let s_max = T::lit(1.5) * (pre.gamma_core * p_e).sqrt();
+        let coef = |s: T| phi0 * Complex::new(s, zero);
+        let (s, best) = golden_section(|x| self.leakage(pre, i, p_e, coef(x)), zero, s_max);
+        (best < leak).then(|| (coef(s), best))
+    }
+
+    /// The beams as vectors into `out`: c_i = U G^{-1} e_i with G^{-1} = M^H M over the prefix,
+    /// v = a - U G^{-1} U^H a (G^{-1} U^H a = M^H y). `false` if v vanished.
+    pub(super) fn beams(
+        &self,
+        pre: &Prepared<T>,
+        a: &Steering<T>,
+        p_e: T,
+        out: &mut Precoders<T>,
+    ) -> bool {
+        let f = &pre.factor;
+        let k = self.k;
+        let zero = Complex::new(T::zero(), T::zero());
+        let mut v = *a;
+        for j in 0..k {
+            let mut t = zero;
+            for l in j..k {
+                t += f.m[l][j].conj() * f.y[l];
+            }
+            axpy(&mut v, &pre.unit[j], -t);
+        }
+        let vn = dotc(&v, &v).re.sqrt();
+        if !(vn > zero.re) {
+            return false;
+        }
+        let v_hat = scaled(&v, T::one() / vn);
+        *out = Precoders::jam_only(&v_hat, p_e);
+        for i in 0..k {
+            let user = pre.order[i];
+            let (Some(s), Some(w)) = (out.served.get_mut(user), out.w.get_mut(user)) else {
+                return false;
+            };
+            *s = true;
+            *w = Steering::zeros();
+            axpy(w, &v_hat, self.mask[i]);
+            let scale = (self.p[i] / self.c2[i]).sqrt();
+            for j in 0..k {
+                // (G^{-1})_ji = sum_{l >= max(i, j)} conj(M_lj) M_li.
+                let mut g = zero;
+                for l in i.max(j)..k {
+                    g += f.m[l][j].conj() * f.m[l][i];
+                }
+                axpy(w, &pre.unit[j], g * Complex::new(scale, zero.re));
+            }
+        }
+        true
+    }
+}
+
+/// Golden-section minimisation of `f` over [lo, hi] (GOLDEN_STEPS + 2 evaluations): the best
+/// point found and its value.
+pub(super) fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> (T, T) {
+    let r = T::lit(0.618_033_988_749_894_8);
+    let (mut a, mut b) = (lo, hi);
+    let mut x1 = b - r * (b - a);
+    let mut x2 = a + r * (b - a);
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..GOLDEN_STEPS {
+        if f1 <= f2 {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - r * (b - a);
+            f1 = f(x1);
+        } else {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + r * (b - a);
+            f2 = f(x2);
+        }
+    }
+    if f1 <= f2 {
+        (x1, f1)
+    } else {
+        (x2, f2)
+    }
+}
+
+/// The acceptance test on the vectors (what the exact verifier checks, with margins): every
+/// served user's SINR, interference included, at least Gamma (1 + SINR_CHECK_MARGIN), and its
+/// robust leakage certificate ([`worst_case_leakage`]) within the limit.
+pub(super) fn accept<T: Real>(pre: &Prepared<T>, k: usize, precoders: &Precoders<T>) -> bool {
+    let w_e = &precoders.w_e;
+    for i in 0..k {
+        let user = pre.order[i];
+        let (u, g) = (&pre.unit[i], pre.gain[i]);
+        let Some(w) = precoders.w.get(user) else {
+            return false;
+        };
+        let mut interference = dotc(u, w_e).norm_sqr();
+        for j in (0..k).filter(|j| *j != i) {
+            if let Some(x) = precoders.w.get(pre.order[j]) {
+                interference += dotc(u, x).norm_sqr();
+            }
+        }
+        let sinr = g * dotc(u, w).norm_sqr() / (T::one() + g * interference);
+        if !(sinr >= pre.sinr_check) {
+            return false;
+        }
+        let b = worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core);
+        if !(b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The robust zero-forcing schedule of the first `k >= 1` users in the Gram domain, or `None`:
+/// zero forcing with the AN in the users' null space ([`Schedule::new`]) and robust masking
+/// ([`Schedule::make_robust`]). Returns the schedule and its AN power.
+#[inline(never)]
+pub(super) fn robust_schedule<T: Real>(pre: &Prepared<T>, k: usize) -> Option<(Schedule<T>, T)> {
+    let mut s = Schedule::new(pre, k)?;
+    let p_e = s.make_robust(pre)?;
+    Some((s, p_e))
+}

@@ -1,0 +1,196 @@
+//! The schedule search: K_p by the power test, bisection over the robust schedules, the argmax of
+//! Obj(K~), and the chosen schedule's beams built and verified as vectors.
+
+// Negated comparisons are deliberate: a NaN must fail every acceptance test.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The triangular factorisations read most clearly with row and column indices.
+#![allow(clippy::needless_range_loop)]
+
+use super::*;
+
+impl<T: Real> Allocation<T> {
+    /// Nobody served, no power: a slot for [`allocate_into`].
+    pub fn empty() -> Self {
+        Self {
+            precoders: Precoders::jam_only(&Steering::zeros(), T::zero()),
+            served: 0,
+            objective: T::zero(),
+            mse: T::zero(),
+            sensing_gain: T::zero(),
+            order: core::array::from_fn(|i| i),
+        }
+    }
+
+    /// Completes an allocation of `k` users whose precoders are set: sensing gain, tracking MSE
+    /// and objective.
+    pub(super) fn complete(
+        &mut self,
+        problem: &SlotProblem<T>,
+        pre: &Prepared<T>,
+        k: usize,
+    ) -> Result<(), Error> {
+        let g = dotc(&problem.a_e, &self.precoders.w_e).norm_sqr();
+        self.served = k;
+        self.sensing_gain = g;
+        self.mse = pre.mse.mse(g)?;
+        self.objective = objective(&problem.params, k, self.mse);
+        Ok(())
+    }
+}
+
+/// The beams of a robust schedule as vectors into `out`, if they pass the acceptance test on
+/// the vectors ([`accept`]): the Gram-domain design is exact in exact arithmetic, the test
+/// catches rounding. `Ok(false)` if they fail.
+#[inline(never)]
+pub(super) fn materialize<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    (s, p_e): &(Schedule<T>, T),
+    out: &mut Allocation<T>,
+) -> Result<bool, Error> {
+    if !s.beams(pre, &problem.a_e, *p_e, &mut out.precoders) || !accept(pre, s.k, &out.precoders) {
+        return Ok(false);
+    }
+    out.complete(problem, pre, s.k)?;
+    Ok(true)
+}
+
+/// All power as AN toward the predicted E-UAV, nobody served (K~ = 0, always valid).
+pub(super) fn jam_only<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
+    out.precoders = Precoders::jam_only(&problem.a_e, pre.power);
+    out.complete(problem, pre, 0)
+}
+
+/// The design for the schedule of the first `k` users in correlation order into `out`, or
+/// `Ok(false)` if it finds no allocation that passes its own (conservative) checks
+/// ([`robust_schedule`], then [`materialize`]).
+pub(super) fn design<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    k: usize,
+    out: &mut Allocation<T>,
+) -> Result<bool, Error> {
+    if k > problem.params.users.min(K_MAX) {
+        return Ok(false);
+    }
+    if k == 0 {
+        jam_only(problem, pre, out)?;
+        return Ok(true);
+    }
+    match robust_schedule(pre, k) {
+        Some(s) => materialize(problem, pre, &s, out),
+        None => Ok(false),
+    }
+}
+
+/// The design for the schedule of the first `k_tilde` users in correlation order (k_tilde = 0:
+/// all power as AN toward the predicted E-UAV), or `None` if the design finds no allocation that
+/// passes its checks. The building block of [`allocate`]; the host's reference uses it as a
+/// feasibility certificate.
+pub fn allocate_schedule<T: Real>(
+    problem: &SlotProblem<T>,
+    k_tilde: usize,
+) -> Result<Option<Allocation<T>>, Error> {
+    let mut pre = Prepared::zeroed();
+    prepare(problem, &mut pre)?;
+    let mut out = Allocation::empty();
+    out.order = pre.order;
+    Ok(design(problem, &pre, k_tilde, &mut out)?.then_some(out))
+}
+
+/// The on-board allocation of one slot: the argmax of Obj(K~) over the candidate schedules
+/// K~ = 0, 1, ..., K of the correlation-sorted users, each with the robust design of this module.
+///
+/// The largest schedule whose zero-forcing powers fit the budget, K_p, is found in the Gram
+/// domain (cheap). With omega = 0 the objective is K~ / K, so the answer is the largest valid
+/// schedule, found by bisection over 0..=K_p (the exact problem's feasibility is monotone in
+/// K~: dropping a user keeps an allocation feasible; this design's is nearly so). At most
+/// ceil(log2(K_p + 1)) designs; measured, trying K_p first (usually infeasible) cost 25 % more
+/// at the median slot. With omega > 0 every schedule
+/// up to K_p is designed and compared. K~ = 0 (all power as AN) is always valid, so an
+/// allocation always exists for valid inputs.
+pub fn allocate<T: Real>(problem: &SlotProblem<T>) -> Result<Allocation<T>, Error> {
+    let mut out = Allocation::empty();
+    allocate_into(problem, &mut out)?;
+    Ok(out)
+}
+
+/// [`allocate`] into `out` (overwritten), for callers that keep the ~1.5 KiB allocation off
+/// the return path (the firmware's stack).
+pub fn allocate_into<T: Real>(
+    problem: &SlotProblem<T>,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
+    let mut pre = Prepared::zeroed();
+    prepare(problem, &mut pre)?;
+    let k_p = pre.power_feasible(problem.params.users.min(K_MAX));
+    out.order = pre.order;
+    if problem.params.omega > T::zero() {
+        best_objective(problem, &pre, k_p, out)
+    } else {
+        largest_valid(problem, &pre, k_p, out)
+    }
+}
+
+/// omega > 0: the argmax of Obj(K~) over every schedule up to `k_p`.
+#[inline(never)]
+pub(super) fn best_objective<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    k_p: usize,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
+    jam_only(problem, pre, out)?;
+    let mut candidate = *out;
+    for k in 1..=k_p {
+        if design(problem, pre, k, &mut candidate)? && candidate.objective >= out.objective {
+            *out = candidate;
+        }
+    }
+    Ok(())
+}
+
+/// omega = 0: the largest valid schedule up to `k_p`. The search runs in the Gram domain; only
+/// the winner's beams are built and tested as vectors (if rounding fails them, the next smaller
+/// schedule is tried).
+#[inline(never)]
+pub(super) fn largest_valid<T: Real>(
+    problem: &SlotProblem<T>,
+    pre: &Prepared<T>,
+    k_p: usize,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
+    let mut hi = k_p + 1;
+    while let Some((k, s)) = largest_robust(pre, hi) {
+        if materialize(problem, pre, &s, out)? {
+            return Ok(());
+        }
+        hi = k;
+    }
+    jam_only(problem, pre, out)
+}
+
+/// The largest K~ in 1..hi with a robust schedule, by bisection (see [`allocate`]).
+pub(super) fn largest_robust<T: Real>(
+    pre: &Prepared<T>,
+    hi: usize,
+) -> Option<(usize, (Schedule<T>, T))> {
+    // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
+    let (mut lo, mut hi) = (0, hi);
+    let mut best = None;
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        match robust_schedule(pre, mid) {
+            Some(s) => {
+                lo = mid;
+                best = Some((mid, s));
+            }
+            None => hi = mid,
+        }
+    }
+    best
+}

@@ -1,0 +1,319 @@
+//! Tests of the allocation against vector zero forcing and an exhaustive search.
+
+use super::*;
+use crate::channel::{leakage_rate, los, user_rate};
+use nalgebra::{Matrix6, SMatrix, Vector3};
+use rand::{Rng, SeedableRng};
+
+fn problem(seed: u64, scale: f64) -> SlotProblem<f64> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let params = Params::<f64>::table_i();
+    let q_b = Vector3::new(
+        rng.gen_range(100.0..400.0),
+        rng.gen_range(100.0..400.0),
+        rng.gen_range(50.0..100.0),
+    );
+    let mut h = [Steering::zeros(); K_MAX];
+    for hk in h.iter_mut() {
+        let q = Vector3::new(rng.gen_range(50.0..450.0), rng.gen_range(50.0..450.0), 0.0);
+        *hk = los(params.beta0, &q_b, &q).unwrap();
+    }
+    let q_e = Vector3::new(
+        q_b.x + rng.gen_range(-80.0..80.0),
+        q_b.y + rng.gen_range(-80.0..80.0),
+        50.0,
+    );
+    let h_be = los(params.beta0, &q_b, &q_e).unwrap();
+    let a_e = crate::array::steering(&(q_e - q_b)).unwrap();
+    let prior_covariance =
+        Matrix6::from_diagonal(&nalgebra::Vector6::new(1.0, 1.0, 1.0, 2.0, 2.0, 2.0));
+    let mut per_gain = Matrix6::zeros();
+    for i in 0..3 {
+        per_gain[(i, i)] = 100.0;
+    }
+    SlotProblem {
+        params,
+        h,
+        h_be,
+        sigma_h2: scale * h_be.norm_squared(),
+        info: PosteriorInformation {
+            prior_covariance,
+            per_gain,
+        },
+        a_e,
+    }
+}
+
+/// Brute force lower bound on the worst case: sampled points of the ball's surface.
+fn sampled_max(h: &Steering<f64>, sigma: f64, w: &Steering<f64>, v: &Steering<f64>, g: f64) -> f64 {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let f = |x: &Steering<f64>| x.dotc(w).norm_sqr() - g * x.dotc(v).norm_sqr();
+    let mut best = f(h);
+    // Directions concentrated on span{w, v, h} plus noise, where the maximiser lives.
+    for _ in 0..20_000 {
+        let mut d = Steering::<f64>::zeros();
+        for (c, base) in [
+            (rng.gen_range(-1.0..1.0), w),
+            (rng.gen_range(-1.0..1.0), v),
+            (rng.gen_range(-1.0..1.0), h),
+        ] {
+            let ph = Complex::from_polar(1.0, rng.gen_range(0.0..6.3));
+            d += base.unscale(base.norm().max(1e-300)) * ph * Complex::new(c, 0.0);
+        }
+        let n = d.norm();
+        if n > 0.0 {
+            let x = h + d * Complex::new(sigma / n, 0.0);
+            best = best.max(f(&x));
+        }
+    }
+    best
+}
+
+#[test]
+fn leakage_bound_is_an_upper_bound_and_tight() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let rv = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| {
+        let mut x = Steering::<f64>::zeros();
+        for c in x.iter_mut() {
+            *c = Complex::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * s;
+        }
+        x
+    };
+    for case in 0..30 {
+        let h = rv(&mut rng, 1.0);
+        let w = rv(&mut rng, 0.05);
+        let v = rv(&mut rng, 0.3);
+        let sigma = [0.0, 0.1, 1.0, 3.0][case % 4] * h.norm() / 4.0;
+        let g = 0.0069;
+        let b = worst_case_leakage(&h, sigma, &w, &v, g);
+        let s = sampled_max(&h, sigma, &w, &v, g);
+        assert!(
+            b.value >= s - 1e-12 * b.scale,
+            "case {case}: bound {} < sample {}",
+            b.value,
+            s
+        );
+        assert!(
+            b.value - s <= 1e-2 * b.scale,
+            "case {case}: bound {} vs sample {}",
+            b.value,
+            s
+        );
+    }
+}
+
+#[test]
+fn allocation_meets_rates_power_and_never_exceeds_k() {
+    for seed in 0..20 {
+        let p = problem(seed, 0.05);
+        let a = allocate(&p).unwrap();
+        assert_eq!(a.served, a.precoders.served_count());
+        assert!(a.precoders.power() <= p.params.p_max * (1.0 + 1e-9));
+        let gamma = sinr_target(&p.params);
+        for k in 0..K_MAX {
+            if a.precoders.served[k] {
+                let r = user_rate(&p.h[k], k, &a.precoders, p.params.noise_user);
+                assert!(r >= p.params.r_min, "seed {seed} user {k} rate {r}");
+                let le = leakage_rate(&p.h_be, k, &a.precoders, p.params.noise_eve);
+                assert!(le <= p.params.r_leak, "seed {seed} user {k} leakage {le}");
+                let s = crate::channel::user_sinr(&p.h[k], k, &a.precoders, p.params.noise_user);
+                assert!(s >= gamma);
+            }
+        }
+        assert!((a.sensing_gain - p.a_e.dotc(&a.precoders.w_e).norm_sqr()).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn f32_and_f64_choose_alike() {
+    let mut same = 0;
+    for seed in 0..20 {
+        let p = problem(seed, 0.05);
+        let p32 = SlotProblem::<f32> {
+            params: p.params.cast(),
+            h: p.h
+                .map(|h| h.map(|c| Complex::new(c.re as f32, c.im as f32))),
+            h_be: p.h_be.map(|c| Complex::new(c.re as f32, c.im as f32)),
+            sigma_h2: p.sigma_h2 as f32,
+            info: PosteriorInformation {
+                prior_covariance: p.info.prior_covariance.cast(),
+                per_gain: p.info.per_gain.cast(),
+            },
+            a_e: p.a_e.map(|c| Complex::new(c.re as f32, c.im as f32)),
+        };
+        let a = allocate(&p).unwrap();
+        let b = allocate(&p32).unwrap();
+        if a.served == b.served {
+            same += 1;
+            assert!(((b.mse as f64) / a.mse - 1.0).abs() < 1e-3);
+        }
+    }
+    assert!(same >= 18, "{same}");
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    let mut p = problem(1, 0.05);
+    p.sigma_h2 = -1.0;
+    assert!(matches!(
+        allocate(&p),
+        Err(Error::InvalidParameter {
+            field: "sigma_h2",
+            ..
+        })
+    ));
+    let mut p = problem(1, 0.05);
+    p.h[3][2].re = f64::NAN;
+    assert!(matches!(allocate(&p), Err(Error::NonFinite { .. })));
+    let mut p = problem(1, 0.05);
+    p.h_be = Steering::zeros();
+    assert!(matches!(
+        allocate(&p),
+        Err(Error::InvalidParameter { field: "h_be", .. })
+    ));
+    let mut p = problem(1, 0.05);
+    p.info.prior_covariance = Matrix6::zeros();
+    assert!(matches!(
+        allocate(&p),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+}
+
+#[test]
+fn hopeless_uncertainty_serves_nobody_but_jams() {
+    // sigma_h >= |h_be|: the ball contains directions the AN cannot cover.
+    let p = problem(2, 4.0);
+    let a = allocate(&p).unwrap();
+    assert_eq!(a.served, 0);
+    assert!((a.precoders.power() / p.params.p_max - 1.0).abs() < 1e-3);
+    assert!(a.sensing_gain > 15.9 * 0.99);
+}
+
+#[test]
+fn f32_mse_model_matches_f64_information_form() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    for _ in 0..200 {
+        // Rank-4 J1 with entries ~1e8, J0 from variances in [0.01, 10].
+        let mut g = nalgebra::Matrix4x6::<f64>::zeros();
+        for x in g.iter_mut() {
+            *x = rng.gen_range(-1.0..1.0);
+        }
+        let d = nalgebra::Vector4::from_fn(|_, _| rng.gen_range(1.0..50.0));
+        let j1 = g.transpose() * nalgebra::Matrix4::from_diagonal(&d) * g * 1e7;
+        let var = nalgebra::Vector6::from_fn(|_, _| 10f64.powf(rng.gen_range(-2.0..1.0)));
+        let c0 = Matrix6::from_diagonal(&var);
+        let info = PosteriorInformation {
+            prior_covariance: c0,
+            per_gain: j1,
+        };
+        let info32 = PosteriorInformation {
+            prior_covariance: c0.map(|x| x as f32),
+            per_gain: j1.map(|x| x as f32),
+        };
+        let m64 = MseModel::new(&info).unwrap();
+        let m32 = MseModel::new(&info32).unwrap();
+        for gain in [0.0, 1e-3, 1.0, 16.0] {
+            // Independent, well-conditioned reference: the Kalman form
+            // C = C0 - C0 G^T (G C0 G^T + R)^{-1} G C0, R = diag(1 / (gain 1e7 d)).
+            let c0 = Matrix6::from_diagonal(&var);
+            let exact = if gain > 0.0 {
+                let r = nalgebra::Matrix4::from_diagonal(&d.map(|x| 1.0 / (gain * 1e7 * x)));
+                let s = g * c0 * g.transpose() + r;
+                let k = c0 * g.transpose() * s.try_inverse().unwrap();
+                (c0 - k * g * c0).trace()
+            } else {
+                c0.trace()
+            };
+            let e64 = m64.mse(gain).unwrap();
+            assert!(
+                (e64 / exact - 1.0).abs() < 1e-9,
+                "gain {gain}: {e64} vs {exact}"
+            );
+            let e32 = m32.mse(gain as f32).unwrap() as f64;
+            assert!(
+                (e32 / exact - 1.0).abs() < 1e-3,
+                "gain {gain}: {e32} vs {exact}"
+            );
+        }
+    }
+}
+
+#[test]
+fn correlation_order_is_ascending() {
+    let p = problem(4, 0.05);
+    let o = p.correlation_order();
+    for w in o.windows(2) {
+        assert!(correlation(&p.h[w[0]], &p.h_be) <= correlation(&p.h[w[1]], &p.h_be));
+    }
+}
+
+/// The Gram-domain schedule against zero forcing computed directly from the vectors
+/// (nalgebra's inverse of U^H U, the projection of a, the masked 2 x 2 leakage against the
+/// vector certificate).
+#[test]
+fn gram_domain_schedule_matches_the_vectors() {
+    type Mat = SMatrix<Complex<f64>, { crate::params::M_TX }, 4>;
+    for seed in 0..30 {
+        let p = problem(seed, 0.05);
+        let mut pre = Prepared::zeroed();
+        prepare(&p, &mut pre).unwrap();
+        let k = 4;
+        let Some(mut s) = Schedule::new(&pre, k) else {
+            continue;
+        };
+        let u = Mat::from_fn(|r, c| pre.unit[c][r]);
+        let g_inv = (u.adjoint() * u).try_inverse().unwrap();
+        let zf = u * g_inv;
+        let v = p.a_e - u * (g_inv * (u.adjoint() * p.a_e));
+        let v_hat = v.unscale(v.norm());
+        assert!((s.v2 / v.norm_squared() - 1.0).abs() < 1e-9);
+        assert!((s.eta2 - v_hat.dotc(&pre.e)).norm() < 1e-9);
+        for i in 0..k {
+            let c = zf.column(i).into_owned();
+            assert!((s.c2[i] / c.norm_squared() - 1.0).abs() < 1e-9);
+            let eta1 = c.unscale(c.norm()).dotc(&pre.e);
+            assert!((s.eta1[i] - eta1).norm() < 1e-9);
+        }
+        // A mask on user 0, the AN at 30 % of the budget: both certificates agree.
+        s.mask[0] = Complex::new(0.3, -0.2) * s.sqrt_p[0];
+        let p_e = 0.3 * p.params.p_max;
+        let c = zf.column(0).into_owned();
+        let w = c * Complex::new(s.sqrt_p[0] / c.norm(), 0.0) + v_hat * s.mask[0];
+        let w_e = v_hat * Complex::new(p_e.sqrt(), 0.0);
+        let b = worst_case_leakage(&pre.e, pre.sigma, &w, &w_e, pre.gamma_core);
+        let exact = b.value + LEAKAGE_ROUNDING * b.scale;
+        let gram = s.leakage(&pre, 0, p_e, Complex::new(0.0, 0.0));
+        assert!((gram - exact).abs() <= 1e-9 * b.scale, "{gram} vs {exact}");
+    }
+}
+
+/// allocate returns the largest schedule the design validates (omega = 0), and the argmax
+/// of the objective over every schedule (omega > 0), against an exhaustive search.
+#[test]
+fn allocate_finds_the_best_valid_schedule() {
+    let mut largest = 0;
+    for seed in 0..40 {
+        let mut p = problem(seed, [0.01, 0.05, 0.2][seed as usize % 3]);
+        let valid: [Option<Allocation<f64>>; K_MAX + 1] =
+            core::array::from_fn(|k| allocate_schedule(&p, k).unwrap());
+        let best = (0..=K_MAX).rev().find(|k| valid[*k].is_some()).unwrap();
+        let a = allocate(&p).unwrap();
+        assert!(valid[a.served].is_some());
+        if a.served == best {
+            largest += 1;
+        }
+        p.params.omega = 2.0;
+        let a = allocate(&p).unwrap();
+        let top = (0..=K_MAX)
+            .filter_map(|k| allocate_schedule(&p, k).unwrap())
+            .map(|x| x.objective)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(
+            (a.objective - top).abs() < 1e-12,
+            "{} vs {top}",
+            a.objective
+        );
+    }
+    // Feasibility of this design is nearly monotone in K~: bisection rarely stops short.
+    assert!(largest >= 38, "{largest} of 40");
+}

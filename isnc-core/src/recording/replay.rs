@@ -1,0 +1,309 @@
+//! A recording replayed through the [`Pipeline`]: what the firmware runs, and the host's `f32`
+//! replay it is compared with. The recorded slot input is the [`Link`]: the own state the INS
+//! reported after the flight and the echo, whatever was transmitted; every stage is the
+//! on-board one.
+
+use super::{Header, SlotInput};
+use crate::onboard::Onboard;
+use crate::pipeline::{Decision, Link, Meter, Pipeline, Reception, Stages, Transmission};
+use crate::state::OwnState;
+use crate::{cast, Error, Real, K_MAX};
+use core::convert::Infallible;
+use nalgebra::Vector3;
+
+/// The pipeline at a recording's header and the own state the next slot navigates from (the
+/// last recorded one; slot 1: the header's start state).
+#[derive(Debug, Clone, Copy)]
+pub struct Replay<T: Real> {
+    pipeline: Pipeline<T>,
+    own_prev: OwnState<T>,
+}
+
+/// The recorded reception of one slot, as the [`Link`] (every stage on board).
+struct Recorded<T: Real>(Reception<T>);
+
+impl<T: Real> Stages<T> for Recorded<T> {}
+
+impl<T: Real> Link<T> for Recorded<T> {
+    type Error = Infallible;
+
+    fn transmit(&mut self, _tx: &Transmission<'_, T>) -> Result<Reception<T>, Infallible> {
+        Ok(self.0)
+    }
+}
+
+impl<T: Real> Replay<T> {
+    /// The replay at slot 0 of a recording (parameters and configurations validated, tracker at
+    /// x0, p0, the own state at the header's start state).
+    pub fn new(header: &Header) -> Result<Self, Error> {
+        let mut users = [Vector3::zeros(); K_MAX];
+        for (u, h) in users.iter_mut().zip(header.users.iter()) {
+            *u = h.map(cast);
+        }
+        let onboard = Onboard::new(
+            header.params.cast(),
+            users,
+            header.tracker.cast(),
+            header.navigation.cast(),
+            header.x0.map(cast),
+            header.p0.map(cast),
+        )?;
+        Ok(Self {
+            pipeline: Pipeline::new(onboard),
+            own_prev: header.start.cast(),
+        })
+    }
+
+    /// The on-board state (parameters, tracker, navigator).
+    pub fn onboard(&self) -> &Onboard<T> {
+        self.pipeline.onboard()
+    }
+
+    /// The own state navigation plans the next slot from (the last recorded one).
+    pub fn own_prev(&self) -> &OwnState<T> {
+        &self.own_prev
+    }
+
+    /// Runs slot `input.n` through the pipeline, each stage inside `meter`: navigation from the
+    /// previous recorded own state, the update at `input.own` with `input.echo`. Never fails: a
+    /// stage error takes its fallback ([`crate::pipeline`]).
+    pub fn run_slot<M: Meter>(&mut self, input: &SlotInput, meter: &mut M) -> Decision<T> {
+        let mut recorded = Recorded(Reception {
+            own: input.own.cast(),
+            echo: input.echo.map(|z| z.map(cast)),
+        });
+        let own_prev = self.own_prev;
+        let decision = match self
+            .pipeline
+            .run_slot(input.n, &own_prev, &mut recorded, meter)
+        {
+            Ok(d) => d,
+            Err(never) => match never {},
+        };
+        self.own_prev = recorded.0.own;
+        decision
+    }
+}
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::allocation;
+    use crate::array::{dotc, Steering};
+    use crate::channel::Precoders;
+    use crate::navigation::{NavConfig, NavMode};
+    use crate::params::Params;
+    use crate::pipeline::{Stage, Unmetered};
+    use crate::sensing::{measure, AzimuthModel};
+    use crate::state::position;
+    use crate::tracking::TrackerConfig;
+    use crate::tracking::UpdateKind;
+    use nalgebra::{Matrix6, Vector6};
+    use std::string::ToString;
+
+    fn header() -> Header {
+        let params = Params::<f32>::table_i();
+        let mut users = [Vector3::zeros(); K_MAX];
+        for (k, u) in users.iter_mut().enumerate().take(params.users) {
+            *u = Vector3::new(40.0 * k as f32, 300.0 - 20.0 * k as f32, 0.0);
+        }
+        Header {
+            slots: 5,
+            params,
+            users,
+            tracker: TrackerConfig::paper(1.0),
+            navigation: NavConfig::paper(),
+            start: OwnState {
+                q: Vector3::new(250.0, 250.0, 75.0),
+                v: Vector3::zeros(),
+            },
+            x0: Vector6::new(100.0, 120.0, 50.0, 5.0, 0.0, 0.0),
+            p0: Matrix6::from_diagonal(&Vector6::new(25.0, 25.0, 25.0, 1.0, 1.0, 1.0)),
+        }
+    }
+
+    struct Counting([u32; Stage::COUNT], heapless::Vec<Stage, 8>);
+    impl Meter for Counting {
+        fn measure<R>(&mut self, stage: Stage, f: impl FnOnce() -> R) -> R {
+            self.0[stage.index()] += 1;
+            let _ = self.1.push(stage);
+            f()
+        }
+    }
+
+    #[test]
+    fn every_stage_runs_once_in_order_and_matches_onboard_by_hand() {
+        let h = header();
+        let mut p = Replay::<f64>::new(&h).unwrap();
+        let truth = Vector6::new(106.0f32, 119.0, 50.5, 5.0, 0.0, 0.0);
+        // The recorded own state of slot 1: where the I-UAV flew (here: the start, held).
+        let own = h.start;
+        let z = measure(AzimuthModel::Full, &truth, &own).unwrap();
+        let mut meter = Counting([0; Stage::COUNT], heapless::Vec::new());
+        let input = SlotInput {
+            n: 1,
+            own,
+            echo: Some(z),
+        };
+        let d = p.run_slot(&input, &mut meter);
+        assert_eq!(meter.0, [1; Stage::COUNT]);
+        assert_eq!(meter.1.as_slice(), &Stage::ALL);
+        assert!(d.fallback.is_none(), "{:?}", d.fallback);
+        assert_eq!(d.update.unwrap().kind, UpdateKind::Accepted);
+        // The same as driving Onboard by hand: plan from the start state, feed at the recorded
+        // state with the allocation's AN beam.
+        let mut users = [Vector3::zeros(); K_MAX];
+        for (u, x) in users.iter_mut().zip(h.users.iter()) {
+            *u = x.map(f64::from);
+        }
+        let mut ob = Onboard::<f64>::new(
+            h.params.cast(),
+            users,
+            h.tracker.cast(),
+            h.navigation.cast(),
+            h.x0.map(f64::from),
+            h.p0.map(f64::from),
+        )
+        .unwrap();
+        let own64 = own.cast::<f64>();
+        ob.predict();
+        let nav = ob.navigate(&own64).unwrap();
+        let planned = nav.own();
+        let wiretap = ob.predict_wiretap(&planned.q).unwrap();
+        let sigma_h2 = ob.error_bound(&planned.q).unwrap();
+        let info = ob.tracker().information(ob.params(), &planned).unwrap();
+        let problem = ob
+            .allocation_problem(&planned, &wiretap, sigma_h2, info)
+            .unwrap();
+        let alloc = allocation::allocate(&problem).unwrap();
+        assert_eq!(d.acceleration, nav.acceleration);
+        assert_eq!(d.nav_mode, nav.mode);
+        assert_eq!(d.sigma_h2, Some(sigma_h2));
+        assert_eq!(d.mse, Some(alloc.mse));
+        assert_eq!(d.gain, alloc.sensing_gain);
+        assert_eq!(d.served.len(), alloc.precoders.served_count());
+        ob.feed(&own64, Some(&z.map(f64::from)), &alloc.precoders.w_e)
+            .unwrap();
+        assert_eq!(d.estimate, *ob.tracker().estimate());
+        // The beam gain is the allocation's |a_e^H w_e|^2, at most M p_max = 16 W.
+        let g = dotc(&wiretap.a_e, &alloc.precoders.w_e).norm_sqr();
+        assert!((g - d.gain).abs() <= 1e-9 * g.max(1.0), "{g} vs {}", d.gain);
+        assert!(d.gain > 0.0 && d.gain <= 16.0 * (1.0 + 1e-9));
+        // The echo pulls the estimate toward the truth (prior error 1.5 m).
+        let err = (position(&d.estimate) - position(&truth.map(f64::from))).norm();
+        assert!(err < 0.75, "position error {err}");
+        // The next slot navigates from this slot's recorded own state.
+        assert_eq!(*p.own_prev(), own64);
+        let d2 = p.run_slot(
+            &SlotInput {
+                n: 2,
+                own,
+                echo: None,
+            },
+            &mut Unmetered,
+        );
+        assert_eq!(d2.update.unwrap().kind, UpdateKind::Missed);
+        assert_eq!(d2.estimate, *p.onboard().tracker().predicted());
+    }
+
+    #[test]
+    fn the_line_format_round_trips_f32_bits_and_names_errors() {
+        let h = header();
+        let mut p = Replay::<f32>::new(&h).unwrap();
+        let d = p.run_slot(
+            &SlotInput {
+                n: 3,
+                own: h.start,
+                echo: None,
+            },
+            &mut Unmetered,
+        );
+        let line = d.to_string();
+        assert!(
+            line.starts_with("n=3 nav=strict update=missed nis=0 snr=0 gain="),
+            "{line}"
+        );
+        assert!(!line.contains("error="), "{line}");
+        let est = line
+            .split(' ')
+            .find_map(|t| t.strip_prefix("est="))
+            .unwrap();
+        let parsed: std::vec::Vec<f32> = est.split(',').map(|x| x.parse().unwrap()).collect();
+        for (a, b) in parsed.iter().zip(d.estimate.iter()) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+        // A NaN echo is a core error: reported, the slot stays predict-only.
+        let d = p.run_slot(
+            &SlotInput {
+                n: 4,
+                own: h.start,
+                echo: Some(nalgebra::Vector4::new(f32::NAN, 0.0, 0.0, 0.0)),
+            },
+            &mut Unmetered,
+        );
+        let line = d.to_string();
+        assert!(line.contains("update=error"), "{line}");
+        assert!(
+            line.ends_with("error=update:measurement is not finite"),
+            "{line}"
+        );
+        assert!(d.has_error());
+        assert_eq!(d.estimate, *p.onboard().tracker().predicted());
+    }
+
+    #[test]
+    fn a_navigation_error_brakes_within_c2_and_the_slot_goes_on() {
+        let mut h = header();
+        // A start state so far out that the navigation's arithmetic overflows in f32.
+        h.start.q = Vector3::new(3e38, 3e38, 75.0);
+        h.start.v = Vector3::new(30.0, -1.0, 0.0);
+        let mut p = Replay::<f32>::new(&h).unwrap();
+        let d = p.run_slot(
+            &SlotInput {
+                n: 1,
+                own: header().start,
+                echo: None,
+            },
+            &mut Unmetered,
+        );
+        assert!(
+            matches!(d.fallback, Some((Stage::Navigate, _))),
+            "{:?}",
+            d.fallback
+        );
+        assert_eq!(d.nav_mode, NavMode::Braking);
+        // Braking: -v / delta clipped to a_max per axis.
+        let a_max = h.params.a_max;
+        assert_eq!(d.acceleration.x, -a_max.x.min(30.0));
+        assert_eq!(d.acceleration.y, a_max.y.min(1.0));
+        assert_eq!(d.acceleration.z, 0.0);
+        assert!(d.to_string().contains(" error=navigate:"), "{d}");
+        // Slot 2 plans from the recorded (sane) state again.
+        let d2 = p.run_slot(
+            &SlotInput {
+                n: 2,
+                own: header().start,
+                echo: None,
+            },
+            &mut Unmetered,
+        );
+        assert!(d2.fallback.is_none(), "{:?}", d2.fallback);
+    }
+
+    #[test]
+    fn the_allocation_fallback_jams_with_all_power_toward_the_prediction() {
+        let params = Params::<f64>::table_i();
+        let mut a = Steering::<f64>::zeros();
+        for (i, x) in a.as_mut_slice().iter_mut().enumerate() {
+            *x = nalgebra::Complex::from_polar(1.0, 0.3 * i as f64);
+        }
+        let p = Precoders::jam_only(&a, params.p_max);
+        // |a^H w|^2 = p_max ||a||^2 = 16 p_max for a unit-modulus steering vector.
+        assert!((dotc(&a, &p.w_e).norm_sqr() - 16.0 * params.p_max).abs() < 1e-12);
+        // Without a direction (the wiretap stage failed): the zero beam, gain 0.
+        let z = Precoders::jam_only(&Steering::zeros(), params.p_max);
+        assert_eq!(z.w_e, Steering::zeros());
+        assert_eq!(dotc(&Steering::zeros(), &z.w_e).norm_sqr(), 0.0);
+        assert!(p.served.iter().all(|s| !s));
+    }
+}
