@@ -4,15 +4,15 @@
 //! `cargo bench --bench allocation` (the reference slot takes seconds per sample).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use isnc::core::allocation::allocate;
-use isnc::host::commands::slot::to_f32;
-use isnc::host::reference::sdp::{solve_slot, Schedules, SdpSettings};
-use isnc::host::scenario::Scenario;
-use isnc::host::slot::paper_slots;
+use isnc_core::allocation::allocate;
+use isnc_host::commands::slot::to_f32;
+use isnc_host::reference::sdp::{solve_slot, Schedules, SdpSettings};
+use isnc_host::scenario::Scenario;
+use isnc_host::slot_file::paper_slots;
 use std::path::Path;
 use std::time::Duration;
 
-fn problems() -> Vec<isnc::core::allocation::SlotProblem<f64>> {
+fn problems() -> Vec<isnc_core::allocation::SlotProblem<f64>> {
     let s = Scenario::preset("paper").expect("paper scenario");
     paper_slots(&s, 12, 1)
         .expect("slots")

@@ -1,11 +1,11 @@
 //! Cross-checks of the on-board allocator against the host's exact verifier.
 
-use isnc::core::allocation::{allocate, worst_case_leakage, LEAKAGE_ROUNDING};
-use isnc::core::array::Steering;
-use isnc::host::commands::slot::{precoders_to_f64, to_f32};
-use isnc::host::scenario::Scenario;
-use isnc::host::slot::paper_slots;
-use isnc::host::verify::{outer, verify, worst_case_quadratic, TOLERANCE};
+use isnc_core::allocation::{allocate, worst_case_leakage, LEAKAGE_ROUNDING};
+use isnc_core::array::Steering;
+use isnc_host::commands::slot::{precoders_to_f64, to_f32};
+use isnc_host::scenario::Scenario;
+use isnc_host::slot_file::paper_slots;
+use isnc_host::verify::{outer, verify, worst_case_quadratic, TOLERANCE};
 use nalgebra::Complex;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -23,7 +23,7 @@ pub mod reference;
 pub mod reproduce;
 pub mod route;
 pub mod scenario;
-pub mod slot;
+pub mod slot_file;
 pub mod track;
 pub mod verify;
 pub mod world;

@@ -1,5 +1,5 @@
 //! `isnc check allocation [--slots N] [--seed S]`: slots from closed-loop runs of the paper scenario at several
-//! lambda and sigma_h scales ([`crate::slot::paper_slots`]); on each, the core allocator (f32,
+//! lambda and sigma_h scales ([`crate::slot_file::paper_slots`]); on each, the core allocator (f32,
 //! as on board) and the reference SDP, both checked by the exact verifier. Last stdout line:
 //!
 //! * `slots`: slots examined;
@@ -20,7 +20,7 @@ use crate::commands::slot::{run_core, Precision};
 use crate::error::Result;
 use crate::reference::sdp::{self, Feasibility, Schedules, SdpSettings};
 use crate::scenario::{self, Scenario};
-use crate::slot::paper_slots;
+use crate::slot_file::paper_slots;
 use crate::verify::{self, TOLERANCE};
 use isnc_core::channel::{leakage_rate, los};
 use isnc_core::K_MAX;

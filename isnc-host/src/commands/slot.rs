@@ -1,7 +1,7 @@
 //! `isnc slot dump|solve`: one slot's allocation problem as data.
 //!
 //! * `isnc slot dump [--seed S] [--index I] [--out FILE]` writes slot I of the check's slot
-//!   source ([`crate::slot::paper_slots`]) as JSON (stdout without `--out`).
+//!   source ([`crate::slot_file::paper_slots`]) as JSON (stdout without `--out`).
 //! * `isnc slot solve FILE [--allocator sdp|core]` solves one and prints the result as JSON:
 //!   served users, beams `w` and `w_e` as re/im arrays, objective, predicted MSE, the exact
 //!   verifier's verdict, timing (and, for the SDP, every schedule's status).
@@ -9,7 +9,7 @@
 use crate::error::{Error, Result};
 use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings};
 use crate::scenario::{self, Scenario};
-use crate::slot::{paper_slots, CVec, SlotFile};
+use crate::slot_file::{paper_slots, CVec, SlotFile};
 use crate::verify::{self, TOLERANCE};
 use isnc_core::allocation::{self, SlotProblem};
 use isnc_core::channel::Precoders;

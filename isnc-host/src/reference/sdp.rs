@@ -1084,7 +1084,7 @@ pub fn solve_slot(problem: &SlotProblem<f64>, settings: &SdpSettings) -> crate::
 mod tests {
     use super::*;
     use crate::scenario::Scenario;
-    use crate::slot::{synthetic, SlotSpec};
+    use crate::slot_file::{synthetic, SlotSpec};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use std::path::Path;
