@@ -21,7 +21,21 @@ pub const M_E: usize = 16;
 
 /// Table I of the paper as a typed struct (SI units). Build it with [`Params::table_i`] and adjust
 /// fields, then call [`Params::validate`]: every consumer in this crate assumes validated params.
+///
+/// With the `serde` feature it (de)serialises in SI units under these field names (vectors as
+/// `[x, y, z]`); the host's scenario files give Table I's dB values and convert once on load.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(
+        deny_unknown_fields,
+        bound(
+            serialize = "T: nalgebra::Scalar + serde::Serialize",
+            deserialize = "T: nalgebra::Scalar + serde::Deserialize<'de>"
+        )
+    )
+)]
 pub struct Params<T> {
     /// Number of ground users K (1 ..= [`K_MAX`]).
     pub users: usize,

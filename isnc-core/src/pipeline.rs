@@ -319,12 +319,25 @@ impl<T: Real> Pipeline<T> {
             .measure(Stage::Bound, || stage_bound(client, onboard, &q_b))
             .map_err(|e| note(Stage::Bound, e))
             .ok();
-        let (allocated, sent) =
-            stage_allocate(n, client, onboard, &nav, wiretap.as_ref(), sigma_h2, meter);
+        let mut transmit = Transmit {
+            served: [false; K_MAX],
+            w_sense: Steering::zeros(),
+            gain: T::zero(),
+            mse: None,
+        };
+        let (allocated, rx) = stage_allocate(
+            n,
+            client,
+            onboard,
+            &nav,
+            (wiretap.as_ref(), sigma_h2),
+            meter,
+            &mut transmit,
+        );
         if let Err(e) = allocated {
             note(Stage::Allocate, e);
         }
-        let (transmit, rx) = sent?;
+        let rx = rx?;
         let onboard = &mut self.onboard;
         let update = meter.measure(Stage::Update, || {
             stage_update(
@@ -406,26 +419,24 @@ fn stage_bound<T: Real, C: Stages<T>>(
 }
 
 /// Stage 5 and the transmission: the problem and the allocation live in this frame while the
-/// link transmits, and only the [`Transmit`] summary leaves it. Returns the allocation's error
-/// (if it ran and failed) and the link's answer.
-#[allow(clippy::type_complexity)]
+/// link transmits, and only the [`Transmit`] summary leaves it (written into `out`). `inputs` are
+/// the wiretap prediction and sigma_h^2 (`None` where their stage failed). Returns the
+/// allocation's error (if it ran and failed) and the link's answer.
 #[inline(never)]
 fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
     n: u32,
     client: &mut C,
     onboard: &Onboard<T>,
     nav: &NavPlan<T>,
-    wiretap: Option<&WiretapPrediction<T>>,
-    sigma_h2: Option<T>,
+    inputs: (Option<&WiretapPrediction<T>>, Option<T>),
     meter: &mut M,
-) -> (
-    Result<(), Error>,
-    Result<(Transmit<T>, Reception<T>), C::Error>,
-) {
+    out: &mut Transmit<T>,
+) -> (Result<(), Error>, Result<Reception<T>, C::Error>) {
+    let (wiretap, sigma_h2) = inputs;
     let planned = nav.own();
     let mut a = Allocation::empty();
     let mut problem = None;
-    let result = match (wiretap, sigma_h2) {
+    let result = match inputs {
         (Some(w), Some(s)) => meter.measure(Stage::Allocate, || {
             let info = client.information(onboard, &planned)?;
             let p = problem.insert(onboard.allocation_problem(&planned, w, s, info)?);
@@ -435,15 +446,18 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
         _ => Ok(()),
     };
     let allocated = result.is_ok() && wiretap.is_some() && sigma_h2.is_some();
-    let (gain, mse) = if allocated {
-        (a.sensing_gain, Some(a.mse))
+    if allocated {
+        out.gain = a.sensing_gain;
+        out.mse = Some(a.mse);
     } else {
         let zero = Steering::zeros();
         let a_e = wiretap.map_or(&zero, |w| &w.a_e);
         a.precoders = Precoders::jam_only(a_e, onboard.params().p_max);
-        (array::dotc(a_e, &a.precoders.w_e).norm_sqr(), None)
-    };
-    let w_sense = client.sensing_beam(onboard, wiretap, &a.precoders.w_e);
+        out.gain = array::dotc(a_e, &a.precoders.w_e).norm_sqr();
+        out.mse = None;
+    }
+    out.served = a.precoders.served;
+    out.w_sense = client.sensing_beam(onboard, wiretap, &a.precoders.w_e);
     let tx = Transmission {
         n,
         onboard,
@@ -452,20 +466,9 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
         problem: problem.as_ref(),
         precoders: &a.precoders,
         allocated,
-        sensing_beam: &w_sense,
+        sensing_beam: &out.w_sense,
     };
-    let rx = client.transmit(&tx).map(|rx| {
-        (
-            Transmit {
-                served: a.precoders.served,
-                w_sense,
-                gain,
-                mse,
-            },
-            rx,
-        )
-    });
-    (result, rx)
+    (result, client.transmit(&tx))
 }
 
 /// The allocator on its own frame (so the firmware's stack figures separate it from the

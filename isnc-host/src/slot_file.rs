@@ -68,108 +68,8 @@ impl CVec {
     }
 }
 
-/// [`Params`] as JSON (SI units, the core's field names).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
-pub struct ParamsJson {
-    pub users: usize,
-    pub slot_s: f64,
-    pub slots: usize,
-    pub v_max: f64,
-    pub a_max: [f64; 3],
-    pub beta0: f64,
-    pub q_min: [f64; 3],
-    pub q_max: [f64; 3],
-    pub rcs: f64,
-    pub r_min: f64,
-    pub r_leak: f64,
-    pub mse_max: f64,
-    pub d_min: f64,
-    pub noise_user: f64,
-    pub noise_eve: f64,
-    pub noise_echo: f64,
-    pub carrier_hz: f64,
-    pub light_speed: f64,
-    pub p_max: f64,
-    pub g_mf: f64,
-    pub c_tau_us2: f64,
-    pub c_nu_hz2: f64,
-    pub c_theta: f64,
-    pub c_phi: f64,
-    pub chase: f64,
-    pub omega: f64,
-}
-
 fn a3(v: &Vector3<f64>) -> [f64; 3] {
     [v.x, v.y, v.z]
-}
-
-impl From<&Params<f64>> for ParamsJson {
-    fn from(p: &Params<f64>) -> Self {
-        Self {
-            users: p.users,
-            slot_s: p.slot_s,
-            slots: p.slots,
-            v_max: p.v_max,
-            a_max: a3(&p.a_max),
-            beta0: p.beta0,
-            q_min: a3(&p.q_min),
-            q_max: a3(&p.q_max),
-            rcs: p.rcs,
-            r_min: p.r_min,
-            r_leak: p.r_leak,
-            mse_max: p.mse_max,
-            d_min: p.d_min,
-            noise_user: p.noise_user,
-            noise_eve: p.noise_eve,
-            noise_echo: p.noise_echo,
-            carrier_hz: p.carrier_hz,
-            light_speed: p.light_speed,
-            p_max: p.p_max,
-            g_mf: p.g_mf,
-            c_tau_us2: p.c_tau_us2,
-            c_nu_hz2: p.c_nu_hz2,
-            c_theta: p.c_theta,
-            c_phi: p.c_phi,
-            chase: p.chase,
-            omega: p.omega,
-        }
-    }
-}
-
-impl From<&ParamsJson> for Params<f64> {
-    fn from(p: &ParamsJson) -> Self {
-        let v = |a: [f64; 3]| Vector3::new(a[0], a[1], a[2]);
-        Params {
-            users: p.users,
-            slot_s: p.slot_s,
-            slots: p.slots,
-            v_max: p.v_max,
-            a_max: v(p.a_max),
-            beta0: p.beta0,
-            q_min: v(p.q_min),
-            q_max: v(p.q_max),
-            rcs: p.rcs,
-            r_min: p.r_min,
-            r_leak: p.r_leak,
-            mse_max: p.mse_max,
-            d_min: p.d_min,
-            noise_user: p.noise_user,
-            noise_eve: p.noise_eve,
-            noise_echo: p.noise_echo,
-            carrier_hz: p.carrier_hz,
-            light_speed: p.light_speed,
-            p_max: p.p_max,
-            g_mf: p.g_mf,
-            c_tau_us2: p.c_tau_us2,
-            c_nu_hz2: p.c_nu_hz2,
-            c_theta: p.c_theta,
-            c_phi: p.c_phi,
-            chase: p.chase,
-            omega: p.omega,
-        }
-    }
 }
 
 /// Where the slot came from (provenance only; the allocation does not read it).
@@ -192,7 +92,7 @@ pub struct SlotFile {
     /// Free text: how the slot was made.
     pub source: String,
     /// System parameters.
-    pub params: ParamsJson,
+    pub params: Params<f64>,
     /// User channels h_k\[n\], one per user (K entries).
     pub channels: Vec<CVec>,
     /// Predicted wiretap channel h^_be\[n|n-1\].
@@ -252,7 +152,7 @@ impl SlotFile {
             path: path.to_path_buf(),
             message,
         };
-        let params = Params::from(&self.params);
+        let params = self.params;
         params.validate().map_err(|e| err(format!("params: {e}")))?;
         if self.channels.len() != params.users {
             return Err(err(format!(
@@ -418,7 +318,7 @@ pub fn slot_file(
     let kappa = snr_coefficient(&p, (q_pred - q_b).norm());
     Ok(SlotFile {
         source,
-        params: ParamsJson::from(&p),
+        params: p,
         channels,
         h_be: CVec::from_steering(&h_be),
         sigma_h2,
