@@ -402,6 +402,7 @@ pub fn run_observed(
             sigma_h2,
             error,
             alloc_us,
+            bound_covered: None,
         });
     }
     Ok(out)

@@ -10,6 +10,7 @@ extern crate blas_src;
 extern crate lapack_src;
 
 pub mod bound;
+pub mod calibrate;
 pub mod claims;
 pub mod closed_loop;
 pub mod commands;
@@ -22,8 +23,10 @@ pub mod recording;
 pub mod reference;
 pub mod reproduce;
 pub mod route;
+pub mod runs;
 pub mod scenario;
 pub mod slot;
+pub mod stats;
 pub mod track;
 pub mod verify;
 pub mod world;

@@ -26,6 +26,8 @@ enum Command {
     Train(commands::train::TrainArgs),
     /// The paper end to end: every simulation figure, the series as CSV and summary.md.
     Reproduce(commands::reproduce::ReproduceArgs),
+    /// The claims over a grid of sigma_b^2 x tracker settings x seeds: map.csv and a map figure.
+    Calibrate(commands::calibrate::CalibrateArgs),
     /// The closed loop under injected faults: track losses, leakage, errors, panics.
     Stress(commands::stress::StressArgs),
     /// Check the core's solvers and models against the host's references.
@@ -42,6 +44,7 @@ fn main() -> ExitCode {
         Command::Slot(args) => commands::slot::run(&args),
         Command::Train(args) => commands::train::run(&args),
         Command::Reproduce(args) => commands::reproduce::run(&args),
+        Command::Calibrate(args) => commands::calibrate::run(&args),
         Command::Stress(args) => commands::stress::run(&args),
         Command::Check(args) => commands::check::run(&args),
         Command::FirmwareReport(args) => commands::firmware_report::run(&args),

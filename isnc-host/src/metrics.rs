@@ -43,6 +43,11 @@ pub struct SlotMetrics {
     pub error: Option<String>,
     /// Allocation solve time (us).
     pub alloc_us: f64,
+    /// Whether the bound covered the true prediction error, |h_be - h_be_pred|^2 <= sigma_h^2
+    /// (None for schemes without a prediction or when not recorded). A leakage violation in a
+    /// covered slot is an allocator defect; an uncovered one is the bound's outage.
+    #[serde(default)]
+    pub bound_covered: Option<bool>,
 }
 
 /// Averages of one run.
@@ -70,6 +75,36 @@ pub struct RunSummary {
     pub errors: usize,
     /// Median allocation time (us).
     pub alloc_us_median: f64,
+    /// Scheduled user-slots (sum over slots of the users scheduled): the trials of the leakage
+    /// rate.
+    #[serde(default)]
+    pub scheduled_user_slots: usize,
+    /// Securely served user-slots.
+    #[serde(default)]
+    pub served_user_slots: usize,
+    /// Sum over slots of the securely served users' rates (bit/s/Hz, SCSS-scaled).
+    #[serde(default)]
+    pub rate_total: f64,
+    /// Leakage violations in slots whose bound covered the true prediction error (must be 0);
+    /// None when no slot recorded its coverage.
+    #[serde(default)]
+    pub leakage_violations_covered: Option<usize>,
+    /// Slots whose bound coverage was recorded, and how many of them were covered.
+    #[serde(default)]
+    pub coverage_slots: (usize, usize),
+}
+
+impl RunSummary {
+    /// The average rate per *served* user-slot (bit/s/Hz; NaN when nobody was served): the
+    /// second reading of the paper's "average data rate" (claim 9). At least R_min for every
+    /// scheme but SCSS, whose rates are scaled by delta_Com.
+    pub fn rate_per_served(&self) -> f64 {
+        if self.served_user_slots == 0 {
+            f64::NAN
+        } else {
+            self.rate_total / self.served_user_slots as f64
+        }
+    }
 }
 
 /// Median of `v` (NaN when empty).
@@ -123,6 +158,23 @@ pub fn summarize(slots: &[SlotMetrics], users: usize) -> RunSummary {
             .collect(),
         errors: slots.iter().filter(|s| s.error.is_some()).count(),
         alloc_us_median: median(slots.iter().map(|s| s.alloc_us).collect()),
+        scheduled_user_slots: slots.iter().map(|s| s.scheduled).sum(),
+        served_user_slots: slots.iter().map(|s| s.served).sum(),
+        rate_total: slots.iter().map(|s| s.rate_sum).sum(),
+        leakage_violations_covered: slots.iter().any(|s| s.bound_covered.is_some()).then(|| {
+            slots
+                .iter()
+                .filter(|s| s.bound_covered == Some(true))
+                .map(|s| s.leakage_violations)
+                .sum()
+        }),
+        coverage_slots: (
+            slots.iter().filter(|s| s.bound_covered.is_some()).count(),
+            slots
+                .iter()
+                .filter(|s| s.bound_covered == Some(true))
+                .count(),
+        ),
     }
 }
 
@@ -147,6 +199,7 @@ mod tests {
             sigma_h2: Some(0.0),
             error: None,
             alloc_us: n as f64,
+            bound_covered: None,
         }
     }
 
@@ -163,5 +216,23 @@ mod tests {
         assert!((s.mean_pos_err_m - 5.0).abs() < 1e-12);
         assert!((s.mean_nmse_log10.unwrap() + 1.0).abs() < 1e-12);
         assert_eq!(median(vec![3.0, 1.0, 2.0, 10.0]), 2.5);
+        assert_eq!(s.scheduled_user_slots, 21);
+        assert_eq!(s.served_user_slots, 21);
+        assert!((s.rate_per_served() - 5.0).abs() < 1e-12);
+        assert_eq!(s.leakage_violations_covered, None);
+    }
+
+    #[test]
+    fn violations_where_the_bound_covered_are_counted_apart() {
+        let mut slots: Vec<_> = (1..=4).map(|n| slot(n, 1, 0.1)).collect();
+        slots[0].leakage_violations = 2;
+        slots[0].bound_covered = Some(false);
+        slots[1].leakage_violations = 1;
+        slots[1].bound_covered = Some(true);
+        slots[2].bound_covered = Some(true);
+        let s = summarize(&slots, 3);
+        assert_eq!(s.leakage_violations, 3);
+        assert_eq!(s.leakage_violations_covered, Some(1));
+        assert_eq!(s.coverage_slots, (3, 2));
     }
 }

@@ -1,6 +1,7 @@
 //! The `isnc` subcommands, one module each. Each prints its `key=value` summary as its last
 //! stdout line.
 
+pub mod calibrate;
 pub mod check;
 pub mod check_allocation;
 pub mod check_bound;

@@ -1,9 +1,11 @@
-//! `isnc reproduce`: every simulation figure of the paper, the series as CSV and `summary.md`.
+//! `isnc reproduce`: every simulation figure of the paper over Monte Carlo seeds, the series as
+//! CSV and `summary.md`; `--shard I/N` runs one share of the campaign into the cache only.
 
 use crate::closed_loop::{Allocator, Scheme};
-use crate::output::{ensure_dir, write_atomic};
-use crate::reproduce::{self, find};
-use crate::scenario::Scenario;
+use crate::output::{ensure_dir, remove_stale_temps, write_atomic};
+use crate::reproduce::{self, leakage};
+use crate::runs::{self, RunSet, Setting, Shard, Source};
+use crate::stats::Interval;
 use crate::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -11,84 +13,153 @@ use std::process::ExitCode;
 /// Arguments of `isnc reproduce`.
 #[derive(Debug, clap::Args)]
 pub struct ReproduceArgs {
-    /// Output folder (figures, series/, runs.csv, summary.md; cache/ holds finished runs).
+    /// Output folder (figures, series/, runs.csv, summary.md).
     #[arg(long, default_value = "out/reproduce")]
     pub out: PathBuf,
+    /// Cache folder of finished runs, one file per run (default: <out>/cache). Share it between
+    /// shards, or with `isnc calibrate`.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
     /// Allocator of the precoders.
     #[arg(long, value_enum, default_value = "core")]
     pub allocator: Allocator,
-    /// Seed of the world's noise (default: the scenario's seed).
+    /// First world-noise seed (default: each scenario's seed); the seeds are S, S+1, ...
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Scenario presets (or `.toml` files) to run (default: paper and table-literal); the first
-    /// one's claims make the summary line.
-    #[arg(long, value_delimiter = ',', default_values_t = ["paper".to_string(), "table-literal".to_string()])]
+    /// Number of world-noise seeds per run (the same for every scheme: paired comparisons).
+    #[arg(long, default_value_t = reproduce::DEFAULT_SEEDS, value_parser = seeds_in_range)]
+    pub seeds: usize,
+    /// Run only share I of N of the runs (0 <= I < N) into the cache, and write nothing else; a
+    /// later run without --shard uses every finished run and runs the rest.
+    #[arg(long)]
+    pub shard: Option<Shard>,
+    /// Scenario presets (or `.toml` files) to run; the first one's claims make the summary line.
+    #[arg(long, value_delimiter = ',', default_values_t = ["paper".to_string(), "table-literal".to_string(), "ideal-sic".to_string()])]
     pub scenarios: Vec<String>,
+}
+
+/// Largest `--seeds` accepted.
+pub const MAX_SEEDS: usize = 10_000;
+
+/// Parses a seed count in 1..=[`MAX_SEEDS`].
+pub fn seeds_in_range(s: &str) -> std::result::Result<usize, String> {
+    let n: usize = s.parse().map_err(|_| format!("{s:?} is not a count"))?;
+    if (1..=MAX_SEEDS).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("{n}: between 1 and {MAX_SEEDS}"))
+    }
 }
 
 /// Runs `isnc reproduce`.
 pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     let start = std::time::Instant::now();
-    let scenarios: Vec<Scenario> = args
+    let sources: Vec<Source> = args
         .scenarios
         .iter()
-        .map(|s| {
-            if s.ends_with(".toml") {
-                Scenario::load(s)
-            } else {
-                Scenario::preset(s)
-            }
-        })
+        .map(|s| Source::load(s))
         .collect::<Result<_>>()?;
+    let campaign = reproduce::campaign(sources, args.allocator, args.seed, args.seeds)?;
+    let cache = args.cache.clone().unwrap_or_else(|| args.out.join("cache"));
     ensure_dir(&args.out)?;
-    let mut configs = Vec::new();
-    for sc in &scenarios {
-        configs.extend(reproduce::plan(
-            &sc.name,
-            args.allocator,
-            args.seed.unwrap_or(sc.seed),
-        ));
-    }
+    remove_stale_temps(&args.out);
+    remove_stale_temps(&args.out.join("series"));
     eprintln!(
-        "isnc reproduce: {} runs over {} scenario(s), allocator {:?}, into {}",
-        configs.len(),
-        scenarios.len(),
+        "isnc reproduce: {} runs ({} scenario(s) x {} seeds, with the margin sweep), allocator {:?}, into {}{}",
+        campaign.jobs.len(),
+        campaign.scenarios,
+        args.seeds,
         args.allocator,
-        args.out.display()
+        args.out.display(),
+        args.shard
+            .map(|s| format!(", shard {}/{}", s.index, s.count))
+            .unwrap_or_default()
     );
-    let results = reproduce::run_all(&scenarios, &configs, &args.out.join("cache"))?;
-    let mut figures = Vec::new();
-    for sc in &scenarios {
-        figures.extend(reproduce::figures(&results, sc, &args.out)?);
-    }
-    reproduce::write_series(&results, &args.out)?;
+    let outcome = runs::run_jobs(
+        &campaign.sources,
+        &campaign.jobs,
+        &cache,
+        &runs::RunOptions {
+            shard: args.shard,
+            keep_slots: true,
+            label: "isnc reproduce".into(),
+        },
+    )?;
     let wall_s = start.elapsed().as_secs_f64();
-    let md = reproduce::summary_markdown(&results, &scenarios, &figures, wall_s);
+    if let Some(sh) = args.shard {
+        eprintln!(
+            "isnc reproduce: shard {}/{} done into {}; run without --shard to merge",
+            sh.index,
+            sh.count,
+            cache.display()
+        );
+        println!(
+            "shard={}/{} jobs={} ran={} loaded={} rejected={} wall_s={wall_s:.1}",
+            sh.index,
+            sh.count,
+            outcome.ran + outcome.loaded,
+            outcome.ran,
+            outcome.loaded,
+            outcome.rejected
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let results: Vec<runs::RunResult> = outcome.results.into_iter().flatten().collect();
+    let mut figures = Vec::new();
+    for i in 0..campaign.scenarios {
+        figures.extend(reproduce::figures(&results, &campaign, i, &args.out)?);
+    }
+    reproduce::write_series(&results, &campaign, &args.out)?;
+    let md = reproduce::summary_markdown(&results, &campaign, &figures);
     write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
     eprintln!(
-        "isnc reproduce: wrote {}/summary.md and {} figures",
+        "isnc reproduce: wrote {}/summary.md and {} figures ({} runs run, {} from the cache)",
         args.out.display(),
-        figures.len()
+        figures.len(),
+        outcome.ran,
+        outcome.loaded
     );
-    let main = scenarios
-        .first()
-        .map(|s| s.name.clone())
-        .unwrap_or_default();
-    let claims = crate::claims::evaluate(&results, &main);
-    let held = claims.iter().filter(|c| c.holds == Some(true)).count();
-    let get = |s: Scheme| find(&results, &main, s, 0.5, 5, 0.0).map(|r| r.summary.clone());
-    let (isnc, gs) = (get(Scheme::Isnc), get(Scheme::Genius));
-    let leaks: usize = results
-        .iter()
-        .filter(|r| r.config.scenario == main)
-        .map(|r| r.summary.leakage_violations)
-        .sum();
-    println!(
-        "scenario={main} runs={} claims_hold={held} isnc_rate={:.4} gs_rate={:.4} isnc_nmse_lin={:.4} leakage_violations={leaks} wall_s={wall_s:.1}",
+    let main = &campaign.sources[0];
+    let set = RunSet::of(&results, &main.hash);
+    let claims = crate::claims::evaluate(&set);
+    let (held, _) = reproduce::held(&claims);
+    let mean = |s: Scheme, f: fn(&crate::metrics::RunSummary) -> f64| {
+        set.paired(&[Setting::baseline(s, 0.0)], |x| f(x[0]))
+            .map_or(f64::NAN, |v| Interval::of(&v).mean)
+    };
+    let (p, covered) = leakage(set.runs.iter().copied());
+    wall_line(
+        &main.scenario.name,
         results.len(),
-        isnc.as_ref().map_or(f64::NAN, |s| s.avg_rate),
-        gs.as_ref().map_or(f64::NAN, |s| s.avg_rate),
-        isnc.as_ref().map_or(f64::NAN, |s| s.mean_nmse_lin),
+        campaign.n_seeds,
+        held,
+        mean(Scheme::Isnc, |s| s.avg_rate),
+        mean(Scheme::Genius, |s| s.avg_rate),
+        mean(Scheme::Isnc, |s| s.mean_nmse_lin),
+        p.events,
+        p.rate,
+        covered,
+        start.elapsed().as_secs_f64(),
     );
     Ok(ExitCode::SUCCESS)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn wall_line(
+    scenario: &str,
+    runs: usize,
+    seeds: usize,
+    held: usize,
+    isnc_rate: f64,
+    gs_rate: f64,
+    nmse: f64,
+    leaks: u64,
+    leak_rate: f64,
+    covered: Option<u64>,
+    wall_s: f64,
+) {
+    println!(
+        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={isnc_rate:.4} gs_rate={gs_rate:.4} isnc_nmse_lin={nmse:.4} leakage_violations={leaks} leakage_rate={leak_rate:.3e} leakage_violations_covered={} wall_s={wall_s:.1}",
+        covered.map_or("na".into(), |c| c.to_string())
+    );
 }

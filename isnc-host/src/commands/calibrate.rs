@@ -1,0 +1,162 @@
+//! `isnc calibrate`: the paper's claims over a grid of sigma_b^2 x tracker settings x seeds;
+//! `map.csv`, `map.md` and the map figure.
+
+use crate::calibrate;
+use crate::closed_loop::Allocator;
+use crate::error::Error;
+use crate::output::{ensure_dir, remove_stale_temps, write_atomic};
+use crate::runs::{self, Shard, Source};
+use crate::Result;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `isnc calibrate`.
+#[derive(Debug, clap::Args)]
+pub struct CalibrateArgs {
+    /// Base scenario (preset name or `.toml` file); every cell is a variant of it.
+    #[arg(long, default_value = "paper")]
+    pub scenario: String,
+    /// World-noise seeds per run (S, S+1, ...; the same for every scheme and cell).
+    #[arg(long, default_value_t = calibrate::DEFAULT_SEEDS, value_parser = super::reproduce::seeds_in_range)]
+    pub seeds: usize,
+    /// First seed (default: the scenario's seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// sigma_b^2 values (dBm), `system.noise_echo_dbm` (default: -99, -95, -90, ..., -50).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub echo_dbm: Option<Vec<f64>>,
+    /// Factors on `tracker.process_noise` (default: 1, 0.3, 0.1, 0.03).
+    #[arg(long, value_delimiter = ',')]
+    pub q_scale: Option<Vec<f64>>,
+    /// Tracker models, `tracker.model` (default: cv, and imm when the scenario format has the
+    /// key).
+    #[arg(long, value_delimiter = ',')]
+    pub tracker_model: Option<Vec<String>>,
+    /// Allocator of the precoders.
+    #[arg(long, value_enum, default_value = "core")]
+    pub allocator: Allocator,
+    /// Output folder (map.csv, map.md, map.png/svg).
+    #[arg(long, default_value = "out/calibrate")]
+    pub out: PathBuf,
+    /// Cache folder (default: <out>/cache); `out/reproduce/cache` shares runs with
+    /// `isnc reproduce`.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    /// Run only share I of N of the runs into the cache (see `isnc reproduce --shard`).
+    #[arg(long)]
+    pub shard: Option<Shard>,
+}
+
+/// Largest number of cells accepted.
+pub const MAX_CELLS: usize = 10_000;
+
+/// Runs `isnc calibrate`.
+pub fn run(args: &CalibrateArgs) -> Result<ExitCode> {
+    let start = std::time::Instant::now();
+    let base = Source::load(&args.scenario)?;
+    let echo = args
+        .echo_dbm
+        .clone()
+        .unwrap_or_else(|| calibrate::DEFAULT_ECHO_DBM.to_vec());
+    let qs = args
+        .q_scale
+        .clone()
+        .unwrap_or_else(|| calibrate::DEFAULT_Q_SCALES.to_vec());
+    let models = args
+        .tracker_model
+        .clone()
+        .unwrap_or_else(|| calibrate::default_models(&base));
+    for m in &models {
+        if !calibrate::supports_model(&base, m) {
+            return Err(Error::Argument {
+                name: "tracker-model",
+                message: format!(
+                    "{m:?}: the scenario {} does not accept tracker.model = {m:?}",
+                    base.scenario.file.display()
+                ),
+            });
+        }
+    }
+    if echo.is_empty() || qs.is_empty() || models.is_empty() {
+        return Err(Error::Argument {
+            name: "echo-dbm / q-scale / tracker-model",
+            message: "every axis needs at least one value".into(),
+        });
+    }
+    if echo.len() * qs.len() * models.len() > MAX_CELLS {
+        return Err(Error::Argument {
+            name: "echo-dbm / q-scale / tracker-model",
+            message: format!("more than {MAX_CELLS} cells"),
+        });
+    }
+    let base_seed = args.seed.unwrap_or(base.scenario.seed);
+    let (sources, cells) = calibrate::grid(base, &echo, &qs, &models)?;
+    let jobs = calibrate::jobs(&sources, &cells, args.allocator, base_seed, args.seeds);
+    ensure_dir(&args.out)?;
+    remove_stale_temps(&args.out);
+    let cache = args.cache.clone().unwrap_or_else(|| args.out.join("cache"));
+    eprintln!(
+        "isnc calibrate: {} cells ({} sigma_b^2 x {} Q scales x {} models) x {} seeds = {} runs, into {}",
+        cells.len(),
+        echo.len(),
+        qs.len(),
+        models.len(),
+        args.seeds,
+        jobs.len(),
+        args.out.display()
+    );
+    let outcome = runs::run_jobs(
+        &sources,
+        &jobs,
+        &cache,
+        &runs::RunOptions {
+            shard: args.shard,
+            keep_slots: false,
+            label: "isnc calibrate".into(),
+        },
+    )?;
+    if let Some(sh) = args.shard {
+        println!(
+            "shard={}/{} jobs={} ran={} loaded={} rejected={} wall_s={:.1}",
+            sh.index,
+            sh.count,
+            outcome.ran + outcome.loaded,
+            outcome.ran,
+            outcome.loaded,
+            outcome.rejected,
+            start.elapsed().as_secs_f64()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let results: Vec<runs::RunResult> = outcome.results.into_iter().flatten().collect();
+    let judged = calibrate::judge(&results, &sources, &cells);
+    write_atomic(
+        &args.out.join("map.csv"),
+        calibrate::map_csv(&judged, &sources).as_bytes(),
+    )?;
+    write_atomic(
+        &args.out.join("map.md"),
+        calibrate::map_markdown(&judged, args.seeds).as_bytes(),
+    )?;
+    calibrate::map_figure(&judged, &args.out.join("map"))?;
+    eprintln!(
+        "isnc calibrate: wrote {0}/map.csv, {0}/map.md, {0}/map.png ({1} runs run, {2} from the cache)",
+        args.out.display(),
+        outcome.ran,
+        outcome.loaded
+    );
+    let best = calibrate::best(&judged);
+    println!(
+        "cells={} seeds={} runs={} best_cell={} best_claims={} best_claims_1_8={} best_isnc_gs={:.3} best_leakage_rate={:.3e} wall_s={:.1}",
+        cells.len(),
+        args.seeds,
+        results.len(),
+        best.map_or("none".into(), |b| b.cell.name()),
+        best.map_or(0, |b| b.held.0),
+        best.map_or(0, |b| b.held.1),
+        best.map_or(f64::NAN, |b| b.ratio.mean),
+        best.map_or(f64::NAN, |b| b.leakage.rate),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(ExitCode::SUCCESS)
+}
