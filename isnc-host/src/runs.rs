@@ -527,3 +527,70 @@ impl<'a> RunSet<'a> {
         s
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_become_safe_file_names() {
+        assert_eq!(safe_name("paper"), "paper");
+        assert_eq!(safe_name("table-literal"), "table-literal");
+        assert_eq!(safe_name("../../x"), "______x");
+        assert_eq!(safe_name("paper.v2"), "paper_v2");
+        assert_eq!(safe_name("a/b\\c d"), "a_b_c_d");
+        assert_eq!(safe_name(""), "scenario");
+    }
+
+    #[test]
+    fn shards_parse_and_refuse_nonsense() {
+        assert_eq!(
+            "1/4".parse::<Shard>().unwrap(),
+            Shard { index: 1, count: 4 }
+        );
+        for bad in ["4/4", "0/0", "x/2", "1", "-1/2"] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_hash_covers_values_not_comments_and_edits_key_variants() {
+        let base = Source::load("paper").unwrap();
+        let text = std::fs::read_to_string(&base.scenario.file).unwrap();
+        let commented =
+            Source::from_text(&format!("# a comment\n{text}\n"), Path::new("c.toml")).unwrap();
+        assert_eq!(commented.hash, base.hash);
+        // Setting a value to what it is keeps the hash; another value changes it and the
+        // scenario.
+        let same = base
+            .with_edits(
+                &[("system.noise_echo_dbm", toml::Value::Float(-99.0))],
+                "same",
+            )
+            .unwrap();
+        assert_eq!(same.hash, base.hash);
+        let v = base
+            .with_edits(&[("system.noise_echo_dbm", toml::Value::Float(-75.0))], "v")
+            .unwrap();
+        assert_ne!(v.hash, base.hash);
+        assert!((v.scenario.params.noise_echo / 10f64.powf(-10.5) - 1.0).abs() < 1e-9);
+        assert_eq!(v.scenario.name, "paper");
+        let m = base
+            .with_edits(&[("bound.margin", toml::Value::Float(2.0))], "m")
+            .unwrap();
+        assert_eq!(m.scenario.bound_margin, 2.0);
+        // A bad value is the scenario's error, naming the key.
+        let e = base
+            .with_edits(&[("bound.margin", toml::Value::Float(-1.0))], "bad")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bound.margin"), "{e}");
+        // The cache key separates scenario texts, configurations and seeds.
+        let c = crate::reproduce::plan("paper", crate::closed_loop::Allocator::Core, 1).remove(0);
+        let mut c2 = c.clone();
+        c2.seed = 2;
+        assert_ne!(cache_key(&base.hash, &c), cache_key(&v.hash, &c));
+        assert_ne!(cache_key(&base.hash, &c), cache_key(&base.hash, &c2));
+        assert_eq!(CODE_VERSION.len(), 32);
+    }
+}

@@ -60,21 +60,37 @@ fn bad_input_gives_clear_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/proc/isnc-cannot-write"));
 }
 
-#[test]
-fn reproduce_writes_figures_summary_and_the_summary_line() {
-    let dir = std::env::temp_dir().join(format!("isnc-cli-reproduce-{}", std::process::id()));
-    let out = isnc(&[
-        "reproduce",
-        "--scenarios",
-        "paper",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("isnc-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn ok(out: &std::process::Output) {
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+fn s(p: &std::path::Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn reproduce_writes_figures_summary_and_the_summary_line() {
+    let dir = tmp("reproduce");
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        "paper",
+        "--seeds",
+        "2",
+        "--out",
+        s(&dir),
+    ]);
+    ok(&out);
     let kv = summary(&out);
     for k in [
         "claims_hold",
@@ -82,24 +98,440 @@ fn reproduce_writes_figures_summary_and_the_summary_line() {
         "gs_rate",
         "isnc_nmse_lin",
         "leakage_violations",
+        "leakage_rate",
+        "seeds",
         "wall_s",
     ] {
         assert!(kv.contains_key(k), "missing {k} in {kv:?}");
     }
+    assert_eq!(kv["seeds"], "2");
     let held: usize = kv["claims_hold"].parse().unwrap();
     assert!(held <= 9);
-    assert_eq!(kv["leakage_violations"], "0");
+    // The leakage on the last line is the runs' own: their sum over runs.csv, per scheduled
+    // user-slot.
+    let csv = std::fs::read_to_string(dir.join("runs.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (mut leaks, mut trials, mut rows) = (0u64, 0u64, 0);
+    let mut isnc_rates = Vec::new();
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[col("variant")] != "paper" {
+            continue;
+        }
+        rows += 1;
+        leaks += f[col("leakage_violations")].parse::<u64>().unwrap();
+        trials += f[col("scheduled_user_slots")].parse::<u64>().unwrap();
+        if f[col("scheme")] == "ISNC"
+            && f[col("lambda")] == "0.5"
+            && f[col("L")] == "5"
+            && f[col("omega")] == "0"
+        {
+            isnc_rates.push(f[col("avg_rate")].parse::<f64>().unwrap());
+        }
+    }
+    assert_eq!(rows, 2 * 22, "22 runs per seed");
+    assert_eq!(kv["leakage_violations"], leaks.to_string());
+    let rate: f64 = kv["leakage_rate"].parse().unwrap();
+    assert!(
+        (rate - leaks as f64 / trials as f64).abs() <= 1e-3 * rate.max(1e-12),
+        "{rate} vs {leaks}/{trials}"
+    );
+    assert_eq!(isnc_rates.len(), 2);
+    let mean = (isnc_rates[0] + isnc_rates[1]) / 2.0;
+    let isnc_rate: f64 = kv["isnc_rate"].parse().unwrap();
+    assert!(
+        (isnc_rate - mean).abs() < 1e-4,
+        "{isnc_rate} vs mean of {isnc_rates:?}"
+    );
     let md = std::fs::read_to_string(dir.join("summary.md")).unwrap();
-    assert!(md.contains("| 9 |") && md.contains("holds"));
+    assert!(
+        md.contains("| 9 |") && md.contains("aligns perfectly"),
+        "the paper's sentences are quoted"
+    );
+    assert!(md.contains("Claim 9, two readings"));
     for f in [
         "paper-tradeoff.png",
         "paper-tradeoff.svg",
         "paper-ccdf-lambda.png",
+        "paper-margin.png",
         "runs.csv",
     ] {
         assert!(dir.join(f).exists(), "{f}");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn two_shards_and_a_merge_equal_one_unsharded_run() {
+    let (a, b) = (tmp("shard-a"), tmp("shard-b"));
+    let args = |out: &std::path::Path, shard: Option<&str>| {
+        let mut v: Vec<String> = [
+            "reproduce",
+            "--scenarios",
+            "paper",
+            "--seeds",
+            "2",
+            "--out",
+            s(out),
+        ]
+        .iter()
+        .map(|x| x.to_string())
+        .collect();
+        if let Some(sh) = shard {
+            v.push("--shard".into());
+            v.push(sh.into());
+        }
+        v
+    };
+    // Two shards in two processes at once, on one output folder.
+    let spawn = |sh: &str| {
+        Command::new(env!("CARGO_BIN_EXE_isnc"))
+            .args(args(&a, Some(sh)))
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (p0, p1) = (spawn("0/2"), spawn("1/2"));
+    let (o0, o1) = (
+        p0.wait_with_output().unwrap(),
+        p1.wait_with_output().unwrap(),
+    );
+    ok(&o0);
+    ok(&o1);
+    let ran = |o: &std::process::Output| summary(o)["ran"].parse::<usize>().unwrap();
+    assert_eq!(
+        ran(&o0) + ran(&o1),
+        2 * 28,
+        "every run in exactly one shard"
+    );
+    assert!(ran(&o0) > 0 && ran(&o1) > 0);
+    assert!(
+        !a.join("summary.md").exists(),
+        "a shard writes only the cache"
+    );
+    let merge = isnc(
+        &args(&a, None)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    ok(&merge);
+    let err = String::from_utf8_lossy(&merge.stderr);
+    assert!(err.contains("(0 runs run, 56 from the cache)"), "{err}");
+    let one = isnc(
+        &args(&b, None)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    ok(&one);
+    let (ma, mb) = (
+        std::fs::read_to_string(a.join("summary.md")).unwrap(),
+        std::fs::read_to_string(b.join("summary.md")).unwrap(),
+    );
+    assert!(ma == mb, "sharded and unsharded summaries differ");
+    let strip = |o: &std::process::Output| {
+        let mut kv = summary(o);
+        kv.remove("wall_s");
+        kv
+    };
+    assert_eq!(strip(&merge), strip(&one));
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn cache_entries_are_checked_against_their_request() {
+    let dir = tmp("cache-check");
+    let run = || {
+        isnc(&[
+            "reproduce",
+            "--scenarios",
+            "paper",
+            "--seeds",
+            "1",
+            "--out",
+            s(&dir),
+        ])
+    };
+    ok(&run());
+    let before = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    let entry = |prefix: &str| {
+        std::fs::read_dir(dir.join("cache"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.file_name().unwrap().to_string_lossy().starts_with(prefix))
+            .unwrap()
+    };
+    // GS's result copied onto SCSS's entry; another code version on WNS's.
+    let gs = entry("paper-gs-L5-lambda0_5-omega0-");
+    let scss = entry("paper-scss-L5-lambda0_5-omega0-");
+    std::fs::copy(&gs, &scss).unwrap();
+    let wns = entry("paper-wns-L5-lambda0_5-omega0-");
+    let text = std::fs::read_to_string(&wns).unwrap();
+    let i = text.find("\"code_version\":\"").unwrap() + 16;
+    let j = i + text[i..].find('"').unwrap();
+    let forged = format!("{}forged{}", &text[..i], &text[j..]);
+    std::fs::write(&wns, forged).unwrap();
+    // Stale temporary files of an interrupted run, in the output and the cache folders.
+    let old = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+    let stale = [
+        dir.join(".summary.md.tmp1-0"),
+        dir.join("cache").join(".x.json.tmp1-0"),
+    ];
+    for p in &stale {
+        std::fs::write(p, b"half").unwrap();
+        std::fs::File::options()
+            .write(true)
+            .open(p)
+            .unwrap()
+            .set_modified(old)
+            .unwrap();
+    }
+    let out = run();
+    ok(&out);
+    // stderr is a pipe here, not a terminal: the warnings must still be there.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("warning") && err.contains("instead of paper-scss-L5-lambda0.5-omega0-core"),
+        "{err}"
+    );
+    assert!(err.contains("another code version"), "{err}");
+    assert!(err.contains("(2 runs run, 26 from the cache)"), "{err}");
+    let after = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    assert!(
+        before == after,
+        "the rerun results must be the requested runs"
+    );
+    for p in &stale {
+        assert!(!p.exists(), "{} left behind", p.display());
+    }
+    let names: Vec<String> = walk(&dir);
+    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn walk(dir: &std::path::Path) -> Vec<String> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p.to_string_lossy().into_owned());
+        }
+    }
+    out
+}
+
+/// Fields of a CSV line with "quoted, fields".
+fn csv_fields(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+    for c in line.chars() {
+        match c {
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut cur)),
+            c => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+fn paper_text() -> String {
+    std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/paper.toml"
+    ))
+    .unwrap()
+}
+
+#[test]
+fn scenario_names_are_unique_and_safe_and_the_hash_is_of_the_content() {
+    let dir = tmp("names");
+    std::fs::create_dir_all(&dir).unwrap();
+    let named = |file: &str, name: &str, extra: &str| {
+        let p = dir.join(file);
+        let text = paper_text().replace("name = \"paper\"", &format!("name = \"{name}\"")) + extra;
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    // Two scenarios named alike (also after sanitising) are refused, nothing run.
+    let a = named("a.toml", "twin", "");
+    let b = named("b.toml", "twin", "\n# another file\n");
+    let out_dir = dir.join("out");
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        &format!("{},{}", s(&a), s(&b)),
+        "--seeds",
+        "1",
+        "--out",
+        s(&out_dir),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("both named") && err.contains("twin"), "{err}");
+    let c = named("c.toml", "x.y", "");
+    let d = named("d.toml", "x_y", "");
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        &format!("{},{}", s(&c), s(&d)),
+        "--seeds",
+        "1",
+        "--out",
+        s(&out_dir),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "x.y and x_y share file names");
+    // Hostile and dotted names stay inside --out and keep their own figures.
+    let evil = named("evil.toml", "../../x", "");
+    let dotted = named("dotted.toml", "paper.v2", "");
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        &format!("{},{}", s(&evil), s(&dotted)),
+        "--seeds",
+        "1",
+        "--out",
+        s(&out_dir),
+    ]);
+    ok(&out);
+    for f in [
+        "______x-tradeoff.png",
+        "paper_v2-tradeoff.png",
+        "paper_v2-rate-lambda.png",
+        "paper_v2-trajectory-L5.svg",
+    ] {
+        assert!(out_dir.join(f).exists(), "{f}");
+    }
+    assert!(!dir.parent().unwrap().join("x-tradeoff.png").exists());
+    assert!(!out_dir.join("paper.png").exists());
+    let files = walk(&dir);
+    assert!(files.iter().all(|f| f.starts_with(s(&dir))), "{files:?}");
+    // A comment does not change the scenario's hash (its runs are reused); a value does.
+    let e = named("e.toml", "paper.v2", "\n# only a comment\n");
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        s(&e),
+        "--seeds",
+        "1",
+        "--out",
+        s(&out_dir),
+    ]);
+    ok(&out);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("(0 runs run,"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let f = dir.join("f.toml");
+    std::fs::write(
+        &f,
+        std::fs::read_to_string(&e)
+            .unwrap()
+            .replace("rcs = 0.1", "rcs = 0.2"),
+    )
+    .unwrap();
+    let out = isnc(&[
+        "reproduce",
+        "--scenarios",
+        s(&f),
+        "--seeds",
+        "1",
+        "--out",
+        s(&out_dir),
+    ]);
+    ok(&out);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("(28 runs run, 0 from the cache)"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn calibrate_writes_the_map_and_shares_runs_with_reproduce() {
+    let (rep, cal) = (tmp("cal-rep"), tmp("cal"));
+    ok(&isnc(&[
+        "reproduce",
+        "--scenarios",
+        "paper",
+        "--seeds",
+        "2",
+        "--out",
+        s(&rep),
+    ]));
+    let cache = rep.join("cache");
+    let out = isnc(&[
+        "calibrate",
+        "--echo-dbm",
+        "-99,-80",
+        "--q-scale",
+        "1",
+        "--seeds",
+        "2",
+        "--out",
+        s(&cal),
+        "--cache",
+        s(&cache),
+    ]);
+    ok(&out);
+    let kv = summary(&out);
+    assert_eq!(kv["cells"], "2");
+    assert!(
+        kv.contains_key("best_cell") && kv.contains_key("best_claims") && kv.contains_key("wall_s"),
+        "{kv:?}"
+    );
+    // The -99 dBm, Q x 1 cell is the paper preset itself: its 2 x 22 runs come from reproduce's cache.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("(44 runs run, 44 from the cache)"), "{err}");
+    let csv = std::fs::read_to_string(cal.join("map.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 9, "a row per cell and claim");
+    // The paper cell's claim counts agree with reproduce's summary line.
+    let rep_kv = summary(&isnc(&[
+        "reproduce",
+        "--scenarios",
+        "paper",
+        "--seeds",
+        "2",
+        "--out",
+        s(&rep),
+    ]));
+    let header = csv_fields(csv.lines().next().unwrap());
+    let held_col = header.iter().position(|h| h == "claims_held").unwrap();
+    let rows: Vec<Vec<String>> = csv
+        .lines()
+        .skip(1)
+        .map(csv_fields)
+        .filter(|f| f[0] == "-99" && f[1] == "1" && f[2] == "cv")
+        .collect();
+    assert_eq!(rows.len(), 9);
+    assert!(rows.iter().all(|f| f.len() == header.len()));
+    assert_eq!(rows[0][held_col], rep_kv["claims_hold"]);
+    let verdict_col = header.iter().position(|h| h == "verdict").unwrap();
+    let holds = rows.iter().filter(|f| f[verdict_col] == "holds").count();
+    assert_eq!(holds.to_string(), rep_kv["claims_hold"]);
+    assert!(
+        cal.join("map.png").exists() && cal.join("map.svg").exists() && cal.join("map.md").exists()
+    );
+    let out = isnc(&[
+        "calibrate",
+        "--tracker-model",
+        "bogus",
+        "--seeds",
+        "1",
+        "--out",
+        s(&cal),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("tracker-model"));
+    let _ = std::fs::remove_dir_all(&rep);
+    let _ = std::fs::remove_dir_all(&cal);
 }
 
 #[test]
