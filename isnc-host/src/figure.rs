@@ -11,6 +11,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
+/// Points of a series or polyline.
+pub type Points = Vec<(f64, f64)>;
+
 /// How a series is drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Style {
@@ -186,7 +189,7 @@ fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
         return (0.0, 1.0);
     }
     let pad = ((hi - lo) * 0.05).max(1e-9);
-    (lo - pad, hi + pad)
+    (lo - pad, hi + 2.0 * pad)
 }
 
 fn inside(p: (f64, f64), xs: (f64, f64), ys: (f64, f64)) -> bool {
@@ -221,12 +224,10 @@ fn clip_segment(
             }
         }
     }
-    (t0 <= t1).then(|| {
-        (
-            (a.0 + t0 * dx, a.1 + t0 * dy),
-            (a.0 + t1 * dx, a.1 + t1 * dy),
-        )
-    })
+    (t0 <= t1).then_some((
+        (a.0 + t0 * dx, a.1 + t0 * dy),
+        (a.0 + t1 * dx, a.1 + t1 * dy),
+    ))
 }
 
 /// A polyline clipped to the box: the pieces inside, and the points where it crosses the frame.
@@ -234,7 +235,7 @@ pub fn clip_polyline(
     points: &[(f64, f64)],
     xs: (f64, f64),
     ys: (f64, f64),
-) -> (Vec<Vec<(f64, f64)>>, Vec<(f64, f64)>) {
+) -> (Vec<Points>, Points) {
     let pts: Vec<(f64, f64)> = points
         .iter()
         .copied()

@@ -12,7 +12,7 @@
 use crate::claims::Claim;
 use crate::closed_loop::{Allocator, RunConfig, Scheme};
 use crate::error::Result;
-use crate::figure::{Figure, Legend, Marker, Series, Style, PALETTE};
+use crate::figure::{Figure, Legend, Marker, Points, Series, Style, PALETTE};
 use crate::metrics::SlotMetrics;
 use crate::output::{ensure_dir, write_atomic};
 use crate::runs::{self, Job, RunResult, RunSet, Setting, Source};
@@ -261,7 +261,7 @@ fn xy(slots: &[SlotMetrics], f: impl Fn(&SlotMetrics) -> (f64, f64)) -> Vec<(f64
 fn per_slot_band(
     runs: &BTreeMap<u64, &RunResult>,
     f: impl Fn(&SlotMetrics) -> f64,
-) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+) -> (Points, Points) {
     let n = runs.values().map(|r| r.slots.len()).min().unwrap_or(0);
     let (mut pts, mut bars) = (Vec::new(), Vec::new());
     for i in 0..n {
@@ -490,7 +490,7 @@ pub fn figures(
             (
                 format!("L = {l}, lambda = {lam}"),
                 isnc(lam, l, 0.0),
-                i,
+                if l == 5 { i } else { i + 4 },
                 if l == 5 { Style::Line } else { Style::Dashed },
             )
         })

@@ -343,7 +343,7 @@ mod tests {
         let p = Proportion::wilson(0, 1000);
         assert_eq!(p.rate, 0.0);
         assert!(p.lo.abs() < 1e-15);
-        assert!((p.hi - 3.841_459 / 1003.841_459).abs() < 1e-9, "{p:?}");
+        assert!((p.hi - 3.841_459 / 1_003.841_459).abs() < 1e-9, "{p:?}");
         // 5 of 100: p = 0.05, the Wilson interval is [0.02154, 0.11175].
         let p = Proportion::wilson(5, 100);
         assert!(

@@ -38,10 +38,10 @@ pub struct CalibrateArgs {
     /// Output folder (map.csv, map.md, map.png/svg).
     #[arg(long, default_value = "out/calibrate")]
     pub out: PathBuf,
-    /// Cache folder (default: <out>/cache); `out/reproduce/cache` shares runs with
-    /// `isnc reproduce`.
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// Cache folder of finished runs, shared by default with `isnc reproduce` (a cell equal to a
+    /// preset reuses its runs).
+    #[arg(long, default_value = "out/reproduce/cache")]
+    pub cache: PathBuf,
     /// Run only share I of N of the runs into the cache (see `isnc reproduce --shard`).
     #[arg(long)]
     pub shard: Option<Shard>,
@@ -94,7 +94,7 @@ pub fn run(args: &CalibrateArgs) -> Result<ExitCode> {
     let jobs = calibrate::jobs(&sources, &cells, args.allocator, base_seed, args.seeds);
     ensure_dir(&args.out)?;
     remove_stale_temps(&args.out);
-    let cache = args.cache.clone().unwrap_or_else(|| args.out.join("cache"));
+    let cache = args.cache.clone();
     eprintln!(
         "isnc calibrate: {} cells ({} sigma_b^2 x {} Q scales x {} models) x {} seeds = {} runs, into {}",
         cells.len(),
