@@ -624,7 +624,7 @@ pub fn figures(
         &format!("{name}-ccdf-schemes"),
     )?;
     let mut rate = Figure::new(
-        format!("Average data rate per user of the schemes ({title_name}; {seeds_note}); x: ISNC 0, GS 1, WNS 2, SCSS 3"),
+        format!("Average data rate per user, schemes ({title_name}; {seeds_note})"),
         "scheme (0 ISNC, 1 GS, 2 WNS, 3 SCSS)",
         "average rate per user (bit/s/Hz)",
     );
@@ -634,7 +634,7 @@ pub fn figures(
             Series::new(label.clone(), vec![(i as f64, iv.mean)], Style::Points)
                 .color(PALETTE[*color])
                 .y_bars(vec![bar(&iv)])
-                .labels(vec![format!("{label} {:.2}", iv.mean)]),
+                .labels(vec![format!("{label} {}", iv.show(2))]),
         );
     }
     rate.x_range = Some((-0.5, base.len() as f64 - 0.5));
