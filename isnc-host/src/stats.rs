@@ -180,8 +180,17 @@ impl Proportion {
             events,
             trials,
             rate: p,
-            lo: (centre - half).max(0.0),
-            hi: (centre + half).min(1.0),
+            // Exact ends at 0 and all events (the formula's rounding leaves ~1e-21).
+            lo: if events == 0 {
+                0.0
+            } else {
+                (centre - half).max(0.0)
+            },
+            hi: if events == trials {
+                1.0
+            } else {
+                (centre + half).min(1.0)
+            },
         }
     }
 
@@ -351,5 +360,7 @@ mod tests {
             "{p:?}"
         );
         assert!(Proportion::wilson(0, 0).rate.is_nan());
+        assert_eq!(Proportion::wilson(0, 65_360).lo, 0.0);
+        assert_eq!(Proportion::wilson(7, 7).hi, 1.0);
     }
 }
