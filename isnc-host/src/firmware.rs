@@ -51,11 +51,43 @@ pub fn qemu_available() -> bool {
         .unwrap_or(false)
 }
 
+/// Adds the firmware's Rust target with rustup when it is missing: `rust-toolchain.toml` lists
+/// it, but rustup installs listed targets only with the toolchain, not when the stable toolchain
+/// was there before. Without rustup the target must already be installed.
+fn ensure_target(root: &Path) -> Result<()> {
+    let installed = Command::new("rustup")
+        .current_dir(root)
+        .args(["target", "list", "--installed"])
+        .output();
+    let Ok(out) = installed else {
+        return Ok(()); // no rustup: cargo says whether the target is there
+    };
+    if String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .any(|l| l.trim() == TARGET)
+    {
+        return Ok(());
+    }
+    eprintln!("isnc: the Rust target {TARGET} is missing; running `rustup target add {TARGET}`");
+    let status = Command::new("rustup")
+        .current_dir(root)
+        .args(["target", "add", TARGET])
+        .status()
+        .map_err(|e| fw_err(format!("cannot run rustup: {e}")))?;
+    if !status.success() {
+        return Err(fw_err(format!(
+            "`rustup target add {TARGET}` failed ({status}); install the target by hand"
+        )));
+    }
+    Ok(())
+}
+
 /// Builds the firmware (`cargo build -p isnc-firmware-sim --target thumbv7em-none-eabihf
 /// --profile firmware`, with the cargo `features` of the firmware crate, e.g. `kernel-profile`)
 /// and returns the ELF's path (the same path for every feature set: copy it to keep it). Cargo's
 /// output goes to stderr.
 pub fn build(root: &Path, features: &[&str]) -> Result<PathBuf> {
+    ensure_target(root)?;
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let status = Command::new(cargo)
         .current_dir(root)
