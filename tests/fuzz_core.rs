@@ -86,7 +86,7 @@ proptest! {
     fn tracker_never_panics_and_never_holds_nan(x0 in v6(), d in v6(), z in (wild(), wild(), wild(), wild()), q in v3()) {
         let params = Params::<f64>::table_i();
         let p0 = Matrix6::from_diagonal(&d);
-        let Ok(mut t) = Tracker::new(TrackerConfig::paper(1.0), x0, p0) else { return Ok(()); };
+        let Ok(mut t) = Tracker::new(TrackerConfig::paper(), 1.0, x0, p0) else { return Ok(()); };
         prop_assert!(all_finite(x0.iter()) && d.iter().all(|x| *x > 0.0));
         let own = OwnState { q, v: Vector3::zeros() };
         let w = steering(&Vector3::new(1.0, 2.0, -1.0)).unwrap() * Complex::new(0.25, 0.0);

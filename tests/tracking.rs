@@ -34,7 +34,7 @@ fn ekf_is_consistent_on_a_straight_line() {
     // slots inside; at SNR ~35 with a 2 m prior the NEES peaks at ~28 even iterated (the
     // posterior is a thin arc the Gaussian cannot hold).
     let params = Params::<f64>::table_i();
-    let mut cfg = TrackerConfig::<f64>::paper(1.0);
+    let mut cfg = TrackerConfig::<f64>::paper();
     cfg.process_noise = Vector6::repeat(0.001);
     cfg.gate = None;
     let q_sd = cfg.process_noise.map(f64::sqrt);
@@ -53,7 +53,7 @@ fn ekf_is_consistent_on_a_straight_line() {
         for i in 0..6 {
             x0[i] += p0[(i, i)].sqrt() * n(&mut rng);
         }
-        let mut t = Tracker::new(cfg, x0, p0).unwrap();
+        let mut t = Tracker::new(cfg, 1.0, x0, p0).unwrap();
         for nees in nees_sum.iter_mut() {
             for i in 0..3 {
                 truth[i] += truth[i + 3];

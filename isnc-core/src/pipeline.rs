@@ -583,7 +583,7 @@ mod tests {
             slots: 5,
             params,
             users,
-            tracker: TrackerConfig::paper(1.0),
+            tracker: TrackerConfig::paper(),
             navigation: NavConfig::paper(),
             start: OwnState {
                 q: Vector3::new(250.0, 250.0, 75.0),

@@ -4,11 +4,11 @@
 //! runs the per-slot pipeline ([`crate::pipeline`]) on it, so the host can replay the same bytes
 //! through the same code and compare the decisions.
 //!
-//! # Format (version 2)
+//! # Format (version 3)
 //!
 //! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
 //!
-//! **Header** ([`HEADER_LEN`] = 544 bytes):
+//! **Header** ([`HEADER_LEN`] = 588 bytes):
 //!
 //! | offset | field |
 //! |-------:|-------|
@@ -17,13 +17,15 @@
 //! | 12 | number of slots N `u32` |
 //! | 16 | [`Params`]: `users` `u32`, `slot_s`, `slots` `u32`, `v_max`, `a_max`\[3\], `beta0`, `q_min`\[3\], `q_max`\[3\], `rcs`, `r_min`, `r_leak`, `mse_max`, `d_min`, `noise_user`, `noise_eve`, `noise_echo`, `carrier_hz`, `light_speed`, `p_max`, `g_mf`, `c_tau_us2`, `c_nu_hz2`, `c_theta`, `c_phi`, `chase`, `omega` (32 words) |
 //! | 144 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
-//! | 264 | [`TrackerConfig`]: `slot_s`, `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr` (17 words) |
-//! | 332 | initial estimate alpha_e\[0\] (6 words) |
-//! | 356 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
-//! | 500 | [`NavConfig`]: `look_ahead` L `u32`, `omega_c3`, `omega_c4`, `max_iterations` `u32`, `tolerance` (5 words) |
-//! | 520 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
+//! | 264 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model) (28 words) |
+//! | 376 | initial estimate alpha_e\[0\] (6 words) |
+//! | 400 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 544 | [`NavConfig`]: `look_ahead` L `u32`, `omega_c3`, `omega_c4`, `max_iterations` `u32`, `tolerance` (5 words) |
+//! | 564 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
 //!
-//! Version 2 added the navigation configuration and the start state (version 1 ended at 500).
+//! Version 3 replaced the tracker's `slot_s` (delta is the parameters' `slot_s`) by the model
+//! code and appended the IMM's parameters; version 2 added the navigation configuration and the
+//! start state (version 1 ended at 500).
 //!
 //! **Slot record** ([`SLOT_LEN`] = 48 bytes), N of them after the header:
 //!
@@ -42,16 +44,16 @@ use crate::navigation::NavConfig;
 use crate::params::Params;
 use crate::sensing::AzimuthModel;
 use crate::state::{OwnState, TargetState};
-use crate::tracking::{Measurement, NoiseGeometry, TrackerConfig};
+use crate::tracking::{ImmConfig, Measurement, NoiseGeometry, TrackerConfig, TrackerModel};
 use crate::{Error, K_MAX};
 use nalgebra::{Matrix6, Vector3, Vector4, Vector6};
 
 /// First 8 bytes of every recording.
 pub const MAGIC: [u8; 8] = *b"ISNCREC\0";
 /// Format version this module reads and writes.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 /// Length of the header in bytes.
-pub const HEADER_LEN: usize = 16 + 4 * (32 + 3 * K_MAX + 17 + 6 + 36 + 5 + 6);
+pub const HEADER_LEN: usize = 16 + 4 * (32 + 3 * K_MAX + 28 + 6 + 36 + 5 + 6);
 /// Length of one slot record in bytes.
 pub const SLOT_LEN: usize = 4 * 12;
 
@@ -220,7 +222,10 @@ impl Header {
             w.reals(u.iter());
         }
         let t = &self.tracker;
-        w.f32(t.slot_s);
+        w.u32(match t.model {
+            TrackerModel::ConstantVelocity => 0,
+            TrackerModel::Imm(_) => 1,
+        });
         w.reals(t.process_noise.iter());
         w.u32(match t.azimuth {
             AzimuthModel::Full => 0,
@@ -238,6 +243,19 @@ impl Header {
         w.u32(u32::from(t.lost_position_trace.is_some()));
         w.f32(t.lost_position_trace.unwrap_or(0.0));
         w.f32(t.reinit_snr);
+        let imm = match t.model {
+            TrackerModel::Imm(c) => c,
+            TrackerModel::ConstantVelocity => ImmConfig {
+                quiet_noise: Vector6::zeros(),
+                jump_variance: Vector3::zeros(),
+                switch_prob: 0.0,
+                stay_prob: 0.0,
+            },
+        };
+        w.reals(imm.quiet_noise.iter());
+        w.reals(imm.jump_variance.iter());
+        w.f32(imm.switch_prob);
+        w.f32(imm.stay_prob);
         w.reals(self.x0.iter());
         w.reals(self.p0.iter());
         let nav = &self.navigation;
@@ -296,7 +314,7 @@ impl Header {
         for u in users.iter_mut() {
             *u = r.vec3()?;
         }
-        let slot_s = r.f32()?;
+        let model_code = r.u32()?;
         let mut process_noise = Vector6::zeros();
         for q in process_noise.iter_mut() {
             *q = r.f32()?;
@@ -313,8 +331,8 @@ impl Header {
         };
         let gated = r.flag("gate flag is neither 0 nor 1")?;
         let gate = r.f32()?;
-        let tracker = TrackerConfig {
-            slot_s,
+        let mut tracker = TrackerConfig {
+            model: TrackerModel::ConstantVelocity,
             process_noise,
             azimuth,
             noise_geometry,
@@ -328,6 +346,21 @@ impl Header {
                 on.then_some(t)
             },
             reinit_snr: r.f32()?,
+        };
+        let mut quiet_noise = Vector6::zeros();
+        for q in quiet_noise.iter_mut() {
+            *q = r.f32()?;
+        }
+        let imm = ImmConfig {
+            quiet_noise,
+            jump_variance: r.vec3()?,
+            switch_prob: r.f32()?,
+            stay_prob: r.f32()?,
+        };
+        tracker.model = match model_code {
+            0 => TrackerModel::ConstantVelocity,
+            1 => TrackerModel::Imm(imm),
+            _ => return Err(bad("unknown tracker model")),
         };
         let mut x0 = Vector6::zeros();
         for x in x0.iter_mut() {
@@ -403,7 +436,7 @@ mod tests {
         for (k, u) in users.iter_mut().enumerate() {
             *u = Vector3::new(10.0 * k as f32, 400.0 - 7.5 * k as f32, 0.0);
         }
-        let mut tracker = TrackerConfig::paper(1.0f32);
+        let mut tracker = TrackerConfig::paper();
         tracker.azimuth = AzimuthModel::PrintedSine;
         let mut p0 = Matrix6::from_fn(|i, j| 0.01 * (i + 2 * j) as f32);
         p0 = p0 + p0.transpose() + Matrix6::identity() * 25.0;
@@ -424,20 +457,21 @@ mod tests {
 
     #[test]
     fn layout_lengths_match_the_documented_offsets() {
-        assert_eq!(HEADER_LEN, 544);
+        assert_eq!(HEADER_LEN, 588);
         assert_eq!(SLOT_LEN, 48);
         // The writer fills exactly the fixed buffers (a short layout would leave zeros at the
         // end, a long one would be cut): the last word is the last covariance entry.
         let h = header();
         let b = h.encode();
         assert_eq!(&b[..8], b"ISNCREC\0");
-        assert_eq!(&b[8..12], &2u32.to_le_bytes());
+        assert_eq!(&b[8..12], &3u32.to_le_bytes());
         assert_eq!(&b[HEADER_LEN - 4..], &h.start.v.z.to_le_bytes());
-        assert_eq!(&b[496..500], &h.p0[(5, 5)].to_le_bytes());
-        assert_eq!(&b[500..504], &3u32.to_le_bytes());
-        assert_eq!(&b[520..524], &h.start.q.x.to_le_bytes());
-        assert_eq!(&b[332..336], &h.x0[0].to_le_bytes());
-        assert_eq!(&b[264..268], &h.tracker.slot_s.to_le_bytes());
+        assert_eq!(&b[540..544], &h.p0[(5, 5)].to_le_bytes());
+        assert_eq!(&b[544..548], &3u32.to_le_bytes());
+        assert_eq!(&b[564..568], &h.start.q.x.to_le_bytes());
+        assert_eq!(&b[376..380], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[264..268], &0u32.to_le_bytes());
+        assert_eq!(&b[268..272], &h.tracker.process_noise[0].to_le_bytes());
         let s = SlotInput {
             n: 7,
             own: OwnState {
@@ -459,6 +493,11 @@ mod tests {
         h2.tracker.gate = None;
         h2.tracker.noise_geometry = NoiseGeometry::MeasuredClamped;
         assert_eq!(Header::decode(&h2.encode()).unwrap(), h2);
+        // The IMM's parameters round-trip too, and its code is 1.
+        h2.tracker = TrackerConfig::paper_imm();
+        let b = h2.encode();
+        assert_eq!(&b[264..268], &1u32.to_le_bytes());
+        assert_eq!(Header::decode(&b).unwrap(), h2);
         for echo in [None, Some(Vector4::new(123.25, -0.5, 3.1, -0.9))] {
             let s = SlotInput {
                 n: 42,
@@ -490,15 +529,19 @@ mod tests {
         ));
         // A NaN initial estimate.
         let mut b = good;
-        b[332..336].copy_from_slice(&f32::NAN.to_le_bytes());
+        b[376..380].copy_from_slice(&f32::NAN.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined azimuth code.
         let mut b = good;
         b[292..296].copy_from_slice(&5u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
+        // An undefined tracker model code.
+        let mut b = good;
+        b[264..268].copy_from_slice(&2u32.to_le_bytes());
+        assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // A look-ahead beyond L_MAX fails the navigation validation, naming the field.
         let mut b = good;
-        b[500..504].copy_from_slice(&9u32.to_le_bytes());
+        b[544..548].copy_from_slice(&9u32.to_le_bytes());
         assert!(matches!(
             Header::decode(&b),
             Err(Error::InvalidParameter {

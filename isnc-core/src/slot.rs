@@ -90,7 +90,7 @@ impl<T: Real> Onboard<T> {
             params,
             users,
             q_com: params.communication_point(&users),
-            tracker: Tracker::new(tracker, x0, p0)?,
+            tracker: Tracker::new(tracker, params.slot_s, x0, p0)?,
             navigator: Navigator::new(navigation)?,
         })
     }

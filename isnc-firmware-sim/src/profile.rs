@@ -77,7 +77,12 @@ pub fn measure(
     let tracker = *pipeline.onboard().tracker();
     let mut cfg = *tracker.config();
     cfg.iterations = 1;
-    let mut plain = Tracker::new(cfg, *tracker.estimate(), *tracker.covariance())?;
+    let mut plain = Tracker::new(
+        cfg,
+        tracker.slot_s(),
+        *tracker.estimate(),
+        *tracker.covariance(),
+    )?;
     plain.predict();
     let mut iterated = *ob.tracker();
     let (r1, upd1) = span(|| plain.update(&params, Some(black_box(&z)), &own, &w_e));

@@ -8,7 +8,7 @@
 use crate::error::{Error, Result};
 use isnc_core::params::Params;
 use isnc_core::sensing::AzimuthModel;
-use isnc_core::tracking::{NoiseGeometry, TrackerConfig};
+use isnc_core::tracking::{ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel};
 use isnc_core::K_MAX;
 use nalgebra::{Vector3, Vector6};
 use rand::{Rng, SeedableRng};
@@ -85,6 +85,17 @@ struct Eve {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Tracker {
+    /// `"cv"` (default when absent) or `"imm"`.
+    #[serde(default)]
+    model: Model,
+    /// The IMM's quiet-mode process noise (default [`ImmConfig::matched`]).
+    imm_quiet_noise: Option<[f64; 6]>,
+    /// The IMM's per-axis velocity-jump variance (m^2/s^2).
+    imm_jump_variance: Option<[f64; 3]>,
+    /// The IMM's P(quiet -> jump) per slot.
+    imm_switch: Option<f64>,
+    /// The IMM's P(jump -> jump).
+    imm_stay: Option<f64>,
     process_noise: [f64; 6],
     azimuth: Azimuth,
     noise_geometry: NoiseAt,
@@ -94,6 +105,14 @@ struct Tracker {
     iterations: u32,
     lost_position_trace: Option<f64>,
     reinit_snr: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum Model {
+    #[default]
+    Cv,
+    Imm,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -223,8 +242,22 @@ impl Scenario {
             return Err(err("eve.initial_sd: must be positive and finite".into()));
         }
         let t = &f.tracker;
+        let matched = ImmConfig::<f64>::matched();
+        let imm = ImmConfig {
+            quiet_noise: t
+                .imm_quiet_noise
+                .map_or(matched.quiet_noise, |q| Vector6::from_row_slice(&q)),
+            jump_variance: t
+                .imm_jump_variance
+                .map_or(matched.jump_variance, |q| Vector3::from_row_slice(&q)),
+            switch_prob: t.imm_switch.unwrap_or(matched.switch_prob),
+            stay_prob: t.imm_stay.unwrap_or(matched.stay_prob),
+        };
         let tracker = TrackerConfig {
-            slot_s: s.slot_s,
+            model: match t.model {
+                Model::Cv => TrackerModel::ConstantVelocity,
+                Model::Imm => TrackerModel::Imm(imm),
+            },
             process_noise: Vector6::from_row_slice(&t.process_noise),
             azimuth: match t.azimuth {
                 Azimuth::Full => AzimuthModel::Full,
@@ -242,13 +275,18 @@ impl Scenario {
             reinit_snr: t.reinit_snr,
         };
         // The tracker validates its config on construction; check it here to name the key.
-        isnc_core::tracking::Tracker::new(tracker, Vector6::zeros(), nalgebra::Matrix6::identity())
-            .map_err(|e| match e {
-                isnc_core::Error::InvalidParameter { field, reason } => {
-                    err(format!("tracker.{field}: {reason}"))
-                }
-                other => err(other.to_string()),
-            })?;
+        isnc_core::tracking::Tracker::new(
+            tracker,
+            s.slot_s,
+            Vector6::zeros(),
+            nalgebra::Matrix6::identity(),
+        )
+        .map_err(|e| match e {
+            isnc_core::Error::InvalidParameter { field, reason } => {
+                err(format!("tracker.{field}: {reason}"))
+            }
+            other => err(other.to_string()),
+        })?;
         Ok(Self {
             name: f.name,
             file: path.to_path_buf(),

@@ -346,7 +346,7 @@ pub fn synthetic(scenario: &Scenario, spec: &SlotSpec, rng: &mut ChaCha8Rng) -> 
     let vv = log_uniform(rng, 0.01, 1.0);
     let c_post = Matrix6::from_diagonal(&Vector6::new(pv, pv, pv, vv, vv, vv));
     let est = truth + Vector6::from_fn(|i, _| c_post[(i, i)].sqrt() * std.sample(rng));
-    let mut tracker = Tracker::new(scenario.tracker, est, c_post)?;
+    let mut tracker = Tracker::new(scenario.tracker, p.slot_s, est, c_post)?;
     tracker.predict();
     let x_pred = *tracker.predicted();
     let c_pred = *tracker.predicted_covariance();
@@ -569,7 +569,13 @@ mod tests {
         }
         let x_prev = finv * Vector6::from(g.alpha_e_pred);
         let c_prev = finv * c_pred * finv.transpose();
-        let mut t = Tracker::new(cfg, x_prev, (c_prev + c_prev.transpose()) * 0.5).unwrap();
+        let mut t = Tracker::new(
+            cfg,
+            s.params.slot_s,
+            x_prev,
+            (c_prev + c_prev.transpose()) * 0.5,
+        )
+        .unwrap();
         t.predict();
         let info = t.information(&s.params, &own).unwrap();
         let rel = |a: &Matrix6<f64>, b: &Matrix6<f64>| (a - b).norm() / b.norm();

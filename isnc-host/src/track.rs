@@ -125,8 +125,12 @@ impl TrackRun {
         let pt: Params<T> = params.cast();
         let mut world = World::new(scenario, opts.seed)?;
         let (x0, p0) = world.initial_estimate(&scenario.initial_sd);
-        let mut tracker =
-            Tracker::new(scenario.tracker.cast::<T>(), x0.map(T::lit), p0.map(T::lit))?;
+        let mut tracker = Tracker::new(
+            scenario.tracker.cast::<T>(),
+            pt.slot_s,
+            x0.map(T::lit),
+            p0.map(T::lit),
+        )?;
         let q_com: Vector3<T> = cast3(&params.communication_point(&scenario.users));
         let navigator = Navigator::new(NavConfig::<T>::paper().with_look_ahead(opts.look_ahead))?;
         let mut own = OwnState {
@@ -193,6 +197,7 @@ impl TrackRun {
         let pt: Params<T> = scenario.params.cast();
         let mut tracker = Tracker::new(
             scenario.tracker.cast::<T>(),
+            pt.slot_s,
             self.x0.map(T::lit),
             self.p0.map(T::lit),
         )?;

@@ -1,0 +1,145 @@
+//! The measurement update of one Gaussian (eq. StateTracking, KalmanGain, CovPosteriorMSE):
+//! innovation with the wrapped azimuth, the gain, the iterated (Gauss-Newton) update in Joseph
+//! form, and the helpers of the gate and the re-initialisation.
+
+use super::config::TrackerConfig;
+use super::model::Gaussian;
+use super::Measurement;
+use crate::sensing::{self, AzimuthModel, Linearization};
+use crate::state::{position, OwnState, TargetState};
+use crate::{Error, Real};
+use nalgebra::{Matrix4, Matrix4x6, Matrix6, Matrix6x4, Vector3, Vector4};
+
+/// Limit of the variance reduction per update and measurement row, in units of the scalar's
+/// epsilon: each measurement variance is floored at `GAIN_LIMIT_EPS * epsilon * (G C G^T)_ii`.
+///
+/// At 72 dB SNR the range-rate variance is 1e-8 m^2/s^2 against a prior of ~1: the posterior
+/// covariance's condition number then exceeds what `f32` holds (1 / epsilon = 8e6) and rounding
+/// makes it indefinite. The floor keeps every update within the arithmetic: in `f32` the
+/// posterior variance along a measured direction is at least 1.2e-4 of its prior (sd 3.5 mm for
+/// a 0.1 m^2 prior), in `f64` 2.2e-13 of it (negligible).
+pub const GAIN_LIMIT_EPS: f64 = 1000.0;
+
+/// Linearisation, innovation nu and its covariance S at one linearisation point.
+pub(super) struct Innovation<T> {
+    pub lin: Linearization<T>,
+    pub nu: Vector4<T>,
+    pub s: Matrix4<T>,
+}
+
+/// Linearisation at `x`, innovation nu = z - g(x) (azimuth wrapped) and S = G P G^T + R. An
+/// unobservable azimuth gets zero innovation and unit variance (no information). `r` (Q_beta's
+/// diagonal) is floored in place at [`GAIN_LIMIT_EPS`] epsilon (G P G^T)_ii.
+pub(super) fn innovation<T: Real>(
+    azimuth: AzimuthModel,
+    z: &Measurement<T>,
+    x: &TargetState<T>,
+    p: &Matrix6<T>,
+    own: &OwnState<T>,
+    r: &mut Vector4<T>,
+) -> Result<Innovation<T>, Error> {
+    let lin = sensing::linearize(azimuth, x, own)?;
+    let mut nu = z - lin.g;
+    if azimuth == AzimuthModel::Full {
+        nu[2] = sensing::wrap_angle(nu[2]);
+    }
+    if !lin.azimuth_observable {
+        nu[2] = T::zero();
+        r[2] = T::one();
+    }
+    let gpg = lin.jacobian * p * lin.jacobian.transpose();
+    let limit = T::default_epsilon() * T::lit(GAIN_LIMIT_EPS);
+    for i in 0..4 {
+        r[i] = r[i].max(limit * gpg[(i, i)]);
+    }
+    let s = gpg + Matrix4::from_diagonal(r);
+    Ok(Innovation { lin, nu, s })
+}
+
+/// NIS nu^T S^{-1} nu.
+pub(super) fn nis_of<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Error> {
+    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+        what: "innovation covariance",
+    })?;
+    Ok(nu.dot(&c.solve(nu)))
+}
+
+/// The log-likelihood of the innovation up to a constant, -(nu^T S^{-1} nu + ln det S) / 2,
+/// with ln det S = 2 sum_i ln L_ii from the Cholesky factor S = L L^T.
+pub(super) fn log_likelihood<T: Real>(inn: &Innovation<T>) -> Result<T, Error> {
+    let c = inn.s.cholesky().ok_or(Error::NotPositiveDefinite {
+        what: "innovation covariance",
+    })?;
+    let l = c.l_dirty();
+    let mut ln_det = T::zero();
+    for i in 0..4 {
+        ln_det += l[(i, i)].ln();
+    }
+    ln_det *= T::lit(2.0);
+    Ok(-(inn.nu.dot(&c.solve(&inn.nu)) + ln_det) * T::lit(0.5))
+}
+
+/// K = P G^T S^{-1} (eq. KalmanGain).
+fn gain<T: Real>(p: &Matrix6<T>, g: &Matrix4x6<T>, s: &Matrix4<T>) -> Result<Matrix6x4<T>, Error> {
+    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+        what: "innovation covariance",
+    })?;
+    // K^T = S^{-1} G P
+    Ok(c.solve(&(g * p)).transpose())
+}
+
+/// The iterated EKF update of `prior` with measurement `z` (eq. StateTracking, KalmanGain,
+/// CovPosteriorMSE), `iterations` Gauss-Newton steps on g_n (1 = the plain EKF):
+/// x_{i+1} = x\[n|n-1\] + K_i (z - g(x_i) - G_i (x\[n|n-1\] - x_i)), K_i at G_i = dg/dx(x_i); the
+/// covariance in Joseph form C = (I - K G) C\[n|n-1\] (I - K G)^T + K Q_beta K^T, symmetrised.
+/// `first` is the innovation at the prior (computed by the caller, which gates on it); `r` the
+/// noise diagonal, floored by [`innovation`].
+pub(super) fn iterated_update<T: Real>(
+    config: &TrackerConfig<T>,
+    prior: &Gaussian<T>,
+    z: &Measurement<T>,
+    own: &OwnState<T>,
+    first: Innovation<T>,
+    r: &mut Vector4<T>,
+) -> Result<Gaussian<T>, Error> {
+    let mut inn = first;
+    let mut x = prior.x;
+    let mut k = Matrix6x4::zeros();
+    for it in 0..config.iterations {
+        if it > 0 {
+            inn = innovation(config.azimuth, z, &x, &prior.p, own, r)?;
+            // Gauss-Newton: nu_i = z - g(x_i) - G_i (x_pred - x_i)
+            inn.nu -= inn.lin.jacobian * (prior.x - x);
+        }
+        k = gain(&prior.p, &inn.lin.jacobian, &inn.s)?;
+        x = prior.x + k * inn.nu;
+    }
+    let i_kg = Matrix6::identity() - k * inn.lin.jacobian;
+    let p = i_kg * prior.p * i_kg.transpose() + k * Matrix4::from_diagonal(r) * k.transpose();
+    Ok(Gaussian {
+        x,
+        p: (p + p.transpose()) * T::lit(0.5),
+    })
+}
+
+/// The E-UAV position the measurement `z` implies, clamped to the prediction (range within
+/// +-50 %, sines within [-1, 1]); the azimuth is the predicted one under the printed model.
+pub(super) fn measured_position<T: Real>(
+    z: &Measurement<T>,
+    x_pred: &TargetState<T>,
+    own: &OwnState<T>,
+    model: AzimuthModel,
+) -> Vector3<T> {
+    let dq = position(x_pred) - own.q;
+    let r_pred = dq.norm();
+    let half = T::lit(0.5);
+    let r = z[0].max(r_pred * half).min(r_pred * T::lit(1.5));
+    let sin_phi = z[3].max(-T::one()).min(T::one());
+    let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).sqrt();
+    let theta = match model {
+        AzimuthModel::Full => z[2],
+        AzimuthModel::PrintedSine => dq.x.atan2(dq.y),
+    };
+    let (s, c) = theta.sin_cos();
+    own.q + Vector3::new(r * cos_phi * s, r * cos_phi * c, r * sin_phi)
+}

@@ -1,0 +1,563 @@
+//! E-UAV tracking by an extended Kalman filter, on the constant-velocity model or an
+//! interacting multiple model matched to the E-UAV's waypoint flight ([`TrackerModel`]).
+//!
+//! * State evolution (eq. StateEvolution): alpha_e\[n\] = F alpha_e\[n-1\] + v, F = [[I, delta I], [0, I]],
+//!   v ~ N(0, Q_alpha); delta = [`Params::slot_s`], given to [`Tracker::new`].
+//! * Prediction (eq. StatePrediction, CovarianceMatrixPrediction): alpha\[n|n-1\] = F alpha\[n-1\],
+//!   C\[n|n-1\] = F C\[n-1\] F^T + Q_alpha; L-step look-ahead alpha\[n+l|n-1\] = F^{l+1} alpha\[n-1\]
+//!   (eq. StatePredictionMulti-Step).
+//! * Update (eq. StateTracking, KalmanGain, CovPosteriorMSE), in Joseph form
+//!   C = (I - K G) C\[n|n-1\] (I - K G)^T + K Q_beta K^T, symmetrised; optionally iterated
+//!   (Gauss-Newton on g_n), which helps when a lagging prediction sits far from the truth
+//!   (`ekf`).
+//! * Information form (eq. CovPosteriorMSEInverse): C^{-1}\[n\] = C^{-1}\[n|n-1\] + G^T Q^{-1} G with
+//!   Q^{-1} = kappa(d) |a^H w_e|^2 D, affine in the AN beam gain ([`PosteriorInformation`]).
+//! * **IMM** ([`TrackerModel::Imm`], `model`): two such filters (quiet, velocity jump) mixed per
+//!   slot; [`Tracker::predicted`], [`Tracker::predicted_covariance`], [`Tracker::estimate`],
+//!   [`Tracker::covariance`] and [`Tracker::information`] are the moment-matched combination, so
+//!   every client (navigation, bound, allocation) sees one Gaussian whose covariance includes
+//!   the jump mode's share.
+//!
+//! **Measurement noise** is evaluated at the *predicted* geometry and the *planned* AN beam
+//! (DESIGN §3: the paper's "estimated from the new measurement" let garbage measurements claim
+//! tiny variances). [`NoiseGeometry::MeasuredClamped`] keeps the paper's reading as an option,
+//! with the measured range clamped to within 50 % of the prediction.
+//!
+//! **Outliers and track loss.** An optional chi-square gate on the normalised innovation squared
+//! (NIS, 4 degrees of freedom, at the combined prediction) rejects gross outliers. A rejection
+//! must never become a permanent track loss (a prototype's hard gate rejected every measurement
+//! after the E-UAV's first turn): on a rejection the predicted covariance (of every mode) is
+//! inflated by [`TrackerConfig::inflation`] and kept, so the next gate is wider; after
+//! [`TrackerConfig::max_rejections`] consecutive rejections the measurement is accepted anyway
+//! (with the inflated covariance). A missed echo or an echo without signal (SNR = 0, e.g. zero
+//! AN power) is a predict-only slot, never an error. A track whose predicted position variance
+//! exceeds [`TrackerConfig::lost_position_trace`] counts as lost and is re-initialised from the
+//! next confident measurement (`Tracker::reinitialize` documents the policy).
+//!
+//! Cost per slot: the IMM runs the update twice (one per mode, the same Gauss-Newton
+//! iterations) plus the gate's innovation and the mixing; `isnc firmware-report` measures it.
+
+mod config;
+mod ekf;
+mod model;
+#[cfg(test)]
+mod tests;
+
+pub use config::{ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel, CHI2_4DOF_1E6};
+pub use ekf::GAIN_LIMIT_EPS;
+
+use crate::array::Steering;
+use crate::params::Params;
+use crate::sensing::{self, AzimuthModel};
+use crate::state::{position, OwnState, TargetState};
+use crate::{finite, Error, Real};
+use model::Gaussian;
+use nalgebra::{Matrix4, Matrix6, Vector4, Vector6};
+
+/// A measurement beta_e\[n\] in internal units (see [`crate::sensing`]): [r, r_dot, azimuth, sin(phi)].
+pub type Measurement<T> = Vector4<T>;
+
+/// What the update did with the slot's echo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UpdateKind {
+    /// No echo was detected: predict-only slot.
+    Missed,
+    /// The echo had no signal (planned SNR not positive): predict-only slot.
+    NoSignal,
+    /// The measurement was used.
+    Accepted,
+    /// Used after the gate had rejected it [`TrackerConfig::max_rejections`] times in a row.
+    Readmitted,
+    /// Rejected by the gate: predict-only slot with the covariance inflated.
+    Rejected,
+    /// The track was lost (predicted position variance above
+    /// [`TrackerConfig::lost_position_trace`]) and this confident measurement re-initialised it.
+    Reinitialized,
+}
+
+/// Report of one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateReport<T> {
+    /// What happened.
+    pub kind: UpdateKind,
+    /// Normalised innovation squared nu^T S^{-1} nu at the (combined) prediction (0 without a
+    /// measurement).
+    pub nis: T,
+    /// The SNR the filter assumed for Q_beta (0 without a measurement).
+    pub snr: T,
+}
+
+/// The posterior information as a function of the AN beam gain g = |a^H w_e|^2 (eq.
+/// CovPosteriorMSEInverse): C^{-1}\[n\](g) = C^{-1}\[n|n-1\] + g `per_gain`. What the allocation
+/// needs. The prior is kept as the covariance C\[n|n-1\] itself: its inverse is ~1e8 times
+/// smaller than `per_gain` at the paper's SNR, and inverting it twice loses `f32` precision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PosteriorInformation<T> {
+    /// C\[n|n-1\], the predicted covariance (under the IMM the combined one).
+    pub prior_covariance: Matrix6<T>,
+    /// kappa(d) G^T D G: information per unit of beam gain (W).
+    pub per_gain: Matrix6<T>,
+}
+
+impl<T: Real> PosteriorInformation<T> {
+    /// The prior information C^{-1}\[n|n-1\].
+    pub fn prior_information(&self) -> Result<Matrix6<T>, Error> {
+        self.prior_covariance
+            .cholesky()
+            .map(|c| c.inverse())
+            .ok_or(Error::NotPositiveDefinite {
+                what: "predicted covariance",
+            })
+    }
+
+    /// Posterior covariance C\[n\] = (C0^{-1} + g J1)^{-1} = (I + g C0 J1)^{-1} C0 for beam gain
+    /// `gain` (W), C0 = C\[n|n-1\], J1 = `per_gain` (no inverse of C0 needed).
+    pub fn covariance(&self, gain: T) -> Result<Matrix6<T>, Error> {
+        let c0 = self.prior_covariance;
+        let m = Matrix6::identity() + c0 * self.per_gain * gain;
+        let c = m.lu().solve(&c0).ok_or(Error::NotPositiveDefinite {
+            what: "posterior information",
+        })?;
+        Ok((c + c.transpose()) * T::lit(0.5))
+    }
+
+    /// Tracking MSE Tr C\[n\] for beam gain `gain`.
+    pub fn mse(&self, gain: T) -> Result<T, Error> {
+        Ok(self.covariance(gain)?.trace())
+    }
+}
+
+/// The IMM's per-mode state (unused under the constant-velocity model).
+#[derive(Debug, Clone, Copy)]
+struct Modes<T: Real> {
+    /// Mode posteriors of slot n (after the update).
+    post: [Gaussian<T>; 2],
+    /// Mode predictions of slot n.
+    pred: [Gaussian<T>; 2],
+    /// Posterior mode probabilities mu_j\[n\].
+    mu: [T; 2],
+    /// Predicted mode probabilities c_j.
+    mu_pred: [T; 2],
+    /// The jump mode's process noise Q_1.
+    q_jump: Matrix6<T>,
+}
+
+/// The EKF tracker of the E-UAV. Per slot: [`Tracker::predict`], plan, then [`Tracker::update`].
+#[derive(Debug, Clone, Copy)]
+pub struct Tracker<T: Real> {
+    config: TrackerConfig<T>,
+    slot_s: T,
+    f: Matrix6<T>,
+    x: Vector6<T>,
+    p: Matrix6<T>,
+    x_pred: Vector6<T>,
+    p_pred: Matrix6<T>,
+    rejections: u32,
+    modes: Modes<T>,
+}
+
+/// Velocity variance (m^2/s^2) of a re-initialised track: sd 10 m/s per axis, the scale of a
+/// small UAV's cruise speed (the echo measures only the line-of-sight component).
+pub const REINIT_VELOCITY_VAR: f64 = 100.0;
+
+/// Largest |state component| (m, m/s) the tracker accepts: beyond it the track is meaningless and
+/// the covariance would overflow `f32` within a few predictions.
+pub const MAX_STATE: f64 = 1e9;
+/// Largest covariance entry the tracker accepts.
+pub const MAX_COVARIANCE: f64 = 1e18;
+
+fn check_state<T: Real>(x: &Vector6<T>, what: &'static str) -> Result<(), Error> {
+    for v in x.iter() {
+        finite(*v, what)?;
+        if v.abs() > T::lit(MAX_STATE) {
+            return Err(Error::OutOfRange { what });
+        }
+    }
+    Ok(())
+}
+
+fn check_covariance<T: Real>(p: &Matrix6<T>, what: &'static str) -> Result<(), Error> {
+    // Over the column-major slices: nalgebra's matrix iterators (`iter`, `max`) cost ~200
+    // instructions per element on the Cortex-M4F, a slice ~9 (`isnc firmware-report`).
+    let elems = p.as_slice();
+    if elems.iter().any(|x| !x.is_finite()) {
+        return Err(Error::NonFinite { what });
+    }
+    if elems.iter().any(|x| x.abs() > T::lit(MAX_COVARIANCE)) {
+        return Err(Error::OutOfRange { what });
+    }
+    let pt = p.transpose();
+    let mut asym = T::zero();
+    let mut scale = T::zero();
+    for (a, b) in elems.iter().zip(pt.as_slice()) {
+        asym = asym.max((*a - *b).abs());
+        scale = scale.max(a.abs());
+    }
+    if asym > T::lit(1e-6) * scale {
+        return Err(Error::NotPositiveDefinite { what });
+    }
+    p.cholesky()
+        .map(|_| ())
+        .ok_or(Error::NotPositiveDefinite { what })
+}
+
+impl<T: Real> Tracker<T> {
+    /// A tracker with slot duration `slot_s` = delta ([`Params::slot_s`], s), initial estimate
+    /// `x0` and covariance `p0` (symmetric positive definite). Under the IMM both modes start
+    /// at (x0, p0) with the chain's stationary probabilities ([`ImmConfig::stationary_jump`]).
+    pub fn new(
+        config: TrackerConfig<T>,
+        slot_s: T,
+        x0: TargetState<T>,
+        p0: Matrix6<T>,
+    ) -> Result<Self, Error> {
+        config.validate()?;
+        if !(slot_s.is_finite() && slot_s > T::zero()) {
+            return Err(Error::InvalidParameter {
+                field: "slot_s",
+                reason: "must be positive and finite",
+            });
+        }
+        check_state(&x0, "initial state")?;
+        check_covariance(&p0, "initial covariance")?;
+        let g = Gaussian { x: x0, p: p0 };
+        let (mu, q_jump) = match &config.model {
+            TrackerModel::ConstantVelocity => ([T::one(), T::zero()], Matrix6::zeros()),
+            TrackerModel::Imm(c) => {
+                let m1 = c.stationary_jump();
+                ([T::one() - m1, m1], model::jump_noise(c, slot_s))
+            }
+        };
+        Ok(Self {
+            config,
+            slot_s,
+            f: model::transition(slot_s),
+            x: x0,
+            p: p0,
+            x_pred: x0,
+            p_pred: p0,
+            rejections: 0,
+            modes: Modes {
+                post: [g; 2],
+                pred: [g; 2],
+                mu,
+                mu_pred: mu,
+                q_jump,
+            },
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrackerConfig<T> {
+        &self.config
+    }
+
+    /// The slot duration delta (s).
+    pub fn slot_s(&self) -> T {
+        self.slot_s
+    }
+
+    /// Posterior estimate alpha_e\[n\] (after the last update).
+    pub fn estimate(&self) -> &TargetState<T> {
+        &self.x
+    }
+
+    /// Posterior covariance C_e\[n\].
+    pub fn covariance(&self) -> &Matrix6<T> {
+        &self.p
+    }
+
+    /// Prediction alpha_e\[n|n-1\] of the current slot (valid after [`Tracker::predict`]).
+    pub fn predicted(&self) -> &TargetState<T> {
+        &self.x_pred
+    }
+
+    /// Prediction covariance C_e\[n|n-1\].
+    pub fn predicted_covariance(&self) -> &Matrix6<T> {
+        &self.p_pred
+    }
+
+    /// Posterior mode probabilities [quiet, jump] (the constant-velocity model: [1, 0]).
+    pub fn mode_probabilities(&self) -> [T; 2] {
+        self.modes.mu
+    }
+
+    /// Consecutive gate rejections so far.
+    pub fn rejections(&self) -> u32 {
+        self.rejections
+    }
+
+    /// Starts slot n: eq. StatePrediction and CovarianceMatrixPrediction from the posterior of
+    /// n-1 (under the IMM: mixing, per-mode prediction and combination, `model`).
+    pub fn predict(&mut self) {
+        match &self.config.model {
+            TrackerModel::ConstantVelocity => {
+                self.x_pred = self.f * self.x;
+                self.p_pred = self.f * self.p * self.f.transpose()
+                    + Matrix6::from_diagonal(&self.config.process_noise);
+                self.p_pred = (self.p_pred + self.p_pred.transpose()) * T::lit(0.5);
+            }
+            TrackerModel::Imm(c) => {
+                let m = &mut self.modes;
+                let (mu_pred, pred) = model::imm_predict(c, &self.f, &m.q_jump, &m.mu, &m.post);
+                m.mu_pred = mu_pred;
+                m.pred = pred;
+                let g = model::combine(&mu_pred, &pred);
+                self.x_pred = g.x;
+                self.p_pred = g.p;
+            }
+        }
+    }
+
+    /// alpha_e\[n+l|n-1\] = F^{l+1} alpha_e\[n-1\] (eq. StatePredictionMulti-Step): the
+    /// constant-velocity extrapolation l slots past the current prediction (under the IMM of
+    /// the combined posterior: both modes extrapolate with the same F).
+    pub fn predict_ahead(&self, l: usize) -> TargetState<T> {
+        let steps = T::lit((l + 1) as f64) * self.slot_s;
+        let mut x = self.x;
+        for i in 0..3 {
+            x[i] += steps * self.x[i + 3];
+        }
+        x
+    }
+
+    /// The posterior information of slot n as a function of the AN beam gain, linearised at the
+    /// prediction, for own state `own` (eq. CovPosteriorMSEInverse); the prior is the
+    /// (combined) C\[n|n-1\].
+    pub fn information(
+        &self,
+        params: &Params<T>,
+        own: &OwnState<T>,
+    ) -> Result<PosteriorInformation<T>, Error> {
+        let lin = sensing::linearize(self.config.azimuth, &self.x_pred, own)?;
+        let mut d = sensing::information_weights(params, self.config.azimuth, &self.x_pred, own)?;
+        if !lin.azimuth_observable {
+            d[2] = T::zero();
+        }
+        let kappa = sensing::snr_coefficient(params, (position(&self.x_pred) - own.q).norm());
+        let gt_d = lin.jacobian.transpose() * Matrix4::from_diagonal(&d);
+        let per_gain = gt_d * lin.jacobian * kappa;
+        Ok(PosteriorInformation {
+            prior_covariance: self.p_pred,
+            per_gain,
+        })
+    }
+
+    /// Sets the posterior to the prediction (a predict-only slot).
+    fn hold_prediction(&mut self) {
+        self.x = self.x_pred;
+        self.p = self.p_pred;
+        if self.is_imm() {
+            self.modes.post = self.modes.pred;
+            self.modes.mu = self.modes.mu_pred;
+        }
+    }
+
+    fn is_imm(&self) -> bool {
+        matches!(self.config.model, TrackerModel::Imm(_))
+    }
+
+    /// Ends slot n: the EKF update with the echo `z` (None = missed), taken from own state `own`
+    /// with the AN beam `w_e` actually planned. Without a usable echo the posterior is the
+    /// prediction. On error the tracker is left at the prediction (a predict-only slot).
+    pub fn update(
+        &mut self,
+        params: &Params<T>,
+        z: Option<&Measurement<T>>,
+        own: &OwnState<T>,
+        w_e: &Steering<T>,
+    ) -> Result<UpdateReport<T>, Error> {
+        self.hold_prediction();
+        let Some(z) = z else {
+            return Ok(UpdateReport {
+                kind: UpdateKind::Missed,
+                nis: T::zero(),
+                snr: T::zero(),
+            });
+        };
+        for i in 0..4 {
+            finite(z[i], "measurement")?;
+        }
+        if let Some(limit) = self.config.lost_position_trace {
+            let trace = self.p_pred[(0, 0)] + self.p_pred[(1, 1)] + self.p_pred[(2, 2)];
+            if trace > limit {
+                if let Some(report) = self.reinitialize(params, z, own, w_e)? {
+                    return Ok(report);
+                }
+            }
+        }
+        let q_pred = position(&self.x_pred);
+        let q_noise = match self.config.noise_geometry {
+            NoiseGeometry::Predicted => q_pred,
+            NoiseGeometry::MeasuredClamped => {
+                ekf::measured_position(z, &self.x_pred, own, self.config.azimuth)
+            }
+        };
+        let snr = sensing::mf_snr(params, &own.q, &q_noise, w_e)?;
+        if !snr.is_finite() || snr <= T::zero() {
+            return Ok(UpdateReport {
+                kind: UpdateKind::NoSignal,
+                nis: T::zero(),
+                snr: T::zero(),
+            });
+        }
+        let mut noise_state = self.x_pred;
+        noise_state.fixed_rows_mut::<3>(0).copy_from(&q_noise);
+        // Q_beta: c_i / SNR (floored in `innovation` at the arithmetic's precision).
+        let r0 = sensing::unit_snr_variances(params, self.config.azimuth, &noise_state, own)? / snr;
+        let mut r = r0;
+
+        let az = self.config.azimuth;
+        let mut p_pred = self.p_pred;
+        let mut factor = T::one();
+        let mut kind = UpdateKind::Accepted;
+        let mut inn = ekf::innovation(az, z, &self.x_pred, &p_pred, own, &mut r)?;
+        let mut nis = ekf::nis_of(&inn.s, &inn.nu)?;
+        if let Some(gate) = self.config.gate {
+            if nis > gate {
+                // Inflate, but not past the track-loss level: a lost track gains nothing from a
+                // wider gate, and repeated cycles would grow the covariance geometrically.
+                let trace = p_pred[(0, 0)] + p_pred[(1, 1)] + p_pred[(2, 2)];
+                let cap = self
+                    .config
+                    .lost_position_trace
+                    .unwrap_or(T::lit(MAX_COVARIANCE));
+                factor = self.config.inflation.min((cap / trace).max(T::one()));
+                p_pred *= factor;
+                inn = ekf::innovation(az, z, &self.x_pred, &p_pred, own, &mut r)?;
+                nis = ekf::nis_of(&inn.s, &inn.nu)?;
+                if nis > gate {
+                    self.rejections += 1;
+                    if self.rejections <= self.config.max_rejections {
+                        self.p_pred = p_pred;
+                        self.p = p_pred;
+                        if self.is_imm() {
+                            let m = &mut self.modes;
+                            for (post, pred) in m.post.iter_mut().zip(&mut m.pred) {
+                                pred.p *= factor;
+                                post.p = pred.p;
+                            }
+                        }
+                        return Ok(UpdateReport {
+                            kind: UpdateKind::Rejected,
+                            nis,
+                            snr,
+                        });
+                    }
+                    kind = UpdateKind::Readmitted;
+                }
+            }
+        }
+        self.rejections = 0;
+
+        let post = match &self.config.model {
+            TrackerModel::ConstantVelocity => {
+                let prior = Gaussian {
+                    x: self.x_pred,
+                    p: p_pred,
+                };
+                ekf::iterated_update(&self.config, &prior, z, own, inn, &mut r)?
+            }
+            TrackerModel::Imm(_) => self.update_modes(z, own, factor, &r0)?,
+        };
+        check_state(&post.x, "posterior state")?;
+        check_covariance(&post.p, "posterior covariance")?;
+        self.x = post.x;
+        self.p = post.p;
+        Ok(UpdateReport { kind, nis, snr })
+    }
+
+    /// The IMM's update: each mode's iterated EKF from its own prediction (covariance scaled by
+    /// the gate's `factor`), the mode probabilities from each mode's innovation likelihood at
+    /// its prediction, and the moment-matched combination. Leaves the tracker's modes untouched
+    /// on error.
+    fn update_modes(
+        &mut self,
+        z: &Measurement<T>,
+        own: &OwnState<T>,
+        factor: T,
+        r0: &Vector4<T>,
+    ) -> Result<Gaussian<T>, Error> {
+        let az = self.config.azimuth;
+        let mut post = self.modes.pred;
+        let mut ell = [T::zero(); 2];
+        for j in 0..2 {
+            let mut prior = self.modes.pred[j];
+            prior.p *= factor;
+            let mut r = *r0;
+            let inn = ekf::innovation(az, z, &prior.x, &prior.p, own, &mut r)?;
+            ell[j] = finite(ekf::log_likelihood(&inn)?, "mode likelihood")?;
+            post[j] = ekf::iterated_update(&self.config, &prior, z, own, inn, &mut r)?;
+        }
+        let mu = model::mode_probabilities(&self.modes.mu_pred, &ell);
+        let combined = model::combine(&mu, &post);
+        self.modes.post = post;
+        self.modes.mu = mu;
+        Ok(combined)
+    }
+
+    /// Track re-initialisation (documented policy): when the track is lost, a measurement whose
+    /// SNR at its own geometry (measured range and angles, the transmitted beam) reaches
+    /// [`TrackerConfig::reinit_snr`] restarts the filter at the measured position, with the
+    /// velocity v_b + r_dot u along the line of sight (u the measured direction), position
+    /// variance sigma_r^2 + r^2 (c_theta + c_phi) / SNR per axis and velocity variance
+    /// [`REINIT_VELOCITY_VAR`]; under the IMM both modes restart there with the stationary
+    /// mode probabilities. Under the printed sin(theta) model the front/back sign is taken
+    /// from the prediction. Returns `None` (no re-initialisation) for a weak measurement.
+    fn reinitialize(
+        &mut self,
+        params: &Params<T>,
+        z: &Measurement<T>,
+        own: &OwnState<T>,
+        w_e: &Steering<T>,
+    ) -> Result<Option<UpdateReport<T>>, Error> {
+        let r = z[0];
+        if r <= T::lit(crate::array::MIN_DISTANCE_M) {
+            return Ok(None);
+        }
+        let sin_phi = z[3].max(-T::one()).min(T::one());
+        let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).sqrt();
+        let theta = match self.config.azimuth {
+            AzimuthModel::Full => z[2],
+            AzimuthModel::PrintedSine => {
+                let s = z[2].max(-T::one()).min(T::one());
+                let c = (T::one() - s * s).max(T::zero()).sqrt();
+                let front = (position(&self.x_pred) - own.q).y >= T::zero();
+                s.atan2(if front { c } else { -c })
+            }
+        };
+        let (st, ct) = theta.sin_cos();
+        let u = nalgebra::Vector3::new(cos_phi * st, cos_phi * ct, sin_phi);
+        let q = own.q + u * r;
+        let snr = sensing::mf_snr(params, &own.q, &q, w_e)?;
+        if !snr.is_finite() || snr < self.config.reinit_snr {
+            return Ok(None);
+        }
+        let mut x = Vector6::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&q);
+        x.fixed_rows_mut::<3>(3).copy_from(&(own.v + u * z[1]));
+        let mut state = x;
+        state.fixed_rows_mut::<3>(3).copy_from(&own.v);
+        let v = sensing::unit_snr_variances(params, self.config.azimuth, &state, own)? / snr;
+        let pos_var = v[0] + r * r * (params.c_theta + params.c_phi) / snr;
+        let vel_var = T::lit(REINIT_VELOCITY_VAR);
+        let p = Matrix6::from_diagonal(&Vector6::new(
+            pos_var, pos_var, pos_var, vel_var, vel_var, vel_var,
+        ));
+        check_state(&x, "re-initialised state")?;
+        check_covariance(&p, "re-initialised covariance")?;
+        self.x = x;
+        self.p = p;
+        self.modes.post = [Gaussian { x, p }; 2];
+        if let TrackerModel::Imm(c) = &self.config.model {
+            let m1 = c.stationary_jump();
+            self.modes.mu = [T::one() - m1, m1];
+        }
+        self.rejections = 0;
+        Ok(Some(UpdateReport {
+            kind: UpdateKind::Reinitialized,
+            nis: T::zero(),
+            snr,
+        }))
+    }
+}

@@ -1,0 +1,224 @@
+//! Unit tests of the tracker.
+use super::*;
+use crate::array::steering;
+use nalgebra::{Complex, Vector3};
+
+fn setup() -> (Params<f64>, Tracker<f64>, OwnState<f64>) {
+    let params = Params::<f64>::table_i();
+    let x0 = Vector6::new(100.0, 120.0, 50.0, 5.0, 0.0, 0.0);
+    let p0 = Matrix6::from_diagonal(&Vector6::new(25.0, 25.0, 25.0, 1.0, 1.0, 1.0));
+    let t = Tracker::new(TrackerConfig::paper(), 1.0, x0, p0).unwrap();
+    let own = OwnState {
+        q: Vector3::new(150.0, 150.0, 75.0),
+        v: Vector3::zeros(),
+    };
+    (params, t, own)
+}
+
+fn beam_at(t: &Tracker<f64>, own: &OwnState<f64>) -> Steering<f64> {
+    steering(&(position(t.predicted()) - own.q)).unwrap() * Complex::new(0.25, 0.0)
+}
+
+#[test]
+fn predict_follows_the_constant_velocity_model() {
+    let (_, mut t, _) = setup();
+    t.predict();
+    assert!((t.predicted()[0] - 105.0).abs() < 1e-12);
+    // C[n|n-1] = F C F^T + Q: var_x = 25 + 1 + 0.1, cov(x, vx) = 1
+    assert!((t.predicted_covariance()[(0, 0)] - 26.1).abs() < 1e-12);
+    assert!((t.predicted_covariance()[(0, 3)] - 1.0).abs() < 1e-12);
+    assert!((t.predict_ahead(2)[0] - 115.0).abs() < 1e-12);
+}
+
+#[test]
+fn missed_and_silent_echoes_are_predict_only() {
+    let (params, mut t, own) = setup();
+    t.predict();
+    let r = t.update(&params, None, &own, &beam_at(&t, &own)).unwrap();
+    assert_eq!(r.kind, UpdateKind::Missed);
+    assert_eq!(t.estimate(), t.predicted());
+    t.predict();
+    let z = crate::sensing::measure(AzimuthModel::Full, t.predicted(), &own).unwrap();
+    let r = t
+        .update(&params, Some(&z), &own, &Steering::zeros())
+        .unwrap();
+    assert_eq!(r.kind, UpdateKind::NoSignal);
+    assert_eq!(t.covariance(), t.predicted_covariance());
+}
+
+#[test]
+fn a_good_echo_shrinks_the_covariance() {
+    let (params, t, own) = setup();
+    // The plain EKF: the information form linearises at the prediction, as it does.
+    let mut cfg = *t.config();
+    cfg.iterations = 1;
+    let mut t = Tracker::new(cfg, 1.0, *t.estimate(), *t.covariance()).unwrap();
+    t.predict();
+    let truth = t.predicted() + Vector6::new(1.0, -1.0, 0.5, 0.0, 0.0, 0.0);
+    let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+    let r = t
+        .update(&params, Some(&z), &own, &beam_at(&t, &own))
+        .unwrap();
+    assert_eq!(r.kind, UpdateKind::Accepted);
+    assert!(t.covariance().trace() < 0.5 * t.predicted_covariance().trace());
+    assert!((position(t.estimate()) - position(&truth)).norm() < 0.1);
+    // The information form gives the same posterior covariance (eq. CovPosteriorMSEInverse).
+    let info = t.information(&params, &own).unwrap();
+    let gain =
+        crate::array::beam_gain(&(position(t.predicted()) - own.q), &beam_at(&t, &own)).unwrap();
+    let c = info.covariance(gain).unwrap();
+    let rel = (c - t.covariance()).abs().max() / t.covariance().abs().max();
+    assert!(rel < 1e-6, "information form differs by {rel}");
+}
+
+#[test]
+fn gate_rejects_an_outlier_and_readmits_a_manoeuvre() {
+    let (params, mut t, own) = setup();
+    // Converge first.
+    let mut truth = *t.estimate();
+    for _ in 0..5 {
+        t.predict();
+        truth = t.predicted() + Vector6::new(0.3, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+        t.update(&params, Some(&z), &own, &beam_at(&t, &own))
+            .unwrap();
+    }
+    // The target jumps 40 m: rejected, then re-admitted within max_rejections + 1 slots.
+    let mut kinds = [UpdateKind::Missed; 5];
+    for k in kinds.iter_mut() {
+        t.predict();
+        let jumped = truth + Vector6::new(40.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let z = crate::sensing::measure(AzimuthModel::Full, &jumped, &own).unwrap();
+        *k = t
+            .update(&params, Some(&z), &own, &beam_at(&t, &own))
+            .unwrap()
+            .kind;
+        truth[0] += truth[3];
+    }
+    assert_eq!(kinds[0], UpdateKind::Rejected);
+    assert!(
+        kinds
+            .iter()
+            .any(|k| matches!(k, UpdateKind::Accepted | UpdateKind::Readmitted)),
+        "{kinds:?}"
+    );
+    assert!((t.estimate()[0] - (truth[0] - truth[3] + 40.0)).abs() < 5.0);
+}
+
+#[test]
+fn a_lost_track_restarts_from_a_confident_echo() {
+    let (params, _, own) = setup();
+    let truth = Vector6::new(100.0, 120.0, 50.0, 5.0, 0.0, 0.0);
+    // An estimate 200 m off with a huge covariance: lost.
+    let p0 = Matrix6::from_diagonal(&Vector6::new(1e4, 1e4, 1e4, 10.0, 10.0, 10.0));
+    let mut t = Tracker::new(
+        TrackerConfig::paper(),
+        1.0,
+        truth + Vector6::new(200.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        p0,
+    )
+    .unwrap();
+    t.predict();
+    let moved = Vector6::new(105.0, 120.0, 50.0, 5.0, 0.0, 0.0); // the truth one slot on
+    let z = crate::sensing::measure(AzimuthModel::Full, &moved, &own).unwrap();
+    // The beam points at the truth (e.g. a search pattern found it): confident echo.
+    let w = steering(&(position(&moved) - own.q)).unwrap() * Complex::new(0.25, 0.0);
+    let r = t.update(&params, Some(&z), &own, &w).unwrap();
+    assert_eq!(r.kind, UpdateKind::Reinitialized);
+    assert!((position(t.estimate()) - position(&moved)).norm() < 1e-6);
+    // Angular precision sets the position variance: r^2 (c_theta + c_phi) / SNR ~ 5 m^2 here.
+    assert!(t.covariance()[(0, 0)] < 10.0 && t.covariance()[(3, 3)] == REINIT_VELOCITY_VAR);
+    // A weak echo (beam pointing away) does not restart a lost track.
+    let mut t2 = Tracker::new(TrackerConfig::paper(), 1.0, truth, p0 * 10.0).unwrap();
+    t2.predict();
+    let away = steering(&Vector3::new(-1.0, -1.0, 0.0)).unwrap() * Complex::new(1e-6, 0.0);
+    let r = t2.update(&params, Some(&z), &own, &away).unwrap();
+    assert_ne!(r.kind, UpdateKind::Reinitialized);
+}
+
+#[test]
+fn bad_inputs_are_typed_errors() {
+    let (params, mut t, own) = setup();
+    let mut bad = Matrix6::identity();
+    bad[(0, 0)] = -1.0;
+    assert!(matches!(
+        Tracker::new(TrackerConfig::paper(), 1.0, Vector6::zeros(), bad),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+    assert!(matches!(
+        Tracker::new(
+            TrackerConfig::paper(),
+            1.0,
+            Vector6::repeat(f64::NAN),
+            Matrix6::identity()
+        ),
+        Err(Error::NonFinite { .. })
+    ));
+    let mut cfg = TrackerConfig::paper();
+    cfg.inflation = 0.5;
+    assert!(matches!(
+        Tracker::new(cfg, 1.0, Vector6::zeros(), Matrix6::identity()),
+        Err(Error::InvalidParameter {
+            field: "inflation",
+            ..
+        })
+    ));
+    t.predict();
+    let z = Vector4::new(f64::NAN, 0.0, 0.0, 0.0);
+    assert!(matches!(
+        t.update(&params, Some(&z), &own, &beam_at(&t, &own)),
+        Err(Error::NonFinite { .. })
+    ));
+    // After an error the tracker holds the prediction.
+    assert_eq!(t.estimate(), t.predicted());
+}
+
+#[test]
+fn e_uav_straight_below_is_tracked_without_azimuth() {
+    let (params, _, _) = setup();
+    let x0 = Vector6::new(150.0, 150.0, 50.0, 0.0, 0.0, 0.0);
+    let p0 = Matrix6::from_diagonal(&Vector6::new(1.0, 1.0, 1.0, 0.1, 0.1, 0.1));
+    let mut t = Tracker::new(TrackerConfig::paper(), 1.0, x0, p0).unwrap();
+    let own = OwnState {
+        q: Vector3::new(150.0, 150.0, 90.0),
+        v: Vector3::zeros(),
+    };
+    t.predict();
+    let z = crate::sensing::measure(AzimuthModel::Full, &x0, &own).unwrap();
+    let r = t
+        .update(&params, Some(&z), &own, &beam_at(&t, &own))
+        .unwrap();
+    assert_eq!(r.kind, UpdateKind::Accepted);
+    assert!(t.covariance().iter().all(|x| x.is_finite()));
+    assert!(t.covariance()[(2, 2)] < 0.01, "range pins z");
+}
+
+#[test]
+fn f32_tracker_runs_the_same_update() {
+    let (params, mut t, own) = setup();
+    let mut t32 = Tracker::new(
+        TrackerConfig::<f64>::paper().cast::<f32>(),
+        1.0,
+        t.estimate().map(|x| x as f32),
+        t.covariance().map(|x| x as f32),
+    )
+    .unwrap();
+    let p32 = params.cast::<f32>();
+    let own32 = OwnState {
+        q: own.q.map(|x| x as f32),
+        v: own.v.map(|x| x as f32),
+    };
+    for k in 0..20 {
+        t.predict();
+        t32.predict();
+        let truth = t.predicted() + Vector6::new(0.2 * (k as f64).sin(), 0.1, 0.0, 0.0, 0.0, 0.0);
+        let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+        let w = beam_at(&t, &own);
+        t.update(&params, Some(&z), &own, &w).unwrap();
+        let w32 = w.map(|c| Complex::new(c.re as f32, c.im as f32));
+        t32.update(&p32, Some(&z.map(|x| x as f32)), &own32, &w32)
+            .unwrap();
+    }
+    let diff = (t.estimate() - t32.estimate().map(|x| x as f64)).norm() / t.estimate().norm();
+    assert!(diff < 1e-5, "f32 vs f64 relative difference {diff}");
+}
