@@ -9,8 +9,8 @@ use isnc_core::navigation::{NavConfig, Navigator};
 use isnc_core::params::Params;
 use isnc_core::state::OwnState;
 use isnc_core::Real;
-use isnc_host::commands::check_navigation::{sample, KINDS};
 use isnc_host::reference::navigation::NavProblem;
+use isnc_host::reference::navigation_check::{sample, KINDS};
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -76,7 +76,7 @@ fn bench_precision<T: Real>(c: &mut Criterion, name: &str) {
         }
     }
     // Worst case: flying at V_max along the x wall too close to it in y, destination far ahead
-    // in x: C3 is violated whatever a does (fallback) and C1 binds (both bisections run).
+    // in x: C3 is violated whatever a does (fallback) and C1 binds (both root searches run).
     let worst = NavProblem {
         params,
         own: OwnState {
@@ -87,6 +87,7 @@ fn bench_precision<T: Real>(c: &mut Criterion, name: &str) {
         eve: vec![Vector3::new(-1e3, -1e3, 75.0); 5],
         omega_c3: 10.0,
         omega_c4: 100.0,
+        c4: None,
     };
     let case = convert::<T>(&worst);
     let nav = Navigator::new(NavConfig::<T>::paper().with_look_ahead(5)).unwrap();

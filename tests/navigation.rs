@@ -5,8 +5,7 @@ use isnc_core::navigation::{NavConfig, NavMode, NavPlan, Navigator};
 use isnc_core::params::Params;
 use isnc_core::state::OwnState;
 use isnc_core::{Real, L_MAX};
-use isnc_host::commands::check::Precision;
-use isnc_host::commands::check_navigation::check;
+use isnc_host::reference::navigation_check::check;
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
@@ -164,8 +163,17 @@ proptest! {
 #[test]
 fn core_agrees_with_clarabel_f64() {
     let p = Params::<f64>::table_i();
-    let s = check(&p, 1000, 42, Precision::F64).unwrap();
-    assert!(s.passes(Precision::F64), "{}", s.line());
+    let s = check::<f64>(&p, 1000, 42).unwrap();
+    assert!(s.passes::<f64>(), "{}", s.line());
+    // L = 1: the core's choice is the best of Clarabel's six half-space problems.
+    assert!(s.l1_samples > 80 && s.l1_disagreements == 0, "{s:?}");
+    assert!(s.max_l1_obj_gap < 1e-6, "{}", s.line());
+    // The fallback's budget (strict search included: at most 7 (1 + 6 L) + 101).
+    assert!(
+        s.max_fallback_iterations <= 7 * (1 + 6 * 8) + 101,
+        "{}",
+        s.line()
+    );
     assert!(s.both_feasible > 200 && s.both_infeasible > 200, "{s:?}");
     assert!(s.max_penalized_obj_gap < 1e-6, "{}", s.line());
 }
@@ -173,8 +181,8 @@ fn core_agrees_with_clarabel_f64() {
 #[test]
 fn core_agrees_with_clarabel_f32() {
     let p = Params::<f64>::table_i();
-    let s = check(&p, 1000, 43, Precision::F32).unwrap();
-    assert!(s.passes(Precision::F32), "{}", s.line());
+    let s = check::<f32>(&p, 1000, 43).unwrap();
+    assert!(s.passes::<f32>(), "{}", s.line());
     assert!(s.max_penalized_obj_gap < 1e-3, "{}", s.line());
 }
 
@@ -186,8 +194,8 @@ fn core_agrees_with_clarabel_f32() {
 /// ~1e-8 relative tolerances). The misses below those levels are printed.
 #[test]
 fn feasibility_agrees_near_the_boundary() {
-    use isnc_host::commands::check_navigation::{sample, StateKind};
     use isnc_host::reference::navigation::NavProblem;
+    use isnc_host::reference::navigation_check::{sample, StateKind};
     use rand::SeedableRng;
     let p = Params::<f64>::table_i();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);

@@ -137,6 +137,7 @@ pub fn brake<T: Real>(params: &Params<T>, own: &OwnState<T>) -> NavPlan<T> {
             c3: T::zero(),
             c4: T::zero(),
         },
+        c4: [crate::navigation::HalfSpace::default(); crate::L_MAX],
         iterations: 0,
     }
 }

@@ -132,6 +132,7 @@ fn hold(own: &OwnState<f64>) -> NavPlan<f64> {
             c3: 0.0,
             c4: 0.0,
         },
+        c4: Default::default(),
         iterations: 0,
     }
 }

@@ -3,8 +3,11 @@
 //!
 //! * [`navigation`]: the strict and penalized navigation problems (eq. NavProblemFormulationII,
 //!   III) as SOCPs.
+//! * [`navigation_check`]: the engine of `isnc check navigation` (core vs reference on random
+//!   states).
 //! * [`sdp`]: the robust resource allocation SDP (eq. ProblemFormulationRAIII) over the
 //!   correlation-sorted schedules.
 
 pub mod navigation;
+pub mod navigation_check;
 pub mod sdp;

@@ -19,15 +19,20 @@
 //! projection, 1e-11 leaves 2.5e-5; at 1e-12 Clarabel stalled at reduced accuracy on one state
 //! (7e-3 m/s^2 off, with a worse objective than the core's).
 //!
-//! C4 is DESIGN §3's convex restriction of the printed (non-convex) constraint: per step the axis
-//! of the largest coasting separation |q_b - q_e\[n+l|n-1\]| (zero acceleration, first axis on
-//! ties) with its sign (+ for a zero separation), s (q_b\[n+l\] - q_e\[n+l|n-1\])_k >= d_min.
+//! C4 (printed: max_k |q_b,k - q_e,k| >= d_min, non-convex) is imposed as one half-space per
+//! step, s (q_b\[n+l\] - q_e\[n+l|n-1\])_k >= d_min: either given ([`NavProblem::c4`], e.g. the
+//! core's choice, to solve the same problem) or DESIGN §3's coasting rule: the axis of the
+//! largest coasting separation |q_b - q_e\[n+l|n-1\]| (zero acceleration, first axis on ties)
+//! with its sign (+ for a zero separation). For L = 1, where C4 is the union of its six
+//! half-spaces, [`NavProblem::solve_best_half_space`] solves all six strict problems and keeps
+//! the best: the exact strict problem.
 
 use crate::{Error, Result};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
+use isnc_core::navigation::HalfSpace;
 use isnc_core::params::Params;
 use isnc_core::state::OwnState;
 use nalgebra::Vector3;
@@ -53,6 +58,8 @@ pub struct NavProblem {
     pub omega_c3: f64,
     /// Penalty weight on C4 violations (per metre).
     pub omega_c4: f64,
+    /// C4's half-space per step (length L); `None`: the coasting rule (module docs).
+    pub c4: Option<Vec<HalfSpace>>,
 }
 
 /// Which constraint a linear row belongs to.
@@ -127,13 +134,18 @@ impl NavProblem {
                 });
             }
             let sep = coast - q_e;
-            let mut k = 0;
-            for i in 1..3 {
-                if sep[i].abs() > sep[k].abs() {
-                    k = i;
+            let (k, sign) = match self.c4.as_ref().and_then(|c| c.get(l)) {
+                Some(h) => (h.axis, if h.positive { 1.0 } else { -1.0 }),
+                None => {
+                    let mut k = 0;
+                    for i in 1..3 {
+                        if sep[i].abs() > sep[k].abs() {
+                            k = i;
+                        }
+                    }
+                    (k, if sep[k] >= 0.0 { 1.0 } else { -1.0 })
                 }
-            }
-            let sign = if sep[k] >= 0.0 { 1.0 } else { -1.0 };
+            };
             // sign (coast_k + cl a_k - q_e,k) >= d_min  <=>  -sign cl a_k <= sign sep_k - d_min
             let mut g = Vector3::zeros();
             g[k] = -sign * cl;
@@ -205,6 +217,26 @@ impl NavProblem {
             solver: "clarabel (penalized navigation)",
             message: "C1 and C2 do not intersect (speed above V_max)".into(),
         })
+    }
+
+    /// The strict problem under each of the six C4 half-spaces (every step the same one; for
+    /// L = 1 this is the exact strict problem, C4 being their union): the feasible solution with
+    /// the smallest distance and its half-space, `None` if all six are infeasible.
+    pub fn solve_best_half_space(&self) -> Result<Option<(HalfSpace, ReferencePlan)>> {
+        let mut best: Option<(HalfSpace, ReferencePlan)> = None;
+        for h in HalfSpace::ALL {
+            let mut pr = self.clone();
+            pr.c4 = Some(vec![h; self.eve.len()]);
+            if let Some(plan) = pr.solve_strict()? {
+                if best
+                    .as_ref()
+                    .is_none_or(|(_, b)| plan.objective < b.objective)
+                {
+                    best = Some((h, plan));
+                }
+            }
+        }
+        Ok(best)
     }
 
     /// The paper's rule: the strict problem if feasible, else the fallback.
@@ -391,6 +423,7 @@ mod tests {
             eve: vec![eve.into(); l],
             omega_c3: 10.0,
             omega_c4: 100.0,
+            c4: None,
         }
     }
 
@@ -425,5 +458,49 @@ mod tests {
         assert!(s.acceleration.amax() < 1e-6, "{:?}", s.acceleration);
         assert!((s.objective - 320.0).abs() < 1e-5);
         assert!(pr.feasibility_margin() > 0.0);
+    }
+
+    /// The core's C4 choice for L = 1 is the best of the six convex problems, each solved by
+    /// Clarabel, here better than the coasting choice.
+    #[test]
+    fn l1_choice_is_the_best_of_six_clarabel_problems() {
+        use isnc_core::navigation::{NavConfig, Navigator};
+        // I-UAV at rest at (250, 250, 75), E-UAV at (261, 241, 75), destination (270, 250, 75):
+        // a* = (40, 0, 0). Coasting choice -x (largest separation 11): x[n] <= 251, a_x <= 2,
+        // distance 19. Choice +y: y[n] >= 251, a_y >= 2, a_x = A_x = 4: distance sqrt(18^2 + 1).
+        let pr = problem(
+            [250.0, 250.0, 75.0],
+            [0.0, 0.0, 0.0],
+            [270.0, 250.0, 75.0],
+            [261.0, 241.0, 75.0],
+            1,
+        );
+        let coasting = pr.solve_strict().unwrap().unwrap();
+        assert!((coasting.objective - 19.0).abs() < 1e-5);
+        let (h, best) = pr.solve_best_half_space().unwrap().unwrap();
+        assert_eq!(
+            h,
+            HalfSpace {
+                axis: 1,
+                positive: true
+            }
+        );
+        assert!((best.objective - 325f64.sqrt()).abs() < 1e-5);
+        let nav = Navigator::new(NavConfig::<f64>::paper().with_look_ahead(1)).unwrap();
+        let plan = nav
+            .plan(
+                &pr.params,
+                &pr.own,
+                &pr.destination,
+                &[pr.eve[0]; isnc_core::L_MAX],
+            )
+            .unwrap();
+        assert!(plan.feasible);
+        assert_eq!(plan.c4[0], h);
+        assert!(
+            (plan.objective - best.objective).abs() < 1e-6,
+            "{plan:?} {best:?}"
+        );
+        assert!((plan.acceleration - best.acceleration).amax() < 1e-4);
     }
 }
