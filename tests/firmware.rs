@@ -24,11 +24,13 @@ use isnc_host::scenario::Scenario;
 /// Per-stage instruction budgets: measured maximum on the paper scenario's closed-loop ISNC run
 /// (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a regression
 /// guard. Measured max (Gram-domain zero forcing + masking allocator; steering phases by the f32
-/// Taylor sincos): predict 1559, navigate 7126, wiretap 688, bound 21676, allocate 379 368,
-/// update 17166. A new stage needs an entry here.
+/// Taylor sincos; C4's half-space chosen among six per step, at most 1 + 6 L projections):
+/// predict 1566, navigate 16 168 (7126 with the coasting choice alone), wiretap 689, bound
+/// 21 677, allocate 374 258, update 16 704 (the constant-velocity tracker, the scenario's
+/// default; the IMM: predict 6748, update 32 439). A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
-    ("navigate", 8_200),
+    ("navigate", 17_800),
     ("wiretap", 760),
     ("bound", 24_000),
     ("allocate", 415_000),
@@ -42,11 +44,12 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
 /// guards the measured figure.
 const SLOT_BUDGET_MEASURED: u64 = 465_000;
 
-/// Stack of each stage except the allocation below the pipeline's frame: measured at most 2 552 B
-/// (the update), guarded at about +15 %. The allocation stage (measured 12 556 B: the slot
+/// Stack of each stage except the allocation below the pipeline's frame: measured at most 4 488 B
+/// (the navigation's C4 search; update 3 320 B, predict 2 060 B with the IMM's code beside the
+/// constant-velocity path), guarded at about +10 %. The allocation stage (measured 12 556 B: the slot
 /// problem 2 KiB, the allocation 1.5 KiB, the allocator's prepared problem 2.6 KiB and its work
 /// space) is reported.
-const STAGE_STACK_BUDGET: u64 = 3_000;
+const STAGE_STACK_BUDGET: u64 = 4_950;
 
 /// Largest distance (m) between the f32 replay's position estimate and the f64 closed loop's.
 const REPLAY_TOLERANCE_M: f64 = 1.0;
@@ -163,9 +166,10 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 121 668 B, within 128 KiB;
-    // stack 14 756 B, over 8 KiB; static RAM + stack 15 620 B, within 16 KiB) are guarded with
-    // ~10 % margin.
+    // The budgets are reported; the measured figures (flash 135 160 B, over 128 KiB since
+    // the IMM and the C4 search (121 668 B before); stack 14 864 B, over 8 KiB; static RAM +
+    // stack 16 608 B, over 16 KiB: the tracker holds the IMM's mode states, 1 744 B static) are
+    // guarded with ~10 % margin.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
         (
@@ -178,7 +182,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         let verdict = if x <= budget { "within" } else { "OVER" };
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
-    assert!(mem.flash_bytes <= 134_600, "flash {} B", mem.flash_bytes);
+    assert!(mem.flash_bytes <= 148_000, "flash {} B", mem.flash_bytes);
     assert!(fw.stack_bytes <= 16_300, "stack {} B", fw.stack_bytes);
     assert!(mem.ram_bytes + fw.stack_bytes <= 17_300);
     // Per stage: every stage measured, each but the allocation within its guard.

@@ -134,3 +134,74 @@ fn paper_track_at_lambda_half_is_sub_metre() {
     let run = paper_run::<f32>(&sc);
     assert!(run.summary().mean_pos_err_m < 1.0);
 }
+
+/// Posterior NEES e^T C\[n\]^{-1} e (6 d.o.f.) of `isnc track --chase 0.5` (L = 5) on the paper
+/// scenario over `seeds`, averaged separately over straight slots (slot >= 20, no velocity
+/// change of the truth within the last 3 slots) and turn slots (the slot whose truth velocity
+/// changed by > 0.5 m/s and the 2 after it). Returns (straight, turn, turn slot alone).
+fn paper_nees(sc: &Scenario, seeds: std::ops::Range<u64>) -> (f64, f64, f64) {
+    let (mut s, mut ns, mut t, mut nt, mut t0, mut nt0) = (0.0, 0, 0.0, 0, 0.0, 0);
+    for seed in seeds {
+        let run = TrackRun::run::<f64>(
+            sc,
+            TrackOptions {
+                chase: 0.5,
+                seed,
+                look_ahead: 5,
+            },
+        )
+        .unwrap();
+        let v = |k: usize| run.slots[k].truth.fixed_rows::<3>(3).into_owned();
+        let mut since_turn = usize::MAX;
+        for (k, slot) in run.slots.iter().enumerate() {
+            if k > 0 && (v(k) - v(k - 1)).norm() > 0.5 {
+                since_turn = 0;
+            } else {
+                since_turn = since_turn.saturating_add(1);
+            }
+            let e = slot.truth - slot.estimate;
+            let Some(c) = slot.covariance.cholesky() else {
+                continue;
+            };
+            let nees = e.dot(&c.solve(&e));
+            if since_turn <= 2 {
+                t += nees;
+                nt += 1;
+                if since_turn == 0 {
+                    t0 += nees;
+                    nt0 += 1;
+                }
+            } else if slot.n >= 20 {
+                s += nees;
+                ns += 1;
+            }
+        }
+    }
+    (s / ns as f64, t / nt as f64, t0 / nt0 as f64)
+}
+
+/// The matched IMM keeps the posterior honest where the constant-velocity model is not. On the
+/// paper track (8 seeds; measured: straight / turn + 2 slots / turn slot) the constant-velocity
+/// model gives 4.47 / 12.5 / 26.7 (6 expected: underconfident on straights, where its Q exceeds
+/// the truth's zero process noise; 4.5x overconfident at the turn slot), the IMM 3.94 / 6.00 /
+/// 8.35: never overconfident on straights (its combined covariance carries the jump mode's
+/// share) and within 1.4x of 6 at the turns.
+#[test]
+fn imm_nees_on_straights_and_at_turns() {
+    let cv = Scenario::preset("paper").unwrap();
+    let mut imm = cv.clone();
+    imm.tracker = isnc_core::tracking::TrackerConfig::paper_imm();
+    let (cv_s, cv_t, cv_t0) = paper_nees(&cv, 1..9);
+    let (imm_s, imm_t, imm_t0) = paper_nees(&imm, 1..9);
+    eprintln!(
+        "NEES straight / turn (+2 slots) / turn slot: cv {cv_s:.2} / {cv_t:.2} / {cv_t0:.2}, \
+         imm {imm_s:.2} / {imm_t:.2} / {imm_t0:.2}"
+    );
+    assert!(cv_s < 5.0 && cv_t0 > 15.0, "cv {cv_s} {cv_t0}");
+    assert!((3.0..=6.5).contains(&imm_s), "imm straight {imm_s}");
+    assert!(
+        imm_t < 7.5 && imm_t < 0.6 * cv_t,
+        "turns: imm {imm_t} vs cv {cv_t}"
+    );
+    assert!(imm_t0 < 12.0, "turn slot: imm {imm_t0}");
+}

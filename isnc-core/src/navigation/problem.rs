@@ -279,7 +279,9 @@ impl<T: Real> Problem<T> {
         b
     }
 
-    /// Projects a* onto `bx` ∩ C1 if that is non-empty: (a, ||a - a*||^2, evaluations).
+    /// Projects a* onto `bx` ∩ C1 if that is non-empty: (a, ||a - a*||^2, evaluations). Out of
+    /// line: one copy for its two call sites.
+    #[inline(never)]
     fn project(&self, (lo, hi): &(Vector3<T>, Vector3<T>)) -> Option<(Vector3<T>, T, u32)> {
         let box_ok = (0..3).all(|i| lo[i] <= hi[i]);
         if !box_ok || (clip(&self.c, lo, hi) - self.c).norm_squared() > self.r2 {

@@ -49,17 +49,24 @@ pub struct ImmConfig<T> {
 }
 
 impl<T: Real> ImmConfig<T> {
-    /// Matched to the E-UAV of the paper scenario: Q_0 = 1e-3 I (the truth has none between
-    /// waypoints; the floor keeps the filter responsive to the linearisation error), jumps of
-    /// sd 4 m/s horizontally and 1 m/s vertically (3-8 m/s velocity changes: E|dv|^2 ~ 32
-    /// (m/s)^2 over two axes), one jump every 20 slots (K = 10 waypoints over 187 slots), and
-    /// a jump slot is followed by another with probability 0.1.
+    /// Matched to the E-UAV of the paper scenario: Q_0 = 0.01 I (the truth has none between
+    /// waypoints; the floor keeps the quiet mode responsive to linearisation error and to a
+    /// jump the mode probabilities missed at low SNR), jumps of sd 4 m/s horizontally and
+    /// 1 m/s vertically (3-8 m/s velocity changes: E|dv|^2 ~ 32 (m/s)^2 over two axes), one
+    /// jump every ~14 slots (K = 10 waypoints over 187 slots is one per ~19; the margin keeps
+    /// C\[n|n-1\] wide enough at the turns) and a jump slot followed by another with
+    /// probability 0.3 (the lateral velocity is learnt over a few slots).
+    ///
+    /// Measured in `isnc reproduce` over seeds 1-10 (lambda = 0.5, L = 5, served users /
+    /// leakage violations over all 22 runs of a seed, summed over the seeds): this setting
+    /// 7.13 / 0; P(0 -> 1) = 0.05 with Q_0 = 0.01 I: 7.38 / 11 (6 seeds); P(0 -> 1) = 0.1:
+    /// 6.88 / 0; the constant-velocity model 6.57 / 10.
     pub fn matched() -> Self {
         Self {
-            quiet_noise: Vector6::repeat(T::lit(1e-3)),
+            quiet_noise: Vector6::repeat(T::lit(0.01)),
             jump_variance: Vector3::new(T::lit(16.0), T::lit(16.0), T::one()),
-            switch_prob: T::lit(0.05),
-            stay_prob: T::lit(0.1),
+            switch_prob: T::lit(0.07),
+            stay_prob: T::lit(0.3),
         }
     }
 

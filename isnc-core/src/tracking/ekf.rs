@@ -29,7 +29,9 @@ pub(super) struct Innovation<T> {
 
 /// Linearisation at `x`, innovation nu = z - g(x) (azimuth wrapped) and S = G P G^T + R. An
 /// unobservable azimuth gets zero innovation and unit variance (no information). `r` (Q_beta's
-/// diagonal) is floored in place at [`GAIN_LIMIT_EPS`] epsilon (G P G^T)_ii.
+/// diagonal) is floored in place at [`GAIN_LIMIT_EPS`] epsilon (G P G^T)_ii. Out of line: its
+/// call sites (gate, Gauss-Newton steps, IMM modes) share one copy.
+#[inline(never)]
 pub(super) fn innovation<T: Real>(
     azimuth: AzimuthModel,
     z: &Measurement<T>,

@@ -24,7 +24,10 @@
 //! with the measured range clamped to within 50 % of the prediction.
 //!
 //! **Outliers and track loss.** An optional chi-square gate on the normalised innovation squared
-//! (NIS, 4 degrees of freedom, at the combined prediction) rejects gross outliers. A rejection
+//! (NIS, 4 degrees of freedom, at the combined prediction) rejects gross outliers. Under the
+//! IMM too the gate is on the combined prediction: a jump it rejects inflates every mode's
+//! covariance and is re-admitted later. Measured: gating on the best mode's own prediction
+//! instead served 7.18 users but had 6 leakage violations over seeds 1-10, against 7.13 and 0. A rejection
 //! must never become a permanent track loss (a prototype's hard gate rejected every measurement
 //! after the E-UAV's first turn): on a rejection the predicted covariance (of every mode) is
 //! inflated by [`TrackerConfig::inflation`] and kept, so the next gate is wider; after

@@ -48,7 +48,9 @@ pub(super) struct Gaussian<T: Real> {
     pub p: Matrix6<T>,
 }
 
-/// The moment-matched Gaussian of the mixture sum_j w_j N(g_j) (weights summing to 1).
+/// The moment-matched Gaussian of the mixture sum_j w_j N(g_j) (weights summing to 1). Out
+/// of line: one copy for its three call sites.
+#[inline(never)]
 pub(super) fn combine<T: Real>(w: &[T; 2], g: &[Gaussian<T>; 2]) -> Gaussian<T> {
     let x = g[0].x * w[0] + g[1].x * w[1];
     let mut p = Matrix6::zeros();

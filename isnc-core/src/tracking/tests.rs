@@ -222,3 +222,75 @@ fn f32_tracker_runs_the_same_update() {
     let diff = (t.estimate() - t32.estimate().map(|x| x as f64)).norm() / t.estimate().norm();
     assert!(diff < 1e-5, "f32 vs f64 relative difference {diff}");
 }
+
+/// The IMM on a target that flies straight and then jumps 5 m/s sideways: the jump mode's
+/// probability is small on the straight and dominates right after the jump, the estimate follows,
+/// and f32 runs the same arithmetic (relative difference below 1e-4).
+#[test]
+fn imm_detects_a_velocity_jump_in_f64_and_f32() {
+    let params = Params::<f64>::table_i();
+    let own = OwnState {
+        q: Vector3::new(150.0, 150.0, 90.0),
+        v: Vector3::zeros(),
+    };
+    let x0 = Vector6::new(100.0, 120.0, 50.0, 3.0, 1.0, 0.0);
+    let p0 = Matrix6::from_diagonal(&Vector6::new(0.04, 0.04, 0.04, 0.01, 0.01, 0.01));
+    // Without the gate: at this SNR the combined prediction's NIS for the jump exceeds it (a
+    // rejection inflates the covariance and the jump is re-admitted, `gate_rejects_...`).
+    let mut cfg = TrackerConfig::<f64>::paper_imm();
+    cfg.gate = None;
+    let mut t = Tracker::new(cfg, 1.0, x0, p0).unwrap();
+    let mut t32 = Tracker::new(
+        cfg.cast::<f32>(),
+        1.0,
+        x0.map(|x| x as f32),
+        p0.map(|x| x as f32),
+    )
+    .unwrap();
+    let p32 = params.cast::<f32>();
+    let own32 = OwnState {
+        q: own.q.map(|x| x as f32),
+        v: own.v.map(|x| x as f32),
+    };
+    let mut truth = x0;
+    let mut mu_straight: f64 = 0.0;
+    for k in 0..20 {
+        if k == 12 {
+            // The jump halfway through slot 12: the truth ends the slot 2.5 m and 5 m/s off.
+            truth[1] += 2.5;
+            truth[4] += 5.0;
+        }
+        for i in 0..3 {
+            truth[i] += truth[i + 3];
+        }
+        t.predict();
+        t32.predict();
+        let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+        let w = beam_at(&t, &own);
+        t.update(&params, Some(&z), &own, &w).unwrap();
+        let w32 = w.map(|c| Complex::new(c.re as f32, c.im as f32));
+        t32.update(&p32, Some(&z.map(|x| x as f32)), &own32, &w32)
+            .unwrap();
+        if (5..12).contains(&k) {
+            mu_straight = mu_straight.max(t.mode_probabilities()[1]);
+        }
+        if k == 12 {
+            assert!(
+                t.mode_probabilities()[1] > 0.5,
+                "{:?}",
+                t.mode_probabilities()
+            );
+        }
+    }
+    assert!(
+        mu_straight < 0.05,
+        "jump mode on the straight: {mu_straight}"
+    );
+    assert!(
+        (t.estimate() - truth).norm() < 0.5,
+        "{:?}",
+        t.estimate() - truth
+    );
+    let diff = (t.estimate() - t32.estimate().map(|x| x as f64)).norm() / t.estimate().norm();
+    assert!(diff < 1e-4, "f32 vs f64 relative difference {diff}");
+}

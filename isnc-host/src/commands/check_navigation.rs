@@ -71,11 +71,13 @@ pub fn run(args: &NavigationArgs) -> Result<ExitCode> {
         );
     }
     if let Some(i) = s.worst_accel_sample {
-        let (pr, _) = sample_at(&scenario.params, args.seed, i);
+        let (mut pr, _) = sample_at(&scenario.params, args.seed, i);
         let core = match args.precision {
             Precision::F32 => core_plan::<f32>(&pr)?,
             Precision::F64 => core_plan::<f64>(&pr)?,
         };
+        // The same problem: the core's C4 choice.
+        pr.c4 = Some(core.c4.clone());
         let reference = pr.solve_reference()?;
         eprintln!(
             "  largest acceleration difference at sample {i} (L = {}): core {:?} ({:.12} m), \
