@@ -131,8 +131,8 @@ impl<T: Real> Problem<T> {
                 return None;
             }
             let next = t - psi / dpsi;
-            if !(next > T::zero()) {
-                // Overshot to t <= 0 from the right: restart from half the current point.
+            if !next.is_finite() || next <= T::zero() {
+                // Overshot to t <= 0 (or overflowed): restart from half the current point.
                 t *= T::lit(0.5);
                 continue;
             }
