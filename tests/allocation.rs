@@ -85,3 +85,186 @@ fn core_leakage_bound_matches_the_exact_trust_region_maximum() {
         );
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// The reference SDP (isnc_host::reference::sdp), on slots kept as fixtures (`isnc slot dump`).
+
+use isnc::core::allocation::{allocate_schedule, SlotProblem};
+use isnc::host::commands::check_allocation::compare;
+use isnc::host::commands::slot::Precision;
+use isnc::host::reference::sdp::{
+    diagonal_information, phase_one, sinr_power_bound, solve_schedule, solve_slot, usable,
+    Decision, Formulation, Infeasible, MseForm, Schedules, SdpSettings, Source,
+};
+use isnc::host::slot::SlotFile;
+
+fn fixture(name: &str) -> SlotProblem<f64> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name);
+    SlotFile::load(&path).unwrap().to_problem(&path).unwrap()
+}
+
+/// `isnc slot dump --seed 1 --index 2`: the core serves 8 users; the SDP's extracted beams at
+/// K~ = 8 fail the verifier (the reference used to return 7). `--index 1`: the phase one says
+/// K~ = 7 is feasible, its extraction (rank-one ratio 0.993) fails (the reference used to return
+/// 6). The recovery must find verified allocations of 8 and 7 users.
+#[test]
+fn recovery_keeps_the_feasible_schedules_of_the_two_named_slots() {
+    let st = SdpSettings::default();
+    for (name, k) in [("slot-seed1-index2.json", 8), ("slot-seed1-index1.json", 7)] {
+        let p = fixture(name);
+        let r = solve_slot(&p, &st).unwrap();
+        let a = r.allocation().expect("an answer");
+        assert_eq!(r.best, Some(k), "{name}");
+        assert_eq!(a.precoders.served_count(), k, "{name}");
+        // Independently verified: power, every rate >= R_min, every worst-case leakage.
+        let v = verify(&p, &a.precoders, TOLERANCE);
+        assert!(v.ok(), "{name}: {:?}", v.violations());
+        assert!(v.power <= p.params.p_max * (1.0 + 1e-6), "{name}: {}", v.power);
+        for u in &v.users {
+            assert!(u.rate >= p.params.r_min * (1.0 - 1e-6), "{name}: {u:?}");
+            assert!(u.worst_leakage_rate <= p.params.r_leak * (1.0 + 1e-4), "{name}: {u:?}");
+        }
+        // The extracted beams of K~ failed: another path produced the answer.
+        let s = &r.schedules[k];
+        assert_eq!(s.decision, Decision::Verified);
+        assert_eq!(s.tried.first(), Some(&(Source::Extracted, false)), "{name}");
+        assert_ne!(a.source, Source::Extracted);
+        // Never worse than the core's design of the same schedule.
+        if let Some(core) = allocate_schedule(&p, k).unwrap() {
+            assert!(a.xi <= core.mse * (1.0 + 1e-9), "{name}: {} vs {}", a.xi, core.mse);
+        }
+        // Every larger schedule is certified infeasible, none is left undecided.
+        assert_eq!(r.unknown(), 0, "{name}");
+        for s in &r.schedules[k + 1..] {
+            assert!(matches!(s.decision, Decision::Infeasible(_)), "{name}: {s:?}");
+        }
+    }
+}
+
+#[test]
+fn reduced_equals_full_on_small_schedules() {
+    let p = fixture("slot-seed11-index9.json");
+    let reduced = SdpSettings::default();
+    let full = SdpSettings {
+        formulation: Formulation::Full,
+        ..reduced
+    };
+    for k in 1..=2 {
+        let a = solve_schedule(&p, k, &reduced).unwrap();
+        let b = solve_schedule(&p, k, &full).unwrap();
+        assert!(usable(a.sdp.status) && usable(b.sdp.status), "{a:?} {b:?}");
+        let rel = (a.sdp.objective - b.sdp.objective).abs() / b.sdp.objective;
+        assert!(
+            rel <= 1e-6,
+            "K~ = {k}: reduced {} full {}",
+            a.sdp.objective,
+            b.sdp.objective
+        );
+        let (va, vb) = (a.answer.unwrap(), b.answer.unwrap());
+        // The extracted beams verify (the repair may then beat them: AN up to the budget).
+        assert_eq!(a.tried.first(), Some(&(Source::Extracted, true)));
+        assert!(va.xi <= a.sdp.objective * (1.0 + 1e-5));
+        assert!((va.xi / vb.xi - 1.0).abs() < 1e-5, "{} {}", va.xi, vb.xi);
+        assert!(a.sdp.rank_one_ratio > 0.999, "{}", a.sdp.rank_one_ratio);
+    }
+}
+
+#[test]
+fn printed_c4b_agrees_with_the_diagonal_form() {
+    let p = fixture("slot-seed11-index9.json");
+    let diag = SdpSettings::default();
+    let paper = SdpSettings {
+        mse_form: MseForm::PaperLmi,
+        ..diag
+    };
+    for k in 0..=2 {
+        let a = solve_schedule(&p, k, &diag).unwrap().answer.unwrap();
+        let b = solve_schedule(&p, k, &paper).unwrap().answer.unwrap();
+        let rel = (a.xi - b.xi).abs() / a.xi;
+        assert!(rel < 1e-4, "K~ = {k}: {} vs {}", a.xi, b.xi);
+    }
+    let (c, l) = diagonal_information(&p.info.prior_information().unwrap(), &p.info.per_gain);
+    for g in [0.0, 0.3, 7.0] {
+        let direct = p.info.mse(g).unwrap();
+        let diag: f64 = (0..6).map(|j| c[j] / (1.0 + g * l[j])).sum();
+        assert!((direct / diag - 1.0).abs() < 1e-7, "{direct} vs {diag}");
+    }
+}
+
+#[test]
+fn every_schedule_and_the_search_agree_on_a_small_slot() {
+    let p = fixture("slot-seed11-index9.json");
+    let search = solve_slot(&p, &SdpSettings::default()).unwrap();
+    let all = solve_slot(
+        &p,
+        &SdpSettings {
+            schedules: Schedules::All,
+            ..SdpSettings::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(search.best, all.best);
+    let k = search.best.unwrap();
+    assert!(k >= 2, "{k}");
+    let (a, b) = (search.allocation().unwrap(), all.allocation().unwrap());
+    assert!((a.xi / b.xi - 1.0).abs() < 1e-9, "{} {}", a.xi, b.xi);
+    // All: every schedule up to K~* solved and verified; Search: the smaller ones dominated.
+    for s in &all.schedules[..k] {
+        assert_eq!(s.decision, Decision::Verified, "{s:?}");
+    }
+    for s in &search.schedules[..k] {
+        assert!(
+            s.decision == Decision::Dominated || s.decision == Decision::Verified,
+            "{s:?}"
+        );
+    }
+    assert_eq!(search.unknown(), 0);
+}
+
+#[test]
+fn phase_one_and_sinr_bound_decide_feasibility() {
+    let p = fixture("slot-seed11-index9.json");
+    let st = SdpSettings::default();
+    let (status, slack) = phase_one(&p, 2, &st).unwrap();
+    assert!(usable(status));
+    assert!(slack < 0.0, "{slack}");
+    // A budget of 1e-6 W cannot serve anyone: the SINR bound and the phase one both say so.
+    let mut q = p;
+    q.params.p_max = 1e-6;
+    let order = q.correlation_order();
+    let bound = sinr_power_bound(&q, &order[..2], q.params.p_max);
+    assert!(bound > q.params.p_max);
+    let (status, slack) = phase_one(&q, 2, &st).unwrap();
+    assert!(usable(status));
+    assert!(slack > 0.0, "{slack}");
+    let r = solve_slot(&q, &st).unwrap();
+    assert_eq!(r.best, Some(0));
+    assert!(matches!(
+        r.schedules[1].decision,
+        Decision::Infeasible(Infeasible::SinrBound { .. })
+    ));
+    // The SINR-only bound never exceeds the power the core's design needs.
+    let core = allocate_schedule(&p, 2).unwrap().unwrap();
+    let user_power: f64 = (0..10)
+        .filter(|&k| core.precoders.served[k])
+        .map(|k| core.precoders.w[k].norm_squared())
+        .sum();
+    assert!(sinr_power_bound(&p, &order[..2], f64::INFINITY) <= user_power);
+}
+
+/// The invariant of `isnc check allocation` on a few of its slots (the command checks it on
+/// all of them): the reference serves at least as many users as the core, at equal counts with
+/// an MSE no larger (within the margin), and every answer verifies.
+#[test]
+fn reference_is_never_below_the_core_on_check_slots() {
+    let s = Scenario::preset("paper").unwrap();
+    let slots = paper_slots(&s, 6, 11).unwrap();
+    for (i, slot) in slots.iter().enumerate() {
+        let c = compare(slot, "t", &SdpSettings::default(), Precision::F32).unwrap();
+        assert!(c.core_ok && c.sdp_ok, "slot {i}: {c:?}");
+        assert!(!c.below_core(), "slot {i}: {c:?}");
+        assert_eq!(c.unknown, 0, "slot {i}: {c:?}");
+    }
+}

@@ -263,6 +263,37 @@ pub fn verify_covariances(
     w_e: &Covariance,
     tol: f64,
 ) -> Verification {
+    check(problem, served, w, w_e, tol, true)
+}
+
+/// Whether beamforming vectors pass every check: the verdict of [`verify`] without the
+/// reported worst-case leakage rates (each a bisection over the level, ~40 trust-region
+/// solves), for searches that try many candidates.
+pub fn holds(problem: &SlotProblem<f64>, pre: &Precoders<f64>, tol: f64) -> bool {
+    let w: [Covariance; K_MAX] = std::array::from_fn(|k| outer(&pre.w[k]));
+    covariances_hold(problem, &pre.served, &w, &outer(&pre.w_e), tol)
+}
+
+/// [`holds`] for covariance matrices.
+pub fn covariances_hold(
+    problem: &SlotProblem<f64>,
+    served: &[bool; K_MAX],
+    w: &[Covariance; K_MAX],
+    w_e: &Covariance,
+    tol: f64,
+) -> bool {
+    check(problem, served, w, w_e, tol, false).ok()
+}
+
+/// The checks; `rates`: also the worst-case leakage rates (else NaN).
+fn check(
+    problem: &SlotProblem<f64>,
+    served: &[bool; K_MAX],
+    w: &[Covariance; K_MAX],
+    w_e: &Covariance,
+    tol: f64,
+    rates: bool,
+) -> Verification {
     let p = &problem.params;
     let quad = |m: &Covariance, h: &Steering<f64>| (h.adjoint() * m * h)[(0, 0)].re;
     let mut power = w_e.trace().re;
@@ -294,7 +325,11 @@ pub fn verify_covariances(
         let a = w[k] - w_e * Complex::new(g, 0.0);
         let wc = worst_case_quadratic(&a, &e, sigma);
         let limit = g * p.noise_eve / (M_E as f64 * hn * hn);
-        let leak = worst_leakage_sinr(&e, sigma, &w[k], w_e, p.noise_eve / (hn * hn));
+        let leak = if rates {
+            worst_leakage_sinr(&e, sigma, &w[k], w_e, p.noise_eve / (hn * hn))
+        } else {
+            f64::NAN
+        };
         users.push(UserCheck {
             user: k,
             sinr,

@@ -1,33 +1,47 @@
-//! `isnc check allocation [--slots N] [--seed S]`: slots from closed-loop runs of the paper scenario at several
-//! lambda and sigma_h scales ([`crate::slot::paper_slots`]); on each, the core allocator (f32,
-//! as on board) and the reference SDP, both checked by the exact verifier. Last stdout line:
+//! `isnc check allocation [--slots N] [--seed S]`: slots from closed-loop runs of the paper
+//! scenario at several lambda and sigma_h scales ([`crate::slot::paper_slots`]); on each, the
+//! core allocator (f32, as on board) and the reference SDP, both checked by the exact verifier.
+//! Last stdout line:
 //!
 //! * `slots`: slots examined;
 //! * `sdp_verified`: slots where the reference returned a verified answer;
-//! * `sdp_failed`: SDP solves (over all slots and schedules, phase-one included) that ended
-//!   without a usable solution;
+//! * `sdp_failed`: Clarabel runs (main SDP and phase one, over all slots and schedules) that
+//!   ended without a usable status (their point may still have yielded a verified answer);
 //! * `core_violations`: slots whose core allocation the verifier rejected (must be 0);
-//! * `sdp_violations`: SDP answers with a usable status that the verifier rejected after
-//!   extraction and power repair (such answers are discarded, never used);
+//! * `sdp_violations`: slots whose returned reference answer the verifier (run again here)
+//!   rejects (must be 0; the reference returns only verified answers);
 //! * `served_core`, `served_sdp`: mean served users;
 //! * `mse_ratio`: mean of core MSE / SDP MSE over slots with a reference answer;
 //! * `core_solve_us`: median core time per slot (min of 5 runs each);
-//! * `sdp_solve_ms`: median wall time of a reference slot (all schedules, 2 cores).
+//! * `sdp_solve_ms`: median wall time of a reference slot (every schedule decided, 2 cores);
+//! * `sdp_below_core`: slots where the reference serves fewer users than the core, or as many
+//!   with an MSE above the core's by more than [`MSE_MARGIN`] relative (must be 0);
+//! * `sdp_unknown`: schedules the reference left undecided (a solver failure, or feasible by
+//!   the phase one with no verified allocation);
+//! * `sdp_recovered`: slots whose answer came from another path than the extracted beams;
+//! * `sdp_solve_ms_max`: the slowest reference slot;
+//! * `sdp_paths`: how many answers each path produced (`path:count`, comma-separated).
 //!
-//! Exits with 1 if the core violates anything.
+//! Exits with 1 if the core violates anything, the reference returns an unverified answer or
+//! serves below the core.
 
 use crate::commands::slot::{run_core, Precision};
 use crate::error::Result;
-use crate::reference::sdp::{self, Feasibility, Schedules, SdpSettings};
+use crate::reference::sdp::{self, Schedules, SdpSettings, Source};
 use crate::scenario::{self, Scenario};
-use crate::slot::paper_slots;
+use crate::slot::{paper_slots, LabeledSlot};
 use crate::verify::{self, TOLERANCE};
-use isnc_core::channel::{leakage_rate, los};
+use isnc_core::channel::{leakage_rate, los, Precoders};
 use isnc_core::K_MAX;
 use nalgebra::Vector3;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
+
+/// Relative MSE margin of the invariant "at equal served counts MSE_sdp <= MSE_core (1 + margin)":
+/// the reference tightens its constraints by [`sdp::SDP_MARGIN`], the core runs in f32.
+pub const MSE_MARGIN: f64 = 1e-4;
 
 /// Arguments of `isnc check allocation`.
 #[derive(Debug, clap::Args)]
@@ -41,12 +55,127 @@ pub struct AllocationArgs {
     /// Scenario file (default: scenarios/paper.toml).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Reference: solve only the schedules that can still win (the same argmax).
+    /// Reference: the main SDP on every feasible schedule (the paper's K + 1 problems), not
+    /// only on those that can still win (the same argmax).
     #[arg(long)]
-    pub pruned: bool,
+    pub all_schedules: bool,
     /// Scalar type of the core allocator.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     pub core_precision: Precision,
+}
+
+/// The comparison of the core and the reference on one slot.
+#[derive(Debug, Clone)]
+pub struct SlotComparison {
+    /// Served users, core.
+    pub core_k: usize,
+    /// The core's verified MSE.
+    pub core_mse: f64,
+    /// The core's allocation passes the verifier.
+    pub core_ok: bool,
+    /// Served users, reference (0 without an answer).
+    pub sdp_k: usize,
+    /// The reference's MSE (NaN without an answer).
+    pub sdp_mse: f64,
+    /// The reference's answer passes the verifier again (true without an answer).
+    pub sdp_ok: bool,
+    /// The path of the reference's answer.
+    pub source: Option<Source>,
+    /// Schedules the reference left undecided.
+    pub unknown: usize,
+    /// Clarabel runs without a usable status.
+    pub solver_failures: usize,
+    /// Reference wall time (ms).
+    pub sdp_ms: f64,
+    /// Core time, min of 5 runs (us).
+    pub core_us: f64,
+    /// Users securely served with the true wiretap channel: core, reference.
+    pub secure: (usize, usize),
+}
+
+impl SlotComparison {
+    /// The reference is below the core: fewer served, or as many with an MSE above the core's
+    /// by more than [`MSE_MARGIN`].
+    pub fn below_core(&self) -> bool {
+        self.sdp_k < self.core_k
+            || (self.sdp_k == self.core_k && !(self.sdp_mse <= self.core_mse * (1.0 + MSE_MARGIN)))
+    }
+}
+
+/// Compares the core (in `precision`) and the reference on one slot.
+pub fn compare(
+    slot: &LabeledSlot,
+    name: &str,
+    settings: &SdpSettings,
+    precision: Precision,
+) -> Result<SlotComparison> {
+    let problem = slot.file.to_problem(Path::new(name))?;
+    let mut core_us = f64::INFINITY;
+    let mut core = None;
+    for _ in 0..5 {
+        let t = Instant::now();
+        let r = run_core(&problem, precision)?;
+        core_us = core_us.min(t.elapsed().as_secs_f64() * 1e6);
+        core = Some(r);
+    }
+    let (core_pre, core_k, _) = core.ok_or(crate::Error::Argument {
+        name: "core",
+        message: "no run".into(),
+    })?;
+    let vc = verify::verify(&problem, &core_pre, TOLERANCE);
+    let r = sdp::solve_slot(&problem, settings)?;
+    let solver_failures = r
+        .schedules
+        .iter()
+        .flat_map(|s| s.phase_one.iter().chain(s.sdp.iter()))
+        .filter(|run| !sdp::usable(run.status))
+        .count();
+    // Securely served with the TRUE wiretap channel (DESIGN §3), for information.
+    let true_leak_ok = |pre: &Precoders<f64>| -> usize {
+        let Some(g) = &slot.file.geometry else {
+            return 0;
+        };
+        let h_true = los(
+            problem.params.beta0,
+            &Vector3::from(g.q_b),
+            &Vector3::from(g.q_e_true),
+        );
+        let Ok(h_true) = h_true else { return 0 };
+        (0..K_MAX)
+            .filter(|&k| {
+                pre.served[k]
+                    && leakage_rate(&h_true, k, pre, problem.params.noise_eve)
+                        <= problem.params.r_leak
+            })
+            .count()
+    };
+    let answer = r.allocation();
+    let (sdp_k, sdp_mse, sdp_ok, secure_sdp) = match answer {
+        Some(o) => {
+            let v = verify::verify(&problem, &o.precoders, TOLERANCE);
+            (
+                o.precoders.served_count(),
+                v.mse,
+                v.ok(),
+                true_leak_ok(&o.precoders),
+            )
+        }
+        None => (0, f64::NAN, true, 0),
+    };
+    Ok(SlotComparison {
+        core_k,
+        core_mse: vc.mse,
+        core_ok: vc.ok(),
+        sdp_k,
+        sdp_mse,
+        sdp_ok,
+        source: answer.map(|o| o.source),
+        unknown: r.unknown(),
+        solver_failures,
+        sdp_ms: r.seconds * 1e3,
+        core_us,
+        secure: (true_leak_ok(&core_pre), secure_sdp),
+    })
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -68,10 +197,10 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
     let scenario = Scenario::load(&path)?;
     let slots = paper_slots(&scenario, args.slots, args.seed)?;
     let settings = SdpSettings {
-        schedules: if args.pruned {
-            Schedules::Pruned
-        } else {
+        schedules: if args.all_schedules {
             Schedules::All
+        } else {
+            Schedules::Search
         },
         ..SdpSettings::default()
     };
@@ -83,128 +212,83 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
         args.core_precision,
         settings.schedules
     );
-    let (mut sdp_verified, mut sdp_failed, mut core_violations, mut sdp_violations) = (0, 0, 0, 0);
-    let (mut served_core, mut served_sdp) = (0usize, 0usize);
-    let (mut secure_core, mut secure_sdp) = (0usize, 0usize);
-    let mut ratios = Vec::new();
-    let mut core_us = Vec::new();
-    let mut sdp_ms = Vec::new();
-    let mut gap_slots = Vec::new();
-    let mut phase_one = 0usize;
+    let mut rows = Vec::with_capacity(slots.len());
     for (i, slot) in slots.iter().enumerate() {
-        let problem = slot.file.to_problem(Path::new(&format!("slot {i}")))?;
-        // Core: min of 5 runs for the time.
-        let mut best = f64::INFINITY;
-        let mut core = None;
-        for _ in 0..5 {
-            let t = Instant::now();
-            let r = run_core(&problem, args.core_precision)?;
-            best = best.min(t.elapsed().as_secs_f64() * 1e6);
-            core = Some(r);
+        let c = compare(slot, &format!("slot {i}"), &settings, args.core_precision)?;
+        if !c.core_ok {
+            eprintln!("  slot {i}: CORE VIOLATION");
         }
-        core_us.push(best);
-        let Some((core_pre, core_k, _)) = core else {
-            continue;
-        };
-        let vc = verify::verify(&problem, &core_pre, TOLERANCE);
-        if !vc.ok() {
-            core_violations += 1;
-            eprintln!("  slot {i}: CORE VIOLATION {:?}", vc.violations());
-        }
-        served_core += core_k;
-
-        let r = sdp::solve_slot(&problem, &settings)?;
-        sdp_ms.push(r.seconds * 1e3);
-        for s in &r.schedules {
-            match &s.feasibility {
-                Feasibility::PhaseOneFailed { .. } => sdp_failed += 1,
-                Feasibility::PhaseOne { .. } | Feasibility::PhaseOneInfeasible { .. } => {
-                    phase_one += 1
-                }
-                _ => {}
-            }
-            if let Some(o) = &s.sdp {
-                if !sdp::usable(o.status) {
-                    sdp_failed += 1;
-                } else if !o.verification.ok() {
-                    sdp_violations += 1;
-                    eprintln!(
-                        "  slot {i} K~ = {}: SDP answer rejected: {:?}",
-                        s.k_tilde,
-                        o.verification.violations()
-                    );
-                }
-            }
-        }
-        // Securely served with the TRUE wiretap channel (DESIGN §3), for information.
-        let true_leak_ok = |pre: &isnc_core::channel::Precoders<f64>| -> usize {
-            let Some(g) = &slot.file.geometry else {
-                return 0;
-            };
-            let h_true = los(
-                problem.params.beta0,
-                &Vector3::from(g.q_b),
-                &Vector3::from(g.q_e_true),
-            );
-            let Ok(h_true) = h_true else { return 0 };
-            (0..K_MAX)
-                .filter(|&k| {
-                    pre.served[k]
-                        && leakage_rate(&h_true, k, pre, problem.params.noise_eve)
-                            <= problem.params.r_leak
-                })
-                .count()
-        };
-        secure_core += true_leak_ok(&core_pre);
-        let (k_sdp, mse_sdp) = match r.allocation() {
-            Some(o) => {
-                sdp_verified += 1;
-                served_sdp += r.best.unwrap_or(0);
-                secure_sdp += true_leak_ok(&o.precoders);
-                ratios.push(vc.mse / o.verification.mse);
-                (r.best.unwrap_or(0), o.verification.mse)
-            }
-            None => (0, f64::NAN),
-        };
-        if core_k < k_sdp {
-            gap_slots.push((i, slot.spec, core_k, k_sdp));
+        if !c.sdp_ok {
+            eprintln!("  slot {i}: SDP VIOLATION");
         }
         eprintln!(
-            "  slot {i:3} lambda {:5.2} scale {:4.2}: core K~ {core_k:2} mse {:.4} | sdp K~ {k_sdp:2} mse {:.4} ({:.0} ms)",
+            "  slot {i:3} lambda {:5.2} scale {:4.2}: core K~ {:2} mse {:.4} | sdp K~ {:2} mse {:.4} ({:.0} ms, {}{}){}",
             slot.spec.chase,
             slot.spec.sigma_scale,
-            vc.mse,
-            mse_sdp,
-            r.seconds * 1e3
+            c.core_k,
+            c.core_mse,
+            c.sdp_k,
+            c.sdp_mse,
+            c.sdp_ms,
+            c.source.map_or("none", |s| s.label()),
+            if c.unknown > 0 {
+                format!(", {} undecided", c.unknown)
+            } else {
+                String::new()
+            },
+            if c.below_core() { "  BELOW CORE" } else { "" }
         );
+        rows.push(c);
     }
-    let n = slots.len().max(1) as f64;
-    let nr = ratios.len().max(1) as f64;
+    let n = rows.len().max(1) as f64;
+    let count = |f: &dyn Fn(&SlotComparison) -> bool| rows.iter().filter(|c| f(c)).count();
+    let ratios: Vec<f64> = rows
+        .iter()
+        .filter(|c| c.source.is_some())
+        .map(|c| c.core_mse / c.sdp_mse)
+        .collect();
+    let mut paths: BTreeMap<Source, usize> = BTreeMap::new();
+    for s in rows.iter().filter_map(|c| c.source) {
+        *paths.entry(s).or_default() += 1;
+    }
+    let sdp_paths: Vec<String> = paths
+        .iter()
+        .map(|(s, n)| format!("{}:{n}", s.label()))
+        .collect();
+    let mut core_us: Vec<f64> = rows.iter().map(|c| c.core_us).collect();
+    let mut sdp_ms: Vec<f64> = rows.iter().map(|c| c.sdp_ms).collect();
+    let sdp_ms_max = sdp_ms.iter().copied().fold(0.0, f64::max);
+    let below = count(&|c| c.below_core());
+    let core_violations = count(&|c| !c.core_ok);
+    let sdp_violations = count(&|c| !c.sdp_ok);
     eprintln!(
-        "isnc check allocation: {} slots with core < SDP served ({:?}); {} phase-one solves; \
-         securely served with the true channel: core {:.2}, sdp {:.2} per slot",
-        gap_slots.len(),
-        gap_slots,
-        phase_one,
-        secure_core as f64 / n,
-        secure_sdp as f64 / n
+        "isnc check allocation: securely served with the true channel: core {:.2}, sdp {:.2} per slot",
+        rows.iter().map(|c| c.secure.0).sum::<usize>() as f64 / n,
+        rows.iter().map(|c| c.secure.1).sum::<usize>() as f64 / n
     );
     println!(
-        "slots={} sdp_verified={} sdp_failed={} core_violations={} sdp_violations={} served_core={:.3} served_sdp={:.3} mse_ratio={:.5} core_solve_us={:.1} sdp_solve_ms={:.1}",
-        slots.len(),
-        sdp_verified,
-        sdp_failed,
+        "slots={} sdp_verified={} sdp_failed={} core_violations={} sdp_violations={} served_core={:.3} served_sdp={:.3} mse_ratio={:.5} core_solve_us={:.1} sdp_solve_ms={:.1} sdp_below_core={} sdp_unknown={} sdp_recovered={} sdp_solve_ms_max={:.1} sdp_paths={}",
+        rows.len(),
+        count(&|c| c.source.is_some()),
+        rows.iter().map(|c| c.solver_failures).sum::<usize>(),
         core_violations,
         sdp_violations,
-        served_core as f64 / n,
-        served_sdp as f64 / n,
-        ratios.iter().sum::<f64>() / nr,
+        rows.iter().map(|c| c.core_k).sum::<usize>() as f64 / n,
+        rows.iter().map(|c| c.sdp_k).sum::<usize>() as f64 / n,
+        ratios.iter().sum::<f64>() / ratios.len().max(1) as f64,
         median(&mut core_us),
-        median(&mut sdp_ms)
+        median(&mut sdp_ms),
+        below,
+        rows.iter().map(|c| c.unknown).sum::<usize>(),
+        count(&|c| c.source.is_some_and(|s| s != Source::Extracted)),
+        sdp_ms_max,
+        sdp_paths.join(",")
     );
-    Ok(if core_violations > 0 {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    })
+    Ok(
+        if core_violations > 0 || sdp_violations > 0 || below > 0 {
+            ExitCode::from(1)
+        } else {
+            ExitCode::SUCCESS
+        },
+    )
 }

@@ -2,12 +2,15 @@
 //!
 //! * `isnc slot dump [--seed S] [--index I] [--out FILE]` writes slot I of the check's slot
 //!   source ([`crate::slot::paper_slots`]) as JSON (stdout without `--out`).
-//! * `isnc slot solve FILE [--allocator sdp|core]` solves one and prints the result as JSON:
-//!   served users, beams `w` and `w_e` as re/im arrays, objective, predicted MSE, the exact
-//!   verifier's verdict, timing (and, for the SDP, every schedule's status).
+//! * `isnc slot solve FILE [--allocator sdp|core] [--full] [--all-schedules]` solves one and
+//!   prints the result as JSON: served users, beams `w` and `w_e` as re/im arrays, objective,
+//!   predicted MSE, the exact verifier's verdict, timing, and for the SDP the path that produced
+//!   the answer (`source`) and every schedule's decision, solver runs and recovery paths tried.
 
 use crate::error::{Error, Result};
-use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings};
+pub use crate::closed_loop::Allocator;
+pub use crate::commands::check::Precision;
+use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SolverRun};
 use crate::scenario::{self, Scenario};
 use crate::slot::{paper_slots, CVec, SlotFile};
 use crate::verify::{self, TOLERANCE};
@@ -55,24 +58,6 @@ pub struct DumpArgs {
     pub out: Option<PathBuf>,
 }
 
-/// Which allocator `isnc slot solve` runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Allocator {
-    /// The host reference SDP (Clarabel).
-    Sdp,
-    /// The on-board fixed-size allocator.
-    Core,
-}
-
-/// Scalar type of the core allocator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Precision {
-    /// f32, as on the flight computer.
-    F32,
-    /// f64.
-    F64,
-}
-
 /// Arguments of `isnc slot solve`.
 #[derive(Debug, clap::Args)]
 pub struct SolveArgs {
@@ -84,9 +69,10 @@ pub struct SolveArgs {
     /// SDP: the full 16-antenna formulation instead of the reduced one.
     #[arg(long)]
     pub full: bool,
-    /// SDP: solve only the schedules that can still win (same answer).
+    /// SDP: the main SDP on every feasible schedule (the paper's K + 1 problems), not only on
+    /// those that can still win (same answer).
     #[arg(long)]
-    pub pruned: bool,
+    pub all_schedules: bool,
     /// Core: scalar type.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     pub precision: Precision,
@@ -110,6 +96,12 @@ struct SolveOutput {
     w: Vec<UserBeam>,
     w_e: CVec,
     solve_ms: f64,
+    /// SDP: the path that produced the answer (`none`: no verified answer, all power as AN).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    source: Option<&'static str>,
+    /// SDP: schedules left undecided.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    unknown_schedules: Option<usize>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     schedules: Vec<ScheduleOutput>,
 }
@@ -122,15 +114,39 @@ struct UserBeam {
 }
 
 #[derive(Debug, Serialize)]
+struct RunOutput {
+    status: String,
+    iterations: u32,
+    seconds: f64,
+    /// xi (main SDP) or the slack (phase one).
+    objective: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rank_one_ratio: Option<f64>,
+}
+
+impl From<&SolverRun> for RunOutput {
+    fn from(r: &SolverRun) -> Self {
+        Self {
+            status: format!("{:?}", r.status),
+            iterations: r.iterations,
+            seconds: r.seconds,
+            objective: r.objective,
+            rank_one_ratio: r.rank_one_ratio.is_finite().then_some(r.rank_one_ratio),
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
 struct ScheduleOutput {
     k_tilde: usize,
-    feasibility: String,
-    status: Option<String>,
-    iterations: Option<u32>,
-    seconds: Option<f64>,
-    xi: Option<f64>,
-    rank_one_ratio: Option<f64>,
-    verified: Option<bool>,
+    decision: &'static str,
+    detail: String,
+    phase_one: Option<RunOutput>,
+    sdp: Option<RunOutput>,
+    /// Recovery paths tried, `path:ok` / `path:failed`.
+    tried: Vec<String>,
+    source: Option<&'static str>,
+    mse: Option<f64>,
 }
 
 /// Runs `isnc slot`.
@@ -209,7 +225,6 @@ fn output(
     pre: &Precoders<f64>,
     order: &[usize; K_MAX],
     solve_ms: f64,
-    schedules: Vec<ScheduleOutput>,
 ) -> SolveOutput {
     let v = verify::verify(problem, pre, TOLERANCE);
     let served_users: Vec<usize> = (0..K_MAX).filter(|&k| pre.served[k]).collect();
@@ -239,7 +254,9 @@ fn output(
         worst_leakage_rates: v.users.iter().map(|u| u.worst_leakage_rate).collect(),
         w_e: CVec::from_steering(&pre.w_e),
         solve_ms,
-        schedules,
+        source: None,
+        unknown_schedules: None,
+        schedules: Vec::new(),
     }
 }
 
@@ -251,7 +268,7 @@ fn solve(args: &SolveArgs) -> Result<ExitCode> {
             let start = Instant::now();
             let (pre, _, order) = run_core(&problem, args.precision)?;
             let ms = start.elapsed().as_secs_f64() * 1e3;
-            output("core", &problem, &pre, &order, ms, Vec::new())
+            output("core", &problem, &pre, &order, ms)
         }
         Allocator::Sdp => {
             let settings = SdpSettings {
@@ -260,51 +277,66 @@ fn solve(args: &SolveArgs) -> Result<ExitCode> {
                 } else {
                     Formulation::Reduced
                 },
-                schedules: if args.pruned {
-                    Schedules::Pruned
-                } else {
+                schedules: if args.all_schedules {
                     Schedules::All
+                } else {
+                    Schedules::Search
                 },
                 ..SdpSettings::default()
             };
             let r = sdp::solve_slot(&problem, &settings)?;
-            let schedules = r
+            let schedules: Vec<ScheduleOutput> = r
                 .schedules
                 .iter()
                 .map(|s| ScheduleOutput {
                     k_tilde: s.k_tilde,
-                    feasibility: format!("{:?}", s.feasibility),
-                    status: s.sdp.as_ref().map(|o| format!("{:?}", o.status)),
-                    iterations: s.sdp.as_ref().map(|o| o.iterations),
-                    seconds: s.sdp.as_ref().map(|o| o.seconds),
-                    xi: s.sdp.as_ref().map(|o| o.xi),
-                    rank_one_ratio: s.sdp.as_ref().map(|o| o.rank_one_ratio),
-                    verified: s.sdp.as_ref().map(|o| o.verification.ok()),
+                    decision: s.decision.label(),
+                    detail: format!("{:?}", s.decision),
+                    phase_one: s.phase_one.as_ref().map(RunOutput::from),
+                    sdp: s.sdp.as_ref().map(RunOutput::from),
+                    tried: s
+                        .tried
+                        .iter()
+                        .map(|(p, ok)| format!("{}:{}", p.label(), if *ok { "ok" } else { "failed" }))
+                        .collect(),
+                    source: s.answer.as_ref().map(|a| a.source.label()),
+                    mse: s.answer.as_ref().map(|a| a.xi),
                 })
                 .collect();
-            for s in &r.schedules {
+            for s in &schedules {
                 eprintln!(
-                    "K~ = {:2}: {:?}{}",
+                    "K~ = {:2}: {}{}{} {}",
                     s.k_tilde,
-                    s.feasibility,
+                    s.decision,
+                    s.phase_one
+                        .as_ref()
+                        .map(|o| format!(
+                            ", phase one {} slack {:.3e} in {} iterations, {:.3} s",
+                            o.status, o.objective, o.iterations, o.seconds
+                        ))
+                        .unwrap_or_default(),
                     s.sdp
                         .as_ref()
                         .map(|o| format!(
-                            ", {:?} in {} iterations, {:.3} s, rank-one ratio {:.6}, verified {}",
+                            ", SDP {} in {} iterations, {:.3} s, rank-one ratio {:.6}",
                             o.status,
                             o.iterations,
                             o.seconds,
-                            o.rank_one_ratio,
-                            o.verification.ok()
+                            o.rank_one_ratio.unwrap_or(f64::NAN)
                         ))
-                        .unwrap_or_default()
+                        .unwrap_or_default(),
+                    s.tried.join(" ")
                 );
             }
             let pre = r
                 .allocation()
                 .map(|o| o.precoders)
                 .unwrap_or_else(|| Precoders::jam_only(&isnc_core::array::Steering::zeros(), 0.0));
-            output("sdp", &problem, &pre, &r.order, r.seconds * 1e3, schedules)
+            let mut out = output("sdp", &problem, &pre, &r.order, r.seconds * 1e3);
+            out.source = Some(r.allocation().map_or("none", |a| a.source.label()));
+            out.unknown_schedules = Some(r.unknown());
+            out.schedules = schedules;
+            out
         }
     };
     println!(

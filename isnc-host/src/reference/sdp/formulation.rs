@@ -1,0 +1,331 @@
+//! The SDP of one schedule (eq. ProblemFormulationRAIII) and its phase one, in the reduced
+//! exact basis and scaled units (see the module doc of [`super`]).
+//!
+//! Variables, in order: the users' X_k (r x r Hermitian each), the AN's X_e, the S-procedure
+//! multipliers eps_k of eq. C3LMI, then either the six t_i of C4a/C4b and xi (main problem) or
+//! the common slack s (phase one).
+
+use super::model::{Builder, HermVar, Lin, LinC};
+use super::{Formulation, MseForm, SdpSettings, SDP_MARGIN};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
+use isnc_core::allocation::{leakage_target, sinr_target, SlotProblem};
+use isnc_core::array::Steering;
+use isnc_core::params::{M_E, M_TX};
+use nalgebra::{Complex, DMatrix, Matrix6};
+use std::time::Instant;
+
+/// Orthonormal basis of span{e, vecs} starting with e (Gram-Schmidt, twice); `full` completes
+/// it to a unitary basis of C^16 (the formulation as written).
+fn basis(e: &Steering<f64>, vecs: &[Steering<f64>], full: bool) -> Vec<Steering<f64>> {
+    let mut q: Vec<Steering<f64>> = vec![*e / Complex::new(e.norm(), 0.0)];
+    let push = |v: &Steering<f64>, q: &mut Vec<Steering<f64>>| {
+        let mut r = *v;
+        for _ in 0..2 {
+            for b in q.iter() {
+                r -= b * b.dotc(&r);
+            }
+        }
+        let n = r.norm();
+        if n > 1e-9 * v.norm() && q.len() < M_TX {
+            q.push(r / Complex::new(n, 0.0));
+        }
+    };
+    for v in vecs {
+        push(v, &mut q);
+    }
+    if full {
+        for i in 0..M_TX {
+            let mut v = Steering::zeros();
+            v[i] = Complex::new(1.0, 0.0);
+            push(&v, &mut q);
+        }
+    }
+    q
+}
+
+/// The coordinates U^H v.
+fn coords(u: &[Steering<f64>], v: &Steering<f64>) -> Vec<Complex<f64>> {
+    u.iter().map(|b| b.dotc(v)).collect()
+}
+
+/// What a solve of one schedule's SDP returns (before extraction): the solver's last point,
+/// whatever its status (the verifier decides whether it is of use).
+pub(super) struct Solved {
+    /// Clarabel's status.
+    pub(super) status: SolverStatus,
+    /// Interior-point iterations.
+    pub(super) iterations: u32,
+    /// Wall time of setup and solve (s).
+    pub(super) seconds: f64,
+    /// xi (main problem, W units of Tr C_e) or the slack s (phase one).
+    pub(super) objective: f64,
+    /// The users' X_k in W (r x r, basis coordinates).
+    pub(super) w: Vec<DMatrix<Complex<f64>>>,
+    /// The AN's X_e in W.
+    pub(super) w_e: DMatrix<Complex<f64>>,
+    /// The basis U (r columns).
+    pub(super) basis: Vec<Steering<f64>>,
+}
+
+/// The schedule problem data shared by the main and phase-one SDPs.
+pub(super) struct Schedule<'a> {
+    problem: &'a SlotProblem<f64>,
+    users: Vec<usize>,
+    u: Vec<Steering<f64>>,
+    g: Vec<Vec<Complex<f64>>>,
+    scale: Vec<f64>,
+    r: usize,
+}
+
+impl<'a> Schedule<'a> {
+    pub(super) fn new(problem: &'a SlotProblem<f64>, users: &[usize], formulation: Formulation) -> Self {
+        let hs: Vec<Steering<f64>> = users.iter().map(|&k| problem.h[k]).collect();
+        let u = basis(&problem.h_be, &hs, formulation == Formulation::Full);
+        let g = hs.iter().map(|h| coords(&u, h)).collect();
+        let big_gamma = sinr_target(&problem.params);
+        let scale = hs
+            .iter()
+            .map(|h| big_gamma * problem.params.noise_user / h.norm_squared())
+            .collect();
+        let r = u.len();
+        Self {
+            problem,
+            users: users.to_vec(),
+            u,
+            g,
+            scale,
+            r,
+        }
+    }
+
+    /// Builds and solves the SDP. `phase_one`: minimise the common slack s of C1, C2 and the
+    /// LMIs instead of xi (no C4).
+    pub(super) fn solve(&self, settings: &SdpSettings, phase_one: bool) -> crate::Result<Solved> {
+        let start = Instant::now();
+        let p = &self.problem.params;
+        let k = self.users.len();
+        let r = self.r;
+        let big_gamma = sinr_target(p) * (1.0 + SDP_MARGIN);
+        let gamma = leakage_target(p) * (1.0 - SDP_MARGIN);
+        let p_max = p.p_max * (1.0 - SDP_MARGIN);
+        let sigma_u = p.noise_user;
+        let hn2 = self.problem.h_be.norm_squared();
+        let s_rel = self.problem.sigma_h2 / hn2;
+
+        let nh = HermVar::len(r);
+        let xs: Vec<HermVar> = (0..k).map(|i| HermVar { base: i * nh, r }).collect();
+        let xe = HermVar { base: k * nh, r };
+        let eps0 = (k + 1) * nh;
+        let tail = eps0 + k;
+        let (n, slack) = if phase_one {
+            (tail + 1, Some(tail))
+        } else {
+            (tail + 7, None)
+        };
+        let with_slack = |l: Lin, coef: f64| match slack {
+            Some(s) => l.add(&Lin::var(s, coef), 1.0),
+            None => l,
+        };
+
+        let mut bld = Builder::default();
+        // Scalar constraints: C1, C2 (k), eps >= 0 (k), C4a; phase one: s >= -1.
+        let mut scalars = Vec::new();
+        let mut c1 = Lin::constant(1.0).add(&xe.trace(), -p.p_max / p_max);
+        for (x, c) in xs.iter().zip(&self.scale) {
+            c1 = c1.add(&x.trace(), -c / p_max);
+        }
+        scalars.push(with_slack(c1, 1.0));
+        for (i, gi) in self.g.iter().enumerate() {
+            let hk2: f64 = gi.iter().map(|z| z.norm_sqr()).sum();
+            let unit: Vec<Complex<f64>> = gi.iter().map(|z| z / hk2.sqrt()).collect();
+            // C2 / (Gamma' sigma^2): (c_i |h_i|^2 / (Gamma' sigma^2)) u^H X_i u - sum_j ... - 1
+            let mut l = xs[i]
+                .quad(&unit)
+                .scale(self.scale[i] * hk2 / (big_gamma * sigma_u));
+            for (j, xj) in xs.iter().enumerate() {
+                if j != i {
+                    l = l.add(&xj.quad(&unit), -self.scale[j] * hk2 / sigma_u);
+                }
+            }
+            l = l.add(&xe.quad(&unit), -p.p_max * hk2 / sigma_u);
+            l = l.add(&Lin::constant(-1.0), 1.0);
+            scalars.push(with_slack(l, 1.0));
+        }
+        for i in 0..k {
+            scalars.push(Lin::var(eps0 + i, 1.0));
+        }
+        let a_r = coords(&self.u, &self.problem.a_e);
+        let a2 = self.problem.a_e.norm_squared();
+        // Sensing gain as a fraction of g_ref = p_max |a|^2.
+        let gain_frac = xe.quad(&a_r).scale(1.0 / a2);
+        let info = &self.problem.info;
+        let prior = info.prior_information()?;
+        let g_ref = p.p_max * a2;
+        let j_ref = prior + info.per_gain * g_ref;
+        let d: [f64; 6] = std::array::from_fn(|i| 1.0 / j_ref[(i, i)].max(1e-300).sqrt());
+        let dm = Matrix6::from_fn(|i, j| d[i] * d[j]);
+        let j0 = prior.component_mul(&dm);
+        let j1 = (info.per_gain * g_ref).component_mul(&dm);
+        let mse_ref = j_ref
+            .cholesky()
+            .map(|c| c.inverse().trace())
+            .unwrap_or(1.0)
+            .max(1e-300);
+        // Diagonal form: T^T J(g) T = I + g diag(lambda); with g = gain_frac g_ref, row j is
+        // 1 + gain_frac mu_j (mu_j = g_ref lambda_j); t_j = tau_j / (1 + mu_j) keeps tau O(1).
+        let diag = diagonal_information(&prior, &info.per_gain);
+        let mu: [f64; 6] = std::array::from_fn(|j| g_ref * diag.1[j]);
+        if let Some(s) = slack {
+            scalars.push(Lin::var(s, 1.0).add(&Lin::constant(1.0), 1.0));
+        } else {
+            let mut c4a = Lin::var(tail + 6, 1.0);
+            for i in 0..6 {
+                let w = match settings.mse_form {
+                    MseForm::PaperLmi => d[i] * d[i] / mse_ref,
+                    MseForm::Diagonal => diag.0[i] / (1.0 + mu[i]) / mse_ref,
+                };
+                c4a = c4a.add(&Lin::var(tail + i, 1.0), -w);
+            }
+            scalars.push(c4a);
+        }
+        bld.nonneg(&scalars);
+        // X >= 0.
+        for x in xs.iter().chain(std::iter::once(&xe)) {
+            bld.psd_herm(r, |i, j| x.entry(i, j));
+        }
+        // C3bar per user, congruent with diag(I, 1/|h_be|) and divided by c_i.
+        for (i, x) in xs.iter().enumerate() {
+            let ci = self.scale[i];
+            let beta = gamma * p.p_max / ci;
+            let kappa = gamma * p.noise_eve / (M_E as f64 * hn2 * ci);
+            let y =
+                |a: usize, b: usize| x.entry(a, b).add(&xe.entry(a, b), Complex::new(-beta, 0.0));
+            let eps = Lin::var(eps0 + i, 1.0);
+            let one = Complex::new(1.0, 0.0);
+            bld.psd_herm(r + 1, |a, b| {
+                let mut e = if b < r {
+                    let mut e = LinC::default().add(&y(a, b), -one);
+                    if a == b {
+                        e = e.add_real(&eps, 1.0);
+                    }
+                    e
+                } else if a < r {
+                    LinC::default().add(&y(a, 0), -one)
+                } else {
+                    LinC::default()
+                        .add_real(&eps, -s_rel)
+                        .add(&y(0, 0), -one)
+                        .add_real(&Lin::constant(kappa), 1.0)
+                };
+                if a == b {
+                    if let Some(s) = slack {
+                        e = e.add_real(&Lin::var(s, 1.0), 1.0);
+                    }
+                }
+                e
+            });
+        }
+        // C4b: [[D J(g) D, e_i], [e_i^T, tau_i]] >= 0.
+        if slack.is_none() && settings.mse_form == MseForm::Diagonal {
+            for (j, m) in mu.iter().enumerate() {
+                // [[1 + frac mu, 1], [1, t]] congruent with diag((1 + mu)^-1/2, (1 + mu)^1/2).
+                let s = 1.0 / (1.0 + m);
+                bld.psd_real(2, |a, b| match (a, b) {
+                    (0, 0) => Lin::constant(s).add(&gain_frac, m * s),
+                    (0, 1) => Lin::constant(1.0),
+                    _ => Lin::var(tail + j, 1.0),
+                });
+            }
+        }
+        if slack.is_none() && settings.mse_form == MseForm::PaperLmi {
+            for i in 0..6 {
+                bld.psd_real(7, |a, b| {
+                    if b < 6 {
+                        Lin::constant(j0[(a, b)]).add(&gain_frac, j1[(a, b)])
+                    } else if a < 6 {
+                        Lin::constant(if a == i { 1.0 } else { 0.0 })
+                    } else {
+                        Lin::var(tail + i, 1.0)
+                    }
+                });
+            }
+        }
+
+        let mut q = vec![0.0; n];
+        q[match slack {
+            Some(s) => s,
+            None => tail + 6,
+        }] = 1.0;
+        if slack.is_none() {
+            for (x, c) in xs.iter().zip(&self.scale) {
+                for (v, coef) in x.trace().t {
+                    q[v] += settings.power_tiebreak * c / p.p_max * coef;
+                }
+            }
+        }
+        let a = bld.matrix(n);
+        let pm = CscMatrix::zeros((n, n));
+        // Measured: at a loose tolerance (1e-3) the phase one reports `Solved` with a slack of
+        // the wrong sign (0.050 where the slack is -0.0136), so both problems use `tol`.
+        let tol = settings.tol;
+        let cl = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(settings.max_iter)
+            .time_limit(settings.time_limit_s)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
+            .direct_solve_method("faer".to_string())
+            .max_threads(1)
+            .build()
+            .map_err(|e| crate::Error::Solver {
+                solver: "clarabel sdp",
+                message: format!("settings: {e}"),
+            })?;
+        let mut solver = DefaultSolver::new(&pm, &q, &a, &bld.b, &bld.cones, cl).map_err(|e| {
+            crate::Error::Solver {
+                solver: "clarabel sdp",
+                message: format!("setup: {e:?}"),
+            }
+        })?;
+        solver.solve();
+        let sol = &solver.solution;
+        let x = &sol.x;
+        let to_w = |hv: &HermVar, s: f64| hv.value(x) * Complex::new(s, 0.0);
+        Ok(Solved {
+            status: sol.status,
+            iterations: sol.iterations,
+            objective: if phase_one {
+                x[tail]
+            } else {
+                x[tail + 6] * mse_ref
+            },
+            w: xs
+                .iter()
+                .zip(&self.scale)
+                .map(|(hv, s)| to_w(hv, *s))
+                .collect(),
+            w_e: to_w(&xe, p.p_max),
+            basis: self.u.clone(),
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+}
+
+/// The diagonal form of the posterior information: (c, lambda) with
+/// Tr (J0 + g J1)^{-1} = sum_j c_j / (1 + g lambda_j) (see [`MseForm::Diagonal`]).
+pub fn diagonal_information(j0: &Matrix6<f64>, j1: &Matrix6<f64>) -> ([f64; 6], [f64; 6]) {
+    let Some(chol) = j0.cholesky() else {
+        return ([0.0; 6], [0.0; 6]);
+    };
+    let l = chol.l();
+    let linv = l.try_inverse().unwrap_or_else(Matrix6::identity);
+    let m = linv * j1 * linv.transpose();
+    let eig = ((m + m.transpose()) * 0.5).symmetric_eigen();
+    let t = linv.transpose() * eig.eigenvectors;
+    let c = std::array::from_fn(|j| t.column(j).norm_squared());
+    let lambda = std::array::from_fn(|j| eig.eigenvalues[j].max(0.0));
+    (c, lambda)
+}
+

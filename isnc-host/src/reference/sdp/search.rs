@@ -1,0 +1,354 @@
+//! The schedules of a slot and what decides each (the paper's channel correlation-based user
+//! scheduling: K~ = 0..K of the users sorted by ascending correlation, argmax Obj(K~)).
+//!
+//! Feasibility is monotone in K~ (dropping a user from a feasible allocation keeps C1, the
+//! other users' C2 and every C3), so the schedules split at one K~*: a verified allocation at
+//! K~ certifies every smaller schedule, a certified infeasible one every larger. The search:
+//!
+//! 1. **Lower bound**: the core's allocation (f64) and the caller's certificate, each passed by
+//!    the verifier, certify K~ = K_lo.
+//! 2. **Upper bound**: the SINR-only power bound ([`sinr_power_bound`]) of K_lo + 1, K_lo + 2,
+//!    ... up to the first above p_max (a certificate of infeasibility, cheap).
+//! 3. **Scan** upward with the phase-one SDP ([`phase_one`], min s with every constraint
+//!    relaxed by s; always strictly feasible): slack < [`PHASE_ONE_FEASIBLE`] claims K~
+//!    feasible, a solved slack above it certifies K~ infeasible (to the solver's accuracy) and
+//!    ends the scan. Each probe of K~ runs alongside the main SDP of the largest schedule
+//!    claimed so far (2 cores): the core reaches the reference's K~ on most slots, so the
+//!    usual slot costs one round (probe K_lo + 1 || main SDP of K_lo). A scan, not a bisection:
+//!    the gap K~* - K_lo is 0 or 1 on nearly every slot, and a round costs one solve's wall
+//!    time either way. A phase one that fails is [`Unknown::PhaseOneFailed`] and implies
+//!    nothing: the scan goes on above it.
+//! 4. **Answer**: the main SDP and recovery ([`super::recovery`]) at the largest schedule the
+//!    phase one claimed, stepping down while none of its paths verifies (each such schedule is
+//!    [`Unknown::Unverified`]), to K_lo at worst.
+//! 5. **Smaller schedules**: with [`Schedules::Search`], only those whose objective bound
+//!    (MSE at full AN power toward the E-UAV) beats the answer (none with omega = 0) are
+//!    solved, the others are [`Decision::Dominated`]; with [`Schedules::All`] all of them are.
+//!    Their recovery may also use the answer restricted to their users.
+
+use super::formulation::{Schedule, Solved};
+use super::recovery::{schedule_users, serves, solve_schedule_with, ScheduleSolve, Source};
+use super::{
+    usable, Decision, Infeasible, ScheduleResult, Schedules, SdpSettings, SlotResult, SolverRun,
+    Unknown, PHASE_ONE_FEASIBLE,
+};
+use crate::verify::{self, Covariance, TOLERANCE};
+use clarabel::solver::SolverStatus;
+use isnc_core::allocation::{self, sinr_target, SlotProblem};
+use isnc_core::array::Steering;
+use isnc_core::channel::Precoders;
+use isnc_core::K_MAX;
+use nalgebra::Complex;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// SINR-only minimum user power for the schedule (no AN, no leakage): the uplink-downlink
+/// duality fixed point lambda_k = 1 / ((1 + 1/Gamma) h_k^H (I + sum_j lambda_j h_j h_j^H)^{-1}
+/// h_k) with h normalised by the noise, iterated from 0 (monotone increasing, so every iterate
+/// is a lower bound on the minimum power sum lambda). Stops once the bound exceeds `cap`.
+pub fn sinr_power_bound(problem: &SlotProblem<f64>, users: &[usize], cap: f64) -> f64 {
+    let p = &problem.params;
+    let g = sinr_target(p);
+    let hs: Vec<Steering<f64>> = users
+        .iter()
+        .map(|&k| problem.h[k] / Complex::new(p.noise_user.sqrt(), 0.0))
+        .collect();
+    let mut lambda = vec![0.0; hs.len()];
+    let mut total = 0.0;
+    for _ in 0..2000 {
+        let mut m = Covariance::identity();
+        for (l, h) in lambda.iter().zip(&hs) {
+            m += h * h.adjoint() * Complex::new(*l, 0.0);
+        }
+        let Some(chol) = m.cholesky() else {
+            return f64::INFINITY;
+        };
+        let next: Vec<f64> = hs
+            .iter()
+            .map(|h| 1.0 / ((1.0 + 1.0 / g) * h.dotc(&chol.solve(h)).re))
+            .collect();
+        let new_total: f64 = next.iter().sum();
+        lambda = next;
+        let done = (new_total - total).abs() <= 1e-12 * new_total;
+        total = new_total;
+        if total > cap || done {
+            break;
+        }
+    }
+    total
+}
+
+/// The phase-one SDP of schedule K~ = `k_tilde`: min s such that C1 + s >= 0, C2 + s >= 0 and
+/// LMI_k + s I >= 0 (normalised units), s >= -1. Always strictly feasible; the schedule is
+
+/// The phase-one SDP of schedule K~ = `k_tilde`: min s such that C1 + s >= 0, C2 + s >= 0 and
+/// LMI_k + s I >= 0 (normalised units), s >= -1. Always strictly feasible; the schedule is
+/// feasible iff s* < 0. Returns Clarabel's status and s*.
+pub fn phase_one(
+    problem: &SlotProblem<f64>,
+    k_tilde: usize,
+    settings: &SdpSettings,
+) -> crate::Result<(SolverStatus, f64)> {
+    let p = probe(problem, k_tilde, settings)?;
+    Ok((p.run.status, p.run.objective))
+}
+
+/// What a phase-one probe says about its schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    Feasible,
+    Infeasible,
+    Failed,
+}
+
+/// One phase-one probe.
+struct Probe {
+    k: usize,
+    run: SolverRun,
+    point: Solved,
+    verdict: Verdict,
+}
+
+fn probe(problem: &SlotProblem<f64>, k: usize, settings: &SdpSettings) -> crate::Result<Probe> {
+    let users = schedule_users(problem, k);
+    let point = Schedule::new(problem, &users, settings.formulation).solve(settings, true)?;
+    let verdict = if !usable(point.status) {
+        Verdict::Failed
+    } else if point.objective < PHASE_ONE_FEASIBLE {
+        Verdict::Feasible
+    } else {
+        Verdict::Infeasible
+    };
+    let run = SolverRun {
+        status: point.status,
+        iterations: point.iterations,
+        seconds: point.seconds,
+        objective: point.objective,
+        rank_one_ratio: f64::NAN,
+        relaxed_ok: false,
+    };
+    Ok(Probe {
+        k,
+        run,
+        point,
+        verdict,
+    })
+}
+
+/// `pre` without the users beyond the first `k` of `order` (still valid: dropping users keeps
+/// C1, the others' C2 and every C3).
+fn restrict(pre: &Precoders<f64>, users: &[usize]) -> Precoders<f64> {
+    let mut out = *pre;
+    for k in 0..K_MAX {
+        if !users.contains(&k) {
+            out.served[k] = false;
+            out.w[k] = Steering::zeros();
+        }
+    }
+    out
+}
+
+/// Records a schedule's solve in its row.
+fn record(rows: &mut [ScheduleResult], k: usize, s: ScheduleSolve) {
+    rows[k].sdp = Some(s.sdp);
+    rows[k].tried = s.tried;
+    rows[k].decision = if s.answer.is_some() {
+        Decision::Verified
+    } else {
+        Decision::Unknown(Unknown::Unverified)
+    };
+    rows[k].answer = s.answer;
+}
+
+/// The reference allocation of one slot ([`solve_slot_from`] without a caller certificate).
+pub fn solve_slot(problem: &SlotProblem<f64>, settings: &SdpSettings) -> crate::Result<SlotResult> {
+    solve_slot_from(problem, settings, None)
+}
+
+/// The reference allocation of one slot (the search of the module doc), starting from the
+/// caller's `certificate` (e.g. the on-board allocation) if it passes the verifier and serves
+/// a prefix of the correlation order.
+pub fn solve_slot_from(
+    problem: &SlotProblem<f64>,
+    settings: &SdpSettings,
+    certificate: Option<&Precoders<f64>>,
+) -> crate::Result<SlotResult> {
+    problem.validate()?;
+    let start = Instant::now();
+    let order = problem.correlation_order();
+    let k_max = problem.params.users.min(K_MAX);
+    let mut rows: Vec<ScheduleResult> = (0..=k_max)
+        .map(|k| ScheduleResult {
+            k_tilde: k,
+            decision: Decision::Unknown(Unknown::NotExamined),
+            phase_one: None,
+            sdp: None,
+            tried: Vec::new(),
+            answer: None,
+        })
+        .collect();
+
+    // 1. Lower bound.
+    let prefix = |pre: &Precoders<f64>| {
+        let n = pre.served_count();
+        (serves(pre, &order[..n]) && verify::holds(problem, pre, TOLERANCE)).then_some(n)
+    };
+    let core = allocation::allocate(problem)?;
+    let given: Vec<(Source, Precoders<f64>)> = certificate
+        .filter(|c| prefix(c).is_some())
+        .map(|c| (Source::Given, *c))
+        .into_iter()
+        .collect();
+    let lower = prefix(&core.precoders)
+        .into_iter()
+        .chain(given.iter().filter_map(|(_, c)| prefix(c)))
+        .max()
+        .unwrap_or(0);
+
+    // 2. Upper bound.
+    let mut hi = k_max + 1;
+    for k in lower + 1..=k_max {
+        let power = sinr_power_bound(problem, &order[..k], problem.params.p_max);
+        if power > problem.params.p_max {
+            rows[k].decision = Decision::Infeasible(Infeasible::SinrBound { power });
+            for r in &mut rows[k + 1..] {
+                r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
+            }
+            hi = k;
+            break;
+        }
+    }
+
+    // 3. Scan upward from K_lo, the main SDP of the largest claimed schedule alongside each
+    // probe (2 cores).
+    let solve = |k: usize, point: Option<&Solved>, extra: &[(Source, Precoders<f64>)]| {
+        solve_schedule_with(problem, k, settings, point, extra)
+    };
+    let mut probes: Vec<Probe> = Vec::new();
+    let mut solves: Vec<Option<ScheduleSolve>> = (0..=k_max).map(|_| None).collect();
+    let (mut top, mut k) = (lower, lower + 1);
+    loop {
+        let (probe_k, main_top) = (k < hi, solves[top].is_none());
+        if !probe_k && !main_top {
+            break;
+        }
+        let point = probes.iter().find(|p| p.k == top).map(|p| &p.point);
+        let certs: &[(Source, Precoders<f64>)] = if top == lower { &given } else { &[] };
+        let (p, m) = if probe_k && main_top && settings.parallel {
+            let (a, b) = rayon::join(
+                || probe(problem, k, settings),
+                || solve(top, point, certs),
+            );
+            (Some(a?), Some(b?))
+        } else {
+            let m = if main_top {
+                Some(solve(top, point, certs)?)
+            } else {
+                None
+            };
+            let p = if probe_k {
+                Some(probe(problem, k, settings)?)
+            } else {
+                None
+            };
+            (p, m)
+        };
+        if let Some(m) = m {
+            solves[top] = Some(m);
+        }
+        if let Some(p) = p {
+            rows[k].phase_one = Some(p.run.clone());
+            match p.verdict {
+                Verdict::Feasible => top = k,
+                Verdict::Infeasible => {
+                    rows[k].decision = Decision::Infeasible(Infeasible::PhaseOne {
+                        slack: p.run.objective,
+                    });
+                    for r in &mut rows[k + 1..] {
+                        if !matches!(r.decision, Decision::Infeasible(_)) {
+                            r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
+                        }
+                    }
+                    hi = k;
+                }
+                // Nothing follows from a failure: the scan goes on.
+                Verdict::Failed => {
+                    rows[k].decision =
+                        Decision::Unknown(Unknown::PhaseOneFailed { status: p.run.status })
+                }
+            }
+            probes.push(p);
+            k += 1;
+        }
+    }
+
+    // 4. Answer: the largest claimed schedule whose recovery verifies, else below it.
+    let mut answer_k = None;
+    for k in (0..=top).rev() {
+        if solves[k].is_none() {
+            let point = probes.iter().find(|p| p.k == k).map(|p| &p.point);
+            solves[k] = Some(solve(k, point, &given)?);
+        }
+        if solves[k].as_ref().is_some_and(|s| s.answer.is_some()) {
+            answer_k = Some(k);
+            break;
+        }
+    }
+    for (k, s) in solves.into_iter().enumerate() {
+        if let Some(s) = s {
+            record(&mut rows, k, s);
+        }
+    }
+    let top = answer_k;
+
+    // 5. Smaller schedules.
+    if let Some(t) = top {
+        let answer = rows[t].answer.clone().map(|a| a.precoders);
+        let best_obj = rows[t].answer.as_ref().map_or(f64::NEG_INFINITY, |a| a.objective);
+        let g_ref = problem.params.p_max * problem.a_e.norm_squared();
+        let mse_lb = problem.info.mse(g_ref)?;
+        let todo: Vec<usize> = (0..t)
+            .filter(|&k| rows[k].sdp.is_none())
+            .filter(|&k| {
+                settings.schedules == Schedules::All
+                    || allocation::objective(&problem.params, k, mse_lb) > best_obj
+            })
+            .collect();
+        let certs = |k: usize| -> Vec<(Source, Precoders<f64>)> {
+            let users = &order[..k];
+            answer
+                .iter()
+                .map(|a| (Source::Restricted, restrict(a, users)))
+                .chain(given.iter().copied())
+                .collect()
+        };
+        let solved: Vec<(usize, crate::Result<ScheduleSolve>)> = if settings.parallel {
+            todo.par_iter().rev().map(|&k| (k, solve(k, None, &certs(k)))).collect()
+        } else {
+            todo.iter().rev().map(|&k| (k, solve(k, None, &certs(k)))).collect()
+        };
+        for (k, s) in solved {
+            record(&mut rows, k, s?);
+        }
+        for r in &mut rows[..t] {
+            if r.sdp.is_none() {
+                r.decision = Decision::Dominated;
+            }
+        }
+    }
+
+    let best = rows
+        .iter()
+        .filter_map(|s| s.answer.as_ref().map(|o| (s.k_tilde, o.objective)))
+        .fold(None, |acc: Option<(usize, f64)>, (k, o)| match acc {
+            Some((_, bo)) if bo >= o => acc,
+            _ => Some((k, o)),
+        })
+        .map(|(k, _)| k);
+    Ok(SlotResult {
+        order,
+        schedules: rows,
+        best,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
