@@ -1,5 +1,6 @@
 //! Per-slot cost of the robust resource allocation: the core allocator at K = 10 (f32 as on
-//! board, and f64) and one reference slot (the SDP over all candidate schedules, 2 cores).
+//! board, and f64) and one reference slot (2 cores): the default search (the main SDP only on
+//! the schedules that can still win) and every feasible schedule (the paper's K + 1 problems).
 //!
 //! `cargo bench --bench allocation` (the reference slot takes seconds per sample).
 
@@ -49,16 +50,16 @@ fn reference(c: &mut Criterion) {
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(60));
     g.warm_up_time(Duration::from_secs(1));
-    let all = SdpSettings::default();
+    let search = SdpSettings::default();
+    g.bench_function("search", |b| {
+        b.iter(|| black_box(solve_slot(black_box(&ps[1]), &search).expect("slot")))
+    });
+    let all = SdpSettings {
+        schedules: Schedules::All,
+        ..search
+    };
     g.bench_function("all_schedules", |b| {
         b.iter(|| black_box(solve_slot(black_box(&ps[1]), &all).expect("slot")))
-    });
-    let pruned = SdpSettings {
-        schedules: Schedules::Pruned,
-        ..all
-    };
-    g.bench_function("pruned", |b| {
-        b.iter(|| black_box(solve_slot(black_box(&ps[1]), &pruned).expect("slot")))
     });
     g.finish();
 }

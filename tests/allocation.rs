@@ -121,10 +121,17 @@ fn recovery_keeps_the_feasible_schedules_of_the_two_named_slots() {
         // Independently verified: power, every rate >= R_min, every worst-case leakage.
         let v = verify(&p, &a.precoders, TOLERANCE);
         assert!(v.ok(), "{name}: {:?}", v.violations());
-        assert!(v.power <= p.params.p_max * (1.0 + 1e-6), "{name}: {}", v.power);
+        assert!(
+            v.power <= p.params.p_max * (1.0 + 1e-6),
+            "{name}: {}",
+            v.power
+        );
         for u in &v.users {
             assert!(u.rate >= p.params.r_min * (1.0 - 1e-6), "{name}: {u:?}");
-            assert!(u.worst_leakage_rate <= p.params.r_leak * (1.0 + 1e-4), "{name}: {u:?}");
+            assert!(
+                u.worst_leakage_rate <= p.params.r_leak * (1.0 + 1e-4),
+                "{name}: {u:?}"
+            );
         }
         // The extracted beams of K~ failed: another path produced the answer.
         let s = &r.schedules[k];
@@ -133,12 +140,20 @@ fn recovery_keeps_the_feasible_schedules_of_the_two_named_slots() {
         assert_ne!(a.source, Source::Extracted);
         // Never worse than the core's design of the same schedule.
         if let Some(core) = allocate_schedule(&p, k).unwrap() {
-            assert!(a.xi <= core.mse * (1.0 + 1e-9), "{name}: {} vs {}", a.xi, core.mse);
+            assert!(
+                a.xi <= core.mse * (1.0 + 1e-9),
+                "{name}: {} vs {}",
+                a.xi,
+                core.mse
+            );
         }
         // Every larger schedule is certified infeasible, none is left undecided.
         assert_eq!(r.unknown(), 0, "{name}");
         for s in &r.schedules[k + 1..] {
-            assert!(matches!(s.decision, Decision::Infeasible(_)), "{name}: {s:?}");
+            assert!(
+                matches!(s.decision, Decision::Infeasible(_)),
+                "{name}: {s:?}"
+            );
         }
     }
 }

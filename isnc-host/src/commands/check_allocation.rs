@@ -20,6 +20,10 @@
 //!   the phase one with no verified allocation);
 //! * `sdp_recovered`: slots whose answer came from another path than the extracted beams;
 //! * `sdp_solve_ms_max`: the slowest reference slot;
+//! * `sdp_cpu_ms`, `sdp_cpu_ms_max`: median and largest CPU time of a reference slot (all
+//!   threads, from /proc/self/stat; NaN elsewhere): the measure of its work when the machine is
+//!   shared (the wall time then grows with the load; unloaded, 2 cores take between half of it
+//!   and all of it);
 //! * `sdp_paths`: how many answers each path produced (`path:count`, comma-separated).
 //!
 //! Exits with 1 if the core violates anything, the reference returns an unverified answer or
@@ -87,6 +91,8 @@ pub struct SlotComparison {
     pub solver_failures: usize,
     /// Reference wall time (ms).
     pub sdp_ms: f64,
+    /// Reference CPU time, all threads (ms; NaN where /proc/self/stat is not readable).
+    pub sdp_cpu_ms: f64,
     /// Core time, min of 5 runs (us).
     pub core_us: f64,
     /// Users securely served with the true wiretap channel: core, reference.
@@ -97,8 +103,11 @@ impl SlotComparison {
     /// The reference is below the core: fewer served, or as many with an MSE above the core's
     /// by more than [`MSE_MARGIN`].
     pub fn below_core(&self) -> bool {
-        self.sdp_k < self.core_k
-            || (self.sdp_k == self.core_k && !(self.sdp_mse <= self.core_mse * (1.0 + MSE_MARGIN)))
+        use std::cmp::Ordering::{Equal, Less};
+        let limit = self.core_mse * (1.0 + MSE_MARGIN);
+        // A NaN MSE (no answer) compares as above the limit.
+        let mse_ok = matches!(self.sdp_mse.partial_cmp(&limit), Some(Less | Equal));
+        self.sdp_k < self.core_k || (self.sdp_k == self.core_k && !mse_ok)
     }
 }
 
@@ -123,7 +132,9 @@ pub fn compare(
         message: "no run".into(),
     })?;
     let vc = verify::verify(&problem, &core_pre, TOLERANCE);
+    let cpu = process_cpu_ms();
     let r = sdp::solve_slot(&problem, settings)?;
+    let sdp_cpu_ms = process_cpu_ms() - cpu;
     let solver_failures = r
         .schedules
         .iter()
@@ -173,9 +184,31 @@ pub fn compare(
         unknown: r.unknown(),
         solver_failures,
         sdp_ms: r.seconds * 1e3,
+        sdp_cpu_ms,
         core_us,
         secure: (true_leak_ok(&core_pre), secure_sdp),
     })
+}
+
+/// CPU time of this process, user + system, all threads (ms), from /proc/self/stat (in clock
+/// ticks of 1/100 s, Linux's USER_HZ); NaN if unreadable.
+fn process_cpu_ms() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // The fields after the command name (which may contain spaces) in parentheses.
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return f64::NAN;
+    };
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name.
+    match (fields.get(11), fields.get(12)) {
+        (Some(u), Some(s)) => match (u.parse::<f64>(), s.parse::<f64>()) {
+            (Ok(u), Ok(s)) => (u + s) * 10.0,
+            _ => f64::NAN,
+        },
+        _ => f64::NAN,
+    }
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -222,7 +255,7 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
             eprintln!("  slot {i}: SDP VIOLATION");
         }
         eprintln!(
-            "  slot {i:3} lambda {:5.2} scale {:4.2}: core K~ {:2} mse {:.4} | sdp K~ {:2} mse {:.4} ({:.0} ms, {}{}){}",
+            "  slot {i:3} lambda {:5.2} scale {:4.2}: core K~ {:2} mse {:.4} | sdp K~ {:2} mse {:.4} ({:.0} ms, cpu {:.0} ms, {}{}){}",
             slot.spec.chase,
             slot.spec.sigma_scale,
             c.core_k,
@@ -230,6 +263,7 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
             c.sdp_k,
             c.sdp_mse,
             c.sdp_ms,
+            c.sdp_cpu_ms,
             c.source.map_or("none", |s| s.label()),
             if c.unknown > 0 {
                 format!(", {} undecided", c.unknown)
@@ -258,6 +292,8 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
     let mut core_us: Vec<f64> = rows.iter().map(|c| c.core_us).collect();
     let mut sdp_ms: Vec<f64> = rows.iter().map(|c| c.sdp_ms).collect();
     let sdp_ms_max = sdp_ms.iter().copied().fold(0.0, f64::max);
+    let mut sdp_cpu: Vec<f64> = rows.iter().map(|c| c.sdp_cpu_ms).collect();
+    let sdp_cpu_max = sdp_cpu.iter().copied().fold(0.0, f64::max);
     let below = count(&|c| c.below_core());
     let core_violations = count(&|c| !c.core_ok);
     let sdp_violations = count(&|c| !c.sdp_ok);
@@ -267,7 +303,7 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
         rows.iter().map(|c| c.secure.1).sum::<usize>() as f64 / n
     );
     println!(
-        "slots={} sdp_verified={} sdp_failed={} core_violations={} sdp_violations={} served_core={:.3} served_sdp={:.3} mse_ratio={:.5} core_solve_us={:.1} sdp_solve_ms={:.1} sdp_below_core={} sdp_unknown={} sdp_recovered={} sdp_solve_ms_max={:.1} sdp_paths={}",
+        "slots={} sdp_verified={} sdp_failed={} core_violations={} sdp_violations={} served_core={:.3} served_sdp={:.3} mse_ratio={:.5} core_solve_us={:.1} sdp_solve_ms={:.1} sdp_below_core={} sdp_unknown={} sdp_recovered={} sdp_solve_ms_max={:.1} sdp_cpu_ms={:.1} sdp_cpu_ms_max={:.1} sdp_paths={}",
         rows.len(),
         count(&|c| c.source.is_some()),
         rows.iter().map(|c| c.solver_failures).sum::<usize>(),
@@ -282,13 +318,13 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
         rows.iter().map(|c| c.unknown).sum::<usize>(),
         count(&|c| c.source.is_some_and(|s| s != Source::Extracted)),
         sdp_ms_max,
+        median(&mut sdp_cpu),
+        sdp_cpu_max,
         sdp_paths.join(",")
     );
-    Ok(
-        if core_violations > 0 || sdp_violations > 0 || below > 0 {
-            ExitCode::from(1)
-        } else {
-            ExitCode::SUCCESS
-        },
-    )
+    Ok(if core_violations > 0 || sdp_violations > 0 || below > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
 }

@@ -7,9 +7,9 @@
 //!   predicted MSE, the exact verifier's verdict, timing, and for the SDP the path that produced
 //!   the answer (`source`) and every schedule's decision, solver runs and recovery paths tried.
 
-use crate::error::{Error, Result};
 pub use crate::closed_loop::Allocator;
 pub use crate::commands::check::Precision;
+use crate::error::{Error, Result};
 use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SolverRun};
 use crate::scenario::{self, Scenario};
 use crate::slot::{paper_slots, CVec, SlotFile};
@@ -297,7 +297,9 @@ fn solve(args: &SolveArgs) -> Result<ExitCode> {
                     tried: s
                         .tried
                         .iter()
-                        .map(|(p, ok)| format!("{}:{}", p.label(), if *ok { "ok" } else { "failed" }))
+                        .map(|(p, ok)| {
+                            format!("{}:{}", p.label(), if *ok { "ok" } else { "failed" })
+                        })
                         .collect(),
                     source: s.answer.as_ref().map(|a| a.source.label()),
                     mse: s.answer.as_ref().map(|a| a.xi),

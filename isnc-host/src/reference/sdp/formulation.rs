@@ -79,7 +79,11 @@ pub(super) struct Schedule<'a> {
 }
 
 impl<'a> Schedule<'a> {
-    pub(super) fn new(problem: &'a SlotProblem<f64>, users: &[usize], formulation: Formulation) -> Self {
+    pub(super) fn new(
+        problem: &'a SlotProblem<f64>,
+        users: &[usize],
+        formulation: Formulation,
+    ) -> Self {
         let hs: Vec<Steering<f64>> = users.iter().map(|&k| problem.h[k]).collect();
         let u = basis(&problem.h_be, &hs, formulation == Formulation::Full);
         let g = hs.iter().map(|h| coords(&u, h)).collect();
@@ -328,4 +332,3 @@ pub fn diagonal_information(j0: &Matrix6<f64>, j1: &Matrix6<f64>) -> ([f64; 6], 
     let lambda = std::array::from_fn(|j| eig.eigenvalues[j].max(0.0));
     (c, lambda)
 }
-

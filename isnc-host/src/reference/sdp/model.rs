@@ -9,7 +9,6 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT;
 use nalgebra::{Complex, DMatrix};
 
-
 /// const + sum coef x[var] (real).
 #[derive(Debug, Clone, Default)]
 pub(super) struct Lin {

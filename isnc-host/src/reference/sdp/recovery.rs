@@ -159,7 +159,11 @@ fn unit(w: &Steering<f64>) -> Option<Steering<f64>> {
 
 /// The SDP point's rank-one beams: the precoders, the least rank-one ratio, and whether the
 /// relaxed covariances themselves pass the verifier.
-fn extract(problem: &SlotProblem<f64>, solved: &Solved, users: &[usize]) -> (Precoders<f64>, f64, bool) {
+fn extract(
+    problem: &SlotProblem<f64>,
+    solved: &Solved,
+    users: &[usize],
+) -> (Precoders<f64>, f64, bool) {
     let mut pre = Precoders::jam_only(&Steering::zeros(), 0.0);
     let mut ratio: f64 = 1.0;
     let mut wk: [Covariance; K_MAX] = [Covariance::zeros(); K_MAX];
@@ -220,7 +224,11 @@ fn sinr_powers(
         let lu = m.lu();
         (lu.solve(&r0)?, lu.solve(&r1)?)
     };
-    if p0.iter().chain(p1.iter()).any(|x| !x.is_finite() || *x < 0.0) {
+    if p0
+        .iter()
+        .chain(p1.iter())
+        .any(|x| !x.is_finite() || *x < 0.0)
+    {
         return None;
     }
     let p_e_max = (budget - p0.sum()) / (1.0 + p1.sum());
@@ -365,12 +373,13 @@ impl Candidates {
 
     /// The candidate of least MSE (the first of equals).
     fn best(&self) -> Option<&(Source, Precoders<f64>, f64)> {
-        self.ok
-            .iter()
-            .fold(None, |acc: Option<&(Source, Precoders<f64>, f64)>, c| match acc {
+        self.ok.iter().fold(
+            None,
+            |acc: Option<&(Source, Precoders<f64>, f64)>, c| match acc {
                 Some(a) if a.2 <= c.2 => Some(a),
                 _ => Some(c),
-            })
+            },
+        )
     }
 }
 

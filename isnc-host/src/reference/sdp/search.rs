@@ -80,9 +80,6 @@ pub fn sinr_power_bound(problem: &SlotProblem<f64>, users: &[usize], cap: f64) -
 
 /// The phase-one SDP of schedule K~ = `k_tilde`: min s such that C1 + s >= 0, C2 + s >= 0 and
 /// LMI_k + s I >= 0 (normalised units), s >= -1. Always strictly feasible; the schedule is
-
-/// The phase-one SDP of schedule K~ = `k_tilde`: min s such that C1 + s >= 0, C2 + s >= 0 and
-/// LMI_k + s I >= 0 (normalised units), s >= -1. Always strictly feasible; the schedule is
 /// feasible iff s* < 0. Returns Clarabel's status and s*.
 pub fn phase_one(
     problem: &SlotProblem<f64>,
@@ -235,10 +232,7 @@ pub fn solve_slot_from(
         let point = probes.iter().find(|p| p.k == top).map(|p| &p.point);
         let certs: &[(Source, Precoders<f64>)] = if top == lower { &given } else { &[] };
         let (p, m) = if probe_k && main_top && settings.parallel {
-            let (a, b) = rayon::join(
-                || probe(problem, k, settings),
-                || solve(top, point, certs),
-            );
+            let (a, b) = rayon::join(|| probe(problem, k, settings), || solve(top, point, certs));
             (Some(a?), Some(b?))
         } else {
             let m = if main_top {
@@ -273,8 +267,9 @@ pub fn solve_slot_from(
                 }
                 // Nothing follows from a failure: the scan goes on.
                 Verdict::Failed => {
-                    rows[k].decision =
-                        Decision::Unknown(Unknown::PhaseOneFailed { status: p.run.status })
+                    rows[k].decision = Decision::Unknown(Unknown::PhaseOneFailed {
+                        status: p.run.status,
+                    })
                 }
             }
             probes.push(p);
@@ -304,7 +299,10 @@ pub fn solve_slot_from(
     // 5. Smaller schedules.
     if let Some(t) = top {
         let answer = rows[t].answer.clone().map(|a| a.precoders);
-        let best_obj = rows[t].answer.as_ref().map_or(f64::NEG_INFINITY, |a| a.objective);
+        let best_obj = rows[t]
+            .answer
+            .as_ref()
+            .map_or(f64::NEG_INFINITY, |a| a.objective);
         let g_ref = problem.params.p_max * problem.a_e.norm_squared();
         let mse_lb = problem.info.mse(g_ref)?;
         let todo: Vec<usize> = (0..t)
@@ -323,9 +321,15 @@ pub fn solve_slot_from(
                 .collect()
         };
         let solved: Vec<(usize, crate::Result<ScheduleSolve>)> = if settings.parallel {
-            todo.par_iter().rev().map(|&k| (k, solve(k, None, &certs(k)))).collect()
+            todo.par_iter()
+                .rev()
+                .map(|&k| (k, solve(k, None, &certs(k))))
+                .collect()
         } else {
-            todo.iter().rev().map(|&k| (k, solve(k, None, &certs(k)))).collect()
+            todo.iter()
+                .rev()
+                .map(|&k| (k, solve(k, None, &certs(k))))
+                .collect()
         };
         for (k, s) in solved {
             record(&mut rows, k, s?);
