@@ -283,3 +283,41 @@ fn reference_is_never_below_the_core_on_check_slots() {
         assert_eq!(c.unknown, 0, "slot {i}: {c:?}");
     }
 }
+
+/// The verifier's cheap decision (no reported leakage rates) is its full verdict.
+#[test]
+fn holds_is_the_verdict_of_verify() {
+    for name in ["slot-seed1-index1.json", "slot-seed1-index2.json"] {
+        let p = fixture(name);
+        for k in 0..=8 {
+            let Some(a) = allocate_schedule(&p, k).unwrap() else {
+                continue;
+            };
+            let mut pre = a.precoders;
+            assert!(verify(&p, &pre, TOLERANCE).ok());
+            assert!(isnc::host::verify::holds(&p, &pre, TOLERANCE));
+            // Each constraint broken in turn: power (AN x 2), SINR (user power / 2), leakage
+            // (AN removed).
+            for case in 0..3 {
+                let mut q = pre;
+                match case {
+                    0 => q.w_e *= Complex::new(2.0, 0.0),
+                    1 if k > 0 => {
+                        let u = (0..10).find(|&u| q.served[u]).unwrap();
+                        q.w[u] *= Complex::new(0.5f64.sqrt(), 0.0);
+                    }
+                    2 if k > 0 => q.w_e = Steering::zeros(),
+                    _ => continue,
+                }
+                let v = verify(&p, &q, TOLERANCE);
+                assert_eq!(
+                    v.ok(),
+                    isnc::host::verify::holds(&p, &q, TOLERANCE),
+                    "{name} K~ = {k} case {case}"
+                );
+            }
+            pre.served = [false; 10];
+            assert!(isnc::host::verify::holds(&p, &pre, TOLERANCE));
+        }
+    }
+}
