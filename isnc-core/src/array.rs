@@ -4,8 +4,9 @@
 //! u = cos(phi) sin(theta), v = cos(phi) cos(theta),
 //!
 //! for half-wavelength spacing d = lambda_c / 2 (so 2 pi d / lambda_c = pi). The direction cosines
-//! are read off the direction vector dq = q_to - q_from: u = dx / |dq|, v = dy / |dq| (DESIGN §3):
-//! no arcsin, so no left-right ambiguity enters the model. Element (i, j) is stored at i M_y + j.
+//! are read off the direction vector dq = q_to - q_from: u = dx / |dq|, v = dy / |dq|
+//! (docs/design.md §3): no arcsin, so no left-right ambiguity enters the model. Element (i, j) is
+//! stored at i M_y + j.
 //!
 //! Cost: one sincos per axis, then a phase recursion (complex multiplications), never per-element
 //! trigonometry; in `f32` the sincos is a short polynomial (`phase_sincos`), not libm's.

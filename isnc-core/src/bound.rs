@@ -8,7 +8,7 @@
 //! # What the network computes
 //!
 //! The network (9 -> 20 -> 100 -> 20 -> 1, ReLU after each hidden layer) regresses the bound
-//! **relative to the predicted channel gain** (DESIGN §3) and **in natural log**:
+//! **relative to the predicted channel gain** (docs/design.md §3) and **in natural log**:
 //!
 //! ```text
 //! ln( sigma_h^2 / ||h^_be||^2 ),   ||h^_be||^2 = beta0^2 M_b^t / d^_e^2,
@@ -200,7 +200,7 @@ pub fn features<T: Real>(
 /// What the network's output is relative to: sigma_h^2 = reference exp(output).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reference {
-    /// The predicted channel gain ||h^_be||^2 = beta0^2 M / d^2 (DESIGN §3, the default).
+    /// The predicted channel gain ||h^_be||^2 = beta0^2 M / d^2 (docs/design.md §3, the default).
     ChannelGain,
     /// The first-order error ||h^_be||^2 r0 = tr(J^H J Sigma) ([`first_order_ratio`]), an
     /// alternative that leaves the network only the max-over-draws factor and the close-range

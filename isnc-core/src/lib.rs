@@ -7,7 +7,7 @@
 //! `#![no_std]`, no `alloc`, no panics on data paths, fixed sizes. Every numeric routine is generic
 //! over the scalar ([`Real`]: `f32` on the flight computer, `f64` on the host for cross-checks).
 //!
-//! One module per concept of the paper (equation labels refer to `paper/isnc-paper.tex`):
+//! One module per concept of the paper (equation labels: the LaTeX source of arXiv:2305.12842):
 //!
 //! * [`params`]: Table I as a validated struct.
 //! * [`state`]: the UAV states alpha_b (own, from the INS) and alpha_e (the E-UAV).
@@ -16,7 +16,7 @@
 //! * [`sensing`]: MF SNR (eq. MFsnr), the measurement function g_n and its Jacobian G_n
 //!   (eq. MeasurementModel_I, SensingMatrix).
 //! * [`onboard`]: what the I-UAV keeps across slots, and the on-board stages of a slot.
-//! * [`pipeline`]: the slot (DESIGN §2), the one composition of the stages, each metered; a
+//! * [`pipeline`]: the slot (docs/design.md §2), the one composition of the stages, each metered; a
 //!   scheme that differs replaces one stage.
 //! * [`recording`]: a recorded flight (host writes, firmware reads), its replay through the
 //!   pipeline and the exact decision lines.

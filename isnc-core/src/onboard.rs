@@ -1,5 +1,5 @@
 //! What the I-UAV keeps on board across slots (parameters, the GU positions, the tracker, the
-//! navigator) and the on-board stages of a slot as its methods (DESIGN §2):
+//! navigator) and the on-board stages of a slot as its methods (docs/design.md §2):
 //!
 //! ```text
 //! predict:         eq. StatePrediction, CovarianceMatrixPrediction

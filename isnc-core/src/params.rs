@@ -1,9 +1,9 @@
 //! System parameters: Table I of the paper, in SI units.
 //!
-//! Units (DESIGN §3): beta0^2 = -50 dB is the channel power gain at 1 m, so `beta0 = 10^(-2.5)` is
-//! an amplitude; noise powers are in W (-99 dBm = 1.259e-13 W); `p_max` = 30 dBm = 1 W. The range
-//! coefficient `c_tau_us2` is in **microseconds squared** (sigma_tau^2 = c_tau / SNR us^2), `c_nu_hz2`
-//! in Hz^2, `c_theta` and `c_phi` in rad^2.
+//! Units (docs/design.md §3): beta0^2 = -50 dB is the channel power gain at 1 m, so `beta0 =
+//! 10^(-2.5)` is an amplitude; noise powers are in W (-99 dBm = 1.259e-13 W); `p_max` = 30 dBm = 1
+//! W. The range coefficient `c_tau_us2` is in **microseconds squared** (sigma_tau^2 = c_tau / SNR
+//! us^2), `c_nu_hz2` in Hz^2, `c_theta` and `c_phi` in rad^2.
 
 use crate::{Error, Real, K_MAX};
 use nalgebra::Vector3;
@@ -98,7 +98,7 @@ fn db<T: Real>(x: f64) -> T {
 
 impl<T: Real> Params<T> {
     /// Table I of the paper with the `paper` preset's echo noise floor sigma_b^2 = -99 dBm
-    /// (DESIGN §3: Table I's -50 dBm contradicts the paper's own Section IV; the
+    /// (docs/design.md §3: Table I's -50 dBm contradicts the paper's own Section IV; the
     /// `table-literal` preset restores it). lambda = 0.5, omega = 0.
     pub fn table_i() -> Self {
         Self {

@@ -1,4 +1,4 @@
-//! The slot (DESIGN §2): the one composition of the six on-board stages, each separately
+//! The slot (docs/design.md §2): the one composition of the six on-board stages, each separately
 //! metered. The firmware, the host's replay of a recording, the closed loop of Section IV and the
 //! tracking experiment all run a slot through [`Pipeline::run_slot`]; what differs between them
 //! is a [`Stages`] implementation (which stage a scheme replaces) and a [`Link`] (where the

@@ -3,8 +3,8 @@
 //! **MF SNR** (eq. MFsnr): SNR = vartheta_e beta0^2 G_MF M_b^r |a^H(theta_e, phi_e) w_e|^2 /
 //! (16 pi sigma_b^2 d_e^4) = kappa(d_e) |a^H w_e|^2.
 //!
-//! **Measurements** (eq. MeasurementModel_I), in the well-scaled internal units of DESIGN §3, with
-//! dq = q_e - q_b, dv = v_e - v_b, r = |dq|, rho = |(dx, dy)|:
+//! **Measurements** (eq. MeasurementModel_I), in the well-scaled internal units of
+//! docs/design.md §3, with dq = q_e - q_b, dv = v_e - v_b, r = |dq|, rho = |(dx, dy)|:
 //!
 //! | row | quantity | g_n | noise variance (x SNR) |
 //! |-----|----------|-----|------------------------|
@@ -31,7 +31,7 @@ use nalgebra::{Matrix4x6, Vector3, Vector4};
 /// How the azimuth enters the measurement vector (row 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AzimuthModel {
-    /// theta = atan2(dx, dy) in (-pi, pi]: resolves front from back (DESIGN §3). Default.
+    /// theta = atan2(dx, dy) in (-pi, pi]: resolves front from back (docs/design.md §3). Default.
     #[default]
     Full,
     /// sin(theta) = dx / rho, as printed in eq. MeasurementModel_I (front-back ambiguous).
@@ -167,8 +167,8 @@ pub fn linearize<T: Real>(
 }
 
 /// D = diag(1 / v_i) with v_i the measurement variances at SNR = 1, so Q^{-1} = SNR D.
-/// `alpha_e` is the geometry at which the variances are evaluated (DESIGN §3: the predicted one in
-/// the filter, the true one in the simulated world).
+/// `alpha_e` is the geometry at which the variances are evaluated (docs/design.md §3: the predicted
+/// one in the filter, the true one in the simulated world).
 pub fn information_weights<T: Real>(
     params: &Params<T>,
     model: AzimuthModel,
@@ -362,7 +362,8 @@ mod tests {
 
     #[test]
     fn mf_snr_matches_design_numbers() {
-        // DESIGN §3: with sigma_b^2 = -50 dBm and all 1 W as AN on the beam, SNR = 5.1e6 / d^4.
+        // docs/design.md §3: with sigma_b^2 = -50 dBm and all 1 W as AN on the beam, SNR = 5.1e6 /
+        // d^4.
         let mut p = Params::<f64>::table_i();
         p.noise_echo = 1e-8;
         let qb = Vector3::new(0.0, 0.0, 100.0);

@@ -1,4 +1,4 @@
-//! Instruction counts from SysTick under QEMU `-icount` (DESIGN §5b).
+//! Instruction counts from SysTick under QEMU `-icount` (docs/design.md §5b).
 //!
 //! With `-icount shift=10` every guest instruction advances virtual time by 2^10 ns, and SysTick
 //! (core clock, 25 MHz on mps2-an386) counts that virtual time: 25.6 ticks per instruction,

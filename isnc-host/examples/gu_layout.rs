@@ -1,5 +1,5 @@
-//! Prints the `[users]` table of a scenario file for a layout seed (DESIGN §3: K users uniform in
-//! [50, 450]^2): `cargo run -p isnc-host --example gu_layout -- SEED [K]`.
+//! Prints the `[users]` table of a scenario file for a layout seed (docs/design.md §3: K users
+//! uniform in [50, 450]^2): `cargo run -p isnc-host --example gu_layout -- SEED [K]`.
 
 fn main() {
     let mut args = std::env::args().skip(1);

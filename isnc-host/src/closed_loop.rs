@@ -1,6 +1,6 @@
-//! The closed loop of Section IV, slot by slot (DESIGN §2): the flight pipeline of `isnc-core`
-//! ([`isnc_core::pipeline::Pipeline`]) against the simulated [`World`], for the proposed scheme
-//! and the baselines of Section IV-C, each of which replaces one or more stages.
+//! The closed loop of Section IV, slot by slot (docs/design.md §2): the flight pipeline of
+//! `isnc-core` ([`isnc_core::pipeline::Pipeline`]) against the simulated [`World`], for the
+//! proposed scheme and the baselines of Section IV-C, each of which replaces one or more stages.
 //!
 //! * **ISNC**: the paper's design (navigation, channel prediction, DNN bound, robust allocation,
 //!   EKF on the AN echoes).

@@ -1,9 +1,10 @@
 //! What a closed-loop run measures (Section IV), per slot and as averages.
 //!
 //! * Tracking NMSE = Tr C_e\[n\] / MSE_max and estimation error = |alpha_e - alpha_hat|^2 / MSE_max
-//!   (the figures show their log10; DESIGN §3);
+//!   (the figures show their log10; docs/design.md §3);
 //! * securely served: u_k = 1, actual R_k >= R_min and actual leakage R_e^k <= R_Leakage, both with
-//!   the TRUE channels (DESIGN §3); leakage violations are counted separately, never hidden;
+//!   the TRUE channels (docs/design.md §3); leakage violations are counted separately, never
+//!   hidden;
 //! * CCDF of the served count F(m) = #{n : served\[n\] > m} / N (Section IV-B);
 //! * average data rate per user: the mean over slots and users of R_k counted when securely
 //!   served (scaled by delta_Com / delta for SCSS).

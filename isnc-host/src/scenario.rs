@@ -323,8 +323,8 @@ impl Scenario {
     }
 }
 
-/// The GU layout of DESIGN §3: `k` users uniform in [50, 450]^2 from a seeded ChaCha8 stream
-/// (what the shipped scenario files hold for their `users.layout_seed`).
+/// The GU layout of docs/design.md §3: `k` users uniform in [50, 450]^2 from a seeded ChaCha8
+/// stream (what the shipped scenario files hold for their `users.layout_seed`).
 pub fn random_users(seed: u64, k: usize) -> Vec<[f64; 2]> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..k)

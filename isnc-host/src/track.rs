@@ -1,6 +1,6 @@
 //! The tracking experiment: the EKF of `isnc-core` against the simulated [`World`].
 //!
-//! Per slot n (DESIGN §2): predict; plan the flight toward the destination point
+//! Per slot n (docs/design.md §2): predict; plan the flight toward the destination point
 //! q_Des = (1 - lambda) q_Com + lambda q_e\[n|n-1\] (eq. Navigation_Destination) with the core's
 //! multi-step navigation (eq. NavProblemFormulationII, fallback III) and fly it; transmit all
 //! power as AN aimed at the predicted E-UAV (no users: the tracking experiment); draw the echo

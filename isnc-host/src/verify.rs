@@ -5,8 +5,8 @@
 //! **Robust leakage.** For user k and a leakage SINR level gamma, C3 holds iff
 //! max_{|d| <= sigma_h} (h^ + d)^H A (h^ + d) <= gamma sigma_e^2 / M_e with
 //! A = W_k - gamma W_e (Hermitian, indefinite); the S-lemma is exact for one ball, so this is the
-//! exact test (DESIGN §4). The maximum is a trust-region subproblem, solved in A's eigenbasis
-//! (A = sum_i lambda_i u_i u_i^H, eta_i = u_i^H h^):
+//! exact test (docs/design.md §4). The maximum is a trust-region subproblem, solved in A's
+//! eigenbasis (A = sum_i lambda_i u_i u_i^H, eta_i = u_i^H h^):
 //!
 //! * dual (upper bound, any mu >= max(lambda_max, 0)):
 //!   phi(mu) = mu sigma^2 + sum_i |eta_i|^2 lambda_i mu / (mu - lambda_i);

@@ -15,7 +15,8 @@
 //!   each of which implies it. The plan imposes one half-space per step ([`HalfSpace`]), chosen
 //!   so the strict problem stays feasible with the smallest objective (`problem`):
 //!   - L = 1: the best of the six convex problems, which is **exact** (C4 is their union);
-//!   - L > 1: 6^L combinations are too many; the better of (i) DESIGN §3's coasting choice (per
+//!   - L > 1: 6^L combinations are too many; the better of (i) docs/design.md §3's coasting choice
+//!   (per
 //!     step the axis and sign of the largest separation predicted with zero acceleration, first
 //!     axis on ties, s = +1 for a zero separation) and (ii) one greedy pass over l = 0 .. L-1,
 //!     each step taking the best of its six half-spaces given the earlier steps' choices with
@@ -62,7 +63,7 @@
 //!   speed closest to V_max.
 //!
 //! Penalty weights omega_C3, omega_C4 are not given in the paper: defaults 10 and 100
-//! (DESIGN §3), configurable in [`NavConfig`].
+//! (docs/design.md §3), configurable in [`NavConfig`].
 //!
 //! One slot, after [`Tracker::predict`]:
 //!
@@ -154,8 +155,8 @@ pub struct NavConfig<T> {
 
 impl<T: Real> NavConfig<T> {
     /// The paper's multi-step design: L = 5 (Section IV), omega_C3 = 10, omega_C4 = 100
-    /// (DESIGN §3), a fallback budget of 100 separable evaluations, root searches stopping at
-    /// 16 machine epsilons of the bracket.
+    /// (docs/design.md §3), a fallback budget of 100 separable evaluations, root searches stopping
+    /// at 16 machine epsilons of the bracket.
     pub fn paper() -> Self {
         Self {
             look_ahead: 5,

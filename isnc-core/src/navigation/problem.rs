@@ -221,8 +221,8 @@ impl<T: Real> Problem<T> {
         self.steps
     }
 
-    /// DESIGN §3's half-space of step `l`: the axis and sign of the largest coasting separation
-    /// (first axis on ties, + for a zero separation).
+    /// docs/design.md §3's half-space of step `l`: the axis and sign of the largest coasting
+    /// separation (first axis on ties, + for a zero separation).
     pub fn coasting_choice(&self, l: usize) -> HalfSpace {
         let sep = &self.sep[l];
         let axis = sep.iamax();

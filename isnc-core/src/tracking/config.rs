@@ -8,7 +8,7 @@ use nalgebra::{Vector3, Vector6};
 /// Where the filter evaluates the measurement noise covariance Q_beta.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum NoiseGeometry {
-    /// At the predicted E-UAV position with the planned AN beam (default, DESIGN §3).
+    /// At the predicted E-UAV position with the planned AN beam (default, docs/design.md §3).
     #[default]
     Predicted,
     /// The paper's reading: at the measured range and angles, clamped to the prediction
@@ -137,8 +137,8 @@ pub struct TrackerConfig<T> {
 pub const CHI2_4DOF_1E6: f64 = 33.3768;
 
 impl<T: Real> TrackerConfig<T> {
-    /// DESIGN §3 defaults: the constant-velocity model with Q_alpha = diag(0.1, 0.1, 0.1, 1, 1,
-    /// 1), full azimuth, noise at the predicted geometry, gate at the 1 - 1e-6 quantile (NIS
+    /// docs/design.md §3 defaults: the constant-velocity model with Q_alpha = diag(0.1, 0.1, 0.1,
+    /// 1, 1, 1), full azimuth, noise at the predicted geometry, gate at the 1 - 1e-6 quantile (NIS
     /// 33.4) with inflation 4 and re-admission after 3 rejections, and an iterated update with 3
     /// Gauss-Newton steps: at the paper's SNR the range is precise to ~1e-4 m, below the
     /// curvature error of linearising it at the prediction, and the plain EKF is then

@@ -19,9 +19,9 @@
 //!   the jump mode's share.
 //!
 //! **Measurement noise** is evaluated at the *predicted* geometry and the *planned* AN beam
-//! (DESIGN §3: the paper's "estimated from the new measurement" let garbage measurements claim
-//! tiny variances). [`NoiseGeometry::MeasuredClamped`] keeps the paper's reading as an option,
-//! with the measured range clamped to within 50 % of the prediction.
+//! (docs/design.md §3: the paper's "estimated from the new measurement" let garbage measurements
+//! claim tiny variances). [`NoiseGeometry::MeasuredClamped`] keeps the paper's reading as an
+//! option, with the measured range clamped to within 50 % of the prediction.
 //!
 //! **Outliers and track loss.** An optional chi-square gate on the normalised innovation squared
 //! (NIS, 4 degrees of freedom, at the combined prediction) rejects gross outliers. Under the

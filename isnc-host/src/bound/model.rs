@@ -2,10 +2,10 @@
 //! network as committed in `models/bound-float.json`, its f64 evaluation on the host, and the
 //! activation calibration the int8 export uses.
 //!
-//! Target (DESIGN §3): the network output t is the **standardized natural log of the relative
-//! label**, t = (ln(sigma~^2 / ||h_be(q_e)||^2) - mean) / std, with mean and std of the training
-//! set fixed and stored with the weights; the paper's loss 1/2 |label - output|^2 is applied to t.
-//! The alternative [`Target::FirstOrder`] divides the label by the first-order error
+//! Target (docs/design.md §3): the network output t is the **standardized natural log of the
+//! relative label**, t = (ln(sigma~^2 / ||h_be(q_e)||^2) - mean) / std, with mean and std of the
+//! training set fixed and stored with the weights; the paper's loss 1/2 |label - output|^2 is
+//! applied to t. The alternative [`Target::FirstOrder`] divides the label by the first-order error
 //! ||h||^2 r0 instead (`isnc_core::bound::first_order_ratio`).
 
 use super::training::TrainConfig;
@@ -26,7 +26,7 @@ pub const WIDTHS: [usize; 5] = [INPUTS, HIDDEN1, HIDDEN2, HIDDEN3, 1];
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Target {
-    /// ln(label / ||h||^2), DESIGN §3 (the default).
+    /// ln(label / ||h||^2), docs/design.md §3 (the default).
     ChannelGain,
     /// ln(label / (||h||^2 r0)), r0 the first-order relative error (`first_order_ratio`).
     FirstOrder,

@@ -141,7 +141,7 @@ pub fn compare(
         .flat_map(|s| s.phase_one.iter().chain(s.sdp.iter()))
         .filter(|run| !sdp::usable(run.status))
         .count();
-    // Securely served with the TRUE wiretap channel (DESIGN §3), for information.
+    // Securely served with the TRUE wiretap channel (docs/design.md §3), for information.
     let true_leak_ok = |pre: &Precoders<f64>| -> usize {
         let Some(g) = &slot.file.geometry else {
             return 0;

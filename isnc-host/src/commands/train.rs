@@ -42,7 +42,8 @@ pub struct TrainArgs {
     /// Decoupled weight decay of Adam (AdamW); 0 is plain Adam.
     #[arg(long, default_value_t = TrainConfig::default().weight_decay)]
     pub weight_decay: f64,
-    /// What the regressed ratio is relative to: `channel-gain` (DESIGN §3) or `first-order`.
+    /// What the regressed ratio is relative to: `channel-gain` (docs/design.md §3) or
+    /// `first-order`.
     #[arg(long, value_enum, default_value_t = Target::ChannelGain)]
     pub target: Target,
     /// Quantization-noise injection: uniform noise of this many int8 steps on the hidden

@@ -21,7 +21,7 @@
 //!
 //! C4 (printed: max_k |q_b,k - q_e,k| >= d_min, non-convex) is imposed as one half-space per
 //! step, s (q_b\[n+l\] - q_e\[n+l|n-1\])_k >= d_min: either given ([`NavProblem::c4`], e.g. the
-//! core's choice, to solve the same problem) or DESIGN §3's coasting rule: the axis of the
+//! core's choice, to solve the same problem) or docs/design.md §3's coasting rule: the axis of the
 //! largest coasting separation |q_b - q_e\[n+l|n-1\]| (zero acceleration, first axis on ties)
 //! with its sign (+ for a zero separation). For L = 1, where C4 is the union of its six
 //! half-spaces, [`NavProblem::solve_best_half_space`] solves all six strict problems and keeps

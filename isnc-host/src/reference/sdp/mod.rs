@@ -11,7 +11,7 @@
 //!   repair for SINR and leakage, Gaussian randomisation, the phase-one point, the core's design).
 //! * [`search`]: the schedules a slot solves and what decides each.
 //!
-//! **Reduced exact formulation** (DESIGN §4). Every W (users' and AN) is restricted to
+//! **Reduced exact formulation** (docs/design.md §4). Every W (users' and AN) is restricted to
 //! span{h^_be, h_k (k in S)}, with an orthonormal basis U (16 x r, r = K~ + 1) whose first column
 //! is e = h^_be / |h^_be|: W = U X U^H, X r x r Hermitian PSD. It is exact: projecting any
 //! solution onto the span keeps the SINRs (the h_k are in it), the sensing gain (a ∝ h^_be) and
@@ -20,9 +20,9 @@
 //! [`Formulation::Full`], U is a unitary 16 x 16 basis (the paper's formulation as written; a
 //! cross-check, agreeing to 1e-6 relative in the tests).
 //!
-//! **Scaling** (DESIGN §4: unscaled units made Clarabel report `Solved` on wrong answers): user
-//! matrices are in units of their minimum power c_k = Gamma sigma_k^2 / |h_k|^2, the AN in units
-//! of p_max; C2 is divided by Gamma sigma_k^2; the LMI of user k is taken congruent with
+//! **Scaling** (docs/design.md §4: unscaled units made Clarabel report `Solved` on wrong answers):
+//! user matrices are in units of their minimum power c_k = Gamma sigma_k^2 / |h_k|^2, the AN in
+//! units of p_max; C2 is divided by Gamma sigma_k^2; the LMI of user k is taken congruent with
 //! diag(I, 1/|h^_be|) and divided by c_k; C4b uses D J D with D = diag(J_ref)^{-1/2} at the
 //! largest possible gain g_ref = p_max |a|^2, and the objective is xi / Tr(J_ref^{-1}).
 //!
@@ -63,7 +63,7 @@ pub const PHASE_ONE_FEASIBLE: f64 = -1e-7;
 /// Which space the W matrices live in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Formulation {
-    /// span{h^_be, h_k (k in S)}: exact and 100-300x faster (DESIGN §4).
+    /// span{h^_be, h_k (k in S)}: exact and 100-300x faster (docs/design.md §4).
     #[default]
     Reduced,
     /// All of C^16 (the formulation as written; 16 x 16 Hermitian cones).
