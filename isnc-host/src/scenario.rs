@@ -338,7 +338,7 @@ mod tests {
 
     #[test]
     fn presets_load_and_hold_their_generated_layout() {
-        for name in ["paper", "table-literal"] {
+        for name in ["paper", "table-literal", "ideal-sic"] {
             let s = Scenario::preset(name).unwrap();
             assert_eq!(s.name, name);
             let text = std::fs::read_to_string(&s.file).unwrap();
@@ -353,7 +353,10 @@ mod tests {
         }
         let p = Scenario::preset("paper").unwrap().params;
         let t = Scenario::preset("table-literal").unwrap().params;
-        assert!((p.noise_echo / 1.2589e-13 - 1.0).abs() < 1e-3);
+        let i = Scenario::preset("ideal-sic").unwrap().params;
+        // -85 dBm (the calibration map's cell), -50 dBm (Table I), -99 dBm (ideal SIC).
+        assert!((p.noise_echo / 3.1623e-12 - 1.0).abs() < 1e-3);
+        assert!((i.noise_echo / 1.2589e-13 - 1.0).abs() < 1e-3);
         assert!((t.noise_echo / 1e-8 - 1.0).abs() < 1e-9);
         assert!((p.beta0 - 10f64.powf(-2.5)).abs() < 1e-15);
     }
