@@ -15,10 +15,9 @@
 //!   each of which implies it. The plan imposes one half-space per step ([`HalfSpace`]), chosen
 //!   so the strict problem stays feasible with the smallest objective (`problem`):
 //!   - L = 1: the best of the six convex problems, which is **exact** (C4 is their union);
-//!   - L > 1: 6^L combinations are too many; the better of (i) docs/design.md §3's coasting choice
-//!   (per
-//!     step the axis and sign of the largest separation predicted with zero acceleration, first
-//!     axis on ties, s = +1 for a zero separation) and (ii) one greedy pass over l = 0 .. L-1,
+//!   - L > 1: 6^L combinations are too many; the better of (i) docs/design.md §3's coasting
+//!     choice (per step the axis and sign of the largest separation predicted with zero
+//!     acceleration, first axis on ties, s = +1 for a zero separation) and (ii) one greedy pass over l = 0 .. L-1,
 //!     each step taking the best of its six half-spaces given the earlier steps' choices with
 //!     the later steps unconstrained (the coasting half-space first, kept on ties). So the plan
 //!     is never worse, and never infeasible, where the coasting choice alone was feasible. Cost:
