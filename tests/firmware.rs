@@ -65,7 +65,9 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     }
     let root = firmware::workspace_root();
     let elf = firmware::build(&root, &[]).expect("firmware builds");
-    let sc = Scenario::preset("paper").unwrap();
+    // The recording the budgets below were measured on: the -99 dBm preset (`ideal-sic`; the
+    // `paper` preset's -85 dBm flight is another trajectory, `isnc firmware-report` measures it).
+    let sc = Scenario::preset("ideal-sic").unwrap();
     let cfg = flight_config(&sc, 0.5, sc.seed);
     let (rec, metrics) = Recording::record(&sc, &cfg).unwrap();
     let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))

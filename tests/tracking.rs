@@ -188,7 +188,8 @@ fn paper_nees(sc: &Scenario, seeds: std::ops::Range<u64>) -> (f64, f64, f64) {
 /// share) and within 1.4x of 6 at the turns.
 #[test]
 fn imm_nees_on_straights_and_at_turns() {
-    let cv = Scenario::preset("paper").unwrap();
+    // Measured on the high-SNR preset (-99 dBm), where the NEES figures above were taken.
+    let cv = Scenario::preset("ideal-sic").unwrap();
     let mut imm = cv.clone();
     imm.tracker = isnc_core::tracking::TrackerConfig::paper_imm();
     let (cv_s, cv_t, cv_t0) = paper_nees(&cv, 1..9);

@@ -564,7 +564,7 @@ mod tests {
         // scenario.
         let same = base
             .with_edits(
-                &[("system.noise_echo_dbm", toml::Value::Float(-99.0))],
+                &[("system.noise_echo_dbm", toml::Value::Float(-85.0))],
                 "same",
             )
             .unwrap();

@@ -238,7 +238,8 @@ mod tests {
     use nalgebra::Complex;
 
     fn world() -> World {
-        World::new(&Scenario::preset("paper").unwrap(), 1).unwrap()
+        // The high-SNR preset: the echo noise these tests bound is small there.
+        World::new(&Scenario::preset("ideal-sic").unwrap(), 1).unwrap()
     }
 
     fn beam(w: &World, n: usize, own: &OwnState<f64>) -> Steering<f64> {

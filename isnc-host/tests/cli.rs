@@ -470,9 +470,11 @@ fn calibrate_writes_the_map_and_shares_runs_with_reproduce() {
     let out = isnc(&[
         "calibrate",
         "--echo-dbm",
-        "-99,-80",
+        "-85,-80",
         "--q-scale",
         "1",
+        "--tracker-model",
+        "cv",
         "--seeds",
         "2",
         "--out",
@@ -487,7 +489,7 @@ fn calibrate_writes_the_map_and_shares_runs_with_reproduce() {
         kv.contains_key("best_cell") && kv.contains_key("best_claims") && kv.contains_key("wall_s"),
         "{kv:?}"
     );
-    // The -99 dBm, Q x 1 cell is the paper preset itself: its 2 x 22 runs come from reproduce's cache.
+    // The -85 dBm, Q x 1 cell is the paper preset itself: its 2 x 22 runs come from reproduce's cache.
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("(44 runs run, 44 from the cache)"), "{err}");
     let csv = std::fs::read_to_string(cal.join("map.csv")).unwrap();
@@ -508,7 +510,7 @@ fn calibrate_writes_the_map_and_shares_runs_with_reproduce() {
         .lines()
         .skip(1)
         .map(csv_fields)
-        .filter(|f| f[0] == "-99" && f[1] == "1" && f[2] == "cv")
+        .filter(|f| f[0] == "-85" && f[1] == "1" && f[2] == "cv")
         .collect();
     assert_eq!(rows.len(), 9);
     assert!(rows.iter().all(|f| f.len() == header.len()));

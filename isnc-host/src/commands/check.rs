@@ -23,14 +23,7 @@ pub enum CheckCommand {
     Bound(super::check_bound::BoundArgs),
 }
 
-/// Scalar the core runs in during a check (the reference is always f64).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Precision {
-    /// Single precision, as on the flight computer.
-    F32,
-    /// Double precision.
-    F64,
-}
+pub use super::Precision;
 
 /// Runs `isnc check`.
 pub fn run(args: &CheckArgs) -> crate::Result<ExitCode> {

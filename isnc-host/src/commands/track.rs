@@ -1,5 +1,6 @@
 //! `isnc track`: the EKF against the simulated world; per-slot CSV, figures, summary line.
 
+use super::Precision;
 use crate::figure::{Figure, Series, Style};
 use crate::output::{ensure_dir, write_atomic};
 use crate::scenario::{self, Scenario};
@@ -9,15 +10,6 @@ use isnc_core::tracking::UpdateKind;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
-
-/// Scalar type of the tracker.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum Precision {
-    /// Single precision, as on the flight computer.
-    F32,
-    /// Double precision.
-    F64,
-}
 
 /// Arguments of `isnc track`.
 #[derive(Debug, clap::Args)]
