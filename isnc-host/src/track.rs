@@ -138,27 +138,35 @@ fn no_information<T: Real>() -> PosteriorInformation<T> {
     }
 }
 
+/// The stage overrides both clients share (no users): no bound, no information, and all power as
+/// AN toward the prediction ([`jam_toward_prediction`]).
+macro_rules! no_user_stages {
+    () => {
+        fn bound(&mut self, _: &Onboard<T>, _: &Vector3<T>) -> std::result::Result<T, CoreError> {
+            Ok(T::zero())
+        }
+
+        fn information(
+            &mut self,
+            _: &Onboard<T>,
+            _: &OwnState<T>,
+        ) -> std::result::Result<PosteriorInformation<T>, CoreError> {
+            Ok(no_information())
+        }
+
+        fn allocate(
+            &mut self,
+            problem: &SlotProblem<T>,
+            out: &mut Allocation<T>,
+        ) -> std::result::Result<(), CoreError> {
+            jam_toward_prediction(problem, out);
+            Ok(())
+        }
+    };
+}
+
 impl<T: Real> Stages<T> for Experiment<'_> {
-    fn bound(&mut self, _: &Onboard<T>, _: &Vector3<T>) -> std::result::Result<T, CoreError> {
-        Ok(T::zero())
-    }
-
-    fn information(
-        &mut self,
-        _: &Onboard<T>,
-        _: &OwnState<T>,
-    ) -> std::result::Result<PosteriorInformation<T>, CoreError> {
-        Ok(no_information())
-    }
-
-    fn allocate(
-        &mut self,
-        problem: &SlotProblem<T>,
-        out: &mut Allocation<T>,
-    ) -> std::result::Result<(), CoreError> {
-        jam_toward_prediction(problem, out);
-        Ok(())
-    }
+    no_user_stages!();
 }
 
 impl<T: Real> Link<T> for Experiment<'_> {
@@ -196,26 +204,7 @@ impl<T: Real> Stages<T> for Replayed<'_> {
         Ok(NavPlan::hold(&self.0.own.cast()))
     }
 
-    fn bound(&mut self, _: &Onboard<T>, _: &Vector3<T>) -> std::result::Result<T, CoreError> {
-        Ok(T::zero())
-    }
-
-    fn information(
-        &mut self,
-        _: &Onboard<T>,
-        _: &OwnState<T>,
-    ) -> std::result::Result<PosteriorInformation<T>, CoreError> {
-        Ok(no_information())
-    }
-
-    fn allocate(
-        &mut self,
-        problem: &SlotProblem<T>,
-        out: &mut Allocation<T>,
-    ) -> std::result::Result<(), CoreError> {
-        jam_toward_prediction(problem, out);
-        Ok(())
-    }
+    no_user_stages!();
 
     fn sensing_beam(
         &mut self,
