@@ -11,6 +11,7 @@
 extern crate openblas_src;
 
 pub mod bound;
+pub mod calibrate;
 pub mod claims;
 pub mod closed_loop;
 pub mod commands;
@@ -23,8 +24,10 @@ pub mod recording;
 pub mod reference;
 pub mod reproduce;
 pub mod route;
+pub mod runs;
 pub mod scenario;
-pub mod slot;
+pub mod slot_file;
+pub mod stats;
 pub mod track;
 pub mod verify;
 pub mod world;

@@ -8,7 +8,7 @@
 use crate::error::{Error, Result};
 use isnc_core::params::Params;
 use isnc_core::sensing::AzimuthModel;
-use isnc_core::tracking::{NoiseGeometry, TrackerConfig};
+use isnc_core::tracking::{ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel};
 use isnc_core::K_MAX;
 use nalgebra::{Vector3, Vector6};
 use rand::{Rng, SeedableRng};
@@ -36,6 +36,22 @@ struct File {
     users: Users,
     eve: Eve,
     tracker: Tracker,
+    #[serde(default)]
+    bound: Bound,
+}
+
+/// The error bound's coverage setting (optional table).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Bound {
+    /// Factor on the DNN's sigma_h^2 (1 = the network as trained).
+    margin: f64,
+}
+
+impl Default for Bound {
+    fn default() -> Self {
+        Self { margin: 1.0 }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -85,6 +101,17 @@ struct Eve {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Tracker {
+    /// `"cv"` (default when absent) or `"imm"`.
+    #[serde(default)]
+    model: Model,
+    /// The IMM's quiet-mode process noise (default [`ImmConfig::matched`]).
+    imm_quiet_noise: Option<[f64; 6]>,
+    /// The IMM's per-axis velocity-jump variance (m^2/s^2).
+    imm_jump_variance: Option<[f64; 3]>,
+    /// The IMM's P(quiet -> jump) per slot.
+    imm_switch: Option<f64>,
+    /// The IMM's P(jump -> jump).
+    imm_stay: Option<f64>,
     process_noise: [f64; 6],
     azimuth: Azimuth,
     noise_geometry: NoiseAt,
@@ -94,6 +121,14 @@ struct Tracker {
     iterations: u32,
     lost_position_trace: Option<f64>,
     reinit_snr: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum Model {
+    #[default]
+    Cv,
+    Imm,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -129,6 +164,9 @@ pub struct Scenario {
     pub initial_sd: Vector6<f64>,
     /// The EKF configuration.
     pub tracker: TrackerConfig<f64>,
+    /// Factor on the DNN error bound sigma_h^2 (`[bound] margin`, default 1): a coverage
+    /// setting, traded against securely served users.
+    pub bound_margin: f64,
 }
 
 fn dbm_to_w(x: f64) -> f64 {
@@ -223,8 +261,22 @@ impl Scenario {
             return Err(err("eve.initial_sd: must be positive and finite".into()));
         }
         let t = &f.tracker;
+        let matched = ImmConfig::<f64>::matched();
+        let imm = ImmConfig {
+            quiet_noise: t
+                .imm_quiet_noise
+                .map_or(matched.quiet_noise, |q| Vector6::from_row_slice(&q)),
+            jump_variance: t
+                .imm_jump_variance
+                .map_or(matched.jump_variance, |q| Vector3::from_row_slice(&q)),
+            switch_prob: t.imm_switch.unwrap_or(matched.switch_prob),
+            stay_prob: t.imm_stay.unwrap_or(matched.stay_prob),
+        };
         let tracker = TrackerConfig {
-            slot_s: s.slot_s,
+            model: match t.model {
+                Model::Cv => TrackerModel::ConstantVelocity,
+                Model::Imm => TrackerModel::Imm(imm),
+            },
             process_noise: Vector6::from_row_slice(&t.process_noise),
             azimuth: match t.azimuth {
                 Azimuth::Full => AzimuthModel::Full,
@@ -242,13 +294,21 @@ impl Scenario {
             reinit_snr: t.reinit_snr,
         };
         // The tracker validates its config on construction; check it here to name the key.
-        isnc_core::tracking::Tracker::new(tracker, Vector6::zeros(), nalgebra::Matrix6::identity())
-            .map_err(|e| match e {
-                isnc_core::Error::InvalidParameter { field, reason } => {
-                    err(format!("tracker.{field}: {reason}"))
-                }
-                other => err(other.to_string()),
-            })?;
+        isnc_core::tracking::Tracker::new(
+            tracker,
+            s.slot_s,
+            Vector6::zeros(),
+            nalgebra::Matrix6::identity(),
+        )
+        .map_err(|e| match e {
+            isnc_core::Error::InvalidParameter { field, reason } => {
+                err(format!("tracker.{field}: {reason}"))
+            }
+            other => err(other.to_string()),
+        })?;
+        if !(f.bound.margin.is_finite() && f.bound.margin > 0.0) {
+            return Err(err("bound.margin: must be positive and finite".into()));
+        }
         Ok(Self {
             name: f.name,
             file: path.to_path_buf(),
@@ -258,12 +318,13 @@ impl Scenario {
             layout_seed: f.users.layout_seed,
             initial_sd: Vector6::from_row_slice(&f.eve.initial_sd),
             tracker,
+            bound_margin: f.bound.margin,
         })
     }
 }
 
-/// The GU layout of DESIGN §3: `k` users uniform in [50, 450]^2 from a seeded ChaCha8 stream
-/// (what the shipped scenario files hold for their `users.layout_seed`).
+/// The GU layout of docs/design.md §3: `k` users uniform in [50, 450]^2 from a seeded ChaCha8
+/// stream (what the shipped scenario files hold for their `users.layout_seed`).
 pub fn random_users(seed: u64, k: usize) -> Vec<[f64; 2]> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..k)
@@ -277,7 +338,7 @@ mod tests {
 
     #[test]
     fn presets_load_and_hold_their_generated_layout() {
-        for name in ["paper", "table-literal"] {
+        for name in ["paper", "table-literal", "ideal-sic"] {
             let s = Scenario::preset(name).unwrap();
             assert_eq!(s.name, name);
             let text = std::fs::read_to_string(&s.file).unwrap();
@@ -292,7 +353,10 @@ mod tests {
         }
         let p = Scenario::preset("paper").unwrap().params;
         let t = Scenario::preset("table-literal").unwrap().params;
-        assert!((p.noise_echo / 1.2589e-13 - 1.0).abs() < 1e-3);
+        let i = Scenario::preset("ideal-sic").unwrap().params;
+        // -85 dBm (the calibration map's cell), -50 dBm (Table I), -99 dBm (ideal SIC).
+        assert!((p.noise_echo / 3.1623e-12 - 1.0).abs() < 1e-3);
+        assert!((i.noise_echo / 1.2589e-13 - 1.0).abs() < 1e-3);
         assert!((t.noise_echo / 1e-8 - 1.0).abs() < 1e-9);
         assert!((p.beta0 - 10f64.powf(-2.5)).abs() < 1e-15);
     }

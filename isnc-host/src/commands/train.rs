@@ -40,7 +40,8 @@ pub struct TrainArgs {
     /// Adam's initial learning rate.
     #[arg(long, default_value_t = TrainConfig::default().learning_rate)]
     pub lr: f64,
-    /// What the regressed ratio is relative to: `channel-gain` (DESIGN §3) or `first-order`.
+    /// What the regressed ratio is relative to: `channel-gain` (docs/design.md §3) or
+    /// `first-order`.
     #[arg(long, value_enum, default_value_t = Target::ChannelGain)]
     pub target: Target,
     /// How the training episodes are drawn: `stratified` (half the paper's, a quarter near the
