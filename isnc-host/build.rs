@@ -5,7 +5,7 @@
 //! Hashed: `isnc-core/src/**` (the on-board pipeline and the int8 weights of the bound DNN),
 //! `isnc-core/Cargo.toml`, `isnc-host/src/**` except the files that only read finished runs
 //! ([`PRESENTATION`]), `isnc-host/Cargo.toml` and the workspace's `Cargo.lock` (dependency
-//! versions, e.g. libm, change numbers too).
+//! versions, e.g. libm, change numbers too). It also links the system OpenBLAS.
 
 use std::path::{Path, PathBuf};
 
@@ -50,6 +50,9 @@ fn collect(dir: &Path, skip: &[PathBuf], out: &mut Vec<PathBuf>) {
 }
 
 fn main() {
+    // Clarabel's SDP cones call BLAS and LAPACK; Debian's libopenblas-dev provides both in
+    // `libopenblas.so` (docs/design.md §4).
+    println!("cargo:rustc-link-lib=dylib=openblas");
     let host = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| ".".into()));
     let root = host.parent().map(Path::to_path_buf).unwrap_or_default();
     let skip: Vec<PathBuf> = PRESENTATION

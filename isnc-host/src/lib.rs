@@ -5,11 +5,6 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
-// Link the system OpenBLAS (BLAS and LAPACK) that Clarabel's SDP cones call. Directly through
-// openblas-src without its default features: blas-src's and lapack-src's `openblas` features
-// enable those defaults, which build a downloader (ureq, rustls, aws-lc-sys) we never use.
-extern crate openblas_src;
-
 pub mod bound;
 pub mod calibrate;
 pub mod claims;
