@@ -23,6 +23,7 @@
 //! coverage for.
 
 use crate::Result;
+use isnc_core::bound::MARGIN_EDGES_M;
 use isnc_core::channel::los;
 use isnc_core::params::Params;
 use nalgebra::Vector3;
@@ -98,22 +99,25 @@ pub enum Band {
 }
 
 /// The bands of `isnc check bound`. Distance: below 20 m (from [`CLOSE_MIN_M`]), 20-50, 50-100
-/// and beyond 100 m (issue 14). Largest variance: 1e-3..0.1 m^2 and 0.1..1 m^2 (the tracker's steady
+/// and beyond 100 m (issue 14), the bands of the calibrated margin (`isnc_core::bound::MARGIN_EDGES_M`). Largest variance: 1e-3..0.1 m^2 and 0.1..1 m^2 (the tracker's steady
 /// state: position errors 0.03-1 m, README "Tracking"), 1..10 m^2 (the rest of the paper's
 /// range) and 10..25 m^2 (beyond the training range, the first slots: C_e\[0\] = 25 I, served by
 /// the variance scaling of `isnc_core::bound`).
 pub const BANDS: [Band; 8] = [
     Band::Distance {
         lo: CLOSE_MIN_M,
-        hi: 20.0,
-    },
-    Band::Distance { lo: 20.0, hi: 50.0 },
-    Band::Distance {
-        lo: 50.0,
-        hi: 100.0,
+        hi: MARGIN_EDGES_M[0],
     },
     Band::Distance {
-        lo: 100.0,
+        lo: MARGIN_EDGES_M[0],
+        hi: MARGIN_EDGES_M[1],
+    },
+    Band::Distance {
+        lo: MARGIN_EDGES_M[1],
+        hi: MARGIN_EDGES_M[2],
+    },
+    Band::Distance {
+        lo: MARGIN_EDGES_M[2],
         hi: f64::INFINITY,
     },
     Band::Variance {

@@ -71,12 +71,12 @@ pub fn rust_source(model: &FloatModel, net: &QuantizedNet) -> String {
     );
     let _ = writeln!(
         s,
-        "//! calibrated margin ln c = {:?} (c = {:.4}), folded into the output offset.",
+        "//! calibrated margin ln c per distance band (< 20, 20-50, 50-100, > 100 m) = {:?} (c = {:.4?}).",
         model.margin_ln,
-        f64::from(model.margin_ln).exp()
+        model.margin_ln.map(|m| f64::from(m).exp())
     );
     s.push_str(
-        "\nuse super::{Layer, Normalization, OutputLayer, QuantizedNet, Reference, Requant};\n\n\
+        "\nuse super::{Layer, Margin, Normalization, OutputLayer, QuantizedNet, Reference, Requant};\n\n\
          #[rustfmt::skip]\n\
          const fn r(mult: i32, shift: u8) -> Requant {\n    Requant { mult, shift }\n}\n\n\
          /// The committed int8 network of the channel-prediction error bound.\n\
@@ -99,6 +99,11 @@ pub fn rust_source(model: &FloatModel, net: &QuantizedNet) -> String {
     let _ = writeln!(s, "        scale: {:?},", o.scale);
     let _ = writeln!(s, "        offset: {:?},", o.offset);
     let _ = writeln!(s, "    }},");
+    let _ = writeln!(
+        s,
+        "    margin: Margin {{ ln: {} }},",
+        floats(&net.margin.ln)
+    );
     s.push_str("};\n");
     s
 }

@@ -3,23 +3,25 @@
 //! The label of an episode is the largest of J = 1000 draws (eq. TrainingData), so a network that
 //! regressed it exactly would cover a fresh single draw with probability J / (J + 1) = 0.999 on
 //! average, and less wherever it regresses low. Coverage per band ([`BANDS`]) therefore needs a
-//! margin c >= 1 on top of the regression: sigma_h^2 = c x the network's bound. For each band b,
-//! with r = ||h_be(q_e) - h_be(q_e + v)||^2 / sigma_h^2 the ratio of a fresh draw's error to the
-//! margin-free bound, the coverage at margin c is P(r <= c); the margin is the smallest c that
-//! gives [`MARGIN_TARGET`] in every band on the calibration stream:
+//! margin c >= 1 on top of the regression: sigma_h^2 = c(d^_e) x the network's bound, one c per
+//! distance band of the predicted E-UAV distance (`isnc_core::bound::Margin`; the distance bands
+//! of [`BANDS`] are the margin's bands). With r = ||h_be(q_e) - h_be(q_e + v)||^2 / sigma_h^2 the
+//! ratio of a fresh draw's error to the bound, the coverage at margin c is P(r <= c), and
 //!
 //! ```text
-//! ln c = max(0, max_b ln Q_b(MARGIN_TARGET)),   Q_b the empirical quantile of r in band b,
+//! ln c_b = max(0, ln Q_b(MARGIN_TARGET)) + lift,   Q_b the empirical quantile of r in distance band b,
+//! lift   = max(0, max_v ln Q_v(MARGIN_TARGET))     over the variance bands v, r with the c_b applied,
 //! ```
 //!
-//! over [`MARGIN_EPISODES`] episodes x [`MARGIN_DRAWS`] draws per band from
-//! [`Stream::BandCalibration`], disjoint from the held-out stream `isnc check bound` measures on.
-//! The target 0.9995 leaves half of the 0.001 allowance for the difference between calibration
-//! and held-out samples.
+//! i.e. each distance band gets what it needs, and all are lifted together if a variance band
+//! (which mixes distances) still falls short. Calibrated over [`MARGIN_EPISODES`] episodes x
+//! [`MARGIN_DRAWS`] draws per band from [`Stream::BandCalibration`], disjoint from the held-out
+//! stream `isnc check bound` measures on. The target 0.9995 leaves half of the 0.001 allowance
+//! for the difference between calibration and held-out samples.
 
 use super::data::{self, channel_error, position_error, Band, Domain, Stream, BANDS};
 use crate::error::{Error, Result};
-use isnc_core::bound::{error_bound_with, RelativeBoundModel};
+use isnc_core::bound::{error_bound_with, Margin, RelativeBoundModel, MARGIN_EDGES_M};
 use isnc_core::params::Params;
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -134,11 +136,14 @@ pub fn required_ln_margin(episodes: &[BandEpisode], bounds: &[f64], target: f64)
 /// The margin calibration of one model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
-    /// ln c = max(0, max over bands of the required ln margin).
-    pub margin_ln: f64,
+    /// ln c per distance band (`isnc_core::bound::MARGIN_EDGES_M`), nearest first.
+    pub margin_ln: [f64; MARGIN_BANDS],
     /// Per band (in [`BANDS`] order): the required ln margin and the coverage without margin.
     pub bands: Vec<(f64, f64)>,
 }
+
+/// The number of distance bands of the margin (the first [`MARGIN_BANDS`] of [`BANDS`]).
+pub const MARGIN_BANDS: usize = MARGIN_EDGES_M.len() + 1;
 
 /// Calibrates the margin of `model` (evaluated without margin) on [`Stream::BandCalibration`].
 pub fn calibrate(
@@ -148,6 +153,7 @@ pub fn calibrate(
     seed: u64,
 ) -> Result<Calibration> {
     let mut bands = Vec::with_capacity(BANDS.len());
+    let mut sets = Vec::with_capacity(BANDS.len());
     for b in 0..BANDS.len() {
         let eps = band_episodes(
             domain,
@@ -162,8 +168,26 @@ pub fn calibrate(
             required_ln_margin(&eps, &bs, MARGIN_TARGET),
             coverage(&eps, &bs),
         ));
+        sets.push((eps, bs));
     }
-    let margin_ln = bands.iter().map(|b| b.0).fold(0.0, f64::max);
+    let mut margin_ln = [0.0; MARGIN_BANDS];
+    for (m, band) in margin_ln.iter_mut().zip(&bands) {
+        *m = band.0.max(0.0);
+    }
+    let lift = sets[MARGIN_BANDS..]
+        .iter()
+        .map(|(eps, bs)| {
+            let with: Vec<f64> = eps
+                .iter()
+                .zip(bs)
+                .map(|(e, b)| b * margin_ln[Margin::band((e.q_e - e.q_b).norm())].exp())
+                .collect();
+            required_ln_margin(eps, &with, MARGIN_TARGET)
+        })
+        .fold(0.0, f64::max);
+    for m in &mut margin_ln {
+        *m += lift;
+    }
     Ok(Calibration { margin_ln, bands })
 }
 

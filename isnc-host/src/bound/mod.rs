@@ -117,6 +117,34 @@ mod tests {
         eprintln!("int8 vs float on 500 queries: mean {mean:.6}, max {max:.6}");
         assert!(mean < 2e-4 && max < 1e-3, "mean {mean}, max {max}");
     }
+    #[test]
+    fn the_committed_bound_covers_in_every_band() {
+        // The held-out band stream (disjoint from the margin's calibration stream), 500 episodes
+        // x 1000 fresh draws per band as `isnc check bound`: >= 0.999 everywhere; without the
+        // calibrated margin the close-range band falls short (0.9946 measured), so this fails
+        // if the margin is lost or applied in the wrong band.
+        use super::data::{Domain, BANDS};
+        use super::evaluation::evaluate_bands;
+        let model = committed();
+        let net = isnc_core::bound::weights::NET;
+        let p = Params::<f64>::table_i();
+        let domain = Domain::paper(&p);
+        let seed = model.training.config.seed;
+        let bands = evaluate_bands(&p, &model, &net, &domain, seed, 500, 1000).unwrap();
+        assert_eq!(bands.len(), BANDS.len());
+        for b in &bands {
+            assert!(
+                b.int8 >= 0.999 && b.float >= 0.999,
+                "{}: {b:?}",
+                b.band.name()
+            );
+        }
+        let mut bare = net;
+        bare.margin = isnc_core::bound::Margin::NONE;
+        let close = evaluate_bands(&p, &model, &bare, &domain, seed, 500, 1000).unwrap();
+        assert!(close[0].int8 < 0.998, "{:?}", close[0]);
+    }
+
     /// An f64 model of the quantized arithmetic, written from the scheme's definition rather than
     /// the export: the float model's (grid) weights, the inputs rounded to 1/32767, every hidden
     /// activation rounded to its grid s = a_max / 32767 (headroom 1) and clipped at 32767 s.
@@ -144,7 +172,7 @@ mod tests {
         }
         let out = &model.layers[3];
         let t = affine(&out.weights[0], out.bias[0], &x);
-        f64::from(model.target_mean) + f64::from(model.target_std) * t + f64::from(model.margin_ln)
+        f64::from(model.target_mean) + f64::from(model.target_std) * t
     }
 
     #[test]

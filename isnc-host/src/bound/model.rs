@@ -8,13 +8,13 @@
 //! applied to t. The alternative [`Target::FirstOrder`] divides the label by the first-order error
 //! ||h||^2 r0 instead (`isnc_core::bound::first_order_ratio`).
 //!
-//! The model's output includes the calibrated margin ln c ([`FloatModel::margin_ln`], see
-//! `super::margin`): ln(sigma_h^2 / reference) = mean + std t + ln c.
+//! The bound adds the calibrated margin ln c(d^_e) per distance band ([`FloatModel::margin_ln`],
+//! see `super::margin`): ln(sigma_h^2 / reference) = mean + std t + ln c(d^_e).
 
 use super::data::Sampling;
 use crate::error::{Error, Result};
 use isnc_core::bound::{
-    Normalization, Reference, RelativeBoundModel, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS,
+    Margin, Normalization, Reference, RelativeBoundModel, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS,
 };
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -29,10 +29,13 @@ pub const WIDTHS: [usize; 5] = [INPUTS, HIDDEN1, HIDDEN2, HIDDEN3, 1];
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Target {
-    /// ln(label / ||h||^2), docs/design.md §3 (the default).
+    /// ln(label / ||h||^2), docs/design.md §3.
     ChannelGain,
     /// ln(label / (||h||^2 r0)), r0 the first-order relative error (`first_order_ratio`).
     FirstOrder,
+    /// ln(label / (||h||^2 r0 / (1 + r0))): the first-order error saturated at the gain (the
+    /// default, docs/design.md §3).
+    Saturated,
 }
 
 impl Target {
@@ -41,6 +44,7 @@ impl Target {
         match self {
             Target::ChannelGain => Reference::ChannelGain,
             Target::FirstOrder => Reference::FirstOrder,
+            Target::Saturated => Reference::Saturated,
         }
     }
 }
@@ -148,10 +152,9 @@ pub struct FloatModel {
     pub target_std: f32,
     /// The four layers.
     pub layers: Vec<Dense>,
-    /// Calibrated margin ln c >= 0 added to the output (sigma_h^2 = c x the regressed bound), see
-    /// `super::margin` (absent in older files: 0).
-    #[serde(default)]
-    pub margin_ln: f32,
+    /// Calibrated margin ln c >= 0 per distance band (`isnc_core::bound::MARGIN_EDGES_M`)
+    /// added to the output (sigma_h^2 = c(d^_e) x the regressed bound), see `super::margin`.
+    pub margin_ln: [f32; 4],
     /// Largest ReLU output of each neuron of each hidden layer over the training inputs (the int8
     /// calibration: one activation scale per neuron).
     pub activation_max: Vec<Vec<f32>>,
@@ -182,7 +185,7 @@ impl FloatModel {
             target_mean,
             target_std,
             layers,
-            margin_ln: 0.0,
+            margin_ln: Margin::NONE.ln,
             activation_max,
             training,
             normalization: Some(normalization),
@@ -216,9 +219,9 @@ impl FloatModel {
         if !self.scale.iter().all(|s| positive(*s)) || !positive(self.target_std) {
             return bad("scales must be positive".into());
         }
-        if !(self.margin_ln.is_finite() && self.margin_ln >= 0.0) {
+        if !self.margin_ln.iter().all(|m| m.is_finite() && *m >= 0.0) {
             return bad(format!(
-                "margin_ln {} must be finite and >= 0",
+                "margin_ln {:?} must be finite and >= 0",
                 self.margin_ln
             ));
         }
@@ -301,7 +304,11 @@ impl RelativeBoundModel<f64> for FloatModel {
 
     fn log_ratio(&self, z: &[f64; INPUTS]) -> f64 {
         let (_, t) = self.forward(z);
-        f64::from(self.target_mean) + f64::from(self.target_std) * t + f64::from(self.margin_ln)
+        f64::from(self.target_mean) + f64::from(self.target_std) * t
+    }
+
+    fn margin(&self) -> Margin {
+        Margin { ln: self.margin_ln }
     }
 }
 

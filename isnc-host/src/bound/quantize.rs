@@ -22,8 +22,8 @@
 //!   b_q\[o\] = round(b_eff\[o\] / s_w\[o\]), refused if |b_q| >= 2^30 ([`BIAS_LIMIT`]: with it the
 //!   i32 accumulator cannot overflow, `isnc_core::bound`).
 //! * Requantization: m\[o\] = s_w\[o\] / s_out\[o\] as mult 2^-shift, mult in [2^30, 2^31).
-//! * Output: ln ratio = (mean + ln c) + std s_w (w_q . c + b_q), ln c the float model's calibrated
-//!   margin.
+//! * Output: ln ratio = mean + std s_w (w_q . c + b_q); the float model's calibrated margin ln c per
+//!   distance band is carried over as it is.
 //!
 //! The calibration set ([`calibration_inputs`]) is the float model's training inputs and
 //! [`CALIBRATION_EXTRA`] more inputs of the domain, regenerated from its seed (inputs only, no
@@ -34,7 +34,7 @@ use super::data::{boundary_inputs, inputs, Domain, Sampling, Stream};
 use super::model::{Dense, FloatModel};
 use crate::error::{Error, Result};
 use isnc_core::bound::{
-    features, quantize_input, Layer, Normalization, OutputLayer, QuantizedNet, Requant,
+    features, quantize_input, Layer, Margin, Normalization, OutputLayer, QuantizedNet, Requant,
     ACT_HEADROOM, ACT_QMAX, BIAS_LIMIT, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS, INPUT_QMAX, QMAX,
 };
 use nalgebra::{Cholesky, DMatrix, DVector, Vector3};
@@ -327,7 +327,10 @@ pub fn quantize_with(model: &FloatModel, zs: &[[f64; INPUTS]]) -> Result<Quantiz
             weights: out.codes,
             bias: bias(out.bias)?,
             scale: (f64::from(model.target_std) * out.scale) as f32,
-            offset: (f64::from(model.target_mean) + f64::from(model.margin_ln)) as f32,
+            offset: model.target_mean,
+        },
+        margin: Margin {
+            ln: model.margin_ln,
         },
     })
 }

@@ -60,11 +60,11 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
     let net = quantize::quantize(&model)?;
     let current = net == isnc_core::bound::weights::NET;
     eprintln!(
-        "model {} (seed {}, {} epochs, margin x{:.3}); its int8 export {} the core's committed weights",
+        "model {} (seed {}, {} epochs, margin per distance band x{:.3?}); its int8 export {} the core's committed weights",
         path.display(),
         model.training.config.seed,
         model.training.config.epochs,
-        f64::from(model.margin_ln).exp(),
+        model.margin_ln.map(|m| f64::from(m).exp()),
         if current { "equals" } else { "DIFFERS FROM" }
     );
     let params = load_scenario(&args.scenario)?.params;

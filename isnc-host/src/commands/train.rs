@@ -40,9 +40,9 @@ pub struct TrainArgs {
     /// Adam's initial learning rate.
     #[arg(long, default_value_t = TrainConfig::default().learning_rate)]
     pub lr: f64,
-    /// What the regressed ratio is relative to: `channel-gain` (docs/design.md §3) or
+    /// What the regressed ratio is relative to: `saturated` (docs/design.md §3), `channel-gain` or
     /// `first-order`.
-    #[arg(long, value_enum, default_value_t = Target::ChannelGain)]
+    #[arg(long, value_enum, default_value_t = Target::Saturated)]
     pub target: Target,
     /// How the training episodes are drawn: `stratified` (half the paper's, a quarter near the
     /// I-UAV, a quarter log-uniform variances) or `paper` (all uniform).
@@ -274,7 +274,7 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
     if args.margin {
         let t = Instant::now();
         let cal = margin::calibrate(&params, &domain, &model, args.seed)?;
-        model.margin_ln = cal.margin_ln as f32;
+        model.margin_ln = cal.margin_ln.map(|m| m as f32);
         let required: Vec<String> = cal
             .bands
             .iter()
@@ -282,8 +282,8 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
             .map(|((m, c), b)| format!("{} x{:.3} (cov {:.5})", b.name(), m.exp(), c))
             .collect();
         eprintln!(
-            "margin: x{:.4} in {:.1} s; required per band (coverage without margin): {}",
-            f64::from(model.margin_ln).exp(),
+            "margin per distance band (< 20, 20-50, 50-100, > 100 m): x{:.3?} in {:.1} s; required per band (coverage without margin): {}",
+            cal.margin_ln.map(f64::exp),
             t.elapsed().as_secs_f64(),
             required.join(", ")
         );
