@@ -6,7 +6,7 @@
 //! the common slack s (phase one).
 
 use super::model::{Builder, HermVar, Lin, LinC};
-use super::{Formulation, MseForm, SdpSettings, SDP_MARGIN};
+use super::{usable, Formulation, MseForm, SdpSettings, SDP_MARGIN};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
 use isnc_core::allocation::{leakage_target, sinr_target, SlotProblem};
@@ -54,10 +54,13 @@ fn coords(u: &[Steering<f64>], v: &Steering<f64>) -> Vec<Complex<f64>> {
 pub(super) struct Solved {
     /// Clarabel's status.
     pub(super) status: SolverStatus,
-    /// Interior-point iterations.
+    /// Interior-point iterations (over every attempt).
     pub(super) iterations: u32,
-    /// Wall time of setup and solve (s).
+    /// Wall time of setup and solve (s, over every attempt).
     pub(super) seconds: f64,
+    /// Clarabel runs: 1, or 2 where the first ended without a usable status and was retried
+    /// ([`SdpSettings::retry_regularisation`]).
+    pub(super) attempts: u32,
     /// xi (main problem, W units of Tr C_e) or the slack s (phase one).
     pub(super) objective: f64,
     /// The users' X_k in W (r x r, basis coordinates).
@@ -103,9 +106,34 @@ impl<'a> Schedule<'a> {
         }
     }
 
-    /// Builds and solves the SDP. `phase_one`: minimise the common slack s of C1, C2 and the
-    /// LMIs instead of xi (no C4).
+    /// Builds and solves the SDP ([`Self::solve_once`]); a run that ends without a usable status
+    /// is run once more with Clarabel's static regularisation raised to
+    /// [`SdpSettings::retry_regularisation`], and the retry's point is the answer (its status
+    /// says whether it is of use). Measured (`isnc check allocation --slots 60 --seed 11`): 3
+    /// phase ones ended in `NumericalError` at a gap of 5.7e-5, just above Clarabel's reduced
+    /// tolerance 5e-5, leaving their schedules undecided; with 1e-7 all three solved
+    /// (`AlmostSolved`, slacks 0.439, 0.446, 0.432: infeasible). A step fraction of 0.95 solved
+    /// two of them, qdldl all three at 3-5x the time, equilibration off none.
     pub(super) fn solve(&self, settings: &SdpSettings, phase_one: bool) -> crate::Result<Solved> {
+        let first = self.solve_once(settings, settings.static_regularisation, phase_one)?;
+        if usable(first.status) || settings.retry_regularisation <= settings.static_regularisation {
+            return Ok(first);
+        }
+        let mut again = self.solve_once(settings, settings.retry_regularisation, phase_one)?;
+        again.iterations += first.iterations;
+        again.seconds += first.seconds;
+        again.attempts += first.attempts;
+        Ok(again)
+    }
+
+    /// One Clarabel run of the SDP at static regularisation `regularisation`. `phase_one`:
+    /// minimise the common slack s of C1, C2 and the LMIs instead of xi (no C4).
+    fn solve_once(
+        &self,
+        settings: &SdpSettings,
+        regularisation: f64,
+        phase_one: bool,
+    ) -> crate::Result<Solved> {
         let start = Instant::now();
         let p = &self.problem.params;
         let k = self.users.len();
@@ -280,6 +308,7 @@ impl<'a> Schedule<'a> {
             .tol_gap_abs(tol)
             .tol_gap_rel(tol)
             .tol_feas(tol)
+            .static_regularization_constant(regularisation)
             .direct_solve_method("faer".to_string())
             .max_threads(1)
             .build()
@@ -300,6 +329,7 @@ impl<'a> Schedule<'a> {
         Ok(Solved {
             status: sol.status,
             iterations: sol.iterations,
+            attempts: 1,
             objective: if phase_one {
                 x[tail]
             } else {

@@ -123,6 +123,11 @@ pub struct SdpSettings {
     pub power_tiebreak: f64,
     /// Gaussian randomisations tried when no extracted or repaired answer verifies.
     pub randomisations: usize,
+    /// Clarabel's static regularisation of the KKT system (its default, 1e-8).
+    pub static_regularisation: f64,
+    /// The static regularisation of the one retry of a run that ended without a usable status
+    /// (a larger one; not above [`Self::static_regularisation`]: no retry).
+    pub retry_regularisation: f64,
 }
 
 impl Default for SdpSettings {
@@ -137,6 +142,8 @@ impl Default for SdpSettings {
             mse_form: MseForm::Diagonal,
             power_tiebreak: 1e-3,
             randomisations: 32,
+            static_regularisation: 1e-8,
+            retry_regularisation: 1e-7,
         }
     }
 }
@@ -151,10 +158,12 @@ pub fn usable(status: SolverStatus) -> bool {
 pub struct SolverRun {
     /// Clarabel's status.
     pub status: SolverStatus,
-    /// Interior-point iterations.
+    /// Interior-point iterations (over every attempt).
     pub iterations: u32,
-    /// Wall time, setup included (s).
+    /// Wall time, setup included (s, over every attempt).
     pub seconds: f64,
+    /// Clarabel runs (2 where the first was retried, [`SdpSettings::retry_regularisation`]).
+    pub attempts: u32,
     /// The optimal value: xi (W units of Tr C_e, main SDP) or the slack s (phase one).
     pub objective: f64,
     /// min over W of lambda_max / Tr W (1 = rank one) of the returned point.

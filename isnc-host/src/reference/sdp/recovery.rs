@@ -440,6 +440,7 @@ pub(super) fn solve_schedule_with(
         status: solved.status,
         iterations: solved.iterations,
         seconds: solved.seconds,
+        attempts: solved.attempts,
         objective: solved.objective,
         rank_one_ratio: ratio,
         relaxed_ok,

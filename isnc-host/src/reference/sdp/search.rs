@@ -12,11 +12,17 @@
 //! 3. **Scan** upward with the phase-one SDP ([`phase_one`], min s with every constraint
 //!    relaxed by s; always strictly feasible): slack < [`PHASE_ONE_FEASIBLE`] claims K~
 //!    feasible, a solved slack above it certifies K~ infeasible (to the solver's accuracy) and
-//!    ends the scan. Each probe of K~ runs alongside the main SDP of the largest schedule
-//!    claimed so far (2 cores): the core reaches the reference's K~ on most slots, so the
-//!    usual slot costs one round (probe K_lo + 1 || main SDP of K_lo). A scan, not a bisection:
-//!    the gap K~* - K_lo is 0 or 1 on nearly every slot, and a round costs one solve's wall
-//!    time either way. A phase one that fails is [`Unknown::PhaseOneFailed`] and implies
+//!    ends the scan. The first probe (K_lo + 1) runs alongside the main SDP of K_lo (2
+//!    cores): the core reaches the reference's K~ on most slots (54 of the 60 of `isnc check
+//!    allocation --seed 11`), so the usual slot costs one round. Later probes run alone: a
+//!    main SDP alongside a probe that then claims its schedule is wasted, and a campaign
+//!    (`isnc reproduce`, its runs in parallel) pays CPU, not wall time; a slot where the core
+//!    is below K~* waits for one more main SDP instead. A scan, not a bisection: a solve's cost roughly doubles per user
+//!    (measured 0.01-0.3 s CPU for 1-6 users, 3 s for 9), so probing upward from K_lo costs
+//!    about two probes of the largest schedule reached, while a bisection's first probe of
+//!    the middle of [K_lo, hi) is usually an infeasible schedule above K~* that is more
+//!    expensive than the whole scan. A phase one that fails (after its retry,
+//!    [`SdpSettings::retry_regularisation`]) is [`Unknown::PhaseOneFailed`] and implies
 //!    nothing: the scan goes on above it.
 //! 4. **Answer**: the main SDP and recovery ([`super::recovery`]) at the largest schedule the
 //!    phase one claimed, stepping down while none of its paths verifies (each such schedule is
@@ -120,6 +126,7 @@ fn probe(problem: &SlotProblem<f64>, k: usize, settings: &SdpSettings) -> crate:
         status: point.status,
         iterations: point.iterations,
         seconds: point.seconds,
+        attempts: point.attempts,
         objective: point.objective,
         rank_one_ratio: f64::NAN,
         relaxed_ok: false,
@@ -216,65 +223,52 @@ pub fn solve_slot_from(
         }
     }
 
-    // 3. Scan upward from K_lo, the main SDP of the largest claimed schedule alongside each
-    // probe (2 cores).
+    // 3. Scan upward from K_lo, the main SDP of K_lo alongside the first probe (2 cores).
     let solve = |k: usize, point: Option<&Solved>, extra: &[(Source, Precoders<f64>)]| {
         solve_schedule_with(problem, k, settings, point, extra)
     };
     let mut probes: Vec<Probe> = Vec::new();
     let mut solves: Vec<Option<ScheduleSolve>> = (0..=k_max).map(|_| None).collect();
     let (mut top, mut k) = (lower, lower + 1);
-    loop {
-        let (probe_k, main_top) = (k < hi, solves[top].is_none());
-        if !probe_k && !main_top {
-            break;
-        }
-        let point = probes.iter().find(|p| p.k == top).map(|p| &p.point);
-        let certs: &[(Source, Precoders<f64>)] = if top == lower { &given } else { &[] };
-        let (p, m) = if probe_k && main_top && settings.parallel {
-            let (a, b) = rayon::join(|| probe(problem, k, settings), || solve(top, point, certs));
-            (Some(a?), Some(b?))
+    while k < hi {
+        // Only the first round runs a main SDP alongside: afterwards the largest claimed
+        // schedule is solved once the scan has ended (step 4).
+        let main_top = top == lower && solves[top].is_none();
+        let certs: &[(Source, Precoders<f64>)] = &given;
+        let (p, m) = if main_top && settings.parallel {
+            let (a, b) = rayon::join(|| probe(problem, k, settings), || solve(top, None, certs));
+            (a?, Some(b?))
+        } else if main_top {
+            (probe(problem, k, settings)?, Some(solve(top, None, certs)?))
         } else {
-            let m = if main_top {
-                Some(solve(top, point, certs)?)
-            } else {
-                None
-            };
-            let p = if probe_k {
-                Some(probe(problem, k, settings)?)
-            } else {
-                None
-            };
-            (p, m)
+            (probe(problem, k, settings)?, None)
         };
         if let Some(m) = m {
             solves[top] = Some(m);
         }
-        if let Some(p) = p {
-            rows[k].phase_one = Some(p.run.clone());
-            match p.verdict {
-                Verdict::Feasible => top = k,
-                Verdict::Infeasible => {
-                    rows[k].decision = Decision::Infeasible(Infeasible::PhaseOne {
-                        slack: p.run.objective,
-                    });
-                    for r in &mut rows[k + 1..] {
-                        if !matches!(r.decision, Decision::Infeasible(_)) {
-                            r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
-                        }
+        rows[k].phase_one = Some(p.run.clone());
+        match p.verdict {
+            Verdict::Feasible => top = k,
+            Verdict::Infeasible => {
+                rows[k].decision = Decision::Infeasible(Infeasible::PhaseOne {
+                    slack: p.run.objective,
+                });
+                for r in &mut rows[k + 1..] {
+                    if !matches!(r.decision, Decision::Infeasible(_)) {
+                        r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
                     }
-                    hi = k;
                 }
-                // Nothing follows from a failure: the scan goes on.
-                Verdict::Failed => {
-                    rows[k].decision = Decision::Unknown(Unknown::PhaseOneFailed {
-                        status: p.run.status,
-                    })
-                }
+                hi = k;
             }
-            probes.push(p);
-            k += 1;
+            // Nothing follows from a failure: the scan goes on.
+            Verdict::Failed => {
+                rows[k].decision = Decision::Unknown(Unknown::PhaseOneFailed {
+                    status: p.run.status,
+                })
+            }
         }
+        probes.push(p);
+        k += 1;
     }
 
     // 4. Answer: the largest claimed schedule whose recovery verifies, else below it.
