@@ -7,8 +7,12 @@
 //!
 //! 1. **Lower bound**: the core's allocation (f64) and the caller's certificate, each passed by
 //!    the verifier, certify K~ = K_lo.
-//! 2. **Upper bound**: the SINR-only power bound ([`sinr_power_bound`]) of K_lo + 1, K_lo + 2,
-//!    ... up to the first above p_max (a certificate of infeasibility, cheap).
+//! 2. **Upper bound**: before each probe of step 3, the SINR-only power bound
+//!    ([`sinr_power_bound`]) of its schedule; above p_max it certifies it and every larger
+//!    one infeasible (cheap) and ends the scan. Only the probed schedules are bounded: the
+//!    bound rarely decides (the leakage, not the SINR, limits most schedules), and bounding
+//!    every K~ up to the first above p_max cost ~0.1-0.2 s per slot, more than the SDPs of a
+//!    slot that serves 0-2 users.
 //! 3. **Scan** upward with the phase-one SDP ([`phase_one`], min s with every constraint
 //!    relaxed by s; always strictly feasible): slack < [`PHASE_ONE_FEASIBLE`] claims K~
 //!    feasible, a solved slack above it certifies K~ infeasible (to the solver's accuracy) and
@@ -48,10 +52,15 @@ use nalgebra::Complex;
 use rayon::prelude::*;
 use std::time::Instant;
 
+/// Iteration limit of [`sinr_power_bound`].
+pub const SINR_BOUND_ITERATIONS: usize = 400;
+
 /// SINR-only minimum user power for the schedule (no AN, no leakage): the uplink-downlink
 /// duality fixed point lambda_k = 1 / ((1 + 1/Gamma) h_k^H (I + sum_j lambda_j h_j h_j^H)^{-1}
 /// h_k) with h normalised by the noise, iterated from 0 (monotone increasing, so every iterate
-/// is a lower bound on the minimum power sum lambda). Stops once the bound exceeds `cap`.
+/// is a lower bound on the minimum power sum lambda). Stops once the bound exceeds `cap`, after
+/// [`SINR_BOUND_ITERATIONS`] iterations or when an iteration adds less than 1e-9 relative (each
+/// iterate being a lower bound, an early stop only weakens it).
 pub fn sinr_power_bound(problem: &SlotProblem<f64>, users: &[usize], cap: f64) -> f64 {
     let p = &problem.params;
     let g = sinr_target(p);
@@ -61,7 +70,7 @@ pub fn sinr_power_bound(problem: &SlotProblem<f64>, users: &[usize], cap: f64) -
         .collect();
     let mut lambda = vec![0.0; hs.len()];
     let mut total = 0.0;
-    for _ in 0..2000 {
+    for _ in 0..SINR_BOUND_ITERATIONS {
         let mut m = Covariance::identity();
         for (l, h) in lambda.iter().zip(&hs) {
             m += h * h.adjoint() * Complex::new(*l, 0.0);
@@ -75,7 +84,7 @@ pub fn sinr_power_bound(problem: &SlotProblem<f64>, users: &[usize], cap: f64) -
             .collect();
         let new_total: f64 = next.iter().sum();
         lambda = next;
-        let done = (new_total - total).abs() <= 1e-12 * new_total;
+        let done = (new_total - total).abs() <= 1e-9 * new_total;
         total = new_total;
         if total > cap || done {
             break;
@@ -209,20 +218,6 @@ pub fn solve_slot_from(
         .max()
         .unwrap_or(0);
 
-    // 2. Upper bound.
-    let mut hi = k_max + 1;
-    for k in lower + 1..=k_max {
-        let power = sinr_power_bound(problem, &order[..k], problem.params.p_max);
-        if power > problem.params.p_max {
-            rows[k].decision = Decision::Infeasible(Infeasible::SinrBound { power });
-            for r in &mut rows[k + 1..] {
-                r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
-            }
-            hi = k;
-            break;
-        }
-    }
-
     // 3. Scan upward from K_lo, the main SDP of K_lo alongside the first probe (2 cores).
     let solve = |k: usize, point: Option<&Solved>, extra: &[(Source, Precoders<f64>)]| {
         solve_schedule_with(problem, k, settings, point, extra)
@@ -230,7 +225,18 @@ pub fn solve_slot_from(
     let mut probes: Vec<Probe> = Vec::new();
     let mut solves: Vec<Option<ScheduleSolve>> = (0..=k_max).map(|_| None).collect();
     let (mut top, mut k) = (lower, lower + 1);
+    let mut hi = k_max + 1;
     while k < hi {
+        // 2. Upper bound, before each probe: the SINR-only bound certifies K~ and every larger
+        // schedule infeasible without an SDP.
+        let power = sinr_power_bound(problem, &order[..k], problem.params.p_max);
+        if power > problem.params.p_max {
+            rows[k].decision = Decision::Infeasible(Infeasible::SinrBound { power });
+            for r in &mut rows[k + 1..] {
+                r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
+            }
+            break;
+        }
         // Only the first round runs a main SDP alongside: afterwards the largest claimed
         // schedule is solved once the scan has ended (step 4).
         let main_top = top == lower && solves[top].is_none();
