@@ -284,6 +284,54 @@ fn reference_is_never_below_the_core_on_check_slots() {
     }
 }
 
+/// `isnc slot dump --seed 11 --index 27`: the core serves 5; the phase one of K~ = 6 ends in
+/// Clarabel's `NumericalError` at its default regularisation (it left the schedule undecided).
+/// Without the retry, a failed run decides nothing (never "infeasible", and the scan goes on);
+/// with it, every schedule is decided and the answer serves 5.
+#[test]
+fn a_failed_phase_one_is_unknown_and_its_retry_decides_it() {
+    let p = fixture("slot-seed11-index27.json");
+    let st = SdpSettings::default();
+    let no_retry = SdpSettings {
+        retry_regularisation: st.static_regularisation,
+        ..st
+    };
+    let r = solve_slot(&p, &no_retry).unwrap();
+    let mut failed = 0;
+    for (k, s) in r.schedules.iter().enumerate() {
+        let Some(run) = &s.phase_one else { continue };
+        assert_eq!(run.attempts, 1);
+        if !usable(run.status) {
+            failed += 1;
+            assert!(
+                matches!(s.decision, Decision::Unknown(_)),
+                "K~ = {k}: {:?}",
+                s.decision
+            );
+            // The scan went on above it.
+            let next = &r.schedules[k + 1];
+            assert!(next.phase_one.is_some() || matches!(next.decision, Decision::Infeasible(_)));
+        }
+    }
+    let r = solve_slot(&p, &st).unwrap();
+    assert_eq!(r.unknown(), 0, "{:?}", r.schedules);
+    let k = r.best.unwrap();
+    assert!(k >= 5, "{k}");
+    let a = r.allocation().unwrap();
+    assert!(verify(&p, &a.precoders, TOLERANCE).ok());
+    let retried = r
+        .schedules
+        .iter()
+        .filter_map(|s| s.phase_one.as_ref())
+        .filter(|run| run.attempts == 2)
+        .count();
+    // Where the first run failed, the retry ran (and decided: unknown == 0 above).
+    assert!(retried >= failed, "{retried} retries, {failed} failures");
+    for s in &r.schedules[k + 1..] {
+        assert!(matches!(s.decision, Decision::Infeasible(_)), "{s:?}");
+    }
+}
+
 /// The verifier's cheap decision (no reported leakage rates) is its full verdict.
 #[test]
 fn holds_is_the_verdict_of_verify() {
