@@ -24,7 +24,10 @@
 //!   threads, from /proc/self/stat; NaN elsewhere): the measure of its work when the machine is
 //!   shared (the wall time then grows with the load; unloaded, 2 cores take between half of it
 //!   and all of it);
-//! * `sdp_paths`: how many answers each path produced (`path:count`, comma-separated).
+//! * `sdp_paths`: how many answers each path produced (`path:count`, comma-separated);
+//! * `sdp_runs`: mean Clarabel runs per slot (main SDPs and phase ones, retries included: the
+//!   slot's work is these runs times their cost, `sdp_cpu_ms`);
+//! * `sdp_retried`: Clarabel runs retried after ending without a usable status.
 //!
 //! Exits with 1 if the core violates anything, the reference returns an unverified answer or
 //! serves below the core.
@@ -89,6 +92,10 @@ pub struct SlotComparison {
     pub unknown: usize,
     /// Clarabel runs without a usable status.
     pub solver_failures: usize,
+    /// Clarabel runs (main SDPs and phase ones, retries included).
+    pub solver_runs: usize,
+    /// Clarabel runs retried (the first attempt ended without a usable status).
+    pub solver_retries: usize,
     /// Reference wall time (ms).
     pub sdp_ms: f64,
     /// Reference CPU time, all threads (ms; NaN where /proc/self/stat is not readable).
@@ -135,12 +142,14 @@ pub fn compare(
     let cpu = process_cpu_ms();
     let r = sdp::solve_slot(&problem, settings)?;
     let sdp_cpu_ms = process_cpu_ms() - cpu;
-    let solver_failures = r
-        .schedules
-        .iter()
-        .flat_map(|s| s.phase_one.iter().chain(s.sdp.iter()))
-        .filter(|run| !sdp::usable(run.status))
-        .count();
+    let runs = || {
+        r.schedules
+            .iter()
+            .flat_map(|s| s.phase_one.iter().chain(s.sdp.iter()))
+    };
+    let solver_failures = runs().filter(|run| !sdp::usable(run.status)).count();
+    let solver_runs = runs().map(|run| run.attempts as usize).sum();
+    let solver_retries = runs().filter(|run| run.attempts > 1).count();
     // Securely served with the TRUE wiretap channel (docs/design.md §3), for information.
     let true_leak_ok = |pre: &Precoders<f64>| -> usize {
         let Some(g) = &slot.file.geometry else {
@@ -183,6 +192,8 @@ pub fn compare(
         source: answer.map(|o| o.source),
         unknown: r.unknown(),
         solver_failures,
+        solver_runs,
+        solver_retries,
         sdp_ms: r.seconds * 1e3,
         sdp_cpu_ms,
         core_us,
@@ -255,7 +266,7 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
             eprintln!("  slot {i}: SDP VIOLATION");
         }
         eprintln!(
-            "  slot {i:3} lambda {:5.2} scale {:4.2}: core K~ {:2} mse {:.4} | sdp K~ {:2} mse {:.4} ({:.0} ms, cpu {:.0} ms, {}{}){}",
+            "  slot {i:3} lambda {:5.2} scale {:4.2}: core K~ {:2} mse {:.4} | sdp K~ {:2} mse {:.4} ({:.0} ms, cpu {:.0} ms, {} runs, {}{}){}",
             slot.spec.chase,
             slot.spec.sigma_scale,
             c.core_k,
@@ -264,6 +275,7 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
             c.sdp_mse,
             c.sdp_ms,
             c.sdp_cpu_ms,
+            c.solver_runs,
             c.source.map_or("none", |s| s.label()),
             if c.unknown > 0 {
                 format!(", {} undecided", c.unknown)
@@ -303,7 +315,7 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
         rows.iter().map(|c| c.secure.1).sum::<usize>() as f64 / n
     );
     println!(
-        "slots={} sdp_verified={} sdp_failed={} core_violations={} sdp_violations={} served_core={:.3} served_sdp={:.3} mse_ratio={:.5} core_solve_us={:.1} sdp_solve_ms={:.1} sdp_below_core={} sdp_unknown={} sdp_recovered={} sdp_solve_ms_max={:.1} sdp_cpu_ms={:.1} sdp_cpu_ms_max={:.1} sdp_paths={}",
+        "slots={} sdp_verified={} sdp_failed={} core_violations={} sdp_violations={} served_core={:.3} served_sdp={:.3} mse_ratio={:.5} core_solve_us={:.1} sdp_solve_ms={:.1} sdp_below_core={} sdp_unknown={} sdp_recovered={} sdp_solve_ms_max={:.1} sdp_cpu_ms={:.1} sdp_cpu_ms_max={:.1} sdp_paths={} sdp_runs={:.2} sdp_retried={}",
         rows.len(),
         count(&|c| c.source.is_some()),
         rows.iter().map(|c| c.solver_failures).sum::<usize>(),
@@ -320,7 +332,9 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
         sdp_ms_max,
         median(&mut sdp_cpu),
         sdp_cpu_max,
-        sdp_paths.join(",")
+        sdp_paths.join(","),
+        rows.iter().map(|c| c.solver_runs).sum::<usize>() as f64 / n,
+        rows.iter().map(|c| c.solver_retries).sum::<usize>()
     );
     Ok(if core_violations > 0 || sdp_violations > 0 || below > 0 {
         ExitCode::from(1)
