@@ -69,7 +69,7 @@ fn reproduce_caches_runs_and_a_second_pass_reuses_them() {
         .take(3)
         .collect();
     let first = run_all(std::slice::from_ref(&sc), &configs, &dir).unwrap();
-    let text = std::fs::read_to_string(&sc.file).unwrap();
+    let text = sc.text.to_string();
     for c in &configs {
         assert!(cache_path(&dir, c, &text).exists());
     }

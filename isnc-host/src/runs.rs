@@ -84,15 +84,16 @@ fn canonical_text(value: &toml::Value, path: &Path) -> Result<String> {
 }
 
 impl Source {
-    /// Loads a preset by name (`paper`, `table-literal`, `ideal-sic`) or a `.toml` file.
+    /// A scenario by spec: a `.toml` file or a preset name ([`crate::scenario::resolve`]); the
+    /// hash covers the content, wherever it came from.
     pub fn load(spec: &str) -> Result<Self> {
-        let path = if spec.ends_with(".toml") {
-            PathBuf::from(spec)
-        } else {
-            crate::scenario::scenarios_dir().join(format!("{spec}.toml"))
-        };
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        Self::from_text(&text, &path)
+        let (text, origin) = crate::scenario::resolve(spec)?;
+        Self::from_text(&text, &origin)
+    }
+
+    /// The source of a loaded scenario (its own text).
+    pub fn of(scenario: &Scenario) -> Result<Self> {
+        Self::from_text(&scenario.text, &scenario.file)
     }
 
     /// A source from scenario text; `path` names it in errors.
@@ -556,7 +557,7 @@ mod tests {
     #[test]
     fn the_hash_covers_values_not_comments_and_edits_key_variants() {
         let base = Source::load("paper").unwrap();
-        let text = std::fs::read_to_string(&base.scenario.file).unwrap();
+        let text = base.scenario.text.to_string();
         let commented =
             Source::from_text(&format!("# a comment\n{text}\n"), Path::new("c.toml")).unwrap();
         assert_eq!(commented.hash, base.hash);

@@ -4,6 +4,10 @@
 //!
 //! Powers are given as in Table I (dB / dBm) and converted to SI on load: `beta0_sq_db` is the
 //! channel power gain at 1 m, noise powers and `p_max` are in dBm.
+//!
+//! **Presets.** The shipped scenarios are embedded in the binary ([`PRESETS`]): a copied `isnc`
+//! finds `paper` wherever it runs. Every command names its scenario through [`resolve`]: a path
+//! to an existing file, else a preset name.
 
 use crate::error::{Error, Result};
 use isnc_core::params::Params;
@@ -14,16 +18,53 @@ use nalgebra::{Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-/// Folder of the shipped scenario files (the repository's `scenarios/`).
-pub fn scenarios_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+/// The shipped scenarios, embedded in the binary at build time: (name, TOML text).
+pub const PRESETS: [(&str, &str); 3] = [
+    ("paper", include_str!("../../scenarios/paper.toml")),
+    (
+        "table-literal",
+        include_str!("../../scenarios/table-literal.toml"),
+    ),
+    ("ideal-sic", include_str!("../../scenarios/ideal-sic.toml")),
+];
+
+/// The scenario every command uses by default.
+pub const DEFAULT: &str = "paper";
+
+/// The label a preset's errors and outputs name it by (it has no file).
+fn preset_origin(name: &str) -> PathBuf {
+    PathBuf::from(format!("{name} (embedded preset)"))
 }
 
-/// The default scenario file, `scenarios/paper.toml`.
-pub fn default_path() -> PathBuf {
-    scenarios_dir().join("paper.toml")
+/// The embedded text of preset `name`, if there is one.
+pub fn preset_text(name: &str) -> Option<&'static str> {
+    PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+/// Where a scenario spec points: the text and the name errors give it. `spec` is a path to an
+/// existing file (read from disk), else the name of a preset ([`PRESETS`], embedded). The one
+/// resolver of every command's `--scenario`.
+pub fn resolve(spec: &str) -> Result<(Cow<'static, str>, PathBuf)> {
+    let path = Path::new(spec);
+    if path.is_file() {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        return Ok((Cow::Owned(text), path.to_path_buf()));
+    }
+    if let Some(text) = preset_text(spec) {
+        return Ok((Cow::Borrowed(text), preset_origin(spec)));
+    }
+    let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+    Err(Error::Scenario {
+        file: path.to_path_buf(),
+        message: format!(
+            "no such file, and not a preset (the presets are {})",
+            names.join(", ")
+        ),
+    })
 }
 
 /// The file as written: Table I in the paper's units.
@@ -150,8 +191,10 @@ enum NoiseAt {
 pub struct Scenario {
     /// Preset name (`paper`, `table-literal`, ...).
     pub name: String,
-    /// Where it was loaded from.
+    /// Where it was loaded from (a path, or `<name> (embedded preset)`).
     pub file: PathBuf,
+    /// The TOML text it was parsed from (what the run cache hashes).
+    pub text: Arc<str>,
     /// Seed of the world's random draws.
     pub seed: u64,
     /// Table I, validated.
@@ -194,9 +237,20 @@ impl Scenario {
         Self::parse(&text, path)
     }
 
-    /// Loads a shipped preset by name (`paper` or `table-literal`).
+    /// A shipped preset by name (`paper`, `table-literal`, `ideal-sic`), from the text embedded
+    /// in the binary.
     pub fn preset(name: &str) -> Result<Self> {
-        Self::load(scenarios_dir().join(format!("{name}.toml")))
+        let text = preset_text(name).ok_or_else(|| Error::Scenario {
+            file: preset_origin(name),
+            message: "no such preset".into(),
+        })?;
+        Self::parse(text, &preset_origin(name))
+    }
+
+    /// A scenario by spec: a file path or a preset name ([`resolve`]).
+    pub fn resolve(spec: &str) -> Result<Self> {
+        let (text, origin) = resolve(spec)?;
+        Self::parse(&text, &origin)
     }
 
     /// Parses and validates scenario text; `path` names it in errors.
@@ -312,6 +366,7 @@ impl Scenario {
         Ok(Self {
             name: f.name,
             file: path.to_path_buf(),
+            text: Arc::from(text),
             seed: f.seed,
             params,
             users,
@@ -341,8 +396,13 @@ mod tests {
         for name in ["paper", "table-literal", "ideal-sic"] {
             let s = Scenario::preset(name).unwrap();
             assert_eq!(s.name, name);
-            let text = std::fs::read_to_string(&s.file).unwrap();
-            let f: File = toml::from_str(&text).unwrap();
+            // The embedded text is the repository's file.
+            let on_disk = std::fs::read_to_string(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml")),
+            )
+            .unwrap();
+            assert_eq!(&*s.text, on_disk);
+            let f: File = toml::from_str(&s.text).unwrap();
             let expect = random_users(s.layout_seed, s.params.users);
             for (a, b) in expect.iter().zip(f.users.positions.iter()) {
                 assert!(
@@ -362,7 +422,30 @@ mod tests {
     }
 
     fn paper_text() -> String {
-        std::fs::read_to_string(default_path()).unwrap()
+        preset_text("paper").unwrap().to_string()
+    }
+
+    #[test]
+    fn specs_resolve_to_files_or_presets() {
+        let p = Scenario::resolve("paper").unwrap();
+        assert_eq!(p.name, "paper");
+        assert!(p.file.to_string_lossy().contains("embedded preset"));
+        let dir = std::env::temp_dir().join(format!("isnc-resolve-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("mine.toml");
+        std::fs::write(
+            &f,
+            paper_text().replace("name = \"paper\"", "name = \"mine\""),
+        )
+        .unwrap();
+        let m = Scenario::resolve(f.to_str().unwrap()).unwrap();
+        assert_eq!((m.name.as_str(), m.file.as_path()), ("mine", f.as_path()));
+        let e = Scenario::resolve("papr").unwrap_err().to_string();
+        assert!(
+            e.contains("papr") && e.contains("not a preset") && e.contains("ideal-sic"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -32,14 +32,14 @@
 use crate::commands::slot::{run_core, Precision};
 use crate::error::Result;
 use crate::reference::sdp::{self, Schedules, SdpSettings, Source};
-use crate::scenario::{self, Scenario};
+use crate::scenario::Scenario;
 use crate::slot_file::{paper_slots, LabeledSlot};
 use crate::verify::{self, TOLERANCE};
 use isnc_core::channel::{leakage_rate, los, Precoders};
 use isnc_core::K_MAX;
 use nalgebra::Vector3;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -56,9 +56,10 @@ pub struct AllocationArgs {
     /// Seed of the slot source.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Scenario file (default: scenarios/paper.toml).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// Scenario: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
+    /// ideal-sic).
+    #[arg(long, default_value = crate::scenario::DEFAULT)]
+    pub scenario: String,
     /// Reference: the main SDP on every feasible schedule (the paper's K + 1 problems), not
     /// only on those that can still win (the same argmax).
     #[arg(long)]
@@ -226,8 +227,7 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Runs `isnc check allocation`.
 pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
-    let path = args.scenario.clone().unwrap_or_else(scenario::default_path);
-    let scenario = Scenario::load(&path)?;
+    let scenario = Scenario::resolve(&args.scenario)?;
     let slots = paper_slots(&scenario, args.slots, args.seed)?;
     let settings = SdpSettings {
         schedules: if args.all_schedules {

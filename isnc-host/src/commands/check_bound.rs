@@ -9,8 +9,8 @@ use crate::bound::data::{episodes, Domain, Sampling, Stream};
 use crate::bound::evaluation::{evaluate, evaluate_bands};
 use crate::bound::model::FloatModel;
 use crate::bound::{export, quantize, workspace_root};
-use crate::commands::train::load_scenario;
 use crate::error::{Error, Result};
+use crate::scenario::Scenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -67,7 +67,7 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
         f64::from(model.margin_ln).exp(),
         if current { "equals" } else { "DIFFERS FROM" }
     );
-    let params = load_scenario(&args.scenario)?.params;
+    let params = Scenario::resolve(&args.scenario)?.params;
     let domain = Domain::paper(&params);
     let seed = model.training.config.seed;
     let held = episodes(

@@ -4,9 +4,8 @@
 
 use super::check::Precision;
 use crate::reference::navigation_check::{check, core_plan, sample_at, Summary};
-use crate::scenario::{default_path, Scenario};
+use crate::scenario::Scenario;
 use crate::Result;
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -22,9 +21,10 @@ pub struct NavigationArgs {
     /// Scalar the core computes in.
     #[arg(long, value_enum, default_value_t = Precision::F64)]
     pub precision: Precision,
-    /// Scenario file whose Table I is used (default: scenarios/paper.toml).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// Scenario whose Table I is used: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
+    /// ideal-sic).
+    #[arg(long, default_value = crate::scenario::DEFAULT)]
+    pub scenario: String,
 }
 
 /// Runs `isnc check navigation`.
@@ -35,15 +35,14 @@ pub fn run(args: &NavigationArgs) -> Result<ExitCode> {
             message: "must be at least 1".into(),
         });
     }
-    let path = args.scenario.clone().unwrap_or_else(default_path);
-    let scenario = Scenario::load(&path)?;
+    let scenario = Scenario::resolve(&args.scenario)?;
     eprintln!(
         "check navigation: {} samples, seed {}, core in {:?}, scenario {} ({})",
         args.samples,
         args.seed,
         args.precision,
         scenario.name,
-        path.display()
+        scenario.file.display()
     );
     let start = Instant::now();
     let s = match args.precision {

@@ -6,7 +6,7 @@ use crate::closed_loop::RunConfig;
 use crate::firmware::{self, min_median_max, Comparison, FirmwareRun, MemoryMap};
 use crate::output::{ensure_dir, write_atomic};
 use crate::recording::{flight_config, Recording};
-use crate::scenario::{self, Scenario};
+use crate::scenario::Scenario;
 use crate::{Error, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -24,9 +24,10 @@ pub const BUDGET_FLASH_BYTES: u64 = 128 * 1024;
 /// Arguments of `isnc firmware-report`.
 #[derive(Debug, clap::Args)]
 pub struct FirmwareReportArgs {
-    /// Scenario file (default: scenarios/paper.toml).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// Scenario: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
+    /// ideal-sic).
+    #[arg(long, default_value = crate::scenario::DEFAULT)]
+    pub scenario: String,
     /// lambda of eq. Navigation_Destination (default: the scenario's `chase`).
     #[arg(long, allow_hyphen_values = true)]
     pub chase: Option<f64>,
@@ -44,8 +45,7 @@ pub struct FirmwareReportArgs {
 
 /// Runs `isnc firmware-report`.
 pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
-    let path = args.scenario.clone().unwrap_or_else(scenario::default_path);
-    let sc = Scenario::load(&path)?;
+    let sc = Scenario::resolve(&args.scenario)?;
     let opts = flight_config(
         &sc,
         args.chase.unwrap_or(sc.params.chase),

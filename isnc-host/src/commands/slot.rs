@@ -11,7 +11,7 @@ pub use crate::closed_loop::Allocator;
 pub use crate::commands::check::Precision;
 use crate::error::{Error, Result};
 use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SolverRun};
-use crate::scenario::{self, Scenario};
+use crate::scenario::Scenario;
 use crate::slot_file::{paper_slots, CVec, SlotFile};
 use crate::verify::{self, TOLERANCE};
 use isnc_core::allocation::{self, SlotProblem};
@@ -44,9 +44,10 @@ pub enum SlotCommand {
 /// Arguments of `isnc slot dump`.
 #[derive(Debug, clap::Args)]
 pub struct DumpArgs {
-    /// Scenario file (default: scenarios/paper.toml).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// Scenario: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
+    /// ideal-sic).
+    #[arg(long, default_value = crate::scenario::DEFAULT)]
+    pub scenario: String,
     /// Seed of the slot source (as `isnc check allocation --seed`).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -158,8 +159,7 @@ pub fn run(args: &SlotArgs) -> Result<ExitCode> {
 }
 
 fn dump(args: &DumpArgs) -> Result<ExitCode> {
-    let path = args.scenario.clone().unwrap_or_else(scenario::default_path);
-    let s = Scenario::load(&path)?;
+    let s = Scenario::resolve(&args.scenario)?;
     let slots = paper_slots(&s, args.index + 1, args.seed)?;
     let slot = slots.last().ok_or(Error::Argument {
         name: "index",

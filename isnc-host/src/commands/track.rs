@@ -3,7 +3,7 @@
 use super::Precision;
 use crate::figure::{Figure, Series, Style};
 use crate::output::{ensure_dir, write_atomic};
-use crate::scenario::{self, Scenario};
+use crate::scenario::Scenario;
 use crate::track::{TrackOptions, TrackRun};
 use crate::Result;
 use isnc_core::tracking::UpdateKind;
@@ -14,9 +14,10 @@ use std::process::ExitCode;
 /// Arguments of `isnc track`.
 #[derive(Debug, clap::Args)]
 pub struct TrackArgs {
-    /// Scenario file (default: scenarios/paper.toml).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// Scenario: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
+    /// ideal-sic).
+    #[arg(long, default_value = crate::scenario::DEFAULT)]
+    pub scenario: String,
     /// lambda of eq. Navigation_Destination, in (-1, 1) (default: the scenario's `chase`).
     #[arg(long, allow_hyphen_values = true)]
     pub chase: Option<f64>,
@@ -36,8 +37,7 @@ pub struct TrackArgs {
 
 /// Runs `isnc track`.
 pub fn run(args: &TrackArgs) -> Result<ExitCode> {
-    let path = args.scenario.clone().unwrap_or_else(scenario::default_path);
-    let sc = Scenario::load(&path)?;
+    let sc = Scenario::resolve(&args.scenario)?;
     let opts = TrackOptions {
         chase: args.chase.unwrap_or(sc.params.chase),
         seed: args.seed.unwrap_or(sc.seed),
@@ -47,7 +47,7 @@ pub fn run(args: &TrackArgs) -> Result<ExitCode> {
     eprintln!(
         "isnc track: scenario {} ({}), lambda = {}, seed = {}, {} slots",
         sc.name,
-        path.display(),
+        sc.file.display(),
         opts.chase,
         opts.seed,
         sc.params.slots

@@ -109,14 +109,7 @@ pub fn run_all(
     configs: &[RunConfig],
     cache: &Path,
 ) -> Result<Vec<RunResult>> {
-    let sources: Vec<Source> = scenarios
-        .iter()
-        .map(|s| {
-            let text =
-                std::fs::read_to_string(&s.file).map_err(|e| crate::Error::io(&s.file, e))?;
-            Source::from_text(&text, &s.file)
-        })
-        .collect::<Result<_>>()?;
+    let sources: Vec<Source> = scenarios.iter().map(Source::of).collect::<Result<_>>()?;
     runs::check_unique_names(&sources)?;
     let jobs: Vec<Job> = configs
         .iter()
