@@ -8,6 +8,13 @@
 //! **Presets.** The shipped scenarios are embedded in the binary ([`PRESETS`]): a copied `isnc`
 //! finds `paper` wherever it runs. Every command names its scenario through [`resolve`]: a path
 //! to an existing file, else a preset name.
+//!
+//! **Bounds.** Sizes the simulation allocates or loops over have documented maxima, checked on
+//! load with an error naming the key: [`MAX_SLOTS`] slots, [`MAX_ITERATIONS`] Gauss-Newton
+//! iterations, [`MAX_REJECTIONS`] consecutive gate rejections. Every GU must lie inside the
+//! flight area's horizontal extent `[q_min, q_max]` (the paper's GUs are on the ground below the
+//! area the UAVs fly in), and the flight box must lie above the ground (`q_min.z > 0`, the GUs
+//! being at z = 0).
 
 use crate::error::{Error, Result};
 use isnc_core::params::Params;
@@ -34,6 +41,18 @@ pub const PRESETS: [(&str, &str); 3] = [
 
 /// The scenario every command uses by default.
 pub const DEFAULT: &str = "paper";
+
+/// Largest `system.slots` (N) accepted: 10 000 slots, 53 times the paper's N = 187 (a run keeps
+/// its per-slot metrics, about 200 bytes a slot, and a campaign keeps many runs).
+pub const MAX_SLOTS: usize = 10_000;
+
+/// Largest `tracker.iterations` accepted (Gauss-Newton iterations of the update per slot; the
+/// shipped scenarios use 3, and the on-board budget is measured at that).
+pub const MAX_ITERATIONS: u32 = 20;
+
+/// Largest `tracker.max_rejections` accepted (consecutive gate rejections before a measurement
+/// is re-admitted): [`MAX_SLOTS`], beyond which the value cannot matter.
+pub const MAX_REJECTIONS: u32 = MAX_SLOTS as u32;
 
 /// The label a preset's errors and outputs name it by (it has no file).
 fn preset_origin(name: &str) -> PathBuf {
@@ -297,6 +316,19 @@ impl Scenario {
             }
             other => err(other.to_string()),
         })?;
+        if s.slots > MAX_SLOTS {
+            return Err(err(format!(
+                "system.slots: {} slots, the maximum is {MAX_SLOTS}",
+                s.slots
+            )));
+        }
+        if s.q_min[2] <= 0.0 {
+            return Err(err(format!(
+                "system.q_min: the flight box must lie above the GUs on the ground (z = 0), \
+                 got a lowest altitude of {} m",
+                s.q_min[2]
+            )));
+        }
         if f.users.positions.len() != s.users {
             return Err(err(format!(
                 "users.positions: {} positions for system.users = {}",
@@ -309,12 +341,32 @@ impl Scenario {
             if !p.iter().all(|x| x.is_finite()) {
                 return Err(err(format!("users.positions[{i}]: must be finite")));
             }
+            let inside = (0..2).all(|a| (s.q_min[a]..=s.q_max[a]).contains(&p[a]));
+            if !inside {
+                return Err(err(format!(
+                    "users.positions[{i}]: ({}, {}) lies outside the area [{}, {}] x [{}, {}] \
+                     (system.q_min / system.q_max)",
+                    p[0], p[1], s.q_min[0], s.q_max[0], s.q_min[1], s.q_max[1]
+                )));
+            }
             users[i] = Vector3::new(p[0], p[1], 0.0);
         }
         if f.eve.initial_sd.iter().any(|x| !x.is_finite() || *x <= 0.0) {
             return Err(err("eve.initial_sd: must be positive and finite".into()));
         }
         let t = &f.tracker;
+        if t.iterations > MAX_ITERATIONS {
+            return Err(err(format!(
+                "tracker.iterations: {}, the maximum is {MAX_ITERATIONS}",
+                t.iterations
+            )));
+        }
+        if t.max_rejections > MAX_REJECTIONS {
+            return Err(err(format!(
+                "tracker.max_rejections: {}, the maximum is {MAX_REJECTIONS}",
+                t.max_rejections
+            )));
+        }
         let matched = ImmConfig::<f64>::matched();
         let imm = ImmConfig {
             quiet_noise: t
@@ -446,6 +498,65 @@ mod tests {
             "{e}"
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn sizes_and_geometry_are_bounded() {
+        let path = Path::new("big.toml");
+        let cases = [
+            (
+                "slots = 187 ",
+                "slots = 100000000 ",
+                "system.slots",
+                "maximum is 10000",
+            ),
+            (
+                "iterations = 3 ",
+                "iterations = 1000000 ",
+                "tracker.iterations",
+                "maximum is 20",
+            ),
+            (
+                "max_rejections = 3 ",
+                "max_rejections = 4000000000 ",
+                "tracker.max_rejections",
+                "maximum",
+            ),
+            (
+                "q_min = [0.0, 0.0, 50.0]",
+                "q_min = [0.0, 0.0, 0.0]",
+                "system.q_min",
+                "above",
+            ),
+        ];
+        for (from, to, key, why) in cases {
+            let text = paper_text();
+            assert!(text.contains(from), "{from}");
+            let e = Scenario::parse(&text.replace(from, to), path)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key) && e.contains(why), "{e}");
+        }
+        // A GU outside the area: the first position moved to (-5000, 9000).
+        let text = paper_text();
+        let start = text.find("positions = [").unwrap();
+        let open = start + text[start..].find("\n").unwrap() + 1;
+        let close = open + text[open..].find("],").unwrap() + 2;
+        let moved = format!("{}  [-5000.0, 9000.0],{}", &text[..open], &text[close..]);
+        let e = Scenario::parse(&moved, path).unwrap_err().to_string();
+        assert!(
+            e.contains("users.positions[0]") && e.contains("outside the area"),
+            "{e}"
+        );
+        // At the maxima, the scenario loads.
+        let text = paper_text()
+            .replace("slots = 187 ", "slots = 10000 ")
+            .replace("iterations = 3 ", "iterations = 20 ");
+        let s = Scenario::parse(&text, path).unwrap();
+        assert_eq!(
+            (s.params.slots, s.tracker.iterations),
+            (MAX_SLOTS, MAX_ITERATIONS)
+        );
     }
 
     #[test]
