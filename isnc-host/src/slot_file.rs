@@ -146,7 +146,10 @@ impl SlotFile {
         serde_json::to_string_pretty(self).unwrap_or_default()
     }
 
-    /// The core's problem; `path` names the file in errors.
+    /// The core's problem; `path` names the file in errors. Both allocators read a slot file
+    /// through here, so both refuse the same files ([`SlotFile::check_values`]): a malformed
+    /// shape, a non-finite or negative weight, a covariance that is not symmetric positive
+    /// definite, or a value the f32 core cannot represent, each with the field named.
     pub fn to_problem(&self, path: &Path) -> Result<SlotProblem<f64>> {
         let err = |message: String| Error::Slot {
             path: path.to_path_buf(),
@@ -170,6 +173,10 @@ impl SlotFile {
         if self.info_weights.len() != 4 {
             return Err(err("info_weights: expected 4 numbers".into()));
         }
+        let h_be = self.h_be.to_steering("h_be").map_err(err)?;
+        let a_e = self.a_e.to_steering("a_e").map_err(err)?;
+        self.check_values(&h[..params.users], &h_be, &a_e, &c_pred)
+            .map_err(err)?;
         let d = Vector4::from_column_slice(&self.info_weights);
         if c_pred.cholesky().is_none() {
             return Err(err("c_pred: not positive definite".into()));
@@ -178,16 +185,100 @@ impl SlotFile {
         let problem = SlotProblem {
             params,
             h,
-            h_be: self.h_be.to_steering("h_be").map_err(err)?,
+            h_be,
             sigma_h2: self.sigma_h2,
             info: PosteriorInformation {
                 prior_covariance: c_pred,
                 per_gain,
             },
-            a_e: self.a_e.to_steering("a_e").map_err(err)?,
+            a_e,
         };
         problem.validate().map_err(|e| err(e.to_string()))?;
+        // The flight computer's view: the same problem in f32 must pass the core's own checks
+        // (a catch-all behind the per-field ones above, e.g. for an information matrix whose
+        // product overflows f32).
+        crate::commands::slot::to_f32(&problem)
+            .validate()
+            .map_err(|e| err(format!("not representable in the f32 core: {e}")))?;
         Ok(problem)
+    }
+
+    /// The per-value checks of [`SlotFile::to_problem`], each naming its field: every number
+    /// finite; `snr_coefficient`, `info_weights` and `sigma_h2` not negative (kappa and D are
+    /// powers and weights, eq. MFsnr and Q_beta^{-1} = SNR D); `c_pred` symmetric; and every value
+    /// within what the f32 core represents: entries, and the vectors' squared norms, below
+    /// `f32::MAX`, and each channel's SNR p_max |h|^2 / sigma^2 (what the core's SINRs are made of) too.
+    fn check_values(
+        &self,
+        h: &[Steering<f64>],
+        h_be: &Steering<f64>,
+        a_e: &Steering<f64>,
+        c_pred: &Matrix6<f64>,
+    ) -> std::result::Result<(), String> {
+        let limit = f64::from(f32::MAX);
+        let number = |what: &str, x: f64| -> std::result::Result<(), String> {
+            if !x.is_finite() {
+                Err(format!("{what}: {x} is not a finite number"))
+            } else if x.abs() > limit {
+                Err(format!(
+                    "{what}: {x:e} is beyond the f32 core's range (|x| <= {limit:.3e})"
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        let not_negative = |what: &str, x: f64| -> std::result::Result<(), String> {
+            number(what, x)?;
+            if x < 0.0 {
+                return Err(format!("{what}: {x} must not be negative"));
+            }
+            Ok(())
+        };
+        let p = &self.params;
+        let vector = |what: &str, v: &Steering<f64>, noise: Option<f64>| {
+            for (i, z) in v.iter().enumerate() {
+                number(&format!("{what}[{i}].re"), z.re)?;
+                number(&format!("{what}[{i}].im"), z.im)?;
+            }
+            let norm2: f64 = v.iter().map(|z| z.norm_sqr()).sum();
+            number(&format!("{what}: |{what}|^2"), norm2)?;
+            if let Some(noise) = noise {
+                number(
+                    &format!("{what}: the SNR p_max |{what}|^2 / noise"),
+                    p.p_max * norm2 / noise,
+                )?;
+            }
+            Ok::<(), String>(())
+        };
+        for (k, hk) in h.iter().enumerate() {
+            vector(&format!("channels[{k}]"), hk, Some(p.noise_user))?;
+        }
+        vector("h_be", h_be, Some(p.noise_eve))?;
+        vector("a_e", a_e, None)?;
+        not_negative("sigma_h2", self.sigma_h2)?;
+        not_negative("snr_coefficient", self.snr_coefficient)?;
+        for (i, d) in self.info_weights.iter().enumerate() {
+            not_negative(&format!("info_weights[{i}]"), *d)?;
+        }
+        for (i, row) in self.jacobian.iter().enumerate() {
+            for (j, x) in row.iter().enumerate() {
+                number(&format!("jacobian[{i}][{j}]"), *x)?;
+            }
+        }
+        let scale = c_pred.amax();
+        for i in 0..6 {
+            for j in 0..6 {
+                number(&format!("c_pred[{i}][{j}]"), c_pred[(i, j)])?;
+                if (c_pred[(i, j)] - c_pred[(j, i)]).abs() > 1e-9 * scale {
+                    return Err(format!(
+                        "c_pred: not symmetric ([{i}][{j}] = {}, [{j}][{i}] = {})",
+                        c_pred[(i, j)],
+                        c_pred[(j, i)]
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -377,61 +468,144 @@ impl crate::closed_loop::Observer for Keep<'_> {
     }
 }
 
-/// The slots of `isnc check allocation`: `n` slots taken from closed-loop ISNC runs of the
-/// scenario (L = 5, core allocator, world seed `seed`) at each lambda of [`CHECK_CHASE`], spread
-/// over the runs, with the DNN bound sigma_h^2 scaled by [`CHECK_SIGMA_SCALES`] in turn. The
-/// single slot source of the check.
-pub fn paper_slots(scenario: &Scenario, n: usize, seed: u64) -> Result<Vec<LabeledSlot>> {
-    use crate::closed_loop::{run_observed, Allocator, RunConfig, Scheme};
-    let mut runs = Vec::with_capacity(CHECK_CHASE.len());
-    for chase in CHECK_CHASE {
-        let cfg = RunConfig {
-            scenario: scenario.name.clone(),
-            scheme: Scheme::Isnc,
-            chase,
-            look_ahead: 5,
-            omega: 0.0,
-            allocator: Allocator::Core,
-            seed,
-            faults: Default::default(),
-        };
-        let mut keep = Keep {
-            scenario,
-            chase,
-            files: Vec::new(),
-            error: None,
-        };
-        run_observed(scenario, &cfg, &mut keep)?;
-        if let Some(e) = keep.error {
-            return Err(e);
-        }
-        runs.push(keep.files);
+/// The slot source of `isnc check allocation` and `isnc slot dump`: the planned slots of
+/// closed-loop ISNC runs of the scenario (L = 5, core allocator, world seed `seed`), one run at
+/// each lambda of [`CHECK_CHASE`]. Slot `i` is taken from the run at lambda
+/// `CHECK_CHASE[i % 4]`, spread over the run by a stride of 37, with the DNN bound sigma_h^2
+/// scaled by [`CHECK_SIGMA_SCALES`] in turn; the source holds [`SlotSource::len`] distinct
+/// slots and refuses an index beyond them (it never wraps).
+pub struct SlotSource<'a> {
+    scenario: &'a Scenario,
+    runs: Vec<Vec<SlotFile>>,
+}
+
+/// Greatest common divisor.
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
     }
-    let mut out = Vec::with_capacity(n);
-    for i in 0..n {
-        let lam = i % CHECK_CHASE.len();
-        let scale = CHECK_SIGMA_SCALES[(i / CHECK_CHASE.len()) % CHECK_SIGMA_SCALES.len()];
-        let files = &runs[lam];
-        if files.is_empty() {
+}
+
+/// The stride that spreads the picks over a run (coprime with the paper's 187 slots).
+const STRIDE: usize = 37;
+
+impl<'a> SlotSource<'a> {
+    /// Simulates the four runs of `scenario` with world seed `seed`.
+    pub fn new(scenario: &'a Scenario, seed: u64) -> Result<Self> {
+        use crate::closed_loop::{run_observed, Allocator, RunConfig, Scheme};
+        let mut runs = Vec::with_capacity(CHECK_CHASE.len());
+        for chase in CHECK_CHASE {
+            let cfg = RunConfig {
+                scenario: scenario.name.clone(),
+                scheme: Scheme::Isnc,
+                chase,
+                look_ahead: 5,
+                omega: 0.0,
+                allocator: Allocator::Core,
+                seed,
+                faults: Default::default(),
+            };
+            let mut keep = Keep {
+                scenario,
+                chase,
+                files: Vec::new(),
+                error: None,
+            };
+            run_observed(scenario, &cfg, &mut keep)?;
+            if let Some(e) = keep.error {
+                return Err(e);
+            }
+            if keep.files.is_empty() {
+                return Err(Error::Argument {
+                    name: "--scenario",
+                    message: format!("the closed-loop run at lambda = {chase} planned no slot"),
+                });
+            }
+            runs.push(keep.files);
+        }
+        Ok(Self { scenario, runs })
+    }
+
+    /// Distinct picks per lambda from a run of `len` planned slots: the period of
+    /// (stride position, scale) = lcm(len / gcd(len, 37), 3).
+    fn period(len: usize) -> usize {
+        let positions = len / gcd(len, STRIDE);
+        let scales = CHECK_SIGMA_SCALES.len();
+        positions / gcd(positions, scales) * scales
+    }
+
+    /// Number of distinct slots: valid indices are `0..len()` (4 lambda x the shortest run's
+    /// period; 4 x lcm(187, 3) = 2244 for the shipped scenarios).
+    pub fn len(&self) -> usize {
+        CHECK_CHASE.len()
+            * self
+                .runs
+                .iter()
+                .map(|r| Self::period(r.len()))
+                .min()
+                .unwrap_or(0)
+    }
+
+    /// Never true: every run planned a slot ([`SlotSource::new`] refuses otherwise).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Slot `i`; an index at or beyond [`SlotSource::len`] is an error naming `flag`.
+    pub fn get(&self, i: usize, flag: &'static str) -> Result<LabeledSlot> {
+        if i >= self.len() {
             return Err(Error::Argument {
-                name: "slots",
-                message: "a closed-loop run planned no slot".into(),
+                name: flag,
+                message: format!(
+                    "{i} is out of range: scenario {}'s slot source holds {} slots (0..{})",
+                    self.scenario.name,
+                    self.len(),
+                    self.len()
+                ),
             });
         }
-        // Spread the picks over the run (a stride coprime with 187 slots).
-        let j = (i / CHECK_CHASE.len() * 37 + 11) % files.len();
+        let lam = i % CHECK_CHASE.len();
+        let m = i / CHECK_CHASE.len();
+        let scale = CHECK_SIGMA_SCALES[m % CHECK_SIGMA_SCALES.len()];
+        let files = &self.runs[lam];
+        let j = (m * STRIDE + 11) % files.len();
         let mut file = files[j].clone();
         file.sigma_h2 *= scale;
         file.source = format!("{}, sigma_h^2 x {scale}", file.source);
-        out.push(LabeledSlot {
+        Ok(LabeledSlot {
             spec: SlotSpec {
                 chase: CHECK_CHASE[lam],
                 sigma_scale: scale,
             },
             file,
+        })
+    }
+}
+
+/// The slots of `isnc check allocation`: the first `n` slots of the scenario's
+/// [`SlotSource`] with world seed `seed`. `n` must be in `1..=SlotSource::len()` (an error
+/// naming `--slots` otherwise).
+pub fn paper_slots(scenario: &Scenario, n: usize, seed: u64) -> Result<Vec<LabeledSlot>> {
+    if n == 0 {
+        return Err(Error::Argument {
+            name: "--slots",
+            message: "must be at least 1".into(),
         });
     }
-    Ok(out)
+    let source = SlotSource::new(scenario, seed)?;
+    if n > source.len() {
+        return Err(Error::Argument {
+            name: "--slots",
+            message: format!(
+                "{n} slots asked, scenario {}'s slot source holds {} distinct slots",
+                scenario.name,
+                source.len()
+            ),
+        });
+    }
+    (0..n).map(|i| source.get(i, "--slots")).collect()
 }
 
 #[cfg(test)]

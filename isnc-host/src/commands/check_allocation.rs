@@ -50,7 +50,8 @@ pub const MSE_MARGIN: f64 = 1e-4;
 /// Arguments of `isnc check allocation`.
 #[derive(Debug, clap::Args)]
 pub struct AllocationArgs {
-    /// Number of slots.
+    /// Number of slots: 1 up to the slot source's size (2244 for the shipped scenarios; see
+    /// [`crate::slot_file::SlotSource`]).
     #[arg(long, default_value_t = 24)]
     pub slots: usize,
     /// Seed of the slot source.

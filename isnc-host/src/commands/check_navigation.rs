@@ -9,10 +9,14 @@ use crate::Result;
 use std::process::ExitCode;
 use std::time::Instant;
 
+/// Largest `--samples` accepted: 50 times the default (every sample's outcome is kept until the
+/// summary, about 200 bytes each, and a sample costs a few Clarabel solves).
+pub const MAX_SAMPLES: usize = 1_000_000;
+
 /// Arguments of `isnc check navigation`.
 #[derive(Debug, clap::Args)]
 pub struct NavigationArgs {
-    /// Number of random states.
+    /// Number of random states (1 to 1 000 000).
     #[arg(long, default_value_t = 20_000)]
     pub samples: usize,
     /// Seed of the random states.
@@ -29,10 +33,10 @@ pub struct NavigationArgs {
 
 /// Runs `isnc check navigation`.
 pub fn run(args: &NavigationArgs) -> Result<ExitCode> {
-    if args.samples == 0 {
+    if !(1..=MAX_SAMPLES).contains(&args.samples) {
         return Err(crate::Error::Argument {
             name: "--samples",
-            message: "must be at least 1".into(),
+            message: format!("{}: must be in 1..={MAX_SAMPLES}", args.samples),
         });
     }
     let scenario = Scenario::resolve(&args.scenario)?;

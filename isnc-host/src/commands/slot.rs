@@ -1,7 +1,8 @@
 //! `isnc slot dump|solve`: one slot's allocation problem as data.
 //!
 //! * `isnc slot dump [--seed S] [--index I] [--out FILE]` writes slot I of the check's slot
-//!   source ([`crate::slot_file::paper_slots`]) as JSON (stdout without `--out`).
+//!   source ([`crate::slot_file::SlotSource`]; I below its `len`, 2244 for the shipped
+//!   scenarios) as JSON (stdout without `--out`).
 //! * `isnc slot solve FILE [--allocator sdp|core] [--full] [--all-schedules]` solves one and
 //!   prints the result as JSON: served users, beams `w` and `w_e` as re/im arrays, objective,
 //!   predicted MSE, the exact verifier's verdict, timing, and for the SDP the path that produced
@@ -12,7 +13,7 @@ pub use crate::commands::check::Precision;
 use crate::error::{Error, Result};
 use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SolverRun};
 use crate::scenario::Scenario;
-use crate::slot_file::{paper_slots, CVec, SlotFile};
+use crate::slot_file::{CVec, SlotFile, SlotSource};
 use crate::verify::{self, TOLERANCE};
 use isnc_core::allocation::{self, SlotProblem};
 use isnc_core::channel::Precoders;
@@ -51,7 +52,8 @@ pub struct DumpArgs {
     /// Seed of the slot source (as `isnc check allocation --seed`).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Which slot of the source (0-based).
+    /// Which slot of the source (0-based, below the source's size: 2244 for the shipped
+    /// scenarios; a larger index is refused, never wrapped).
     #[arg(long, default_value_t = 0)]
     pub index: usize,
     /// Output file (default: stdout).
@@ -107,6 +109,47 @@ struct SolveOutput {
     schedules: Vec<ScheduleOutput>,
 }
 
+impl SolveOutput {
+    /// Refuses to print a non-finite result (JSON would show it as `null`): names the field.
+    fn check_finite(&self) -> Result<()> {
+        let scalars = [
+            ("objective", self.objective),
+            ("mse", self.mse),
+            ("sensing_gain", self.sensing_gain),
+            ("power", self.power),
+            ("solve_ms", self.solve_ms),
+        ];
+        let vectors = [
+            ("rates", &self.rates),
+            ("worst_leakage_rates", &self.worst_leakage_rates),
+            ("w_e.re", &self.w_e.re),
+            ("w_e.im", &self.w_e.im),
+        ];
+        let beams = self
+            .w
+            .iter()
+            .flat_map(|b| [("w.re", &b.re), ("w.im", &b.im)]);
+        let bad = scalars
+            .into_iter()
+            .find(|(_, x)| !x.is_finite())
+            .map(|(name, _)| name)
+            .or_else(|| {
+                vectors
+                    .into_iter()
+                    .chain(beams)
+                    .find(|(_, v)| v.iter().any(|x| !x.is_finite()))
+                    .map(|(name, _)| name)
+            });
+        match bad {
+            None => Ok(()),
+            Some(name) => Err(Error::Solver {
+                solver: self.allocator,
+                message: format!("the result's {name} is not finite; nothing printed"),
+            }),
+        }
+    }
+}
+
 #[derive(Debug, Serialize)]
 struct UserBeam {
     user: usize,
@@ -160,15 +203,11 @@ pub fn run(args: &SlotArgs) -> Result<ExitCode> {
 
 fn dump(args: &DumpArgs) -> Result<ExitCode> {
     let s = Scenario::resolve(&args.scenario)?;
-    let slots = paper_slots(&s, args.index + 1, args.seed)?;
-    let slot = slots.last().ok_or(Error::Argument {
-        name: "index",
-        message: "no slot".into(),
-    })?;
+    let slot = SlotSource::new(&s, args.seed)?.get(args.index, "--index")?;
     let json = slot.file.to_json();
     match &args.out {
         Some(out) => {
-            std::fs::write(out, json + "\n").map_err(|e| Error::io(out, e))?;
+            crate::output::write_atomic(out, (json + "\n").as_bytes())?;
             eprintln!("isnc slot dump: {} -> {}", slot.file.source, out.display());
         }
         None => println!("{json}"),
@@ -341,6 +380,7 @@ fn solve(args: &SolveArgs) -> Result<ExitCode> {
             out
         }
     };
+    out.check_finite()?;
     println!(
         "{}",
         serde_json::to_string_pretty(&out).map_err(|e| Error::Solver {
