@@ -157,6 +157,8 @@ pub trait Observer {
         _truth: &TargetState<f64>,
     ) {
     }
+    /// Slot n is over (flown, sensed and judged), in every scheme: a progress tick.
+    fn judged(&mut self, _n: usize) {}
 }
 
 /// The observer that keeps nothing.
@@ -408,6 +410,7 @@ impl<O: Observer> Link<f64> for Client<'_, O> {
                 .filter(|_| !self.genius())
                 .map(|p| (h_be - p.h_be).norm_squared() <= p.sigma_h2),
         });
+        self.observer.judged(n);
         Ok(Reception {
             own: believed,
             echo,

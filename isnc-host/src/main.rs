@@ -39,6 +39,8 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // SIGINT stops cleanly and says where (isnc_host::interrupt).
+    isnc_host::interrupt::install();
     let result = match cli.command {
         Command::Track(args) => commands::track::run(&args),
         Command::Slot(args) => commands::slot::run(&args),

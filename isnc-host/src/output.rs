@@ -87,6 +87,23 @@ pub fn remove_stale_temps(dir: &Path) -> usize {
     removed
 }
 
+/// Removes this process's temporary files in `dir` (whatever their age: what an interrupted
+/// write of this process left, [`crate::interrupt`]); returns how many.
+pub fn remove_own_temps(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mine = format!(".tmp{}-", std::process::id());
+    entries
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            is_temp_name(&name) && name.contains(&mine)
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -109,6 +126,11 @@ mod tests {
             .unwrap();
         assert_eq!(remove_stale_temps(&dir), 1);
         assert!(!old.exists() && fresh.exists() && dir.join("a.txt").exists());
+        // This process's own temporary files go whatever their age; others' stay.
+        let own = temp_path(&dir.join("b.txt"), "");
+        std::fs::write(&own, b"").unwrap();
+        assert_eq!(remove_own_temps(&dir), 1);
+        assert!(!own.exists() && fresh.exists());
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

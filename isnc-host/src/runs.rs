@@ -16,6 +16,7 @@ use crate::closed_loop::{self, RunConfig, Scheme};
 use crate::error::{Error, Result};
 use crate::metrics::{RunSummary, SlotMetrics};
 use crate::output::{ensure_dir, remove_stale_temps, write_atomic};
+use crate::progress::Progress;
 use crate::scenario::Scenario;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -314,16 +315,28 @@ fn mismatch(r: &RunResult, source: &Source, config: &RunConfig) -> Option<String
     }
 }
 
-/// Runs (or loads from `cache`) every job, in parallel, with progress on stderr. Warnings are
-/// printed outside the bar, so they survive a stderr that is not a terminal.
+/// Ticks the progress once per simulated slot of run `id`.
+struct Tick<'a> {
+    progress: &'a Progress,
+    id: usize,
+}
+
+impl closed_loop::Observer for Tick<'_> {
+    fn judged(&mut self, _n: usize) {
+        self.progress.slot(self.id);
+    }
+}
+
+/// Runs (or loads from `cache`) every job, in parallel, with progress on stderr counted in slots
+/// ([`Progress`]: per-slot ticks, a steady tick, ETA from the slot rate). Warnings are printed as
+/// plain lines outside the bar, so they survive a stderr that is not a terminal. On SIGINT
+/// ([`crate::interrupt`]) the command stops saying where; a rerun resumes per run.
 pub fn run_jobs(
     sources: &[Source],
     jobs: &[Job],
     cache: &Path,
     opts: &RunOptions,
 ) -> Result<Outcome> {
-    ensure_dir(cache)?;
-    remove_stale_temps(cache);
     // Canonical order (cache keys) for the shard assignment, independent of the plan's order.
     let keys: Vec<String> = jobs
         .iter()
@@ -338,23 +351,35 @@ pub fn run_jobs(
         }
     }
     let todo = mine.iter().filter(|m| **m).count();
-    let bar = indicatif::ProgressBar::new(todo as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {pos}/{len} runs, {elapsed} ({eta} left) {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
+    let slots: u64 = jobs
+        .iter()
+        .zip(&mine)
+        .filter(|(_, m)| **m)
+        .map(|(j, _)| sources[j.source].scenario.params.slots as u64)
+        .sum();
+    let progress = Progress::new(
+        &opts.label,
+        todo,
+        slots,
+        format!(
+            "the finished runs are in {}; run the same command again to resume (finished runs \
+             load from the cache, the runs in progress start again from slot 1)",
+            cache.display()
+        ),
     );
-    bar.set_prefix(opts.label.clone());
+    // After the progress exists: from here on, SIGINT reports where the campaign is.
+    ensure_dir(cache)?;
+    remove_stale_temps(cache);
+    crate::interrupt::watch_dir(cache);
     let ran = std::sync::atomic::AtomicUsize::new(0);
     let loaded = std::sync::atomic::AtomicUsize::new(0);
     let rejected = std::sync::atomic::AtomicUsize::new(0);
-    let warn = |msg: String| bar.suspend(|| eprintln!("{}: warning: {msg}", opts.label));
+    let warn = |msg: String| progress.warn(&msg);
     let results: Vec<Result<Option<RunResult>>> = jobs
         .par_iter()
         .zip(mine.par_iter())
-        .map(|(job, &mine)| {
+        .enumerate()
+        .map(|(index, (job, &mine))| {
             if !mine {
                 return Ok(None);
             }
@@ -368,7 +393,7 @@ pub fn run_jobs(
                                 r.slots = Vec::new();
                             }
                             loaded.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                            bar.inc(1);
+                            progress.loaded(src.scenario.params.slots as u64);
                             return Ok(Some(r));
                         }
                         Some(why) => {
@@ -389,7 +414,21 @@ pub fn run_jobs(
                 }
             }
             let start = std::time::Instant::now();
-            let slots = closed_loop::run(&src.scenario, &job.config)?;
+            progress.started(
+                index,
+                format!("{} s{}", job.config.slug(), job.config.seed),
+                src.scenario.params.slots as u64,
+            );
+            let slots = closed_loop::run_observed(
+                &src.scenario,
+                &job.config,
+                &mut Tick {
+                    progress: &progress,
+                    id: index,
+                },
+            );
+            progress.finished(index);
+            let slots = slots?;
             let summary = crate::metrics::summarize(&slots, src.scenario.params.users);
             let mut r = RunResult {
                 config: job.config.clone(),
@@ -408,12 +447,10 @@ pub fn run_jobs(
                 r.slots = Vec::new();
             }
             ran.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            bar.set_message(format!("{} s{}", job.config.slug(), job.config.seed));
-            bar.inc(1);
             Ok(Some(r))
         })
         .collect();
-    bar.finish_and_clear();
+    progress.finish();
     Ok(Outcome {
         results: results.into_iter().collect::<Result<_>>()?,
         ran: ran.into_inner(),

@@ -32,7 +32,11 @@ fn refused(out: &Output, needles: &[&str]) {
         assert!(err.contains(n), "{n:?} not in: {err}");
     }
     assert!(!err.contains("panicked"), "{err}");
-    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
 }
 
 #[test]
@@ -51,7 +55,10 @@ fn sizes_and_indices_are_bounded_with_the_flag_named() {
         &isnc(&["check", "navigation", "--samples", "100000000000"]),
         &["--samples", "1000000"],
     );
-    refused(&isnc(&["check", "navigation", "--samples", "0"]), &["--samples"]);
+    refused(
+        &isnc(&["check", "navigation", "--samples", "0"]),
+        &["--samples"],
+    );
     refused(
         &isnc(&["check", "allocation", "--slots", "0"]),
         &["--slots", "at least 1"],
@@ -188,7 +195,11 @@ fn slot_files_are_validated_the_same_way_for_both_allocators() {
     // The unedited file solves with finite numbers only (no `null` in the printed JSON).
     let good = slot_file(&dir, "good", |_| {});
     let out = isnc(&["slot", "solve", s(&good), "--allocator", "core"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(!text.contains("null") && !text.contains("NaN"), "{text}");
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
@@ -210,17 +221,39 @@ fn a_copied_binary_finds_the_presets_by_name_in_every_command() {
     };
     for preset in ["paper", "table-literal", "ideal-sic"] {
         let out = run(&["track", "--scenario", preset, "--out", "t"]);
-        assert!(out.status.success(), "{preset}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{preset}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("scenario={preset}")));
     }
     let out = run(&["slot", "dump", "--scenario", "ideal-sic", "--index", "3"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let out = run(&["check", "navigation", "--scenario", "table-literal", "--samples", "4"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = run(&[
+        "check",
+        "navigation",
+        "--scenario",
+        "table-literal",
+        "--samples",
+        "4",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // A name that is neither a file nor a preset lists the presets.
     let out = run(&["track", "--scenario", "papr", "--out", "t"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("papr") && err.contains("paper, table-literal, ideal-sic"), "{err}");
+    assert!(
+        err.contains("papr") && err.contains("paper, table-literal, ideal-sic"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -94,6 +94,7 @@ pub fn run(args: &CalibrateArgs) -> Result<ExitCode> {
     let jobs = calibrate::jobs(&sources, &cells, args.allocator, base_seed, args.seeds);
     ensure_dir(&args.out)?;
     remove_stale_temps(&args.out);
+    crate::interrupt::watch_dir(&args.out);
     let cache = args.cache.clone();
     eprintln!(
         "isnc calibrate: {} cells ({} sigma_b^2 x {} Q scales x {} models) x {} seeds = {} runs, into {}",

@@ -64,6 +64,8 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     ensure_dir(&args.out)?;
     remove_stale_temps(&args.out);
     remove_stale_temps(&args.out.join("series"));
+    crate::interrupt::watch_dir(&args.out);
+    crate::interrupt::watch_dir(args.out.join("series"));
     eprintln!(
         "isnc reproduce: {} runs ({} scenario(s) x {} seeds, with the margin sweep), allocator {:?}, into {}{}",
         campaign.jobs.len(),
@@ -105,6 +107,13 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let results: Vec<runs::RunResult> = outcome.results.into_iter().flatten().collect();
+    let out = args.out.display().to_string();
+    let _status = crate::interrupt::Status::set(move || {
+        format!(
+            "while writing the figures, series and summary into {out}; every run is in the \
+             cache: run the same command again to write them"
+        )
+    });
     let mut figures = Vec::new();
     for i in 0..campaign.scenarios {
         figures.extend(reproduce::figures(&results, &campaign, i, &args.out)?);
