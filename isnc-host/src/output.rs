@@ -87,6 +87,15 @@ pub fn remove_stale_temps(dir: &Path) -> usize {
     removed
 }
 
+/// A result number as printed on a summary line: `format(x)` when `x` is finite, `na` otherwise
+/// (no summary line prints NaN or inf).
+pub fn shown(x: Option<f64>, format: impl Fn(f64) -> String) -> String {
+    match x {
+        Some(v) if v.is_finite() => format(v),
+        _ => "na".into(),
+    }
+}
+
 /// Removes this process's temporary files in `dir` (whatever their age: what an interrupted
 /// write of this process left, [`crate::interrupt`]); returns how many.
 pub fn remove_own_temps(dir: &Path) -> usize {
@@ -131,6 +140,11 @@ mod tests {
         std::fs::write(&own, b"").unwrap();
         assert_eq!(remove_own_temps(&dir), 1);
         assert!(!own.exists() && fresh.exists());
+        let f = |x: f64| format!("{x:.2}");
+        assert_eq!(shown(Some(1.0), f), "1.00");
+        for bad in [None, Some(f64::NAN), Some(f64::INFINITY)] {
+            assert_eq!(shown(bad, f), "na");
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

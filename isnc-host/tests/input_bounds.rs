@@ -67,6 +67,31 @@ fn sizes_and_indices_are_bounded_with_the_flag_named() {
         &isnc(&["check", "allocation", "--slots", "100000000000"]),
         &["--slots", "2244"],
     );
+    // 200 cells x 10 000 seeds: refused before a job is planned.
+    let echo: Vec<String> = (0..200)
+        .map(|i| format!("{}", -99.0 + 0.1 * f64::from(i)))
+        .collect();
+    let dir = tmp("calibrate");
+    refused(
+        &isnc(&[
+            "calibrate",
+            "--seeds",
+            "10000",
+            "--q-scale",
+            "1",
+            "--tracker-model",
+            "cv",
+            "--echo-dbm",
+            &echo.join(","),
+            "--out",
+            s(&dir.join("out")),
+            "--cache",
+            s(&dir.join("cache")),
+        ]),
+        &["--seeds", "200 cells", "1000000"],
+    );
+    assert!(!dir.join("out").exists() && !dir.join("cache").exists());
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 fn paper_text() -> String {

@@ -4,7 +4,7 @@
 use crate::calibrate;
 use crate::closed_loop::Allocator;
 use crate::error::Error;
-use crate::output::{ensure_dir, remove_stale_temps, write_atomic};
+use crate::output::{ensure_dir, remove_stale_temps, shown, write_atomic};
 use crate::runs::{self, Shard, Source};
 use crate::Result;
 use std::path::PathBuf;
@@ -50,6 +50,10 @@ pub struct CalibrateArgs {
 /// Largest number of cells accepted.
 pub const MAX_CELLS: usize = 10_000;
 
+/// Largest cells x seeds accepted (each cell-seed is a few runs, each a cache entry and a job
+/// held in memory).
+pub const MAX_RUNS: usize = 1_000_000;
+
 /// Runs `isnc calibrate`.
 pub fn run(args: &CalibrateArgs) -> Result<ExitCode> {
     let start = std::time::Instant::now();
@@ -87,6 +91,16 @@ pub fn run(args: &CalibrateArgs) -> Result<ExitCode> {
         return Err(Error::Argument {
             name: "echo-dbm / q-scale / tracker-model",
             message: format!("more than {MAX_CELLS} cells"),
+        });
+    }
+    let cells_n = echo.len() * qs.len() * models.len();
+    if cells_n * args.seeds > MAX_RUNS {
+        return Err(Error::Argument {
+            name: "--seeds",
+            message: format!(
+                "{cells_n} cells x {} seeds: more than {MAX_RUNS} cell-seeds",
+                args.seeds
+            ),
         });
     }
     let base_seed = args.seed.unwrap_or(base.scenario.seed);
@@ -148,15 +162,15 @@ pub fn run(args: &CalibrateArgs) -> Result<ExitCode> {
     );
     let best = calibrate::best(&judged);
     println!(
-        "cells={} seeds={} runs={} best_cell={} best_claims={} best_claims_1_8={} best_isnc_gs={:.3} best_leakage_rate={:.3e} wall_s={:.1}",
+        "cells={} seeds={} runs={} best_cell={} best_claims={} best_claims_1_8={} best_isnc_gs={} best_leakage_rate={} wall_s={:.1}",
         cells.len(),
         args.seeds,
         results.len(),
         best.map_or("none".into(), |b| b.cell.name()),
         best.map_or(0, |b| b.held.0),
         best.map_or(0, |b| b.held.1),
-        best.map_or(f64::NAN, |b| b.ratio.mean),
-        best.map_or(f64::NAN, |b| b.leakage.rate),
+        shown(best.map(|b| b.ratio.mean), |x| format!("{x:.3}")),
+        shown(best.map(|b| b.leakage.rate), |x| format!("{x:.3e}")),
         start.elapsed().as_secs_f64()
     );
     Ok(ExitCode::SUCCESS)

@@ -2,7 +2,7 @@
 //! CSV and `summary.md`; `--shard I/N` runs one share of the campaign into the cache only.
 
 use crate::closed_loop::{Allocator, Scheme};
-use crate::output::{ensure_dir, remove_stale_temps, write_atomic};
+use crate::output::{ensure_dir, remove_stale_temps, shown, write_atomic};
 use crate::reproduce::{self, leakage};
 use crate::runs::{self, RunSet, Setting, Shard, Source};
 use crate::stats::Interval;
@@ -134,7 +134,7 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     let (held, _) = reproduce::held(&claims);
     let mean = |s: Scheme, f: fn(&crate::metrics::RunSummary) -> f64| {
         set.paired(&[Setting::baseline(s, 0.0)], |x| f(x[0]))
-            .map_or(f64::NAN, |v| Interval::of(&v).mean)
+            .map(|v| Interval::of(&v).mean)
     };
     let (p, covered) = leakage(set.runs.iter().copied());
     wall_line(
@@ -159,16 +159,20 @@ fn wall_line(
     runs: usize,
     seeds: usize,
     held: usize,
-    isnc_rate: f64,
-    gs_rate: f64,
-    nmse: f64,
+    isnc_rate: Option<f64>,
+    gs_rate: Option<f64>,
+    nmse: Option<f64>,
     leaks: u64,
     leak_rate: f64,
     covered: Option<u64>,
     wall_s: f64,
 ) {
     println!(
-        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={isnc_rate:.4} gs_rate={gs_rate:.4} isnc_nmse_lin={nmse:.4} leakage_violations={leaks} leakage_rate={leak_rate:.3e} leakage_violations_covered={} wall_s={wall_s:.1}",
+        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={} gs_rate={} isnc_nmse_lin={} leakage_violations={leaks} leakage_rate={} leakage_violations_covered={} wall_s={wall_s:.1}",
+        shown(isnc_rate, |x| format!("{x:.4}")),
+        shown(gs_rate, |x| format!("{x:.4}")),
+        shown(nmse, |x| format!("{x:.4}")),
+        shown(Some(leak_rate), |x| format!("{x:.3e}")),
         covered.map_or("na".into(), |c| c.to_string())
     );
 }
