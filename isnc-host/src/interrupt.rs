@@ -43,12 +43,11 @@ fn on_interrupt() {
 
 /// The interruption report: where the command was.
 pub fn report() -> String {
-    let status = STATUS
-        .lock()
-        .ok()
-        .and_then(|s| s.as_ref().map(|f| f()))
-        .unwrap_or_else(|| "before or after its long steps".into());
-    format!("isnc: interrupted (SIGINT) {status}")
+    let status = STATUS.lock().ok().and_then(|s| s.as_ref().map(|f| f()));
+    match status {
+        Some(s) => format!("isnc: interrupted (SIGINT) {s}"),
+        None => "isnc: interrupted (SIGINT)".into(),
+    }
 }
 
 /// Registers `dir`: this process's temporary files in it are removed on SIGINT.

@@ -67,6 +67,10 @@ fn sizes_and_indices_are_bounded_with_the_flag_named() {
         &isnc(&["check", "allocation", "--slots", "100000000000"]),
         &["--slots", "2244"],
     );
+    refused(
+        &isnc(&["check", "bound", "--episodes", "1000000", "--draws", "1000"]),
+        &["--episodes x --draws", "100000000"],
+    );
     // 200 cells x 10 000 seeds: refused before a job is planned.
     let echo: Vec<String> = (0..200)
         .map(|i| format!("{}", -99.0 + 0.1 * f64::from(i)))

@@ -52,6 +52,20 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
             message: format!("episodes, draws, fresh and band-episodes are at most {MAX}"),
         });
     }
+    // Each product is a count of simulated predictions; 100 times the defaults' 10^6.
+    const MAX_WORK: usize = 100_000_000;
+    for (name, a, b) in [
+        ("--episodes x --draws", args.episodes, args.draws),
+        ("--episodes x --fresh", args.episodes, args.fresh),
+        ("--band-episodes x --fresh", args.band_episodes, args.fresh),
+    ] {
+        if a * b > MAX_WORK {
+            return Err(Error::Argument {
+                name: "check bound",
+                message: format!("{name} = {a} x {b}: at most {MAX_WORK} predictions"),
+            });
+        }
+    }
     let path = args
         .model
         .clone()
