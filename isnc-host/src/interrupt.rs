@@ -4,7 +4,8 @@
 //! command was doing (the status a long step registered with [`Status::set`], e.g. "35/4114 slots,
 //! 3/22 runs done"), removes this process's temporary files in the folders registered with
 //! [`watch_dir`] (every result is written as temp + rename, [`crate::output`], so no result is
-//! ever half-written), and exits with code 130 (128 + SIGINT).
+//! ever half-written; the writes in progress finish first and no new one starts), and exits
+//! with code 130 (128 + SIGINT).
 //!
 //! **Resume.** Per run: a finished run is in the cache ([`crate::runs`]) the moment it ends; a
 //! rerun of the same command loads every finished run and runs the others, the runs that were
@@ -35,6 +36,7 @@ pub fn install() {
 /// What the handler prints and does (its own function, so a test can check the text).
 fn on_interrupt() {
     eprintln!("\n{}", report());
+    crate::output::block_writes();
     for dir in DIRS.lock().map(|d| d.clone()).unwrap_or_default() {
         crate::output::remove_own_temps(&dir);
     }

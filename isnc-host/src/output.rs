@@ -6,6 +6,7 @@ use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::RwLock;
 
 /// Creates `dir` (and parents) or says which folder could not be created.
 pub fn ensure_dir(dir: &Path) -> Result<()> {
@@ -32,8 +33,20 @@ pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
     })
 }
 
+/// Held (shared) by every [`write_atomic`] from its temporary file to the rename; taken
+/// exclusively, for good, by [`block_writes`].
+static WRITES: RwLock<()> = RwLock::new(());
+
+/// Waits for the atomic writes in progress to finish and blocks new ones for the rest of the
+/// process (SIGINT, [`crate::interrupt`]: after this no temporary file of [`write_atomic`]
+/// appears, so the ones removed next are all there are).
+pub fn block_writes() {
+    std::mem::forget(WRITES.write().unwrap_or_else(|e| e.into_inner()));
+}
+
 /// Writes `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let _writing = WRITES.read().unwrap_or_else(|e| e.into_inner());
     let tmp = temp_path(path, "");
     let write = || -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
