@@ -6,6 +6,7 @@ use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::RwLock;
 
 /// Creates `dir` (and parents) or says which folder could not be created.
 pub fn ensure_dir(dir: &Path) -> Result<()> {
@@ -32,8 +33,20 @@ pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
     })
 }
 
+/// Held (shared) by every [`write_atomic`] from its temporary file to the rename; taken
+/// exclusively, for good, by [`block_writes`].
+static WRITES: RwLock<()> = RwLock::new(());
+
+/// Waits for the atomic writes in progress to finish and blocks new ones for the rest of the
+/// process (SIGINT, [`crate::interrupt`]: after this no temporary file of [`write_atomic`]
+/// appears, so the ones removed next are all there are).
+pub fn block_writes() {
+    std::mem::forget(WRITES.write().unwrap_or_else(|e| e.into_inner()));
+}
+
 /// Writes `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let _writing = WRITES.read().unwrap_or_else(|e| e.into_inner());
     let tmp = temp_path(path, "");
     let write = || -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
@@ -87,6 +100,32 @@ pub fn remove_stale_temps(dir: &Path) -> usize {
     removed
 }
 
+/// A result number as printed on a summary line: `format(x)` when `x` is finite, `na` otherwise
+/// (no summary line prints NaN or inf).
+pub fn shown(x: Option<f64>, format: impl Fn(f64) -> String) -> String {
+    match x {
+        Some(v) if v.is_finite() => format(v),
+        _ => "na".into(),
+    }
+}
+
+/// Removes this process's temporary files in `dir` (whatever their age: what an interrupted
+/// write of this process left, [`crate::interrupt`]); returns how many.
+pub fn remove_own_temps(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mine = format!(".tmp{}-", std::process::id());
+    entries
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            is_temp_name(&name) && name.contains(&mine)
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -109,6 +148,16 @@ mod tests {
             .unwrap();
         assert_eq!(remove_stale_temps(&dir), 1);
         assert!(!old.exists() && fresh.exists() && dir.join("a.txt").exists());
+        // This process's own temporary files go whatever their age; others' stay.
+        let own = temp_path(&dir.join("b.txt"), "");
+        std::fs::write(&own, b"").unwrap();
+        assert_eq!(remove_own_temps(&dir), 1);
+        assert!(!own.exists() && fresh.exists());
+        let f = |x: f64| format!("{x:.2}");
+        assert_eq!(shown(Some(1.0), f), "1.00");
+        for bad in [None, Some(f64::NAN), Some(f64::INFINITY)] {
+            assert_eq!(shown(bad, f), "na");
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -4,6 +4,17 @@
 //!
 //! Powers are given as in Table I (dB / dBm) and converted to SI on load: `beta0_sq_db` is the
 //! channel power gain at 1 m, noise powers and `p_max` are in dBm.
+//!
+//! **Presets.** The shipped scenarios are embedded in the binary ([`PRESETS`]): a copied `isnc`
+//! finds `paper` wherever it runs. Every command names its scenario through [`resolve`]: a path
+//! to an existing file, else a preset name.
+//!
+//! **Bounds.** Sizes the simulation allocates or loops over have documented maxima, checked on
+//! load with an error naming the key: [`MAX_SLOTS`] slots, [`MAX_ITERATIONS`] Gauss-Newton
+//! iterations, [`MAX_REJECTIONS`] consecutive gate rejections. Every GU must lie inside the
+//! flight area's horizontal extent `[q_min, q_max]` (the paper's GUs are on the ground below the
+//! area the UAVs fly in), and the flight box must lie above the ground (`q_min.z > 0`, the GUs
+//! being at z = 0).
 
 use crate::error::{Error, Result};
 use isnc_core::params::Params;
@@ -14,16 +25,65 @@ use nalgebra::{Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-/// Folder of the shipped scenario files (the repository's `scenarios/`).
-pub fn scenarios_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+/// The shipped scenarios, embedded in the binary at build time: (name, TOML text).
+pub const PRESETS: [(&str, &str); 3] = [
+    ("paper", include_str!("../../scenarios/paper.toml")),
+    (
+        "table-literal",
+        include_str!("../../scenarios/table-literal.toml"),
+    ),
+    ("ideal-sic", include_str!("../../scenarios/ideal-sic.toml")),
+];
+
+/// The scenario every command uses by default.
+pub const DEFAULT: &str = "paper";
+
+/// Largest `system.slots` (N) accepted: 10 000 slots, 53 times the paper's N = 187 (a run keeps
+/// its per-slot metrics, about 200 bytes a slot, and a campaign keeps many runs).
+pub const MAX_SLOTS: usize = 10_000;
+
+/// Largest `tracker.iterations` accepted (Gauss-Newton iterations of the update per slot; the
+/// shipped scenarios use 3, and the on-board budget is measured at that).
+pub const MAX_ITERATIONS: u32 = 20;
+
+/// Largest `tracker.max_rejections` accepted (consecutive gate rejections before a measurement
+/// is re-admitted): [`MAX_SLOTS`], beyond which the value cannot matter.
+pub const MAX_REJECTIONS: u32 = MAX_SLOTS as u32;
+
+/// The label a preset's errors and outputs name it by (it has no file).
+fn preset_origin(name: &str) -> PathBuf {
+    PathBuf::from(format!("{name} (embedded preset)"))
 }
 
-/// The default scenario file, `scenarios/paper.toml`.
-pub fn default_path() -> PathBuf {
-    scenarios_dir().join("paper.toml")
+/// The embedded text of preset `name`, if there is one.
+pub fn preset_text(name: &str) -> Option<&'static str> {
+    PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+/// Where a scenario spec points: the text and the name errors give it. `spec` is a path to an
+/// existing file (read from disk), else the name of a preset ([`PRESETS`], embedded). The one
+/// resolver of every command's `--scenario`.
+pub fn resolve(spec: &str) -> Result<(Cow<'static, str>, PathBuf)> {
+    let path = Path::new(spec);
+    if path.is_file() {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        return Ok((Cow::Owned(text), path.to_path_buf()));
+    }
+    if let Some(text) = preset_text(spec) {
+        return Ok((Cow::Borrowed(text), preset_origin(spec)));
+    }
+    let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+    Err(Error::Scenario {
+        file: path.to_path_buf(),
+        message: format!(
+            "no such file, and not a preset (the presets are {})",
+            names.join(", ")
+        ),
+    })
 }
 
 /// The file as written: Table I in the paper's units.
@@ -150,8 +210,10 @@ enum NoiseAt {
 pub struct Scenario {
     /// Preset name (`paper`, `table-literal`, ...).
     pub name: String,
-    /// Where it was loaded from.
+    /// Where it was loaded from (a path, or `<name> (embedded preset)`).
     pub file: PathBuf,
+    /// The TOML text it was parsed from (what the run cache hashes).
+    pub text: Arc<str>,
     /// Seed of the world's random draws.
     pub seed: u64,
     /// Table I, validated.
@@ -194,9 +256,20 @@ impl Scenario {
         Self::parse(&text, path)
     }
 
-    /// Loads a shipped preset by name (`paper` or `table-literal`).
+    /// A shipped preset by name (`paper`, `table-literal`, `ideal-sic`), from the text embedded
+    /// in the binary.
     pub fn preset(name: &str) -> Result<Self> {
-        Self::load(scenarios_dir().join(format!("{name}.toml")))
+        let text = preset_text(name).ok_or_else(|| Error::Scenario {
+            file: preset_origin(name),
+            message: "no such preset".into(),
+        })?;
+        Self::parse(text, &preset_origin(name))
+    }
+
+    /// A scenario by spec: a file path or a preset name ([`resolve`]).
+    pub fn resolve(spec: &str) -> Result<Self> {
+        let (text, origin) = resolve(spec)?;
+        Self::parse(&text, &origin)
     }
 
     /// Parses and validates scenario text; `path` names it in errors.
@@ -243,6 +316,19 @@ impl Scenario {
             }
             other => err(other.to_string()),
         })?;
+        if s.slots > MAX_SLOTS {
+            return Err(err(format!(
+                "system.slots: {} slots, the maximum is {MAX_SLOTS}",
+                s.slots
+            )));
+        }
+        if s.q_min[2] <= 0.0 {
+            return Err(err(format!(
+                "system.q_min: the flight box must lie above the GUs on the ground (z = 0), \
+                 got a lowest altitude of {} m",
+                s.q_min[2]
+            )));
+        }
         if f.users.positions.len() != s.users {
             return Err(err(format!(
                 "users.positions: {} positions for system.users = {}",
@@ -255,12 +341,32 @@ impl Scenario {
             if !p.iter().all(|x| x.is_finite()) {
                 return Err(err(format!("users.positions[{i}]: must be finite")));
             }
+            let inside = (0..2).all(|a| (s.q_min[a]..=s.q_max[a]).contains(&p[a]));
+            if !inside {
+                return Err(err(format!(
+                    "users.positions[{i}]: ({}, {}) lies outside the area [{}, {}] x [{}, {}] \
+                     (system.q_min / system.q_max)",
+                    p[0], p[1], s.q_min[0], s.q_max[0], s.q_min[1], s.q_max[1]
+                )));
+            }
             users[i] = Vector3::new(p[0], p[1], 0.0);
         }
         if f.eve.initial_sd.iter().any(|x| !x.is_finite() || *x <= 0.0) {
             return Err(err("eve.initial_sd: must be positive and finite".into()));
         }
         let t = &f.tracker;
+        if t.iterations > MAX_ITERATIONS {
+            return Err(err(format!(
+                "tracker.iterations: {}, the maximum is {MAX_ITERATIONS}",
+                t.iterations
+            )));
+        }
+        if t.max_rejections > MAX_REJECTIONS {
+            return Err(err(format!(
+                "tracker.max_rejections: {}, the maximum is {MAX_REJECTIONS}",
+                t.max_rejections
+            )));
+        }
         let matched = ImmConfig::<f64>::matched();
         let imm = ImmConfig {
             quiet_noise: t
@@ -312,6 +418,7 @@ impl Scenario {
         Ok(Self {
             name: f.name,
             file: path.to_path_buf(),
+            text: Arc::from(text),
             seed: f.seed,
             params,
             users,
@@ -341,8 +448,13 @@ mod tests {
         for name in ["paper", "table-literal", "ideal-sic"] {
             let s = Scenario::preset(name).unwrap();
             assert_eq!(s.name, name);
-            let text = std::fs::read_to_string(&s.file).unwrap();
-            let f: File = toml::from_str(&text).unwrap();
+            // The embedded text is the repository's file.
+            let on_disk = std::fs::read_to_string(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml")),
+            )
+            .unwrap();
+            assert_eq!(&*s.text, on_disk);
+            let f: File = toml::from_str(&s.text).unwrap();
             let expect = random_users(s.layout_seed, s.params.users);
             for (a, b) in expect.iter().zip(f.users.positions.iter()) {
                 assert!(
@@ -362,7 +474,89 @@ mod tests {
     }
 
     fn paper_text() -> String {
-        std::fs::read_to_string(default_path()).unwrap()
+        preset_text("paper").unwrap().to_string()
+    }
+
+    #[test]
+    fn specs_resolve_to_files_or_presets() {
+        let p = Scenario::resolve("paper").unwrap();
+        assert_eq!(p.name, "paper");
+        assert!(p.file.to_string_lossy().contains("embedded preset"));
+        let dir = std::env::temp_dir().join(format!("isnc-resolve-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("mine.toml");
+        std::fs::write(
+            &f,
+            paper_text().replace("name = \"paper\"", "name = \"mine\""),
+        )
+        .unwrap();
+        let m = Scenario::resolve(f.to_str().unwrap()).unwrap();
+        assert_eq!((m.name.as_str(), m.file.as_path()), ("mine", f.as_path()));
+        let e = Scenario::resolve("papr").unwrap_err().to_string();
+        assert!(
+            e.contains("papr") && e.contains("not a preset") && e.contains("ideal-sic"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn sizes_and_geometry_are_bounded() {
+        let path = Path::new("big.toml");
+        let cases = [
+            (
+                "slots = 187 ",
+                "slots = 100000000 ",
+                "system.slots",
+                "maximum is 10000",
+            ),
+            (
+                "iterations = 3 ",
+                "iterations = 1000000 ",
+                "tracker.iterations",
+                "maximum is 20",
+            ),
+            (
+                "max_rejections = 3 ",
+                "max_rejections = 4000000000 ",
+                "tracker.max_rejections",
+                "maximum",
+            ),
+            (
+                "q_min = [0.0, 0.0, 50.0]",
+                "q_min = [0.0, 0.0, 0.0]",
+                "system.q_min",
+                "above",
+            ),
+        ];
+        for (from, to, key, why) in cases {
+            let text = paper_text();
+            assert!(text.contains(from), "{from}");
+            let e = Scenario::parse(&text.replace(from, to), path)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key) && e.contains(why), "{e}");
+        }
+        // A GU outside the area: the first position moved to (-5000, 9000).
+        let text = paper_text();
+        let start = text.find("positions = [").unwrap();
+        let open = start + text[start..].find("\n").unwrap() + 1;
+        let close = open + text[open..].find("],").unwrap() + 2;
+        let moved = format!("{}  [-5000.0, 9000.0],{}", &text[..open], &text[close..]);
+        let e = Scenario::parse(&moved, path).unwrap_err().to_string();
+        assert!(
+            e.contains("users.positions[0]") && e.contains("outside the area"),
+            "{e}"
+        );
+        // At the maxima, the scenario loads.
+        let text = paper_text()
+            .replace("slots = 187 ", "slots = 10000 ")
+            .replace("iterations = 3 ", "iterations = 20 ");
+        let s = Scenario::parse(&text, path).unwrap();
+        assert_eq!(
+            (s.params.slots, s.tracker.iterations),
+            (MAX_SLOTS, MAX_ITERATIONS)
+        );
     }
 
     #[test]

@@ -9,8 +9,8 @@ use crate::bound::data::{episodes, Domain, Sampling, Stream};
 use crate::bound::evaluation::{evaluate, evaluate_bands};
 use crate::bound::model::FloatModel;
 use crate::bound::{export, quantize, workspace_root};
-use crate::commands::train::load_scenario;
 use crate::error::{Error, Result};
+use crate::scenario::Scenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -52,6 +52,20 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
             message: format!("episodes, draws, fresh and band-episodes are at most {MAX}"),
         });
     }
+    // Each product is a count of simulated predictions; 100 times the defaults' 10^6.
+    const MAX_WORK: usize = 100_000_000;
+    for (name, a, b) in [
+        ("--episodes x --draws", args.episodes, args.draws),
+        ("--episodes x --fresh", args.episodes, args.fresh),
+        ("--band-episodes x --fresh", args.band_episodes, args.fresh),
+    ] {
+        if a * b > MAX_WORK {
+            return Err(Error::Argument {
+                name: "check bound",
+                message: format!("{name} = {a} x {b}: at most {MAX_WORK} predictions"),
+            });
+        }
+    }
     let path = args
         .model
         .clone()
@@ -67,7 +81,7 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
         model.margin_ln.map(|m| f64::from(m).exp()),
         if current { "equals" } else { "DIFFERS FROM" }
     );
-    let params = load_scenario(&args.scenario)?.params;
+    let params = Scenario::resolve(&args.scenario)?.params;
     let domain = Domain::paper(&params);
     let seed = model.training.config.seed;
     let held = episodes(

@@ -4,16 +4,19 @@
 
 use super::check::Precision;
 use crate::reference::navigation_check::{check, core_plan, sample_at, Summary};
-use crate::scenario::{default_path, Scenario};
+use crate::scenario::Scenario;
 use crate::Result;
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
+
+/// Largest `--samples` accepted: 50 times the default (every sample's outcome is kept until the
+/// summary, about 200 bytes each, and a sample costs a few Clarabel solves).
+pub const MAX_SAMPLES: usize = 1_000_000;
 
 /// Arguments of `isnc check navigation`.
 #[derive(Debug, clap::Args)]
 pub struct NavigationArgs {
-    /// Number of random states.
+    /// Number of random states (1 to 1 000 000).
     #[arg(long, default_value_t = 20_000)]
     pub samples: usize,
     /// Seed of the random states.
@@ -22,28 +25,28 @@ pub struct NavigationArgs {
     /// Scalar the core computes in.
     #[arg(long, value_enum, default_value_t = Precision::F64)]
     pub precision: Precision,
-    /// Scenario file whose Table I is used (default: scenarios/paper.toml).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// Scenario whose Table I is used: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
+    /// ideal-sic).
+    #[arg(long, default_value = crate::scenario::DEFAULT)]
+    pub scenario: String,
 }
 
 /// Runs `isnc check navigation`.
 pub fn run(args: &NavigationArgs) -> Result<ExitCode> {
-    if args.samples == 0 {
+    if !(1..=MAX_SAMPLES).contains(&args.samples) {
         return Err(crate::Error::Argument {
             name: "--samples",
-            message: "must be at least 1".into(),
+            message: format!("{}: must be in 1..={MAX_SAMPLES}", args.samples),
         });
     }
-    let path = args.scenario.clone().unwrap_or_else(default_path);
-    let scenario = Scenario::load(&path)?;
+    let scenario = Scenario::resolve(&args.scenario)?;
     eprintln!(
         "check navigation: {} samples, seed {}, core in {:?}, scenario {} ({})",
         args.samples,
         args.seed,
         args.precision,
         scenario.name,
-        path.display()
+        scenario.file.display()
     );
     let start = Instant::now();
     let s = match args.precision {

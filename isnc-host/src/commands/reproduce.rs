@@ -2,7 +2,7 @@
 //! CSV and `summary.md`; `--shard I/N` runs one share of the campaign into the cache only.
 
 use crate::closed_loop::{Allocator, Scheme};
-use crate::output::{ensure_dir, remove_stale_temps, write_atomic};
+use crate::output::{ensure_dir, remove_stale_temps, shown, write_atomic};
 use crate::reproduce::{self, leakage};
 use crate::runs::{self, RunSet, Setting, Shard, Source};
 use crate::stats::Interval;
@@ -64,6 +64,8 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     ensure_dir(&args.out)?;
     remove_stale_temps(&args.out);
     remove_stale_temps(&args.out.join("series"));
+    crate::interrupt::watch_dir(&args.out);
+    crate::interrupt::watch_dir(args.out.join("series"));
     eprintln!(
         "isnc reproduce: {} runs ({} scenario(s) x {} seeds, with the margin sweep), allocator {:?}, into {}{}",
         campaign.jobs.len(),
@@ -105,6 +107,13 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let results: Vec<runs::RunResult> = outcome.results.into_iter().flatten().collect();
+    let out = args.out.display().to_string();
+    let _status = crate::interrupt::Status::set(move || {
+        format!(
+            "while writing the figures, series and summary into {out}; every run is in the \
+             cache: run the same command again to write them"
+        )
+    });
     let mut figures = Vec::new();
     for i in 0..campaign.scenarios {
         figures.extend(reproduce::figures(&results, &campaign, i, &args.out)?);
@@ -125,7 +134,7 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     let (held, _) = reproduce::held(&claims);
     let mean = |s: Scheme, f: fn(&crate::metrics::RunSummary) -> f64| {
         set.paired(&[Setting::baseline(s, 0.0)], |x| f(x[0]))
-            .map_or(f64::NAN, |v| Interval::of(&v).mean)
+            .map(|v| Interval::of(&v).mean)
     };
     let (p, covered) = leakage(set.runs.iter().copied());
     wall_line(
@@ -150,16 +159,20 @@ fn wall_line(
     runs: usize,
     seeds: usize,
     held: usize,
-    isnc_rate: f64,
-    gs_rate: f64,
-    nmse: f64,
+    isnc_rate: Option<f64>,
+    gs_rate: Option<f64>,
+    nmse: Option<f64>,
     leaks: u64,
     leak_rate: f64,
     covered: Option<u64>,
     wall_s: f64,
 ) {
     println!(
-        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={isnc_rate:.4} gs_rate={gs_rate:.4} isnc_nmse_lin={nmse:.4} leakage_violations={leaks} leakage_rate={leak_rate:.3e} leakage_violations_covered={} wall_s={wall_s:.1}",
+        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={} gs_rate={} isnc_nmse_lin={} leakage_violations={leaks} leakage_rate={} leakage_violations_covered={} wall_s={wall_s:.1}",
+        shown(isnc_rate, |x| format!("{x:.4}")),
+        shown(gs_rate, |x| format!("{x:.4}")),
+        shown(nmse, |x| format!("{x:.4}")),
+        shown(Some(leak_rate), |x| format!("{x:.3e}")),
         covered.map_or("na".into(), |c| c.to_string())
     );
 }
