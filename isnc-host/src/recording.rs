@@ -48,6 +48,63 @@ pub fn flight_config(scenario: &Scenario, chase: f64, seed: u64) -> RunConfig {
     }
 }
 
+/// lambda values the flights of a [`flight_set`] cycle through after the first (the default's):
+/// the I-UAV nearer the GUs (0, 0.25), nearer the E-UAV (0.75) and close to it (0.95).
+pub const FLIGHT_SET_CHASES: [f64; 4] = [0.25, 0.75, 0.95, 0.0];
+
+/// One flight of a [`flight_set`]: a short file-name-safe name and the run it is recorded from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flight {
+    /// E.g. `seed2025-lambda0.25-missed_echoes_p0.1` (the first flight: `seed2024-lambda0.5-none`).
+    pub name: String,
+    /// The closed-loop run (ISNC, core allocator, L = 5).
+    pub config: RunConfig,
+}
+
+/// `count` flights for the firmware's worst case beyond one recording: the first is
+/// [`flight_config`]`(scenario, chase, seed)` without faults (the default recording); flight i
+/// >= 1 has seed `seed + i`, lambda [`FLIGHT_SET_CHASES`]`[(i - 1) % 4]` and the faults of
+/// [`crate::commands::stress::grid`]`[i % len]` (missed echoes, outliers, INS errors, bursts of
+/// lost slots, a sharp detour, a speed change; entry 0 is "none"), so ten flights cover four
+/// lambdas, ten seeds and nine fault kinds.
+pub fn flight_set(scenario: &Scenario, chase: f64, seed: u64, count: usize) -> Vec<Flight> {
+    let grid = crate::commands::stress::grid();
+    (0..count)
+        .map(|i| {
+            let (lambda, (fault_name, faults)) = if i == 0 {
+                (chase, ("none".to_string(), Faults::default()))
+            } else {
+                (
+                    FLIGHT_SET_CHASES[(i - 1) % FLIGHT_SET_CHASES.len()],
+                    grid[i % grid.len()].clone(),
+                )
+            };
+            let s = seed.wrapping_add(i as u64);
+            let config = RunConfig {
+                faults,
+                ..flight_config(scenario, lambda, s)
+            };
+            Flight {
+                name: format!("seed{s}-lambda{lambda}-{}", slug(&fault_name)),
+                config,
+            }
+        })
+        .collect()
+}
+
+/// `text` with every run of characters other than ASCII letters, digits, `.` and `=` as one `_`.
+fn slug(text: &str) -> String {
+    let mut out = String::new();
+    for c in text.chars() {
+        if c.is_ascii_alphanumeric() || c == '.' || c == '=' {
+            out.push(c);
+        } else if !out.ends_with('_') {
+            out.push('_');
+        }
+    }
+    out.trim_matches('_').to_string()
+}
+
 /// Collects the inputs of a closed-loop run, rounded to `f32`.
 struct Collect {
     users: [Vector3<f32>; K_MAX],
@@ -204,6 +261,29 @@ impl Recording {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_flight_set_starts_with_the_default_and_varies_seed_lambda_and_faults() {
+        let sc = Scenario::preset("paper").unwrap();
+        let set = flight_set(&sc, 0.5, 7, 10);
+        assert_eq!(set.len(), 10);
+        assert_eq!(set[0].config, flight_config(&sc, 0.5, 7));
+        assert_eq!(set[0].name, "seed7-lambda0.5-none");
+        let names: std::collections::BTreeSet<_> = set.iter().map(|f| &f.name).collect();
+        assert_eq!(names.len(), 10, "{names:?}");
+        let seeds: std::collections::BTreeSet<_> = set.iter().map(|f| f.config.seed).collect();
+        assert_eq!(seeds.len(), 10);
+        let chases: std::collections::BTreeSet<_> =
+            set.iter().map(|f| f.config.chase.to_bits()).collect();
+        assert_eq!(chases.len(), 5);
+        let faulty = set[1..]
+            .iter()
+            .filter(|f| f.config.faults != Faults::default())
+            .count();
+        assert_eq!(faulty, 9);
+        assert!(set.iter().all(|f| !f.name.contains(char::is_whitespace)));
+        assert_eq!(slug("INS error 0.5 m / 0.1 m/s"), "INS_error_0.5_m_0.1_m_s");
+    }
 
     #[test]
     fn a_closed_loop_run_records_and_decodes_losslessly() {

@@ -2,10 +2,9 @@
 //! ISNC run (the whole slot: predict, navigate, wiretap, bound, allocate, update); flash and RAM by section, stack high-water, instructions per stage per slot, and the
 //! comparison with the host's f32 replay, as a Markdown table (`report.md`).
 
-use crate::closed_loop::RunConfig;
 use crate::firmware::{self, min_median_max, Comparison, FirmwareRun, MemoryMap};
 use crate::output::{ensure_dir, write_atomic};
-use crate::recording::{flight_config, Recording};
+use crate::recording::{flight_set, Flight, Recording};
 use crate::scenario::{self, Scenario};
 use crate::{Error, Result};
 use std::fmt::Write as _;
@@ -40,30 +39,35 @@ pub struct FirmwareReportArgs {
     /// the `kernel-profile` feature).
     #[arg(long)]
     pub elf: Option<PathBuf>,
+    /// Number of recordings (1..=1000): the default flight, then flights with other seeds,
+    /// lambda values and stress faults ([`flight_set`]); the summary is the worst over all.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub recordings: u32,
+}
+
+/// One recording's firmware run against the host's replay.
+struct FlightResult {
+    flight: Flight,
+    run: FirmwareRun,
+    cmp: Comparison,
+    summary: Summary,
 }
 
 /// Runs `isnc firmware-report`.
 pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
     let path = args.scenario.clone().unwrap_or_else(scenario::default_path);
     let sc = Scenario::load(&path)?;
-    let opts = flight_config(
+    let flights = flight_set(
         &sc,
         args.chase.unwrap_or(sc.params.chase),
         args.seed.unwrap_or(sc.seed),
+        args.recordings as usize,
     );
     ensure_dir(&args.out)?;
     let out = args
         .out
         .canonicalize()
         .map_err(|e| Error::io(&args.out, e))?;
-    eprintln!(
-        "isnc firmware-report: recording the closed loop {} ({} slots)",
-        opts.slug(),
-        sc.params.slots
-    );
-    let (rec, _) = Recording::record(&sc, &opts)?;
-    let rec_path = out.join("recording.bin");
-    rec.write(&rec_path)?;
     let root = firmware::workspace_root();
     let keep = |built: PathBuf, name: &str| -> Result<PathBuf> {
         let dst = out.join(name);
@@ -82,33 +86,112 @@ pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
             (bare, Some(prof))
         }
     };
-    eprintln!("isnc firmware-report: running {} under QEMU", elf.display());
-    let mut fw = firmware::run(&root, &elf, &rec_path)?;
-    write_atomic(&out.join("firmware.log"), fw.stdout.as_bytes())?;
-    if let Some(prof) = kernels_elf {
-        let k = firmware::run(&root, &prof, &rec_path)?;
-        write_atomic(&out.join("firmware-kernels.log"), k.stdout.as_bytes())?;
-        fw.kernels = k.kernels;
+    let mut results = Vec::new();
+    for (i, flight) in flights.into_iter().enumerate() {
+        eprintln!(
+            "isnc firmware-report: recording {}/{}: the closed loop {} {} ({} slots)",
+            i + 1,
+            args.recordings,
+            flight.config.slug(),
+            flight.name,
+            sc.params.slots
+        );
+        let (rec, _) = Recording::record(&sc, &flight.config)?;
+        // The first recording keeps the single-recording file names.
+        let (rec_name, log_name) = if i == 0 {
+            ("recording.bin".to_string(), "firmware.log".to_string())
+        } else {
+            (format!("recording-{i}.bin"), format!("firmware-{i}.log"))
+        };
+        let rec_path = out.join(rec_name);
+        rec.write(&rec_path)?;
+        eprintln!("isnc firmware-report: running {} under QEMU", elf.display());
+        let mut fw = firmware::run(&root, &elf, &rec_path)?;
+        write_atomic(&out.join(log_name), fw.stdout.as_bytes())?;
+        if let (0, Some(prof)) = (i, &kernels_elf) {
+            let k = firmware::run(&root, prof, &rec_path)?;
+            write_atomic(&out.join("firmware-kernels.log"), k.stdout.as_bytes())?;
+            fw.kernels = k.kernels;
+        }
+        let host = rec.replay::<f32>()?;
+        let cmp = firmware::compare(&fw, &host);
+        let summary = Summary::new(&fw)?;
+        results.push(FlightResult {
+            flight,
+            run: fw,
+            cmp,
+            summary,
+        });
     }
-    let host = rec.replay::<f32>()?;
-    let cmp = firmware::compare(&fw, &host);
     let mem = firmware::memory_map(&elf)?;
-    let summary = Summary::new(&fw)?;
-    let md = markdown(&sc, &opts, &fw, &mem, &cmp, &summary);
+    let worst = Worst::new(&results)?;
+    let md = markdown(&sc, &results, &mem, &worst);
     let report = out.join("report.md");
     write_atomic(&report, md.as_bytes())?;
     eprintln!(
         "isnc firmware-report: wrote {} (firmware vs host f32: {}/{} slots bit-identical)",
         report.display(),
-        cmp.identical,
-        cmp.slots
+        worst.identical,
+        worst.slots
     );
     print!("{md}");
     println!(
-        "slot_insns_median={} slot_insns_max={} flash_bytes={} ram_bytes={} stack_bytes={}",
-        summary.slot.1, summary.slot.2, mem.flash_bytes, mem.ram_bytes, fw.stack_bytes
+        "slot_insns_median={} slot_insns_max={} flash_bytes={} ram_bytes={} stack_bytes={} \
+         bit_identical={}/{} recordings={} worst_recording={}",
+        worst.median,
+        worst.max,
+        mem.flash_bytes,
+        mem.ram_bytes,
+        worst.stack,
+        worst.identical,
+        worst.slots,
+        results.len(),
+        worst.name
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The worst over the recordings: the median of every slot of every recording, the largest
+/// slot and the recording it is in, the deepest stacks, bit identity summed.
+struct Worst {
+    median: u64,
+    max: u64,
+    name: String,
+    stack: u64,
+    pipeline_stack: u64,
+    identical: usize,
+    slots: usize,
+}
+
+impl Worst {
+    fn new(results: &[FlightResult]) -> Result<Self> {
+        let all: Vec<u64> = results
+            .iter()
+            .flat_map(|r| r.run.slots.iter().map(|s| s.slot_insns))
+            .collect();
+        let (_, median, _) = min_median_max(&all).ok_or_else(|| Error::Firmware {
+            message: "the firmware ran no slot".into(),
+        })?;
+        let worst = results
+            .iter()
+            .max_by_key(|r| r.summary.slot.2)
+            .ok_or_else(|| Error::Firmware {
+                message: "no recording".into(),
+            })?;
+        Ok(Self {
+            median,
+            max: worst.summary.slot.2,
+            name: worst.flight.name.clone(),
+            stack: results.iter().map(|r| r.run.stack_bytes).max().unwrap_or(0),
+            pipeline_stack: results
+                .iter()
+                .map(|r| r.run.pipeline_stack_bytes)
+                .max()
+                .unwrap_or(0),
+            identical: results.iter().map(|r| r.cmp.identical).sum(),
+            slots: results.iter().map(|r| r.cmp.slots).sum(),
+        })
+    }
 }
 
 /// min / median / max of the whole slot and of each stage.
@@ -179,14 +262,9 @@ fn outcome(decision: &str) -> String {
         .to_string()
 }
 
-fn markdown(
-    sc: &Scenario,
-    opts: &RunConfig,
-    fw: &FirmwareRun,
-    mem: &MemoryMap,
-    cmp: &Comparison,
-    s: &Summary,
-) -> String {
+fn markdown(sc: &Scenario, results: &[FlightResult], mem: &MemoryMap, worst: &Worst) -> String {
+    let first = &results[0];
+    let (opts, fw, cmp, s) = (&first.flight.config, &first.run, &first.cmp, &first.summary);
     let mut md = String::new();
     let w = &mut md;
     let _ = writeln!(w, "## Firmware: isnc-core on a Cortex-M4F (QEMU)\n");
@@ -249,7 +327,49 @@ fn markdown(
         );
     }
     let _ = writeln!(w);
-    let ram_total = mem.ram_bytes + fw.stack_bytes;
+    if results.len() > 1 {
+        let _ = writeln!(
+            w,
+            "The worst case beyond one recording: {} recordings (the first is the one above; then \
+             other seeds, lambda values and stress faults), each run by the same firmware and \
+             compared with the host's replay. The resources below are the worst over all of them \
+             (the largest slot: `{}`).\n",
+            results.len(),
+            worst.name
+        );
+        let _ = writeln!(
+            w,
+            "| recording | slots | bit-identical | fallbacks | slot median | slot max | \
+             allocate max | navigate max | stack (B) |"
+        );
+        let _ = writeln!(w, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+        for r in results {
+            let stage_max = |name: &str| {
+                r.summary
+                    .stages
+                    .iter()
+                    .find(|(n, _)| n == name)
+                    .map_or(0, |(_, m)| m.2)
+            };
+            let _ = writeln!(
+                w,
+                "| `{}` | {} | {}/{} | {} | {} | {} | {} | {} | {} |",
+                r.flight.name,
+                r.run.slots.len(),
+                r.cmp.identical,
+                r.cmp.slots,
+                r.run.errors,
+                r.summary.slot.1,
+                r.summary.slot.2,
+                stage_max("allocate"),
+                stage_max("navigate"),
+                r.run.stack_bytes
+            );
+        }
+        let _ = writeln!(w);
+    }
+    let hi = worst.max;
+    let ram_total = mem.ram_bytes + worst.stack;
     let _ = writeln!(w, "| resource | measured | budget | |");
     let _ = writeln!(w, "|---|---:|---:|---|");
     let rows = [
@@ -268,13 +388,13 @@ fn markdown(
         ),
         (
             "stack high-water, whole firmware (painted)",
-            fw.stack_bytes,
+            worst.stack,
             BUDGET_STACK_BYTES,
             true,
         ),
         (
             "stack of one slot (`run_slot`, repainted per slot)",
-            fw.pipeline_stack_bytes,
+            worst.pipeline_stack,
             BUDGET_STACK_BYTES,
             true,
         ),
