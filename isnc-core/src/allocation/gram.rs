@@ -13,6 +13,8 @@ use super::*;
 pub(super) const PIVOT_MIN: f64 = 1e-3;
 /// Smallest fraction |(I - P_U) a|^2 / |a|^2 of the steering vector left for the AN.
 pub(super) const NULL_SPACE_MIN: f64 = 1e-6;
+/// Relative slack of the necessary condition [`Schedule::may_pass`].
+pub(super) const SCREEN_SLACK: f64 = 1e-3;
 
 /// x s over the slices (nalgebra's element-wise operations are as slow as its iterators there).
 pub(super) fn scaled<T: Real>(x: &Steering<T>, s: T) -> Steering<T> {
@@ -328,6 +330,9 @@ impl<T: Real> Schedule<T> {
     /// correlated with the wiretap channel, the likeliest to fail).
     pub(super) fn make_robust(&mut self, pre: &Prepared<T>) -> Option<T> {
         let zero = Complex::new(T::zero(), T::zero());
+        if !self.may_pass(pre) {
+            return None;
+        }
         for round in 0..=MASK_ROUNDS {
             let p_e = self.an_power(pre);
             if !(p_e > T::zero()) {
@@ -354,6 +359,38 @@ impl<T: Real> Schedule<T> {
             }
         }
         None
+    }
+
+    /// A necessary condition for [`Schedule::make_robust`] to succeed, O(1) per user. In the basis
+    /// (q_i, v^) of [`Schedule::leakage`] take the perturbation d = (sigma_1 e^{i theta}, -t
+    /// eta2 / |eta2|) with t^2 + sigma_1^2 = sigma^2: the leakage quadratic is
+    /// |x^H z|^2 - gamma p_e |z_2|^2 with x^H z = a + sqrt(p_i) sigma_1 e^{i theta}, and for the
+    /// theta that aligns the two terms it is at least p_i (sigma^2 - t^2) - gamma p_e
+    /// (|eta2| - t)^2, whatever the mask. Its maximum over t, at t* = gamma p_e |eta2| / (p_i +
+    /// gamma p_e) (if t* <= sigma; else t = 0), is p_i sigma^2 - p_i gamma p_e / (p_i + gamma p_e)
+    /// |eta2|^2. Both fall as p_e grows, and masks only lower p_e below the unmasked AN power
+    /// p_e0; [`Schedule::leakage`]'s rounding allowance is at least LEAKAGE_ROUNDING p_i
+    /// (1 + sigma)^2. So if that floor exceeds the limit at p_e0 for some served user, no mask
+    /// passes it and the schedule is rejected without a certificate (with a relative slack of
+    /// [`SCREEN_SLACK`], so rounding never rejects a schedule the certificates would pass).
+    pub(super) fn may_pass(&self, pre: &Prepared<T>) -> bool {
+        let p_e0 = self.an_power(pre);
+        let slack = T::one() + T::lit(SCREEN_SLACK);
+        (0..self.k).all(|i| {
+            let (floor, an) = self.leakage_floor(pre, i, p_e0);
+            !(floor > (pre.leak_limit + an) * slack)
+        })
+    }
+
+    /// The lower bound of [`Schedule::may_pass`] on user i's [`Schedule::leakage`] for every mask
+    /// and every AN power up to `p_e0`, as (floor, an): the bound is floor - an.
+    pub(super) fn leakage_floor(&self, pre: &Prepared<T>, i: usize, p_e0: T) -> (T, T) {
+        let g = pre.gamma_core * p_e0;
+        let (e2, p) = (self.eta2.norm_sqr(), self.p[i]);
+        let t = g * e2.sqrt() / (p + g);
+        let an = if t <= pre.sigma { p * g / (p + g) } else { g } * e2;
+        let floor = p * (pre.sigma * pre.sigma + T::lit(LEAKAGE_ROUNDING) * pre.reach2);
+        (floor, an)
     }
 
     /// The mask increment d for user i (beam x = w_i + m_i v^, leakage bound `leak`) that

@@ -317,3 +317,40 @@ fn allocate_finds_the_best_valid_schedule() {
     // Feasibility of this design is nearly monotone in K~: bisection rarely stops short.
     assert!(largest >= 38, "{largest} of 40");
 }
+
+#[test]
+fn the_screen_is_a_lower_bound_on_every_masked_leakage() {
+    // Schedule::may_pass rejects a schedule when a user's leakage floor exceeds the limit: the
+    // floor must be below Schedule::leakage for every mask and every AN power up to p_e0.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut checked = 0;
+    for seed in 0..40 {
+        for scale in [1e-4, 1e-3, 1e-2, 5e-2, 0.2] {
+            let p = problem(seed, scale);
+            let mut pre = Prepared::zeroed();
+            prepare(&p, &mut pre).unwrap();
+            for k in 1..=K_MAX {
+                let Some(s) = Schedule::new(&pre, k) else {
+                    continue;
+                };
+                let p_e0 = s.an_power(&pre);
+                for i in 0..k {
+                    let (floor, an) = s.leakage_floor(&pre, i, p_e0);
+                    for _ in 0..20 {
+                        let p_e = p_e0 * rng.gen_range(0.0..1.0);
+                        let r = rng.gen_range(0.0..2.0) * (pre.gamma_core * p_e0).sqrt();
+                        let mask = Complex::from_polar(r, rng.gen_range(0.0..6.3));
+                        let leak = s.leakage(&pre, i, p_e, mask);
+                        assert!(
+                            leak >= (floor - an) * (1.0 - 1e-9) - 1e-12 * floor.abs(),
+                            "seed {seed} k {k} user {i}: leakage {leak} < floor {}",
+                            floor - an
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 1000, "{checked}");
+}
