@@ -57,7 +57,62 @@ pub fn worst_case_leakage<T: Real>(
     } else {
         (zero, Complex::new(zero, zero))
     };
-    // B in the basis (q1, q2).
+    in_basis(alpha2, (b1, b2), (eta1, eta2), (sigma, gamma), scale)
+}
+
+/// The inner products of one beam w with the AN beam v and the wiretap direction h that
+/// [`leakage_from_products`] reads: |w|^2, w^H v, w^H h.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct BeamProducts<T: Real> {
+    pub(super) w2: T,
+    pub(super) wv: Complex<T>,
+    pub(super) wh: Complex<T>,
+}
+
+/// [`worst_case_leakage`] from inner products, 3 per beam ([`BeamProducts`]) with |v|^2, v^H h
+/// and |h| shared by every beam (its 7 per beam and two vector operations): in its basis,
+/// b1 = w^H v / |w|, b2^2 = |v|^2 - |b1|^2, eta1 = w^H h / |w| and eta2 = (v^H h - conj(b1)
+/// eta1) / b2. `None` where the subtraction for b2^2 would cancel (b2^2 < |v|^2 / 2, w far from
+/// orthogonal to v): the caller takes the vector form then.
+pub(super) fn leakage_from_products<T: Real>(
+    w: &BeamProducts<T>,
+    (v2, vh, h_norm): (T, Complex<T>, T),
+    sigma: T,
+    gamma: T,
+) -> Option<LeakageBound<T>> {
+    let zero = T::zero();
+    let reach = h_norm + sigma;
+    let scale = (w.w2 + gamma * v2) * reach * reach;
+    if w.w2 <= zero {
+        return Some(LeakageBound { value: zero, scale });
+    }
+    let alpha = w.w2.sqrt();
+    let b1 = w.wv.unscale(alpha);
+    let b2_sq = v2 - b1.norm_sqr();
+    if !(b2_sq >= v2 * T::lit(0.5)) {
+        return None;
+    }
+    let b2 = b2_sq.sqrt();
+    let eta1 = w.wh.unscale(alpha);
+    let eta2 = (vh - b1.conj() * eta1).unscale(b2);
+    Some(in_basis(
+        w.w2,
+        (b1, b2),
+        (eta1, eta2),
+        (sigma, gamma),
+        scale,
+    ))
+}
+
+/// The bound for |w|^2 = `alpha2` in the basis (q1, q2) of [`worst_case_leakage`]: v = b1 q1 +
+/// b2 q2, h's coordinates (eta1, eta2).
+fn in_basis<T: Real>(
+    alpha2: T,
+    (b1, b2): (Complex<T>, T),
+    (eta1, eta2): (Complex<T>, Complex<T>),
+    (sigma, gamma): (T, T),
+    scale: T,
+) -> LeakageBound<T> {
     let b = Hermitian2 {
         b11: alpha2 - gamma * b1.norm_sqr(),
         b12: b1 * (-gamma * b2),
@@ -184,9 +239,12 @@ impl<T: Real> Hermitian2<T> {
             } else {
                 (lo * hi).sqrt()
             };
-            // Newton climbs to the root from the left; phi is flat (quadratic) at its minimum, so
-            // a relative step of 1e-5 leaves ~1e-10 of the bound.
-            let done = (next - t).abs() <= T::lit(1e-5) * next || hi - lo <= T::lit(1e-7) * hi;
+            // Newton climbs to the root from the left and converges quadratically, so after a
+            // relative step of NEWTON_STOP the iterate is within ~NEWTON_STOP^2 of the root; phi
+            // is flat (quadratic) at its minimum, which leaves ~1e-12 of the bound. Any mu is an
+            // upper bound: stopping early is conservative, never unsafe.
+            let done =
+                (next - t).abs() <= T::lit(NEWTON_STOP) * next || hi - lo <= T::lit(1e-7) * hi;
             t = next;
             if done {
                 break;

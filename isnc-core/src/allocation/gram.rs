@@ -507,6 +507,12 @@ pub(super) fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> (T, T
 /// robust leakage certificate ([`worst_case_leakage`]) within the limit.
 pub(super) fn accept<T: Real>(pre: &Prepared<T>, k: usize, precoders: &Precoders<T>) -> bool {
     let w_e = &precoders.w_e;
+    // Shared by every user's leakage certificate (leakage_from_products).
+    let an = (
+        dotc(w_e, w_e).re,
+        dotc(w_e, &pre.e),
+        dotc(&pre.e, &pre.e).re.sqrt(),
+    );
     for i in 0..k {
         let user = pre.order[i];
         let (u, g) = (&pre.unit[i], pre.gain[i]);
@@ -523,7 +529,13 @@ pub(super) fn accept<T: Real>(pre: &Prepared<T>, k: usize, precoders: &Precoders
         if !(sinr >= pre.sinr_check) {
             return false;
         }
-        let b = worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core);
+        let products = BeamProducts {
+            w2: dotc(w, w).re,
+            wv: dotc(w, w_e),
+            wh: dotc(w, &pre.e),
+        };
+        let b = leakage_from_products(&products, an, pre.sigma, pre.gamma_core)
+            .unwrap_or_else(|| worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core));
         if !(b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit) {
             return false;
         }

@@ -165,6 +165,9 @@ pub(super) fn largest_valid<T: Real>(
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
     let mut hi = k_p + 1;
+    // Bound: hi falls strictly every pass (hi = k < hi), so at most K_p passes, each one
+    // bisection of at most ceil(log2 hi) designs and one materialization; in practice one pass
+    // (a materialization failing by rounding is rare).
     while let Some((k, s)) = largest_robust(pre, hi) {
         if materialize(problem, pre, &s, out)? {
             return Ok(());
@@ -182,6 +185,7 @@ pub(super) fn largest_robust<T: Real>(
     // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
     let (mut lo, mut hi) = (0, hi);
     let mut best = None;
+    // Bound: the interval [lo, hi) halves every pass: at most ceil(log2 hi) designs.
     while hi - lo > 1 {
         let mid = (lo + hi) / 2;
         match robust_schedule(pre, mid) {

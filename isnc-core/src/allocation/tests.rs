@@ -354,3 +354,47 @@ fn the_screen_is_a_lower_bound_on_every_masked_leakage() {
     }
     assert!(checked > 1000, "{checked}");
 }
+
+#[test]
+fn the_leakage_from_inner_products_is_the_vector_certificate() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+    let rv = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| {
+        let mut x = Steering::<f64>::zeros();
+        for c in x.iter_mut() {
+            *c = Complex::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * s;
+        }
+        x
+    };
+    let mut compared = 0;
+    for _ in 0..300 {
+        let (h, v) = (rv(&mut rng, 1.0), rv(&mut rng, 0.3));
+        // w partly along v (a masked beam), sometimes mostly along it.
+        let w = rv(&mut rng, 0.3) + v * Complex::new(rng.gen_range(-1.5..1.5), 0.0);
+        let (sigma, gamma) = (rng.gen_range(0.0..0.5), rng.gen_range(0.01..0.5));
+        let products = BeamProducts {
+            w2: dotc(&w, &w).re,
+            wv: dotc(&w, &v),
+            wh: dotc(&w, &h),
+        };
+        let shared = (dotc(&v, &v).re, dotc(&v, &h), dotc(&h, &h).re.sqrt());
+        let vector = worst_case_leakage(&h, sigma, &w, &v, gamma);
+        match leakage_from_products(&products, shared, sigma, gamma) {
+            Some(b) => {
+                assert!(
+                    (b.value - vector.value).abs() <= 1e-9 * vector.scale,
+                    "{} vs {}",
+                    b.value,
+                    vector.value
+                );
+                assert!((b.scale - vector.scale).abs() <= 1e-12 * vector.scale);
+                compared += 1;
+            }
+            // Only where w is far from orthogonal to v.
+            None => {
+                let cos2 = products.wv.norm_sqr() / (products.w2 * shared.0);
+                assert!(cos2 > 0.5, "{cos2}");
+            }
+        }
+    }
+    assert!(compared > 50, "{compared}");
+}

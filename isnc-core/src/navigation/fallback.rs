@@ -162,6 +162,7 @@ impl<T: Real> Problem<T> {
         let mut t = t_hi;
         let mut evals = 1;
         let mut lo_tried = false;
+        // Bound: one separable evaluation per pass, at most `cap` (<= INNER_CAP) in all.
         while evals < cap {
             let mid = (t_lo + t_hi) * T::lit(0.5);
             let next = match self.piece_root(mu, b2, d2, t) {
@@ -228,6 +229,10 @@ impl<T: Real> Problem<T> {
             last_lo: None,
         };
         let mut best = *brake;
+        // Bound: every pass runs solve_for_multiplier, which evaluates at least once, so at most
+        // `budget` (NavConfig::max_iterations, default 100) evaluations in all, the first
+        // multiplier's included (measured: at most 77 over `isnc check navigation --samples
+        // 20000`).
         while evals < budget {
             let mu = if br.f_hi.is_none() {
                 if br.lo >= ceiling {
