@@ -21,28 +21,30 @@ use isnc_host::firmware::{self, compare, min_median_max};
 use isnc_host::recording::{flight_config, Recording};
 use isnc_host::scenario::Scenario;
 
-/// Per-stage instruction budgets: measured maximum on the paper scenario's closed-loop ISNC run
-/// (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a regression
-/// guard. Measured max (Gram-domain zero forcing + masking allocator; steering phases by the f32
-/// Taylor sincos; C4's half-space chosen among six per step, at most 1 + 6 L projections):
-/// predict 1566, navigate 16 168 (7126 with the coasting choice alone), wiretap 689, bound
-/// 21 677, allocate 374 258, update 16 704 (the constant-velocity tracker, the scenario's
-/// default; the IMM: predict 6748, update 32 439). A new stage needs an entry here.
+/// Per-stage instruction budgets: measured maximum on the `ideal-sic` preset's closed-loop ISNC
+/// run (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a
+/// regression guard. Measured max (Gram-domain zero forcing + masking allocator with the
+/// schedules screened by a necessary leakage condition before their masking; steering phases by
+/// the f32 Taylor sincos; C4's half-space chosen among six per step, at most 1 + 6 L
+/// projections): predict 1566, navigate 16 058, wiretap 690, bound 21 471 (int16 activations),
+/// allocate 165 954 (374 258 before the screen), update 16 705 (the constant-velocity tracker,
+/// the scenario's default; the IMM: predict 6748, update 32 439). A new stage needs an entry
+/// here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
     ("navigate", 17_800),
     ("wiretap", 760),
     ("bound", 24_000),
-    ("allocate", 415_000),
+    ("allocate", 183_000),
     ("update", 18_900),
 ];
 
-/// The whole slot's measured maximum (425 525) plus about 10 %. The budget
-/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met: the allocation stage takes 64-379 k
-/// instructions (the Gram matrix of the users and its factor ~40 k, up to 5 schedule designs with
-/// masking, the chosen beams built and verified as vectors ~75 k). The test reports the gap and
-/// guards the measured figure.
-const SLOT_BUDGET_MEASURED: u64 = 465_000;
+/// The whole slot's measured maximum (220 124; 425 525 before the screen) plus about 10 %. The
+/// issue's budget ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met at the maximum (the median is
+/// 140 344): the allocation stage takes 53-166 k instructions (problem and Gram factor ~46 k, up
+/// to 4 schedule designs with masking, the chosen beams built and verified as vectors ~40 k at
+/// 7 users). The test reports the gap and guards the measured figure.
+const SLOT_BUDGET_MEASURED: u64 = 242_000;
 
 /// Stack of each stage except the allocation below the pipeline's frame: measured at most 4 488 B
 /// (the navigation's C4 search; update 3 320 B, predict 2 060 B with the IMM's code beside the

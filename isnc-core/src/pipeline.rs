@@ -452,7 +452,7 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
     } else {
         let zero = Steering::zeros();
         let a_e = wiretap.map_or(&zero, |w| &w.a_e);
-        a.precoders = Precoders::jam_only(a_e, onboard.params().p_max);
+        allocation::jam_only_into(&mut a.precoders, a_e, onboard.params().p_max);
         out.gain = array::dotc(a_e, &a.precoders.w_e).norm_sqr();
         out.mse = None;
     }

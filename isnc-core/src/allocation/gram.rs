@@ -449,7 +449,7 @@ impl<T: Real> Schedule<T> {
             return false;
         }
         let v_hat = scaled(&v, T::one() / vn);
-        *out = Precoders::jam_only(&v_hat, p_e);
+        jam_only_into(out, &v_hat, p_e);
         for i in 0..k {
             let user = pre.order[i];
             let (Some(s), Some(w)) = (out.served.get_mut(user), out.w.get_mut(user)) else {
@@ -470,6 +470,16 @@ impl<T: Real> Schedule<T> {
         }
         true
     }
+}
+
+/// [`Precoders::jam_only`] written into `out` in place (no 1.4 KiB temporary on the firmware's
+/// stack).
+pub fn jam_only_into<T: Real>(out: &mut Precoders<T>, beam: &Steering<T>, p: T) {
+    out.served = [false; K_MAX];
+    for w in out.w.iter_mut() {
+        *w = Steering::zeros();
+    }
+    out.w_e = Precoders::jam_beam(beam, p);
 }
 
 /// Golden-section minimisation of `f` over [lo, hi] (GOLDEN_STEPS + 2 evaluations): the best

@@ -79,6 +79,7 @@ mod tests;
 
 use certificate::*;
 pub use certificate::{worst_case_leakage, LeakageBound};
+pub use gram::jam_only_into;
 use gram::*;
 use mse::*;
 pub use search::{allocate, allocate_into, allocate_schedule};

@@ -61,7 +61,7 @@ pub(super) fn jam_only<T: Real>(
     pre: &Prepared<T>,
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
-    out.precoders = Precoders::jam_only(&problem.a_e, pre.power);
+    jam_only_into(&mut out.precoders, &problem.a_e, pre.power);
     out.complete(problem, pre, 0)
 }
 
