@@ -62,10 +62,10 @@ pub struct Flight {
 }
 
 /// `count` flights for the firmware's worst case beyond one recording: the first is
-/// [`flight_config`]`(scenario, chase, seed)` without faults (the default recording); flight i
-/// >= 1 has seed `seed + i`, lambda [`FLIGHT_SET_CHASES`]`[(i - 1) % 4]` and the faults of
+/// [`flight_config`]`(scenario, chase, seed)` without faults (the default recording); every later
+/// flight i has seed `seed + i`, lambda [`FLIGHT_SET_CHASES`]`[(i - 1) % 4]` and the faults of
 /// [`crate::commands::stress::grid`]`[i % len]` (missed echoes, outliers, INS errors, bursts of
-/// lost slots, a sharp detour, a speed change; entry 0 is "none"), so ten flights cover four
+/// lost slots, a sharp detour, a speed change; entry 0 is "none"), so ten flights cover five
 /// lambdas, ten seeds and nine fault kinds.
 pub fn flight_set(scenario: &Scenario, chase: f64, seed: u64, count: usize) -> Vec<Flight> {
     let grid = crate::commands::stress::grid();

@@ -69,16 +69,18 @@ fn sampled_max(h: &Steering<f64>, sigma: f64, w: &Steering<f64>, v: &Steering<f6
     best
 }
 
+/// A random vector, entries uniform in the square of half-width `s`.
+fn rv(rng: &mut rand_chacha::ChaCha8Rng, s: f64) -> Steering<f64> {
+    let mut x = Steering::<f64>::zeros();
+    for c in x.iter_mut() {
+        *c = Complex::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * s;
+    }
+    x
+}
+
 #[test]
 fn leakage_bound_is_an_upper_bound_and_tight() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-    let rv = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| {
-        let mut x = Steering::<f64>::zeros();
-        for c in x.iter_mut() {
-            *c = Complex::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * s;
-        }
-        x
-    };
     for case in 0..30 {
         let h = rv(&mut rng, 1.0);
         let w = rv(&mut rng, 0.05);
@@ -358,13 +360,6 @@ fn the_screen_is_a_lower_bound_on_every_masked_leakage() {
 #[test]
 fn the_leakage_from_inner_products_is_the_vector_certificate() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
-    let rv = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| {
-        let mut x = Steering::<f64>::zeros();
-        for c in x.iter_mut() {
-            *c = Complex::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * s;
-        }
-        x
-    };
     let mut compared = 0;
     for _ in 0..300 {
         let (h, v) = (rv(&mut rng, 1.0), rv(&mut rng, 0.3));
