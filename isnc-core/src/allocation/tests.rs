@@ -69,16 +69,18 @@ fn sampled_max(h: &Steering<f64>, sigma: f64, w: &Steering<f64>, v: &Steering<f6
     best
 }
 
+/// A random vector, entries uniform in the square of half-width `s`.
+fn rv(rng: &mut rand_chacha::ChaCha8Rng, s: f64) -> Steering<f64> {
+    let mut x = Steering::<f64>::zeros();
+    for c in x.iter_mut() {
+        *c = Complex::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * s;
+    }
+    x
+}
+
 #[test]
 fn leakage_bound_is_an_upper_bound_and_tight() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-    let rv = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| {
-        let mut x = Steering::<f64>::zeros();
-        for c in x.iter_mut() {
-            *c = Complex::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * s;
-        }
-        x
-    };
     for case in 0..30 {
         let h = rv(&mut rng, 1.0);
         let w = rv(&mut rng, 0.05);
@@ -316,4 +318,78 @@ fn allocate_finds_the_best_valid_schedule() {
     }
     // Feasibility of this design is nearly monotone in K~: bisection rarely stops short.
     assert!(largest >= 38, "{largest} of 40");
+}
+
+#[test]
+fn the_screen_is_a_lower_bound_on_every_masked_leakage() {
+    // Schedule::may_pass rejects a schedule when a user's leakage floor exceeds the limit: the
+    // floor must be below Schedule::leakage for every mask and every AN power up to p_e0.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut checked = 0;
+    for seed in 0..40 {
+        for scale in [1e-4, 1e-3, 1e-2, 5e-2, 0.2] {
+            let p = problem(seed, scale);
+            let mut pre = Prepared::zeroed();
+            prepare(&p, &mut pre).unwrap();
+            for k in 1..=K_MAX {
+                let Some(s) = Schedule::new(&pre, k) else {
+                    continue;
+                };
+                let p_e0 = s.an_power(&pre);
+                for i in 0..k {
+                    let (floor, an) = s.leakage_floor(&pre, i, p_e0);
+                    for _ in 0..20 {
+                        let p_e = p_e0 * rng.gen_range(0.0..1.0);
+                        let r = rng.gen_range(0.0..2.0) * (pre.gamma_core * p_e0).sqrt();
+                        let mask = Complex::from_polar(r, rng.gen_range(0.0..6.3));
+                        let leak = s.leakage(&pre, i, p_e, mask);
+                        assert!(
+                            leak >= (floor - an) * (1.0 - 1e-9) - 1e-12 * floor.abs(),
+                            "seed {seed} k {k} user {i}: leakage {leak} < floor {}",
+                            floor - an
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 1000, "{checked}");
+}
+
+#[test]
+fn the_leakage_from_inner_products_is_the_vector_certificate() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+    let mut compared = 0;
+    for _ in 0..300 {
+        let (h, v) = (rv(&mut rng, 1.0), rv(&mut rng, 0.3));
+        // w partly along v (a masked beam), sometimes mostly along it.
+        let w = rv(&mut rng, 0.3) + v * Complex::new(rng.gen_range(-1.5..1.5), 0.0);
+        let (sigma, gamma) = (rng.gen_range(0.0..0.5), rng.gen_range(0.01..0.5));
+        let products = BeamProducts {
+            w2: dotc(&w, &w).re,
+            wv: dotc(&w, &v),
+            wh: dotc(&w, &h),
+        };
+        let shared = (dotc(&v, &v).re, dotc(&v, &h), dotc(&h, &h).re.sqrt());
+        let vector = worst_case_leakage(&h, sigma, &w, &v, gamma);
+        match leakage_from_products(&products, shared, sigma, gamma) {
+            Some(b) => {
+                assert!(
+                    (b.value - vector.value).abs() <= 1e-9 * vector.scale,
+                    "{} vs {}",
+                    b.value,
+                    vector.value
+                );
+                assert!((b.scale - vector.scale).abs() <= 1e-12 * vector.scale);
+                compared += 1;
+            }
+            // Only where w is far from orthogonal to v.
+            None => {
+                let cos2 = products.wv.norm_sqr() / (products.w2 * shared.0);
+                assert!(cos2 > 0.5, "{cos2}");
+            }
+        }
+    }
+    assert!(compared > 50, "{compared}");
 }
