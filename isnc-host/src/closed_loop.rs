@@ -18,7 +18,7 @@
 use crate::error::{Error, Result};
 use crate::metrics::SlotMetrics;
 use crate::scenario::Scenario;
-use crate::world::{Faults, World};
+use crate::world::{Faults, SlotFaults, World};
 use isnc_core::allocation::{self, Allocation, SlotProblem};
 use isnc_core::array::{steering, Steering};
 use isnc_core::channel;
@@ -190,6 +190,8 @@ struct Client<'a, O: Observer> {
     /// The host error of a failed reference allocation (the core sees [`CoreError::NoSolution`]).
     allocator_error: Option<Error>,
     alloc_us: f64,
+    /// The on-board faults of the slot ([`World::slot_faults`]; none without faults).
+    faults: SlotFaults,
 }
 
 impl<O: Observer> Client<'_, O> {
@@ -252,6 +254,13 @@ impl<O: Observer> Stages<f64> for Client<'_, O> {
     ) -> std::result::Result<f64, CoreError> {
         if self.genius() {
             Ok(0.0)
+        } else if let Some((shift, scale)) = self.faults.bound_input {
+            // Fault: the DNN is fed a shifted input (positions moved, variances scaled).
+            let c = onboard.tracker().predicted_covariance();
+            let var = Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]) * scale;
+            let q_e = position(onboard.tracker().predicted()) + shift;
+            let s = isnc_core::bound::error_bound(onboard.params(), &q_e, &var, &(q_b + shift))?;
+            Ok(s * onboard.bound_margin())
         } else {
             onboard.error_bound(q_b)
         }
@@ -278,6 +287,24 @@ impl<O: Observer> Stages<f64> for Client<'_, O> {
         problem: &SlotProblem<f64>,
         out: &mut Allocation<f64>,
     ) -> std::result::Result<(), CoreError> {
+        if self.faults.allocator_fails {
+            return Err(CoreError::NoSolution {
+                what: "the allocator (injected failure)",
+            });
+        }
+        // Fault: GUs without channel knowledge on board (h_k = 0 in the problem).
+        let mut reduced;
+        let problem = if self.faults.missing.iter().any(|m| *m) {
+            reduced = *problem;
+            for (h, missing) in reduced.h.iter_mut().zip(self.faults.missing.iter()) {
+                if *missing {
+                    *h = Steering::zeros();
+                }
+            }
+            &reduced
+        } else {
+            problem
+        };
         let start = std::time::Instant::now();
         let result = match self.cfg.allocator {
             Allocator::Core => allocation::allocate_into(problem, out),
@@ -289,6 +316,12 @@ impl<O: Observer> Stages<f64> for Client<'_, O> {
             }),
         };
         self.alloc_us = start.elapsed().as_secs_f64() * 1e6;
+        if self.faults.deadline_missed && result.is_ok() {
+            // Fault: the answer came after the slot's deadline; the slot falls back.
+            return Err(CoreError::NoSolution {
+                what: "the allocator (deadline missed)",
+            });
+        }
         result
     }
 
@@ -322,6 +355,8 @@ impl<O: Observer> Stages<f64> for Client<'_, O> {
             });
         }
         let sensing = self.sensing;
+        // Fault: a slot past its deadline processes its echo too late (predict-only).
+        let echo = echo.filter(|_| !self.faults.deadline_missed);
         onboard.feed_with(&sensing, own, echo, w_e)
     }
 }
@@ -340,7 +375,7 @@ impl<O: Observer> Link<f64> for Client<'_, O> {
             }
         }
         // Fly the planned acceleration from the TRUE state (WNS holds its position).
-        let dt = tx.onboard.params().slot_s;
+        let dt = self.world.slot_duration(n);
         let own = self.own;
         self.own = if self.cfg.scheme == Scheme::WithoutNavigation {
             OwnState {
@@ -368,7 +403,7 @@ impl<O: Observer> Link<f64> for Client<'_, O> {
         // Judge with the true channels.
         let params = tx.onboard.params();
         let pre = tx.precoders;
-        let h = self.world.user_channels(&own.q)?;
+        let h = self.world.user_channels(n, &own.q)?;
         let h_be = self.world.wiretap_channel(n, &own.q)?;
         let (mut served, mut rate_sum, mut leaks, mut short) = (0, 0.0, 0, 0);
         for (k, h_k) in h.iter().enumerate().take(params.users) {
@@ -443,6 +478,17 @@ pub fn run_observed(
     cfg: &RunConfig,
     observer: &mut impl Observer,
 ) -> Result<Vec<SlotMetrics>> {
+    run_until(sc, cfg, sc.params.slots, observer)
+}
+
+/// [`run_observed`] for slots 1..=`last` only (at most the scenario's N; the world, route and
+/// timing are those of the full run).
+pub fn run_until(
+    sc: &Scenario,
+    cfg: &RunConfig,
+    last: usize,
+    observer: &mut impl Observer,
+) -> Result<Vec<SlotMetrics>> {
     let mut params = sc.params;
     params.chase = cfg.chase;
     params.omega = if cfg.scheme == Scheme::Separated {
@@ -482,13 +528,16 @@ pub fn run_observed(
         slot: None,
         allocator_error: None,
         alloc_us: 0.0,
+        faults: SlotFaults::default(),
     };
-    let mut out = Vec::with_capacity(params.slots);
-    for n in 1..=params.slots {
+    let last = last.min(params.slots);
+    let mut out = Vec::with_capacity(last);
+    for n in 1..=last {
         client.n = n;
         client.truth = client.world.eve(n);
         client.alloc_us = 0.0;
-        let own = client.world.ins(&client.own);
+        client.faults = client.world.slot_faults(n);
+        let own = client.world.ins(n, &client.own);
         let d = pipeline.run_slot(n as u32, &own, &mut client, &mut Unmetered)?;
         let mut slot = client.slot.take().ok_or(Error::Argument {
             name: "link",

@@ -11,6 +11,7 @@ pub mod claims;
 pub mod closed_loop;
 pub mod commands;
 pub mod error;
+pub mod fault;
 pub mod figure;
 pub mod firmware;
 pub mod metrics;

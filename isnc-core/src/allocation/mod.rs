@@ -239,8 +239,8 @@ impl<T: Real> SlotProblem<T> {
         MseModel::new(&self.info)
     }
 
-    /// Users 0..K sorted by ascending correlation rho_k (stable); entries past K are the
-    /// identity.
+    /// Users 0..K sorted by ascending correlation rho_k (stable), users with a zero channel
+    /// last; entries past K are the identity.
     pub fn correlation_order(&self) -> [usize; K_MAX] {
         self.correlations().order
     }
@@ -259,7 +259,13 @@ impl<T: Real> SlotProblem<T> {
         for (i, h) in self.h.iter().enumerate() {
             c.n2[i] = dotc(h, h).re;
             c.zb[i] = dotc(h, &self.h_be);
-            rho_k[i] = rho(c.n2[i], c.zb[i], hn);
+            // A user without a channel (h_k = 0, e.g. no channel knowledge) can never be
+            // served: it sorts last instead of first (rho <= 1 for every other user).
+            rho_k[i] = if c.n2[i] > T::zero() {
+                rho(c.n2[i], c.zb[i], hn)
+            } else {
+                T::lit(2.0)
+            };
         }
         let (order, rho) = (&mut c.order, &rho_k);
         // Insertion sort of the first k by rho (K <= 10).

@@ -272,12 +272,21 @@ pub struct NavPlan<T> {
 
 impl<T: Real> NavPlan<T> {
     /// The navigation stage's fallback: the strongest braking within C2 from own state `own`,
-    /// a = clip(-v / delta, -a_max, a_max) per axis, q = q + v delta + a delta^2 / 2,
+    /// a = clip(-v / delta, -a_max, a_max) per axis (0 on an axis whose velocity is NaN),
+    /// q = q + v delta + a delta^2 / 2,
     /// v = v + a delta (mode [`NavMode::Braking`], infeasible, objective NaN, violations not
     /// evaluated: zero).
     pub fn braking(params: &Params<T>, own: &OwnState<T>) -> Self {
         let dt = params.slot_s;
-        let a = (-own.v / dt).zip_map(&params.a_max, |x, m| x.clamp(-m, m));
+        // A NaN velocity component (an INS fault) gives no direction to brake in: no
+        // acceleration on that axis, so the command stays finite.
+        let a = (-own.v / dt).zip_map(&params.a_max, |x, m| {
+            if x.is_finite() || x > m || x < -m {
+                x.clamp(-m, m)
+            } else {
+                T::zero()
+            }
+        });
         Self {
             acceleration: a,
             position: own.q + own.v * dt + a * (T::lit(0.5) * dt * dt),
