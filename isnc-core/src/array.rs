@@ -134,9 +134,12 @@ pub fn dotc<T: Real>(x: &Steering<T>, y: &Steering<T>) -> Complex<T> {
 }
 
 /// Beam gain |a^H w|^2 of the precoder `w` toward the direction `dq`.
+///
+/// Errors: those of [`steering`]; [`Error::NonFinite`] if the gain is not finite (a NaN or
+/// infinite entry of `w`, or an overflow).
 pub fn beam_gain<T: Real>(dq: &Vector3<T>, w: &Steering<T>) -> Result<T, Error> {
     let a = steering(dq)?;
-    Ok(a.dotc(w).norm_sqr())
+    crate::finite(a.dotc(w).norm_sqr(), "beam gain")
 }
 
 #[cfg(test)]

@@ -15,9 +15,13 @@ use crate::{Error, Real, K_MAX};
 use nalgebra::Vector3;
 
 /// LoS channel from `from` to `to`: beta0 / |to - from| a(to - from).
+///
+/// Errors: those of [`direction_cosines`]; [`Error::NonFinite`] if beta0 / d is not finite (the
+/// steering entries have modulus 1, so the channel is finite exactly when it is).
 pub fn los<T: Real>(beta0: T, from: &Vector3<T>, to: &Vector3<T>) -> Result<Steering<T>, Error> {
     let (u, v, d) = direction_cosines(&(to - from))?;
-    Ok(steering_from_cosines(u, v) * nalgebra::Complex::new(beta0 / d, T::zero()))
+    let gain = crate::finite(beta0 / d, "channel amplitude beta0 / d")?;
+    Ok(steering_from_cosines(u, v) * nalgebra::Complex::new(gain, T::zero()))
 }
 
 /// The precoding decision of one slot: which users are served (u_k), their beams w_k and the AN

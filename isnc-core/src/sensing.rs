@@ -74,12 +74,22 @@ struct Geometry<T> {
 }
 
 fn geometry<T: Real>(alpha_e: &TargetState<T>, own: &OwnState<T>) -> Result<Geometry<T>, Error> {
+    // Finite and within the tracker's range (|x| <= MAX_STATE): beyond it the products of the
+    // Jacobian overflow, and an Ok answer would carry inf or NaN.
+    let limit = T::lit(crate::tracking::MAX_STATE);
+    let check = |x: T, what| {
+        finite(x, what)?;
+        if x.abs() > limit {
+            return Err(Error::OutOfRange { what });
+        }
+        Ok(())
+    };
     for i in 0..6 {
-        finite(alpha_e[i], "E-UAV state")?;
+        check(alpha_e[i], "E-UAV state")?;
     }
     for i in 0..3 {
-        finite(own.q[i], "own position")?;
-        finite(own.v[i], "own velocity")?;
+        check(own.q[i], "own position")?;
+        check(own.v[i], "own velocity")?;
     }
     let dq = position(alpha_e) - own.q;
     let dv = velocity(alpha_e) - own.v;
