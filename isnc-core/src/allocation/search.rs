@@ -31,9 +31,11 @@ impl<T: Real> Allocation<T> {
     ) -> Result<(), Error> {
         let g = dotc(&problem.a_e, &self.precoders.w_e).norm_sqr();
         self.served = k;
-        self.sensing_gain = g;
-        self.mse = pre.mse.mse(g)?;
-        self.objective = objective(&problem.params, k, self.mse);
+        self.sensing_gain = finite(g, "sensing gain")?;
+        // A finite but huge prior (e.g. an entry of f64::MAX) passes the input checks and
+        // overflows here: a typed error, not an Ok with an infinite MSE.
+        self.mse = finite(pre.mse.mse(g)?, "tracking MSE")?;
+        self.objective = finite(objective(&problem.params, k, self.mse), "objective")?;
         Ok(())
     }
 }
