@@ -31,7 +31,7 @@ pub enum FaultKind {
     MissedEchoes,
     /// Heavy-tailed (Student-t, 2 d.o.f.) echo outliers x10 with probability p.
     Outliers,
-    /// White INS noise on the own position and velocity.
+    /// White INS noise on the own position (sd s) and velocity (sd s / 5 per second).
     InsNoise,
     /// A burst of consecutive lost slots (no echo).
     LostBurst,
@@ -177,7 +177,7 @@ impl FaultKind {
             | FaultKind::InsNonFinite
             | FaultKind::AllocatorFailure
             | FaultKind::DeadlineMiss => "p",
-            FaultKind::InsNoise => "m sd (velocity sd / 5 m/s)",
+            FaultKind::InsNoise => "m sd",
             FaultKind::LostBurst | FaultKind::Hover | FaultKind::Reversal => "slots",
             FaultKind::Detour | FaultKind::Climb | FaultKind::StaleGu | FaultKind::BoundShift => {
                 "m"
