@@ -98,6 +98,7 @@ impl RunStats {
     /// The measurements of a run's slots for a fault whose slots are `first..=last`.
     pub fn of(slots: &[SlotMetrics], first: usize, last: usize) -> Self {
         let errors_m: Vec<f64> = slots.iter().map(position_error).collect();
+        let summary = crate::metrics::summarize(slots, 1);
         let mean = |xs: Vec<f64>| {
             if xs.is_empty() {
                 0.0
@@ -137,14 +138,8 @@ impl RunStats {
             leaks_covered: count(Some(true)),
             leaks_uncovered: count(Some(false)),
             leaks_unjudged: count(None),
-            coverage: (
-                slots.iter().filter(|s| s.bound_covered.is_some()).count(),
-                slots
-                    .iter()
-                    .filter(|s| s.bound_covered == Some(true))
-                    .count(),
-            ),
-            error_slots: slots.iter().filter(|s| s.error.is_some()).count(),
+            coverage: summary.coverage_slots,
+            error_slots: summary.errors,
             errors_m,
         }
     }
