@@ -7,6 +7,7 @@
 
 use crate::closed_loop::{self, Allocator, Observer, RunConfig, Scheme};
 use crate::error::{Error, Result};
+use crate::fault::FaultKind;
 use crate::metrics::SlotMetrics;
 use crate::output::write_atomic;
 use crate::scenario::Scenario;
@@ -63,20 +64,24 @@ pub struct Flight {
 
 /// `count` flights for the firmware's worst case beyond one recording: the first is
 /// [`flight_config`]`(scenario, chase, seed)` without faults (the default recording); every later
-/// flight i has seed `seed + i`, lambda [`FLIGHT_SET_CHASES`]`[(i - 1) % 4]` and the faults of
-/// [`crate::commands::stress::grid`]`[i % len]` (missed echoes, outliers, INS errors, bursts of
-/// lost slots, a sharp detour, a speed change; entry 0 is "none"), so ten flights cover five
-/// lambdas, ten seeds and nine fault kinds.
+/// flight i has seed `seed + i`, lambda [`FLIGHT_SET_CHASES`]`[(i - 1) % 4]` and the fault
+/// [`FaultKind::ALL`]`[(i - 1) % 23]` of `isnc stress` at its highest severity (the next 23
+/// flights at the middle one, then the lowest), so ten flights cover five lambdas, ten seeds and
+/// nine fault kinds.
 pub fn flight_set(scenario: &Scenario, chase: f64, seed: u64, count: usize) -> Vec<Flight> {
-    let grid = crate::commands::stress::grid();
+    let slots = scenario.params.slots;
     (0..count)
         .map(|i| {
-            let (lambda, (fault_name, faults)) = if i == 0 {
-                (chase, ("none".to_string(), Faults::default()))
+            let (lambda, fault_name, faults) = if i == 0 {
+                (chase, "none".to_string(), Faults::default())
             } else {
+                let kind = FaultKind::ALL[(i - 1) % FaultKind::ALL.len()];
+                let pass = (i - 1) / FaultKind::ALL.len();
+                let level = FaultKind::SEVERITIES - 1 - pass % FaultKind::SEVERITIES;
                 (
                     FLIGHT_SET_CHASES[(i - 1) % FLIGHT_SET_CHASES.len()],
-                    grid[i % grid.len()].clone(),
+                    format!("{} {}", kind.id(), kind.severity(level)),
+                    kind.faults(level, slots),
                 )
             };
             let s = seed.wrapping_add(i as u64);
