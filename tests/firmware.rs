@@ -27,7 +27,8 @@ use isnc_host::scenario::Scenario;
 /// schedules screened by a necessary leakage condition before their masking; steering phases by
 /// the f32 Taylor sincos; C4's half-space chosen among six per step, at most 1 + 6 L
 /// projections): predict 1566, navigate 16 058, wiretap 690, bound 21 471 (int16 activations),
-/// allocate 165 954 (374 258 before the screen), update 16 705 (the constant-velocity tracker,
+/// allocate 213 338 (165 954 with the previous bound's x3.65 margin, which served fewer users;
+/// 374 258 before the screen), update 16 968 (the constant-velocity tracker,
 /// the scenario's default; the IMM: predict 6748, update 32 439). A new stage needs an entry
 /// here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
@@ -35,16 +36,17 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("navigate", 17_800),
     ("wiretap", 760),
     ("bound", 24_000),
-    ("allocate", 183_000),
+    ("allocate", 235_000),
     ("update", 18_900),
 ];
 
-/// The whole slot's measured maximum (220 124; 425 525 before the screen) plus about 10 %. The
-/// issue's budget ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met at the maximum (the median is
-/// 140 344): the allocation stage takes 53-166 k instructions (problem and Gram factor ~46 k, up
+/// The whole slot's measured maximum (268 418; 220 124 with the previous bound, which served
+/// fewer users; 425 525 before the screen) plus about 10 %. The budget
+/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met at the maximum (the median is 172 714): the
+/// allocation stage takes 52-213 k instructions (problem and Gram factor ~46 k, up
 /// to 4 schedule designs with masking, the chosen beams built and verified as vectors ~40 k at
 /// 7 users). The test reports the gap and guards the measured figure.
-const SLOT_BUDGET_MEASURED: u64 = 242_000;
+const SLOT_BUDGET_MEASURED: u64 = 295_000;
 
 /// Stack of each stage except the allocation below the pipeline's frame: measured at most 4 488 B
 /// (the navigation's C4 search; update 3 320 B, predict 2 060 B with the IMM's code beside the
