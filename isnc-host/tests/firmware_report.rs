@@ -44,9 +44,24 @@ fn firmware_report_writes_the_table_and_the_summary_line() {
             "slot_insns_max",
             "flash_bytes",
             "ram_bytes",
-            "stack_bytes"
+            "stack_bytes",
+            "bit_identical",
+            "recordings",
+            "worst_recording"
         ]
     );
+    // The default is one recording, the default flight, every slot bit-identical.
+    assert!(last.contains(" recordings=1 "), "{last}");
+    assert!(
+        last.ends_with("worst_recording=seed2024-lambda0.5-none"),
+        "{last}"
+    );
+    let identical = last
+        .split_whitespace()
+        .find_map(|kv| kv.strip_prefix("bit_identical="))
+        .unwrap();
+    let (same, all) = identical.split_once('/').unwrap();
+    assert_eq!(same, all, "{last}");
     let v = |k: &str| -> u64 {
         last.split_whitespace()
             .find_map(|kv| kv.strip_prefix(&format!("{k}=")))
