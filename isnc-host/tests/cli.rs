@@ -547,7 +547,12 @@ fn stress_reports_no_panics() {
     );
     let kv = summary(&out);
     assert_eq!(kv["panics"], "0");
-    assert!(kv["runs"].parse::<usize>().unwrap() >= 10);
+    // The whole grid (issue 16): >= 20 kinds x 3 severities x 5 seeds plus the fault-free runs,
+    // and no leakage where the bound covered the true prediction error.
+    let kinds: usize = kv["kinds"].parse().unwrap();
+    assert!(kinds >= 20, "{kinds}");
+    assert_eq!(kv["runs"].parse::<usize>().unwrap(), (kinds * 3 + 1) * 5);
+    assert_eq!(kv["leakage_violations_covered"], "0");
     assert!(dir.join("stress.md").exists() && dir.join("stress-error.png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
