@@ -167,6 +167,16 @@ impl FaultKind {
         s[level.min(2)]
     }
 
+    /// Whether a recording (`isnc_core::recording`) can carry the fault: all kinds but those
+    /// that put non-finite reals into the sensor inputs (NaN/inf echoes, a non-finite INS), which
+    /// the wire format refuses; `isnc stress` and the fuzz tests cover those on the host.
+    pub fn recordable(self) -> bool {
+        !matches!(
+            self,
+            FaultKind::EchoNan | FaultKind::EchoInf | FaultKind::InsNonFinite
+        )
+    }
+
     /// The unit of the severity parameter.
     pub fn unit(self) -> &'static str {
         match self {

@@ -100,6 +100,14 @@ pub struct Progress {
     _status: crate::interrupt::Status,
 }
 
+/// The bar style of every command: `template` (indicatif's syntax), drawn with `=> `; the default
+/// bar if the template does not parse.
+pub fn style(template: &str) -> ProgressStyle {
+    ProgressStyle::with_template(template)
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ")
+}
+
 impl Progress {
     /// A campaign of `runs` runs, `slots` slots in all; `label` prefixes every line, `resume`
     /// says what a rerun does (reported on SIGINT).
@@ -110,13 +118,9 @@ impl Progress {
         } else {
             ProgressBar::new(slots)
         };
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{prefix} [{bar:30}] {pos}/{len} slots, {msg}, {elapsed} ({eta} left)",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-        );
+        bar.set_style(style(
+            "{prefix} [{bar:30}] {pos}/{len} slots, {msg}, {elapsed} ({eta} left)",
+        ));
         bar.set_prefix(label.to_string());
         bar.set_message(format!("0/{runs} runs"));
         if !plain {

@@ -65,17 +65,20 @@ pub struct Flight {
 /// `count` flights for the firmware's worst case beyond one recording: the first is
 /// [`flight_config`]`(scenario, chase, seed)` without faults (the default recording); every later
 /// flight i has seed `seed + i`, lambda [`FLIGHT_SET_CHASES`]`[(i - 1) % 4]` and the i-th of the
-/// [`recordable`] fault kinds of `isnc stress` at its highest severity (the next pass at the
+/// [`FaultKind::recordable`] kinds of `isnc stress` at its highest severity (the next pass at the
 /// middle one, then the lowest), so ten flights cover five lambdas, ten seeds and nine fault
 /// kinds.
 pub fn flight_set(scenario: &Scenario, chase: f64, seed: u64, count: usize) -> Vec<Flight> {
     let slots = scenario.params.slots;
+    let kinds: Vec<FaultKind> = FaultKind::ALL
+        .into_iter()
+        .filter(|k| k.recordable())
+        .collect();
     (0..count)
         .map(|i| {
             let (lambda, fault_name, faults) = if i == 0 {
                 (chase, "none".to_string(), Faults::default())
             } else {
-                let kinds = recordable();
                 let kind = kinds[(i - 1) % kinds.len()];
                 let pass = (i - 1) / kinds.len();
                 let level = FaultKind::SEVERITIES - 1 - pass % FaultKind::SEVERITIES;
@@ -94,21 +97,6 @@ pub fn flight_set(scenario: &Scenario, chase: f64, seed: u64, count: usize) -> V
                 name: format!("seed{s}-lambda{lambda}-{}", slug(&fault_name)),
                 config,
             }
-        })
-        .collect()
-}
-
-/// The fault kinds a recording can carry: all but those that put non-finite reals into the
-/// sensor inputs (NaN/inf echoes, a non-finite INS), which the wire format refuses
-/// (`isnc_core::recording`); `isnc stress` and the fuzz tests cover those on the host.
-pub fn recordable() -> Vec<FaultKind> {
-    FaultKind::ALL
-        .into_iter()
-        .filter(|k| {
-            !matches!(
-                k,
-                FaultKind::EchoNan | FaultKind::EchoInf | FaultKind::InsNonFinite
-            )
         })
         .collect()
 }

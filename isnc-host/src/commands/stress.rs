@@ -307,13 +307,9 @@ pub fn run_grid(args: &StressArgs) -> Result<Grid> {
         jobs.len()
     );
     let bar = indicatif::ProgressBar::new(jobs.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "stress [{bar:30}] {pos}/{len} runs, {elapsed} ({eta} left)",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+    bar.set_style(crate::progress::style(
+        "stress [{bar:30}] {pos}/{len} runs, {elapsed} ({eta} left)",
+    ));
     let stats: Vec<RunStats> = jobs
         .par_iter()
         .map(|job| {

@@ -173,15 +173,10 @@ fn destination(args: &TrainArgs) -> Result<(PathBuf, PathBuf)> {
 
 #[cfg(feature = "train")]
 fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
-    use indicatif::{ProgressBar, ProgressStyle};
-    let b = ProgressBar::new(len as u64);
-    b.set_style(
-        ProgressStyle::with_template(
-            "{msg:>10} [{bar:40}] {pos}/{len} {elapsed} eta {eta} {prefix}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
+    let b = indicatif::ProgressBar::new(len as u64);
+    b.set_style(crate::progress::style(
+        "{msg:>10} [{bar:40}] {pos}/{len} {elapsed} eta {eta} {prefix}",
+    ));
     b.set_message(what.to_string());
     b
 }
