@@ -52,7 +52,7 @@ impl<T: Real> Precoders<T> {
     pub fn jam_beam(beam: &Steering<T>, p: T) -> Steering<T> {
         let n = beam.norm();
         if n > T::zero() {
-            beam * nalgebra::Complex::new(p.sqrt() / n, T::zero())
+            beam * nalgebra::Complex::new(p.root() / n, T::zero())
         } else {
             Steering::zeros()
         }

@@ -28,7 +28,8 @@
 //! * [`allocation`]: correlation scheduling and robust zero-forcing precoding (eq.
 //!   ProblemFormulation, C3 of the robust resource allocation), fixed-size, no SDP.
 #![no_std]
-#![forbid(unsafe_code)]
+// One exception, `scalar_sqrt_f32`: the FPU's square-root instruction (inline assembly).
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod allocation;
@@ -74,12 +75,56 @@ pub trait Real: RealField + Copy {
     fn phase_sin_cos(self) -> (Self, Self) {
         self.sin_cos()
     }
+    /// sqrt(x), correctly rounded (IEEE 754 squareRoot; NaN for x < 0). The core's square root:
+    /// libm's (`sqrtf` is ~64 instructions in software on the Cortex-M4F), except in `f32` on
+    /// a hard-float ARM target, where it is the FPU's `vsqrt.f32` (one instruction). Both round
+    /// correctly, so the flight computer and the host's `f32` replay get the same bits.
+    #[inline]
+    fn root(self) -> Self {
+        self.sqrt()
+    }
 }
 
 impl Real for f32 {
     #[inline]
     fn phase_sin_cos(self) -> (Self, Self) {
         array::phase_sincos(self)
+    }
+    #[inline]
+    fn root(self) -> Self {
+        scalar_sqrt_f32(self)
+    }
+}
+
+/// `f32` square root: the FPU instruction on a hard-float ARM target (the Cortex-M4F's FPv4-SP
+/// computes it correctly rounded, subnormals included), libm's elsewhere.
+#[inline(always)]
+fn scalar_sqrt_f32(x: f32) -> f32 {
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        let bits: u32;
+        // SAFETY: the block saves s0, computes in it and restores it (stable Rust has no FP
+        // register operands on ARM, so the value passes through core registers); it touches
+        // only the 4 bytes it pushes below the stack pointer and no flags. An invalid operand
+        // gives the default NaN.
+        #[allow(unsafe_code)]
+        unsafe {
+            core::arch::asm!(
+                "vpush {{s0}}",
+                "vmov s0, {x}",
+                "vsqrt.f32 s0, s0",
+                "vmov {y}, s0",
+                "vpop {{s0}}",
+                x = in(reg) x.to_bits(),
+                y = lateout(reg) bits,
+                options(pure, nomem, preserves_flags)
+            );
+        }
+        f32::from_bits(bits)
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    {
+        nalgebra::ComplexField::sqrt(x)
     }
 }
 impl Real for f64 {}
@@ -99,5 +144,26 @@ pub(crate) fn finite<T: Real>(x: T, what: &'static str) -> Result<T, Error> {
         Ok(x)
     } else {
         Err(Error::NonFinite { what })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Real;
+
+    /// `Real::root` is correctly rounded in `f32` (the contract the Cortex-M4F's `vsqrt.f32`
+    /// meets, so firmware and host agree bit for bit): sqrt in `f64` rounded once to `f32` is
+    /// correctly rounded (53 >= 2 * 24 + 2 bits), over normal and subnormal inputs.
+    #[test]
+    fn f32_root_is_correctly_rounded() {
+        // 2^18 inputs spread over every binade of the positive finite floats.
+        for i in 0u32..1 << 18 {
+            let x = f32::from_bits(i.wrapping_mul(0x9e37_79b9) % 0x7f80_0000);
+            let expect = (x as f64).sqrt() as f32;
+            assert_eq!(x.root().to_bits(), expect.to_bits(), "sqrt({x:e})");
+        }
+        assert_eq!(0.0f32.root(), 0.0);
+        assert!((-1.0f32).root().is_nan());
+        assert_eq!(4.0f64.root(), 2.0);
     }
 }

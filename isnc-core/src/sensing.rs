@@ -97,7 +97,7 @@ fn geometry<T: Real>(alpha_e: &TargetState<T>, own: &OwnState<T>) -> Result<Geom
     if r < T::lit(crate::array::MIN_DISTANCE_M) {
         return Err(Error::DegenerateGeometry);
     }
-    let rho = (dq.x * dq.x + dq.y * dq.y).sqrt();
+    let rho = (dq.x * dq.x + dq.y * dq.y).root();
     Ok(Geometry { dq, dv, r, rho })
 }
 

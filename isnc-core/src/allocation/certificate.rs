@@ -38,20 +38,20 @@ pub fn worst_case_leakage<T: Real>(
     let zero = T::zero();
     let alpha2 = dotc(w, w).re;
     let v2 = dotc(v, v).re;
-    let reach = dotc(h, h).re.sqrt() + sigma;
+    let reach = dotc(h, h).re.root() + sigma;
     let scale = (alpha2 + gamma * v2) * reach * reach;
     if alpha2 <= zero {
         // A = -gamma v v^H is negative semidefinite: the maximum is at most 0.
         return LeakageBound { value: zero, scale };
     }
-    let alpha = alpha2.sqrt();
+    let alpha = alpha2.root();
     let q1 = scaled(w, T::one() / alpha);
     let b1 = dotc(&q1, v);
     let mut r = *v;
     axpy(&mut r, &q1, -b1);
-    let b2 = dotc(&r, &r).re.sqrt();
+    let b2 = dotc(&r, &r).re.root();
     let eta1 = dotc(&q1, h);
-    let has_q2 = b2 > T::lit(1e-12) * v2.sqrt();
+    let has_q2 = b2 > T::lit(1e-12) * v2.root();
     let (b2, eta2) = if has_q2 {
         (b2, dotc(&r, h).unscale(b2))
     } else {
@@ -86,13 +86,13 @@ pub(super) fn leakage_from_products<T: Real>(
     if w.w2 <= zero {
         return Some(LeakageBound { value: zero, scale });
     }
-    let alpha = w.w2.sqrt();
+    let alpha = w.w2.root();
     let b1 = w.wv.unscale(alpha);
     let b2_sq = v2 - b1.norm_sqr();
     if !(b2_sq >= v2 * T::lit(0.5)) {
         return None;
     }
-    let b2 = b2_sq.sqrt();
+    let b2 = b2_sq.root();
     let eta1 = w.wh.unscale(alpha);
     let eta2 = (vh - b1.conj() * eta1).unscale(b2);
     Some(in_basis(
@@ -145,7 +145,7 @@ impl<T: Real> Hermitian2<T> {
         let half = T::lit(0.5);
         let m = (b11 + b22) * half;
         let dd = (b11 - b22) * half;
-        let delta = (dd * dd + b12.norm_sqr()).sqrt();
+        let delta = (dd * dd + b12.norm_sqr()).root();
         let (l1, l2) = if m >= zero {
             let l1 = m + delta;
             (l1, if l1 > zero { det / l1 } else { zero })
@@ -162,7 +162,7 @@ impl<T: Real> Hermitian2<T> {
             let nc = c1.norm_sqr() + c2.norm_sqr();
             let (y1, y2, n) = if na >= nc { (a1, a2, na) } else { (c1, c2, nc) };
             if n > zero {
-                let s = n.sqrt();
+                let s = n.root();
                 (y1.unscale(s), y2.unscale(s))
             } else {
                 (c(T::one()), c(zero))
@@ -190,7 +190,7 @@ impl<T: Real> Hermitian2<T> {
         };
         let mu_lo = l1.max(zero);
         // Every mu - lambda_i >= t, so slope(mu_lo + t) >= 0 for t >= sqrt(sum p_i lambda_i^2) / sigma.
-        let t_hi = (p1 * l1 * l1 + p2 * l2 * l2).sqrt() / sigma;
+        let t_hi = (p1 * l1 * l1 + p2 * l2 * l2).root() / sigma;
         if t_hi <= zero {
             return phi(mu_lo);
         }
@@ -208,7 +208,7 @@ impl<T: Real> Hermitian2<T> {
         // when one term dominates).
         let mut t = lo;
         for (p, l) in [(p1, l1), (p2, l2)] {
-            let ti = p.sqrt() * l.abs() * inv_sigma - (mu_lo - l);
+            let ti = p.root() * l.abs() * inv_sigma - (mu_lo - l);
             if ti > t && ti < hi {
                 t = ti;
             }
@@ -224,7 +224,7 @@ impl<T: Real> Hermitian2<T> {
                     s_der += c / den;
                 }
             }
-            let root = s_sum.sqrt();
+            let root = s_sum.root();
             let q = T::one() / root - inv_sigma;
             if q >= zero {
                 hi = hi.min(t);
@@ -237,7 +237,7 @@ impl<T: Real> Hermitian2<T> {
             let next = if step > lo && step < hi {
                 step
             } else {
-                (lo * hi).sqrt()
+                (lo * hi).root()
             };
             // Newton climbs to the root from the left and converges quadratically, so after a
             // relative step of NEWTON_STOP the iterate is within ~NEWTON_STOP^2 of the root; phi

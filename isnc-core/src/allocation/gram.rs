@@ -91,7 +91,7 @@ impl<T: Real> Factor<T> {
             if !(d > T::lit(PIVOT_MIN * PIVOT_MIN)) {
                 break;
             }
-            let lrr = d.sqrt();
+            let lrr = d.root();
             l[r][r] = Complex::new(lrr, T::zero());
             // Row r of M = L^{-1}, and the forward substitutions for x and y.
             let (mut sx, mut sy) = (z[r], dotc(ur, a));
@@ -152,7 +152,7 @@ pub(super) fn prepare<T: Real>(p: &SlotProblem<T>, pre: &mut Prepared<T>) -> Res
         *g = T::zero();
         if let (Some(h), Some(n2), Some(zb)) = (p.h.get(o), c.n2.get(o), c.zb.get(o)) {
             if *n2 > T::zero() {
-                let inv = T::one() / n2.sqrt();
+                let inv = T::one() / n2.root();
                 *u = scaled(h, inv);
                 *g = *n2 / params.noise_user;
                 z[i] = zb.scale(inv / hn);
@@ -161,7 +161,7 @@ pub(super) fn prepare<T: Real>(p: &SlotProblem<T>, pre: &mut Prepared<T>) -> Res
     }
     pre.e = scaled(&p.h_be, T::one() / hn);
     pre.factor.build(&pre.unit, users, &pre.e, &z, &p.a_e);
-    let sigma = p.sigma_h2.sqrt() / hn;
+    let sigma = p.sigma_h2.root() / hn;
     let gamma = leakage_target(params);
     let gamma_core = gamma * (T::one() - T::lit(LEAKAGE_MARGIN));
     let me = T::lit(M_E as f64);
@@ -279,7 +279,7 @@ impl<T: Real> Schedule<T> {
         if !(s.v2 > T::lit(NULL_SPACE_MIN) * f.a2) {
             return None;
         }
-        s.eta2 = (f.ae - yx).unscale(s.v2.sqrt());
+        s.eta2 = (f.ae - yx).unscale(s.v2.root());
         for i in 0..k {
             let (mut c2, mut ce) = (T::zero(), zero);
             for l in i..k {
@@ -287,9 +287,9 @@ impl<T: Real> Schedule<T> {
                 ce += f.m[l][i].conj() * f.x[l];
             }
             s.c2[i] = c2;
-            s.eta1[i] = ce.unscale(c2.sqrt());
+            s.eta1[i] = ce.unscale(c2.root());
             s.p[i] = pre.sinr_design * c2 / pre.gain[i];
-            s.sqrt_p[i] = s.p[i].sqrt();
+            s.sqrt_p[i] = s.p[i].root();
         }
         (s.an_power(pre) > T::zero()).then_some(s)
     }
@@ -387,7 +387,7 @@ impl<T: Real> Schedule<T> {
     pub(super) fn leakage_floor(&self, pre: &Prepared<T>, i: usize, p_e0: T) -> (T, T) {
         let g = pre.gamma_core * p_e0;
         let (e2, p) = (self.eta2.norm_sqr(), self.p[i]);
-        let t = g * e2.sqrt() / (p + g);
+        let t = g * e2.root() / (p + g);
         let an = if t <= pre.sigma { p * g / (p + g) } else { g } * e2;
         let floor = p * (pre.sigma * pre.sigma + T::lit(LEAKAGE_ROUNDING) * pre.reach2);
         (floor, an)
@@ -414,11 +414,11 @@ impl<T: Real> Schedule<T> {
             .conj();
         let cancel = -(ex * self.eta2);
         let phi0 = if cancel.norm_sqr() > zero {
-            cancel.unscale(cancel.norm_sqr().sqrt())
+            cancel.unscale(cancel.norm_sqr().root())
         } else {
             Complex::new(T::one(), zero)
         };
-        let s_max = T::lit(1.5) * (pre.gamma_core * p_e).sqrt();
+        let s_max = T::lit(1.5) * (pre.gamma_core * p_e).root();
         let coef = |s: T| phi0 * Complex::new(s, zero);
         let (s, best) = golden_section(|x| self.leakage(pre, i, p_e, coef(x)), zero, s_max);
         (best < leak).then(|| (coef(s), best))
@@ -444,7 +444,7 @@ impl<T: Real> Schedule<T> {
             }
             axpy(&mut v, &pre.unit[j], -t);
         }
-        let vn = dotc(&v, &v).re.sqrt();
+        let vn = dotc(&v, &v).re.root();
         if !(vn > zero.re) {
             return false;
         }
@@ -458,7 +458,7 @@ impl<T: Real> Schedule<T> {
             *s = true;
             *w = Steering::zeros();
             axpy(w, &v_hat, self.mask[i]);
-            let scale = (self.p[i] / self.c2[i]).sqrt();
+            let scale = (self.p[i] / self.c2[i]).root();
             for j in 0..k {
                 // (G^{-1})_ji = sum_{l >= max(i, j)} conj(M_lj) M_li.
                 let mut g = zero;
@@ -521,7 +521,7 @@ pub(super) fn accept<T: Real>(pre: &Prepared<T>, k: usize, precoders: &Precoders
     let an = (
         dotc(w_e, w_e).re,
         dotc(w_e, &pre.e),
-        dotc(&pre.e, &pre.e).re.sqrt(),
+        dotc(&pre.e, &pre.e).re.root(),
     );
     for i in 0..k {
         let user = pre.order[i];

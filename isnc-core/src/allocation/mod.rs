@@ -163,15 +163,15 @@ pub fn correlation<T: Real>(h_k: &Steering<T>, h_be: &Steering<T>) -> T {
     rho(
         dotc(h_k, h_k).re,
         dotc(h_k, h_be),
-        dotc(h_be, h_be).re.sqrt(),
+        dotc(h_be, h_be).re.root(),
     )
 }
 
 /// rho = |h_k^H h^_be| / (|h_k| |h^_be|) from |h_k|^2, h_k^H h^_be and |h^_be|.
 fn rho<T: Real>(n2: T, zb: Complex<T>, hn: T) -> T {
-    let n = n2.sqrt() * hn;
+    let n = n2.root() * hn;
     if n > T::zero() {
-        zb.norm_sqr().sqrt() / n
+        zb.norm_sqr().root() / n
     } else {
         T::zero()
     }
@@ -251,7 +251,7 @@ impl<T: Real> SlotProblem<T> {
 
     fn correlations(&self) -> Correlations<T> {
         let k = self.params.users.min(K_MAX);
-        let hn = dotc(&self.h_be, &self.h_be).re.sqrt();
+        let hn = dotc(&self.h_be, &self.h_be).re.root();
         let zero = Complex::new(T::zero(), T::zero());
         let mut c = Correlations {
             n2: [T::zero(); K_MAX],

@@ -50,7 +50,7 @@ impl<T: Real> MseModel<T> {
             if !(d > tol) {
                 break;
             }
-            let inv = T::one() / d.sqrt();
+            let inv = T::one() / d.root();
             for (x, row) in fj.iter_mut().zip(a.iter()) {
                 *x = row[p] * inv;
             }
@@ -111,7 +111,7 @@ impl<T: Real> MseModel<T> {
             if !(d > T::zero()) {
                 return Err(not_pd);
             }
-            let ljj = d.sqrt();
+            let ljj = d.root();
             l[j][j] = ljj;
             for row in l.iter_mut().take(r).skip(j + 1) {
                 row[j] /= ljj;

@@ -115,11 +115,11 @@ impl<T: Real> Problem<T> {
         let alpha = self.alpha;
         if mu == T::zero() {
             let den = T::one() - b2 / (alpha * alpha);
-            return (den > T::zero() && d2 > T::zero()).then(|| (d2 / den).sqrt());
+            return (den > T::zero() && d2 > T::zero()).then(|| (d2 / den).root());
         }
         if d2 == T::zero() {
             // B / (alpha + mu t)^2 = 1: t = (sqrt(B) - alpha) / mu.
-            let t = (b2.sqrt() - alpha) / mu;
+            let t = (b2.root() - alpha) / mu;
             return (t > T::zero()).then_some(t);
         }
         let mut t = t0;
@@ -216,7 +216,7 @@ impl<T: Real> Problem<T> {
         // sphere) upward by factors of 16 until feasible, at most up to scale 1e12 (beyond, the
         // braking point clip(c) is optimal to that order). Then search
         // g(mu) = ||a(mu) - c||^2 - r^2 (nonincreasing) on the bracket by false position.
-        let scale = self.alpha / self.r2.sqrt();
+        let scale = self.alpha / self.r2.root();
         let (ceiling, grow) = (scale * T::lit(1e12), T::lit(16.0));
         // Stop once the feasible end is within `tolerance` (relative) of the sphere: the
         // objective is then within mu* tolerance r^2 / 2 of the optimum.

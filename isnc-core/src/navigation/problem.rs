@@ -430,7 +430,7 @@ fn project_box_ball<T: Real>(
         }
     }
     let tau = if dd > T::zero() && r2 > k {
-        ((r2 - k) / dd).sqrt().max(t_a).min(t_b)
+        ((r2 - k) / dd).root().max(t_a).min(t_b)
     } else {
         t_a
     };

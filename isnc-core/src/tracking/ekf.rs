@@ -137,7 +137,7 @@ pub(super) fn measured_position<T: Real>(
     let half = T::lit(0.5);
     let r = z[0].max(r_pred * half).min(r_pred * T::lit(1.5));
     let sin_phi = z[3].max(-T::one()).min(T::one());
-    let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).sqrt();
+    let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).root();
     let theta = match model {
         AzimuthModel::Full => z[2],
         AzimuthModel::PrintedSine => dq.x.atan2(dq.y),

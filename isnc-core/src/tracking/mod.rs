@@ -519,12 +519,12 @@ impl<T: Real> Tracker<T> {
             return Ok(None);
         }
         let sin_phi = z[3].max(-T::one()).min(T::one());
-        let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).sqrt();
+        let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).root();
         let theta = match self.config.azimuth {
             AzimuthModel::Full => z[2],
             AzimuthModel::PrintedSine => {
                 let s = z[2].max(-T::one()).min(T::one());
-                let c = (T::one() - s * s).max(T::zero()).sqrt();
+                let c = (T::one() - s * s).max(T::zero()).root();
                 let front = (position(&self.x_pred) - own.q).y >= T::zero();
                 s.atan2(if front { c } else { -c })
             }
