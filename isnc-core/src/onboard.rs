@@ -162,17 +162,27 @@ impl<T: Real> Onboard<T> {
         sigma_h2: T,
         info: PosteriorInformation<T>,
     ) -> Result<SlotProblem<T>, Error> {
-        let mut problem = SlotProblem {
-            params: self.params,
-            h: [Steering::zeros(); K_MAX],
-            h_be: wiretap.h_be,
-            sigma_h2,
-            info,
-            a_e: wiretap.a_e,
-        };
-        // The channels straight into the problem (no K_MAX-beam temporary on the stack).
-        channel::user_channels_into(&self.params, &own.q, &self.users, &mut problem.h)?;
+        let mut problem = SlotProblem::zeroed(self.params);
+        self.allocation_problem_into(own, wiretap, sigma_h2, info, &mut problem)?;
         Ok(problem)
+    }
+
+    /// [`Onboard::allocation_problem`] written into `out` (the ~1.9 KiB problem is not copied
+    /// through the firmware's stack); on an error `out` is partly written.
+    pub fn allocation_problem_into(
+        &self,
+        own: &OwnState<T>,
+        wiretap: &WiretapPrediction<T>,
+        sigma_h2: T,
+        info: PosteriorInformation<T>,
+        out: &mut SlotProblem<T>,
+    ) -> Result<(), Error> {
+        out.params = self.params;
+        out.h_be = wiretap.h_be;
+        out.sigma_h2 = sigma_h2;
+        out.info = info;
+        out.a_e = wiretap.a_e;
+        channel::user_channels_into(&self.params, &own.q, &self.users, &mut out.h)
     }
 
     /// Stage 6: feeds slot n's echo (None when missed), received at own state `own` with the AN

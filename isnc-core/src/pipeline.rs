@@ -435,12 +435,14 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
     let (wiretap, sigma_h2) = inputs;
     let planned = nav.own();
     let mut a = Allocation::empty();
-    let mut problem = None;
+    let mut problem = SlotProblem::zeroed(*onboard.params());
+    let mut built = false;
     let result = match inputs {
         (Some(w), Some(s)) => meter.measure(Stage::Allocate, || {
             let info = client.information(onboard, &planned)?;
-            let p = problem.insert(onboard.allocation_problem(&planned, w, s, info)?);
-            client.allocate(p, &mut a)
+            onboard.allocation_problem_into(&planned, w, s, info, &mut problem)?;
+            built = true;
+            client.allocate(&problem, &mut a)
         }),
         // An earlier stage failed (and is the slot's fallback): nothing to allocate.
         _ => Ok(()),
@@ -463,7 +465,7 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
         onboard,
         plan: nav,
         sigma_h2,
-        problem: problem.as_ref(),
+        problem: built.then_some(&problem),
         precoders: &a.precoders,
         allocated,
         sensing_beam: &out.w_sense,

@@ -187,6 +187,22 @@ struct Correlations<T: Real> {
 }
 
 impl<T: Real> SlotProblem<T> {
+    /// A problem with `params`, no channels and no information, to be filled in place (e.g. by
+    /// `Onboard::allocation_problem_into`); it does not pass [`SlotProblem::validate`].
+    pub fn zeroed(params: Params<T>) -> Self {
+        Self {
+            params,
+            h: [Steering::zeros(); K_MAX],
+            h_be: Steering::zeros(),
+            sigma_h2: T::zero(),
+            info: PosteriorInformation {
+                prior_covariance: nalgebra::Matrix6::zeros(),
+                per_gain: nalgebra::Matrix6::zeros(),
+            },
+            a_e: Steering::zeros(),
+        }
+    }
+
     /// Checks the inputs: valid params, finite channels, a non-zero wiretap channel and steering
     /// vector, sigma_h^2 >= 0, a positive definite prior information and finite per-gain
     /// information.
