@@ -59,11 +59,12 @@ pub(super) struct Factor<T: Real> {
 }
 
 impl<T: Real> Factor<T> {
-    /// Factors the first `k` of `unit`, with z = U^H e given (the correlations computed it).
+    /// Factors the first `k` users in correlation order `order` (unit directions u_i =
+    /// h_{order_i} inv_i), with z = U^H e given (the correlations computed it).
     #[inline(never)]
     pub(super) fn build(
         &mut self,
-        unit: &[Steering<T>; K_MAX],
+        (h, order, inv): (&[Steering<T>; K_MAX], &[usize; K_MAX], &[T; K_MAX]),
         k: usize,
         e: &Steering<T>,
         z: &[Complex<T>; K_MAX],
@@ -76,11 +77,20 @@ impl<T: Real> Factor<T> {
         f.ae = dotc(a, e);
         f.valid = 0;
         for r in 0..k.min(K_MAX) {
-            let ur = &unit[r];
-            // Row r of L: G_rc = sum_l L_rl conj(L_cl).
-            let mut d = ur.norm_squared();
+            let Some(ur) = h.get(order[r]) else {
+                break;
+            };
+            let inv_r = inv[r];
+            // Row r of L: G_rc = sum_l L_rl conj(L_cl), G_rr = |u_r|^2 = 1 (0 without a channel).
+            let mut d = if inv_r > T::zero() {
+                T::one()
+            } else {
+                T::zero()
+            };
             for c in 0..r {
-                let mut s = dotc(ur, &unit[c]);
+                // `order` is a permutation of 0..K_MAX: the fallback is never taken.
+                let hc = h.get(order[c]).unwrap_or(ur);
+                let mut s = dotc(ur, hc).scale(inv_r * inv[c]);
                 for t in 0..c {
                     s -= l[r][t] * l[c][t].conj();
                 }
@@ -94,7 +104,7 @@ impl<T: Real> Factor<T> {
             let lrr = d.root();
             l[r][r] = Complex::new(lrr, T::zero());
             // Row r of M = L^{-1}, and the forward substitutions for x and y.
-            let (mut sx, mut sy) = (z[r], dotc(ur, a));
+            let (mut sx, mut sy) = (z[r], dotc(ur, a).scale(inv_r));
             for c in 0..r {
                 sx -= l[r][c] * f.x[c];
                 sy -= l[r][c] * f.y[c];
@@ -114,13 +124,15 @@ impl<T: Real> Factor<T> {
     }
 }
 
-/// Schedule-independent quantities, normalised for `f32`, users in correlation order: unit
-/// directions u_i, gains g_i = |h_i|^2 / sigma_i^2, the unit wiretap direction e, the
+/// Schedule-independent quantities, normalised for `f32`, users in correlation order: the
+/// unit directions u_i = h_{order_i} inv_i (the problem's channels scaled, not stored), gains
+/// g_i = |h_i|^2 / sigma_i^2, the unit wiretap direction e, the
 /// normalised uncertainty sigma_h / |h^_be| and leakage limit, and the Gram-domain [`Factor`].
 pub(super) struct Prepared<T: Real> {
     pub(super) mse: MseModel<T>,
     pub(super) order: [usize; K_MAX],
-    pub(super) unit: [Steering<T>; K_MAX],
+    /// inv_i = 1 / |h_{order_i}| (0 for a zero channel).
+    pub(super) inv: [T; K_MAX],
     pub(super) gain: [T; K_MAX],
     pub(super) e: Steering<T>,
     pub(super) factor: Factor<T>,
@@ -147,20 +159,20 @@ pub(super) fn prepare<T: Real>(p: &SlotProblem<T>, pre: &mut Prepared<T>) -> Res
     let mut z = [zero; K_MAX];
     for i in 0..K_MAX {
         let o = pre.order[i];
-        let (u, g) = (&mut pre.unit[i], &mut pre.gain[i]);
-        *u = Steering::zeros();
+        let (u, g) = (&mut pre.inv[i], &mut pre.gain[i]);
+        *u = T::zero();
         *g = T::zero();
-        if let (Some(h), Some(n2), Some(zb)) = (p.h.get(o), c.n2.get(o), c.zb.get(o)) {
+        if let (Some(n2), Some(zb)) = (c.n2.get(o), c.zb.get(o)) {
             if *n2 > T::zero() {
-                let inv = T::one() / n2.root();
-                *u = scaled(h, inv);
+                *u = T::one() / n2.root();
                 *g = *n2 / params.noise_user;
-                z[i] = zb.scale(inv / hn);
+                z[i] = zb.scale(*u / hn);
             }
         }
     }
     pre.e = scaled(&p.h_be, T::one() / hn);
-    pre.factor.build(&pre.unit, users, &pre.e, &z, &p.a_e);
+    pre.factor
+        .build((&p.h, &pre.order, &pre.inv), users, &pre.e, &z, &p.a_e);
     let sigma = p.sigma_h2.root() / hn;
     let gamma = leakage_target(params);
     let gamma_core = gamma * (T::one() - T::lit(LEAKAGE_MARGIN));
@@ -208,7 +220,7 @@ impl<T: Real> Prepared<T> {
                 s: [[T::zero(); 6]; 6],
             },
             order: [0; K_MAX],
-            unit: [Steering::zeros(); K_MAX],
+            inv: [T::zero(); K_MAX],
             gain: [T::zero(); K_MAX],
             e: Steering::zeros(),
             factor: Factor {
@@ -429,6 +441,7 @@ impl<T: Real> Schedule<T> {
     pub(super) fn beams(
         &self,
         pre: &Prepared<T>,
+        h: &[Steering<T>; K_MAX],
         a: &Steering<T>,
         p_e: T,
         out: &mut Precoders<T>,
@@ -442,7 +455,10 @@ impl<T: Real> Schedule<T> {
             for l in j..k {
                 t += f.m[l][j].conj() * f.y[l];
             }
-            axpy(&mut v, &pre.unit[j], -t);
+            let Some(hj) = h.get(pre.order[j]) else {
+                return false;
+            };
+            axpy(&mut v, hj, -t.scale(pre.inv[j]));
         }
         let vn = dotc(&v, &v).re.root();
         if !(vn > zero.re) {
@@ -465,7 +481,9 @@ impl<T: Real> Schedule<T> {
                 for l in i.max(j)..k {
                     g += f.m[l][j].conj() * f.m[l][i];
                 }
-                axpy(w, &pre.unit[j], g * Complex::new(scale, zero.re));
+                if let Some(hj) = h.get(pre.order[j]) {
+                    axpy(w, hj, g.scale(scale * pre.inv[j]));
+                }
             }
         }
         true
@@ -515,7 +533,12 @@ pub(super) fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> (T, T
 /// The acceptance test on the vectors (what the exact verifier checks, with margins): every
 /// served user's SINR, interference included, at least Gamma (1 + SINR_CHECK_MARGIN), and its
 /// robust leakage certificate ([`worst_case_leakage`]) within the limit.
-pub(super) fn accept<T: Real>(pre: &Prepared<T>, k: usize, precoders: &Precoders<T>) -> bool {
+pub(super) fn accept<T: Real>(
+    pre: &Prepared<T>,
+    h: &[Steering<T>; K_MAX],
+    k: usize,
+    precoders: &Precoders<T>,
+) -> bool {
     let w_e = &precoders.w_e;
     // Shared by every user's leakage certificate (leakage_from_products).
     let an = (
@@ -525,8 +548,9 @@ pub(super) fn accept<T: Real>(pre: &Prepared<T>, k: usize, precoders: &Precoders
     );
     for i in 0..k {
         let user = pre.order[i];
-        let (u, g) = (&pre.unit[i], pre.gain[i]);
-        let Some(w) = precoders.w.get(user) else {
+        // With u = h inv: g |u^H x|^2 = g inv^2 |h^H x|^2.
+        let g = pre.gain[i] * pre.inv[i] * pre.inv[i];
+        let (Some(u), Some(w)) = (h.get(user), precoders.w.get(user)) else {
             return false;
         };
         let mut interference = dotc(u, w_e).norm_sqr();

@@ -50,7 +50,9 @@ pub(super) fn materialize<T: Real>(
     (s, p_e): &(Schedule<T>, T),
     out: &mut Allocation<T>,
 ) -> Result<bool, Error> {
-    if !s.beams(pre, &problem.a_e, *p_e, &mut out.precoders) || !accept(pre, s.k, &out.precoders) {
+    if !s.beams(pre, &problem.h, &problem.a_e, *p_e, &mut out.precoders)
+        || !accept(pre, &problem.h, s.k, &out.precoders)
+    {
         return Ok(false);
     }
     out.complete(problem, pre, s.k)?;

@@ -263,7 +263,7 @@ fn gram_domain_schedule_matches_the_vectors() {
         let Some(mut s) = Schedule::new(&pre, k) else {
             continue;
         };
-        let u = Mat::from_fn(|r, c| pre.unit[c][r]);
+        let u = Mat::from_fn(|r, c| p.h[pre.order[c]][r] * pre.inv[c]);
         let g_inv = (u.adjoint() * u).try_inverse().unwrap();
         let zf = u * g_inv;
         let v = p.a_e - u * (g_inv * (u.adjoint() * p.a_e));
