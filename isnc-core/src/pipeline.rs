@@ -18,7 +18,7 @@
 //!    ChannelPredictModel, the int8 network of [`crate::bound`]) ([`Onboard::error_bound`]).
 //! 5. [`Stage::Allocate`]: the slot's problem (user channels from q_b\[n\], the posterior
 //!    information) ([`Onboard::allocation_problem`]) and the schedule + robust precoders
-//!    (eq. ProblemFormulation) ([`allocation::allocate_into`]). Then the [`Link`] transmits the
+//!    (eq. ProblemFormulation) ([`allocation::allocate_near`]). Then the [`Link`] transmits the
 //!    precoders while the I-UAV flies the plan, and returns the own state the INS reports after
 //!    the flight, alpha_b\[n\], and the echo beta_e\[n\] (not metered: it is the world, or the
 //!    recording).
@@ -155,9 +155,16 @@ pub trait Stages<T: Real> {
         onboard.tracker().information(onboard.params(), own)
     }
 
-    /// Stage 5, the schedule and the robust precoders of `problem`, written into `out`.
-    fn allocate(&mut self, problem: &SlotProblem<T>, out: &mut Allocation<T>) -> Result<(), Error> {
-        allocator(problem, out)
+    /// Stage 5, the schedule and the robust precoders of `problem`, written into `out`;
+    /// `hint` is the previous slot's K~ (`None` in the first slot), where the on-board
+    /// schedule search starts ([`allocation::allocate_near`]).
+    fn allocate(
+        &mut self,
+        problem: &SlotProblem<T>,
+        hint: Option<usize>,
+        out: &mut Allocation<T>,
+    ) -> Result<(), Error> {
+        allocator(problem, hint, out)
     }
 
     /// The beam whose echo the update uses: the AN beam `w_e` the allocation chose (or the
@@ -258,16 +265,21 @@ impl<T: Real> Decision<T> {
 }
 
 /// The pipeline's state across slots: the on-board state ([`Onboard`]: parameters, GUs, tracker,
-/// navigator).
+/// navigator) and the number of users the last slot served (where the next slot's schedule
+/// search starts).
 #[derive(Debug, Clone, Copy)]
 pub struct Pipeline<T: Real> {
     onboard: Onboard<T>,
+    served_last: Option<usize>,
 }
 
 impl<T: Real> Pipeline<T> {
     /// The pipeline of the on-board state `onboard`.
     pub fn new(onboard: Onboard<T>) -> Self {
-        Self { onboard }
+        Self {
+            onboard,
+            served_last: None,
+        }
     }
 
     /// The on-board state (parameters, tracker, navigator).
@@ -330,7 +342,7 @@ impl<T: Real> Pipeline<T> {
             client,
             onboard,
             &nav,
-            (wiretap.as_ref(), sigma_h2),
+            (wiretap.as_ref(), sigma_h2, self.served_last),
             meter,
             &mut transmit,
         );
@@ -355,6 +367,7 @@ impl<T: Real> Pipeline<T> {
                 let _ = served.push(k as u8);
             }
         }
+        self.served_last = Some(served.len());
         let tracker = self.onboard.tracker();
         Ok(Decision {
             n,
@@ -420,7 +433,8 @@ fn stage_bound<T: Real, C: Stages<T>>(
 
 /// Stage 5 and the transmission: the problem and the allocation live in this frame while the
 /// link transmits, and only the [`Transmit`] summary leaves it (written into `out`). `inputs` are
-/// the wiretap prediction and sigma_h^2 (`None` where their stage failed). Returns the
+/// the wiretap prediction and sigma_h^2 (`None` where their stage failed) and the schedule
+/// search's hint (the last slot's K~). Returns the
 /// allocation's error (if it ran and failed) and the link's answer.
 #[inline(never)]
 fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
@@ -428,21 +442,21 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
     client: &mut C,
     onboard: &Onboard<T>,
     nav: &NavPlan<T>,
-    inputs: (Option<&WiretapPrediction<T>>, Option<T>),
+    inputs: (Option<&WiretapPrediction<T>>, Option<T>, Option<usize>),
     meter: &mut M,
     out: &mut Transmit<T>,
 ) -> (Result<(), Error>, Result<Reception<T>, C::Error>) {
-    let (wiretap, sigma_h2) = inputs;
+    let (wiretap, sigma_h2, hint) = inputs;
     let planned = nav.own();
     let mut a = Allocation::empty();
     let mut problem = SlotProblem::zeroed(*onboard.params());
     let mut built = false;
     let result = match inputs {
-        (Some(w), Some(s)) => meter.measure(Stage::Allocate, || {
+        (Some(w), Some(s), _) => meter.measure(Stage::Allocate, || {
             let info = client.information(onboard, &planned)?;
             onboard.allocation_problem_into(&planned, w, s, info, &mut problem)?;
             built = true;
-            client.allocate(&problem, &mut a)
+            client.allocate(&problem, hint, &mut a)
         }),
         // An earlier stage failed (and is the slot's fallback): nothing to allocate.
         _ => Ok(()),
@@ -478,9 +492,10 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
 #[inline(never)]
 fn allocator<T: Real>(
     problem: &allocation::SlotProblem<T>,
+    hint: Option<usize>,
     out: &mut allocation::Allocation<T>,
 ) -> Result<(), Error> {
-    allocation::allocate_into(problem, out)
+    allocation::allocate_near(problem, hint, out)
 }
 
 #[inline(never)]

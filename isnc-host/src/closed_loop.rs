@@ -287,6 +287,7 @@ impl<O: Observer> Stages<f64> for Client<'_, O> {
     fn allocate(
         &mut self,
         problem: &SlotProblem<f64>,
+        hint: Option<usize>,
         out: &mut Allocation<f64>,
     ) -> std::result::Result<(), CoreError> {
         if self.faults.allocator_fails {
@@ -309,7 +310,7 @@ impl<O: Observer> Stages<f64> for Client<'_, O> {
         };
         let start = std::time::Instant::now();
         let result = match self.cfg.allocator {
-            Allocator::Core => allocation::allocate_into(problem, out),
+            Allocator::Core => allocation::allocate_near(problem, hint, out),
             Allocator::Sdp => reference_allocation(problem, out).map_err(|e| {
                 self.allocator_error = Some(e);
                 CoreError::NoSolution {

@@ -157,6 +157,7 @@ macro_rules! no_user_stages {
         fn allocate(
             &mut self,
             problem: &SlotProblem<T>,
+            _: Option<usize>,
             out: &mut Allocation<T>,
         ) -> std::result::Result<(), CoreError> {
             jam_toward_prediction(problem, out);

@@ -82,7 +82,7 @@ pub use certificate::{worst_case_leakage, LeakageBound};
 pub use gram::jam_only_into;
 use gram::*;
 use mse::*;
-pub use search::{allocate, allocate_into, allocate_schedule};
+pub use search::{allocate, allocate_into, allocate_near, allocate_schedule};
 
 /// Size of the fixed Gram matrices: up to K_MAX users plus the wiretap direction.
 pub const GRAM: usize = K_MAX + 1;

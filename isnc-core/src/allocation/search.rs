@@ -129,6 +129,20 @@ pub fn allocate_into<T: Real>(
     problem: &SlotProblem<T>,
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
+    allocate_near(problem, None, out)
+}
+
+/// [`allocate_into`] with the schedule search (omega = 0) started at K~ = `hint`, e.g. the
+/// previous slot's (the flight pipeline's): the hint's schedule is designed first, then its
+/// neighbour on the side where the answer lies, then the bisection goes on in what is left.
+/// When K~ does not change from slot to slot that is 2 designs instead of
+/// ceil(log2(K_p + 1)); at most 2 + ceil(log2(K_p + 1)). On monotone feasibility the answer
+/// is the bisection's; the hint only decides the order of the designs.
+pub fn allocate_near<T: Real>(
+    problem: &SlotProblem<T>,
+    hint: Option<usize>,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
     let mut pre = Prepared::zeroed();
     prepare(problem, &mut pre)?;
     let k_p = pre.power_feasible(problem.params.users.min(K_MAX));
@@ -136,7 +150,7 @@ pub fn allocate_into<T: Real>(
     if problem.params.omega > T::zero() {
         best_objective(problem, &pre, k_p, out)
     } else {
-        largest_valid(problem, &pre, k_p, out)
+        largest_valid(problem, &pre, k_p, hint, out)
     }
 }
 
@@ -166,13 +180,15 @@ pub(super) fn largest_valid<T: Real>(
     problem: &SlotProblem<T>,
     pre: &Prepared<T>,
     k_p: usize,
+    hint: Option<usize>,
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
     let mut hi = k_p + 1;
+    let mut hint = hint;
     // Bound: hi falls strictly every pass (hi = k < hi), so at most K_p passes, each one
-    // bisection of at most ceil(log2 hi) designs and one materialization; in practice one pass
-    // (a materialization failing by rounding is rare).
-    while let Some((k, s)) = largest_robust(pre, hi) {
+    // search of at most 2 + ceil(log2 hi) designs and one materialization; in practice one
+    // pass (a materialization failing by rounding is rare). The hint guides the first.
+    while let Some((k, s)) = largest_robust(pre, hi, hint.take()) {
         if materialize(problem, pre, &s, out)? {
             return Ok(());
         }
@@ -181,23 +197,34 @@ pub(super) fn largest_valid<T: Real>(
     jam_only(problem, pre, out)
 }
 
-/// The largest K~ in 1..hi with a robust schedule, by bisection (see [`allocate`]).
+/// The largest K~ in 1..hi with a robust schedule, by bisection (see [`allocate`]), the first
+/// two designs guided by `hint` (see [`allocate_near`]).
 pub(super) fn largest_robust<T: Real>(
     pre: &Prepared<T>,
     hi: usize,
+    hint: Option<usize>,
 ) -> Option<(usize, (Schedule<T>, T))> {
     // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
     let (mut lo, mut hi) = (0, hi);
     let mut best = None;
-    // Bound: the interval [lo, hi) halves every pass: at most ceil(log2 hi) designs.
+    // The hint's schedule, then (once) its neighbour toward the answer.
+    let (mut guess, mut guesses) = (hint.map(|k| k.min(hi.saturating_sub(1))), 2);
+    // Bound: every design shrinks [lo, hi) (at most 2 guesses), the others halve it: at most
+    // 2 + ceil(log2 hi) designs.
     while hi - lo > 1 {
-        let mid = (lo + hi) / 2;
+        let guessed = guess.take().filter(|&k| guesses > 0 && lo < k && k < hi);
+        let mid = guessed.unwrap_or((lo + hi) / 2);
+        guesses -= usize::from(guessed.is_some());
         match robust_schedule(pre, mid) {
             Some(s) => {
                 lo = mid;
                 best = Some((mid, s));
+                guess = guessed.map(|k| k + 1);
             }
-            None => hi = mid,
+            None => {
+                hi = mid;
+                guess = guessed.map(|k| k - 1);
+            }
         }
     }
     best

@@ -393,3 +393,29 @@ fn the_leakage_from_inner_products_is_the_vector_certificate() {
     }
     assert!(compared > 50, "{compared}");
 }
+
+/// The hinted search (the flight pipeline's: the previous slot's K~ first) returns the
+/// bisection's schedule for every hint (out-of-range hints included).
+#[test]
+fn a_hint_orders_the_designs_but_keeps_the_answer() {
+    let mut serving = 0;
+    for seed in 0..40 {
+        for scale in [0.01, 0.05, 0.2] {
+            let p = problem(seed, scale);
+            let plain = allocate(&p).unwrap();
+            for hint in 0..=K_MAX + 1 {
+                let mut near = Allocation::empty();
+                allocate_near(&p, Some(hint), &mut near).unwrap();
+                assert_eq!(
+                    near.served, plain.served,
+                    "seed {seed} scale {scale} hint {hint}"
+                );
+                assert_eq!(near.precoders.served, plain.precoders.served);
+                assert!((near.objective - plain.objective).abs() <= 1e-12);
+            }
+            serving += usize::from(plain.served > 0);
+        }
+    }
+    // The problems serve someone (the test is not about empty schedules only).
+    assert!(serving >= 30, "{serving}");
+}
