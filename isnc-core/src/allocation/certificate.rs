@@ -188,7 +188,9 @@ impl<T: Real> Hermitian2<T> {
             let d2 = if l2 == zero { zero } else { l2 / (mu - l2) };
             s2 - p1 * d1 * d1 - p2 * d2 * d2
         };
-        let mu_lo = l1.max(zero);
+        // Comparisons, not `max`/`min` (libm calls on the Cortex-M4F, which has no FP min/max
+        // instruction); a NaN propagates to the bound, which every acceptance test rejects.
+        let mu_lo = if l1 > zero { l1 } else { zero };
         // Every mu - lambda_i >= t, so slope(mu_lo + t) >= 0 for t >= sqrt(sum p_i lambda_i^2) / sigma.
         let t_hi = (p1 * l1 * l1 + p2 * l2 * l2).root() / sigma;
         if t_hi <= zero {
@@ -227,9 +229,11 @@ impl<T: Real> Hermitian2<T> {
             let root = s_sum.root();
             let q = T::one() / root - inv_sigma;
             if q >= zero {
-                hi = hi.min(t);
-            } else {
-                lo = lo.max(t);
+                if t < hi {
+                    hi = t;
+                }
+            } else if t > lo {
+                lo = t;
             }
             // q'(t) = S^{-3/2} sum p lambda^2 / (t + c)^3
             let dq = s_der / (s_sum * root);
@@ -250,6 +254,11 @@ impl<T: Real> Hermitian2<T> {
                 break;
             }
         }
-        phi(mu_lo + t).min(phi(mu_lo + hi))
+        let (at_t, at_hi) = (phi(mu_lo + t), phi(mu_lo + hi));
+        if at_hi < at_t {
+            at_hi
+        } else {
+            at_t
+        }
     }
 }
