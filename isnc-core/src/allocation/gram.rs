@@ -340,11 +340,21 @@ impl<T: Real> Schedule<T> {
     /// shrinks, so the schedule is rejected at once when a failing user's mask cannot improve
     /// it, or in the last masking round cannot make it pass (users are visited from the most
     /// correlated with the wiretap channel, the likeliest to fail).
+    ///
+    /// A user that passed in an earlier round with the same mask is not certified again while
+    /// its bound at that AN power p' plus gamma (p' - p_e) (1 + sigma)^2 stays within the limit:
+    /// in the basis of [`Schedule::leakage`] the AN enters as -gamma p_e |z_2|^2 with
+    /// |z_2| <= |eta2| + sigma <= 1 + sigma over the ball, and the rounding allowance falls with
+    /// p_e, so that sum bounds its leakage at p_e (an upper bound, like the certificate).
     pub(super) fn make_robust(&mut self, pre: &Prepared<T>) -> Option<T> {
         let zero = Complex::new(T::zero(), T::zero());
         if !self.may_pass(pre) {
             return None;
         }
+        // Per user: the bound and the AN power of its last passing certificate (`None`: none
+        // since its mask last changed).
+        let mut passed: [Option<(T, T)>; K_MAX] = [None; K_MAX];
+        let loss = pre.gamma_core * pre.reach2;
         for round in 0..=MASK_ROUNDS {
             let p_e = self.an_power(pre);
             if !(p_e > T::zero()) {
@@ -352,10 +362,17 @@ impl<T: Real> Schedule<T> {
             }
             let mut all_pass = true;
             for i in (0..self.k).rev() {
+                if let Some((bound, p_at)) = passed[i] {
+                    if bound + loss * (p_at - p_e) <= pre.leak_limit {
+                        continue;
+                    }
+                }
                 let leak = self.leakage(pre, i, p_e, zero);
                 if leak <= pre.leak_limit {
+                    passed[i] = Some((leak, p_e));
                     continue;
                 }
+                passed[i] = None;
                 all_pass = false;
                 if round == MASK_ROUNDS {
                     return None;
