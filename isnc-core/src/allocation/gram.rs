@@ -190,7 +190,7 @@ pub(super) fn prepare<T: Real>(p: &SlotProblem<T>, pre: &mut Prepared<T>) -> Res
 
 impl<T: Real> Prepared<T> {
     /// K_p: the largest schedule (at most `users`) whose zero-forcing powers and AN null space
-    /// pass [`Schedule::new`]'s tests, incrementally: adding user r raises |c_i|^2 by |M_ri|^2
+    /// pass [`Schedule::reset`]'s tests, incrementally: adding user r raises |c_i|^2 by |M_ri|^2
     /// for every i <= r and lowers |v|^2 by |y_r|^2, so all schedules cost O(K^2).
     pub(super) fn power_feasible(&self, users: usize) -> usize {
         let f = &self.factor;
@@ -265,31 +265,48 @@ pub(super) struct Schedule<T: Real> {
 }
 
 impl<T: Real> Schedule<T> {
-    /// The zero-forcing schedule of the first `k` users, or `None` if its Gram matrix is
-    /// ill-conditioned, the AN has no null space left or the SINRs alone exceed the budget.
+    /// [`Schedule::reset`] into a new schedule (`None` where it fails).
+    #[cfg(test)]
     pub(super) fn new(pre: &Prepared<T>, k: usize) -> Option<Self> {
-        let f = &pre.factor;
-        if k > f.valid {
-            return None;
-        }
+        let mut s = Self::zeroed();
+        s.reset(pre, k).then_some(s)
+    }
+
+    /// All zero, K~ = 0 (a buffer for [`Schedule::reset`]).
+    pub(super) fn zeroed() -> Self {
         let zero = Complex::new(T::zero(), T::zero());
-        let mut s = Self {
-            k,
+        Self {
+            k: 0,
             p: [T::zero(); K_MAX],
             sqrt_p: [T::zero(); K_MAX],
             c2: [T::zero(); K_MAX],
             mask: [zero; K_MAX],
             eta1: [zero; K_MAX],
             eta2: zero,
-            v2: f.a2,
-        };
+            v2: T::zero(),
+        }
+    }
+
+    /// The zero-forcing schedule of the first `k` users, written in place (no copy through the
+    /// stack), or `false` if its Gram matrix is ill-conditioned, the AN has no null space left
+    /// or the SINRs alone exceed the budget (the buffer is then partly written).
+    pub(super) fn reset(&mut self, pre: &Prepared<T>, k: usize) -> bool {
+        let f = &pre.factor;
+        if k > f.valid {
+            return false;
+        }
+        let zero = Complex::new(T::zero(), T::zero());
+        let s = self;
+        s.k = k;
+        s.mask = [zero; K_MAX];
+        s.v2 = f.a2;
         let mut yx = zero;
         for l in 0..k {
             s.v2 -= f.y[l].norm_sqr();
             yx += f.y[l].conj() * f.x[l];
         }
         if !(s.v2 > T::lit(NULL_SPACE_MIN) * f.a2) {
-            return None;
+            return false;
         }
         s.eta2 = (f.ae - yx).unscale(s.v2.root());
         for i in 0..k {
@@ -303,7 +320,7 @@ impl<T: Real> Schedule<T> {
             s.p[i] = pre.sinr_design * c2 / pre.gain[i];
             s.sqrt_p[i] = s.p[i].root();
         }
-        (s.an_power(pre) > T::zero()).then_some(s)
+        s.an_power(pre) > T::zero()
     }
 
     /// p_e = p_max - sum_i (p_i + |m_i|^2).
@@ -595,11 +612,16 @@ pub(super) fn accept<T: Real>(
 }
 
 /// The robust zero-forcing schedule of the first `k >= 1` users in the Gram domain, or `None`:
-/// zero forcing with the AN in the users' null space ([`Schedule::new`]) and robust masking
-/// ([`Schedule::make_robust`]). Returns the schedule and its AN power.
+/// zero forcing with the AN in the users' null space ([`Schedule::reset`]) and robust masking
+/// ([`Schedule::make_robust`]), written into `s` (the caller's buffer); returns its AN power.
 #[inline(never)]
-pub(super) fn robust_schedule<T: Real>(pre: &Prepared<T>, k: usize) -> Option<(Schedule<T>, T)> {
-    let mut s = Schedule::new(pre, k)?;
-    let p_e = s.make_robust(pre)?;
-    Some((s, p_e))
+pub(super) fn robust_schedule<T: Real>(
+    pre: &Prepared<T>,
+    k: usize,
+    s: &mut Schedule<T>,
+) -> Option<T> {
+    if !s.reset(pre, k) {
+        return None;
+    }
+    s.make_robust(pre)
 }

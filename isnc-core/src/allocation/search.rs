@@ -47,10 +47,11 @@ impl<T: Real> Allocation<T> {
 pub(super) fn materialize<T: Real>(
     problem: &SlotProblem<T>,
     pre: &Prepared<T>,
-    (s, p_e): &(Schedule<T>, T),
+    s: &Schedule<T>,
+    p_e: T,
     out: &mut Allocation<T>,
 ) -> Result<bool, Error> {
-    if !s.beams(pre, &problem.h, &problem.a_e, *p_e, &mut out.precoders)
+    if !s.beams(pre, &problem.h, &problem.a_e, p_e, &mut out.precoders)
         || !accept(pre, &problem.h, s.k, &out.precoders)
     {
         return Ok(false);
@@ -85,8 +86,9 @@ pub(super) fn design<T: Real>(
         jam_only(problem, pre, out)?;
         return Ok(true);
     }
-    match robust_schedule(pre, k) {
-        Some(s) => materialize(problem, pre, &s, out),
+    let mut s = Schedule::zeroed();
+    match robust_schedule(pre, k, &mut s) {
+        Some(p_e) => materialize(problem, pre, &s, p_e, out),
         None => Ok(false),
     }
 }
@@ -188,8 +190,10 @@ pub(super) fn largest_valid<T: Real>(
     // Bound: hi falls strictly every pass (hi = k < hi), so at most K_p passes, each one
     // search of at most 2 + ceil(log2 hi) designs and one materialization; in practice one
     // pass (a materialization failing by rounding is rare). The hint guides the first.
-    while let Some((k, s)) = largest_robust(pre, hi, hint.take()) {
-        if materialize(problem, pre, &s, out)? {
+    // Two schedule buffers: the candidate and the best so far (no copies of either).
+    let mut bufs = [Schedule::zeroed(), Schedule::zeroed()];
+    while let Some((k, p_e, b)) = largest_robust(pre, hi, hint.take(), &mut bufs) {
+        if materialize(problem, pre, &bufs[b], p_e, out)? {
             return Ok(());
         }
         hi = k;
@@ -198,12 +202,14 @@ pub(super) fn largest_valid<T: Real>(
 }
 
 /// The largest K~ in 1..hi with a robust schedule, by bisection (see [`allocate`]), the first
-/// two designs guided by `hint` (see [`allocate_near`]).
+/// two designs guided by `hint` (see [`allocate_near`]): (K~, its AN power, the buffer of
+/// `bufs` that holds it).
 pub(super) fn largest_robust<T: Real>(
     pre: &Prepared<T>,
     hi: usize,
     hint: Option<usize>,
-) -> Option<(usize, (Schedule<T>, T))> {
+    bufs: &mut [Schedule<T>; 2],
+) -> Option<(usize, T, usize)> {
     // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
     let (mut lo, mut hi) = (0, hi);
     let mut best = None;
@@ -215,10 +221,12 @@ pub(super) fn largest_robust<T: Real>(
         let guessed = guess.take().filter(|&k| guesses > 0 && lo < k && k < hi);
         let mid = guessed.unwrap_or((lo + hi) / 2);
         guesses -= usize::from(guessed.is_some());
-        match robust_schedule(pre, mid) {
-            Some(s) => {
+        // Design into the buffer that does not hold the best.
+        let b = best.map_or(0, |(_, _, b): (usize, T, usize)| 1 - b);
+        match robust_schedule(pre, mid, &mut bufs[b]) {
+            Some(p_e) => {
                 lo = mid;
-                best = Some((mid, s));
+                best = Some((mid, p_e, b));
                 guess = guessed.map(|k| k + 1);
             }
             None => {
