@@ -334,33 +334,38 @@ impl<const I: usize, const O: usize> Layer<I, O> {
     #[inline]
     pub fn forward(&self, x: &[i16; I]) -> [i16; O] {
         let mut y = [0i16; O];
-        // Two output channels per pass over x (each activation loaded once for both: ~25 %
-        // fewer instructions on the Cortex-M4F); integer sums, so the order changes nothing.
+        // Four output channels per pass over x (each activation loaded once for all four:
+        // ~1/3 fewer instructions on the Cortex-M4F), then the rest one by one; integer sums,
+        // so the order changes nothing.
         let mut o = 0;
-        while o + 1 < O {
-            let (a, b) = dot2(&self.weights[o], &self.weights[o + 1], x);
-            y[o] = self.requant[o].relu_requantize(a.saturating_add(self.bias[o]));
-            y[o + 1] = self.requant[o + 1].relu_requantize(b.saturating_add(self.bias[o + 1]));
-            o += 2;
+        while o + 3 < O {
+            let w = &self.weights;
+            let acc = dot4([&w[o], &w[o + 1], &w[o + 2], &w[o + 3]], x);
+            for (j, a) in acc.iter().enumerate() {
+                y[o + j] = self.requant[o + j].relu_requantize(a.saturating_add(self.bias[o + j]));
+            }
+            o += 4;
         }
-        if o < O {
+        while o < O {
             y[o] = self.requant[o]
                 .relu_requantize(dot(&self.weights[o], x).saturating_add(self.bias[o]));
+            o += 1;
         }
         y
     }
 }
 
-/// ([`dot`](a, x), [`dot`](b, x)) in one pass over x.
+/// [[`dot`](w_j, x) for the four rows w_j] in one pass over x.
 #[inline]
-fn dot2<const I: usize>(a: &[i8; I], b: &[i8; I], x: &[i16; I]) -> (i32, i32) {
-    let (mut sa, mut sb) = (0i32, 0i32);
-    for ((wa, wb), xi) in a.iter().zip(b.iter()).zip(x.iter()) {
+fn dot4<const I: usize>(w: [&[i8; I]; 4], x: &[i16; I]) -> [i32; 4] {
+    let mut s = [0i32; 4];
+    for (i, xi) in x.iter().enumerate() {
         let xi = i32::from(*xi);
-        sa += i32::from(*wa) * xi;
-        sb += i32::from(*wb) * xi;
+        for (sj, wj) in s.iter_mut().zip(w.iter()) {
+            *sj += i32::from(wj[i]) * xi;
+        }
     }
-    (sa, sb)
+    s
 }
 
 /// sum_i a\[i\] b\[i\] in i32: |sum| <= I 127 32767 <= [`ACCUMULATOR_BOUND`] < 2^29 for the
