@@ -391,7 +391,8 @@ impl<T: Real> Navigator<T> {
         for x in eve.iter().flat_map(|q| q.iter()) {
             finite(*x, "predicted E-UAV position")?;
         }
-        let problem = Problem::new(params, own, destination, eve, &self.config)?;
+        let mut problem = Problem::new(params, own, destination, eve.len());
+        problem.constrain(params, own, eve, &self.config);
         let (acceleration, mode, c4, iterations) = solve(&problem, &self.config);
         for x in acceleration.iter() {
             finite(*x, "planned acceleration")?;

@@ -5,7 +5,7 @@
 use super::{HalfSpace, NavConfig};
 use crate::params::Params;
 use crate::state::OwnState;
-use crate::{Error, Real, L_MAX};
+use crate::{Real, L_MAX};
 use nalgebra::Vector3;
 
 /// Penalty kinks per axis: two C3 bounds and at most one C4 bound per look-ahead step.
@@ -52,11 +52,12 @@ impl<T: Real> Axis<T> {
         }
     }
 
-    fn push(&mut self, kink: Kink<T>) -> Result<(), Error> {
-        self.kinks.push(kink).map_err(|_| Error::InvalidParameter {
-            field: "look_ahead",
-            reason: "more penalty kinks than L_MAX allows",
-        })
+    /// Adds a kink. Never full: an axis gets at most three kinks per look-ahead step (its two
+    /// C3 bounds and at most one C4 bound) and a problem has at most L_MAX steps, so KINKS
+    /// entries always suffice.
+    fn push(&mut self, kink: Kink<T>) {
+        let pushed = self.kinks.push(kink);
+        debug_assert!(pushed.is_ok(), "more penalty kinks than L_MAX allows");
     }
 
     fn finish(&mut self) {
@@ -146,32 +147,53 @@ pub(super) struct Strict<T> {
 }
 
 impl<T: Real> Problem<T> {
+    /// The problem's own part: a*, the ball C1 and the box C2, with `steps` look-ahead steps
+    /// (at most L_MAX) whose C3 and C4 [`Problem::constrain`] adds. Two steps, so that the
+    /// caller's problem (~1.1 KiB, the kinks) is filled where it lives, not built in a local
+    /// and copied out.
     pub fn new(
         params: &Params<T>,
         own: &OwnState<T>,
         destination: &Vector3<T>,
+        steps: usize,
+    ) -> Self {
+        let dt = params.slot_s;
+        let alpha = dt * dt * T::lit(0.5);
+        let r = params.v_max / dt;
+        Self {
+            alpha,
+            a_star: (destination - own.q - own.v * dt) / alpha,
+            c: -own.v / dt,
+            r2: r * r,
+            axes: [
+                Axis::new(params.a_max.x),
+                Axis::new(params.a_max.y),
+                Axis::new(params.a_max.z),
+            ],
+            steps: steps.min(L_MAX),
+            sep: [Vector3::zeros(); L_MAX],
+            cl: [T::one(); L_MAX],
+            d_min: params.d_min,
+        }
+    }
+
+    /// Adds C3 (the box, and the fallback's penalty kinks) and the fallback's C4 kinks of the
+    /// look-ahead steps, q_e\[n+l|n-1\] = `eve[l]` for l < [`Problem::steps`].
+    pub fn constrain(
+        &mut self,
+        params: &Params<T>,
+        own: &OwnState<T>,
         eve: &[Vector3<T>],
         config: &NavConfig<T>,
-    ) -> Result<Self, Error> {
+    ) {
         let dt = params.slot_s;
         let half = T::lit(0.5);
-        let alpha = dt * dt * half;
-        let a_star = (destination - own.q - own.v * dt) / alpha;
-        let c = -own.v / dt;
-        let r = params.v_max / dt;
-        let mut axes = [
-            Axis::new(params.a_max.x),
-            Axis::new(params.a_max.y),
-            Axis::new(params.a_max.z),
-        ];
-        let mut sep = [Vector3::zeros(); L_MAX];
-        let mut cls = [T::one(); L_MAX];
-        for (l, q_e) in eve.iter().enumerate().take(L_MAX) {
+        for (l, q_e) in eve.iter().enumerate().take(self.steps) {
             let t = T::lit((l + 1) as f64) * dt;
             let cl = t * t * half;
             // Position with zero acceleration; q_b[n+l] = coast + cl a.
             let coast = own.q + own.v * t;
-            for (i, axis) in axes.iter_mut().enumerate() {
+            for (i, axis) in self.axes.iter_mut().enumerate() {
                 let lo = (params.q_min[i] - coast[i]) / cl;
                 let hi = (params.q_max[i] - coast[i]) / cl;
                 axis.lo = axis.lo.max(lo);
@@ -181,39 +203,27 @@ impl<T: Real> Problem<T> {
                     at: lo,
                     weight,
                     lower: true,
-                })?;
+                });
                 axis.push(Kink {
                     at: hi,
                     weight,
                     lower: false,
-                })?;
+                });
             }
-            sep[l] = coast - q_e;
-            cls[l] = cl;
+            self.sep[l] = coast - q_e;
+            self.cl[l] = cl;
         }
-        let mut problem = Self {
-            alpha,
-            a_star,
-            c,
-            r2: r * r,
-            axes,
-            steps: eve.len().min(L_MAX),
-            sep,
-            cl: cls,
-            d_min: params.d_min,
-        };
         // The fallback penalizes the violation of the coasting choice (the half-space least
         // violated at zero acceleration, module docs).
         let weight_c4 = config.omega_c4;
-        for l in 0..problem.steps {
-            let (axis, at, lower) = problem.c4_bound(l, problem.coasting_choice(l));
-            let weight = weight_c4 * problem.cl[l];
-            problem.axes[axis].push(Kink { at, weight, lower })?;
+        for l in 0..self.steps {
+            let (axis, at, lower) = self.c4_bound(l, self.coasting_choice(l));
+            let weight = weight_c4 * self.cl[l];
+            self.axes[axis].push(Kink { at, weight, lower });
         }
-        for axis in problem.axes.iter_mut() {
+        for axis in self.axes.iter_mut() {
             axis.finish();
         }
-        Ok(problem)
     }
 
     /// Look-ahead L.

@@ -136,7 +136,8 @@ fn e_uav_ahead_beyond_reach_of_the_restriction_is_avoided() {
     assert!(plan.violations.c4 <= 0.0);
     let coasting = 11.0 + 7.0 / 9.0; // 262 - (250 + 0.5 * 4/9)
     assert!(plan.objective < coasting - 0.2, "{plan:?}");
-    let problem = Problem::new(&p, &own, &eve[0], &eve[..3], nav(3).config()).unwrap();
+    let mut problem = Problem::new(&p, &own, &eve[0], 3);
+    problem.constrain(&p, &own, &eve[..3], nav(3).config());
     let mut best = f64::INFINITY;
     for i in 0..216 {
         let choice = [
@@ -241,7 +242,8 @@ fn fallback_is_optimal_against_sampling() {
             continue;
         }
         checked += 1;
-        let problem = Problem::new(&p, &own, &dest, &eve[..l], n.config()).unwrap();
+        let mut problem = Problem::new(&p, &own, &dest, l);
+        problem.constrain(&p, &own, &eve[..l], n.config());
         let f0 = problem.penalized_objective(&plan.acceleration);
         for k in 0..400 {
             let spread = if k < 200 { 1e-3 } else { 4.0 };
@@ -280,7 +282,8 @@ fn strict_solution_is_the_projection() {
             continue;
         }
         checked += 1;
-        let problem = Problem::new(&p, &own, &dest, &eve[..l], n.config()).unwrap();
+        let mut problem = Problem::new(&p, &own, &dest, l);
+        problem.constrain(&p, &own, &eve[..l], n.config());
         let (lo, hi) = problem.strict_box(&plan.c4);
         let a = plan.acceleration;
         for _ in 0..100 {
