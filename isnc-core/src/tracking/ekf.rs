@@ -82,6 +82,7 @@ pub(super) fn log_likelihood<T: Real>(inn: &Innovation<T>) -> Result<T, Error> {
 }
 
 /// K = P G^T S^{-1} (eq. KalmanGain).
+#[inline(never)]
 fn gain<T: Real>(p: &Matrix6<T>, g: &Matrix4x6<T>, s: &Matrix4<T>) -> Result<Matrix6x4<T>, Error> {
     let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
         what: "innovation covariance",
@@ -90,34 +91,36 @@ fn gain<T: Real>(p: &Matrix6<T>, g: &Matrix4x6<T>, s: &Matrix4<T>) -> Result<Mat
     Ok(c.solve(&(g * p)).transpose())
 }
 
-/// The iterated EKF update of `prior` with measurement `z` (eq. StateTracking, KalmanGain,
-/// CovPosteriorMSE), `iterations` Gauss-Newton steps on g_n (1 = the plain EKF):
+/// The iterated EKF update of `prior` = (x\[n|n-1\], C\[n|n-1\]) (by reference: no copy of
+/// it on the frames) with measurement `z` (eq. StateTracking, KalmanGain, CovPosteriorMSE),
+/// `iterations` Gauss-Newton steps on g_n (1 = the plain EKF):
 /// x_{i+1} = x\[n|n-1\] + K_i (z - g(x_i) - G_i (x\[n|n-1\] - x_i)), K_i at G_i = dg/dx(x_i); the
 /// covariance in Joseph form C = (I - K G) C\[n|n-1\] (I - K G)^T + K Q_beta K^T, symmetrised.
-/// `first` is the innovation at the prior (computed by the caller, which gates on it); `r` the
-/// noise diagonal, floored by [`innovation`].
+/// `inn` is the innovation at the prior (computed by the caller, which gates on it), replaced by
+/// each iteration's (in place: no copy of it on this frame); `r` the noise diagonal, floored by
+/// [`innovation`].
 pub(super) fn iterated_update<T: Real>(
     config: &TrackerConfig<T>,
-    prior: &Gaussian<T>,
+    prior: (&TargetState<T>, &Matrix6<T>),
     z: &Measurement<T>,
     own: &OwnState<T>,
-    first: Innovation<T>,
+    inn: &mut Innovation<T>,
     r: &mut Vector4<T>,
 ) -> Result<Gaussian<T>, Error> {
-    let mut inn = first;
-    let mut x = prior.x;
+    let (x_prior, p_prior) = prior;
+    let mut x = *x_prior;
     let mut k = Matrix6x4::zeros();
     for it in 0..config.iterations {
         if it > 0 {
-            inn = innovation(config.azimuth, z, &x, &prior.p, own, r)?;
+            *inn = innovation(config.azimuth, z, &x, p_prior, own, r)?;
             // Gauss-Newton: nu_i = z - g(x_i) - G_i (x_pred - x_i)
-            inn.nu -= inn.lin.jacobian * (prior.x - x);
+            inn.nu -= inn.lin.jacobian * (x_prior - x);
         }
-        k = gain(&prior.p, &inn.lin.jacobian, &inn.s)?;
-        x = prior.x + k * inn.nu;
+        k = gain(p_prior, &inn.lin.jacobian, &inn.s)?;
+        x = x_prior + k * inn.nu;
     }
     let i_kg = Matrix6::identity() - k * inn.lin.jacobian;
-    let p = i_kg * prior.p * i_kg.transpose() + k * Matrix4::from_diagonal(r) * k.transpose();
+    let p = i_kg * p_prior * i_kg.transpose() + k * Matrix4::from_diagonal(r) * k.transpose();
     Ok(Gaussian {
         x,
         p: (p + p.transpose()) * T::lit(0.5),

@@ -455,11 +455,8 @@ impl<T: Real> Tracker<T> {
 
         let post = match &self.config.model {
             TrackerModel::ConstantVelocity => {
-                let prior = Gaussian {
-                    x: self.x_pred,
-                    p: p_pred,
-                };
-                ekf::iterated_update(&self.config, &prior, z, own, inn, &mut r)?
+                let prior = (&self.x_pred, &p_pred);
+                ekf::iterated_update(&self.config, prior, z, own, &mut inn, &mut r)?
             }
             TrackerModel::Imm(_) => self.update_modes(z, own, factor, &r0)?,
         };
@@ -488,9 +485,10 @@ impl<T: Real> Tracker<T> {
             let mut prior = self.modes.pred[j];
             prior.p *= factor;
             let mut r = *r0;
-            let inn = ekf::innovation(az, z, &prior.x, &prior.p, own, &mut r)?;
+            let mut inn = ekf::innovation(az, z, &prior.x, &prior.p, own, &mut r)?;
             ell[j] = finite(ekf::log_likelihood(&inn)?, "mode likelihood")?;
-            post[j] = ekf::iterated_update(&self.config, &prior, z, own, inn, &mut r)?;
+            post[j] =
+                ekf::iterated_update(&self.config, (&prior.x, &prior.p), z, own, &mut inn, &mut r)?;
         }
         let mu = model::mode_probabilities(&self.modes.mu_pred, &ell);
         let combined = model::combine(&mu, &post);
