@@ -311,10 +311,12 @@ impl<T: Real> Pipeline<T> {
                 NavPlan::braking(onboard.params(), own)
             });
         let q_b = nav.position;
-        let wiretap = meter
-            .measure(Stage::Wiretap, || stage_wiretap(client, onboard, &q_b))
-            .map_err(|e| note(Stage::Wiretap, e))
-            .ok();
+        let mut wiretap = None;
+        meter
+            .measure(Stage::Wiretap, || {
+                stage_wiretap(client, onboard, &q_b, &mut wiretap)
+            })
+            .unwrap_or_else(|e| note(Stage::Wiretap, e));
         let sigma_h2 = meter
             .measure(Stage::Bound, || stage_bound(client, onboard, &q_b))
             .map_err(|e| note(Stage::Bound, e))
@@ -400,13 +402,17 @@ fn stage_navigate<T: Real, C: Stages<T>>(
     client.navigate(onboard, own)
 }
 
+/// Writes the prediction into `out` (left `None` on an error): the stage's `Result` stays in
+/// this frame, and the slot's frame holds one copy of the two steering vectors.
 #[inline(never)]
 fn stage_wiretap<T: Real, C: Stages<T>>(
     client: &mut C,
     onboard: &Onboard<T>,
     q_b: &Vector3<T>,
-) -> Result<WiretapPrediction<T>, Error> {
-    client.wiretap(onboard, q_b)
+    out: &mut Option<WiretapPrediction<T>>,
+) -> Result<(), Error> {
+    *out = Some(client.wiretap(onboard, q_b)?);
+    Ok(())
 }
 
 #[inline(never)]

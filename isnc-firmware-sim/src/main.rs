@@ -151,6 +151,30 @@ fn report_slot(
     Ok(())
 }
 
+/// Prints the stack line: the high-water `peak`, the deepest slot `pipeline` and each stage's
+/// deepest `stages` (out of line, like [`report_slot`]: its line buffer is not in the slot
+/// loop's frame).
+#[inline(never)]
+fn report_stack(
+    io: &mut impl Io,
+    peak: usize,
+    pipeline: usize,
+    stages: &[Option<usize>; Stage::COUNT],
+) -> Result<(), Failure> {
+    let mut line = Line::new();
+    write!(line, "stack peak_bytes={peak} pipeline_bytes={pipeline}")?;
+    for (stage, depth) in Stage::ALL.iter().zip(stages.iter()) {
+        write!(
+            line,
+            " {}={}",
+            stage.name(),
+            depth.ok_or(Failure::StackWindow)?
+        )?;
+    }
+    io.write_line(&line)?;
+    Ok(())
+}
+
 /// Runs every slot of the recording; returns (slots, slots with a core error).
 fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure> {
     let (slots, pipeline) = setup(io)?;
@@ -205,21 +229,12 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
     }
     // The stack high-water of the pipeline run (the kernel profile below is not in it), then
     // the deepest stack of each stage.
-    let mut line = Line::new();
-    write!(
-        line,
-        "stack peak_bytes={} pipeline_bytes={pipeline_stack}",
-        peak.max(stack::peak_bytes())
+    report_stack(
+        io,
+        peak.max(stack::peak_bytes()),
+        pipeline_stack,
+        &meter.stack,
     )?;
-    for (stage, depth) in Stage::ALL.iter().zip(meter.stack.iter()) {
-        write!(
-            line,
-            " {}={}",
-            stage.name(),
-            depth.ok_or(Failure::StackWindow)?
-        )?;
-    }
-    io.write_line(&line)?;
     #[cfg(feature = "kernel-profile")]
     if last.is_some() {
         for (name, n) in profile::measure(&calibration, pipeline)? {
