@@ -48,12 +48,21 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
 /// 7 users). The test reports the gap and guards the measured figure.
 const SLOT_BUDGET_MEASURED: u64 = 295_000;
 
-/// Stack of each stage except the allocation below the pipeline's frame: measured at most 4 488 B
-/// (the navigation's C4 search; update 3 320 B, predict 2 060 B with the IMM's code beside the
-/// constant-velocity path), guarded at about +10 %. The allocation stage (measured 12 556 B: the slot
-/// problem 2 KiB, the allocation 1.5 KiB, the allocator's prepared problem 2.6 KiB and its work
-/// space) is reported.
-const STAGE_STACK_BUDGET: u64 = 4_950;
+/// Stack of each stage except the allocation below the pipeline's frame (bytes), guarded at
+/// about +10 % of the largest measured on this recording and the ten of `isnc firmware-report
+/// --recordings 10` (an exception frame, 104 B with the FPU context, can land in any stage):
+/// predict 992 (the constant-velocity prediction; the IMM's is out of line), navigate 2 176
+/// (the C4 search; the problem filled in place), wiretap 440, bound 680, update 3 032 (the
+/// iterated EKF with the prior by reference). The allocation stage (measured 5 120 B below its
+/// stage function's 5.9 KiB frame: the slot problem, the allocation, the allocator's prepared
+/// problem and its work space) is reported. A new stage needs an entry here.
+const STAGE_STACK_BUDGETS: &[(&str, u64)] = &[
+    ("predict", 1_100),
+    ("navigate", 2_400),
+    ("wiretap", 500),
+    ("bound", 760),
+    ("update", 3_350),
+];
 
 /// Largest distance (m) between the f32 replay's position estimate and the f64 closed loop's.
 const REPLAY_TOLERANCE_M: f64 = 1.0;
@@ -172,10 +181,10 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 135 160 B, over 128 KiB since
-    // the IMM and the C4 search (121 668 B before); stack 14 864 B, over 8 KiB; static RAM +
-    // stack 16 608 B, over 16 KiB: the tracker holds the IMM's mode states, 1 744 B static) are
-    // guarded with ~10 % margin.
+    // The budgets are reported; the measured figures (flash 139 064 B, over 128 KiB since
+    // the IMM and the C4 search (121 668 B before); stack 12 792 B, over 8 KiB (the allocation
+    // stage's ~11 KiB below the firmware's 1.7 KiB frame); static RAM + stack 14 540 B: the
+    // tracker holds the IMM's mode states, 1 748 B static) are guarded with ~10 % margin.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
         (
@@ -189,8 +198,8 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
     assert!(mem.flash_bytes <= 148_000, "flash {} B", mem.flash_bytes);
-    assert!(fw.stack_bytes <= 16_300, "stack {} B", fw.stack_bytes);
-    assert!(mem.ram_bytes + fw.stack_bytes <= 17_300);
+    assert!(fw.stack_bytes <= 14_200, "stack {} B", fw.stack_bytes);
+    assert!(mem.ram_bytes + fw.stack_bytes <= 16_000);
     // Per stage: every stage measured, each but the allocation within its guard.
     let stacks: Vec<&str> = fw
         .stage_stack_bytes
@@ -202,7 +211,12 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         eprintln!("firmware: stack of stage {stage}: {bytes} B");
         assert!(*bytes > 0 && *bytes < fw.pipeline_stack_bytes.max(1) + 1);
         if stage != "allocate" {
-            assert!(*bytes <= STAGE_STACK_BUDGET, "{stage}: {bytes} B of stack");
+            let budget = STAGE_STACK_BUDGETS
+                .iter()
+                .find(|(n, _)| n == stage)
+                .map(|(_, b)| *b)
+                .unwrap_or_else(|| panic!("no stack budget for stage `{stage}`"));
+            assert!(*bytes <= budget, "{stage}: {bytes} B of stack > {budget}");
         }
     }
     eprintln!(

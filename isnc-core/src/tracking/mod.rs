@@ -300,16 +300,24 @@ impl<T: Real> Tracker<T> {
                     + Matrix6::from_diagonal(&self.config.process_noise);
                 self.p_pred = (self.p_pred + self.p_pred.transpose()) * T::lit(0.5);
             }
-            TrackerModel::Imm(c) => {
-                let m = &mut self.modes;
-                let (mu_pred, pred) = model::imm_predict(c, &self.f, &m.q_jump, &m.mu, &m.post);
-                m.mu_pred = mu_pred;
-                m.pred = pred;
-                let g = model::combine(&mu_pred, &pred);
-                self.x_pred = g.x;
-                self.p_pred = g.p;
-            }
+            TrackerModel::Imm(_) => self.predict_modes(),
         }
+    }
+
+    /// The IMM's prediction: mixing, per-mode prediction and combination (`model`). Out of
+    /// line: its two modes' Gaussians are not in the constant-velocity prediction's frame.
+    #[inline(never)]
+    fn predict_modes(&mut self) {
+        let TrackerModel::Imm(c) = &self.config.model else {
+            return;
+        };
+        let m = &mut self.modes;
+        let (mu_pred, pred) = model::imm_predict(c, &self.f, &m.q_jump, &m.mu, &m.post);
+        m.mu_pred = mu_pred;
+        m.pred = pred;
+        let g = model::combine(&mu_pred, &pred);
+        self.x_pred = g.x;
+        self.p_pred = g.p;
     }
 
     /// alpha_e\[n+l|n-1\] = F^{l+1} alpha_e\[n-1\] (eq. StatePredictionMulti-Step): the
