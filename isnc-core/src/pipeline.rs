@@ -46,6 +46,7 @@ use crate::array::{self, Steering};
 use crate::channel::Precoders;
 use crate::navigation::{NavMode, NavPlan};
 use crate::onboard::{Onboard, WiretapPrediction};
+use crate::params::Params;
 use crate::state::{OwnState, TargetState};
 use crate::tracking::{Measurement, PosteriorInformation, UpdateReport};
 use crate::{Error, Real, K_MAX};
@@ -273,6 +274,26 @@ pub struct Pipeline<T: Real> {
     served_last: Option<usize>,
 }
 
+/// The allocation stage's work space: the slot's problem and its allocation (~3.4 KiB in
+/// `f32`). [`Pipeline::run_slot`] keeps it on the stack; a caller with a small stack passes
+/// its own (e.g. in static memory, as the firmware does) to [`Pipeline::run_slot_in`].
+/// Nothing in it outlives the slot.
+#[derive(Debug, Clone, Copy)]
+pub struct SlotScratch<T: Real> {
+    problem: SlotProblem<T>,
+    allocation: Allocation<T>,
+}
+
+impl<T: Real> SlotScratch<T> {
+    /// An empty work space.
+    pub fn new(params: Params<T>) -> Self {
+        Self {
+            problem: SlotProblem::zeroed(params),
+            allocation: Allocation::empty(),
+        }
+    }
+}
+
 impl<T: Real> Pipeline<T> {
     /// The pipeline of the on-board state `onboard`.
     pub fn new(onboard: Onboard<T>) -> Self {
@@ -298,6 +319,23 @@ impl<T: Real> Pipeline<T> {
     /// allocation only the `Transmit` summary: served set, sensing beam, gain, MSE).
     pub fn run_slot<C, M>(
         &mut self,
+        n: u32,
+        own: &OwnState<T>,
+        client: &mut C,
+        meter: &mut M,
+    ) -> Result<Decision<T>, C::Error>
+    where
+        C: Stages<T> + Link<T>,
+        M: Meter,
+    {
+        let mut scratch = SlotScratch::new(*self.onboard.params());
+        self.run_slot_in(&mut scratch, n, own, client, meter)
+    }
+
+    /// [`Pipeline::run_slot`] with the allocation stage's work space `scratch` (overwritten).
+    pub fn run_slot_in<C, M>(
+        &mut self,
+        scratch: &mut SlotScratch<T>,
         n: u32,
         own: &OwnState<T>,
         client: &mut C,
@@ -346,7 +384,7 @@ impl<T: Real> Pipeline<T> {
             &nav,
             (wiretap.as_ref(), sigma_h2, self.served_last),
             meter,
-            &mut transmit,
+            (scratch, &mut transmit),
         );
         if let Err(e) = allocated {
             note(Stage::Allocate, e);
@@ -450,19 +488,21 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
     nav: &NavPlan<T>,
     inputs: (Option<&WiretapPrediction<T>>, Option<T>, Option<usize>),
     meter: &mut M,
-    out: &mut Transmit<T>,
+    (scratch, out): (&mut SlotScratch<T>, &mut Transmit<T>),
 ) -> (Result<(), Error>, Result<Reception<T>, C::Error>) {
     let (wiretap, sigma_h2, hint) = inputs;
     let planned = nav.own();
-    let mut a = Allocation::empty();
-    let mut problem = SlotProblem::zeroed(*onboard.params());
+    let SlotScratch {
+        problem,
+        allocation: a,
+    } = scratch;
     let mut built = false;
     let result = match inputs {
         (Some(w), Some(s), _) => meter.measure(Stage::Allocate, || {
             let info = client.information(onboard, &planned)?;
-            onboard.allocation_problem_into(&planned, w, s, info, &mut problem)?;
+            onboard.allocation_problem_into(&planned, w, s, info, problem)?;
             built = true;
-            client.allocate(&problem, hint, &mut a)
+            client.allocate(problem, hint, a)
         }),
         // An earlier stage failed (and is the slot's fallback): nothing to allocate.
         _ => Ok(()),
@@ -485,7 +525,7 @@ fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
         onboard,
         plan: nav,
         sigma_h2,
-        problem: built.then_some(&problem),
+        problem: built.then_some(&*problem),
         precoders: &a.precoders,
         allocated,
         sensing_beam: &out.w_sense,

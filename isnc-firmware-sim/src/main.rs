@@ -36,7 +36,7 @@ mod stack;
 use core::fmt::Write as _;
 use cortex_m_rt::entry;
 use io::{Io, IoError, Semihosting};
-use isnc_core::pipeline::{Decision, Stage};
+use isnc_core::pipeline::{Decision, SlotScratch, Stage};
 use isnc_core::recording::Replay;
 use isnc_core::recording::{Header, SlotInput, HEADER_LEN, SLOT_LEN};
 use meter::{Calibration, InstructionMeter};
@@ -132,6 +132,15 @@ fn setup(io: &mut impl Io) -> Result<(u32, &'static mut Replay<f32>), Failure> {
     Ok((header.slots, pipeline))
 }
 
+/// The allocation stage's work space (the slot's problem and allocation, ~3.4 KiB) in a static
+/// (.bss), off the stack while the slots run. Out of line and after [`setup`], so its
+/// temporary is not on top of setup's.
+#[inline(never)]
+fn scratch(pipeline: &Replay<f32>) -> Result<&'static mut SlotScratch<f32>, Failure> {
+    let params = *pipeline.onboard().params();
+    cortex_m::singleton!(: SlotScratch<f32> = SlotScratch::new(params)).ok_or(Failure::State)
+}
+
 /// Prints one slot's line (out of line: the line buffer and the formatting are off the stack
 /// while the pipeline runs).
 #[inline(never)]
@@ -178,6 +187,7 @@ fn report_stack(
 /// Runs every slot of the recording; returns (slots, slots with a core error).
 fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure> {
     let (slots, pipeline) = setup(io)?;
+    let scratch = scratch(pipeline)?;
     emit(
         io,
         format_args!(
@@ -209,7 +219,7 @@ fn run(io: &mut impl Io, calibration: Calibration) -> Result<(u32, u32), Failure
         meter.probe_ticks = 0;
         let sp = cortex_m::register::msp::read() as usize;
         let ((decision, ticks), depth) =
-            probe.measure(|| meter::span(|| pipeline.run_slot(&input, &mut meter)));
+            probe.measure(|| meter::span(|| pipeline.run_slot_in(scratch, &input, &mut meter)));
         // The deepest of: what the slot's probe saw, and the deepest stage.
         let stages = sp.saturating_sub(meter.lowest);
         pipeline_stack = pipeline_stack

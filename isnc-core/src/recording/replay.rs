@@ -5,7 +5,9 @@
 
 use super::{Header, SlotInput};
 use crate::onboard::Onboard;
-use crate::pipeline::{Decision, Link, Meter, Pipeline, Reception, Stages, Transmission};
+use crate::pipeline::{
+    Decision, Link, Meter, Pipeline, Reception, SlotScratch, Stages, Transmission,
+};
 use crate::state::OwnState;
 use crate::{cast, Error, Real, K_MAX};
 use core::convert::Infallible;
@@ -68,18 +70,31 @@ impl<T: Real> Replay<T> {
     /// previous recorded own state, the update at `input.own` with `input.echo`. Never fails: a
     /// stage error takes its fallback ([`crate::pipeline`]).
     pub fn run_slot<M: Meter>(&mut self, input: &SlotInput, meter: &mut M) -> Decision<T> {
+        let mut scratch = SlotScratch::new(*self.pipeline.onboard().params());
+        self.run_slot_in(&mut scratch, input, meter)
+    }
+
+    /// [`Replay::run_slot`] with the allocation stage's work space `scratch` (see
+    /// [`Pipeline::run_slot_in`]; the firmware keeps it in static memory).
+    pub fn run_slot_in<M: Meter>(
+        &mut self,
+        scratch: &mut SlotScratch<T>,
+        input: &SlotInput,
+        meter: &mut M,
+    ) -> Decision<T> {
         let mut recorded = Recorded(Reception {
             own: input.own.cast(),
             echo: input.echo.map(|z| z.map(cast)),
         });
         let own_prev = self.own_prev;
-        let decision = match self
-            .pipeline
-            .run_slot(input.n, &own_prev, &mut recorded, meter)
-        {
-            Ok(d) => d,
-            Err(never) => match never {},
-        };
+        let decision =
+            match self
+                .pipeline
+                .run_slot_in(scratch, input.n, &own_prev, &mut recorded, meter)
+            {
+                Ok(d) => d,
+                Err(never) => match never {},
+            };
         self.own_prev = recorded.0.own;
         decision
     }
