@@ -26,42 +26,43 @@ use isnc_host::scenario::Scenario;
 /// regression guard. Measured max (Gram-domain zero forcing + masking allocator with the
 /// schedules screened by a necessary leakage condition before their masking; steering phases by
 /// the f32 Taylor sincos; C4's half-space chosen among six per step, at most 1 + 6 L
-/// projections): predict 1566, navigate 16 058, wiretap 690, bound 21 471 (int16 activations),
-/// allocate 213 338 (165 954 with the previous bound's x3.65 margin, which served fewer users;
-/// 374 258 before the screen), update 16 968 (the constant-velocity tracker,
-/// the scenario's default; the IMM: predict 6748, update 32 439). A new stage needs an entry
-/// here.
+/// projections; square roots by the FPU's vsqrt): predict 1564, navigate 13 245, wiretap 694,
+/// bound 17 799 (int16 activations, four channels per pass), allocate 144 278 (the schedule
+/// search from the previous slot's K~; 213 338 before this change set, 374 258 before the
+/// screen), update 16 553 (the constant-velocity tracker, the scenario's default; the IMM:
+/// predict 6748, update 32 439). A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
-    ("navigate", 17_800),
+    ("navigate", 14_600),
     ("wiretap", 760),
-    ("bound", 24_000),
-    ("allocate", 235_000),
-    ("update", 18_900),
+    ("bound", 19_600),
+    ("allocate", 159_000),
+    ("update", 18_300),
 ];
 
-/// The whole slot's measured maximum (268 418; 220 124 with the previous bound, which served
-/// fewer users; 425 525 before the screen) plus about 10 %. The budget
-/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met at the maximum (the median is 172 714): the
-/// allocation stage takes 52-213 k instructions (problem and Gram factor ~46 k, up
-/// to 4 schedule designs with masking, the chosen beams built and verified as vectors ~40 k at
-/// 7 users). The test reports the gap and guards the measured figure.
-const SLOT_BUDGET_MEASURED: u64 = 295_000;
+/// The whole slot's measured maximum (191 970; 268 418 before this change set, 425 525 before
+/// the screen) plus about 10 %. The budget ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT
+/// met at the maximum (the median is 133 050): the allocation stage takes 42-144 k
+/// instructions (problem and Gram factor ~20 k at K = 10, 1-5 schedule designs with masking
+/// and up to ~80 leakage certificates, the chosen beams built and verified as vectors ~40 k at
+/// 10 users). The test reports the gap and guards the measured figure.
+const SLOT_BUDGET_MEASURED: u64 = 212_000;
 
-/// Stack of each stage except the allocation below the pipeline's frame (bytes), guarded at
+/// Stack of each stage below the pipeline's frame (bytes), guarded at
 /// about +10 % of the largest measured on this recording and the ten of `isnc firmware-report
 /// --recordings 10` (an exception frame, 104 B with the FPU context, can land in any stage):
 /// predict 992 (the constant-velocity prediction; the IMM's is out of line), navigate 2 176
 /// (the C4 search; the problem filled in place), wiretap 440, bound 680, update 3 032 (the
-/// iterated EKF with the prior by reference). The allocation stage (measured 5 120 B below its
-/// stage function's 5.9 KiB frame: the slot problem, the allocation, the allocator's prepared
-/// problem and its work space) is reported. A new stage needs an entry here.
+/// iterated EKF with the prior by reference), allocate 3 984 (the allocator's prepared problem
+/// and its two schedule buffers; the slot problem and the allocation are in the firmware's
+/// static `SlotScratch`). A new stage needs an entry here.
 const STAGE_STACK_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_100),
     ("navigate", 2_400),
     ("wiretap", 500),
     ("bound", 760),
     ("update", 3_350),
+    ("allocate", 4_400),
 ];
 
 /// Largest distance (m) between the f32 replay's position estimate and the f64 closed loop's.
@@ -181,10 +182,11 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 139 064 B, over 128 KiB since
-    // the IMM and the C4 search (121 668 B before); stack 12 792 B, over 8 KiB (the allocation
-    // stage's ~11 KiB below the firmware's 1.7 KiB frame); static RAM + stack 14 540 B: the
-    // tracker holds the IMM's mode states, 1 748 B static) are guarded with ~10 % margin.
+    // The budgets are reported; the measured figures (flash 145 156 B, over 128 KiB since
+    // the IMM and the C4 search (121 668 B before); stack 6 296 B, within 8 KiB (the firmware's
+    // 1.7 KiB frame, the allocation stage's 3.9 KiB below the slot's); static RAM 5 192 B (the
+    // pipeline state 1 744 B and the allocation's 3.4 KiB work space); static RAM + stack
+    // 11 488 B) are guarded with ~10 % margin.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
         (
@@ -198,9 +200,9 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
     assert!(mem.flash_bytes <= 148_000, "flash {} B", mem.flash_bytes);
-    assert!(fw.stack_bytes <= 14_200, "stack {} B", fw.stack_bytes);
-    assert!(mem.ram_bytes + fw.stack_bytes <= 16_000);
-    // Per stage: every stage measured, each but the allocation within its guard.
+    assert!(fw.stack_bytes <= 7_000, "stack {} B", fw.stack_bytes);
+    assert!(mem.ram_bytes + fw.stack_bytes <= 12_700);
+    // Per stage: every stage measured, each within its guard.
     let stacks: Vec<&str> = fw
         .stage_stack_bytes
         .iter()
@@ -210,14 +212,12 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     for (stage, bytes) in &fw.stage_stack_bytes {
         eprintln!("firmware: stack of stage {stage}: {bytes} B");
         assert!(*bytes > 0 && *bytes < fw.pipeline_stack_bytes.max(1) + 1);
-        if stage != "allocate" {
-            let budget = STAGE_STACK_BUDGETS
-                .iter()
-                .find(|(n, _)| n == stage)
-                .map(|(_, b)| *b)
-                .unwrap_or_else(|| panic!("no stack budget for stage `{stage}`"));
-            assert!(*bytes <= budget, "{stage}: {bytes} B of stack > {budget}");
-        }
+        let budget = STAGE_STACK_BUDGETS
+            .iter()
+            .find(|(n, _)| n == stage)
+            .map(|(_, b)| *b)
+            .unwrap_or_else(|| panic!("no stack budget for stage `{stage}`"));
+        assert!(*bytes <= budget, "{stage}: {bytes} B of stack > {budget}");
     }
     eprintln!(
         "firmware: one slot uses {} B of stack",
