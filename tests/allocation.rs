@@ -93,8 +93,9 @@ use isnc_core::allocation::{allocate_schedule, SlotProblem};
 use isnc_host::commands::check_allocation::compare;
 use isnc_host::commands::slot::Precision;
 use isnc_host::reference::sdp::{
-    diagonal_information, phase_one, sinr_power_bound, solve_schedule, solve_slot, usable,
-    Decision, Formulation, Infeasible, MseForm, Schedules, SdpSettings, Source,
+    diagonal_information, phase_one, phase_one_of, sinr_power_bound, solve_schedule, solve_slot,
+    subset_users, usable, Decision, Formulation, Infeasible, MseForm, Schedules, SdpSettings,
+    Source, PHASE_ONE_FEASIBLE,
 };
 use isnc_host::slot_file::SlotFile;
 
@@ -291,7 +292,11 @@ fn reference_is_never_below_the_core_on_check_slots() {
 #[test]
 fn a_failed_phase_one_is_unknown_and_its_retry_decides_it() {
     let p = fixture("slot-seed11-index27.json");
-    let st = SdpSettings::default();
+    // The schedules' own phase ones: a subset certificate would spare the one that fails.
+    let st = SdpSettings {
+        subset_certificates: 0,
+        ..SdpSettings::default()
+    };
     let no_retry = SdpSettings {
         retry_regularisation: st.static_regularisation,
         ..st
@@ -330,6 +335,79 @@ fn a_failed_phase_one_is_unknown_and_its_retry_decides_it() {
     for s in &r.schedules[k + 1..] {
         assert!(matches!(s.decision, Decision::Infeasible(_)), "{s:?}");
     }
+}
+
+/// A subset's phase one is a relaxation of its schedule's: where a subset is infeasible, so is
+/// the whole schedule, with a slack at least the subset's. On the two named slots (the
+/// reference serves 8 and 7 of 10): K~ = 8 and 9, subsets of up to 5 users.
+#[test]
+fn an_infeasible_subset_certifies_its_schedule() {
+    let st = SdpSettings::default();
+    let mut certified = 0;
+    for name in ["slot-seed1-index2.json", "slot-seed1-index1.json"] {
+        let p = fixture(name);
+        let order = p.correlation_order();
+        for k in 8..=9 {
+            let users = &order[..k];
+            let (status, full) = phase_one(&p, k, &st).unwrap();
+            assert!(usable(status), "{name} K~ = {k}: {status:?}");
+            for size in 1..=5 {
+                let subset = subset_users(&p, users, size);
+                assert_eq!(subset.len(), size);
+                assert_eq!(subset[0], order[k - 1], "the newest user first");
+                assert!(subset.iter().all(|u| users.contains(u)));
+                let (status, slack) = phase_one_of(&p, &subset, &st).unwrap();
+                if usable(status) && slack >= PHASE_ONE_FEASIBLE {
+                    certified += 1;
+                    assert!(full >= PHASE_ONE_FEASIBLE, "{name} K~ = {k}: {full}");
+                    assert!(full >= slack - 1e-5, "{name} K~ = {k}: {full} < {slack}");
+                }
+            }
+        }
+    }
+    assert!(
+        certified > 0,
+        "no subset was infeasible: the test tested nothing"
+    );
+}
+
+/// The subset certificates change the cost of a slot, not its answer: the same schedules
+/// decided feasible and infeasible, the same K~ and MSE as with the schedules' own phase ones.
+#[test]
+fn subset_certificates_decide_as_the_full_phase_ones() {
+    let with = SdpSettings::default();
+    let without = SdpSettings {
+        subset_certificates: 0,
+        ..with
+    };
+    let mut by_subset = 0;
+    for name in ["slot-seed1-index2.json", "slot-seed1-index1.json"] {
+        let p = fixture(name);
+        let a = solve_slot(&p, &with).unwrap();
+        let b = solve_slot(&p, &without).unwrap();
+        assert_eq!(a.best, b.best, "{name}");
+        assert_eq!(a.unknown(), 0, "{name}");
+        let (x, y) = (a.allocation().unwrap(), b.allocation().unwrap());
+        assert!(
+            (x.xi / y.xi - 1.0).abs() < 1e-9,
+            "{name}: {} {}",
+            x.xi,
+            y.xi
+        );
+        for (s, t) in a.schedules.iter().zip(&b.schedules) {
+            let infeasible = |d: &Decision| matches!(d, Decision::Infeasible(_));
+            assert_eq!(
+                infeasible(&s.decision),
+                infeasible(&t.decision),
+                "{name}: {s:?} {t:?}"
+            );
+            if matches!(s.decision, Decision::Infeasible(Infeasible::Subset { .. })) {
+                by_subset += 1;
+                assert!(s.phase_one.is_none() && !s.subsets.is_empty(), "{s:?}");
+            }
+        }
+    }
+    assert!(by_subset > 0, "no schedule was certified by a subset");
 }
 
 /// The verifier's cheap decision (no reported leakage rates) is its full verdict.

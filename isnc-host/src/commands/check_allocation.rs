@@ -5,7 +5,7 @@
 //!
 //! * `slots`: slots examined;
 //! * `sdp_verified`: slots where the reference returned a verified answer;
-//! * `sdp_failed`: Clarabel runs (main SDP and phase one, over all slots and schedules) that
+//! * `sdp_failed`: Clarabel runs (main SDP, phase one and subset phase ones, over all slots and schedules) that
 //!   ended without a usable status (their point may still have yielded a verified answer);
 //! * `core_violations`: slots whose core allocation the verifier rejected (must be 0);
 //! * `sdp_violations`: slots whose returned reference answer the verifier (run again here)
@@ -25,7 +25,7 @@
 //!   shared (the wall time then grows with the load; unloaded, 2 cores take between half of it
 //!   and all of it);
 //! * `sdp_paths`: how many answers each path produced (`path:count`, comma-separated);
-//! * `sdp_runs`: mean Clarabel runs per slot (main SDPs and phase ones, retries included: the
+//! * `sdp_runs`: mean Clarabel runs per slot (main SDPs, phase ones and subset phase ones, retries included: the
 //!   slot's work is these runs times their cost, `sdp_cpu_ms`);
 //! * `sdp_retried`: Clarabel runs retried after ending without a usable status.
 //!
@@ -147,7 +147,7 @@ pub fn compare(
     let runs = || {
         r.schedules
             .iter()
-            .flat_map(|s| s.phase_one.iter().chain(s.sdp.iter()))
+            .flat_map(|s| s.subsets.iter().chain(&s.phase_one).chain(&s.sdp))
     };
     let solver_failures = runs().filter(|run| !sdp::usable(run.status)).count();
     let solver_runs = runs().map(|run| run.attempts as usize).sum();

@@ -45,7 +45,9 @@ pub mod search;
 
 pub use formulation::diagonal_information;
 pub use recovery::{solve_schedule, Source};
-pub use search::{phase_one, sinr_power_bound, solve_slot, solve_slot_from};
+pub use search::{
+    phase_one, phase_one_of, sinr_power_bound, solve_slot, solve_slot_from, subset_users,
+};
 
 use crate::verify::Verification;
 use clarabel::solver::SolverStatus;
@@ -128,6 +130,10 @@ pub struct SdpSettings {
     /// The static regularisation of the one retry of a run that ended without a usable status
     /// (a larger one; not above [`Self::static_regularisation`]: no retry).
     pub retry_regularisation: f64,
+    /// Largest user subset whose phase one is tried before a schedule's own
+    /// ([`search`]'s subset certificates; 0: none). A relaxation: an infeasible subset
+    /// certifies the schedule infeasible, a feasible one says nothing.
+    pub subset_certificates: usize,
 }
 
 impl Default for SdpSettings {
@@ -144,6 +150,7 @@ impl Default for SdpSettings {
             randomisations: 32,
             static_regularisation: 1e-8,
             retry_regularisation: 1e-7,
+            subset_certificates: search::SUBSET_CERTIFICATES,
         }
     }
 }
@@ -202,6 +209,17 @@ pub enum Infeasible {
         /// Optimal slack.
         slack: f64,
     },
+    /// The phase one of a subset of the schedule's users (the newest user in correlation order
+    /// and the `size - 1` others whose channels are most correlated with its) solved to a slack
+    /// that is not negative: the subset admits no point, so neither does the schedule (dropping
+    /// users keeps every constraint of the others, and each constraint's normalisation is its
+    /// own user's, so the subset's slack is at most the schedule's).
+    Subset {
+        /// Users of the subset.
+        size: usize,
+        /// Optimal slack of the subset's phase one.
+        slack: f64,
+    },
     /// A smaller schedule is infeasible (feasibility is monotone: dropping a user keeps every
     /// constraint).
     Implied {
@@ -247,6 +265,7 @@ impl Decision {
             Decision::Dominated => "dominated",
             Decision::Infeasible(Infeasible::SinrBound { .. }) => "infeasible-sinr-bound",
             Decision::Infeasible(Infeasible::PhaseOne { .. }) => "infeasible-phase-one",
+            Decision::Infeasible(Infeasible::Subset { .. }) => "infeasible-subset",
             Decision::Infeasible(Infeasible::Implied { .. }) => "infeasible-implied",
             Decision::Unknown(Unknown::PhaseOneFailed { .. }) => "unknown-phase-one-failed",
             Decision::Unknown(Unknown::Unverified) => "unknown-unverified",
@@ -267,7 +286,10 @@ pub struct ScheduleResult {
     pub k_tilde: usize,
     /// What was decided.
     pub decision: Decision,
-    /// The phase-one SDP, if it was run.
+    /// The phase ones of user subsets tried before the schedule's own, in order (the last one
+    /// certified the schedule where the decision is [`Infeasible::Subset`]).
+    pub subsets: Vec<SolverRun>,
+    /// The phase-one SDP of the whole schedule, if it was run.
     pub phase_one: Option<SolverRun>,
     /// The main SDP, if it was run.
     pub sdp: Option<SolverRun>,

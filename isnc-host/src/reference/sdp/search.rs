@@ -16,9 +16,16 @@
 //! 3. **Scan** upward with the phase-one SDP ([`phase_one`], min s with every constraint
 //!    relaxed by s; always strictly feasible): slack < [`PHASE_ONE_FEASIBLE`] claims K~
 //!    feasible, a solved slack above it certifies K~ infeasible (to the solver's accuracy) and
-//!    ends the scan. The first probe (K_lo + 1) runs alongside the main SDP of K_lo (2
-//!    cores): the core reaches the reference's K~ on most slots (54 of the 60 of `isnc check
-//!    allocation --seed 11`), so the usual slot costs one round. Later probes run alone: a
+//!    ends the scan. Before a schedule's own phase one, the **subset certificates**: the
+//!    phase ones of 1..=[`SUBSET_CERTIFICATES`] of its users ([`subset_users`]: the newest
+//!    user and those most correlated with it), smallest first, until one is infeasible, which
+//!    certifies the schedule ([`Infeasible::Subset`]; a relaxation, see there) and ends the
+//!    scan; a feasible or failed subset says nothing. A phase one's cost roughly doubles per
+//!    user, so the subsets of a 9-user schedule cost ~0.2 s where its own phase one costs
+//!    ~3-4 s, and most infeasible probes are certified by 1-3 users (29 of 33 in the
+//!    measurement of [`SUBSET_CERTIFICATES`]). The first probe (K_lo + 1) runs alongside the
+//!    main SDP of K_lo (2 cores): the core reaches the reference's K~ on most slots (54 of
+//!    the 60 of `isnc check allocation --seed 11`), so the usual slot costs one round. Later probes run alone: a
 //!    main SDP alongside a probe that then claims its schedule is wasted, and a campaign
 //!    (`isnc reproduce`, its runs in parallel) pays CPU, not wall time; a slot where the core
 //!    is below K~* waits for one more main SDP instead. A scan, not a bisection: a solve's cost roughly doubles per user
@@ -54,6 +61,12 @@ use std::time::Instant;
 
 /// Iteration limit of [`sinr_power_bound`].
 pub const SINR_BOUND_ITERATIONS: usize = 400;
+
+/// Largest user subset whose phase one is tried before a schedule's own (the default of
+/// [`SdpSettings::subset_certificates`]). Measured on the infeasible probes of K~ >= 5 of `isnc
+/// check allocation --slots 60 --seed 11` (33 probes, 54.6 s of phase ones): subsets of 1..=5
+/// users certified 29 of them; those probes and the full phase ones of the other 4 cost 6.7 s.
+pub const SUBSET_CERTIFICATES: usize = 5;
 
 /// SINR-only minimum user power for the schedule (no AN, no leakage): the uplink-downlink
 /// duality fixed point lambda_k = 1 / ((1 + 1/Gamma) h_k^H (I + sum_j lambda_j h_j h_j^H)^{-1}
@@ -105,6 +118,34 @@ pub fn phase_one(
     Ok((p.run.status, p.run.objective))
 }
 
+/// The subset of `size` users of schedule `users` (in correlation order) whose phase one may
+/// certify the schedule infeasible: its newest user u (the last of `users`) and the `size - 1`
+/// others whose channels are most correlated with u's, |h_j^H h_u|^2 / (|h_j|^2 |h_u|^2)
+/// descending (ties in correlation order). The schedule without u is the previous one, which
+/// the scan reached as feasible, so infeasibility comes with u; in the measurements a user's
+/// conflict is with the users sharing its direction. Any subset would be sound.
+pub fn subset_users(problem: &SlotProblem<f64>, users: &[usize], size: usize) -> Vec<usize> {
+    let Some((&u, rest)) = users.split_last() else {
+        return Vec::new();
+    };
+    let hu = &problem.h[u];
+    let rho = |j: usize| {
+        let h = &problem.h[j];
+        let n = h.norm_squared() * hu.norm_squared();
+        if n > 0.0 {
+            h.dotc(hu).norm_sqr() / n
+        } else {
+            0.0
+        }
+    };
+    let mut others: Vec<(f64, usize)> = rest.iter().map(|&j| (rho(j), j)).collect();
+    others.sort_by(|a, b| b.0.total_cmp(&a.0));
+    std::iter::once(u)
+        .chain(others.iter().map(|o| o.1))
+        .take(size)
+        .collect()
+}
+
 /// What a phase-one probe says about its schedule.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Verdict {
@@ -121,9 +162,28 @@ struct Probe {
     verdict: Verdict,
 }
 
+/// The phase-one SDP of an arbitrary set of users (indices of the original users), as
+/// [`phase_one`]: Clarabel's status and the optimal slack s*.
+pub fn phase_one_of(
+    problem: &SlotProblem<f64>,
+    users: &[usize],
+    settings: &SdpSettings,
+) -> crate::Result<(SolverStatus, f64)> {
+    let p = probe_users(problem, users.len(), users, settings)?;
+    Ok((p.run.status, p.run.objective))
+}
+
 fn probe(problem: &SlotProblem<f64>, k: usize, settings: &SdpSettings) -> crate::Result<Probe> {
-    let users = schedule_users(problem, k);
-    let point = Schedule::new(problem, &users, settings.formulation).solve(settings, true)?;
+    probe_users(problem, k, &schedule_users(problem, k), settings)
+}
+
+fn probe_users(
+    problem: &SlotProblem<f64>,
+    k: usize,
+    users: &[usize],
+    settings: &SdpSettings,
+) -> crate::Result<Probe> {
+    let point = Schedule::new(problem, users, settings.formulation).solve(settings, true)?;
     let verdict = if !usable(point.status) {
         Verdict::Failed
     } else if point.objective < PHASE_ONE_FEASIBLE {
@@ -146,6 +206,64 @@ fn probe(problem: &SlotProblem<f64>, k: usize, settings: &SdpSettings) -> crate:
         point,
         verdict,
     })
+}
+
+/// What the scan learned of one schedule: its subset certificate, or its own phase one.
+enum Examined {
+    /// A subset's phase one certified it infeasible.
+    Subset {
+        /// Every subset phase one run (the last one certified).
+        runs: Vec<SolverRun>,
+        /// Users of the certifying subset.
+        size: usize,
+        /// Its slack.
+        slack: f64,
+    },
+    /// No subset certified it (or none was tried): the schedule's own phase one.
+    Own {
+        /// The subset phase ones run before it.
+        runs: Vec<SolverRun>,
+        /// The schedule's phase one.
+        probe: Probe,
+    },
+}
+
+/// Schedule K~ = `k`: the subset phase ones of 1..=[`SdpSettings::subset_certificates`] users
+/// (fewer than K~), smallest first, until one is infeasible; else the schedule's own phase one.
+/// A subset that is feasible or whose run failed says nothing of the schedule.
+fn examine(
+    problem: &SlotProblem<f64>,
+    k: usize,
+    settings: &SdpSettings,
+) -> crate::Result<Examined> {
+    let users = schedule_users(problem, k);
+    let mut runs = Vec::new();
+    for size in 1..=settings.subset_certificates.min(k.saturating_sub(1)) {
+        let subset = subset_users(problem, &users, size);
+        let p = probe_users(problem, k, &subset, settings)?;
+        runs.push(p.run);
+        if p.verdict == Verdict::Infeasible {
+            return Ok(Examined::Subset {
+                slack: p.point.objective,
+                runs,
+                size,
+            });
+        }
+    }
+    Ok(Examined::Own {
+        runs,
+        probe: probe_users(problem, k, &users, settings)?,
+    })
+}
+
+/// Schedule `k` is certified infeasible by `why`: so is every larger one.
+fn infeasible_from(rows: &mut [ScheduleResult], k: usize, why: Infeasible) {
+    rows[k].decision = Decision::Infeasible(why);
+    for r in &mut rows[k + 1..] {
+        if !matches!(r.decision, Decision::Infeasible(_)) {
+            r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
+        }
+    }
 }
 
 /// `pre` without the users beyond the first `k` of `order` (still valid: dropping users keeps
@@ -194,6 +312,7 @@ pub fn solve_slot_from(
         .map(|k| ScheduleResult {
             k_tilde: k,
             decision: Decision::Unknown(Unknown::NotExamined),
+            subsets: Vec::new(),
             phase_one: None,
             sdp: None,
             tried: Vec::new(),
@@ -231,39 +350,45 @@ pub fn solve_slot_from(
         // schedule infeasible without an SDP.
         let power = sinr_power_bound(problem, &order[..k], problem.params.p_max);
         if power > problem.params.p_max {
-            rows[k].decision = Decision::Infeasible(Infeasible::SinrBound { power });
-            for r in &mut rows[k + 1..] {
-                r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
-            }
+            infeasible_from(&mut rows, k, Infeasible::SinrBound { power });
             break;
         }
         // Only the first round runs a main SDP alongside: afterwards the largest claimed
         // schedule is solved once the scan has ended (step 4).
         let main_top = top == lower && solves[top].is_none();
         let certs: &[(Source, Precoders<f64>)] = &given;
-        let (p, m) = if main_top && settings.parallel {
-            let (a, b) = rayon::join(|| probe(problem, k, settings), || solve(top, None, certs));
+        let (e, m) = if main_top && settings.parallel {
+            let (a, b) = rayon::join(|| examine(problem, k, settings), || solve(top, None, certs));
             (a?, Some(b?))
         } else if main_top {
-            (probe(problem, k, settings)?, Some(solve(top, None, certs)?))
+            (
+                examine(problem, k, settings)?,
+                Some(solve(top, None, certs)?),
+            )
         } else {
-            (probe(problem, k, settings)?, None)
+            (examine(problem, k, settings)?, None)
         };
         if let Some(m) = m {
             solves[top] = Some(m);
         }
+        let p = match e {
+            Examined::Subset { runs, size, slack } => {
+                rows[k].subsets = runs;
+                // Certified: the scan ends here.
+                infeasible_from(&mut rows, k, Infeasible::Subset { size, slack });
+                break;
+            }
+            Examined::Own { runs, probe } => {
+                rows[k].subsets = runs;
+                probe
+            }
+        };
         rows[k].phase_one = Some(p.run.clone());
         match p.verdict {
             Verdict::Feasible => top = k,
             Verdict::Infeasible => {
-                rows[k].decision = Decision::Infeasible(Infeasible::PhaseOne {
-                    slack: p.run.objective,
-                });
-                for r in &mut rows[k + 1..] {
-                    if !matches!(r.decision, Decision::Infeasible(_)) {
-                        r.decision = Decision::Infeasible(Infeasible::Implied { by: k });
-                    }
-                }
+                let slack = p.run.objective;
+                infeasible_from(&mut rows, k, Infeasible::PhaseOne { slack });
                 hi = k;
             }
             // Nothing follows from a failure: the scan goes on.
