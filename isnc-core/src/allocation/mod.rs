@@ -18,7 +18,8 @@
 //! rho_k = |h_k^H h^_be| / (|h_k| |h^_be|); candidate schedules are the first K~ = 0..K of them and
 //! the answer is argmax_K~ Obj(K~). With omega = 0 the objective is K~/K, so the largest K~ with a
 //! valid design wins: [`allocate`] bisects over the power-feasible schedules (the exact
-//! problem's feasibility is monotone in K~).
+//! problem's feasibility is monotone in K~); [`allocate_near`] (the flight pipeline's) starts
+//! that search at the previous slot's K~.
 //!
 //! **Precoder for one schedule** (a design that the exact verifier must never reject):
 //! * zero forcing among the served users: w_k ∝ c_k, column k of U (U^H U)^{-1} (U the unit
@@ -53,7 +54,8 @@
 //!
 //! All checks carry safety margins (see the constants) so that an `f32` design passes the `f64`
 //! verifier. Cost per slot: 3 K + K (K - 1) / 2 vector dot products, one K x K Cholesky
-//! factorisation and its inverse; at most ceil(log2 (K + 1)) schedule designs, each with at most
+//! factorisation and its inverse; at most ceil(log2 (K + 1)) schedule designs (2 more with a
+//! hint, 2 in all when the hint's K~ holds), each with at most
 //! K leakage certificates per masking round plus [`GOLDEN_STEPS`] + 2 per masked user; the
 //! chosen schedule's K~^2 beam combinations and K~ (K~ + 1) dot products to verify them.
 //! Measured on the Cortex-M4F: see the README's firmware section.
