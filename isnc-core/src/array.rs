@@ -122,15 +122,68 @@ pub fn steering<T: Real>(dq: &Vector3<T>) -> Result<Steering<T>, Error> {
 }
 
 /// The conjugated dot product x^H y over the slices, in real arithmetic (on the Cortex-M4F
-/// nalgebra's iterators cost ~20x more per element): the one complex inner-product kernel.
+/// nalgebra's iterators cost ~20x more per element): [`dotc_n`] of one vector.
 #[inline]
 pub fn dotc<T: Real>(x: &Steering<T>, y: &Steering<T>) -> Complex<T> {
-    let (mut re, mut im) = (T::zero(), T::zero());
-    for (a, b) in x.as_slice().iter().zip(y.as_slice()) {
-        re += a.re * b.re + a.im * b.im;
-        im += a.re * b.im - a.im * b.re;
+    let [p] = dotc_n(x, [y]);
+    p
+}
+
+/// [x^H y_j for the N vectors y_j] in one pass over x, each x_i loaded once for all N: the one
+/// complex inner-product kernel. Per product the sums are those of N calls of [`dotc`], in the same
+/// order, so the results are the same to the bit; each real product is accumulated on its own
+/// (4 multiply-accumulates per complex entry, not 4 multiplies and 4 additions).
+#[inline]
+pub(crate) fn dotc_n<T: Real, const N: usize>(
+    x: &Steering<T>,
+    ys: [&Steering<T>; N],
+) -> [Complex<T>; N] {
+    let mut re = [T::zero(); N];
+    let mut im = [T::zero(); N];
+    let (x, ys) = (entries(x), ys.map(entries));
+    for i in 0..M_TX {
+        let a = x[i];
+        for j in 0..N {
+            let b = ys[j][i];
+            // One multiply-accumulate per real product (VMLA/VMLS on the Cortex-M4F, unfused:
+            // the same roundings as the host's multiply and add).
+            re[j] += a.re * b.re;
+            re[j] += a.im * b.im;
+            im[j] += a.re * b.im;
+            im[j] -= a.im * b.re;
+        }
     }
-    Complex::new(re, im)
+    core::array::from_fn(|j| Complex::new(re[j], im[j]))
+}
+
+/// The entries of a steering vector as an array (fixed-size indexing: no bounds checks).
+#[inline]
+pub(crate) fn entries<T: Real>(x: &Steering<T>) -> &[Complex<T>; M_TX] {
+    let [column] = &x.data.0;
+    column
+}
+
+/// [`entries`], mutable.
+#[inline]
+pub(crate) fn entries_mut<T: Real>(x: &mut Steering<T>) -> &mut [Complex<T>; M_TX] {
+    let [column] = &mut x.data.0;
+    column
+}
+
+/// [`dotc_n`] over any number of vectors: `out[j]` = x^H `ys[j]` (four per pass over x, the
+/// rest one by one); `out` must be at least as long as `ys` (extra entries are left alone).
+pub(crate) fn dotc_many<T: Real>(x: &Steering<T>, ys: &[&Steering<T>], out: &mut [Complex<T>]) {
+    let mut out4 = out.chunks_exact_mut(4);
+    let mut ys4 = ys.chunks_exact(4);
+    for (o, y) in (&mut out4).zip(&mut ys4) {
+        if let ([o0, o1, o2, o3], [y0, y1, y2, y3]) = (o, y) {
+            [*o0, *o1, *o2, *o3] = dotc_n(x, [y0, y1, y2, y3]);
+        }
+    }
+    let done = ys.len() - ys4.remainder().len();
+    for (o, y) in out.iter_mut().skip(done).zip(ys4.remainder()) {
+        *o = dotc(x, y);
+    }
 }
 
 /// Beam gain |a^H w|^2 of the precoder `w` toward the direction `dq`.

@@ -7,6 +7,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
+use crate::array::{dotc_many, dotc_n, entries, entries_mut};
+use crate::params::M_TX;
 
 /// Smallest Cholesky pivot L_ii of the users' Gram matrix a schedule may have: below it the
 /// zero-forcing beams are numerically meaningless (their power grows as 1 / L_ii^2).
@@ -25,10 +27,49 @@ pub(super) fn scaled<T: Real>(x: &Steering<T>, s: T) -> Steering<T> {
     y
 }
 
-/// y += x c over the slices.
+/// y += x c over the slices: [`axpy_n`] of one term.
 pub(super) fn axpy<T: Real>(y: &mut Steering<T>, x: &Steering<T>, c: Complex<T>) {
-    for (a, b) in y.as_mut_slice().iter_mut().zip(x.as_slice()) {
-        *a += b * c;
+    axpy_n(y, [x], [c]);
+}
+
+/// y += x_0 c_0 + ... + x_{N-1} c_{N-1} in one pass over y, each entry of y loaded and stored
+/// once for all N terms. Per
+/// entry the terms are added in order, each real product accumulated on its own, as by N calls
+/// of [`axpy`]: the same result to the bit.
+#[inline]
+pub(super) fn axpy_n<T: Real, const N: usize>(
+    y: &mut Steering<T>,
+    xs: [&Steering<T>; N],
+    cs: [Complex<T>; N],
+) {
+    let (y, xs) = (entries_mut(y), xs.map(entries));
+    for i in 0..M_TX {
+        let mut acc = y[i];
+        for j in 0..N {
+            // One multiply-accumulate per real product (see `dotc_n`).
+            let (x, c) = (xs[j][i], cs[j]);
+            acc.re += x.re * c.re;
+            acc.re -= x.im * c.im;
+            acc.im += x.re * c.im;
+            acc.im += x.im * c.re;
+        }
+        y[i] = acc;
+    }
+}
+
+/// [`axpy_n`] over any number of terms (four per pass over y, the rest one by one, in order):
+/// y += sum_j `xs[j]` `cs[j]` over the shorter of the two.
+pub(super) fn axpy_many<T: Real>(y: &mut Steering<T>, xs: &[&Steering<T>], cs: &[Complex<T>]) {
+    let n = xs.len().min(cs.len());
+    let (xs, cs) = (xs.get(..n).unwrap_or(&[]), cs.get(..n).unwrap_or(&[]));
+    let (mut xs4, mut cs4) = (xs.chunks_exact(4), cs.chunks_exact(4));
+    for (x, c) in (&mut xs4).zip(&mut cs4) {
+        if let ([x0, x1, x2, x3], [c0, c1, c2, c3]) = (x, c) {
+            axpy_n(y, [x0, x1, x2, x3], [*c0, *c1, *c2, *c3]);
+        }
+    }
+    for (x, c) in xs4.remainder().iter().zip(cs4.remainder()) {
+        axpy(y, x, *c);
     }
 }
 
@@ -72,6 +113,13 @@ impl<T: Real> Factor<T> {
     ) {
         let zero = Complex::new(T::zero(), T::zero());
         let mut l = [[zero; K_MAX]; K_MAX];
+        // The users' channels in correlation order, then a; row r's inner products with them.
+        let mut hs = [a; K_MAX + 1];
+        for (hc, o) in hs.iter_mut().zip(order.iter()) {
+            // `order` is a permutation of 0..K_MAX: the fallback is never taken.
+            *hc = h.get(*o).unwrap_or(a);
+        }
+        let mut g = [zero; K_MAX + 1];
         let f = self;
         f.a2 = dotc(a, a).re;
         f.ae = dotc(a, e);
@@ -81,6 +129,11 @@ impl<T: Real> Factor<T> {
                 break;
             };
             let inv_r = inv[r];
+            // u_r^H h_c for c < r, and u_r^H a last (one pass over u_r per four; slot r holds
+            // a for this row only).
+            hs[r] = a;
+            dotc_many(ur, &hs[..=r], &mut g);
+            hs[r] = ur;
             // Row r of L: G_rc = sum_l L_rl conj(L_cl), G_rr = |u_r|^2 = 1 (0 without a channel).
             let mut d = if inv_r > T::zero() {
                 T::one()
@@ -88,9 +141,7 @@ impl<T: Real> Factor<T> {
                 T::zero()
             };
             for c in 0..r {
-                // `order` is a permutation of 0..K_MAX: the fallback is never taken.
-                let hc = h.get(order[c]).unwrap_or(ur);
-                let mut s = dotc(ur, hc).scale(inv_r * inv[c]);
+                let mut s = g[c].scale(inv_r * inv[c]);
                 for t in 0..c {
                     s -= l[r][t] * l[c][t].conj();
                 }
@@ -104,7 +155,7 @@ impl<T: Real> Factor<T> {
             let lrr = d.root();
             l[r][r] = Complex::new(lrr, T::zero());
             // Row r of M = L^{-1}, and the forward substitutions for x and y.
-            let (mut sx, mut sy) = (z[r], dotc(ur, a).scale(inv_r));
+            let (mut sx, mut sy) = (z[r], g[r].scale(inv_r));
             for c in 0..r {
                 sx -= l[r][c] * f.x[c];
                 sy -= l[r][c] * f.y[c];
@@ -481,25 +532,33 @@ impl<T: Real> Schedule<T> {
         out: &mut Precoders<T>,
     ) -> bool {
         let f = &pre.factor;
-        let k = self.k;
+        let k = self.k.min(K_MAX);
         let zero = Complex::new(T::zero(), T::zero());
-        let mut v = *a;
+        // The served channels in schedule order, and a buffer for one beam's coefficients.
+        let mut hs = [a; K_MAX + 1];
+        for j in 0..k {
+            let Some(hj) = h.get(pre.order[j]) else {
+                return false;
+            };
+            hs[j + 1] = hj;
+        }
+        let mut cs = [zero; K_MAX + 1];
         for j in 0..k {
             let mut t = zero;
             for l in j..k {
                 t += f.m[l][j].conj() * f.y[l];
             }
-            let Some(hj) = h.get(pre.order[j]) else {
-                return false;
-            };
-            axpy(&mut v, hj, -t.scale(pre.inv[j]));
+            cs[j] = -t.scale(pre.inv[j]);
         }
+        let mut v = *a;
+        axpy_many(&mut v, &hs[1..=k], &cs[..k]);
         let vn = dotc(&v, &v).re.root();
         if !(vn > zero.re) {
             return false;
         }
         let v_hat = scaled(&v, T::one() / vn);
         jam_only_into(out, &v_hat, p_e);
+        hs[0] = &v_hat;
         for i in 0..k {
             let user = pre.order[i];
             let (Some(s), Some(w)) = (out.served.get_mut(user), out.w.get_mut(user)) else {
@@ -507,7 +566,8 @@ impl<T: Real> Schedule<T> {
             };
             *s = true;
             *w = Steering::zeros();
-            axpy(w, &v_hat, self.mask[i]);
+            // w = m_i v^ + sum_j (G^{-1})_ji sqrt(p_i / |c_i|^2) u_j, the terms in this order.
+            cs[0] = self.mask[i];
             let scale = (self.p[i] / self.c2[i]).root();
             for j in 0..k {
                 // (G^{-1})_ji = sum_{l >= max(i, j)} conj(M_lj) M_li.
@@ -515,10 +575,9 @@ impl<T: Real> Schedule<T> {
                 for l in i.max(j)..k {
                     g += f.m[l][j].conj() * f.m[l][i];
                 }
-                if let Some(hj) = h.get(pre.order[j]) {
-                    axpy(w, hj, g.scale(scale * pre.inv[j]));
-                }
+                cs[j + 1] = g.scale(scale * pre.inv[j]);
             }
+            axpy_many(w, &hs[..=k], &cs[..=k]);
         }
         true
     }
@@ -574,34 +633,40 @@ pub(super) fn accept<T: Real>(
     precoders: &Precoders<T>,
 ) -> bool {
     let w_e = &precoders.w_e;
+    let k = k.min(K_MAX);
     // Shared by every user's leakage certificate (leakage_from_products).
-    let an = (
-        dotc(w_e, w_e).re,
-        dotc(w_e, &pre.e),
-        dotc(&pre.e, &pre.e).re.root(),
-    );
-    for i in 0..k {
-        let user = pre.order[i];
-        // With u = h inv: g |u^H x|^2 = g inv^2 |h^H x|^2.
-        let g = pre.gain[i] * pre.inv[i] * pre.inv[i];
-        let (Some(u), Some(w)) = (h.get(user), precoders.w.get(user)) else {
+    let [vv, ve] = dotc_n(w_e, [w_e, &pre.e]);
+    let an = (vv.re, ve, dotc(&pre.e, &pre.e).re.root());
+    // The served beams in schedule order, then the AN beam.
+    let mut ws = [w_e; K_MAX + 1];
+    for j in 0..k {
+        let Some(w) = precoders.w.get(pre.order[j]) else {
             return false;
         };
-        let mut interference = dotc(u, w_e).norm_sqr();
+        ws[j] = w;
+    }
+    ws[k] = w_e;
+    let zero = Complex::new(T::zero(), T::zero());
+    let mut uw = [zero; K_MAX + 1];
+    for i in 0..k {
+        // With u = h inv: g |u^H x|^2 = g inv^2 |h^H x|^2.
+        let g = pre.gain[i] * pre.inv[i] * pre.inv[i];
+        let Some(u) = h.get(pre.order[i]) else {
+            return false;
+        };
+        // u^H w_j for every served beam and the AN beam, in one pass per four.
+        dotc_many(u, &ws[..=k], &mut uw);
+        let mut interference = uw[k].norm_sqr();
         for j in (0..k).filter(|j| *j != i) {
-            if let Some(x) = precoders.w.get(pre.order[j]) {
-                interference += dotc(u, x).norm_sqr();
-            }
+            interference += uw[j].norm_sqr();
         }
-        let sinr = g * dotc(u, w).norm_sqr() / (T::one() + g * interference);
+        let sinr = g * uw[i].norm_sqr() / (T::one() + g * interference);
         if !(sinr >= pre.sinr_check) {
             return false;
         }
-        let products = BeamProducts {
-            w2: dotc(w, w).re,
-            wv: dotc(w, w_e),
-            wh: dotc(w, &pre.e),
-        };
+        let w = ws[i];
+        let [w2, wv, wh] = dotc_n(w, [w, w_e, &pre.e]);
+        let products = BeamProducts { w2: w2.re, wv, wh };
         let b = leakage_from_products(&products, an, pre.sigma, pre.gamma_core)
             .unwrap_or_else(|| worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core));
         if !(b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit) {

@@ -65,7 +65,7 @@
 // The triangular factorisations read most clearly with row and column indices.
 #![allow(clippy::needless_range_loop)]
 
-use crate::array::{dotc, Steering};
+use crate::array::{dotc, dotc_n, Steering};
 use crate::channel::Precoders;
 use crate::params::{Params, M_E};
 use crate::tracking::PosteriorInformation;
@@ -279,8 +279,9 @@ impl<T: Real> SlotProblem<T> {
         };
         let mut rho_k = [T::zero(); K_MAX];
         for (i, h) in self.h.iter().enumerate() {
-            c.n2[i] = dotc(h, h).re;
-            c.zb[i] = dotc(h, &self.h_be);
+            let [n2, zb] = dotc_n(h, [h, &self.h_be]);
+            c.n2[i] = n2.re;
+            c.zb[i] = zb;
             // A user without a channel (h_k = 0, e.g. no channel knowledge) can never be
             // served: it sorts last instead of first (rho <= 1 for every other user).
             rho_k[i] = if c.n2[i] > T::zero() {

@@ -419,3 +419,44 @@ fn a_hint_orders_the_designs_but_keeps_the_answer() {
     // The problems serve someone (the test is not about empty schedules only).
     assert!(serving >= 30, "{serving}");
 }
+
+#[test]
+fn the_blocked_kernels_give_the_one_term_kernels_bits() {
+    // dotc_many and axpy_many go four vectors per pass and the rest one by one; every product
+    // and every sum must still be the one-vector kernel's, to the bit, for every count.
+    use crate::array::dotc_many;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+    let x = rv(&mut rng, 1.0).map(|c| Complex::new(c.re as f32, c.im as f32));
+    let ys: [Steering<f32>; K_MAX + 1] =
+        core::array::from_fn(|_| rv(&mut rng, 3.0).map(|c| Complex::new(c.re as f32, c.im as f32)));
+    let cs: [Complex<f32>; K_MAX + 1] =
+        core::array::from_fn(|_| Complex::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)));
+    let refs: [&Steering<f32>; K_MAX + 1] = core::array::from_fn(|j| &ys[j]);
+    let bits = |c: Complex<f32>| (c.re.to_bits(), c.im.to_bits());
+    for n in 0..=K_MAX + 1 {
+        let sentinel = Complex::new(7.0f32, -7.0);
+        let mut out = [sentinel; K_MAX + 2];
+        dotc_many(&x, &refs[..n], &mut out);
+        for j in 0..n {
+            assert_eq!(bits(out[j]), bits(dotc(&x, &ys[j])), "n {n}, product {j}");
+        }
+        assert!(
+            out[n..].iter().all(|o| *o == sentinel),
+            "n {n}: wrote past the vectors"
+        );
+
+        let (mut blocked, mut one_by_one) = (x, x);
+        axpy_many(&mut blocked, &refs[..n], &cs[..n]);
+        for j in 0..n {
+            axpy(&mut one_by_one, &ys[j], cs[j]);
+        }
+        let differ = blocked
+            .iter()
+            .zip(one_by_one.iter())
+            .any(|(a, b)| bits(*a) != bits(*b));
+        assert!(!differ, "n {n}: axpy_many differs from {n} axpy");
+        if n > 0 {
+            assert_ne!(blocked, x, "n {n}: nothing added");
+        }
+    }
+}
