@@ -135,11 +135,63 @@ pub(super) struct Hermitian2<T: Real> {
     pub(super) det: T,
 }
 
+/// [`Hermitian2::trust_region_argmax`]: the bound and, where the dual has an interior minimum, what
+/// gives the point z* = mu (mu I - B)^{-1} eta at its mu ([`Maximiser::point`]: the maximiser for
+/// the exact mu; for the mu found, the point whose value the bound is, up to the Newton
+/// tolerance).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct TrustRegion<T: Real> {
+    /// The bound phi(mu), as [`Hermitian2::trust_region_max`] returns it.
+    pub(super) value: T,
+    /// `None` in the hard case (mu at lambda_1, the maximiser not unique).
+    pub(super) maximiser: Option<Maximiser<T>>,
+}
+
+/// The maximiser of [`TrustRegion`] in B's eigenbasis, formed only where it is read.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Maximiser<T: Real> {
+    /// v1 = (x1, x2), the eigenvector of lambda_1 (v2 = (-conj(x2), conj(x1))).
+    x: [Complex<T>; 2],
+    /// The coordinates zeta_i of eta along v_i.
+    zeta: [Complex<T>; 2],
+    /// mu / (mu - lambda_i).
+    ratio: [T; 2],
+}
+
+impl<T: Real> Maximiser<T> {
+    /// z* = sum_i zeta_i mu / (mu - lambda_i) v_i.
+    pub(super) fn point(&self) -> [Complex<T>; 2] {
+        let [x1, x2] = self.x;
+        let (s1, s2) = (
+            self.zeta[0].scale(self.ratio[0]),
+            self.zeta[1].scale(self.ratio[1]),
+        );
+        [x1 * s1 - x2.conj() * s2, x2 * s1 + x1.conj() * s2]
+    }
+}
+
 impl<T: Real> Hermitian2<T> {
     /// max_{|d| <= sigma} (z + d)^H B (z + d) for z = (z1, z2), from the dual (see
     /// [`worst_case_leakage`]): the minimum over mu of phi(mu), or an upper bound near it.
     pub(super) fn trust_region_max(&self, eta1: Complex<T>, eta2: Complex<T>, sigma: T) -> T {
+        self.trust_region_argmax(eta1, eta2, sigma).value
+    }
+
+    /// [`Hermitian2::trust_region_max`] with its maximiser (Danskin: the derivative of the
+    /// bound along a change dB of B is z*^H dB z*, see `Schedule::leakage_slope`). Inlined: a
+    /// caller that reads only the value computes nothing more.
+    #[inline(always)]
+    pub(super) fn trust_region_argmax(
+        &self,
+        eta1: Complex<T>,
+        eta2: Complex<T>,
+        sigma: T,
+    ) -> TrustRegion<T> {
         let zero = T::zero();
+        let hard = |value: T| TrustRegion {
+            value,
+            maximiser: None,
+        };
         let (b11, b12, b22, det) = (self.b11, self.b12, self.b22, self.det);
 
         let half = T::lit(0.5);
@@ -173,7 +225,15 @@ impl<T: Real> Hermitian2<T> {
         let (p1, p2) = (zeta1.norm_sqr(), zeta2.norm_sqr());
         let s2 = sigma * sigma;
         if s2 <= zero {
-            return p1 * l1 + p2 * l2;
+            // The ball is the point eta.
+            return TrustRegion {
+                value: p1 * l1 + p2 * l2,
+                maximiser: Some(Maximiser {
+                    x: [x1, x2],
+                    zeta: [zeta1, zeta2],
+                    ratio: [T::one(), T::one()],
+                }),
+            };
         }
         let term = |p: T, l: T, mu: T| {
             if l == zero {
@@ -194,7 +254,7 @@ impl<T: Real> Hermitian2<T> {
         // Every mu - lambda_i >= t, so slope(mu_lo + t) >= 0 for t >= sqrt(sum p_i lambda_i^2) / sigma.
         let t_hi = (p1 * l1 * l1 + p2 * l2 * l2).root() / sigma;
         if t_hi <= zero {
-            return phi(mu_lo);
+            return hard(phi(mu_lo));
         }
         // Root of phi' by safeguarded Newton on the Moré-Sorensen form
         // q(t) = 1/sqrt(S(t)) - 1/sigma, S(t) = sum_i p_i lambda_i^2 / (t + mu_lo - lambda_i)^2:
@@ -202,7 +262,7 @@ impl<T: Real> Hermitian2<T> {
         let mut hi = t_hi * T::lit(1.000_001);
         let mut lo = t_hi * T::lit(1e-9);
         if slope(mu_lo + lo) >= zero {
-            return phi(mu_lo + lo);
+            return hard(phi(mu_lo + lo));
         }
         let inv_sigma = T::one() / sigma;
         // Start at the largest one-term root, t_i = sqrt(p_i) |lambda_i| / sigma - (mu_lo - lambda_i):
@@ -255,10 +315,16 @@ impl<T: Real> Hermitian2<T> {
             }
         }
         let (at_t, at_hi) = (phi(mu_lo + t), phi(mu_lo + hi));
-        if at_hi < at_t {
-            at_hi
-        } else {
-            at_t
+        let (value, t) = if at_hi < at_t { (at_hi, hi) } else { (at_t, t) };
+        // mu - lambda_i = t + mu_lo - lambda_i >= t > 0.
+        let mu = mu_lo + t;
+        TrustRegion {
+            value,
+            maximiser: Some(Maximiser {
+                x: [x1, x2],
+                zeta: [zeta1, zeta2],
+                ratio: [mu / (t + mu_lo - l1), mu / (t + mu_lo - l2)],
+            }),
         }
     }
 }

@@ -389,6 +389,18 @@ impl<T: Real> Schedule<T> {
     /// A = x x^H - gamma w_e w_e^H = [[p_i, sqrt(p_i) conj(c)], [.., |c|^2 - gamma p_e]] with
     /// det A = -gamma p_i p_e ([`worst_case_leakage`] in this basis).
     pub(super) fn leakage(&self, pre: &Prepared<T>, i: usize, p_e: T, extra: Complex<T>) -> T {
+        self.leakage_point(pre, i, p_e, extra).value
+    }
+
+    /// [`Schedule::leakage`] with the certificate's maximiser in the basis (q_i, v^) (see
+    /// [`Schedule::leakage_slope`]).
+    pub(super) fn leakage_point(
+        &self,
+        pre: &Prepared<T>,
+        i: usize,
+        p_e: T,
+        extra: Complex<T>,
+    ) -> TrustRegion<T> {
         let c = self.mask[i] + extra;
         let (p, c2) = (self.p[i], c.norm_sqr());
         let a = Hermitian2 {
@@ -397,9 +409,32 @@ impl<T: Real> Schedule<T> {
             b22: c2 - pre.gamma_core * p_e,
             det: -pre.gamma_core * p * p_e,
         };
-        let value = a.trust_region_max(self.eta1[i], self.eta2, pre.sigma);
+        let r = a.trust_region_argmax(self.eta1[i], self.eta2, pre.sigma);
         let scale = (p + c2 + pre.gamma_core * p_e) * pre.reach2;
-        value + T::lit(LEAKAGE_ROUNDING) * scale
+        TrustRegion {
+            value: r.value + T::lit(LEAKAGE_ROUNDING) * scale,
+            maximiser: r.maximiser,
+        }
+    }
+
+    /// d/ds of user i's [`Schedule::leakage`] with the mask coefficient c + s phi at s = 0, from
+    /// the maximiser z = `point` of its certificate at c (Danskin: the bound is a maximum of
+    /// |x^H z|^2 - gamma p_e |z_2|^2 over the ball, x = (sqrt(p_i), c), so its derivative is that
+    /// of the maximised term, 2 Re(conj(x^H z) conj(phi) z_2), plus the rounding allowance's
+    /// LEAKAGE_ROUNDING (1 + sigma)^2 2 Re(conj(c) phi)).
+    pub(super) fn leakage_slope(
+        &self,
+        pre: &Prepared<T>,
+        i: usize,
+        c: Complex<T>,
+        maximiser: &Maximiser<T>,
+        phi: Complex<T>,
+    ) -> T {
+        let [z1, z2] = maximiser.point();
+        let xz = z1.scale(self.sqrt_p[i]) + c.conj() * z2;
+        let two = T::lit(2.0);
+        two * (xz.conj() * phi.conj() * z2).re
+            + T::lit(LEAKAGE_ROUNDING) * pre.reach2 * two * (c.conj() * phi).re
     }
 
     /// Robust masking: up to [`MASK_ROUNDS`] rounds, each masking every user whose leakage
@@ -435,7 +470,8 @@ impl<T: Real> Schedule<T> {
                         continue;
                     }
                 }
-                let leak = self.leakage(pre, i, p_e, zero);
+                let at_zero = self.leakage_point(pre, i, p_e, zero);
+                let leak = at_zero.value;
                 if leak <= pre.leak_limit {
                     passed[i] = Some((leak, p_e));
                     continue;
@@ -445,7 +481,7 @@ impl<T: Real> Schedule<T> {
                 if round == MASK_ROUNDS {
                     return None;
                 }
-                let (d, after) = self.mask_one(pre, i, p_e, leak)?;
+                let (d, after) = self.mask_one(pre, i, p_e, &at_zero)?;
                 if round + 1 == MASK_ROUNDS && !(after <= pre.leak_limit) {
                     return None;
                 }
@@ -490,22 +526,32 @@ impl<T: Real> Schedule<T> {
         (floor, an)
     }
 
-    /// The mask increment d for user i (beam x = w_i + m_i v^, leakage bound `leak`) that
-    /// minimises its leakage bound over x + d v^, with d along the phase that cancels the beam's
-    /// component along e and |d| in [0, 1.5 sqrt(gamma p_e)] (beyond that the added AN alone
-    /// would leak more than gamma allows), by golden section. AN along the beam masks it
-    /// against every perturbation of the wiretap channel; v^ is orthogonal to every served
-    /// channel, so no user's signal or interference changes, only the power. Returns the
-    /// increment and the leakage bound with it, `None` if nothing improves on `leak`.
+    /// The mask increment d for user i (beam x = w_i + m_i v^, leakage bound `leak`, its
+    /// certificate's maximiser `point`) that minimises its leakage bound over x + d v^, with d
+    /// along the phase that cancels the beam's component along e and |d| = s in [0, s_max],
+    /// s_max = 1.5 sqrt(gamma p_e) (beyond that the added AN alone would leak more than gamma
+    /// allows). AN along the beam masks it against every perturbation of the wiretap channel;
+    /// v^ is orthogonal to every served channel, so no user's signal or interference changes,
+    /// only the power. Returns the increment and the leakage bound with it, `None` if nothing
+    /// improves on `leak`.
+    ///
+    /// The bound is convex in s (a maximum over the ball of |a + s b|^2 - c terms, plus the
+    /// allowance's |m + s phi|^2), so its slope ([`Schedule::leakage_slope`]) decides: at s = 0
+    /// a slope >= 0 means no s improves (no certificate spent); else a safeguarded secant on
+    /// the slope, from 1.5 times the size that cancels the nominal component (measured: the
+    /// minimum lies at 1.1-3.7 times it), at most [`MASK_EVALS`] certificates. Where a
+    /// certificate has no unique maximiser (the hard case) the rest is a golden section of
+    /// [`GOLDEN_STEPS`] steps over the bracket left.
     pub(super) fn mask_one(
         &self,
         pre: &Prepared<T>,
         i: usize,
         p_e: T,
-        leak: T,
+        at_zero: &TrustRegion<T>,
     ) -> Option<(Complex<T>, T)> {
         let zero = T::zero();
-        // e^H x and e^H v^: the phase that cancels x's component along e.
+        let leak = at_zero.value;
+        // e^H x and e^H v^: the phase that cancels x's component along e, and its size.
         let ex = (self.eta1[i] * Complex::new(self.sqrt_p[i], zero)
             + self.mask[i].conj() * self.eta2)
             .conj();
@@ -517,8 +563,89 @@ impl<T: Real> Schedule<T> {
         };
         let s_max = T::lit(1.5) * (pre.gamma_core * p_e).root();
         let coef = |s: T| phi0 * Complex::new(s, zero);
-        let (s, best) = golden_section(|x| self.leakage(pre, i, p_e, coef(x)), zero, s_max);
-        (best < leak).then(|| (coef(s), best))
+        let golden = |lo: T, hi: T| golden_section(|x| self.leakage(pre, i, p_e, coef(x)), lo, hi);
+        let m = self.mask[i];
+        let Some(p0) = &at_zero.maximiser else {
+            let (s, best) = golden(zero, s_max);
+            return (best < leak).then(|| (coef(s), best));
+        };
+        let d0 = self.leakage_slope(pre, i, m, p0, phi0);
+        if !(d0 < zero) {
+            return None;
+        }
+        let e2 = self.eta2.norm_sqr();
+        let s_cancel = if e2 > zero {
+            ex.norm_sqr().root() / e2.root()
+        } else {
+            zero
+        };
+        let mut s = T::lit(1.5) * s_cancel;
+        if !(s > zero && s < s_max) {
+            s = s_max * T::lit(0.5);
+        }
+        // [lo, hi]: slope < 0 at lo, >= 0 at hi (`None`: not yet seen; hi = s_max), each as
+        // (s, bound, slope).
+        let mut lo = (zero, leak, d0);
+        let mut hi: Option<(T, T, T)> = None;
+        let (mut best_s, mut best) = (zero, leak);
+        let tol = T::lit(MASK_TOLERANCE) * s_max;
+        for _ in 0..MASK_EVALS {
+            let r = self.leakage_point(pre, i, p_e, coef(s));
+            if r.value < best {
+                (best_s, best) = (s, r.value);
+            }
+            let Some(point) = &r.maximiser else {
+                let (gs, gv) = golden(lo.0, hi.map_or(s_max, |h| h.0));
+                if gv < best {
+                    (best_s, best) = (gs, gv);
+                }
+                break;
+            };
+            let d = self.leakage_slope(pre, i, m + coef(s), point, phi0);
+            let left = d < zero;
+            if left {
+                lo = (s, r.value, d);
+            } else {
+                hi = Some((s, r.value, d));
+            }
+            if left && s >= s_max {
+                break;
+            }
+            // Without a right end: the slope's root extrapolated from 0 and lo (it rises), at
+            // most s_max. With one: where the tangents at both ends meet (exact where the bound
+            // is two linear pieces, as it is near a change of the worst perturbation; inside
+            // the bracket by convexity), kept off the ends by 1 % of the bracket.
+            let next = match hi {
+                None => {
+                    let x = lo.0 - lo.2 * lo.0 / (lo.2 - d0);
+                    if lo.2 > d0 && x < s_max {
+                        x
+                    } else {
+                        s_max
+                    }
+                }
+                Some(h) => {
+                    let width = h.0 - lo.0;
+                    if !(width > tol) {
+                        break;
+                    }
+                    let x = (h.1 - lo.1 + lo.2 * lo.0 - h.2 * h.0) / (lo.2 - h.2);
+                    let guard = width * T::lit(0.01);
+                    if !(x > lo.0 + guard) {
+                        lo.0 + guard
+                    } else if !(x < h.0 - guard) {
+                        h.0 - guard
+                    } else {
+                        x
+                    }
+                }
+            };
+            if !((next - s).abs() > tol) {
+                break;
+            }
+            s = next;
+        }
+        (best < leak).then(|| (coef(best_s), best))
     }
 
     /// The beams as vectors into `out`: c_i = U G^{-1} e_i with G^{-1} = M^H M over the prefix,

@@ -33,8 +33,10 @@
 //!   every served channel, so no user's signal or interference changes, only the power; AN along
 //!   the beam masks the beam against every perturbation of the wiretap channel (measured: the
 //!   worst-case leakage of a failing user fell from 0.0196 to below 0.01 bit/s/Hz). Up to
-//!   [`MASK_ROUNDS`] rounds, the mask's size found by golden section along the phase that
-//!   cancels the beam's component along the predicted wiretap channel;
+//!   [`MASK_ROUNDS`] rounds, the mask's size found along the phase that cancels the beam's
+//!   component along the predicted wiretap channel by the slope of the leakage certificate
+//!   (convex in the size; its derivative is read at the certificate's maximiser), at most
+//!   [`MASK_EVALS`] certificates;
 //! * C3 is checked exactly, not by a triangle inequality: for A = w_k w_k^H - gamma w_e w_e^H
 //!   (rank 2) the worst case max_{|d| <= sigma} (h + d)^H A (h + d) has the dual bound
 //!   phi(mu) = mu sigma^2 + sum_i |zeta_i|^2 lambda_i mu / (mu - lambda_i), mu >= max(lambda_1, 0)
@@ -56,7 +58,8 @@
 //! verifier. Cost per slot: 3 K + K (K - 1) / 2 vector dot products, one K x K Cholesky
 //! factorisation and its inverse; at most ceil(log2 (K + 1)) schedule designs (2 more with a
 //! hint, 2 in all when the hint's K~ holds), each with at most
-//! K leakage certificates per masking round plus [`GOLDEN_STEPS`] + 2 per masked user; the
+//! K leakage certificates per masking round plus [`MASK_EVALS`] per masked user
+//! ([`GOLDEN_STEPS`] + 2 more in the trust region's hard case); the
 //! chosen schedule's K~^2 beam combinations and K~ (K~ + 1) dot products to verify them.
 //! Measured on the Cortex-M4F: see the README's firmware section.
 
@@ -101,8 +104,13 @@ pub const LEAKAGE_MARGIN: f64 = 1e-3;
 pub const LEAKAGE_ROUNDING: f64 = 1e-4;
 /// Rounds of robust masking per schedule.
 pub const MASK_ROUNDS: usize = 3;
-/// Steps of the golden-section search of a user's mask size.
+/// Steps of the golden-section search of a user's mask size where its certificate has no
+/// unique maximiser (the hard case of the trust-region problem).
 pub const GOLDEN_STEPS: usize = 6;
+/// Leakage certificates per masked user in the slope search of its mask size.
+pub const MASK_EVALS: usize = 4;
+/// The slope search stops when its step or bracket is below this fraction of the largest mask.
+pub const MASK_TOLERANCE: f64 = 0.005;
 /// Safeguarded Newton steps of the leakage certificate (the loop's bound; measured: 2.2 on
 /// average with [`NEWTON_STOP`], 4.0 with a stop at 1e-5).
 const NEWTON_STEPS: usize = 12;

@@ -460,3 +460,112 @@ fn the_blocked_kernels_give_the_one_term_kernels_bits() {
         }
     }
 }
+
+#[test]
+fn the_leakage_slope_is_the_certificates_derivative_and_the_mask_search_finds_its_minimum() {
+    // Schedule::leakage_slope (Danskin at the certificate's maximiser) against central
+    // differences of Schedule::leakage along random mask phases; and mask_one's slope search
+    // against a fine grid over [0, s_max] (the bound is convex in the mask size).
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
+    let (mut slopes, mut searches, mut worse, mut golden_worse) = (0, 0, 0, 0);
+    for seed in 0..30 {
+        for scale in [1e-3, 1e-2, 5e-2, 0.2] {
+            let p = problem(seed, scale);
+            let mut pre = Prepared::zeroed();
+            prepare(&p, &mut pre).unwrap();
+            for k in 1..=K_MAX {
+                let Some(s) = Schedule::new(&pre, k) else {
+                    continue;
+                };
+                let p_e = s.an_power(&pre);
+                let s_max = 1.5 * (pre.gamma_core * p_e).sqrt();
+                for i in 0..k {
+                    let zero = Complex::new(0.0, 0.0);
+                    let c = Complex::from_polar(
+                        rng.gen_range(0.0..1.0) * s_max,
+                        rng.gen_range(0.0..6.3),
+                    );
+                    let phi = Complex::from_polar(1.0, rng.gen_range(0.0..6.3));
+                    let at = s.leakage_point(&pre, i, p_e, c);
+                    assert!(
+                        (at.value - s.leakage(&pre, i, p_e, c)).abs()
+                            <= 1e-12 * at.value.abs().max(1e-30)
+                    );
+                    if let Some(m) = &at.maximiser {
+                        // The maximiser is on the ball's boundary and attains the bound (less
+                        // the rounding allowance) with the beam (sqrt(p_i), c) and AN sqrt(p_e).
+                        let [z1, z2] = m.point();
+                        let dist = ((z1 - s.eta1[i]).norm_sqr() + (z2 - s.eta2).norm_sqr()).sqrt();
+                        assert!(
+                            (dist - pre.sigma).abs() <= 1e-3 * pre.sigma,
+                            "{dist} vs {}",
+                            pre.sigma
+                        );
+                        let quad = (z1 * s.sqrt_p[i] + c.conj() * z2).norm_sqr()
+                            - pre.gamma_core * p_e * z2.norm_sqr();
+                        let scale = (s.p[i] + c.norm_sqr() + pre.gamma_core * p_e) * pre.reach2;
+                        let bound = at.value - LEAKAGE_ROUNDING * scale;
+                        assert!((quad - bound).abs() <= 1e-6 * scale, "{quad} vs {bound}");
+                        // The slope at c: the mask is self.mask[i] (zero here) + c.
+                        let d = s.leakage_slope(&pre, i, c, m, phi);
+                        let h = 1e-5 * s_max;
+                        let f = |t: f64| s.leakage(&pre, i, p_e, c + phi * t);
+                        let fd = (f(h) - f(-h)) / (2.0 * h);
+                        let size = f(0.0).abs() / s_max + d.abs() + fd.abs();
+                        assert!(
+                            (d - fd).abs() <= 2e-3 * size,
+                            "seed {seed} k {k} user {i}: slope {d} vs difference {fd}"
+                        );
+                        slopes += 1;
+                    }
+                    let at_zero = s.leakage_point(&pre, i, p_e, zero);
+                    if at_zero.value <= pre.leak_limit {
+                        continue;
+                    }
+                    // The grid's minimum along the search's phase (mask_one's phi0 for mask 0).
+                    let ex = (s.eta1[i] * s.sqrt_p[i]).conj();
+                    let cancel = -(ex * s.eta2);
+                    let phi0 = if cancel.norm() > 0.0 {
+                        cancel / cancel.norm()
+                    } else {
+                        Complex::new(1.0, 0.0)
+                    };
+                    let grid = (0..=400)
+                        .map(|j| s.leakage(&pre, i, p_e, phi0 * (s_max * j as f64 / 400.0)))
+                        .fold(f64::INFINITY, f64::min);
+                    let found =
+                        s.mask_one(&pre, i, p_e, &at_zero)
+                            .map_or(at_zero.value, |(m, v)| {
+                                assert!(
+                                    (v - s.leakage(&pre, i, p_e, m)).abs()
+                                        <= 1e-12 * v.abs().max(1e-30)
+                                );
+                                v
+                            });
+                    searches += 1;
+                    // Within 2 % of the bound's range along the phase of the grid's minimum.
+                    let range = at_zero.value - grid;
+                    // The golden section the slope search replaced (8 certificates), for comparison.
+                    let (_, golden) =
+                        golden_section(|x| s.leakage(&pre, i, p_e, phi0 * x), 0.0, s_max);
+                    // (mask_one kept it only below the bound at zero.)
+                    if golden.min(at_zero.value) > grid + 0.02 * range.abs() {
+                        golden_worse += 1;
+                    }
+                    if found > grid + 0.02 * range.abs() {
+                        worse += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        slopes > 1000 && searches > 100,
+        "{slopes} slopes, {searches} searches"
+    );
+    // Measured: 52 of 908 (golden section: 90).
+    assert!(
+        worse <= golden_worse && worse * 12 <= searches,
+        "{worse} (golden section: {golden_worse}) of {searches} searches more than 2 % above the grid"
+    );
+}
