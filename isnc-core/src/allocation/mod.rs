@@ -57,7 +57,7 @@
 //! All checks carry safety margins (see the constants) so that an `f32` design passes the `f64`
 //! verifier. Cost per slot: 3 K + K (K - 1) / 2 vector dot products, one K x K Cholesky
 //! factorisation and its inverse; at most ceil(log2 (K + 1)) schedule designs (2 more with a
-//! hint, 2 in all when the hint's K~ holds), each with at most
+//! hint, 2 in all when the hint's K~ holds or rises by one), each with at most
 //! K leakage certificates per masking round plus [`MASK_EVALS`] per masked user
 //! ([`GOLDEN_STEPS`] + 2 more in the trust region's hard case); the
 //! chosen schedule's K~^2 beam combinations and K~ (K~ + 1) dot products to verify them.

@@ -134,12 +134,15 @@ pub fn allocate_into<T: Real>(
     allocate_near(problem, None, out)
 }
 
-/// [`allocate_into`] with the schedule search (omega = 0) started at K~ = `hint`, e.g. the
-/// previous slot's (the flight pipeline's): the hint's schedule is designed first, then its
-/// neighbour on the side where the answer lies, then the bisection goes on in what is left.
-/// When K~ does not change from slot to slot that is 2 designs instead of
-/// ceil(log2(K_p + 1)); at most 2 + ceil(log2(K_p + 1)). On monotone feasibility the answer
-/// is the bisection's; the hint only decides the order of the designs.
+/// [`allocate_into`] with the schedule search (omega = 0) started next to K~ = `hint`, e.g. the
+/// previous slot's (the flight pipeline's): the schedule of hint + 1 users is designed first
+/// (the hint's own where hint + 1 exceeds K_p), then its neighbour on the side where the answer
+/// lies, then the bisection goes on in what is left. When K~ holds or rises by one that is 2
+/// designs (1 when the rise reaches K_p) instead of ceil(log2(K_p + 1)); at most
+/// 2 + ceil(log2(K_p + 1)). Measured over 10 recordings, starting one above the hint rather than
+/// at it: the same answers, the largest slot 178 874 -> 168 965 instructions (a rise to K_p no
+/// longer designs the schedule it leaves). On monotone feasibility the answer is the
+/// bisection's; the hint only decides the order of the designs.
 pub fn allocate_near<T: Real>(
     problem: &SlotProblem<T>,
     hint: Option<usize>,
@@ -213,8 +216,8 @@ pub(super) fn largest_robust<T: Real>(
     // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
     let (mut lo, mut hi) = (0, hi);
     let mut best = None;
-    // The hint's schedule, then (once) its neighbour toward the answer.
-    let (mut guess, mut guesses) = (hint.map(|k| k.min(hi.saturating_sub(1))), 2);
+    // One above the hint's schedule, then (once) its neighbour toward the answer.
+    let (mut guess, mut guesses) = (hint.map(|k| (k + 1).min(hi.saturating_sub(1))), 2);
     // Bound: every design shrinks [lo, hi) (at most 2 guesses), the others halve it: at most
     // 2 + ceil(log2 hi) designs.
     while hi - lo > 1 {
