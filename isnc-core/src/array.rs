@@ -24,7 +24,7 @@ pub const MIN_DISTANCE_M: f64 = 1e-6;
 
 /// Direction cosines (u, v) = (dx, dy) / |dq| of the direction `dq`, and |dq|.
 pub fn direction_cosines<T: Real>(dq: &Vector3<T>) -> Result<(T, T, T), Error> {
-    let d = dq.norm();
+    let d = dq.norm_squared().root();
     crate::finite(d, "direction vector")?;
     if d < T::lit(MIN_DISTANCE_M) {
         return Err(Error::DegenerateGeometry);

@@ -485,7 +485,7 @@ pub fn first_order_ratio<T: Real>(
     q_b: &Vector3<T>,
 ) -> Result<T, Error> {
     let dq = q_e - q_b;
-    let d = finite(dq.norm(), "predicted E-UAV distance")?;
+    let d = finite(dq.norm_squared().root(), "predicted E-UAV distance")?;
     if d < T::lit(MIN_DISTANCE_M) {
         return Err(Error::DegenerateGeometry);
     }
@@ -545,7 +545,7 @@ pub fn error_bound_with<T: Real, M: RelativeBoundModel<T> + ?Sized>(
     let f = features(model.normalization(), q_e, variances, q_b)?;
     let k = f.variance_scale;
     let reference = reference_value(model.reference(), params, q_e, &(variances / k), q_b)?;
-    let margin = model.margin().ln_at((q_e - q_b).norm());
+    let margin = model.margin().ln_at((q_e - q_b).norm_squared().root());
     finite(
         reference * k * (model.log_ratio(&f.z) + margin).exp(),
         "channel error bound",

@@ -50,7 +50,7 @@ impl<T: Real> Precoders<T> {
     /// The AN beam of [`Precoders::jam_only`]: w_e = sqrt(p) beam / ||beam||, the zero beam for
     /// a zero `beam`.
     pub fn jam_beam(beam: &Steering<T>, p: T) -> Steering<T> {
-        let n = beam.norm();
+        let n = beam.norm_squared().root();
         if n > T::zero() {
             beam * nalgebra::Complex::new(p.root() / n, T::zero())
         } else {

@@ -83,6 +83,26 @@ pub trait Real: RealField + Copy {
     fn root(self) -> Self {
         self.sqrt()
     }
+    /// max(self, lo) by a comparison, no libm call (`fmaxf` on the Cortex-M4F, which has no FP
+    /// maximum instruction): `lo` where self < lo or self is NaN, else self. The same as
+    /// `max` (IEEE maxNum) but for the sign of a zero and a NaN `lo`, which it propagates.
+    #[inline]
+    fn at_least(self, lo: Self) -> Self {
+        if self >= lo {
+            self
+        } else {
+            lo
+        }
+    }
+    /// min(self, hi) by a comparison (see [`Real::at_least`]).
+    #[inline]
+    fn at_most(self, hi: Self) -> Self {
+        if self <= hi {
+            self
+        } else {
+            hi
+        }
+    }
 }
 
 impl Real for f32 {
@@ -150,6 +170,40 @@ pub(crate) fn finite<T: Real>(x: T, what: &'static str) -> Result<T, Error> {
 #[cfg(test)]
 mod tests {
     use super::Real;
+
+    /// `Real::at_least` / `at_most` are `max` / `min` to the bit where neither bound is a NaN
+    /// (signed zeros included for these bounds), a NaN value giving the bound.
+    #[test]
+    fn at_least_and_at_most_are_max_and_min_and_replace_a_nan() {
+        let xs = [
+            -3.5f32,
+            -0.0,
+            0.0,
+            1e-30,
+            2.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        for x in xs {
+            for b in [-1.0f32, 0.5, 7.0] {
+                assert_eq!(
+                    x.at_least(b).to_bits(),
+                    x.max(b).to_bits(),
+                    "{x} at least {b}"
+                );
+                assert_eq!(
+                    x.at_most(b).to_bits(),
+                    x.min(b).to_bits(),
+                    "{x} at most {b}"
+                );
+                assert_eq!(
+                    f64::from(x).at_least(f64::from(b)),
+                    f64::from(x).max(f64::from(b))
+                );
+            }
+        }
+    }
 
     /// `Real::root` is correctly rounded in `f32` (the contract the Cortex-M4F's `vsqrt.f32`
     /// meets, so firmware and host agree bit for bit): sqrt in `f64` rounded once to `f32` is

@@ -61,7 +61,7 @@ pub fn mf_snr<T: Real>(
 ) -> Result<T, Error> {
     let dq = q_e - q_b;
     let gain = crate::array::beam_gain(&dq, w_e)?;
-    Ok(snr_coefficient(params, dq.norm()) * gain)
+    Ok(snr_coefficient(params, dq.norm_squared().root()) * gain)
 }
 
 /// Relative geometry of one measurement.
@@ -93,7 +93,7 @@ fn geometry<T: Real>(alpha_e: &TargetState<T>, own: &OwnState<T>) -> Result<Geom
     }
     let dq = position(alpha_e) - own.q;
     let dv = velocity(alpha_e) - own.v;
-    let r = dq.norm();
+    let r = dq.norm_squared().root();
     if r < T::lit(crate::array::MIN_DISTANCE_M) {
         return Err(Error::DegenerateGeometry);
     }
@@ -208,10 +208,10 @@ pub fn unit_snr_variances<T: Real>(
             } else {
                 T::one()
             };
-            cos2.max(floor) * params.c_theta
+            cos2.at_least(floor) * params.c_theta
         }
     };
-    let cos2_phi = (g.rho * g.rho / (g.r * g.r)).max(floor);
+    let cos2_phi = (g.rho * g.rho / (g.r * g.r)).at_least(floor);
     Ok(Vector4::new(
         half_c_us * half_c_us * params.c_tau_us2,
         half_lambda * half_lambda * params.c_nu_hz2,

@@ -69,7 +69,10 @@ impl<T: Real> Problem<T> {
     /// F(a) = alpha ||a - a*|| + sum_i Phi_i(a_i), the fallback's objective (m).
     pub(super) fn penalized_objective(&self, a: &Vector3<T>) -> T {
         let [x, y, z] = &self.axes;
-        self.alpha * (a - self.a_star).norm() + x.penalty(a.x) + y.penalty(a.y) + z.penalty(a.z)
+        self.alpha * (a - self.a_star).norm_squared().root()
+            + x.penalty(a.x)
+            + y.penalty(a.y)
+            + z.penalty(a.z)
     }
 
     /// The box C2.
@@ -155,8 +158,12 @@ impl<T: Real> Problem<T> {
     fn solve_for_multiplier(&self, config: &NavConfig<T>, mu: T, cap: u32) -> (Vector3<T>, u32) {
         let (lo2, hi2) = self.c2_box();
         // ||a - a*|| over C2 lies between the distance to C2 and the farthest corner.
-        let mut t_lo = (clip(&self.a_star, &lo2, &hi2) - self.a_star).norm();
-        let mut t_hi = Vector3::from_fn(|i, _| self.a_star[i].abs() + hi2[i]).norm();
+        let mut t_lo = (clip(&self.a_star, &lo2, &hi2) - self.a_star)
+            .norm_squared()
+            .root();
+        let mut t_hi = Vector3::from_fn(|i, _| self.a_star[i].abs() + hi2[i])
+            .norm_squared()
+            .root();
         let width = (t_hi - t_lo) * config.tolerance;
         let (mut a, mut b2, mut d2) = self.separable(self.alpha / t_hi, mu);
         let mut t = t_hi;
@@ -182,7 +189,7 @@ impl<T: Real> Problem<T> {
             t = next;
             (a, b2, d2) = self.separable(self.alpha / t, mu);
             evals += 1;
-            let h = (a - self.a_star).norm() / t - T::one();
+            let h = (a - self.a_star).norm_squared().root() / t - T::one();
             if h.abs() <= config.tolerance {
                 break;
             }

@@ -398,7 +398,9 @@ impl<T: Real> Navigator<T> {
             finite(*x, "planned acceleration")?;
         }
         let objective = match mode {
-            NavMode::Strict => problem.alpha * (acceleration - problem.a_star).norm(),
+            NavMode::Strict => {
+                problem.alpha * (acceleration - problem.a_star).norm_squared().root()
+            }
             _ => problem.penalized_objective(&acceleration),
         };
         let dt = params.slot_s;
@@ -448,7 +450,7 @@ fn violations<T: Real>(
 ) -> Violations<T> {
     let dt = params.slot_s;
     let zero = T::zero();
-    let c1 = ((own.v + a * dt).norm() - params.v_max).max(zero);
+    let c1 = ((own.v + a * dt).norm_squared().root() - params.v_max).max(zero);
     let c2 = (a.abs() - params.a_max).max().max(zero);
     let mut c3 = zero;
     let mut c4 = zero;

@@ -23,7 +23,7 @@ pub(super) struct Kink<T> {
 impl<T: Real> Kink<T> {
     fn penalty(&self, a: T) -> T {
         let gap = if self.lower { self.at - a } else { a - self.at };
-        self.weight * gap.max(T::zero())
+        self.weight * gap.at_least(T::zero())
     }
 }
 
@@ -77,7 +77,7 @@ impl<T: Real> Axis<T> {
     }
 
     pub(super) fn clip_c2(&self, x: T) -> T {
-        x.max(-self.a_max).min(self.a_max)
+        x.at_least(-self.a_max).at_most(self.a_max)
     }
 
     /// Phi_i(x): the sum of the kinks' penalties.
@@ -116,7 +116,7 @@ impl<T: Real> Axis<T> {
 
 /// Clip each component of `x` to [lo, hi].
 pub(super) fn clip<T: Real>(x: &Vector3<T>, lo: &Vector3<T>, hi: &Vector3<T>) -> Vector3<T> {
-    Vector3::from_fn(|i, _| x[i].max(lo[i]).min(hi[i]))
+    Vector3::from_fn(|i, _| x[i].at_least(lo[i]).at_most(hi[i]))
 }
 /// The navigation problem of one slot in acceleration coordinates.
 pub(super) struct Problem<T> {
@@ -196,8 +196,8 @@ impl<T: Real> Problem<T> {
             for (i, axis) in self.axes.iter_mut().enumerate() {
                 let lo = (params.q_min[i] - coast[i]) / cl;
                 let hi = (params.q_max[i] - coast[i]) / cl;
-                axis.lo = axis.lo.max(lo);
-                axis.hi = axis.hi.min(hi);
+                axis.lo = axis.lo.at_least(lo);
+                axis.hi = axis.hi.at_most(hi);
                 let weight = config.omega_c3 * cl;
                 axis.push(Kink {
                     at: lo,
@@ -273,9 +273,9 @@ impl<T: Real> Problem<T> {
     ) -> (Vector3<T>, Vector3<T>) {
         let (axis, at, lower) = self.c4_bound(l, h);
         if lower {
-            lo[axis] = lo[axis].max(at);
+            lo[axis] = lo[axis].at_least(at);
         } else {
-            hi[axis] = hi[axis].min(at);
+            hi[axis] = hi[axis].at_most(at);
         }
         (lo, hi)
     }
@@ -440,7 +440,7 @@ fn project_box_ball<T: Real>(
         }
     }
     let tau = if dd > T::zero() && r2 > k {
-        ((r2 - k) / dd).root().max(t_a).min(t_b)
+        ((r2 - k) / dd).root().at_least(t_a).at_most(t_b)
     } else {
         t_a
     };

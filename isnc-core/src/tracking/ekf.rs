@@ -52,7 +52,7 @@ pub(super) fn innovation<T: Real>(
     let gpg = lin.jacobian * p * lin.jacobian.transpose();
     let limit = T::default_epsilon() * T::lit(GAIN_LIMIT_EPS);
     for i in 0..4 {
-        r[i] = r[i].max(limit * gpg[(i, i)]);
+        r[i] = r[i].at_least(limit * gpg[(i, i)]);
     }
     let s = gpg + Matrix4::from_diagonal(r);
     Ok(Innovation { lin, nu, s })
@@ -136,11 +136,11 @@ pub(super) fn measured_position<T: Real>(
     model: AzimuthModel,
 ) -> Vector3<T> {
     let dq = position(x_pred) - own.q;
-    let r_pred = dq.norm();
+    let r_pred = dq.norm_squared().root();
     let half = T::lit(0.5);
-    let r = z[0].max(r_pred * half).min(r_pred * T::lit(1.5));
-    let sin_phi = z[3].max(-T::one()).min(T::one());
-    let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).root();
+    let r = z[0].at_least(r_pred * half).at_most(r_pred * T::lit(1.5));
+    let sin_phi = z[3].at_least(-T::one()).at_most(T::one());
+    let cos_phi = (T::one() - sin_phi * sin_phi).at_least(T::zero()).root();
     let theta = match model {
         AzimuthModel::Full => z[2],
         AzimuthModel::PrintedSine => dq.x.atan2(dq.y),

@@ -345,7 +345,10 @@ impl<T: Real> Tracker<T> {
         if !lin.azimuth_observable {
             d[2] = T::zero();
         }
-        let kappa = sensing::snr_coefficient(params, (position(&self.x_pred) - own.q).norm());
+        let kappa = sensing::snr_coefficient(
+            params,
+            (position(&self.x_pred) - own.q).norm_squared().root(),
+        );
         let gt_d = lin.jacobian.transpose() * Matrix4::from_diagonal(&d);
         let per_gain = gt_d * lin.jacobian * kappa;
         Ok(PosteriorInformation {
@@ -433,7 +436,10 @@ impl<T: Real> Tracker<T> {
                     .config
                     .lost_position_trace
                     .unwrap_or(T::lit(MAX_COVARIANCE));
-                factor = self.config.inflation.min((cap / trace).max(T::one()));
+                factor = self
+                    .config
+                    .inflation
+                    .at_most((cap / trace).at_least(T::one()));
                 p_pred *= factor;
                 inn = ekf::innovation(az, z, &self.x_pred, &p_pred, own, &mut r)?;
                 nis = ekf::nis_of(&inn.s, &inn.nu)?;
@@ -524,13 +530,13 @@ impl<T: Real> Tracker<T> {
         if r <= T::lit(crate::array::MIN_DISTANCE_M) {
             return Ok(None);
         }
-        let sin_phi = z[3].max(-T::one()).min(T::one());
-        let cos_phi = (T::one() - sin_phi * sin_phi).max(T::zero()).root();
+        let sin_phi = z[3].at_least(-T::one()).at_most(T::one());
+        let cos_phi = (T::one() - sin_phi * sin_phi).at_least(T::zero()).root();
         let theta = match self.config.azimuth {
             AzimuthModel::Full => z[2],
             AzimuthModel::PrintedSine => {
-                let s = z[2].max(-T::one()).min(T::one());
-                let c = (T::one() - s * s).max(T::zero()).root();
+                let s = z[2].at_least(-T::one()).at_most(T::one());
+                let c = (T::one() - s * s).at_least(T::zero()).root();
                 let front = (position(&self.x_pred) - own.q).y >= T::zero();
                 s.atan2(if front { c } else { -c })
             }

@@ -109,10 +109,10 @@ pub(super) fn imm_predict<T: Real>(
 /// largest term, so no exponential overflows; a mode probability below 1e-6 is lifted to 1e-6
 /// (no mode dies: the next waypoint must be able to revive it).
 pub(super) fn mode_probabilities<T: Real>(c: &[T; 2], ell: &[T; 2]) -> [T; 2] {
-    let top = ell[0].max(ell[1]);
+    let top = ell[0].at_least(ell[1]);
     let w = [c[0] * (ell[0] - top).exp(), c[1] * (ell[1] - top).exp()];
     let sum = w[0] + w[1];
     let floor = T::lit(1e-6);
-    let mu1 = (w[1] / sum).max(floor).min(T::one() - floor);
+    let mu1 = (w[1] / sum).at_least(floor).at_most(T::one() - floor);
     [T::one() - mu1, mu1]
 }
