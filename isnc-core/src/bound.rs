@@ -339,7 +339,9 @@ impl<const I: usize, const O: usize> Layer<I, O> {
         // so the order changes nothing.
         let mut o = 0;
         while o + 3 < O {
-            let w = &self.weights;
+            // The weights as data, not folded into the code as immediates (black_box): the
+            // dual multiply-accumulates of `mac4` take four of them per load.
+            let w = core::hint::black_box(&self.weights);
             let acc = dot4([&w[o], &w[o + 1], &w[o + 2], &w[o + 3]], x);
             for (j, a) in acc.iter().enumerate() {
                 y[o + j] = self.requant[o + j].relu_requantize(a.saturating_add(self.bias[o + j]));
@@ -358,25 +360,83 @@ impl<const I: usize, const O: usize> Layer<I, O> {
 /// [[`dot`](w_j, x) for the four rows w_j] in one pass over x.
 #[inline]
 fn dot4<const I: usize>(w: [&[i8; I]; 4], x: &[i16; I]) -> [i32; 4] {
-    let mut s = [0i32; 4];
-    for (i, xi) in x.iter().enumerate() {
-        let xi = i32::from(*xi);
-        for (sj, wj) in s.iter_mut().zip(w.iter()) {
-            *sj += i32::from(wj[i]) * xi;
-        }
-    }
-    s
+    dot_rows(w, x)
 }
 
 /// sum_i a\[i\] b\[i\] in i32: |sum| <= I 127 32767 <= [`ACCUMULATOR_BOUND`] < 2^29 for the
 /// network's fan-ins I <= [`HIDDEN2`].
 #[inline]
 fn dot<const I: usize>(a: &[i8; I], b: &[i16; I]) -> i32 {
-    let mut acc = 0i32;
-    for (x, y) in a.iter().zip(b.iter()) {
-        acc += i32::from(*x) * i32::from(*y);
+    let [acc] = dot_rows([a], b);
+    acc
+}
+
+/// [sum_i w_j\[i\] x\[i\] for the R rows w_j] in one pass over x: four inputs at a time
+/// ([`mac4`], x's pairs packed once for all rows), the last I mod 4 one by one. Integer sums:
+/// exact in any order.
+#[inline]
+fn dot_rows<const R: usize, const I: usize>(w: [&[i8; I]; R], x: &[i16; I]) -> [i32; R] {
+    let mut acc = [0i32; R];
+    let mut rows = w.map(|r| r.chunks_exact(4));
+    let mut xs = x.chunks_exact(4);
+    for quad in &mut xs {
+        let [x0, x1, x2, x3] = quad else { break };
+        let pair = |lo: i16, hi: i16| u32::from(lo as u16) | (u32::from(hi as u16) << 16);
+        let (x02, x13) = (pair(*x0, *x2), pair(*x1, *x3));
+        for (a, row) in acc.iter_mut().zip(rows.iter_mut()) {
+            if let Some([w0, w1, w2, w3]) = row.next() {
+                let packed = u32::from_le_bytes([*w0 as u8, *w1 as u8, *w2 as u8, *w3 as u8]);
+                *a = mac4(*a, packed, x02, x13);
+            }
+        }
+    }
+    for (a, row) in acc.iter_mut().zip(rows.iter()) {
+        for (wi, xi) in row.remainder().iter().zip(xs.remainder()) {
+            *a += i32::from(*wi) * i32::from(*xi);
+        }
     }
     acc
+}
+
+/// acc + w_0 x_0 + w_1 x_1 + w_2 x_2 + w_3 x_3 for the int8 weights w packed little-endian in
+/// `w` (w_0 in the low byte) and the int16 inputs packed as `x02` = (x_0, x_2) and `x13` =
+/// (x_1, x_3) (low half first). On a hard-float ARM target (the Cortex-M4F: ARMv7E-M, whose DSP
+/// extension has these instructions) SXTB16 unpacks (w_0, w_2) and (w_1, w_3) and two SMLADs
+/// (dual 16 x 16 multiply-accumulate) add the products: 5 instructions with the load for 4
+/// products; elsewhere the same integer sum in Rust. No sum overflows (|acc| <=
+/// [`ACCUMULATOR_BOUND`] < 2^29), so both give the same bits.
+#[inline(always)]
+fn mac4(acc: i32, w: u32, x02: u32, x13: u32) -> i32 {
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        let out: i32;
+        // SAFETY: four register-only instructions, no memory and no stack; SMLAD may set the
+        // sticky Q flag on overflow (never here, see above), which nothing reads.
+        #[allow(unsafe_code)]
+        unsafe {
+            core::arch::asm!(
+                "sxtb16 {t0}, {w}",
+                "sxtb16 {t1}, {w}, ror #8",
+                "smlad {acc}, {t0}, {x02}, {acc}",
+                "smlad {acc}, {t1}, {x13}, {acc}",
+                w = in(reg) w,
+                x02 = in(reg) x02,
+                x13 = in(reg) x13,
+                t0 = out(reg) _,
+                t1 = out(reg) _,
+                acc = inout(reg) acc => out,
+                options(pure, nomem, nostack)
+            );
+        }
+        out
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    {
+        let [w0, w1, w2, w3] = w.to_le_bytes().map(|b| i32::from(b as i8));
+        let lo = |v: u32| i32::from(v as u16 as i16);
+        let hi = |v: u32| i32::from((v >> 16) as u16 as i16);
+        acc + w0 * lo(x02) + w2 * hi(x02) + w1 * lo(x13) + w3 * hi(x13)
+    }
 }
 
 /// The output layer: ln ratio = `offset` + `scale` (w_q . x + b_q), x the int16 activations of the
@@ -661,6 +721,37 @@ mod tests {
         let w = [-(QMAX as i8); HIDDEN2];
         assert_eq!(i64::from(dot(&w, &x)), -ACCUMULATOR_BOUND);
         assert!(ACCUMULATOR_BOUND + BIAS_LIMIT < i64::from(i32::MAX));
+    }
+
+    #[test]
+    fn the_four_input_products_sum_each_row_exactly() {
+        // dot_rows packs four inputs at a time and finishes the rest one by one: every row's sum
+        // must be the plain one for every fan-in shape (quads only, a tail of 1-3) and extremes.
+        use rand::{Rng, SeedableRng};
+        fn check<const I: usize>(rng: &mut rand_chacha::ChaCha8Rng) {
+            let w: [[i8; I]; 4] = core::array::from_fn(|_| core::array::from_fn(|_| rng.gen()));
+            let mut x: [i16; I] = core::array::from_fn(|_| rng.gen());
+            x[0] = i16::MIN + 1;
+            let plain = |r: &[i8; I]| -> i32 {
+                r.iter()
+                    .zip(x.iter())
+                    .map(|(a, b)| i32::from(*a) * i32::from(*b))
+                    .sum()
+            };
+            let four = dot4([&w[0], &w[1], &w[2], &w[3]], &x);
+            for j in 0..4 {
+                assert_eq!(four[j], plain(&w[j]), "I = {I}, row {j}");
+                assert_eq!(dot(&w[j], &x), plain(&w[j]), "I = {I}, row {j} alone");
+            }
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        for _ in 0..50 {
+            check::<INPUTS>(&mut rng);
+            check::<HIDDEN1>(&mut rng);
+            check::<HIDDEN2>(&mut rng);
+            check::<3>(&mut rng);
+            check::<6>(&mut rng);
+        }
     }
 
     #[test]

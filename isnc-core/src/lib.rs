@@ -28,7 +28,8 @@
 //! * [`allocation`]: correlation scheduling and robust zero-forcing precoding (eq.
 //!   ProblemFormulation, C3 of the robust resource allocation), fixed-size, no SDP.
 #![no_std]
-// One exception, `scalar_sqrt_f32`: the FPU's square-root instruction (inline assembly).
+// Two exceptions, each one inline-assembly block of register-only instructions: `scalar_sqrt_f32`
+// (the FPU's square root) and `bound::mac4` (the DSP extension's dual multiply-accumulate).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
