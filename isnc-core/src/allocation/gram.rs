@@ -417,6 +417,24 @@ impl<T: Real> Schedule<T> {
         }
     }
 
+    /// An upper bound on [`Schedule::leakage`] with user i's mask, from the triangle
+    /// inequality, O(1): over the ball z = eta + d, |x^H z| <= |x^H eta| + sigma |x| and
+    /// |z_2| >= |eta2| - sigma, so |x^H z|^2 - gamma p_e |z_2|^2 <= (|x^H eta| + sigma |x|)^2 -
+    /// gamma p_e max(0, |eta2| - sigma)^2; plus the same rounding allowance. Where it is within
+    /// the limit the certificate is too (it is never below it), so the masking skips the
+    /// certificate ([`quick_leakage`] in the vector basis).
+    pub(super) fn leakage_quick(&self, pre: &Prepared<T>, i: usize, p_e: T) -> T {
+        let c = self.mask[i];
+        let (p, c2) = (self.p[i], c.norm_sqr());
+        let x_eta = (self.eta1[i].scale(self.sqrt_p[i]) + c.conj() * self.eta2).norm_sqr();
+        let g = pre.gamma_core * p_e;
+        quick_leakage(
+            (x_eta.root(), p + c2),
+            (self.eta2.norm_sqr().root(), g),
+            pre.sigma,
+        ) + T::lit(LEAKAGE_ROUNDING) * (p + c2 + g) * pre.reach2
+    }
+
     /// d/ds of user i's [`Schedule::leakage`] with the mask coefficient c + s phi at s = 0, from
     /// the maximiser z = `point` of its certificate at c (Danskin: the bound is a maximum of
     /// |x^H z|^2 - gamma p_e |z_2|^2 over the ball, x = (sqrt(p_i), c), so its derivative is that
@@ -469,6 +487,12 @@ impl<T: Real> Schedule<T> {
                     if bound + loss * (p_at - p_e) <= pre.leak_limit {
                         continue;
                     }
+                }
+                // The triangle bound first: where it passes, so does the certificate.
+                let quick = self.leakage_quick(pre, i, p_e);
+                if quick <= pre.leak_limit {
+                    passed[i] = Some((quick, p_e));
+                    continue;
                 }
                 let at_zero = self.leakage_point(pre, i, p_e, zero);
                 let leak = at_zero.value;
@@ -750,6 +774,17 @@ pub(super) fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> (T, T
     }
 }
 
+/// The triangle-inequality bound on max over |d| <= sigma of |x^H (e + d)|^2 - g |v^^H (e + d)|^2
+/// for a beam with |x^H e| = `x_e`, |x|^2 = `x2` and an AN beam of power g along the unit v^
+/// with |v^^H e| = `v_e`: (x_e + sigma |x|)^2 - g max(0, v_e - sigma)^2, never below the
+/// trust-region bound ([`worst_case_leakage`]), an upper bound for O(1).
+pub(super) fn quick_leakage<T: Real>((x_e, x2): (T, T), (v_e, g): (T, T), sigma: T) -> T {
+    let reach = x_e + sigma * x2.root();
+    let floor = v_e - sigma;
+    let floor = if floor > T::zero() { floor } else { T::zero() };
+    reach * reach - g * floor * floor
+}
+
 /// The acceptance test on the vectors (what the exact verifier checks, with margins): every
 /// served user's SINR, interference included, at least Gamma (1 + SINR_CHECK_MARGIN), and its
 /// robust leakage certificate ([`worst_case_leakage`]) within the limit.
@@ -764,6 +799,12 @@ pub(super) fn accept<T: Real>(
     // Shared by every user's leakage certificate (leakage_from_products).
     let [vv, ve] = dotc_n(w_e, [w_e, &pre.e]);
     let an = (vv.re, ve, dotc(&pre.e, &pre.e).re.root());
+    // |w_e^H e| / |w_e| (0 without AN: the triangle bound then has no AN term).
+    let an_e = if an.0 > T::zero() {
+        ve.norm_sqr().root() / an.0.root()
+    } else {
+        T::zero()
+    };
     // The served beams in schedule order, then the AN beam.
     let mut ws = [w_e; K_MAX + 1];
     for j in 0..k {
@@ -793,6 +834,17 @@ pub(super) fn accept<T: Real>(
         }
         let w = ws[i];
         let [w2, wv, wh] = dotc_n(w, [w, w_e, &pre.e]);
+        // The triangle bound first (with the allowance of the certificate's scale).
+        let reach = an.2 + pre.sigma;
+        let allowance = T::lit(LEAKAGE_ROUNDING) * (w2.re + pre.gamma_core * an.0) * reach * reach;
+        let quick = quick_leakage(
+            (wh.norm_sqr().root(), w2.re),
+            (an_e, pre.gamma_core * an.0),
+            pre.sigma,
+        );
+        if quick + allowance <= pre.leak_limit {
+            continue;
+        }
         let products = BeamProducts { w2: w2.re, wv, wh };
         let b = leakage_from_products(&products, an, pre.sigma, pre.gamma_core)
             .unwrap_or_else(|| worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core));

@@ -569,3 +569,58 @@ fn the_leakage_slope_is_the_certificates_derivative_and_the_mask_search_finds_it
         "{worse} (golden section: {golden_worse}) of {searches} searches more than 2 % above the grid"
     );
 }
+
+#[test]
+fn the_triangle_bound_is_never_below_the_certificate() {
+    // Schedule::leakage_quick and quick_leakage skip certificates where they pass: they must
+    // be upper bounds on the trust-region certificate, in the Gram basis (random masks and AN
+    // powers on real schedules) and for random vectors.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
+    let (mut checked, mut tight) = (0, 0);
+    for seed in 0..30 {
+        for scale in [1e-3, 1e-2, 5e-2, 0.2] {
+            let p = problem(seed, scale);
+            let mut pre = Prepared::zeroed();
+            prepare(&p, &mut pre).unwrap();
+            for k in 1..=K_MAX {
+                let Some(mut s) = Schedule::new(&pre, k) else {
+                    continue;
+                };
+                let p_e0 = s.an_power(&pre);
+                for i in 0..k {
+                    for _ in 0..10 {
+                        let p_e = p_e0 * rng.gen_range(0.0..1.0);
+                        let r = rng.gen_range(0.0..2.0) * (pre.gamma_core * p_e0).sqrt();
+                        s.mask[i] = Complex::from_polar(r, rng.gen_range(0.0..6.3));
+                        let exact = s.leakage(&pre, i, p_e, Complex::new(0.0, 0.0));
+                        let quick = s.leakage_quick(&pre, i, p_e);
+                        assert!(
+                            quick >= exact - 1e-12 * exact.abs().max(1e-30),
+                            "seed {seed} k {k} user {i}: {quick} < {exact}"
+                        );
+                        checked += 1;
+                        tight += usize::from(quick <= pre.leak_limit);
+                    }
+                    s.mask[i] = Complex::new(0.0, 0.0);
+                }
+            }
+        }
+    }
+    assert!(
+        checked > 1000 && tight > 0,
+        "{checked} checked, {tight} passing"
+    );
+    for _ in 0..2000 {
+        let (h, w, v) = (rv(&mut rng, 1.0), rv(&mut rng, 0.3), rv(&mut rng, 1.0));
+        let (sigma, gamma) = (rng.gen_range(0.0..2.0), rng.gen_range(0.01..2.0));
+        let b = worst_case_leakage(&h, sigma, &w, &v, gamma);
+        let v2 = v.norm_squared();
+        let quick = quick_leakage(
+            (w.dotc(&h).norm(), w.norm_squared()),
+            (v.dotc(&h).norm() / v2.sqrt(), gamma * v2),
+            sigma,
+        );
+        // (|h| is not 1 here: the triangle bound holds for any h.)
+        assert!(quick >= b.value - 1e-9 * b.scale, "{quick} < {}", b.value);
+    }
+}
