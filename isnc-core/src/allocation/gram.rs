@@ -715,8 +715,8 @@ impl<T: Real> Schedule<T> {
             let (Some(s), Some(w)) = (out.served.get_mut(user), out.w.get_mut(user)) else {
                 return false;
             };
+            // (w is zero: jam_only_into cleared every beam.)
             *s = true;
-            *w = Steering::zeros();
             // w = m_i v^ + sum_j (G^{-1})_ji sqrt(p_i / |c_i|^2) u_j, the terms in this order.
             cs[0] = self.mask[i];
             let scale = (self.p[i] / self.c2[i]).root();
@@ -833,7 +833,7 @@ pub(super) fn accept<T: Real>(
             return false;
         }
         let w = ws[i];
-        let [w2, wv, wh] = dotc_n(w, [w, w_e, &pre.e]);
+        let [w2, wh] = dotc_n(w, [w, &pre.e]);
         // The triangle bound first (with the allowance of the certificate's scale).
         let reach = an.2 + pre.sigma;
         let allowance = T::lit(LEAKAGE_ROUNDING) * (w2.re + pre.gamma_core * an.0) * reach * reach;
@@ -845,7 +845,11 @@ pub(super) fn accept<T: Real>(
         if quick + allowance <= pre.leak_limit {
             continue;
         }
-        let products = BeamProducts { w2: w2.re, wv, wh };
+        let products = BeamProducts {
+            w2: w2.re,
+            wv: dotc(w, w_e),
+            wh,
+        };
         let b = leakage_from_products(&products, an, pre.sigma, pre.gamma_core)
             .unwrap_or_else(|| worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core));
         if !(b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit) {
