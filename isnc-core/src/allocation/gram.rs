@@ -73,6 +73,40 @@ pub(super) fn axpy_many<T: Real>(y: &mut Steering<T>, xs: &[&Steering<T>], cs: &
     }
 }
 
+/// acc + conj(a) b with one multiply-accumulate per real product (VMLA/VMLS on the
+/// Cortex-M4F, unfused: the host's roundings), not a complex product then a sum.
+#[inline(always)]
+pub(super) fn add_conj_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
+    let (mut re, mut im) = (acc.re, acc.im);
+    re += a.re * b.re;
+    re += a.im * b.im;
+    im += a.re * b.im;
+    im -= a.im * b.re;
+    Complex::new(re, im)
+}
+
+/// acc + a b, as [`add_conj_mul`].
+#[inline(always)]
+pub(super) fn add_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
+    let (mut re, mut im) = (acc.re, acc.im);
+    re += a.re * b.re;
+    re -= a.im * b.im;
+    im += a.re * b.im;
+    im += a.im * b.re;
+    Complex::new(re, im)
+}
+
+/// acc - a b, as [`add_conj_mul`].
+#[inline(always)]
+pub(super) fn sub_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
+    let (mut re, mut im) = (acc.re, acc.im);
+    re -= a.re * b.re;
+    re += a.im * b.im;
+    im -= a.re * b.im;
+    im -= a.im * b.re;
+    Complex::new(re, im)
+}
+
 /// The schedules in the Gram domain. With U = [u_0 .. u_{K-1}] the unit user directions in
 /// correlation order, the schedule of K~ users uses the first K~ columns U_K~, so its Gram matrix
 /// G_K~ = U_K~^H U_K~ is the leading block of G = U^H U = L L^H, its Cholesky factor is the
@@ -143,7 +177,7 @@ impl<T: Real> Factor<T> {
             for c in 0..r {
                 let mut s = g[c].scale(inv_r * inv[c]);
                 for t in 0..c {
-                    s -= l[r][t] * l[c][t].conj();
+                    s = sub_mul(s, l[r][t], l[c][t].conj());
                 }
                 let lrc = s.unscale(l[c][c].re);
                 d -= lrc.norm_sqr();
@@ -157,8 +191,8 @@ impl<T: Real> Factor<T> {
             // Row r of M = L^{-1}, and the forward substitutions for x and y.
             let (mut sx, mut sy) = (z[r], g[r].scale(inv_r));
             for c in 0..r {
-                sx -= l[r][c] * f.x[c];
-                sy -= l[r][c] * f.y[c];
+                sx = sub_mul(sx, l[r][c], f.x[c]);
+                sy = sub_mul(sy, l[r][c], f.y[c]);
             }
             f.x[r] = sx.unscale(lrr);
             f.y[r] = sy.unscale(lrr);
@@ -166,7 +200,7 @@ impl<T: Real> Factor<T> {
             for c in 0..r {
                 let mut s = zero;
                 for t in c..r {
-                    s += l[r][t] * f.m[t][c];
+                    s = add_mul(s, l[r][t], f.m[t][c]);
                 }
                 f.m[r][c] = -s.unscale(lrr);
             }
@@ -354,7 +388,7 @@ impl<T: Real> Schedule<T> {
         let mut yx = zero;
         for l in 0..k {
             s.v2 -= f.y[l].norm_sqr();
-            yx += f.y[l].conj() * f.x[l];
+            yx = add_conj_mul(yx, f.y[l], f.x[l]);
         }
         if !(s.v2 > T::lit(NULL_SPACE_MIN) * f.a2) {
             return false;
@@ -364,7 +398,7 @@ impl<T: Real> Schedule<T> {
             let (mut c2, mut ce) = (T::zero(), zero);
             for l in i..k {
                 c2 += f.m[l][i].norm_sqr();
-                ce += f.m[l][i].conj() * f.x[l];
+                ce = add_conj_mul(ce, f.m[l][i], f.x[l]);
             }
             s.c2[i] = c2;
             s.eta1[i] = ce.unscale(c2.root());
@@ -697,7 +731,7 @@ impl<T: Real> Schedule<T> {
         for j in 0..k {
             let mut t = zero;
             for l in j..k {
-                t += f.m[l][j].conj() * f.y[l];
+                t = add_conj_mul(t, f.m[l][j], f.y[l]);
             }
             cs[j] = -t.scale(pre.inv[j]);
         }
@@ -724,7 +758,7 @@ impl<T: Real> Schedule<T> {
                 // (G^{-1})_ji = sum_{l >= max(i, j)} conj(M_lj) M_li.
                 let mut g = zero;
                 for l in i.max(j)..k {
-                    g += f.m[l][j].conj() * f.m[l][i];
+                    g = add_conj_mul(g, f.m[l][j], f.m[l][i]);
                 }
                 cs[j + 1] = g.scale(scale * pre.inv[j]);
             }
