@@ -26,27 +26,29 @@ use isnc_host::scenario::Scenario;
 /// regression guard. Measured max (Gram-domain zero forcing + masking allocator with the
 /// schedules screened by a necessary leakage condition before their masking; steering phases by
 /// the f32 Taylor sincos; C4's half-space chosen among six per step, at most 1 + 6 L
-/// projections; square roots by the FPU's vsqrt): predict 1564, navigate 13 245, wiretap 694,
-/// bound 17 799 (int16 activations, four channels per pass), allocate 144 278 (the schedule
-/// search from the previous slot's K~; 213 338 before this change set, 374 258 before the
-/// screen), update 16 553 (the constant-velocity tracker, the scenario's default; the IMM:
-/// predict 6748, update 32 439). A new stage needs an entry here.
+/// projections; square roots by the FPU's vsqrt; inner products and beam sums four vectors per
+/// pass; the mask size by the certificate's slope; the int8 x int16 products by SMLAD): predict
+/// 1564, navigate 10 350, wiretap 652, bound 16 883, allocate 114 872 (144 278 before this
+/// stop's change set, 213 338 before the previous one, 374 258 before the screen), update
+/// 16 168 (the constant-velocity tracker, the scenario's default; the IMM: predict 6748,
+/// update 32 439). A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
     ("navigate", 14_600),
     ("wiretap", 760),
-    ("bound", 19_600),
-    ("allocate", 159_000),
+    ("bound", 18_600),
+    ("allocate", 127_000),
     ("update", 18_300),
 ];
 
-/// The whole slot's measured maximum (191 970; 268 418 before this change set, 425 525 before
-/// the screen) plus about 10 %. The budget ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT
-/// met at the maximum (the median is 133 050): the allocation stage takes 42-144 k
-/// instructions (problem and Gram factor ~20 k at K = 10, 1-5 schedule designs with masking
-/// and up to ~80 leakage certificates, the chosen beams built and verified as vectors ~40 k at
-/// 10 users). The test reports the gap and guards the measured figure.
-const SLOT_BUDGET_MEASURED: u64 = 212_000;
+/// The whole slot's measured maximum (158 812; 191 970 before this stop's change set, 268 418
+/// before the previous one, 425 525 before the screen) plus about 10 %. The budget
+/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met at the maximum (the median is 114 171): the
+/// allocation stage takes 37-115 k instructions (problem and Gram factor ~20 k at K = 10, 1-5
+/// schedule designs with masking and up to ~40 leakage certificates, the chosen beams built
+/// and verified as vectors ~35 k at 10 users). The test reports the gap and guards the
+/// measured figure.
+const SLOT_BUDGET_MEASURED: u64 = 175_000;
 
 /// Stack of each stage below the pipeline's frame (bytes), guarded at
 /// about +10 % of the largest measured on this recording and the ten of `isnc firmware-report
@@ -182,8 +184,9 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 145 156 B, over 128 KiB since
-    // the IMM and the C4 search (121 668 B before); stack 6 296 B, within 8 KiB (the firmware's
+    // The budgets are reported; the measured figures (flash 151 380 B, over 128 KiB since
+    // the IMM and the C4 search (121 668 B before; the blocked kernels, the slope search and the
+    // triangle bounds added ~6 KiB this stop); stack 6 320 B, within 8 KiB (the firmware's
     // 1.7 KiB frame, the allocation stage's 3.9 KiB below the slot's); static RAM 5 192 B (the
     // pipeline state 1 744 B and the allocation's 3.4 KiB work space); static RAM + stack
     // 11 488 B) are guarded with ~10 % margin.
@@ -199,7 +202,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         let verdict = if x <= budget { "within" } else { "OVER" };
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
-    assert!(mem.flash_bytes <= 148_000, "flash {} B", mem.flash_bytes);
+    assert!(mem.flash_bytes <= 158_000, "flash {} B", mem.flash_bytes);
     assert!(fw.stack_bytes <= 7_000, "stack {} B", fw.stack_bytes);
     assert!(mem.ram_bytes + fw.stack_bytes <= 12_700);
     // Per stage: every stage measured, each within its guard.
