@@ -69,6 +69,27 @@ fn sampled_max(h: &Steering<f64>, sigma: f64, w: &Steering<f64>, v: &Steering<f6
     best
 }
 
+/// Every schedule [`Schedule::new`] accepts on the random problems of `seeds` x `scales`:
+/// f(seed, K~, the prepared problem, the schedule).
+fn for_each_schedule(
+    seeds: core::ops::Range<u64>,
+    scales: &[f64],
+    mut f: impl FnMut(u64, usize, &Prepared<f64>, Schedule<f64>),
+) {
+    for seed in seeds {
+        for &scale in scales {
+            let p = problem(seed, scale);
+            let mut pre = Prepared::zeroed();
+            prepare(&p, &mut pre).unwrap();
+            for k in 1..=K_MAX {
+                if let Some(s) = Schedule::new(&pre, k) {
+                    f(seed, k, &pre, s);
+                }
+            }
+        }
+    }
+}
+
 /// A random vector, entries uniform in the square of half-width `s`.
 fn rv(rng: &mut rand_chacha::ChaCha8Rng, s: f64) -> Steering<f64> {
     let mut x = Steering::<f64>::zeros();
@@ -326,34 +347,24 @@ fn the_screen_is_a_lower_bound_on_every_masked_leakage() {
     // floor must be below Schedule::leakage for every mask and every AN power up to p_e0.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let mut checked = 0;
-    for seed in 0..40 {
-        for scale in [1e-4, 1e-3, 1e-2, 5e-2, 0.2] {
-            let p = problem(seed, scale);
-            let mut pre = Prepared::zeroed();
-            prepare(&p, &mut pre).unwrap();
-            for k in 1..=K_MAX {
-                let Some(s) = Schedule::new(&pre, k) else {
-                    continue;
-                };
-                let p_e0 = s.an_power(&pre);
-                for i in 0..k {
-                    let (floor, an) = s.leakage_floor(&pre, i, p_e0);
-                    for _ in 0..20 {
-                        let p_e = p_e0 * rng.gen_range(0.0..1.0);
-                        let r = rng.gen_range(0.0..2.0) * (pre.gamma_core * p_e0).sqrt();
-                        let mask = Complex::from_polar(r, rng.gen_range(0.0..6.3));
-                        let leak = s.leakage(&pre, i, p_e, mask);
-                        assert!(
-                            leak >= (floor - an) * (1.0 - 1e-9) - 1e-12 * floor.abs(),
-                            "seed {seed} k {k} user {i}: leakage {leak} < floor {}",
-                            floor - an
-                        );
-                        checked += 1;
-                    }
-                }
+    for_each_schedule(0..40, &[1e-4, 1e-3, 1e-2, 5e-2, 0.2], |seed, k, pre, s| {
+        let p_e0 = s.an_power(pre);
+        for i in 0..k {
+            let (floor, an) = s.leakage_floor(pre, i, p_e0);
+            for _ in 0..20 {
+                let p_e = p_e0 * rng.gen_range(0.0..1.0);
+                let r = rng.gen_range(0.0..2.0) * (pre.gamma_core * p_e0).sqrt();
+                let mask = Complex::from_polar(r, rng.gen_range(0.0..6.3));
+                let leak = s.leakage(pre, i, p_e, mask);
+                assert!(
+                    leak >= (floor - an) * (1.0 - 1e-9) - 1e-12 * floor.abs(),
+                    "seed {seed} k {k} user {i}: leakage {leak} < floor {}",
+                    floor - an
+                );
+                checked += 1;
             }
         }
-    }
+    });
     assert!(checked > 1000, "{checked}");
 }
 
@@ -468,97 +479,79 @@ fn the_leakage_slope_is_the_certificates_derivative_and_the_mask_search_finds_it
     // against a fine grid over [0, s_max] (the bound is convex in the mask size).
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
     let (mut slopes, mut searches, mut worse, mut golden_worse) = (0, 0, 0, 0);
-    for seed in 0..30 {
-        for scale in [1e-3, 1e-2, 5e-2, 0.2] {
-            let p = problem(seed, scale);
-            let mut pre = Prepared::zeroed();
-            prepare(&p, &mut pre).unwrap();
-            for k in 1..=K_MAX {
-                let Some(s) = Schedule::new(&pre, k) else {
-                    continue;
-                };
-                let p_e = s.an_power(&pre);
-                let s_max = 1.5 * (pre.gamma_core * p_e).sqrt();
-                for i in 0..k {
-                    let zero = Complex::new(0.0, 0.0);
-                    let c = Complex::from_polar(
-                        rng.gen_range(0.0..1.0) * s_max,
-                        rng.gen_range(0.0..6.3),
-                    );
-                    let phi = Complex::from_polar(1.0, rng.gen_range(0.0..6.3));
-                    let at = s.leakage_point(&pre, i, p_e, c);
-                    assert!(
-                        (at.value - s.leakage(&pre, i, p_e, c)).abs()
-                            <= 1e-12 * at.value.abs().max(1e-30)
-                    );
-                    if let Some(m) = &at.maximiser {
-                        // The maximiser is on the ball's boundary and attains the bound (less
-                        // the rounding allowance) with the beam (sqrt(p_i), c) and AN sqrt(p_e).
-                        let [z1, z2] = m.point();
-                        let dist = ((z1 - s.eta1[i]).norm_sqr() + (z2 - s.eta2).norm_sqr()).sqrt();
-                        assert!(
-                            (dist - pre.sigma).abs() <= 1e-3 * pre.sigma,
-                            "{dist} vs {}",
-                            pre.sigma
-                        );
-                        let quad = (z1 * s.sqrt_p[i] + c.conj() * z2).norm_sqr()
-                            - pre.gamma_core * p_e * z2.norm_sqr();
-                        let scale = (s.p[i] + c.norm_sqr() + pre.gamma_core * p_e) * pre.reach2;
-                        let bound = at.value - LEAKAGE_ROUNDING * scale;
-                        assert!((quad - bound).abs() <= 1e-6 * scale, "{quad} vs {bound}");
-                        // The slope at c: the mask is self.mask[i] (zero here) + c.
-                        let d = s.leakage_slope(&pre, i, c, m, phi);
-                        let h = 1e-5 * s_max;
-                        let f = |t: f64| s.leakage(&pre, i, p_e, c + phi * t);
-                        let fd = (f(h) - f(-h)) / (2.0 * h);
-                        let size = f(0.0).abs() / s_max + d.abs() + fd.abs();
-                        assert!(
-                            (d - fd).abs() <= 2e-3 * size,
-                            "seed {seed} k {k} user {i}: slope {d} vs difference {fd}"
-                        );
-                        slopes += 1;
-                    }
-                    let at_zero = s.leakage_point(&pre, i, p_e, zero);
-                    if at_zero.value <= pre.leak_limit {
-                        continue;
-                    }
-                    // The grid's minimum along the search's phase (mask_one's phi0 for mask 0).
-                    let ex = (s.eta1[i] * s.sqrt_p[i]).conj();
-                    let cancel = -(ex * s.eta2);
-                    let phi0 = if cancel.norm() > 0.0 {
-                        cancel / cancel.norm()
-                    } else {
-                        Complex::new(1.0, 0.0)
-                    };
-                    let grid = (0..=400)
-                        .map(|j| s.leakage(&pre, i, p_e, phi0 * (s_max * j as f64 / 400.0)))
-                        .fold(f64::INFINITY, f64::min);
-                    let found =
-                        s.mask_one(&pre, i, p_e, &at_zero)
-                            .map_or(at_zero.value, |(m, v)| {
-                                assert!(
-                                    (v - s.leakage(&pre, i, p_e, m)).abs()
-                                        <= 1e-12 * v.abs().max(1e-30)
-                                );
-                                v
-                            });
-                    searches += 1;
-                    // Within 2 % of the bound's range along the phase of the grid's minimum.
-                    let range = at_zero.value - grid;
-                    // The golden section the slope search replaced (8 certificates), for comparison.
-                    let (_, golden) =
-                        golden_section(|x| s.leakage(&pre, i, p_e, phi0 * x), 0.0, s_max);
-                    // (mask_one kept it only below the bound at zero.)
-                    if golden.min(at_zero.value) > grid + 0.02 * range.abs() {
-                        golden_worse += 1;
-                    }
-                    if found > grid + 0.02 * range.abs() {
-                        worse += 1;
-                    }
-                }
+    for_each_schedule(0..30, &[1e-3, 1e-2, 5e-2, 0.2], |seed, k, pre, s| {
+        let p_e = s.an_power(pre);
+        let s_max = 1.5 * (pre.gamma_core * p_e).sqrt();
+        for i in 0..k {
+            let zero = Complex::new(0.0, 0.0);
+            let c = Complex::from_polar(rng.gen_range(0.0..1.0) * s_max, rng.gen_range(0.0..6.3));
+            let phi = Complex::from_polar(1.0, rng.gen_range(0.0..6.3));
+            let at = s.leakage_point(pre, i, p_e, c);
+            assert!(
+                (at.value - s.leakage(pre, i, p_e, c)).abs() <= 1e-12 * at.value.abs().max(1e-30)
+            );
+            if let Some(m) = &at.maximiser {
+                // The maximiser is on the ball's boundary and attains the bound (less
+                // the rounding allowance) with the beam (sqrt(p_i), c) and AN sqrt(p_e).
+                let [z1, z2] = m.point();
+                let dist = ((z1 - s.eta1[i]).norm_sqr() + (z2 - s.eta2).norm_sqr()).sqrt();
+                assert!(
+                    (dist - pre.sigma).abs() <= 1e-3 * pre.sigma,
+                    "{dist} vs {}",
+                    pre.sigma
+                );
+                let quad = (z1 * s.sqrt_p[i] + c.conj() * z2).norm_sqr()
+                    - pre.gamma_core * p_e * z2.norm_sqr();
+                let scale = (s.p[i] + c.norm_sqr() + pre.gamma_core * p_e) * pre.reach2;
+                let bound = at.value - LEAKAGE_ROUNDING * scale;
+                assert!((quad - bound).abs() <= 1e-6 * scale, "{quad} vs {bound}");
+                // The slope at c: the mask is self.mask[i] (zero here) + c.
+                let d = s.leakage_slope(pre, i, c, m, phi);
+                let h = 1e-5 * s_max;
+                let f = |t: f64| s.leakage(pre, i, p_e, c + phi * t);
+                let fd = (f(h) - f(-h)) / (2.0 * h);
+                let size = f(0.0).abs() / s_max + d.abs() + fd.abs();
+                assert!(
+                    (d - fd).abs() <= 2e-3 * size,
+                    "seed {seed} k {k} user {i}: slope {d} vs difference {fd}"
+                );
+                slopes += 1;
+            }
+            let at_zero = s.leakage_point(pre, i, p_e, zero);
+            if at_zero.value <= pre.leak_limit {
+                continue;
+            }
+            // The grid's minimum along the search's phase (mask_one's phi0 for mask 0).
+            let ex = (s.eta1[i] * s.sqrt_p[i]).conj();
+            let cancel = -(ex * s.eta2);
+            let phi0 = if cancel.norm() > 0.0 {
+                cancel / cancel.norm()
+            } else {
+                Complex::new(1.0, 0.0)
+            };
+            let grid = (0..=400)
+                .map(|j| s.leakage(pre, i, p_e, phi0 * (s_max * j as f64 / 400.0)))
+                .fold(f64::INFINITY, f64::min);
+            let found = s
+                .mask_one(pre, i, p_e, &at_zero)
+                .map_or(at_zero.value, |(m, v)| {
+                    assert!((v - s.leakage(pre, i, p_e, m)).abs() <= 1e-12 * v.abs().max(1e-30));
+                    v
+                });
+            searches += 1;
+            // Within 2 % of the bound's range along the phase of the grid's minimum.
+            let range = at_zero.value - grid;
+            // The golden section the slope search replaced (8 certificates), for comparison.
+            let (_, golden) = golden_section(|x| s.leakage(pre, i, p_e, phi0 * x), 0.0, s_max);
+            // (mask_one kept it only below the bound at zero.)
+            if golden.min(at_zero.value) > grid + 0.02 * range.abs() {
+                golden_worse += 1;
+            }
+            if found > grid + 0.02 * range.abs() {
+                worse += 1;
             }
         }
-    }
+    });
     assert!(
         slopes > 1000 && searches > 100,
         "{slopes} slopes, {searches} searches"
@@ -577,35 +570,25 @@ fn the_triangle_bound_is_never_below_the_certificate() {
     // powers on real schedules) and for random vectors.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
     let (mut checked, mut tight) = (0, 0);
-    for seed in 0..30 {
-        for scale in [1e-3, 1e-2, 5e-2, 0.2] {
-            let p = problem(seed, scale);
-            let mut pre = Prepared::zeroed();
-            prepare(&p, &mut pre).unwrap();
-            for k in 1..=K_MAX {
-                let Some(mut s) = Schedule::new(&pre, k) else {
-                    continue;
-                };
-                let p_e0 = s.an_power(&pre);
-                for i in 0..k {
-                    for _ in 0..10 {
-                        let p_e = p_e0 * rng.gen_range(0.0..1.0);
-                        let r = rng.gen_range(0.0..2.0) * (pre.gamma_core * p_e0).sqrt();
-                        s.mask[i] = Complex::from_polar(r, rng.gen_range(0.0..6.3));
-                        let exact = s.leakage(&pre, i, p_e, Complex::new(0.0, 0.0));
-                        let quick = s.leakage_quick(&pre, i, p_e);
-                        assert!(
-                            quick >= exact - 1e-12 * exact.abs().max(1e-30),
-                            "seed {seed} k {k} user {i}: {quick} < {exact}"
-                        );
-                        checked += 1;
-                        tight += usize::from(quick <= pre.leak_limit);
-                    }
-                    s.mask[i] = Complex::new(0.0, 0.0);
-                }
+    for_each_schedule(0..30, &[1e-3, 1e-2, 5e-2, 0.2], |seed, k, pre, mut s| {
+        let p_e0 = s.an_power(pre);
+        for i in 0..k {
+            for _ in 0..10 {
+                let p_e = p_e0 * rng.gen_range(0.0..1.0);
+                let r = rng.gen_range(0.0..2.0) * (pre.gamma_core * p_e0).sqrt();
+                s.mask[i] = Complex::from_polar(r, rng.gen_range(0.0..6.3));
+                let exact = s.leakage(pre, i, p_e, Complex::new(0.0, 0.0));
+                let quick = s.leakage_quick(pre, i, p_e);
+                assert!(
+                    quick >= exact - 1e-12 * exact.abs().max(1e-30),
+                    "seed {seed} k {k} user {i}: {quick} < {exact}"
+                );
+                checked += 1;
+                tight += usize::from(quick <= pre.leak_limit);
             }
+            s.mask[i] = Complex::new(0.0, 0.0);
         }
-    }
+    });
     assert!(
         checked > 1000 && tight > 0,
         "{checked} checked, {tight} passing"
