@@ -94,8 +94,8 @@ use isnc_host::commands::check_allocation::compare;
 use isnc_host::commands::slot::Precision;
 use isnc_host::reference::sdp::{
     diagonal_information, phase_one, phase_one_of, sinr_power_bound, solve_schedule, solve_slot,
-    subset_users, usable, Decision, Formulation, Infeasible, MseForm, Schedules, SdpSettings,
-    Source, PHASE_ONE_FEASIBLE,
+    subset_users, usable, Decision, Formulation, Infeasible, LeakageForm, MseForm, Schedules,
+    SdpSettings, Source, PHASE_ONE_FEASIBLE,
 };
 use isnc_host::slot_file::SlotFile;
 
@@ -183,7 +183,9 @@ fn reduced_equals_full_on_small_schedules() {
         assert_eq!(a.tried.first(), Some(&(Source::Extracted, true)));
         assert!(va.xi <= a.sdp.objective * (1.0 + 1e-5));
         assert!((va.xi / vb.xi - 1.0).abs() < 1e-5, "{} {}", va.xi, vb.xi);
-        assert!(a.sdp.rank_one_ratio > 0.999, "{}", a.sdp.rank_one_ratio);
+        // Near rank one (measured at K~ = 1: 0.9968 with LeakageForm::Schur, 0.9996 with the
+        // printed LMI; the interior point stops at another point of the optimal face).
+        assert!(a.sdp.rank_one_ratio > 0.99, "{}", a.sdp.rank_one_ratio);
     }
 }
 
@@ -206,6 +208,50 @@ fn printed_c4b_agrees_with_the_diagonal_form() {
         let direct = p.info.mse(g).unwrap();
         let diag: f64 = (0..6).map(|j| c[j] / (1.0 + g * l[j])).sum();
         assert!((direct / diag - 1.0).abs() < 1e-7, "{direct} vs {diag}");
+    }
+}
+
+/// The Schur complement form of C3bar (r x r LMI and a rotated SOC, the default) is exactly
+/// the printed (r + 1) x (r + 1) LMI: the same verified MSE to the solver's accuracy and the same
+/// phase-one verdicts (the slacks differ: another normalisation of the relaxation).
+#[test]
+fn schur_leakage_form_agrees_with_the_printed_lmi() {
+    let p = fixture("slot-seed1-index2.json");
+    let schur = SdpSettings::default();
+    assert_eq!(schur.leakage_form, LeakageForm::Schur);
+    let printed = SdpSettings {
+        leakage_form: LeakageForm::Printed,
+        ..schur
+    };
+    for k in [1, 4, 8] {
+        let a = solve_schedule(&p, k, &schur).unwrap();
+        let b = solve_schedule(&p, k, &printed).unwrap();
+        assert!(usable(a.sdp.status) && usable(b.sdp.status), "{a:?} {b:?}");
+        let rel = (a.sdp.objective - b.sdp.objective).abs() / b.sdp.objective;
+        assert!(
+            rel < 1e-4,
+            "K~ = {k}: SDP {} vs {}",
+            a.sdp.objective,
+            b.sdp.objective
+        );
+        let (va, vb) = (a.answer.unwrap(), b.answer.unwrap());
+        assert!(va.verification.ok() && vb.verification.ok());
+        assert!(
+            (va.xi / vb.xi - 1.0).abs() < 1e-4,
+            "K~ = {k}: {} vs {}",
+            va.xi,
+            vb.xi
+        );
+    }
+    for k in [8, 9] {
+        let (sa, a) = phase_one(&p, k, &schur).unwrap();
+        let (sb, b) = phase_one(&p, k, &printed).unwrap();
+        assert!(usable(sa) && usable(sb), "{sa:?} {sb:?}");
+        assert_eq!(
+            a < PHASE_ONE_FEASIBLE,
+            b < PHASE_ONE_FEASIBLE,
+            "K~ = {k}: slack {a} vs {b}"
+        );
     }
 }
 

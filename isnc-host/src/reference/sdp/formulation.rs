@@ -3,10 +3,11 @@
 //!
 //! Variables, in order: the users' X_k (r x r Hermitian each), the AN's X_e, the S-procedure
 //! multipliers eps_k of eq. C3LMI, then either the six t_i of C4a/C4b and xi (main problem) or
-//! the common slack s (phase one).
+//! the common slack s (phase one), then (with [`LeakageForm::Schur`]) the tau_k of the users'
+//! reduced LMIs.
 
 use super::model::{Builder, HermVar, Lin, LinC};
-use super::{usable, Formulation, MseForm, SdpSettings, SDP_MARGIN};
+use super::{usable, Formulation, LeakageForm, MseForm, SdpSettings, SDP_MARGIN};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
 use isnc_core::allocation::{leakage_target, sinr_target, SlotProblem};
@@ -150,11 +151,14 @@ impl<'a> Schedule<'a> {
         let xe = HermVar { base: k * nh, r };
         let eps0 = (k + 1) * nh;
         let tail = eps0 + k;
-        let (n, slack) = if phase_one {
+        let (n0, slack) = if phase_one {
             (tail + 1, Some(tail))
         } else {
             (tail + 7, None)
         };
+        let schur = settings.leakage_form == LeakageForm::Schur;
+        let tau0 = n0;
+        let n = if schur { n0 + k } else { n0 };
         let with_slack = |l: Lin, coef: f64| match slack {
             Some(s) => l.add(&Lin::var(s, coef), 1.0),
             None => l,
@@ -226,7 +230,8 @@ impl<'a> Schedule<'a> {
         for x in xs.iter().chain(std::iter::once(&xe)) {
             bld.psd_herm(r, |i, j| x.entry(i, j));
         }
-        // C3bar per user, congruent with diag(I, 1/|h_be|) and divided by c_i.
+        // C3bar per user, congruent with diag(I, 1/|h_be|) and divided by c_i; with
+        // LeakageForm::Schur, its r x r Schur complement form.
         for (i, x) in xs.iter().enumerate() {
             let ci = self.scale[i];
             let beta = gamma * p.p_max / ci;
@@ -235,6 +240,31 @@ impl<'a> Schedule<'a> {
                 |a: usize, b: usize| x.entry(a, b).add(&xe.entry(a, b), Complex::new(-beta, 0.0));
             let eps = Lin::var(eps0 + i, 1.0);
             let one = Complex::new(1.0, 0.0);
+            if schur {
+                // eps I - Y - tau e e^T >= 0 and tau q >= eps^2, q = eps (1 - rho) + kappa
+                // (LeakageForm::Schur): the SOC ((tau + q) / 2, (tau - q) / 2, eps).
+                let tau = Lin::var(tau0 + i, 1.0);
+                bld.psd_herm(r, |a, b| {
+                    let mut e = LinC::default().add(&y(a, b), -one);
+                    if a == b {
+                        e = e.add_real(&eps, 1.0);
+                        if let Some(s) = slack {
+                            e = e.add_real(&Lin::var(s, 1.0), 1.0);
+                        }
+                    }
+                    if a == 0 && b == 0 {
+                        e = e.add_real(&tau, -1.0);
+                    }
+                    e
+                });
+                let q = Lin::constant(kappa).add(&eps, 1.0 - s_rel);
+                bld.soc(&[
+                    tau.clone().add(&q, 1.0).scale(0.5),
+                    tau.add(&q, -1.0).scale(0.5),
+                    eps,
+                ]);
+                continue;
+            }
             bld.psd_herm(r + 1, |a, b| {
                 let mut e = if b < r {
                     let mut e = LinC::default().add(&y(a, b), -one);

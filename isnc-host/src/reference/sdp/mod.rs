@@ -27,7 +27,10 @@
 //! largest possible gain g_ref = p_max |a|^2, and the objective is xi / Tr(J_ref^{-1}).
 //!
 //! **C4** enters in an exactly equivalent diagonal form by default ([`MseForm`]); the printed
-//! six 7 x 7 LMIs are available and agree (test). The objective carries a tiny tie-break toward
+//! six 7 x 7 LMIs are available and agree (test). **C3bar** enters as the Schur complement of
+//! a congruent form of eq. C3LMI, an r x r LMI and a 3-dimensional rotated second-order cone
+//! per user ([`LeakageForm`], exactly equivalent, ~30 % cheaper per iteration); the printed
+//! (r + 1) x (r + 1) LMI is available and agrees (test). The objective carries a tiny tie-break toward
 //! minimum user power ([`SdpSettings::power_tiebreak`]) so that the interior point returns the
 //! rank-one point of a flat optimal face. Constraints are tightened by [`SDP_MARGIN`].
 //!
@@ -99,6 +102,29 @@ pub enum MseForm {
     PaperLmi,
 }
 
+/// How C3bar (the S-procedure LMI of eq. C3LMI, per user) enters the SDP.
+///
+/// In the scaled units of the module doc, user k's LMI is M = D - E^H Y E >= 0 with
+/// Y = X_k - beta X_e (r x r), E = \[I, e\], D = diag(eps I, kappa - eps rho) and rho =
+/// sigma_h^2 / |h^_be|^2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LeakageForm {
+    /// Congruent with T = \[\[I, -e\], \[0, 1\]\] (E T = \[I, 0\]): T^H M T = \[\[eps I - Y, -eps e\],
+    /// \[-eps e^T, q\]\] with q = eps (1 - rho) + kappa. On the feasible set q > 0 (q = 0 would
+    /// force eps = 0 and then q = kappa > 0), so by the Schur complement M >= 0 iff
+    /// eps I - Y - tau e e^T >= 0 for some tau with tau q >= eps^2, q >= 0 (a 3-dimensional
+    /// rotated second-order cone; tau = eps^2 / q at equality). Exactly equivalent, and the LMI
+    /// is r x r instead of (r + 1) x (r + 1): at K~ = 10 its real embedding has 253 svec entries
+    /// instead of 300, the KKT factor 4.41 M nonzeros instead of 5.73 M, and an iteration costs
+    /// ~30 % less (measured). In the phase one the slack enters the r x r block's diagonal: a
+    /// different normalisation of the relaxation than [`LeakageForm::Printed`]'s (other slack
+    /// values), the same rule (s* < 0 iff strictly feasible).
+    #[default]
+    Schur,
+    /// The (r + 1) x (r + 1) LMI as printed (eq. C3LMI; a cross-check, the tests compare).
+    Printed,
+}
+
 /// Settings of the reference.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SdpSettings {
@@ -117,6 +143,8 @@ pub struct SdpSettings {
     pub parallel: bool,
     /// Form of C4.
     pub mse_form: MseForm,
+    /// Form of C3bar.
+    pub leakage_form: LeakageForm,
     /// Weight delta of the tie-break delta sum_k Tr W_k / p_max added to xi / MSE_ref. The
     /// tracking MSE is nearly flat in the AN gain, so the optimal face of the SDP is wide and
     /// the interior point stops in its middle, where the W_k are not rank one and the extracted
@@ -146,6 +174,7 @@ impl Default for SdpSettings {
             tol: 1e-8,
             parallel: true,
             mse_form: MseForm::Diagonal,
+            leakage_form: LeakageForm::Schur,
             power_tiebreak: 1e-3,
             randomisations: 32,
             static_regularisation: 1e-8,

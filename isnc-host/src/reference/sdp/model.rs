@@ -177,6 +177,14 @@ impl Builder {
         self.cones
             .push(SupportedConeT::NonnegativeConeT(forms.len()));
     }
+    /// (f_0, f_1, ..., f_n) in the second-order cone: f_0 >= |(f_1, ..., f_n)|.
+    pub(super) fn soc(&mut self, forms: &[Lin]) {
+        for f in forms {
+            self.row(f, 1.0);
+        }
+        self.cones
+            .push(SupportedConeT::SecondOrderConeT(forms.len()));
+    }
     /// A real symmetric n x n affine matrix (upper entries) is PSD.
     pub(super) fn psd_real(&mut self, n: usize, entry: impl Fn(usize, usize) -> Lin) {
         let sqrt2 = std::f64::consts::SQRT_2;
