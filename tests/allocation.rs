@@ -285,6 +285,39 @@ fn every_schedule_and_the_search_agree_on_a_small_slot() {
     assert_eq!(search.unknown(), 0);
 }
 
+/// Without the speculative main SDP of the lower bound (the closed loop's setting), a slot where
+/// the scan climbs above the core's schedule gets the same answer from fewer main SDPs: K_lo is
+/// dominated instead of solved.
+#[test]
+fn no_speculative_main_gives_the_same_answer_with_fewer_solves() {
+    // The core serves 6, the reference 7.
+    let p = fixture("slot-seed1-index1.json");
+    let on = solve_slot(&p, &SdpSettings::default()).unwrap();
+    let off = solve_slot(
+        &p,
+        &SdpSettings {
+            speculative_main: false,
+            ..SdpSettings::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(on.best, off.best);
+    let (a, b) = (on.allocation().unwrap(), off.allocation().unwrap());
+    assert_eq!(a.source, b.source);
+    assert!((a.xi / b.xi - 1.0).abs() < 1e-12, "{} {}", a.xi, b.xi);
+    let mains = |s: &isnc_host::reference::sdp::SlotResult| {
+        s.schedules.iter().filter(|r| r.sdp.is_some()).count()
+    };
+    assert!(mains(&off) < mains(&on), "{} {}", mains(&off), mains(&on));
+    for (x, y) in on.schedules.iter().zip(&off.schedules) {
+        if x.decision != y.decision {
+            assert_eq!(x.decision, Decision::Verified, "{x:?}");
+            assert_eq!(y.decision, Decision::Dominated, "{y:?}");
+        }
+    }
+    assert_eq!(off.unknown(), 0);
+}
+
 #[test]
 fn phase_one_and_sinr_bound_decide_feasibility() {
     let p = fixture("slot-seed11-index9.json");

@@ -457,7 +457,11 @@ impl<O: Observer> Link<f64> for Client<'_, O> {
 /// The reference allocation (the paper's SDP, verified) written into `out`; without a verified
 /// SDP answer, the always-valid K~ = 0 (all power as AN).
 fn reference_allocation(problem: &SlotProblem<f64>, out: &mut Allocation<f64>) -> Result<()> {
-    let settings = crate::reference::sdp::SdpSettings::default();
+    // A campaign's runs fill every core: no speculative main SDP (the same answer, less CPU).
+    let settings = crate::reference::sdp::SdpSettings {
+        speculative_main: false,
+        ..Default::default()
+    };
     let slot = crate::reference::sdp::solve_slot(problem, &settings)?;
     *out = match slot.allocation() {
         Some(o) => Allocation {

@@ -158,6 +158,14 @@ pub struct SdpSettings {
     /// The static regularisation of the one retry of a run that ended without a usable status
     /// (a larger one; not above [`Self::static_regularisation`]: no retry).
     pub retry_regularisation: f64,
+    /// Run the main SDP of the lower bound K_lo alongside the first probe (with
+    /// [`Self::parallel`]; [`search`]'s step 3): one round on the usual slot, where the core
+    /// reaches K~*, at the price of a wasted main SDP wherever the scan climbs above K_lo. Off:
+    /// every main SDP waits until the scan has ended and is run only where it can be the answer
+    /// (step 4, then step 5), so no main SDP is wasted; the same decisions and answer. A campaign
+    /// (`isnc reproduce`, its runs in parallel on every core) pays CPU, not a slot's wall time:
+    /// the closed loop turns it off.
+    pub speculative_main: bool,
     /// Largest user subset whose phase one is tried before a schedule's own
     /// ([`search`]'s subset certificates; 0: none). A relaxation: an infeasible subset
     /// certifies the schedule infeasible, a feasible one says nothing.
@@ -180,6 +188,7 @@ impl Default for SdpSettings {
             static_regularisation: 1e-8,
             retry_regularisation: 1e-7,
             subset_certificates: search::SUBSET_CERTIFICATES,
+            speculative_main: true,
         }
     }
 }

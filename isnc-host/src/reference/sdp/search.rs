@@ -25,7 +25,9 @@
 //!    ~3-4 s, and most infeasible probes are certified by 1-3 users (29 of 33 in the
 //!    measurement of [`SUBSET_CERTIFICATES`]). The first probe (K_lo + 1) runs alongside the
 //!    main SDP of K_lo (2 cores): the core reaches the reference's K~ on most slots (54 of
-//!    the 60 of `isnc check allocation --seed 11`), so the usual slot costs one round. Later probes run alone: a
+//!    the 60 of `isnc check allocation --seed 11`), so the usual slot costs one round
+//!    ([`SdpSettings::speculative_main`]; off, the main SDP of K_lo waits for step 4 like any
+//!    other, which a campaign's CPU prefers). Later probes run alone: a
 //!    main SDP alongside a probe that then claims its schedule is wasted, and a campaign
 //!    (`isnc reproduce`, its runs in parallel) pays CPU, not wall time; a slot where the core
 //!    is below K~* waits for one more main SDP instead. A scan, not a bisection: a solve's cost roughly doubles per user
@@ -355,7 +357,7 @@ pub fn solve_slot_from(
         }
         // Only the first round runs a main SDP alongside: afterwards the largest claimed
         // schedule is solved once the scan has ended (step 4).
-        let main_top = top == lower && solves[top].is_none();
+        let main_top = settings.speculative_main && top == lower && solves[top].is_none();
         let certs: &[(Source, Precoders<f64>)] = &given;
         let (e, m) = if main_top && settings.parallel {
             let (a, b) = rayon::join(|| examine(problem, k, settings), || solve(top, None, certs));
