@@ -121,6 +121,40 @@ pub fn steering<T: Real>(dq: &Vector3<T>) -> Result<Steering<T>, Error> {
     Ok(steering_from_cosines(u, v))
 }
 
+/// acc + conj(a) b with one multiply-accumulate per real product (VMLA/VMLS on the
+/// Cortex-M4F, unfused: the host's roundings), not a complex product then a sum.
+#[inline(always)]
+pub(crate) fn add_conj_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
+    let (mut re, mut im) = (acc.re, acc.im);
+    re += a.re * b.re;
+    re += a.im * b.im;
+    im += a.re * b.im;
+    im -= a.im * b.re;
+    Complex::new(re, im)
+}
+
+/// acc + a b, as [`add_conj_mul`].
+#[inline(always)]
+pub(crate) fn add_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
+    let (mut re, mut im) = (acc.re, acc.im);
+    re += a.re * b.re;
+    re -= a.im * b.im;
+    im += a.re * b.im;
+    im += a.im * b.re;
+    Complex::new(re, im)
+}
+
+/// acc - a b, as [`add_conj_mul`].
+#[inline(always)]
+pub(crate) fn sub_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
+    let (mut re, mut im) = (acc.re, acc.im);
+    re -= a.re * b.re;
+    re += a.im * b.im;
+    im -= a.re * b.im;
+    im -= a.im * b.re;
+    Complex::new(re, im)
+}
+
 /// The conjugated dot product x^H y over the slices, in real arithmetic (on the Cortex-M4F
 /// nalgebra's iterators cost ~20x more per element): [`dotc_n`] of one vector.
 #[inline]
@@ -132,28 +166,21 @@ pub fn dotc<T: Real>(x: &Steering<T>, y: &Steering<T>) -> Complex<T> {
 /// [x^H y_j for the N vectors y_j] in one pass over x, each x_i loaded once for all N: the one
 /// complex inner-product kernel. Per product the sums are those of N calls of [`dotc`], in the same
 /// order, so the results are the same to the bit; each real product is accumulated on its own
-/// (4 multiply-accumulates per complex entry, not 4 multiplies and 4 additions).
+/// ([`add_conj_mul`]: 4 multiply-accumulates per complex entry, not 4 multiplies and 4
+/// additions).
 #[inline]
 pub(crate) fn dotc_n<T: Real, const N: usize>(
     x: &Steering<T>,
     ys: [&Steering<T>; N],
 ) -> [Complex<T>; N] {
-    let mut re = [T::zero(); N];
-    let mut im = [T::zero(); N];
+    let mut acc = [Complex::new(T::zero(), T::zero()); N];
     let (x, ys) = (entries(x), ys.map(entries));
     for i in 0..M_TX {
-        let a = x[i];
         for j in 0..N {
-            let b = ys[j][i];
-            // One multiply-accumulate per real product (VMLA/VMLS on the Cortex-M4F, unfused:
-            // the same roundings as the host's multiply and add).
-            re[j] += a.re * b.re;
-            re[j] += a.im * b.im;
-            im[j] += a.re * b.im;
-            im[j] -= a.im * b.re;
+            acc[j] = add_conj_mul(acc[j], x[i], ys[j][i]);
         }
     }
-    core::array::from_fn(|j| Complex::new(re[j], im[j]))
+    acc
 }
 
 /// The entries of a steering vector as an array (fixed-size indexing: no bounds checks).

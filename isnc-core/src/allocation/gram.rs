@@ -7,7 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::array::{dotc_many, dotc_n, entries, entries_mut};
+use crate::array::{add_conj_mul, add_mul, dotc_many, dotc_n, entries, entries_mut, sub_mul};
 use crate::params::M_TX;
 
 /// Smallest Cholesky pivot L_ii of the users' Gram matrix a schedule may have: below it the
@@ -34,8 +34,8 @@ pub(super) fn axpy<T: Real>(y: &mut Steering<T>, x: &Steering<T>, c: Complex<T>)
 
 /// y += x_0 c_0 + ... + x_{N-1} c_{N-1} in one pass over y, each entry of y loaded and stored
 /// once for all N terms. Per
-/// entry the terms are added in order, each real product accumulated on its own, as by N calls
-/// of [`axpy`]: the same result to the bit.
+/// entry the terms are added in order ([`add_mul`]), as by N calls of [`axpy`]: the same result
+/// to the bit.
 #[inline]
 pub(super) fn axpy_n<T: Real, const N: usize>(
     y: &mut Steering<T>,
@@ -46,12 +46,7 @@ pub(super) fn axpy_n<T: Real, const N: usize>(
     for i in 0..M_TX {
         let mut acc = y[i];
         for j in 0..N {
-            // One multiply-accumulate per real product (see `dotc_n`).
-            let (x, c) = (xs[j][i], cs[j]);
-            acc.re += x.re * c.re;
-            acc.re -= x.im * c.im;
-            acc.im += x.re * c.im;
-            acc.im += x.im * c.re;
+            acc = add_mul(acc, xs[j][i], cs[j]);
         }
         y[i] = acc;
     }
@@ -71,40 +66,6 @@ pub(super) fn axpy_many<T: Real>(y: &mut Steering<T>, xs: &[&Steering<T>], cs: &
     for (x, c) in xs4.remainder().iter().zip(cs4.remainder()) {
         axpy(y, x, *c);
     }
-}
-
-/// acc + conj(a) b with one multiply-accumulate per real product (VMLA/VMLS on the
-/// Cortex-M4F, unfused: the host's roundings), not a complex product then a sum.
-#[inline(always)]
-pub(super) fn add_conj_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
-    let (mut re, mut im) = (acc.re, acc.im);
-    re += a.re * b.re;
-    re += a.im * b.im;
-    im += a.re * b.im;
-    im -= a.im * b.re;
-    Complex::new(re, im)
-}
-
-/// acc + a b, as [`add_conj_mul`].
-#[inline(always)]
-pub(super) fn add_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
-    let (mut re, mut im) = (acc.re, acc.im);
-    re += a.re * b.re;
-    re -= a.im * b.im;
-    im += a.re * b.im;
-    im += a.im * b.re;
-    Complex::new(re, im)
-}
-
-/// acc - a b, as [`add_conj_mul`].
-#[inline(always)]
-pub(super) fn sub_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) -> Complex<T> {
-    let (mut re, mut im) = (acc.re, acc.im);
-    re -= a.re * b.re;
-    re += a.im * b.im;
-    im -= a.re * b.im;
-    im -= a.im * b.re;
-    Complex::new(re, im)
 }
 
 /// The schedules in the Gram domain. With U = [u_0 .. u_{K-1}] the unit user directions in
