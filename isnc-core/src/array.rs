@@ -156,7 +156,7 @@ pub(crate) fn sub_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) ->
 }
 
 /// The conjugated dot product x^H y over the slices, in real arithmetic (on the Cortex-M4F
-/// nalgebra's iterators cost ~20x more per element): [`dotc_n`] of one vector.
+/// nalgebra's iterators cost ~20x more per element): the blocked kernel `dotc_n` for one vector.
 #[inline]
 pub fn dotc<T: Real>(x: &Steering<T>, y: &Steering<T>) -> Complex<T> {
     let [p] = dotc_n(x, [y]);

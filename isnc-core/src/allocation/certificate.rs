@@ -248,9 +248,9 @@ impl<T: Real> Hermitian2<T> {
             let d2 = if l2 == zero { zero } else { l2 / (mu - l2) };
             s2 - p1 * d1 * d1 - p2 * d2 * d2
         };
-        // Comparisons, not `max`/`min` (libm calls on the Cortex-M4F, which has no FP min/max
-        // instruction); a NaN propagates to the bound, which every acceptance test rejects.
-        let mu_lo = if l1 > zero { l1 } else { zero };
+        // `Real::at_least` and comparisons, not libm's `fmaxf`/`fminf` (the Cortex-M4F has no FP
+        // min/max instruction); a NaN propagates to the bound, which every acceptance test rejects.
+        let mu_lo = l1.at_least(zero);
         // Every mu - lambda_i >= t, so slope(mu_lo + t) >= 0 for t >= sqrt(sum p_i lambda_i^2) / sigma.
         let t_hi = (p1 * l1 * l1 + p2 * l2 * l2).root() / sigma;
         if t_hi <= zero {

@@ -77,6 +77,7 @@ use nalgebra::Complex;
 
 mod certificate;
 mod gram;
+mod masking;
 mod mse;
 mod search;
 #[cfg(test)]
@@ -86,6 +87,7 @@ use certificate::*;
 pub use certificate::{worst_case_leakage, LeakageBound};
 pub use gram::jam_only_into;
 use gram::*;
+use masking::*;
 use mse::*;
 pub use search::{allocate, allocate_into, allocate_near, allocate_schedule};
 

@@ -40,7 +40,7 @@ impl<T: Real> MseModel<T> {
         }
         // Pivoted Cholesky J1 = F F^T; columns f_j as rows of `f`.
         let mut f = [[zero; 6]; 6];
-        let amax = (0..6).fold(zero, |m, i| m.max(a[i][i]));
+        let amax = (0..6).fold(zero, |m, i| m.at_least(a[i][i]));
         // Numerical rank: pivots below 64 eps of the largest are rounding noise.
         let tol = amax * T::default_epsilon() * T::lit(64.0);
         let mut rank = 0;

@@ -450,17 +450,17 @@ fn violations<T: Real>(
 ) -> Violations<T> {
     let dt = params.slot_s;
     let zero = T::zero();
-    let c1 = ((own.v + a * dt).norm_squared().root() - params.v_max).max(zero);
-    let c2 = (a.abs() - params.a_max).max().max(zero);
+    let c1 = ((own.v + a * dt).norm_squared().root() - params.v_max).at_least(zero);
+    let c2 = (a.abs() - params.a_max).max().at_least(zero);
     let mut c3 = zero;
     let mut c4 = zero;
     for (l, q_e) in eve.iter().enumerate() {
         let t = T::lit((l + 1) as f64) * dt;
         let q = own.q + own.v * t + a * (t * t * T::lit(0.5));
         c3 = c3
-            .max((params.q_min - q).max())
-            .max((q - params.q_max).max());
-        c4 = c4.max(params.d_min - (q - q_e).amax());
+            .at_least((params.q_min - q).max())
+            .at_least((q - params.q_max).max());
+        c4 = c4.at_least(params.d_min - (q - q_e).amax());
     }
     Violations { c1, c2, c3, c4 }
 }

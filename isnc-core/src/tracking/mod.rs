@@ -193,8 +193,8 @@ fn check_covariance<T: Real>(p: &Matrix6<T>, what: &'static str) -> Result<(), E
     let mut asym = T::zero();
     let mut scale = T::zero();
     for (a, b) in elems.iter().zip(pt.as_slice()) {
-        asym = asym.max((*a - *b).abs());
-        scale = scale.max(a.abs());
+        asym = asym.at_least((*a - *b).abs());
+        scale = scale.at_least(a.abs());
     }
     if asym > T::lit(1e-6) * scale {
         return Err(Error::NotPositiveDefinite { what });
