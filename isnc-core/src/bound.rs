@@ -302,16 +302,29 @@ pub struct Requant {
 
 impl Requant {
     /// The int16 code of ReLU(acc m): round(acc m) (half up) clamped to \[0, [`ACT_QMAX`]\] for
-    /// acc > 0, 0 for acc <= 0. The product acc mult is formed in i64 (|acc mult| < 2^62).
+    /// acc > 0, 0 for acc <= 0 (or m <= 0).
+    ///
+    /// In 32-bit operations (the M4F has no 64-bit shift; the i64 form took ~45 instructions per
+    /// neuron): with P = acc mult < 2^62 (one UMULL), round(P 2^-s) = floor((P + 2^(s-1)) 2^-s) =
+    /// (floor(P 2^-(s-1)) + 1) >> 1 (P = a 2^(s-1) + b with 0 <= b < 2^(s-1): the fraction b
+    /// cannot carry past the halving), and for s >= 33 floor(P 2^-(s-1)) = hi(P) >> (s - 33)
+    /// (nested floors); the clamp to [`ACT_QMAX`] = 2^15 - 1 is the clamp of that quotient to
+    /// 2 [`ACT_QMAX`]. Shifts below 33 (9 of the 140 neurons) take the 64-bit shift. Equal to the
+    /// i64 form for every input (tests).
     #[inline]
     pub fn relu_requantize(self, acc: i32) -> i16 {
-        if acc <= 0 {
+        if acc <= 0 || self.mult <= 0 {
             return 0;
         }
         let shift = u32::from(self.shift).clamp(1, 62);
-        let p = i64::from(acc) * i64::from(self.mult) + (1i64 << (shift - 1));
-        let q = p >> shift;
-        q.clamp(0, i64::from(ACT_QMAX)) as i16
+        let p = u64::from(acc as u32) * u64::from(self.mult as u32);
+        let cap = 2 * ACT_QMAX as u32;
+        let half = if shift >= 33 {
+            ((p >> 32) as u32) >> (shift - 33)
+        } else {
+            (p >> (shift - 1)).min(u64::from(cap)) as u32
+        };
+        ((half.min(cap) + 1) >> 1) as i16
     }
 }
 

@@ -73,6 +73,68 @@ fn requantize_rounds_and_saturates() {
     assert_eq!(m.relu_requantize(i32::MAX), 1); // (2^31 - 1)^2 / 2^62 = 0.99999...
 }
 
+/// The requantization as first written (i64 product, 64-bit shift and clamp): the reference of
+/// the 32-bit form.
+fn requantize_i64(m: Requant, acc: i32) -> i16 {
+    if acc <= 0 {
+        return 0;
+    }
+    let shift = u32::from(m.shift).clamp(1, 62);
+    let p = i64::from(acc) * i64::from(m.mult) + (1i64 << (shift - 1));
+    (p >> shift).clamp(0, i64::from(ACT_QMAX)) as i16
+}
+
+#[test]
+fn requantize_in_32_bits_equals_the_i64_form() {
+    // Every shift, multipliers across and beyond the export's [2^30, 2^31) (and <= 0), the
+    // accumulators at the rounding and saturation edges of each (m, s) and a random spread.
+    let mut rng = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        rng
+    };
+    let mut checked = 0;
+    for shift in 0..=64u8 {
+        let drawn: [i32; 6] = core::array::from_fn(|_| (1 << 30) + (next() % (1 << 30)) as i32);
+        for mult in [i32::MIN, -7, 0, 1, 3, 1 << 30, (1 << 30) + 12_345, i32::MAX]
+            .into_iter()
+            .chain(drawn)
+        {
+            let m = Requant { mult, shift };
+            // acc m near k + 1/2 and near the clamp: acc ~ (k + 1/2) 2^s / mult.
+            let s = f64::from(u32::from(shift).clamp(1, 62));
+            let per = 2f64.powf(s) / f64::from(mult.max(1));
+            let randoms: [u64; 40] = core::array::from_fn(|_| next());
+            let mut check = |acc: i32| {
+                assert_eq!(
+                    m.relu_requantize(acc),
+                    requantize_i64(m, acc),
+                    "acc {acc} mult {mult} shift {shift}"
+                );
+                checked += 1;
+            };
+            for acc in [i32::MIN, -1, 0, 1, 2, 3, i32::MAX, i32::MAX - 1] {
+                check(acc);
+            }
+            for k in [0.5, 1.5, 2.5, 1000.5, 32_766.5, 32_767.5, 40_000.0] {
+                let a = (k * per).round();
+                for d in -2..=2 {
+                    let v = a + f64::from(d);
+                    if v > 0.0 && v < f64::from(i32::MAX) {
+                        check(v as i32);
+                    }
+                }
+            }
+            for r in randoms {
+                check((r >> 33) as i32);
+            }
+        }
+    }
+    assert!(checked > 40_000, "{checked}");
+}
+
 #[test]
 fn the_widest_accumulation_stays_in_i32() {
     // Every weight and input at its extreme: the accumulator reaches exactly the documented
