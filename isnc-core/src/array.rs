@@ -198,7 +198,8 @@ pub(crate) fn entries_mut<T: Real>(x: &mut Steering<T>) -> &mut [Complex<T>; M_T
 }
 
 /// [`dotc_n`] over any number of vectors: `out[j]` = x^H `ys[j]` (four per pass over x, the
-/// rest one by one); `out` must be at least as long as `ys` (extra entries are left alone).
+/// last 1-3 in one more pass); `out` must be at least as long as `ys` (extra entries are left
+/// alone).
 pub(crate) fn dotc_many<T: Real>(x: &Steering<T>, ys: &[&Steering<T>], out: &mut [Complex<T>]) {
     let mut out4 = out.chunks_exact_mut(4);
     let mut ys4 = ys.chunks_exact(4);
@@ -207,9 +208,13 @@ pub(crate) fn dotc_many<T: Real>(x: &Steering<T>, ys: &[&Steering<T>], out: &mut
             [*o0, *o1, *o2, *o3] = dotc_n(x, [y0, y1, y2, y3]);
         }
     }
+    // The last 1-3 in one pass too.
     let done = ys.len() - ys4.remainder().len();
-    for (o, y) in out.iter_mut().skip(done).zip(ys4.remainder()) {
-        *o = dotc(x, y);
+    match (out.get_mut(done..), ys4.remainder()) {
+        (Some([o0, ..]), [y0]) => [*o0] = dotc_n(x, [y0]),
+        (Some([o0, o1, ..]), [y0, y1]) => [*o0, *o1] = dotc_n(x, [y0, y1]),
+        (Some([o0, o1, o2, ..]), [y0, y1, y2]) => [*o0, *o1, *o2] = dotc_n(x, [y0, y1, y2]),
+        _ => {}
     }
 }
 

@@ -50,7 +50,8 @@ pub(super) fn axpy_n<T: Real, const N: usize>(
     }
 }
 
-/// [`axpy_n`] over any number of terms (four per pass over y, the rest one by one, in order):
+/// [`axpy_n`] over any number of terms (four per pass over y, the last 1-3 in one more pass, in
+/// order):
 /// y += sum_j `xs[j]` `cs[j]` over the shorter of the two.
 pub(super) fn axpy_many<T: Real>(y: &mut Steering<T>, xs: &[&Steering<T>], cs: &[Complex<T>]) {
     let n = xs.len().min(cs.len());
@@ -61,8 +62,12 @@ pub(super) fn axpy_many<T: Real>(y: &mut Steering<T>, xs: &[&Steering<T>], cs: &
             axpy_n(y, [x0, x1, x2, x3], [*c0, *c1, *c2, *c3]);
         }
     }
-    for (x, c) in xs4.remainder().iter().zip(cs4.remainder()) {
-        axpy(y, x, *c);
+    // The last 1-3 terms in one pass too.
+    match (xs4.remainder(), cs4.remainder()) {
+        ([x0], [c0]) => axpy_n(y, [x0], [*c0]),
+        ([x0, x1], [c0, c1]) => axpy_n(y, [x0, x1], [*c0, *c1]),
+        ([x0, x1, x2], [c0, c1, c2]) => axpy_n(y, [x0, x1, x2], [*c0, *c1, *c2]),
+        _ => {}
     }
 }
 
