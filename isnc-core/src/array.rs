@@ -201,19 +201,25 @@ pub(crate) fn entries_mut<T: Real>(x: &mut Steering<T>) -> &mut [Complex<T>; M_T
 /// last 1-3 in one more pass); `out` must be at least as long as `ys` (extra entries are left
 /// alone).
 pub(crate) fn dotc_many<T: Real>(x: &Steering<T>, ys: &[&Steering<T>], out: &mut [Complex<T>]) {
-    let mut out4 = out.chunks_exact_mut(4);
-    let mut ys4 = ys.chunks_exact(4);
-    for (o, y) in (&mut out4).zip(&mut ys4) {
-        if let ([o0, o1, o2, o3], [y0, y1, y2, y3]) = (o, y) {
-            [*o0, *o1, *o2, *o3] = dotc_n(x, [y0, y1, y2, y3]);
+    let mut out6 = out.chunks_exact_mut(6);
+    let mut ys6 = ys.chunks_exact(6);
+    for (o, y) in (&mut out6).zip(&mut ys6) {
+        if let ([o0, o1, o2, o3, o4, o5], [y0, y1, y2, y3, y4, y5]) = (o, y) {
+            [*o0, *o1, *o2, *o3, *o4, *o5] = dotc_n(x, [y0, y1, y2, y3, y4, y5]);
         }
     }
-    // The last 1-3 in one pass too.
-    let done = ys.len() - ys4.remainder().len();
-    match (out.get_mut(done..), ys4.remainder()) {
+    // The last 1-5 in one pass too.
+    let done = ys.len() - ys6.remainder().len();
+    match (out.get_mut(done..), ys6.remainder()) {
         (Some([o0, ..]), [y0]) => [*o0] = dotc_n(x, [y0]),
         (Some([o0, o1, ..]), [y0, y1]) => [*o0, *o1] = dotc_n(x, [y0, y1]),
         (Some([o0, o1, o2, ..]), [y0, y1, y2]) => [*o0, *o1, *o2] = dotc_n(x, [y0, y1, y2]),
+        (Some([o0, o1, o2, o3, ..]), [y0, y1, y2, y3]) => {
+            [*o0, *o1, *o2, *o3] = dotc_n(x, [y0, y1, y2, y3])
+        }
+        (Some([o0, o1, o2, o3, o4, ..]), [y0, y1, y2, y3, y4]) => {
+            [*o0, *o1, *o2, *o3, *o4] = dotc_n(x, [y0, y1, y2, y3, y4])
+        }
         _ => {}
     }
 }

@@ -56,17 +56,21 @@ pub(super) fn axpy_n<T: Real, const N: usize>(
 pub(super) fn axpy_many<T: Real>(y: &mut Steering<T>, xs: &[&Steering<T>], cs: &[Complex<T>]) {
     let n = xs.len().min(cs.len());
     let (xs, cs) = (xs.get(..n).unwrap_or(&[]), cs.get(..n).unwrap_or(&[]));
-    let (mut xs4, mut cs4) = (xs.chunks_exact(4), cs.chunks_exact(4));
-    for (x, c) in (&mut xs4).zip(&mut cs4) {
-        if let ([x0, x1, x2, x3], [c0, c1, c2, c3]) = (x, c) {
-            axpy_n(y, [x0, x1, x2, x3], [*c0, *c1, *c2, *c3]);
+    let (mut xs6, mut cs6) = (xs.chunks_exact(6), cs.chunks_exact(6));
+    for (x, c) in (&mut xs6).zip(&mut cs6) {
+        if let ([x0, x1, x2, x3, x4, x5], [c0, c1, c2, c3, c4, c5]) = (x, c) {
+            axpy_n(y, [x0, x1, x2, x3, x4, x5], [*c0, *c1, *c2, *c3, *c4, *c5]);
         }
     }
-    // The last 1-3 terms in one pass too.
-    match (xs4.remainder(), cs4.remainder()) {
+    // The last 1-5 terms in one pass too.
+    match (xs6.remainder(), cs6.remainder()) {
         ([x0], [c0]) => axpy_n(y, [x0], [*c0]),
         ([x0, x1], [c0, c1]) => axpy_n(y, [x0, x1], [*c0, *c1]),
         ([x0, x1, x2], [c0, c1, c2]) => axpy_n(y, [x0, x1, x2], [*c0, *c1, *c2]),
+        ([x0, x1, x2, x3], [c0, c1, c2, c3]) => axpy_n(y, [x0, x1, x2, x3], [*c0, *c1, *c2, *c3]),
+        ([x0, x1, x2, x3, x4], [c0, c1, c2, c3, c4]) => {
+            axpy_n(y, [x0, x1, x2, x3, x4], [*c0, *c1, *c2, *c3, *c4])
+        }
         _ => {}
     }
 }
