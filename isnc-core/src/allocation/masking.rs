@@ -90,7 +90,8 @@ impl<T: Real> Schedule<T> {
     /// it, or in the last masking round cannot make it pass (users are visited from the most
     /// correlated with the wiretap channel, the likeliest to fail).
     ///
-    /// A user that passed in an earlier round with the same mask is not certified again while
+    /// A user that passed in an earlier round with the same mask (or whose new mask's certificate
+    /// passed at that round's AN power) is not certified again while
     /// its bound at that AN power p' plus gamma (p' - p_e) (1 + sigma)^2 stays within the limit:
     /// in the basis of [`Schedule::leakage`] the AN enters as -gamma p_e |z_2|^2 with
     /// |z_2| <= |eta2| + sigma <= 1 + sigma over the ball, and the rounding allowance falls with
@@ -138,6 +139,12 @@ impl<T: Real> Schedule<T> {
                     return None;
                 }
                 self.mask[i] += d;
+                // `after` is the certificate of the new mask at this round's p_e (the same
+                // mask + 0 in f32): where it passes, the next round skips the user as above
+                // while the AN loss keeps it within the limit.
+                if after <= pre.leak_limit {
+                    passed[i] = Some((after, p_e));
+                }
             }
             if all_pass {
                 return Some(p_e);
