@@ -197,8 +197,8 @@ pub(crate) fn entries_mut<T: Real>(x: &mut Steering<T>) -> &mut [Complex<T>; M_T
     column
 }
 
-/// [`dotc_n`] over any number of vectors: `out[j]` = x^H `ys[j]` (four per pass over x, the
-/// last 1-3 in one more pass); `out` must be at least as long as `ys` (extra entries are left
+/// [`dotc_n`] over any number of vectors: `out[j]` = x^H `ys[j]` (six per pass over x, the
+/// last 1-5 in one more pass); `out` must be at least as long as `ys` (extra entries are left
 /// alone).
 pub(crate) fn dotc_many<T: Real>(x: &Steering<T>, ys: &[&Steering<T>], out: &mut [Complex<T>]) {
     let mut out6 = out.chunks_exact_mut(6);

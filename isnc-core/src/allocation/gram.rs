@@ -50,7 +50,7 @@ pub(super) fn axpy_n<T: Real, const N: usize>(
     }
 }
 
-/// [`axpy_n`] over any number of terms (four per pass over y, the last 1-3 in one more pass, in
+/// [`axpy_n`] over any number of terms (six per pass over y, the last 1-5 in one more pass, in
 /// order):
 /// y += sum_j `xs[j]` `cs[j]` over the shorter of the two.
 pub(super) fn axpy_many<T: Real>(y: &mut Steering<T>, xs: &[&Steering<T>], cs: &[Complex<T>]) {
@@ -385,8 +385,11 @@ impl<T: Real> Schedule<T> {
         p
     }
 
-    /// The beams as vectors into `out`: c_i = U G^{-1} e_i with G^{-1} = M^H M over the prefix,
-    /// v = a - U G^{-1} U^H a (G^{-1} U^H a = M^H y). `false` if v vanished.
+    /// The beams as vectors into `out`, through the orthonormal basis Q = U M^H of the served
+    /// channels (G = L L^H, M = L^{-1}, so Q^H Q = I): q_l = sum_{j <= l} conj(M_lj) u_j, then
+    /// c_i = U G^{-1} e_i = Q M e_i = sum_{l >= i} M_li q_l and v = a - U G^{-1} U^H a = a - Q y.
+    /// k (k + 1) / 2 vector terms for Q and as many for the beams, no entries of G^{-1} (the
+    /// k^3 / 3 complex products that forming them took). `false` if v vanished.
     pub(super) fn beams(
         &self,
         pre: &Prepared<T>,
@@ -398,50 +401,63 @@ impl<T: Real> Schedule<T> {
         let f = &pre.factor;
         let k = self.k.min(K_MAX);
         let zero = Complex::new(T::zero(), T::zero());
-        // The served channels in schedule order, and a buffer for one beam's coefficients.
-        let mut hs = [a; K_MAX + 1];
+        // The beam slot of each served user: q_l lives there until w_l replaces it.
+        let mut slot = [0usize; K_MAX];
+        for (s, o) in slot.iter_mut().zip(pre.order.iter()).take(k) {
+            if *o >= K_MAX {
+                return false;
+            }
+            *s = *o;
+        }
+        out.served = [false; K_MAX];
+        for w in out.w.iter_mut() {
+            *w = Steering::zeros();
+        }
+        let mut hs = [a; K_MAX];
         for j in 0..k {
-            let Some(hj) = h.get(pre.order[j]) else {
+            let Some(hj) = h.get(slot[j]) else {
                 return false;
             };
-            hs[j + 1] = hj;
+            hs[j] = hj;
         }
         let mut cs = [zero; K_MAX + 1];
-        for j in 0..k {
-            let mut t = zero;
-            for l in j..k {
-                t = add_conj_mul(t, f.m[l][j], f.y[l]);
+        for l in 0..k {
+            for j in 0..=l {
+                cs[j] = f.m[l][j].conj().scale(pre.inv[j]);
             }
-            cs[j] = -t.scale(pre.inv[j]);
+            axpy_many(&mut out.w[slot[l]], &hs[..=l], &cs[..=l]);
         }
         let mut v = *a;
-        axpy_many(&mut v, &hs[1..=k], &cs[..k]);
+        {
+            let mut qs = [a; K_MAX];
+            for l in 0..k {
+                qs[l] = &out.w[slot[l]];
+                cs[l] = -f.y[l];
+            }
+            axpy_many(&mut v, &qs[..k], &cs[..k]);
+        }
         let vn = dotc(&v, &v).re.root();
         if !(vn > zero.re) {
             return false;
         }
         let v_hat = scaled(&v, T::one() / vn);
-        jam_only_into(out, &v_hat, p_e);
-        hs[0] = &v_hat;
+        out.w_e = Precoders::jam_beam(&v_hat, p_e);
         for i in 0..k {
-            let user = pre.order[i];
-            let (Some(s), Some(w)) = (out.served.get_mut(user), out.w.get_mut(user)) else {
-                return false;
-            };
-            // (w is zero: jam_only_into cleared every beam.)
-            *s = true;
-            // w = m_i v^ + sum_j (G^{-1})_ji sqrt(p_i / |c_i|^2) u_j, the terms in this order.
-            cs[0] = self.mask[i];
+            // w_i = m_i v^ + sqrt(p_i / |c_i|^2) sum_{l >= i} M_li q_l, the terms in this order;
+            // q_i is not needed after w_i, so w_i takes its slot.
             let scale = (self.p[i] / self.c2[i]).root();
-            for j in 0..k {
-                // (G^{-1})_ji = sum_{l >= max(i, j)} conj(M_lj) M_li.
-                let mut g = zero;
-                for l in i.max(j)..k {
-                    g = add_conj_mul(g, f.m[l][j], f.m[l][i]);
+            let mut w = Steering::zeros();
+            {
+                let mut qs = [&v_hat; K_MAX + 1];
+                cs[0] = self.mask[i];
+                for l in i..k {
+                    qs[l - i + 1] = &out.w[slot[l]];
+                    cs[l - i + 1] = f.m[l][i].scale(scale);
                 }
-                cs[j + 1] = g.scale(scale * pre.inv[j]);
+                axpy_many(&mut w, &qs[..=k - i], &cs[..=k - i]);
             }
-            axpy_many(w, &hs[..=k], &cs[..=k]);
+            out.w[slot[i]] = w;
+            out.served[slot[i]] = true;
         }
         true
     }

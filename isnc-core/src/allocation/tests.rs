@@ -433,7 +433,7 @@ fn a_hint_orders_the_designs_but_keeps_the_answer() {
 
 #[test]
 fn the_blocked_kernels_give_the_one_term_kernels_bits() {
-    // dotc_many and axpy_many go four vectors per pass and the last 1-3 in one more pass; every product
+    // dotc_many and axpy_many go six vectors per pass and the last 1-5 in one more pass; every product
     // and every sum must still be the one-vector kernel's, to the bit, for every count.
     use crate::array::dotc_many;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
