@@ -164,20 +164,34 @@ pub fn dotc<T: Real>(x: &Steering<T>, y: &Steering<T>) -> Complex<T> {
 }
 
 /// [x^H y_j for the N vectors y_j] in one pass over x, each x_i loaded once for all N: the one
-/// complex inner-product kernel. Per product the sums are those of N calls of [`dotc`], in the same
-/// order, so the results are the same to the bit; each real product is accumulated on its own
-/// ([`add_conj_mul`]: 4 multiply-accumulates per complex entry, not 4 multiplies and 4
-/// additions).
+/// complex inner-product kernel ([`dotc_mat`] of one vector). Per product the sums are those of N
+/// calls of [`dotc`], in the same order, so the results are the same to the bit; each real product
+/// is accumulated on its own ([`add_conj_mul`]: 4 multiply-accumulates per complex entry, not 4
+/// multiplies and 4 additions).
 #[inline]
 pub(crate) fn dotc_n<T: Real, const N: usize>(
     x: &Steering<T>,
     ys: [&Steering<T>; N],
 ) -> [Complex<T>; N] {
-    let mut acc = [Complex::new(T::zero(), T::zero()); N];
-    let (x, ys) = (entries(x), ys.map(entries));
+    let [row] = dotc_mat([x], ys);
+    row
+}
+
+/// [[x_a^H y_b for the N vectors y_b] for the A vectors x_a] in one pass over the entries, each
+/// entry of every vector loaded once for all A N products; per product the sums of [`dotc`], in
+/// its order (the same bits).
+#[inline]
+pub(crate) fn dotc_mat<T: Real, const A: usize, const N: usize>(
+    xs: [&Steering<T>; A],
+    ys: [&Steering<T>; N],
+) -> [[Complex<T>; N]; A] {
+    let mut acc = [[Complex::new(T::zero(), T::zero()); N]; A];
+    let (xs, ys) = (xs.map(entries), ys.map(entries));
     for i in 0..M_TX {
-        for j in 0..N {
-            acc[j] = add_conj_mul(acc[j], x[i], ys[j][i]);
+        for a in 0..A {
+            for j in 0..N {
+                acc[a][j] = add_conj_mul(acc[a][j], xs[a][i], ys[j][i]);
+            }
         }
     }
     acc
@@ -220,6 +234,39 @@ pub(crate) fn dotc_many<T: Real>(x: &Steering<T>, ys: &[&Steering<T>], out: &mut
         (Some([o0, o1, o2, o3, o4, ..]), [y0, y1, y2, y3, y4]) => {
             [*o0, *o1, *o2, *o3, *o4] = dotc_n(x, [y0, y1, y2, y3, y4])
         }
+        _ => {}
+    }
+}
+
+/// [`dotc_many`] for two vectors x_0, x_1 at once: `out[j]` = [x_0^H `ys[j]`, x_1^H `ys[j]`]
+/// (four y per pass, each of their entries loaded once for both x; the last 1-3 in one more
+/// pass), the same bits as [`dotc`]; `out` must be at least as long as `ys`.
+pub(crate) fn dotc_many2<T: Real>(
+    xs: [&Steering<T>; 2],
+    ys: &[&Steering<T>],
+    out: &mut [[Complex<T>; 2]],
+) {
+    /// Transposes the [x][y] block into out\[y\] = [x_0^H y, x_1^H y].
+    fn put<T: Real, const N: usize>(out: &mut [[Complex<T>; 2]], p: [[Complex<T>; N]; 2]) {
+        for (j, o) in out.iter_mut().take(N).enumerate() {
+            *o = [p[0][j], p[1][j]];
+        }
+    }
+    let mut out4 = out.chunks_exact_mut(4);
+    let mut ys4 = ys.chunks_exact(4);
+    for (o, y) in (&mut out4).zip(&mut ys4) {
+        if let [y0, y1, y2, y3] = y {
+            put(o, dotc_mat(xs, [y0, y1, y2, y3]));
+        }
+    }
+    let done = ys.len() - ys4.remainder().len();
+    let Some(o) = out.get_mut(done..) else {
+        return;
+    };
+    match ys4.remainder() {
+        [y0] => put(o, dotc_mat(xs, [y0])),
+        [y0, y1] => put(o, dotc_mat(xs, [y0, y1])),
+        [y0, y1, y2] => put(o, dotc_mat(xs, [y0, y1, y2])),
         _ => {}
     }
 }

@@ -7,7 +7,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::array::{add_conj_mul, add_mul, dotc_many, dotc_n, entries, entries_mut, sub_mul};
+use crate::array::{
+    add_conj_mul, add_mul, dotc_many, dotc_many2, dotc_n, entries, entries_mut, sub_mul,
+};
 use crate::params::M_TX;
 
 /// Smallest Cholesky pivot L_ii of the users' Gram matrix a schedule may have: below it the
@@ -503,15 +505,10 @@ pub(super) fn accept<T: Real>(
     }
     ws[k] = w_e;
     let zero = Complex::new(T::zero(), T::zero());
-    let mut uw = [zero; K_MAX + 1];
-    for i in 0..k {
+    // User i's test from uw = u_i^H w_j for every served beam and the AN beam (last).
+    let passes = |i: usize, uw: &[Complex<T>]| -> bool {
         // With u = h inv: g |u^H x|^2 = g inv^2 |h^H x|^2.
         let g = pre.gain[i] * pre.inv[i] * pre.inv[i];
-        let Some(u) = h.get(pre.order[i]) else {
-            return false;
-        };
-        // u^H w_j for every served beam and the AN beam, in one pass per four.
-        dotc_many(u, &ws[..=k], &mut uw);
         let mut interference = uw[k].norm_sqr();
         for j in (0..k).filter(|j| *j != i) {
             interference += uw[j].norm_sqr();
@@ -531,7 +528,7 @@ pub(super) fn accept<T: Real>(
             pre.sigma,
         );
         if quick + allowance <= pre.leak_limit {
-            continue;
+            return true;
         }
         let products = BeamProducts {
             w2: w2.re,
@@ -540,8 +537,34 @@ pub(super) fn accept<T: Real>(
         };
         let b = leakage_from_products(&products, an, pre.sigma, pre.gamma_core)
             .unwrap_or_else(|| worst_case_leakage(&pre.e, pre.sigma, w, w_e, pre.gamma_core));
-        if !(b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit) {
+        b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= pre.leak_limit
+    };
+    // Two users per pass over the beams (each beam entry loaded once for both), the last one of
+    // an odd count alone.
+    let mut uw = [[zero; 2]; K_MAX + 1];
+    let mut one = [zero; K_MAX + 1];
+    for i in (0..k).step_by(2) {
+        let Some(u0) = h.get(pre.order[i]) else {
             return false;
+        };
+        if i + 1 < k {
+            let Some(u1) = h.get(pre.order[i + 1]) else {
+                return false;
+            };
+            dotc_many2([u0, u1], &ws[..=k], &mut uw);
+            for (pair, a) in [0, 1].into_iter().enumerate() {
+                for (o, p) in one.iter_mut().zip(uw.iter()) {
+                    *o = p[a];
+                }
+                if !passes(i + pair, &one[..=k]) {
+                    return false;
+                }
+            }
+        } else {
+            dotc_many(u0, &ws[..=k], &mut one);
+            if !passes(i, &one[..=k]) {
+                return false;
+            }
         }
     }
     true

@@ -435,7 +435,7 @@ fn a_hint_orders_the_designs_but_keeps_the_answer() {
 fn the_blocked_kernels_give_the_one_term_kernels_bits() {
     // dotc_many and axpy_many go six vectors per pass and the last 1-5 in one more pass; every product
     // and every sum must still be the one-vector kernel's, to the bit, for every count.
-    use crate::array::dotc_many;
+    use crate::array::{dotc_many, dotc_many2};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
     let x = rv(&mut rng, 1.0).map(|c| Complex::new(c.re as f32, c.im as f32));
     let ys: [Steering<f32>; K_MAX + 1] =
@@ -454,6 +454,24 @@ fn the_blocked_kernels_give_the_one_term_kernels_bits() {
         assert!(
             out[n..].iter().all(|o| *o == sentinel),
             "n {n}: wrote past the vectors"
+        );
+        let mut out2 = [[sentinel; 2]; K_MAX + 2];
+        dotc_many2([&x, &ys[K_MAX]], &refs[..n], &mut out2);
+        for j in 0..n {
+            assert_eq!(
+                bits(out2[j][0]),
+                bits(dotc(&x, &ys[j])),
+                "n {n}, pair 0, {j}"
+            );
+            assert_eq!(
+                bits(out2[j][1]),
+                bits(dotc(&ys[K_MAX], &ys[j])),
+                "n {n}, pair 1, {j}"
+            );
+        }
+        assert!(
+            out2[n..].iter().all(|o| *o == [sentinel; 2]),
+            "n {n}: the pair kernel wrote past the vectors"
         );
 
         let (mut blocked, mut one_by_one) = (x, x);
