@@ -137,12 +137,14 @@ pub fn allocate_into<T: Real>(
 /// [`allocate_into`] with the schedule search (omega = 0) started next to K~ = `hint`, e.g. the
 /// previous slot's (the flight pipeline's): the schedule of hint + 1 users is designed first
 /// (the hint's own where hint + 1 exceeds K_p), then its neighbour on the side where the answer
-/// lies, then the bisection goes on in what is left. When K~ holds or rises by one that is 2
-/// designs (1 when the rise reaches K_p) instead of ceil(log2(K_p + 1)); at most
-/// 2 + ceil(log2(K_p + 1)). Measured over 10 recordings, starting one above the hint rather than
-/// at it: the same answers, the largest slot 178 874 -> 168 965 instructions (a rise to K_p no
-/// longer designs the schedule it leaves). On monotone feasibility the answer is the
-/// bisection's; the hint only decides the order of the designs.
+/// lies (after a refusal of hint + 1 and of the hint, also hint - 1), then the bisection goes on
+/// in what is left. When K~ holds or rises by one that is 2 designs (1 when the rise reaches
+/// K_p), when it falls by one 3, instead of ceil(log2(K_p + 1)); at most 3 + ceil(log2(K_p +
+/// 1)). Measured over 10
+/// recordings, starting one above the hint rather than at it: the same answers, the largest
+/// slot 178 874 -> 168 965 instructions (a rise to K_p no longer designs the schedule it
+/// leaves); a third guess: a fall by one no longer bisects from 0 (6 designs -> 3). On monotone
+/// feasibility the answer is the bisection's; the hint only decides the order of the designs.
 pub fn allocate_near<T: Real>(
     problem: &SlotProblem<T>,
     hint: Option<usize>,
@@ -191,7 +193,7 @@ pub(super) fn largest_valid<T: Real>(
     let mut hi = k_p + 1;
     let mut hint = hint;
     // Bound: hi falls strictly every pass (hi = k < hi), so at most K_p passes, each one
-    // search of at most 2 + ceil(log2 hi) designs and one materialization; in practice one
+    // search of at most 3 + ceil(log2 hi) designs and one materialization; in practice one
     // pass (a materialization failing by rounding is rare). The hint guides the first.
     // Two schedule buffers: the candidate and the best so far (no copies of either).
     let mut bufs = [Schedule::zeroed(), Schedule::zeroed()];
@@ -205,7 +207,7 @@ pub(super) fn largest_valid<T: Real>(
 }
 
 /// The largest K~ in 1..hi with a robust schedule, by bisection (see [`allocate`]), the first
-/// two designs guided by `hint` (see [`allocate_near`]): (K~, its AN power, the buffer of
+/// (at most three) designs guided by `hint` (see [`allocate_near`]): (K~, its AN power, the buffer of
 /// `bufs` that holds it).
 pub(super) fn largest_robust<T: Real>(
     pre: &Prepared<T>,
@@ -216,10 +218,12 @@ pub(super) fn largest_robust<T: Real>(
     // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
     let (mut lo, mut hi) = (0, hi);
     let mut best = None;
-    // One above the hint's schedule, then (once) its neighbour toward the answer.
+    // One above the hint's schedule, then its neighbour toward the answer, and after a first
+    // refusal one more step down (a fall by one then costs 3 designs, not a bisection from 0).
     let (mut guess, mut guesses) = (hint.map(|k| (k + 1).min(hi.saturating_sub(1))), 2);
-    // Bound: every design shrinks [lo, hi) (at most 2 guesses), the others halve it: at most
-    // 2 + ceil(log2 hi) designs.
+    let mut fell = false;
+    // Bound: every design shrinks [lo, hi) (at most 3 guesses), the others halve it: at most
+    // 3 + ceil(log2 hi) designs.
     while hi - lo > 1 {
         let guessed = guess.take().filter(|&k| guesses > 0 && lo < k && k < hi);
         let mid = guessed.unwrap_or((lo + hi) / 2);
@@ -235,6 +239,10 @@ pub(super) fn largest_robust<T: Real>(
             None => {
                 hi = mid;
                 guess = guessed.map(|k| k - 1);
+                if guessed.is_some() && !fell {
+                    fell = true;
+                    guesses += 1;
+                }
             }
         }
     }
