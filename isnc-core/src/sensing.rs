@@ -21,12 +21,18 @@
 //! diagonal D ([`information_weights`]): eq. CovPosteriorMSEInverse is affine in |a^H w_e|^2.
 //! The cos^2 factors are floored at [`COS2_FLOOR`] so that no row claims infinite precision at the
 //! degenerate angles (theta = +-pi/2 as printed, phi = +-pi/2: the E-UAV straight above or below).
+//!
+//! **Curvature** ([`second_order_variances`]): the variance (1/2) tr(H_i C H_i C) that the
+//! Hessian H_i of row i adds to the innovation of a state N(alpha, C) (the Gaussian second-order
+//! filter's term). The tracker adds it to Q_beta: at low SNR the range (precise to ~0.15 m) is
+//! otherwise taken as a plane where it is a sphere, and the filter claims the E-UAV's position to
+//! a precision its transverse spread does not have (docs/design.md §3, "The second-order term").
 
 use crate::array::Steering;
 use crate::params::{Params, M_RX};
 use crate::state::{position, velocity, OwnState, TargetState};
 use crate::{finite, Error, Real};
-use nalgebra::{Matrix4x6, Vector3, Vector4};
+use nalgebra::{Matrix2, Matrix3, Matrix4x6, Matrix6, Vector3, Vector4};
 
 /// How the azimuth enters the measurement vector (row 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -176,6 +182,95 @@ pub fn linearize<T: Real>(
     })
 }
 
+/// tr(A B) without forming the product.
+fn trace_of_product<T: Real, const N: usize>(
+    a: &nalgebra::SMatrix<T, N, N>,
+    b: &nalgebra::SMatrix<T, N, N>,
+) -> T {
+    a.component_mul(&b.transpose()).sum()
+}
+
+/// The second-order terms of the measurement model at `alpha_e` for the state covariance `p`:
+/// per row i, (1/2) tr(H_i P H_i P) with H_i = d^2 g_i / d alpha^2, the variance the curvature of
+/// g_i adds to the innovation of a state N(alpha_e, P) (the Gaussian second-order filter; exact
+/// for the quadratic part of g_i). Analytic, with dq, dv, r as in [`linearize`], u = dq / r and
+/// Pi = I - u u^T:
+///
+/// * range: H = Pi / r;
+/// * range rate: d^2/dq^2 = -(dv u^T + u dv^T + r_dot (I - 3 u u^T)) / r^2, d^2/dq dv = Pi / r,
+///   d^2/dv^2 = 0;
+/// * azimuth (full): d^2/dx^2 = -2 dx dy / rho^4 = -d^2/dy^2, d^2/dx dy = (dx^2 - dy^2) / rho^4;
+///   (printed sine dx / rho): d^2/dx^2 = -3 dx dy^2 / rho^5, d^2/dx dy = dy (2 dx^2 - dy^2) /
+///   rho^5, d^2/dy^2 = dx (2 dy^2 - dx^2) / rho^5; zero where the azimuth is unobservable;
+/// * sin(phi) = dz / r: H = -(e_z u^T + u e_z^T + sin(phi) (I - 3 u u^T)) / r^2.
+///
+/// Cost: ~270 multiply-adds (seven 3 x 3 products and the traces).
+pub fn second_order_variances<T: Real>(
+    model: AzimuthModel,
+    alpha_e: &TargetState<T>,
+    own: &OwnState<T>,
+    p: &Matrix6<T>,
+) -> Result<Vector4<T>, Error> {
+    let Geometry { dq, dv, r, rho } = geometry(alpha_e, own)?;
+    let inv_r = T::one() / r;
+    let u = dq * inv_r;
+    let uu = u * u.transpose();
+    let eye = Matrix3::identity();
+    let pqq: Matrix3<T> = p.fixed_view::<3, 3>(0, 0).into_owned();
+    let pqv: Matrix3<T> = p.fixed_view::<3, 3>(0, 3).into_owned();
+    let pvv: Matrix3<T> = p.fixed_view::<3, 3>(3, 3).into_owned();
+    // The range's Hessian Pi / r, also the range rate's d^2/dq dv.
+    let pi_r = (eye - uu) * inv_r;
+    let a = pi_r * pqq;
+    let range = trace_of_product(&a, &a);
+    // The Hessian in dq of w . u (constant w, with s = w . u): the range rate's d^2/dq^2 (w = dv)
+    // and sin(phi)'s (w = e_z).
+    // Range rate: H P = [[M11, M12], [a, M22]] blockwise, tr((H P)^2) = tr(M11^2) + 2 tr(M12 a)
+    // + tr(M22^2).
+    let three_uu = uu * T::lit(3.0);
+    let dot_u_hessian = |w: &Vector3<T>, s: T| {
+        -(w * u.transpose() + u * w.transpose() + (eye - three_uu) * s) * (inv_r * inv_r)
+    };
+    let hqq = dot_u_hessian(&dv, dv.dot(&u));
+    let m11 = hqq * pqq + pi_r * pqv.transpose();
+    let m12 = hqq * pqv + pi_r * pvv;
+    let m22 = pi_r * pqv;
+    let rate = trace_of_product(&m11, &m11)
+        + trace_of_product(&m12, &a) * T::lit(2.0)
+        + trace_of_product(&m22, &m22);
+    // Azimuth: a function of (dx, dy) only.
+    let mut h2 = Matrix2::zeros();
+    if rho >= T::lit(MIN_RHO_FRACTION) * r {
+        let (x, y) = (dq.x, dq.y);
+        let rho2 = rho * rho;
+        match model {
+            AzimuthModel::Full => {
+                let rho4 = rho2 * rho2;
+                h2[(0, 0)] = -T::lit(2.0) * x * y / rho4;
+                h2[(1, 1)] = -h2[(0, 0)];
+                h2[(0, 1)] = (x * x - y * y) / rho4;
+            }
+            AzimuthModel::PrintedSine => {
+                let rho5 = rho2 * rho2 * rho;
+                h2[(0, 0)] = -T::lit(3.0) * x * y * y / rho5;
+                h2[(1, 1)] = x * (T::lit(2.0) * y * y - x * x) / rho5;
+                h2[(0, 1)] = y * (T::lit(2.0) * x * x - y * y) / rho5;
+            }
+        }
+        h2[(1, 0)] = h2[(0, 1)];
+    }
+    let b = h2 * p.fixed_view::<2, 2>(0, 0);
+    let azimuth = trace_of_product(&b, &b);
+    let c = dot_u_hessian(&Vector3::z(), u.z) * pqq;
+    let elevation = trace_of_product(&c, &c);
+    let half = T::lit(0.5);
+    let v = Vector4::new(range, rate, azimuth, elevation) * half;
+    for x in v.iter() {
+        finite(*x, "second-order measurement variance")?;
+    }
+    Ok(v)
+}
+
 /// D = diag(1 / v_i) with v_i the measurement variances at SNR = 1, so Q^{-1} = SNR D.
 /// `alpha_e` is the geometry at which the variances are evaluated (docs/design.md §3: the predicted
 /// one in the filter, the true one in the simulated world).
@@ -267,17 +362,43 @@ mod tests {
         j
     }
 
+    /// A random I-UAV (position in the flight box, velocity up to 30 m/s) and the E-UAV at
+    /// offset `dq` from it with a velocity up to 20 m/s.
+    fn random_own_and_target(
+        rng: &mut rand_chacha::ChaCha8Rng,
+        dq: &Vector3<f64>,
+    ) -> (OwnState<f64>, Vector6<f64>) {
+        let qb = Vector3::new(
+            rng.gen_range(0.0..500.0),
+            rng.gen_range(0.0..500.0),
+            rng.gen_range(50.0..100.0),
+        );
+        let own = OwnState {
+            q: qb,
+            v: Vector3::new(
+                rng.gen_range(-30.0..30.0),
+                rng.gen_range(-30.0..30.0),
+                rng.gen_range(-5.0..5.0),
+            ),
+        };
+        let qe = qb + dq;
+        let a = Vector6::new(
+            qe.x,
+            qe.y,
+            qe.z,
+            rng.gen_range(-20.0..20.0),
+            rng.gen_range(-20.0..20.0),
+            rng.gen_range(-3.0..3.0),
+        );
+        (own, a)
+    }
+
     #[test]
     fn jacobian_matches_central_differences() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let mut worst: f64 = 0.0;
         for model in [AzimuthModel::Full, AzimuthModel::PrintedSine] {
             for i in 0..10_000 {
-                let qb = Vector3::new(
-                    rng.gen_range(0.0..500.0),
-                    rng.gen_range(0.0..500.0),
-                    rng.gen_range(50.0..100.0),
-                );
                 // A third close-range, a third near-vertical, a third anywhere.
                 let dq: Vector3<f64> = match i % 3 {
                     0 => Vector3::new(
@@ -299,23 +420,7 @@ mod tests {
                 if dq.norm() < 0.05 || (dq.x * dq.x + dq.y * dq.y).sqrt() < 1e-3 * dq.norm() {
                     continue;
                 }
-                let own = OwnState {
-                    q: qb,
-                    v: Vector3::new(
-                        rng.gen_range(-30.0..30.0),
-                        rng.gen_range(-30.0..30.0),
-                        rng.gen_range(-5.0..5.0),
-                    ),
-                };
-                let qe = qb + dq;
-                let a = Vector6::new(
-                    qe.x,
-                    qe.y,
-                    qe.z,
-                    rng.gen_range(-20.0..20.0),
-                    rng.gen_range(-20.0..20.0),
-                    rng.gen_range(-3.0..3.0),
-                );
+                let (own, a) = random_own_and_target(&mut rng, &dq);
                 let lin = linearize(model, &a, &own).unwrap();
                 let num = numeric_jacobian(model, &a, &own);
                 let scale = lin.jacobian.abs().max().max(1e-12);
@@ -324,6 +429,89 @@ mod tests {
             }
         }
         assert!(worst <= 1e-6, "worst relative Jacobian error {worst}");
+    }
+
+    /// Hessian of row `row` by central differences of the analytic Jacobian (6 x 6).
+    fn numeric_hessian(
+        model: AzimuthModel,
+        a: &Vector6<f64>,
+        own: &OwnState<f64>,
+        row: usize,
+    ) -> nalgebra::Matrix6<f64> {
+        let dq = position(a) - own.q;
+        let scale = (dq.x * dq.x + dq.y * dq.y).sqrt().min(dq.norm());
+        let mut h = nalgebra::Matrix6::zeros();
+        for c in 0..6 {
+            let step = if c < 3 { 1e-5 * scale } else { 1e-5 };
+            let (mut ap, mut am) = (*a, *a);
+            ap[c] += step;
+            am[c] -= step;
+            let jp = linearize(model, &ap, own).unwrap().jacobian;
+            let jm = linearize(model, &am, own).unwrap().jacobian;
+            for k in 0..6 {
+                h[(k, c)] = (jp[(row, k)] - jm[(row, k)]) / (2.0 * step);
+            }
+        }
+        (h + h.transpose()) * 0.5
+    }
+
+    #[test]
+    fn second_order_terms_match_numeric_hessians() {
+        // (1/2) tr(H P H P) with the analytic Hessians against central differences of the
+        // Jacobian, at close range, far away and off-axis, for random covariances P.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let mut worst: f64 = 0.0;
+        for model in [AzimuthModel::Full, AzimuthModel::PrintedSine] {
+            for i in 0..600 {
+                let reach: f64 = if i % 2 == 0 { 20.0 } else { 400.0 };
+                let dq: Vector3<f64> = Vector3::new(
+                    rng.gen_range(-reach..reach),
+                    rng.gen_range(-reach..reach),
+                    rng.gen_range(-50.0..10.0),
+                );
+                if (dq.x * dq.x + dq.y * dq.y).sqrt() < 0.1 * dq.norm() || dq.norm() < 1.0 {
+                    continue;
+                }
+                let (own, a) = random_own_and_target(&mut rng, &dq);
+                let m = nalgebra::Matrix6::<f64>::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+                let p = m * m.transpose() * rng.gen_range(0.01..100.0);
+                let got = second_order_variances(model, &a, &own, &p).unwrap();
+                for row in 0..4 {
+                    let h = numeric_hessian(model, &a, &own, row);
+                    let hp = h * p;
+                    let want = 0.5 * (hp * hp).trace();
+                    let rel = (got[row] - want).abs() / want.abs().max(1e-300);
+                    worst = worst.max(rel);
+                }
+            }
+        }
+        assert!(
+            worst <= 1e-5,
+            "worst relative error of the second-order terms {worst}"
+        );
+    }
+
+    #[test]
+    fn second_order_terms_vanish_with_the_spread_and_grow_as_its_square() {
+        let own = OwnState {
+            q: Vector3::new(0.0f64, 0.0, 80.0),
+            v: Vector3::new(10.0, 0.0, 0.0),
+        };
+        let a = Vector6::new(150.0, 200.0, 50.0, -5.0, 3.0, 0.0);
+        let p = nalgebra::Matrix6::<f64>::identity();
+        let one = second_order_variances(AzimuthModel::Full, &a, &own, &p).unwrap();
+        let four = second_order_variances(AzimuthModel::Full, &a, &own, &(p * 2.0)).unwrap();
+        let zero =
+            second_order_variances(AzimuthModel::Full, &a, &own, &nalgebra::Matrix6::zeros())
+                .unwrap();
+        for i in 0..4 {
+            assert!(one[i] > 0.0, "row {i}: {one}");
+            assert!((four[i] / one[i] - 4.0).abs() < 1e-12, "row {i}");
+            assert_eq!(zero[i], 0.0);
+        }
+        // The range at 250 m with unit transverse variances: (1/2) tr(Pi Pi) / r^2 = 1 / r^2.
+        let r2 = (position(&a) - own.q).norm_squared();
+        assert!((one[0] * r2 - 1.0).abs() < 1e-12, "{}", one[0] * r2);
     }
 
     #[test]

@@ -10,6 +10,16 @@
 //!   C = (I - K G) C\[n|n-1\] (I - K G)^T + K Q_beta K^T, symmetrised; optionally iterated
 //!   (Gauss-Newton on g_n), which helps when a lagging prediction sits far from the truth
 //!   (`ekf`).
+//! * **Second-order term** (the Gaussian second-order filter): the innovation covariance is
+//!   S = G C\[n|n-1\] G^T + Q_beta + diag((1/2) tr(H_i C\[n|n-1\] H_i C\[n|n-1\])), H_i the Hessian of
+//!   row i of g_n at the prediction ([`sensing::second_order_variances`]); the same noise enters
+//!   the gain and the Joseph form. Without it the filter takes the range sphere (precise to
+//!   ~0.15 m / sqrt(SNR)) for its tangent plane: at low SNR far away (lambda = -0.95, 200-300 m,
+//!   SNR 1-5) the posterior NEES was 55 (median; 3 expected) and the transverse prediction
+//!   NEES 8.0 on average (2 expected), the bound then failed to cover the true channel error and
+//!   33 of 33 leakage violations of `isnc reproduce` followed (docs/design.md §3). Evaluated
+//!   once per update, at the prediction (a factor f on C, the gate's inflation, scales it by f^2);
+//!   ~270 multiply-adds.
 //! * Information form (eq. CovPosteriorMSEInverse): C^{-1}\[n\] = C^{-1}\[n|n-1\] + G^T Q^{-1} G with
 //!   Q^{-1} = kappa(d) |a^H w_e|^2 D, affine in the AN beam gain ([`PosteriorInformation`]).
 //! * **IMM** ([`TrackerModel::Imm`], `model`): two such filters (quiet, velocity jump) mixed per
@@ -36,6 +46,10 @@
 //! AN power) is a predict-only slot, never an error. A track whose predicted position variance
 //! exceeds [`TrackerConfig::lost_position_trace`] counts as lost and is re-initialised from the
 //! next confident measurement (`Tracker::reinitialize` documents the policy).
+//!
+//! The allocation's MSE model ([`PosteriorInformation`]) keeps the first-order information: the
+//! second-order term does not scale with the beam gain, and the allocation uses the MSE only in
+//! its objective (omega), never in the leakage constraint.
 //!
 //! Cost per slot: the IMM runs the update twice (one per mode, the same Gauss-Newton
 //! iterations) plus the gate's innovation and the mixing; `isnc firmware-report` measures it.
@@ -417,9 +431,13 @@ impl<T: Real> Tracker<T> {
         }
         let mut noise_state = self.x_pred;
         noise_state.fixed_rows_mut::<3>(0).copy_from(&q_noise);
-        // Q_beta: c_i / SNR (floored in `innovation` at the arithmetic's precision).
+        // Q_beta: c_i / SNR (floored in `innovation` at the arithmetic's precision), plus the
+        // variance the curvature of g_n adds over the prediction's spread (the second-order
+        // filter's term, quadratic in the covariance: a factor f on C scales it by f^2).
         let r0 = sensing::unit_snr_variances(params, self.config.azimuth, &noise_state, own)? / snr;
-        let mut r = r0;
+        let curvature =
+            sensing::second_order_variances(self.config.azimuth, &self.x_pred, own, &self.p_pred)?;
+        let mut r = r0 + curvature;
 
         let az = self.config.azimuth;
         let mut p_pred = self.p_pred;
@@ -441,6 +459,7 @@ impl<T: Real> Tracker<T> {
                     .inflation
                     .at_most((cap / trace).at_least(T::one()));
                 p_pred *= factor;
+                r = r0 + curvature * (factor * factor);
                 inn = ekf::innovation(az, z, &self.x_pred, &p_pred, own, &mut r)?;
                 nis = ekf::nis_of(&inn.s, &inn.nu)?;
                 if nis > gate {
@@ -483,7 +502,8 @@ impl<T: Real> Tracker<T> {
 
     /// The IMM's update: each mode's iterated EKF from its own prediction (covariance scaled by
     /// the gate's `factor`), the mode probabilities from each mode's innovation likelihood at
-    /// its prediction, and the moment-matched combination. Leaves the tracker's modes untouched
+    /// its prediction, and the moment-matched combination; `r0` is Q_beta, to which each mode
+    /// adds the second-order term of its own prediction. Leaves the tracker's modes untouched
     /// on error.
     fn update_modes(
         &mut self,
@@ -498,7 +518,7 @@ impl<T: Real> Tracker<T> {
         for j in 0..2 {
             let mut prior = self.modes.pred[j];
             prior.p *= factor;
-            let mut r = *r0;
+            let mut r = r0 + sensing::second_order_variances(az, &prior.x, own, &prior.p)?;
             let mut inn = ekf::innovation(az, z, &prior.x, &prior.p, own, &mut r)?;
             ell[j] = finite(ekf::log_likelihood(&inn)?, "mode likelihood")?;
             post[j] =

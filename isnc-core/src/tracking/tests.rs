@@ -62,13 +62,102 @@ fn a_good_echo_shrinks_the_covariance() {
     assert_eq!(r.kind, UpdateKind::Accepted);
     assert!(t.covariance().trace() < 0.5 * t.predicted_covariance().trace());
     assert!((position(t.estimate()) - position(&truth)).norm() < 0.1);
-    // The information form gives the same posterior covariance (eq. CovPosteriorMSEInverse).
+    // The information form (eq. CovPosteriorMSEInverse) is the first-order posterior; the
+    // tracker's noise carries the second-order term too, so its posterior is at least as wide
+    // (C_tracker - C_info positive semidefinite) and, with the term's noise, the same.
     let info = t.information(&params, &own).unwrap();
     let gain =
         crate::array::beam_gain(&(position(t.predicted()) - own.q), &beam_at(&t, &own)).unwrap();
     let c = info.covariance(gain).unwrap();
-    let rel = (c - t.covariance()).abs().max() / t.covariance().abs().max();
-    assert!(rel < 1e-6, "information form differs by {rel}");
+    let wider = (t.covariance() - c).symmetric_eigenvalues().min();
+    assert!(
+        wider >= -1e-9 * c.abs().max(),
+        "first-order posterior wider by {wider}"
+    );
+    let z2 = crate::sensing::second_order_variances(
+        AzimuthModel::Full,
+        t.predicted(),
+        &own,
+        t.predicted_covariance(),
+    )
+    .unwrap();
+    assert!(z2[0] > 0.0);
+}
+
+/// A straight pass of the E-UAV 200-300 m away at the `paper` preset's echo floor (-85 dBm):
+/// SNR ~1-5, the range precise to ~0.1 m, the angles to ~0.3 rad. Returns the mean NEES of the
+/// prediction's transverse position error (2 degrees of freedom: the plane normal to the
+/// predicted line of sight, where the channel error lives) over `runs` seeds, slots 30..120.
+fn far_pass_transverse_nees(runs: u64, v_own: Vector3<f64>) -> f64 {
+    use rand::{Rng, SeedableRng};
+    // Box-Muller (the core's tests have no rand_distr).
+    let normal = |rng: &mut rand_chacha::ChaCha8Rng| {
+        let u: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+        (-2.0 * u.ln()).sqrt() * (core::f64::consts::TAU * rng.gen::<f64>()).cos()
+    };
+    let mut params = Params::<f64>::table_i();
+    params.noise_echo = 10f64.powf((-85.0 - 30.0) / 10.0);
+    let (mut sum, mut count) = (0.0, 0usize);
+    for seed in 0..runs {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut truth = Vector6::new(300.0, 100.0, 50.0, -6.0, 5.0, 0.0);
+        let sd = Vector6::new(5.0, 5.0, 5.0, 1.0, 1.0, 1.0);
+        let x0 = truth + sd.map(|s| s * normal(&mut rng));
+        let p0 = Matrix6::from_diagonal(&sd.map(|s| s * s));
+        let mut t = Tracker::new(TrackerConfig::paper(), 1.0, x0, p0).unwrap();
+        // The I-UAV flies away from the E-UAV (lambda < 0): 200 m growing to ~300 m.
+        let mut own = OwnState {
+            q: Vector3::new(250.0, 300.0, 80.0),
+            v: v_own,
+        };
+        for n in 0..120 {
+            truth = model::transition(1.0) * truth;
+            own.q += own.v;
+            t.predict();
+            if n >= 30 {
+                let e = position(&truth) - position(t.predicted());
+                let u = (position(t.predicted()) - own.q).normalize();
+                let t1 = Vector3::new(-u.y, u.x, 0.0).normalize();
+                let b = nalgebra::Matrix3x2::from_columns(&[t1, u.cross(&t1)]);
+                let c = b.transpose() * t.predicted_covariance().fixed_view::<3, 3>(0, 0) * b;
+                let et = b.transpose() * e;
+                sum += et.dot(&c.cholesky().unwrap().solve(&et));
+                count += 1;
+            }
+            let w_e = beam_at(&t, &own) * Complex::new(4.0, 0.0);
+            let snr = crate::sensing::mf_snr(&params, &own.q, &position(&truth), &w_e).unwrap();
+            let var = crate::sensing::unit_snr_variances(&params, AzimuthModel::Full, &truth, &own)
+                .unwrap()
+                / snr;
+            let mut z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+            for i in 0..4 {
+                z[i] += var[i].sqrt() * normal(&mut rng);
+            }
+            z[2] = crate::sensing::wrap_angle(z[2]);
+            t.update(&params, Some(&z), &own, &w_e).unwrap();
+        }
+    }
+    sum / count as f64
+}
+
+#[test]
+fn far_low_snr_pass_keeps_the_transverse_covariance_consistent() {
+    // The I-UAV at 15 m/s across or along the line of sight. Without the second-order term the
+    // mean transverse NEES was 27.3 / 27.6 (the filter took the range sphere for its tangent
+    // plane and the range rate's coupling for exact); with it 1.54 / 1.78, 2 expected. The
+    // slots of a run are correlated, so the bounds leave room for the sampling error of 40
+    // seeds, not for a factor of 10.
+    for v_own in [Vector3::new(0.0, 15.0, 0.0), Vector3::new(15.0, 0.0, 0.0)] {
+        let nees = far_pass_transverse_nees(40, v_own);
+        assert!(
+            nees < 3.0,
+            "mean transverse NEES {nees} (2 expected), own velocity {v_own}"
+        );
+        assert!(
+            nees > 0.5,
+            "mean transverse NEES {nees}: the covariance is far too wide"
+        );
+    }
 }
 
 #[test]
