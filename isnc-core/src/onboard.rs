@@ -141,15 +141,12 @@ impl<T: Real> Onboard<T> {
         })
     }
 
-    /// Stage 4: the bound sigma_h^2 on the wiretap prediction error: the int8 network times the
-    /// bound margin.
+    /// Stage 4: the bound sigma_h^2 on the wiretap prediction error: the int8 network, fed the
+    /// predicted position and the variances that dominate its covariance
+    /// ([`Tracker::bound_variances`]), times the bound margin.
     pub fn error_bound(&self, q_b: &Vector3<T>) -> Result<T, Error> {
-        let s = bound::error_bound_from_prediction(
-            &self.params,
-            self.tracker.predicted(),
-            self.tracker.predicted_covariance(),
-            q_b,
-        )?;
+        let q_e = position(self.tracker.predicted());
+        let s = bound::error_bound(&self.params, &q_e, &self.tracker.bound_variances(), q_b)?;
         Ok(s * self.bound_margin)
     }
 

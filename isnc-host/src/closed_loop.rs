@@ -258,8 +258,7 @@ impl<O: Observer> Stages<f64> for Client<'_, O> {
             Ok(0.0)
         } else if let Some((shift, scale)) = self.faults.bound_input {
             // Fault: the DNN is fed a shifted input (positions moved, variances scaled).
-            let c = onboard.tracker().predicted_covariance();
-            let var = Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]) * scale;
+            let var = onboard.tracker().bound_variances() * scale;
             let q_e = position(onboard.tracker().predicted()) + shift;
             let s = isnc_core::bound::error_bound(onboard.params(), &q_e, &var, &(q_b + shift))?;
             Ok(s * onboard.bound_margin())
