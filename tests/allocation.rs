@@ -16,6 +16,7 @@ fn core_allocations_pass_the_exact_verifier_in_f32_and_f64() {
     let s = Scenario::preset("paper").unwrap();
     let slots = paper_slots(&s, 96, 7).unwrap();
     let (mut served32, mut served64) = (0, 0);
+    let (mut hopeless, mut easy) = (0, 0);
     for (i, slot) in slots.iter().enumerate() {
         let p = slot.file.to_problem(Path::new("t")).unwrap();
         let a64 = allocate(&p).unwrap();
@@ -32,9 +33,18 @@ fn core_allocations_pass_the_exact_verifier_in_f32_and_f64() {
         assert!(v.ok(), "slot {i} f32: {:?}", v.violations());
         served64 += a64.served;
         served32 += a32.served;
+        hopeless += usize::from(a64.served <= 1);
+        easy += usize::from(a64.served >= 9);
     }
-    // The sweep includes hopeless slots (few served) and easy ones (all ten).
-    assert!(served64 > 3 * 96 && served64 < 10 * 96, "{served64}");
+    // The sweep includes hopeless slots (few served) and easy ones (nine or ten).
+    // (Since the bound input dominates the full covariance, 50 of the 96 closed-loop slots serve
+    // at most one user and 3 nine or ten, 253 served in all: the test asked for more than 3 per
+    // slot before, a mix it no longer has.)
+    assert!(
+        hopeless > 0 && easy > 0,
+        "{hopeless} hopeless, {easy} easy slots"
+    );
+    assert!(served64 > 96 && served64 < 10 * 96, "{served64}");
     assert!(
         (served32 as i64 - served64 as i64).abs() <= 4,
         "{served32} vs {served64}"

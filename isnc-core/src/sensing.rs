@@ -26,7 +26,7 @@
 //! Hessian H_i of row i adds to the innovation of a state N(alpha, C) (the Gaussian second-order
 //! filter's term). The tracker adds it to Q_beta: at low SNR the range (precise to ~0.15 m) is
 //! otherwise taken as a plane where it is a sphere, and the filter claims the E-UAV's position to
-//! a precision its transverse spread does not have (docs/design.md §3, "The second-order term").
+//! a precision its transverse spread does not have (docs/design.md §3, "The leakage violations").
 
 use crate::array::Steering;
 use crate::params::{Params, M_RX};
