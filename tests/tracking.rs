@@ -210,3 +210,32 @@ fn imm_nees_on_straights_and_at_turns() {
     );
     assert!(imm_t0 < 12.0, "turn slot: imm {imm_t0}");
 }
+
+/// A run that leaked: `paper`, ISNC, lambda = -0.95, L = 5, seed 2029. The I-UAV 250-300 m away,
+/// echo SNR ~1, the E-UAV turning at slots 142 and 154: before the second-order term and the
+/// dominating bound input, slots 153 and 155-158 leaked against the true wiretap channel (the
+/// prediction's NEES 170-1300, the bound covering 92 % of the run's slots); with the
+/// second-order term alone 1 slot leaked (coverage 0.92); with both none (coverage 0.989).
+#[test]
+fn the_far_chase_that_leaked_no_longer_leaks() {
+    use isnc_host::closed_loop::{run, Allocator, RunConfig, Scheme};
+    let sc = Scenario::preset("paper").unwrap();
+    let cfg = RunConfig {
+        scenario: "paper".into(),
+        scheme: Scheme::Isnc,
+        chase: -0.95,
+        look_ahead: 5,
+        omega: 0.0,
+        allocator: Allocator::Core,
+        seed: 2029,
+        faults: Default::default(),
+    };
+    let slots = run(&sc, &cfg).unwrap();
+    let leaks: usize = slots.iter().map(|s| s.leakage_violations).sum();
+    let judged: Vec<bool> = slots.iter().filter_map(|s| s.bound_covered).collect();
+    let covered = judged.iter().filter(|c| **c).count() as f64 / judged.len() as f64;
+    assert_eq!(leaks, 0, "leakage violations against the true channel");
+    // A consistent covariance: the bound covers the true error in all but a few slots after
+    // the turns (0.9995 is its design coverage for a fresh error).
+    assert!(covered >= 0.98, "bound coverage {covered}");
+}
