@@ -185,7 +185,11 @@ fn paper_nees(sc: &Scenario, seeds: std::ops::Range<u64>) -> (f64, f64, f64) {
 /// model gives 4.47 / 12.5 / 26.7 (6 expected: underconfident on straights, where its Q exceeds
 /// the truth's zero process noise; 4.5x overconfident at the turn slot), the IMM 3.94 / 6.00 /
 /// 8.35: never overconfident on straights (its combined covariance carries the jump mode's
-/// share) and within 1.4x of 6 at the turns.
+/// share) and within 1.4x of 6 at the turns. Since the update carries the second-order term
+/// (docs/design.md §3, "The leakage violations"): cv 1.75 / 8.11 / 19.07, IMM 2.88 / 1.81 /
+/// 1.39: at this high SNR the term, taken over the prior's spread, counts curvature that the
+/// iterated update's relinearisation already removes, so both are wider than needed on the
+/// straights (2-3x); the lower bound on the IMM's straights moved from 3.0 to 2.0 with it.
 #[test]
 fn imm_nees_on_straights_and_at_turns() {
     // Measured on the high-SNR preset (-99 dBm), where the NEES figures above were taken.
@@ -199,10 +203,39 @@ fn imm_nees_on_straights_and_at_turns() {
          imm {imm_s:.2} / {imm_t:.2} / {imm_t0:.2}"
     );
     assert!(cv_s < 5.0 && cv_t0 > 15.0, "cv {cv_s} {cv_t0}");
-    assert!((3.0..=6.5).contains(&imm_s), "imm straight {imm_s}");
+    assert!((2.0..=6.5).contains(&imm_s), "imm straight {imm_s}");
     assert!(
         imm_t < 7.5 && imm_t < 0.6 * cv_t,
         "turns: imm {imm_t} vs cv {cv_t}"
     );
     assert!(imm_t0 < 12.0, "turn slot: imm {imm_t0}");
+}
+
+/// A run that leaked: `paper`, ISNC, lambda = -0.95, L = 5, seed 2029. The I-UAV 250-300 m away,
+/// echo SNR ~1, the E-UAV turning at slots 142 and 154: before the second-order term and the
+/// dominating bound input, slots 153 and 155-158 leaked against the true wiretap channel (the
+/// prediction's NEES 170-1300, the bound covering 92 % of the run's slots); with the
+/// second-order term alone 1 slot leaked (coverage 0.92); with both none (coverage 0.989).
+#[test]
+fn the_far_chase_that_leaked_no_longer_leaks() {
+    use isnc_host::closed_loop::{run, Allocator, RunConfig, Scheme};
+    let sc = Scenario::preset("paper").unwrap();
+    let cfg = RunConfig {
+        scenario: "paper".into(),
+        scheme: Scheme::Isnc,
+        chase: -0.95,
+        look_ahead: 5,
+        omega: 0.0,
+        allocator: Allocator::Core,
+        seed: 2029,
+        faults: Default::default(),
+    };
+    let slots = run(&sc, &cfg).unwrap();
+    let leaks: usize = slots.iter().map(|s| s.leakage_violations).sum();
+    let judged: Vec<bool> = slots.iter().filter_map(|s| s.bound_covered).collect();
+    let covered = judged.iter().filter(|c| **c).count() as f64 / judged.len() as f64;
+    assert_eq!(leaks, 0, "leakage violations against the true channel");
+    // A consistent covariance: the bound covers the true error in all but a few slots after
+    // the turns (0.9995 is its design coverage for a fresh error).
+    assert!(covered >= 0.98, "bound coverage {covered}");
 }

@@ -10,6 +10,16 @@
 //!   C = (I - K G) C\[n|n-1\] (I - K G)^T + K Q_beta K^T, symmetrised; optionally iterated
 //!   (Gauss-Newton on g_n), which helps when a lagging prediction sits far from the truth
 //!   (`ekf`).
+//! * **Second-order term** (the Gaussian second-order filter): the innovation covariance is
+//!   S = G C\[n|n-1\] G^T + Q_beta + diag((1/2) tr(H_i C\[n|n-1\] H_i C\[n|n-1\])), H_i the Hessian of
+//!   row i of g_n at the prediction ([`sensing::second_order_variances`]); the same noise enters
+//!   the gain and the Joseph form. Without it the filter takes the range sphere (precise to
+//!   ~0.15 m / sqrt(SNR)) for its tangent plane: at low SNR far away (lambda = -0.95, 200-300 m,
+//!   SNR 1-5) the posterior NEES was 55 (median; 3 expected) and the transverse prediction
+//!   NEES 8.0 on average (2 expected), the bound then failed to cover the true channel error and
+//!   33 of 33 leakage violations of `isnc reproduce` followed (docs/design.md §3). Evaluated
+//!   once per update, at the prediction (a factor f on C, the gate's inflation, scales it by f^2);
+//!   ~270 multiply-adds.
 //! * Information form (eq. CovPosteriorMSEInverse): C^{-1}\[n\] = C^{-1}\[n|n-1\] + G^T Q^{-1} G with
 //!   Q^{-1} = kappa(d) |a^H w_e|^2 D, affine in the AN beam gain ([`PosteriorInformation`]).
 //! * **IMM** ([`TrackerModel::Imm`], `model`): two such filters (quiet, velocity jump) mixed per
@@ -37,6 +47,10 @@
 //! exceeds [`TrackerConfig::lost_position_trace`] counts as lost and is re-initialised from the
 //! next confident measurement (`Tracker::reinitialize` documents the policy).
 //!
+//! The allocation's MSE model ([`PosteriorInformation`]) keeps the first-order information: the
+//! second-order term does not scale with the beam gain, and the allocation uses the MSE only in
+//! its objective (omega), never in the leakage constraint.
+//!
 //! Cost per slot: the IMM runs the update twice (one per mode, the same Gauss-Newton
 //! iterations) plus the gate's innovation and the mixing; `isnc firmware-report` measures it.
 
@@ -55,7 +69,7 @@ use crate::sensing::{self, AzimuthModel};
 use crate::state::{position, OwnState, TargetState};
 use crate::{finite, Error, Real};
 use model::Gaussian;
-use nalgebra::{Matrix4, Matrix6, Vector4, Vector6};
+use nalgebra::{Matrix4, Matrix6, Vector3, Vector4, Vector6};
 
 /// A measurement beta_e\[n\] in internal units (see [`crate::sensing`]): [r, r_dot, azimuth, sin(phi)].
 pub type Measurement<T> = Vector4<T>;
@@ -143,6 +157,30 @@ struct Modes<T: Real> {
     mu_pred: [T; 2],
     /// The jump mode's process noise Q_1.
     q_jump: Matrix6<T>,
+}
+
+/// Per-axis variances v_i = sum_j |C_ij| (i, j over the position block of `c`): diag(v) - C_pos
+/// is diagonally dominant with a non-negative diagonal (Gershgorin), hence positive
+/// semidefinite, and for a 2 x 2 block it is the diagonal of least trace that dominates it.
+///
+/// The error-bound DNN learnt the channel error of position errors N(0, diag v) with
+/// independent axes (eq. TrainingData). Fed diag C_pos itself it ignores the correlations, which
+/// the range measurement makes strong: the position covariance is flat along the line of sight
+/// and wide across it, and at an oblique line of sight diag C_pos spreads the transverse
+/// variance onto the radial direction, where the channel barely changes (measured: the
+/// 1000-draw label of N(0, C_pos) 1.4-2.7 times that of N(0, diag C_pos) in the slots that
+/// leaked). With diag v >= C_pos, N(0, C_pos) + N(0, diag v - C_pos) is N(0, diag v), and by
+/// Anderson's inequality the independent addition only lowers the probability of a centred
+/// convex set (the sublevel sets of the first-order channel error |J e|^2): what the bound
+/// covers for N(0, diag v) it covers for N(0, C_pos). Cost: 9 absolute values and 6 additions.
+pub fn dominating_variances<T: Real>(c: &Matrix6<T>) -> Vector3<T> {
+    let mut v = Vector3::zeros();
+    for i in 0..3 {
+        for j in 0..3 {
+            v[i] += c[(i, j)].abs();
+        }
+    }
+    v
 }
 
 /// The EKF tracker of the E-UAV. Per slot: [`Tracker::predict`], plan, then [`Tracker::update`].
@@ -278,6 +316,13 @@ impl<T: Real> Tracker<T> {
     /// Prediction covariance C_e\[n|n-1\].
     pub fn predicted_covariance(&self) -> &Matrix6<T> {
         &self.p_pred
+    }
+
+    /// The per-axis variances the error bound is fed for the prediction: v_i = sum_j |C_ij|
+    /// over the position block of C\[n|n-1\] ([`dominating_variances`]), so that N(0, diag v)
+    /// dominates N(0, C_pos).
+    pub fn bound_variances(&self) -> Vector3<T> {
+        dominating_variances(&self.p_pred)
     }
 
     /// Posterior mode probabilities [quiet, jump] (the constant-velocity model: [1, 0]).
@@ -417,9 +462,13 @@ impl<T: Real> Tracker<T> {
         }
         let mut noise_state = self.x_pred;
         noise_state.fixed_rows_mut::<3>(0).copy_from(&q_noise);
-        // Q_beta: c_i / SNR (floored in `innovation` at the arithmetic's precision).
+        // Q_beta: c_i / SNR (floored in `innovation` at the arithmetic's precision), plus the
+        // variance the curvature of g_n adds over the prediction's spread (the second-order
+        // filter's term, quadratic in the covariance: a factor f on C scales it by f^2).
         let r0 = sensing::unit_snr_variances(params, self.config.azimuth, &noise_state, own)? / snr;
-        let mut r = r0;
+        let curvature =
+            sensing::second_order_variances(self.config.azimuth, &self.x_pred, own, &self.p_pred)?;
+        let mut r = r0 + curvature;
 
         let az = self.config.azimuth;
         let mut p_pred = self.p_pred;
@@ -441,6 +490,7 @@ impl<T: Real> Tracker<T> {
                     .inflation
                     .at_most((cap / trace).at_least(T::one()));
                 p_pred *= factor;
+                r = r0 + curvature * (factor * factor);
                 inn = ekf::innovation(az, z, &self.x_pred, &p_pred, own, &mut r)?;
                 nis = ekf::nis_of(&inn.s, &inn.nu)?;
                 if nis > gate {
@@ -483,7 +533,8 @@ impl<T: Real> Tracker<T> {
 
     /// The IMM's update: each mode's iterated EKF from its own prediction (covariance scaled by
     /// the gate's `factor`), the mode probabilities from each mode's innovation likelihood at
-    /// its prediction, and the moment-matched combination. Leaves the tracker's modes untouched
+    /// its prediction, and the moment-matched combination; `r0` is Q_beta, to which each mode
+    /// adds the second-order term of its own prediction. Leaves the tracker's modes untouched
     /// on error.
     fn update_modes(
         &mut self,
@@ -498,7 +549,7 @@ impl<T: Real> Tracker<T> {
         for j in 0..2 {
             let mut prior = self.modes.pred[j];
             prior.p *= factor;
-            let mut r = *r0;
+            let mut r = r0 + sensing::second_order_variances(az, &prior.x, own, &prior.p)?;
             let mut inn = ekf::innovation(az, z, &prior.x, &prior.p, own, &mut r)?;
             ell[j] = finite(ekf::log_likelihood(&inn)?, "mode likelihood")?;
             post[j] =
