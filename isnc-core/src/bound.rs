@@ -1,6 +1,7 @@
 //! The channel-prediction error bound sigma_h^2 (Section III-B, Fig. ChannelPredictModel): a DNN
 //! maps the predicted E-UAV position q_e\[n|n-1\], its prediction variances (sigma_x^2, sigma_y^2,
-//! sigma_z^2) = diag(C_e\[n|n-1\])_{0..3} and the I-UAV position q_b\[n\] to a bound on the
+//! sigma_z^2) (on board the per-axis variances that dominate C_e\[n|n-1\]'s position block,
+//! `Tracker::bound_variances`) and the I-UAV position q_b\[n\] to a bound on the
 //! wiretap-channel prediction error, ||Delta h_be||^2 <= sigma_h^2, where the predicted channel is
 //! h^_be\[n|n-1\] = beta0 / d^_e a(theta^_e, phi^_e) (eq. PredictedChannel, eq.
 //! PredictedChannel_Para).
@@ -81,9 +82,8 @@ pub mod weights;
 
 use crate::array::MIN_DISTANCE_M;
 use crate::params::{Params, M_TX, TX_COLS, TX_ROWS};
-use crate::state::{position, TargetState};
 use crate::{finite, Error, Real};
-use nalgebra::{Matrix6, Vector3};
+use nalgebra::Vector3;
 
 /// Network inputs: (sigma_x^2, sigma_y^2, sigma_z^2, x_e, y_e, z_e, x_b, y_b, z_b).
 pub const INPUTS: usize = 9;
@@ -620,8 +620,9 @@ pub fn error_bound_with<T: Real, M: RelativeBoundModel<T> + ?Sized>(
 }
 
 /// sigma_h^2 by the committed quantized network [`weights::NET`] for the predicted E-UAV position `q_e`,
-/// its position variances `variances` (diag C_e\[n|n-1\], entries 0..3) and the planned I-UAV
-/// position `q_b` (Fig. ChannelPredictModel).
+/// per-axis position variances `variances` (on board those that dominate C_e\[n|n-1\]'s position
+/// block, [`crate::tracking::Tracker::bound_variances`]) and the planned I-UAV position `q_b`
+/// (Fig. ChannelPredictModel).
 pub fn error_bound<T: Real>(
     params: &Params<T>,
     q_e: &Vector3<T>,
@@ -629,18 +630,6 @@ pub fn error_bound<T: Real>(
     q_b: &Vector3<T>,
 ) -> Result<T, Error> {
     error_bound_with(&weights::NET, params, q_e, variances, q_b)
-}
-
-/// [`error_bound`] from the EKF's prediction: alpha_e\[n|n-1\] (eq. StatePrediction) and
-/// C_e\[n|n-1\] (eq. CovarianceMatrixPrediction), whose position diagonal gives the variances.
-pub fn error_bound_from_prediction<T: Real>(
-    params: &Params<T>,
-    predicted: &TargetState<T>,
-    covariance: &Matrix6<T>,
-    q_b: &Vector3<T>,
-) -> Result<T, Error> {
-    let var = Vector3::new(covariance[(0, 0)], covariance[(1, 1)], covariance[(2, 2)]);
-    error_bound(params, &position(predicted), &var, q_b)
 }
 
 #[cfg(test)]

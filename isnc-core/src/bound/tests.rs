@@ -293,14 +293,4 @@ fn committed_bound_is_positive_grows_with_variance_and_f32_matches_f64() {
     let b = error_bound(&p, &qe, &v, &qb).unwrap();
     let b_scaled = error_bound(&p, &qe, &(v / 2.5), &qb).unwrap();
     assert!((b / (2.5 * b_scaled) - 1.0).abs() < 1e-12);
-    // From the EKF prediction: the position diagonal is what matters.
-    let mut alpha = TargetState::zeros();
-    alpha.fixed_rows_mut::<3>(0).copy_from(&qe);
-    let mut c = Matrix6::identity() * 9.0;
-    c[(3, 3)] = 100.0;
-    c[(0, 1)] = 3.0;
-    assert_eq!(
-        error_bound_from_prediction(&p, &alpha, &c, &qb).unwrap(),
-        large
-    );
 }
