@@ -26,29 +26,26 @@ use isnc_host::scenario::Scenario;
 /// regression guard. Measured max (Gram-domain zero forcing + masking allocator with the
 /// schedules screened by a necessary leakage condition before their masking; steering phases by
 /// the f32 Taylor sincos; C4's half-space chosen among six per step, at most 1 + 6 L
-/// projections; square roots by the FPU's vsqrt; inner products and beam sums four vectors per
-/// pass; the mask size by the certificate's slope; the int8 x int16 products by SMLAD): predict
-/// 1564, navigate 10 350, wiretap 652, bound 16 883, allocate 114 872 (144 278 before this
-/// stop's change set, 213 338 before the previous one, 374 258 before the screen), update
-/// 16 168 (the constant-velocity tracker, the scenario's default; the IMM: predict 6748,
-/// update 32 439). A new stage needs an entry here.
+/// projections; square roots by the FPU's vsqrt; inner products and beam sums six vectors per
+/// pass, the vector acceptance two users per pass; the beams through Q = U M^H; the mask size by
+/// the certificate's slope; the int8 x int16 products by SMLAD): predict 1574, navigate 10 500,
+/// wiretap 652, bound 16 563, allocate 97 178 (114 872 at the previous stop, 144 278 and
+/// 213 338 before, 374 258 before the screen), update 16 316 (the constant-velocity tracker with
+/// the second-order term, the scenario's default; the IMM: predict 6748, update 32 439 before
+/// that term). A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_750),
     ("navigate", 14_600),
     ("wiretap", 760),
     ("bound", 18_600),
-    ("allocate", 127_000),
+    ("allocate", 107_000),
     ("update", 18_300),
 ];
 
-/// The whole slot's measured maximum (158 812; 191 970 before this stop's change set, 268 418
-/// before the previous one, 425 525 before the screen) plus about 10 %. The budget
-/// ([`BUDGET_SLOT_INSNS`] = 150 000) is NOT met at the maximum (the median is 114 171): the
-/// allocation stage takes 37-115 k instructions (problem and Gram factor ~20 k at K = 10, 1-5
-/// schedule designs with masking and up to ~40 leakage certificates, the chosen beams built
-/// and verified as vectors ~35 k at 10 users). The test reports the gap and guards the
-/// measured figure.
-const SLOT_BUDGET_MEASURED: u64 = 175_000;
+/// The whole slot's measured maximum is 141 104 (158 812 at the previous stop, 191 970 and
+/// 268 418 before, 425 525 before the screen; median 106 486): within the budget
+/// ([`BUDGET_SLOT_INSNS`] = 150 000), which the test asserts (`isnc firmware-report
+/// --recordings 10` measures 146 193 at most over its 1870 slots).
 
 /// Stack of each stage below the pipeline's frame (bytes), guarded at
 /// about +10 % of the largest measured on this recording and the ten of `isnc firmware-report
@@ -165,7 +162,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
             "OVER"
         }
     );
-    assert!(hi <= SLOT_BUDGET_MEASURED, "slot: {hi} instructions");
+    assert!(hi <= BUDGET_SLOT_INSNS, "slot: {hi} instructions");
     // The whole slot is the stages plus glue: casting the inputs, the fallback's beam and
     // building the decision; measured ~5k.
     for s in &fw.slots {
@@ -184,12 +181,13 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 151 380 B, over 128 KiB since
+    // The budgets are reported; the measured figures (flash 159 360 B, over 128 KiB since
     // the IMM and the C4 search (121 668 B before; the blocked kernels, the slope search and the
-    // triangle bounds added ~6 KiB this stop); stack 6 320 B, within 8 KiB (the firmware's
-    // 1.7 KiB frame, the allocation stage's 3.9 KiB below the slot's); static RAM 5 192 B (the
-    // pipeline state 1 744 B and the allocation's 3.4 KiB work space); static RAM + stack
-    // 11 488 B) are guarded with ~10 % margin.
+    // triangle bounds added ~6 KiB at the previous stop, the kernels of several widths and the
+    // tracker's second-order term ~6.6 KiB at this one); stack 6 444 B, within 8 KiB (the
+    // firmware's 1.7 KiB frame, the allocation stage's ~4 KiB below the slot's); static RAM
+    // 5 192 B (the pipeline state 1 744 B and the allocation's 3.4 KiB work space); static RAM +
+    // stack 11 636 B) are guarded with ~5-10 % margin.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
         (
@@ -202,7 +200,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         let verdict = if x <= budget { "within" } else { "OVER" };
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
-    assert!(mem.flash_bytes <= 158_000, "flash {} B", mem.flash_bytes);
+    assert!(mem.flash_bytes <= 168_000, "flash {} B", mem.flash_bytes);
     assert!(fw.stack_bytes <= 7_000, "stack {} B", fw.stack_bytes);
     assert!(mem.ram_bytes + fw.stack_bytes <= 12_700);
     // Per stage: every stage measured, each within its guard.

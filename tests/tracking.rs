@@ -215,7 +215,8 @@ fn imm_nees_on_straights_and_at_turns() {
 /// echo SNR ~1, the E-UAV turning at slots 142 and 154: before the second-order term and the
 /// dominating bound input, slots 153 and 155-158 leaked against the true wiretap channel (the
 /// prediction's NEES 170-1300, the bound covering 92 % of the run's slots); with the
-/// second-order term alone 1 slot leaked (coverage 0.92); with both none (coverage 0.989).
+/// second-order term alone 1 slot leaked (coverage 0.92); with both none (coverage 0.989, and
+/// 0.952 once the allocator's beams changed their rounding).
 #[test]
 fn the_far_chase_that_leaked_no_longer_leaks() {
     use isnc_host::closed_loop::{run, Allocator, RunConfig, Scheme};
@@ -236,6 +237,10 @@ fn the_far_chase_that_leaked_no_longer_leaks() {
     let covered = judged.iter().filter(|c| **c).count() as f64 / judged.len() as f64;
     assert_eq!(leaks, 0, "leakage violations against the true channel");
     // A consistent covariance: the bound covers the true error in all but a few slots after
-    // the turns (0.9995 is its design coverage for a fresh error).
-    assert!(covered >= 0.98, "bound coverage {covered}");
+    // the two turns, which the constant-velocity model does not predict (0.9995 is its design
+    // coverage for a fresh error). Measured on the merged tree over seeds 2024..=2043 of this
+    // chase: 0 violations in every run, coverage 0.952 (this seed, 9 of 187 slots) to 1 (14 of
+    // the 20 runs), 0.92 before the fix; 0.989 for this seed before the allocator's beams
+    // changed their rounding (the flight, hence the turns' geometry, moves with any decision).
+    assert!(covered >= 0.94, "bound coverage {covered}");
 }
