@@ -29,7 +29,7 @@ use isnc_host::scenario::Scenario;
 /// projections; square roots by the FPU's vsqrt; inner products and beam sums six vectors per
 /// pass, the vector acceptance two users per pass; the beams through Q = U M^H; the mask size by
 /// the certificate's slope; the int8 x int16 products by SMLAD): predict 1574, navigate 10 500,
-/// wiretap 652, bound 16 563, allocate 97 178 (114 872 at the previous stop, 144 278 and
+/// wiretap 652, bound 16 563, allocate 97 048 (114 872 at the previous stop, 144 278 and
 /// 213 338 before, 374 258 before the screen), update 16 316 (the constant-velocity tracker with
 /// the second-order term, the scenario's default; the IMM: predict 6748, update 32 439 before
 /// that term). A new stage needs an entry here.
@@ -42,10 +42,10 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("update", 18_300),
 ];
 
-// The whole slot's measured maximum is 141 104 (158 812 at the previous stop, 191 970 and
-// 268 418 before, 425 525 before the screen; median 106 486): within the budget
+// The whole slot's measured maximum is 140 963 (158 812 at the previous stop, 191 970 and
+// 268 418 before, 425 525 before the screen; median 106 355): within the budget
 // (BUDGET_SLOT_INSNS = 150 000), which the test asserts (`isnc firmware-report
-// --recordings 10` measures 146 193 at most over its 1870 slots).
+// --recordings 10` measures 146 055 at most over its 1870 slots).
 
 /// Stack of each stage below the pipeline's frame (bytes), guarded at
 /// about +10 % of the largest measured on this recording and the ten of `isnc firmware-report
@@ -181,7 +181,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         "firmware: flash {} B, static RAM {} B (state {} B), stack {} B",
         mem.flash_bytes, mem.ram_bytes, fw.state_bytes, fw.stack_bytes
     );
-    // The budgets are reported; the measured figures (flash 159 360 B, over 128 KiB since
+    // The budgets are reported; the measured figures (flash 159 144 B, over 128 KiB since
     // the IMM and the C4 search (121 668 B before; the blocked kernels, the slope search and the
     // triangle bounds added ~6 KiB at the previous stop, the kernels of several widths and the
     // tracker's second-order term ~6.6 KiB at this one); stack 6 444 B, within 8 KiB (the

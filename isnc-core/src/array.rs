@@ -12,7 +12,7 @@
 //! trigonometry; in `f32` the sincos is a short polynomial (`phase_sincos`), not libm's.
 
 use crate::params::{M_TX, TX_COLS, TX_ROWS};
-use crate::{Error, Real};
+use crate::{Error, Real, K_MAX};
 use nalgebra::{SVector, Vector3};
 use num_complex::Complex;
 
@@ -238,35 +238,37 @@ pub(crate) fn dotc_many<T: Real>(x: &Steering<T>, ys: &[&Steering<T>], out: &mut
     }
 }
 
-/// [`dotc_many`] for two vectors x_0, x_1 at once: `out[j]` = [x_0^H `ys[j]`, x_1^H `ys[j]`]
-/// (four y per pass, each of their entries loaded once for both x; the last 1-3 in one more
-/// pass), the same bits as [`dotc`]; `out` must be at least as long as `ys`.
+/// [`dotc_many`] for two vectors x_0, x_1 at once: `out[a][j]` = x_a^H `ys[j]` (four y per pass,
+/// each of their entries loaded once for both x; the last 1-3 in one more pass), the same bits as
+/// [`dotc`]; both rows of `out` must be at least as long as `ys`.
 pub(crate) fn dotc_many2<T: Real>(
     xs: [&Steering<T>; 2],
     ys: &[&Steering<T>],
-    out: &mut [[Complex<T>; 2]],
+    out: &mut [[Complex<T>; K_MAX + 1]; 2],
 ) {
-    /// Transposes the [x][y] block into out\[y\] = [x_0^H y, x_1^H y].
-    fn put<T: Real, const N: usize>(out: &mut [[Complex<T>; 2]], p: [[Complex<T>; N]; 2]) {
-        for (j, o) in out.iter_mut().take(N).enumerate() {
-            *o = [p[0][j], p[1][j]];
+    /// The [x][y] block of the ys from `at` on into `out`.
+    fn put<T: Real, const N: usize>(
+        out: &mut [[Complex<T>; K_MAX + 1]; 2],
+        at: usize,
+        p: [[Complex<T>; N]; 2],
+    ) {
+        for (row, block) in out.iter_mut().zip(p) {
+            for (o, v) in row.iter_mut().skip(at).zip(block) {
+                *o = v;
+            }
         }
     }
-    let mut out4 = out.chunks_exact_mut(4);
     let mut ys4 = ys.chunks_exact(4);
-    for (o, y) in (&mut out4).zip(&mut ys4) {
+    for (b, y) in (&mut ys4).enumerate() {
         if let [y0, y1, y2, y3] = y {
-            put(o, dotc_mat(xs, [y0, y1, y2, y3]));
+            put(out, 4 * b, dotc_mat(xs, [y0, y1, y2, y3]));
         }
     }
     let done = ys.len() - ys4.remainder().len();
-    let Some(o) = out.get_mut(done..) else {
-        return;
-    };
     match ys4.remainder() {
-        [y0] => put(o, dotc_mat(xs, [y0])),
-        [y0, y1] => put(o, dotc_mat(xs, [y0, y1])),
-        [y0, y1, y2] => put(o, dotc_mat(xs, [y0, y1, y2])),
+        [y0] => put(out, done, dotc_mat(xs, [y0])),
+        [y0, y1] => put(out, done, dotc_mat(xs, [y0, y1])),
+        [y0, y1, y2] => put(out, done, dotc_mat(xs, [y0, y1, y2])),
         _ => {}
     }
 }

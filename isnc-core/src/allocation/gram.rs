@@ -417,10 +417,7 @@ impl<T: Real> Schedule<T> {
         }
         let mut hs = [a; K_MAX];
         for j in 0..k {
-            let Some(hj) = h.get(slot[j]) else {
-                return false;
-            };
-            hs[j] = hj;
+            hs[j] = &h[slot[j]];
         }
         let mut cs = [zero; K_MAX + 1];
         for l in 0..k {
@@ -541,8 +538,7 @@ pub(super) fn accept<T: Real>(
     };
     // Two users per pass over the beams (each beam entry loaded once for both), the last one of
     // an odd count alone.
-    let mut uw = [[zero; 2]; K_MAX + 1];
-    let mut one = [zero; K_MAX + 1];
+    let mut uw = [[zero; K_MAX + 1]; 2];
     for i in (0..k).step_by(2) {
         let Some(u0) = h.get(pre.order[i]) else {
             return false;
@@ -552,17 +548,12 @@ pub(super) fn accept<T: Real>(
                 return false;
             };
             dotc_many2([u0, u1], &ws[..=k], &mut uw);
-            for (pair, a) in [0, 1].into_iter().enumerate() {
-                for (o, p) in one.iter_mut().zip(uw.iter()) {
-                    *o = p[a];
-                }
-                if !passes(i + pair, &one[..=k]) {
-                    return false;
-                }
+            if !passes(i, &uw[0][..=k]) || !passes(i + 1, &uw[1][..=k]) {
+                return false;
             }
         } else {
-            dotc_many(u0, &ws[..=k], &mut one);
-            if !passes(i, &one[..=k]) {
+            dotc_many(u0, &ws[..=k], &mut uw[0]);
+            if !passes(i, &uw[0][..=k]) {
                 return false;
             }
         }

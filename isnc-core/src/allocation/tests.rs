@@ -455,22 +455,23 @@ fn the_blocked_kernels_give_the_one_term_kernels_bits() {
             out[n..].iter().all(|o| *o == sentinel),
             "n {n}: wrote past the vectors"
         );
-        let mut out2 = [[sentinel; 2]; K_MAX + 2];
+        let mut out2 = [[sentinel; K_MAX + 1]; 2];
         dotc_many2([&x, &ys[K_MAX]], &refs[..n], &mut out2);
         for j in 0..n {
             assert_eq!(
-                bits(out2[j][0]),
+                bits(out2[0][j]),
                 bits(dotc(&x, &ys[j])),
                 "n {n}, pair 0, {j}"
             );
             assert_eq!(
-                bits(out2[j][1]),
+                bits(out2[1][j]),
                 bits(dotc(&ys[K_MAX], &ys[j])),
                 "n {n}, pair 1, {j}"
             );
         }
         assert!(
-            out2[n..].iter().all(|o| *o == [sentinel; 2]),
+            out2.iter()
+                .all(|row| row[n..].iter().all(|o| *o == sentinel)),
             "n {n}: the pair kernel wrote past the vectors"
         );
 
