@@ -105,7 +105,7 @@ use isnc_host::commands::slot::Precision;
 use isnc_host::reference::sdp::{
     diagonal_information, phase_one, phase_one_of, sinr_power_bound, solve_schedule, solve_slot,
     subset_users, usable, Decision, Formulation, Infeasible, LeakageForm, MseForm, Schedules,
-    SdpSettings, Source, PHASE_ONE_FEASIBLE,
+    SdpSettings, SdpSolver, Source, PHASE_ONE_FEASIBLE,
 };
 use isnc_host::slot_file::SlotFile;
 
@@ -119,12 +119,23 @@ fn fixture(name: &str) -> SlotProblem<f64> {
 /// `isnc slot dump --seed 1 --index 2`: the core serves 8 users; the SDP's extracted beams at
 /// K~ = 8 fail the verifier (the reference used to return 7). `--index 1`: the phase one says
 /// K~ = 7 is feasible, its extraction (rank-one ratio 0.993) fails (the reference used to return
-/// 6). The recovery must find verified allocations of 8 and 7 users.
+/// 6). The recovery must find verified allocations of 8 and 7 users. Both failures are of
+/// Clarabel's points (which the recovery was built on and which is kept as the fallback); the
+/// normal-equation interior point's extraction may verify at once, and must reach the same
+/// schedules.
 #[test]
 fn recovery_keeps_the_feasible_schedules_of_the_two_named_slots() {
-    let st = SdpSettings::default();
-    for (name, k) in [("slot-seed1-index2.json", 8), ("slot-seed1-index1.json", 7)] {
-        let p = fixture(name);
+    let cases = [("slot-seed1-index2.json", 8), ("slot-seed1-index1.json", 7)];
+    for (solver, (name, k)) in [SdpSolver::Clarabel, SdpSolver::NormalEquations]
+        .into_iter()
+        .flat_map(|s| cases.map(|c| (s, c)))
+    {
+        let st = SdpSettings {
+            solver,
+            ..SdpSettings::default()
+        };
+        let name = format!("{name} ({solver:?})");
+        let p = fixture(name.split(' ').next().unwrap());
         let r = solve_slot(&p, &st).unwrap();
         let a = r.allocation().expect("an answer");
         assert_eq!(r.best, Some(k), "{name}");
@@ -144,11 +155,13 @@ fn recovery_keeps_the_feasible_schedules_of_the_two_named_slots() {
                 "{name}: {u:?}"
             );
         }
-        // The extracted beams of K~ failed: another path produced the answer.
         let s = &r.schedules[k];
         assert_eq!(s.decision, Decision::Verified);
-        assert_eq!(s.tried.first(), Some(&(Source::Extracted, false)), "{name}");
-        assert_ne!(a.source, Source::Extracted);
+        if solver == SdpSolver::Clarabel {
+            // The extracted beams of K~ failed: another path produced the answer.
+            assert_eq!(s.tried.first(), Some(&(Source::Extracted, false)), "{name}");
+            assert_ne!(a.source, Source::Extracted);
+        }
         // Never worse than the core's design of the same schedule.
         if let Some(core) = allocate_schedule(&p, k).unwrap() {
             assert!(
@@ -254,8 +267,12 @@ fn schur_leakage_form_agrees_with_the_printed_lmi() {
         );
     }
     for k in [8, 9] {
-        let (sa, a) = phase_one(&p, k, &schur).unwrap();
-        let (sb, b) = phase_one(&p, k, &printed).unwrap();
+        let (sa, a) = phase_one(&p, k, &schur)
+            .map(|r| (r.status, r.objective))
+            .unwrap();
+        let (sb, b) = phase_one(&p, k, &printed)
+            .map(|r| (r.status, r.objective))
+            .unwrap();
         assert!(usable(sa) && usable(sb), "{sa:?} {sb:?}");
         assert_eq!(
             a < PHASE_ONE_FEASIBLE,
@@ -328,11 +345,108 @@ fn no_speculative_main_gives_the_same_answer_with_fewer_solves() {
     assert_eq!(off.unknown(), 0);
 }
 
+/// The normal-equation interior point (the default) and Clarabel solve the same SDPs: on the
+/// named slot, main SDPs at K~ = 1, 4 (dense normal equations) and 8 (752 variables: sparse,
+/// the C2 rows as a low-rank term) run without a fallback to Clarabel, their relaxed points and
+/// answers verify, xi agrees to 1e-5 relative where Clarabel's relaxed point verifies too (1e-4
+/// where it does not), and the phase ones of K~ = 8..10 agree in the verdict and in the slack
+/// within Clarabel's own accuracy, ours inside the cones.
+#[test]
+fn the_normal_equation_interior_point_agrees_with_clarabel() {
+    let p = fixture("slot-seed1-index2.json");
+    let ne = SdpSettings::default();
+    assert_eq!(ne.solver, SdpSolver::NormalEquations);
+    let cl = SdpSettings {
+        solver: SdpSolver::Clarabel,
+        ..ne
+    };
+    for k in [1, 4, 8] {
+        let a = solve_schedule(&p, k, &ne).unwrap();
+        let b = solve_schedule(&p, k, &cl).unwrap();
+        assert_eq!(a.sdp.solver, SdpSolver::NormalEquations, "K~ = {k}: {a:?}");
+        assert_eq!(b.sdp.solver, SdpSolver::Clarabel);
+        assert!(usable(a.sdp.status) && usable(b.sdp.status), "{a:?} {b:?}");
+        assert!(a.sdp.relaxed_ok, "K~ = {k}: {a:?}");
+        // Clarabel's point is the reference where it verifies (K~ = 1, 4); at K~ = 8 it stops
+        // AlmostSolved at a point that fails the verifier, 1.7e-5 below ours.
+        let within = if b.sdp.relaxed_ok { 1e-5 } else { 1e-4 };
+        let rel = (a.sdp.objective - b.sdp.objective).abs() / b.sdp.objective;
+        assert!(
+            rel <= within,
+            "K~ = {k}: xi {} vs Clarabel {}",
+            a.sdp.objective,
+            b.sdp.objective
+        );
+        assert_eq!(b.sdp.relaxed_ok, k != 8, "K~ = {k}: {b:?}");
+        let (va, vb) = (a.answer.unwrap(), b.answer.unwrap());
+        assert!(va.verification.ok() && vb.verification.ok());
+        assert!((va.xi / vb.xi - 1.0).abs() < 1e-4, "{} {}", va.xi, vb.xi);
+    }
+    for k in 8..=10 {
+        let a = phase_one(&p, k, &ne).unwrap();
+        let b = phase_one(&p, k, &cl).unwrap();
+        assert!(usable(a.status) && usable(b.status), "{a:?} {b:?}");
+        assert_eq!(a.solver, SdpSolver::NormalEquations, "K~ = {k}: {a:?}");
+        let feasible = |r: &isnc_host::reference::sdp::SolverRun| r.objective < PHASE_ONE_FEASIBLE;
+        assert_eq!(feasible(&a), feasible(&b), "K~ = {k}");
+        // Ours is inside the cones; Clarabel's AlmostSolved points (gap up to its reduced
+        // 5e-5) lie outside them by 6e-7, 8e-5 and 1.6e-3, which moves their slacks. The two
+        // agree within that, and where Clarabel's point is (nearly) inside, ours is no worse.
+        assert!(a.infeasibility < 1e-9, "K~ = {k}: {a:?}");
+        assert!(
+            (a.objective - b.objective).abs()
+                <= 5e-5 * (1.0 + b.objective.abs()) + 2.0 * b.infeasibility,
+            "K~ = {k}: slack {} vs {} ({b:?})",
+            a.objective,
+            b.objective
+        );
+        if b.infeasibility < 1e-6 {
+            assert!(a.objective <= b.objective + 1e-9, "K~ = {k}: {a:?} {b:?}");
+        }
+    }
+}
+
+/// sigma_h^2 = 0 (GS): C3bar is the nominal leakage row (the S-procedure LMI has no attained
+/// optimum there). It solves without a fallback, verifies, and is the limit of the robust form:
+/// at sigma_h^2 = 1e-6 |h^_be|^2 the robust xi and phase-one slack are no smaller and close.
+#[test]
+fn a_known_wiretap_channel_takes_the_nominal_leakage_row() {
+    let mut p = fixture("slot-seed1-index2.json");
+    let st = SdpSettings::default();
+    p.sigma_h2 = 0.0;
+    let nominal = solve_schedule(&p, 6, &st).unwrap();
+    let (s_nominal, slack_nominal) = phase_one(&p, 8, &st)
+        .map(|r| (r.status, r.objective))
+        .unwrap();
+    p.sigma_h2 = 1e-6 * p.h_be.norm_squared();
+    let robust = solve_schedule(&p, 6, &st).unwrap();
+    let (s_robust, slack_robust) = phase_one(&p, 8, &st)
+        .map(|r| (r.status, r.objective))
+        .unwrap();
+    for s in [&nominal, &robust] {
+        assert!(usable(s.sdp.status), "{s:?}");
+        assert_eq!(s.sdp.solver, SdpSolver::NormalEquations, "{s:?}");
+        assert!(s.answer.as_ref().is_some_and(|a| a.verification.ok()));
+    }
+    assert!(usable(s_nominal) && usable(s_robust));
+    let (a, b) = (nominal.sdp.objective, robust.sdp.objective);
+    assert!(
+        a <= b * (1.0 + 1e-5) && b <= a * 1.01,
+        "xi nominal {a}, robust {b}"
+    );
+    assert!(
+        slack_nominal <= slack_robust + 1e-6 && slack_robust - slack_nominal < 1e-2,
+        "slack nominal {slack_nominal}, robust {slack_robust}"
+    );
+}
+
 #[test]
 fn phase_one_and_sinr_bound_decide_feasibility() {
     let p = fixture("slot-seed11-index9.json");
     let st = SdpSettings::default();
-    let (status, slack) = phase_one(&p, 2, &st).unwrap();
+    let (status, slack) = phase_one(&p, 2, &st)
+        .map(|r| (r.status, r.objective))
+        .unwrap();
     assert!(usable(status));
     assert!(slack < 0.0, "{slack}");
     // A budget of 1e-6 W cannot serve anyone: the SINR bound and the phase one both say so.
@@ -341,7 +455,9 @@ fn phase_one_and_sinr_bound_decide_feasibility() {
     let order = q.correlation_order();
     let bound = sinr_power_bound(&q, &order[..2], q.params.p_max);
     assert!(bound > q.params.p_max);
-    let (status, slack) = phase_one(&q, 2, &st).unwrap();
+    let (status, slack) = phase_one(&q, 2, &st)
+        .map(|r| (r.status, r.objective))
+        .unwrap();
     assert!(usable(status));
     assert!(slack > 0.0, "{slack}");
     let r = solve_slot(&q, &st).unwrap();
@@ -382,8 +498,11 @@ fn reference_is_never_below_the_core_on_check_slots() {
 fn a_failed_phase_one_is_unknown_and_its_retry_decides_it() {
     let p = fixture("slot-seed11-index27.json");
     // The schedules' own phase ones: a subset certificate would spare the one that fails.
+    // Clarabel alone: its failures and its retry (the normal-equation interior point solves
+    // them all; its failures would go to Clarabel, `sdp_by_clarabel` of `check allocation`).
     let st = SdpSettings {
         subset_certificates: 0,
+        solver: SdpSolver::Clarabel,
         ..SdpSettings::default()
     };
     let no_retry = SdpSettings {
@@ -438,14 +557,18 @@ fn an_infeasible_subset_certifies_its_schedule() {
         let order = p.correlation_order();
         for k in 8..=9 {
             let users = &order[..k];
-            let (status, full) = phase_one(&p, k, &st).unwrap();
+            let (status, full) = phase_one(&p, k, &st)
+                .map(|r| (r.status, r.objective))
+                .unwrap();
             assert!(usable(status), "{name} K~ = {k}: {status:?}");
             for size in 1..=5 {
                 let subset = subset_users(&p, users, size);
                 assert_eq!(subset.len(), size);
                 assert_eq!(subset[0], order[k - 1], "the newest user first");
                 assert!(subset.iter().all(|u| users.contains(u)));
-                let (status, slack) = phase_one_of(&p, &subset, &st).unwrap();
+                let (status, slack) = phase_one_of(&p, &subset, &st)
+                    .map(|r| (r.status, r.objective))
+                    .unwrap();
                 if usable(status) && slack >= PHASE_ONE_FEASIBLE {
                     certified += 1;
                     assert!(full >= PHASE_ONE_FEASIBLE, "{name} K~ = {k}: {full}");

@@ -72,7 +72,7 @@ impl Scheme {
 pub enum Allocator {
     /// The on-board fixed-size allocator of isnc-core.
     Core,
-    /// The paper's SDP (reduced exact formulation, Clarabel), verified.
+    /// The paper's SDP (reduced exact formulation, the reference's interior point), verified.
     Sdp,
 }
 

@@ -6,8 +6,9 @@
 //! the common slack s (phase one), then (with [`LeakageForm::Schur`]) the tau_k of the users'
 //! reduced LMIs.
 
+use super::interior;
 use super::model::{Builder, HermVar, Lin, LinC};
-use super::{usable, Formulation, LeakageForm, MseForm, SdpSettings, SDP_MARGIN};
+use super::{usable, Formulation, LeakageForm, MseForm, SdpSettings, SdpSolver, SDP_MARGIN};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
 use isnc_core::allocation::{leakage_target, sinr_target, SlotProblem};
@@ -53,14 +54,16 @@ fn coords(u: &[Steering<f64>], v: &Steering<f64>) -> Vec<Complex<f64>> {
 /// What a solve of one schedule's SDP returns (before extraction): the solver's last point,
 /// whatever its status (the verifier decides whether it is of use).
 pub(super) struct Solved {
-    /// Clarabel's status.
+    /// The status of the last run (Clarabel's vocabulary).
     pub(super) status: SolverStatus,
+    /// The solver of the last run (the point's).
+    pub(super) solver: SdpSolver,
     /// Interior-point iterations (over every attempt).
     pub(super) iterations: u32,
     /// Wall time of setup and solve (s, over every attempt).
     pub(super) seconds: f64,
-    /// Clarabel runs: 1, or 2 where the first ended without a usable status and was retried
-    /// ([`SdpSettings::retry_regularisation`]).
+    /// Runs: 1, or more where the first ended without a usable status (see
+    /// [`Schedule::solve`]).
     pub(super) attempts: u32,
     /// xi (main problem, W units of Tr C_e) or the slack s (phase one).
     pub(super) objective: f64,
@@ -70,6 +73,8 @@ pub(super) struct Solved {
     pub(super) w_e: DMatrix<Complex<f64>>,
     /// The basis U (r columns).
     pub(super) basis: Vec<Steering<f64>>,
+    /// How far the point lies outside the cones ([`SolverRun::infeasibility`]).
+    pub(super) infeasibility: f64,
 }
 
 /// The schedule problem data shared by the main and phase-one SDPs.
@@ -107,32 +112,48 @@ impl<'a> Schedule<'a> {
         }
     }
 
-    /// Builds and solves the SDP ([`Self::solve_once`]); a run that ends without a usable status
-    /// is run once more with Clarabel's static regularisation raised to
-    /// [`SdpSettings::retry_regularisation`], and the retry's point is the answer (its status
-    /// says whether it is of use). Measured (`isnc check allocation --slots 60 --seed 11`): 3
-    /// phase ones ended in `NumericalError` at a gap of 5.7e-5, just above Clarabel's reduced
-    /// tolerance 5e-5, leaving their schedules undecided; with 1e-7 all three solved
-    /// (`AlmostSolved`, slacks 0.439, 0.446, 0.432: infeasible). A step fraction of 0.95 solved
-    /// two of them, qdldl all three at 3-5x the time, equilibration off none.
+    /// Builds and solves the SDP ([`Self::solve_once`]): with [`SdpSolver::NormalEquations`]
+    /// first by the normal-equation interior point ([`interior`]); a run that ends without a
+    /// usable status is run by Clarabel, and a Clarabel run that does once more with its static
+    /// regularisation raised to [`SdpSettings::retry_regularisation`]; the last run's point is
+    /// the answer (its status says whether it is of use). Measured (`isnc check allocation
+    /// --slots 60 --seed 11`, Clarabel alone): 3 phase ones ended in `NumericalError` at a gap of
+    /// 5.7e-5, just above Clarabel's reduced tolerance 5e-5, leaving their schedules undecided;
+    /// with 1e-7 all three solved (`AlmostSolved`, slacks 0.439, 0.446, 0.432: infeasible). A
+    /// step fraction of 0.95 solved two of them, qdldl all three at 3-5x the time, equilibration
+    /// off none.
     pub(super) fn solve(&self, settings: &SdpSettings, phase_one: bool) -> crate::Result<Solved> {
-        let first = self.solve_once(settings, settings.static_regularisation, phase_one)?;
-        if usable(first.status) || settings.retry_regularisation <= settings.static_regularisation {
-            return Ok(first);
+        let mut attempts = Vec::with_capacity(3);
+        if settings.solver == SdpSolver::NormalEquations {
+            attempts.push(Attempt::Interior);
         }
-        let mut again = self.solve_once(settings, settings.retry_regularisation, phase_one)?;
-        again.iterations += first.iterations;
-        again.seconds += first.seconds;
-        again.attempts += first.attempts;
-        Ok(again)
+        attempts.push(Attempt::Clarabel(settings.static_regularisation));
+        if settings.retry_regularisation > settings.static_regularisation {
+            attempts.push(Attempt::Clarabel(settings.retry_regularisation));
+        }
+        let mut done: Option<Solved> = None;
+        for attempt in attempts {
+            let mut run = self.solve_once(settings, attempt, phase_one)?;
+            if let Some(before) = done.take() {
+                run.iterations += before.iterations;
+                run.seconds += before.seconds;
+                run.attempts += before.attempts;
+            }
+            let stop = usable(run.status);
+            done = Some(run);
+            if stop {
+                break;
+            }
+        }
+        Ok(done.expect("at least one attempt"))
     }
 
-    /// One Clarabel run of the SDP at static regularisation `regularisation`. `phase_one`:
-    /// minimise the common slack s of C1, C2 and the LMIs instead of xi (no C4).
+    /// One run of the SDP by `attempt`'s solver. `phase_one`: minimise the common slack s of
+    /// C1, C2 and the LMIs instead of xi (no C4).
     fn solve_once(
         &self,
         settings: &SdpSettings,
-        regularisation: f64,
+        attempt: Attempt,
         phase_one: bool,
     ) -> crate::Result<Solved> {
         let start = Instant::now();
@@ -149,8 +170,14 @@ impl<'a> Schedule<'a> {
         let nh = HermVar::len(r);
         let xs: Vec<HermVar> = (0..k).map(|i| HermVar { base: i * nh, r }).collect();
         let xe = HermVar { base: k * nh, r };
+        // sigma_h^2 = 0 (GS: the wiretap channel known): C3bar's ball is a point and the
+        // S-procedure LMI holds only in the limit eps -> infinity (no optimum is attained; both
+        // solvers failed on such phase ones), where it is C3 at the nominal channel: the scalar
+        // row kappa - Y_00 >= 0 (e is the first basis vector), exactly C3 with no error.
+        let robust = s_rel > 0.0;
+        let n_eps = if robust { k } else { 0 };
         let eps0 = (k + 1) * nh;
-        let tail = eps0 + k;
+        let tail = eps0 + n_eps;
         let (n0, slack) = if phase_one {
             (tail + 1, Some(tail))
         } else {
@@ -158,14 +185,15 @@ impl<'a> Schedule<'a> {
         };
         let schur = settings.leakage_form == LeakageForm::Schur;
         let tau0 = n0;
-        let n = if schur { n0 + k } else { n0 };
+        let n = if schur { n0 + n_eps } else { n0 };
         let with_slack = |l: Lin, coef: f64| match slack {
             Some(s) => l.add(&Lin::var(s, coef), 1.0),
             None => l,
         };
 
         let mut bld = Builder::default();
-        // Scalar constraints: C1, C2 (k), eps >= 0 (k), C4a; phase one: s >= -1.
+        // Scalar constraints: C1, C2 (k), eps >= 0 (k) or (not robust) C3 (k), C4a; phase one:
+        // s >= -1.
         let mut scalars = Vec::new();
         let mut c1 = Lin::constant(1.0).add(&xe.trace(), -p.p_max / p_max);
         for (x, c) in xs.iter().zip(&self.scale) {
@@ -188,8 +216,26 @@ impl<'a> Schedule<'a> {
             l = l.add(&Lin::constant(-1.0), 1.0);
             scalars.push(with_slack(l, 1.0));
         }
+        // User i's leakage constants (beta, kappa) of C3bar and Y_i = X_i - beta X_e.
+        let leak = |i: usize| {
+            let ci = self.scale[i];
+            (
+                gamma * p.p_max / ci,
+                gamma * p.noise_eve / (M_E as f64 * hn2 * ci),
+            )
+        };
+        let y_of = |i: usize, a: usize, b: usize| {
+            xs[i]
+                .entry(a, b)
+                .add(&xe.entry(a, b), Complex::new(-leak(i).0, 0.0))
+        };
         for i in 0..k {
-            scalars.push(Lin::var(eps0 + i, 1.0));
+            if robust {
+                scalars.push(Lin::var(eps0 + i, 1.0));
+            } else {
+                let c3 = Lin::constant(leak(i).1).add(&y_of(i, 0, 0).re(), -1.0);
+                scalars.push(with_slack(c3, 1.0));
+            }
         }
         let a_r = coords(&self.u, &self.problem.a_e);
         let a2 = self.problem.a_e.norm_squared();
@@ -232,12 +278,9 @@ impl<'a> Schedule<'a> {
         }
         // C3bar per user, congruent with diag(I, 1/|h_be|) and divided by c_i; with
         // LeakageForm::Schur, its r x r Schur complement form.
-        for (i, x) in xs.iter().enumerate() {
-            let ci = self.scale[i];
-            let beta = gamma * p.p_max / ci;
-            let kappa = gamma * p.noise_eve / (M_E as f64 * hn2 * ci);
-            let y =
-                |a: usize, b: usize| x.entry(a, b).add(&xe.entry(a, b), Complex::new(-beta, 0.0));
+        for i in (0..k).filter(|_| robust) {
+            let kappa = leak(i).1;
+            let y = |a: usize, b: usize| y_of(i, a, b);
             let eps = Lin::var(eps0 + i, 1.0);
             let one = Complex::new(1.0, 0.0);
             if schur {
@@ -327,38 +370,38 @@ impl<'a> Schedule<'a> {
             }
         }
         let a = bld.matrix(n);
-        let pm = CscMatrix::zeros((n, n));
-        // Measured: at a loose tolerance (1e-3) the phase one reports `Solved` with a slack of
-        // the wrong sign (0.050 where the slack is -0.0136), so both problems use `tol`.
-        let tol = settings.tol;
-        let cl = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .max_iter(settings.max_iter)
-            .time_limit(settings.time_limit_s)
-            .tol_gap_abs(tol)
-            .tol_gap_rel(tol)
-            .tol_feas(tol)
-            .static_regularization_constant(regularisation)
-            .direct_solve_method("faer".to_string())
-            .max_threads(1)
-            .build()
-            .map_err(|e| crate::Error::Solver {
-                solver: "clarabel sdp",
-                message: format!("settings: {e}"),
-            })?;
-        let mut solver = DefaultSolver::new(&pm, &q, &a, &bld.b, &bld.cones, cl).map_err(|e| {
-            crate::Error::Solver {
-                solver: "clarabel sdp",
-                message: format!("setup: {e:?}"),
+        let blocks = interior::Blocks::new(&q, &a, &bld.b, &bld.cones);
+        let (status, iterations, x, solver) = match attempt {
+            Attempt::Interior => {
+                let ans = blocks
+                    .as_ref()
+                    .map(|blocks| interior::solve(blocks, settings.tol, settings.max_iter));
+                match ans {
+                    Some(ans) => (
+                        ans.status,
+                        ans.iterations,
+                        ans.x,
+                        SdpSolver::NormalEquations,
+                    ),
+                    // A cone it does not take: Clarabel's turn (no run).
+                    None => (
+                        SolverStatus::Unsolved,
+                        0,
+                        vec![0.0; n],
+                        SdpSolver::NormalEquations,
+                    ),
+                }
             }
-        })?;
-        solver.solve();
-        let sol = &solver.solution;
-        let x = &sol.x;
-        let to_w = |hv: &HermVar, s: f64| hv.value(x) * Complex::new(s, 0.0);
+            Attempt::Clarabel(regularisation) => {
+                let (status, iterations, x) = run_clarabel(settings, regularisation, &q, &a, &bld)?;
+                (status, iterations, x, SdpSolver::Clarabel)
+            }
+        };
+        let to_w = |hv: &HermVar, s: f64| hv.value(&x) * Complex::new(s, 0.0);
         Ok(Solved {
-            status: sol.status,
-            iterations: sol.iterations,
+            status,
+            solver,
+            iterations,
             attempts: 1,
             objective: if phase_one {
                 x[tail]
@@ -371,10 +414,59 @@ impl<'a> Schedule<'a> {
                 .map(|(hv, s)| to_w(hv, *s))
                 .collect(),
             w_e: to_w(&xe, p.p_max),
+            infeasibility: blocks.map_or(f64::NAN, |b| b.infeasibility(&x)),
             basis: self.u.clone(),
             seconds: start.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// Which solver a run of [`Schedule::solve_once`] uses.
+#[derive(Debug, Clone, Copy)]
+enum Attempt {
+    /// The normal-equation interior point.
+    Interior,
+    /// Clarabel at this static regularisation.
+    Clarabel(f64),
+}
+
+/// One Clarabel run: status, iterations and its last point.
+fn run_clarabel(
+    settings: &SdpSettings,
+    regularisation: f64,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    bld: &Builder,
+) -> crate::Result<(SolverStatus, u32, Vec<f64>)> {
+    let n = q.len();
+    let pm = CscMatrix::zeros((n, n));
+    // Measured: at a loose tolerance (1e-3) the phase one reports `Solved` with a slack of
+    // the wrong sign (0.050 where the slack is -0.0136), so both problems use `tol`.
+    let tol = settings.tol;
+    let cl = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(settings.max_iter)
+        .time_limit(settings.time_limit_s)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
+        .static_regularization_constant(regularisation)
+        .direct_solve_method("faer".to_string())
+        .max_threads(1)
+        .build()
+        .map_err(|e| crate::Error::Solver {
+            solver: "clarabel sdp",
+            message: format!("settings: {e}"),
+        })?;
+    let mut solver = DefaultSolver::new(&pm, q, a, &bld.b, &bld.cones, cl).map_err(|e| {
+        crate::Error::Solver {
+            solver: "clarabel sdp",
+            message: format!("setup: {e:?}"),
+        }
+    })?;
+    solver.solve();
+    let sol = &solver.solution;
+    Ok((sol.status, sol.iterations, sol.x.clone()))
 }
 
 /// The diagonal form of the posterior information: (c, lambda) with

@@ -1,5 +1,6 @@
 //! The paper's robust resource allocation as a semidefinite program (Section III-C), solved by
-//! Clarabel: eq. ProblemFormulationRAIII with C1, C2, C3bar (the S-procedure LMI, eq. C3LMI),
+//! a normal-equation interior point ([`interior`], Clarabel as its fallback and cross-check,
+//! [`SdpSolver`]): eq. ProblemFormulationRAIII with C1, C2, C3bar (the S-procedure LMI, eq. C3LMI),
 //! C4a and C4b, for the candidate schedules of the correlation-sorted users; the slot's answer
 //! is argmax Obj(K~) (eq. ProblemFormulation with omega) over the schedules with a verified
 //! allocation.
@@ -7,6 +8,9 @@
 //! * [`model`]: affine forms and the rows of Clarabel's cones (complex PSD cones as their real
 //!   embedding).
 //! * [`formulation`]: the SDP of one schedule and its phase one.
+//! * `interior`: the normal-equation interior point (every cone a PSD block, the cones
+//!   eliminated, the block-arrow normal matrix factored sparse with the C2 rows as a low-rank
+//!   term).
 //! * [`recovery`]: from the SDP's answer to a verified allocation (rank-one extraction, power
 //!   repair for SINR and leakage, Gaussian randomisation, the phase-one point, the core's design).
 //! * [`search`]: the schedules a slot solves and what decides each.
@@ -30,7 +34,10 @@
 //! six 7 x 7 LMIs are available and agree (test). **C3bar** enters as the Schur complement of
 //! a congruent form of eq. C3LMI, an r x r LMI and a 3-dimensional rotated second-order cone
 //! per user ([`LeakageForm`], exactly equivalent, ~30 % cheaper per iteration); the printed
-//! (r + 1) x (r + 1) LMI is available and agrees (test). The objective carries a tiny tie-break toward
+//! (r + 1) x (r + 1) LMI is available and agrees (test). With sigma_h^2 = 0 (GS: the wiretap
+//! channel known) the error ball is a point and the LMI holds only in the limit eps -> infinity
+//! (no optimum is attained: both solvers failed on such problems); C3bar is then C3 at the
+//! nominal channel, one scalar row per user (exactly). The objective carries a tiny tie-break toward
 //! minimum user power ([`SdpSettings::power_tiebreak`]) so that the interior point returns the
 //! rank-one point of a flat optimal face. Constraints are tightened by [`SDP_MARGIN`].
 //!
@@ -42,6 +49,7 @@
 //! infeasibility needs a certificate ([`Infeasible`]).
 
 pub mod formulation;
+mod interior;
 pub mod model;
 pub mod recovery;
 pub mod search;
@@ -73,6 +81,20 @@ pub enum Formulation {
     Reduced,
     /// All of C^16 (the formulation as written; 16 x 16 Hermitian cones).
     Full,
+}
+
+/// Which interior point solves the SDPs (the same problem, built once by [`model`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SdpSolver {
+    /// The normal-equation interior point of this module (every cone a real PSD block, the
+    /// cones eliminated into the normal equations, factored dense or, from 300 variables,
+    /// sparse with the C2 rows as a low-rank term); a run that ends without a usable status is
+    /// run again by Clarabel.
+    #[default]
+    NormalEquations,
+    /// Clarabel only (its sparse LDL of the whole KKT system).
+    Clarabel,
 }
 
 /// Which schedules the slot solve runs the main SDP on.
@@ -130,14 +152,17 @@ pub enum LeakageForm {
 pub struct SdpSettings {
     /// Reduced (default) or full formulation.
     pub formulation: Formulation,
+    /// Which interior point solves the SDPs.
+    pub solver: SdpSolver,
     /// Which schedules get the main SDP.
     pub schedules: Schedules,
-    /// Clarabel iteration limit.
+    /// Iteration limit of each solver run.
     pub max_iter: u32,
     /// Clarabel time limit per solve (s; default none: a wall-time limit would make the answer
-    /// depend on the machine's load, the iteration limit bounds every solve).
+    /// depend on the machine's load, the iteration limit bounds every solve; the normal-equation
+    /// interior point has only the iteration limit).
     pub time_limit_s: f64,
-    /// Clarabel gap/feasibility tolerance.
+    /// Gap/feasibility tolerance of each solver run (Clarabel's meaning).
     pub tol: f64,
     /// Solve independent problems in parallel (rayon).
     pub parallel: bool,
@@ -176,6 +201,7 @@ impl Default for SdpSettings {
     fn default() -> Self {
         Self {
             formulation: Formulation::Reduced,
+            solver: SdpSolver::NormalEquations,
             schedules: Schedules::Search,
             max_iter: 200,
             time_limit_s: f64::INFINITY,
@@ -198,16 +224,20 @@ pub fn usable(status: SolverStatus) -> bool {
     matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
 }
 
-/// One Clarabel run (main SDP or phase one).
+/// One solve of an SDP (main SDP or phase one; every attempt of [`SdpSettings::solver`] and
+/// its fallbacks).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolverRun {
-    /// Clarabel's status.
+    /// The last attempt's status (Clarabel's vocabulary).
     pub status: SolverStatus,
+    /// The last attempt's solver (whose point it is).
+    pub solver: SdpSolver,
     /// Interior-point iterations (over every attempt).
     pub iterations: u32,
     /// Wall time, setup included (s, over every attempt).
     pub seconds: f64,
-    /// Clarabel runs (2 where the first was retried, [`SdpSettings::retry_regularisation`]).
+    /// Attempts: 1, or more where the first ended without a usable status (the fallback to
+    /// Clarabel, its retry at [`SdpSettings::retry_regularisation`]).
     pub attempts: u32,
     /// The optimal value: xi (W units of Tr C_e, main SDP) or the slack s (phase one).
     pub objective: f64,
@@ -215,6 +245,12 @@ pub struct SolverRun {
     pub rank_one_ratio: f64,
     /// The relaxed covariances (before extraction) pass the verifier.
     pub relaxed_ok: bool,
+    /// How far the returned point lies outside the cones of the conic form: the largest
+    /// negative eigenvalue of its slack blocks, 0 inside (NaN where the form has a cone the
+    /// normal-equation interior point does not take). Measured on `slot-seed1-index2`: the
+    /// interior point's phase ones at K~ = 8..10 lie within 2e-11, Clarabel's
+    /// (`AlmostSolved`) 6e-7, 8e-5 and 1.6e-3 outside, which is how its slacks differ.
+    pub infeasibility: f64,
 }
 
 /// A schedule's verified allocation.

@@ -438,12 +438,14 @@ pub(super) fn solve_schedule_with(
     };
     let sdp = SolverRun {
         status: solved.status,
+        solver: solved.solver,
         iterations: solved.iterations,
         seconds: solved.seconds,
         attempts: solved.attempts,
         objective: solved.objective,
         rank_one_ratio: ratio,
         relaxed_ok,
+        infeasibility: solved.infeasibility,
     };
     let mut c = Candidates::default();
     if usable_point {

@@ -52,7 +52,6 @@ use super::{
     Unknown, PHASE_ONE_FEASIBLE,
 };
 use crate::verify::{self, Covariance, TOLERANCE};
-use clarabel::solver::SolverStatus;
 use isnc_core::allocation::{self, sinr_target, SlotProblem};
 use isnc_core::array::Steering;
 use isnc_core::channel::Precoders;
@@ -110,14 +109,13 @@ pub fn sinr_power_bound(problem: &SlotProblem<f64>, users: &[usize], cap: f64) -
 
 /// The phase-one SDP of schedule K~ = `k_tilde`: min s such that C1 + s >= 0, C2 + s >= 0 and
 /// LMI_k + s I >= 0 (normalised units), s >= -1. Always strictly feasible; the schedule is
-/// feasible iff s* < 0. Returns Clarabel's status and s*.
+/// feasible iff s* < 0. Returns the run: its status and s* ([`SolverRun::objective`]).
 pub fn phase_one(
     problem: &SlotProblem<f64>,
     k_tilde: usize,
     settings: &SdpSettings,
-) -> crate::Result<(SolverStatus, f64)> {
-    let p = probe(problem, k_tilde, settings)?;
-    Ok((p.run.status, p.run.objective))
+) -> crate::Result<SolverRun> {
+    Ok(probe(problem, k_tilde, settings)?.run)
 }
 
 /// The subset of `size` users of schedule `users` (in correlation order) whose phase one may
@@ -165,14 +163,13 @@ struct Probe {
 }
 
 /// The phase-one SDP of an arbitrary set of users (indices of the original users), as
-/// [`phase_one`]: Clarabel's status and the optimal slack s*.
+/// [`phase_one`]: the run, its optimal slack s* the objective.
 pub fn phase_one_of(
     problem: &SlotProblem<f64>,
     users: &[usize],
     settings: &SdpSettings,
-) -> crate::Result<(SolverStatus, f64)> {
-    let p = probe_users(problem, users.len(), users, settings)?;
-    Ok((p.run.status, p.run.objective))
+) -> crate::Result<SolverRun> {
+    Ok(probe_users(problem, users.len(), users, settings)?.run)
 }
 
 fn probe(problem: &SlotProblem<f64>, k: usize, settings: &SdpSettings) -> crate::Result<Probe> {
@@ -195,12 +192,14 @@ fn probe_users(
     };
     let run = SolverRun {
         status: point.status,
+        solver: point.solver,
         iterations: point.iterations,
         seconds: point.seconds,
         attempts: point.attempts,
         objective: point.objective,
         rank_one_ratio: f64::NAN,
         relaxed_ok: false,
+        infeasibility: point.infeasibility,
     };
     Ok(Probe {
         k,
