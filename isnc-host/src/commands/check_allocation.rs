@@ -25,16 +25,19 @@
 //!   shared (the wall time then grows with the load; unloaded, 2 cores take between half of it
 //!   and all of it);
 //! * `sdp_paths`: how many answers each path produced (`path:count`, comma-separated);
-//! * `sdp_runs`: mean Clarabel runs per slot (main SDPs, phase ones and subset phase ones, retries included: the
+//! * `sdp_runs`: mean solver runs per slot (main SDPs, phase ones and subset phase ones, retries included: the
 //!   slot's work is these runs times their cost, `sdp_cpu_ms`);
-//! * `sdp_retried`: Clarabel runs retried after ending without a usable status.
+//! * `sdp_retried`: solves retried after a run ended without a usable status (by Clarabel
+//!   after the normal-equation interior point, or Clarabel at a larger regularisation).
+//! * `sdp_by_clarabel`: solves whose answer is Clarabel's (with the default solver: the
+//!   interior point's fallbacks).
 //!
 //! Exits with 1 if the core violates anything, the reference returns an unverified answer or
 //! serves below the core.
 
 use crate::commands::slot::{run_core, Precision};
 use crate::error::Result;
-use crate::reference::sdp::{self, Schedules, SdpSettings, Source};
+use crate::reference::sdp::{self, Schedules, SdpSettings, SdpSolver, Source};
 use crate::scenario::Scenario;
 use crate::slot_file::{paper_slots, LabeledSlot};
 use crate::verify::{self, TOLERANCE};
@@ -68,6 +71,10 @@ pub struct AllocationArgs {
     /// only on those that can still win (the same argmax).
     #[arg(long)]
     pub all_schedules: bool,
+    /// SDP: Clarabel alone (its sparse LDL of the whole KKT system) instead of the
+    /// normal-equation interior point with Clarabel as its fallback (a cross-check; slower).
+    #[arg(long)]
+    pub clarabel: bool,
     /// Scalar type of the core allocator.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     pub core_precision: Precision,
@@ -92,12 +99,14 @@ pub struct SlotComparison {
     pub source: Option<Source>,
     /// Schedules the reference left undecided.
     pub unknown: usize,
-    /// Clarabel runs without a usable status.
+    /// Solves without a usable status.
     pub solver_failures: usize,
-    /// Clarabel runs (main SDPs and phase ones, retries included).
+    /// Solver runs (main SDPs and phase ones, retries and fallbacks included).
     pub solver_runs: usize,
-    /// Clarabel runs retried (the first attempt ended without a usable status).
+    /// Solves retried (the first attempt ended without a usable status).
     pub solver_retries: usize,
+    /// Solves whose answer is Clarabel's.
+    pub by_clarabel: usize,
     /// Reference wall time (ms).
     pub sdp_ms: f64,
     /// Reference CPU time, all threads (ms; NaN where /proc/self/stat is not readable).
@@ -152,6 +161,9 @@ pub fn compare(
     let solver_failures = runs().filter(|run| !sdp::usable(run.status)).count();
     let solver_runs = runs().map(|run| run.attempts as usize).sum();
     let solver_retries = runs().filter(|run| run.attempts > 1).count();
+    let by_clarabel = runs()
+        .filter(|run| run.solver == SdpSolver::Clarabel)
+        .count();
     // Securely served with the TRUE wiretap channel (docs/design.md §3), for information.
     let true_leak_ok = |pre: &Precoders<f64>| -> usize {
         let Some(g) = &slot.file.geometry else {
@@ -196,6 +208,7 @@ pub fn compare(
         solver_failures,
         solver_runs,
         solver_retries,
+        by_clarabel,
         sdp_ms: r.seconds * 1e3,
         sdp_cpu_ms,
         core_us,
@@ -246,6 +259,11 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
             Schedules::All
         } else {
             Schedules::Search
+        },
+        solver: if args.clarabel {
+            SdpSolver::Clarabel
+        } else {
+            SdpSolver::NormalEquations
         },
         ..SdpSettings::default()
     };
@@ -316,7 +334,7 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
         rows.iter().map(|c| c.secure.1).sum::<usize>() as f64 / n
     );
     println!(
-        "slots={} sdp_verified={} sdp_failed={} core_violations={} sdp_violations={} served_core={:.3} served_sdp={:.3} mse_ratio={:.5} core_solve_us={:.1} sdp_solve_ms={:.1} sdp_below_core={} sdp_unknown={} sdp_recovered={} sdp_solve_ms_max={:.1} sdp_cpu_ms={:.1} sdp_cpu_ms_max={:.1} sdp_paths={} sdp_runs={:.2} sdp_retried={}",
+        "slots={} sdp_verified={} sdp_failed={} core_violations={} sdp_violations={} served_core={:.3} served_sdp={:.3} mse_ratio={:.5} core_solve_us={:.1} sdp_solve_ms={:.1} sdp_below_core={} sdp_unknown={} sdp_recovered={} sdp_solve_ms_max={:.1} sdp_cpu_ms={:.1} sdp_cpu_ms_max={:.1} sdp_paths={} sdp_runs={:.2} sdp_retried={} sdp_by_clarabel={}",
         rows.len(),
         count(&|c| c.source.is_some()),
         rows.iter().map(|c| c.solver_failures).sum::<usize>(),
@@ -335,7 +353,8 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
         sdp_cpu_max,
         sdp_paths.join(","),
         rows.iter().map(|c| c.solver_runs).sum::<usize>() as f64 / n,
-        rows.iter().map(|c| c.solver_retries).sum::<usize>()
+        rows.iter().map(|c| c.solver_retries).sum::<usize>(),
+        rows.iter().map(|c| c.by_clarabel).sum::<usize>()
     );
     Ok(if core_violations > 0 || sdp_violations > 0 || below > 0 {
         ExitCode::from(1)

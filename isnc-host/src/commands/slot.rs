@@ -11,7 +11,7 @@
 pub use crate::closed_loop::Allocator;
 pub use crate::commands::check::Precision;
 use crate::error::{Error, Result};
-use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SolverRun};
+use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SdpSolver, SolverRun};
 use crate::scenario::Scenario;
 use crate::slot_file::{CVec, SlotFile, SlotSource};
 use crate::verify::{self, TOLERANCE};
@@ -76,6 +76,10 @@ pub struct SolveArgs {
     /// those that can still win (same answer).
     #[arg(long)]
     pub all_schedules: bool,
+    /// SDP: Clarabel alone (its sparse LDL of the whole KKT system) instead of the
+    /// normal-equation interior point with Clarabel as its fallback (a cross-check; slower).
+    #[arg(long)]
+    pub clarabel: bool,
     /// Core: scalar type.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     pub precision: Precision,
@@ -160,22 +164,28 @@ struct UserBeam {
 #[derive(Debug, Serialize)]
 struct RunOutput {
     status: String,
+    /// The solver whose point it is: "normal-equations" or "clarabel".
+    solver: SdpSolver,
     iterations: u32,
     seconds: f64,
     /// xi (main SDP) or the slack (phase one).
     objective: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     rank_one_ratio: Option<f64>,
+    /// How far the point lies outside the cones (0 inside; see `SolverRun::infeasibility`).
+    infeasibility: Option<f64>,
 }
 
 impl From<&SolverRun> for RunOutput {
     fn from(r: &SolverRun) -> Self {
         Self {
             status: format!("{:?}", r.status),
+            solver: r.solver,
             iterations: r.iterations,
             seconds: r.seconds,
             objective: r.objective,
             rank_one_ratio: r.rank_one_ratio.is_finite().then_some(r.rank_one_ratio),
+            infeasibility: r.infeasibility.is_finite().then_some(r.infeasibility),
         }
     }
 }
@@ -320,6 +330,11 @@ fn solve(args: &SolveArgs) -> Result<ExitCode> {
                     Schedules::All
                 } else {
                     Schedules::Search
+                },
+                solver: if args.clarabel {
+                    SdpSolver::Clarabel
+                } else {
+                    SdpSolver::NormalEquations
                 },
                 ..SdpSettings::default()
             };
