@@ -2,7 +2,7 @@
 //! [`isnc_core::onboard::Onboard`]'s methods) and the whole slot, in `f32` (the firmware's
 //! arithmetic) and `f64`, on slot 100 of the paper scenario's recorded closed-loop ISNC run
 //! (lambda = 0.5, L = 5, core allocator, K = 10 users), and the reference allocation of the same
-//! slot (the paper's SDP, Clarabel: `isnc_host::reference::sdp::solve_slot`) for the ratio
+//! slot (the paper's SDP: `isnc_host::reference::sdp::solve_slot`) for the ratio
 //! reference / core.
 //!
 //! `cargo bench --bench slot` (small samples; the SDP takes 0.5-1.4 s per slot). The
@@ -150,7 +150,7 @@ fn reference(c: &mut Criterion, rec: &Recording) {
     let settings = SdpSettings::default();
     let mut g = c.benchmark_group("slot/reference");
     g.sample_size(10);
-    g.bench_function("allocate (SDP, Clarabel)", |b| {
+    g.bench_function("allocate (SDP)", |b| {
         b.iter(|| solve_slot(black_box(&problem), &settings))
     });
     g.finish();
