@@ -126,7 +126,7 @@ fn fixture(name: &str) -> SlotProblem<f64> {
 #[test]
 fn recovery_keeps_the_feasible_schedules_of_the_two_named_slots() {
     let cases = [("slot-seed1-index2.json", 8), ("slot-seed1-index1.json", 7)];
-    for (solver, (name, k)) in [SdpSolver::Clarabel, SdpSolver::NormalEquations]
+    for (solver, (file, k)) in [SdpSolver::Clarabel, SdpSolver::NormalEquations]
         .into_iter()
         .flat_map(|s| cases.map(|c| (s, c)))
     {
@@ -134,8 +134,8 @@ fn recovery_keeps_the_feasible_schedules_of_the_two_named_slots() {
             solver,
             ..SdpSettings::default()
         };
-        let name = format!("{name} ({solver:?})");
-        let p = fixture(name.split(' ').next().unwrap());
+        let name = format!("{file} ({solver:?})");
+        let p = fixture(file);
         let r = solve_slot(&p, &st).unwrap();
         let a = r.allocation().expect("an answer");
         assert_eq!(r.best, Some(k), "{name}");

@@ -8,7 +8,9 @@
 
 use super::interior;
 use super::model::{Builder, HermVar, Lin, LinC};
-use super::{usable, Formulation, LeakageForm, MseForm, SdpSettings, SdpSolver, SDP_MARGIN};
+use super::{
+    usable, Formulation, LeakageForm, MseForm, SdpSettings, SdpSolver, SolverRun, SDP_MARGIN,
+};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
 use isnc_core::allocation::{leakage_target, sinr_target, SlotProblem};
@@ -75,6 +77,24 @@ pub(super) struct Solved {
     pub(super) basis: Vec<Steering<f64>>,
     /// How far the point lies outside the cones ([`SolverRun::infeasibility`]).
     pub(super) infeasibility: f64,
+}
+
+impl Solved {
+    /// The run's record, with what extraction found of its point (NaN and false where none
+    /// was tried).
+    pub(super) fn run(&self, rank_one_ratio: f64, relaxed_ok: bool) -> SolverRun {
+        SolverRun {
+            status: self.status,
+            solver: self.solver,
+            iterations: self.iterations,
+            seconds: self.seconds,
+            attempts: self.attempts,
+            objective: self.objective,
+            rank_one_ratio,
+            relaxed_ok,
+            infeasibility: self.infeasibility,
+        }
+    }
 }
 
 /// The schedule problem data shared by the main and phase-one SDPs.

@@ -1,5 +1,5 @@
 //! The paper's robust resource allocation as a semidefinite program (Section III-C), solved by
-//! a normal-equation interior point ([`interior`], Clarabel as its fallback and cross-check,
+//! a normal-equation interior point (`interior`, Clarabel as its fallback and cross-check,
 //! [`SdpSolver`]): eq. ProblemFormulationRAIII with C1, C2, C3bar (the S-procedure LMI, eq. C3LMI),
 //! C4a and C4b, for the candidate schedules of the correlation-sorted users; the slot's answer
 //! is argmax Obj(K~) (eq. ProblemFormulation with omega) over the schedules with a verified

@@ -436,17 +436,7 @@ pub(super) fn solve_schedule_with(
     } else {
         (Precoders::jam_only(&Steering::zeros(), 0.0), 0.0, false)
     };
-    let sdp = SolverRun {
-        status: solved.status,
-        solver: solved.solver,
-        iterations: solved.iterations,
-        seconds: solved.seconds,
-        attempts: solved.attempts,
-        objective: solved.objective,
-        rank_one_ratio: ratio,
-        relaxed_ok,
-        infeasibility: solved.infeasibility,
-    };
+    let sdp = solved.run(ratio, relaxed_ok);
     let mut c = Candidates::default();
     if usable_point {
         from_point(problem, &users, &pre, Source::Extracted, None, &mut c);

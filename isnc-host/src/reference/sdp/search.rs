@@ -190,20 +190,9 @@ fn probe_users(
     } else {
         Verdict::Infeasible
     };
-    let run = SolverRun {
-        status: point.status,
-        solver: point.solver,
-        iterations: point.iterations,
-        seconds: point.seconds,
-        attempts: point.attempts,
-        objective: point.objective,
-        rank_one_ratio: f64::NAN,
-        relaxed_ok: false,
-        infeasibility: point.infeasibility,
-    };
     Ok(Probe {
         k,
-        run,
+        run: point.run(f64::NAN, false),
         point,
         verdict,
     })
