@@ -6,7 +6,6 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use isnc_core::allocation::allocate;
-use isnc_host::commands::slot::to_f32;
 use isnc_host::reference::sdp::{solve_slot, Schedules, SdpSettings};
 use isnc_host::scenario::Scenario;
 use isnc_host::slot_file::paper_slots;
@@ -25,7 +24,7 @@ fn problems() -> Vec<isnc_core::allocation::SlotProblem<f64>> {
 fn core(c: &mut Criterion) {
     let ps = problems();
     assert_eq!(ps[0].params.users, 10);
-    let p32: Vec<_> = ps.iter().map(to_f32).collect();
+    let p32: Vec<_> = ps.iter().map(|p| p.cast::<f32>()).collect();
     let mut g = c.benchmark_group("core_allocation_k10");
     g.bench_function("f32_12_slots", |b| {
         b.iter(|| {

@@ -30,7 +30,7 @@ struct Case<T> {
 fn cases<T: Real>(params: &Params<f64>, l: usize, strict: bool) -> Vec<Case<T>> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let p = params.cast::<T>();
-    let nav = Navigator::new(NavConfig::<T>::paper().with_look_ahead(l)).unwrap();
+    let nav = Navigator::new(NavConfig::<T>::paper(), l).unwrap();
     (0..20 * STATES)
         .map(|i| convert::<T>(&sample(&mut rng, params, KINDS[i % KINDS.len()], l)))
         .filter(|c| {
@@ -62,7 +62,7 @@ fn bench_precision<T: Real>(c: &mut Criterion, name: &str) {
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(3));
     for l in [1, 5] {
-        let nav = Navigator::new(NavConfig::<T>::paper().with_look_ahead(l)).unwrap();
+        let nav = Navigator::new(NavConfig::<T>::paper(), l).unwrap();
         for (kind, strict) in [("strict", true), ("fallback", false)] {
             let set = cases::<T>(&params, l, strict);
             group.throughput(Throughput::Elements(set.len() as u64));
@@ -90,7 +90,7 @@ fn bench_precision<T: Real>(c: &mut Criterion, name: &str) {
         c4: None,
     };
     let case = convert::<T>(&worst);
-    let nav = Navigator::new(NavConfig::<T>::paper().with_look_ahead(5)).unwrap();
+    let nav = Navigator::new(NavConfig::<T>::paper(), 5).unwrap();
     let plan = nav
         .plan(&p, &case.own, &case.destination, &case.eve)
         .unwrap();

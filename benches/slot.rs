@@ -27,7 +27,7 @@ const SLOT: usize = 100;
 fn recording() -> Recording {
     let sc = Scenario::preset("paper").expect("paper scenario");
     let cfg = flight_config(&sc, 0.5, sc.seed);
-    Recording::record(&sc, &cfg).expect("record").0
+    Recording::record(&sc, &cfg).expect("record").recording
 }
 
 /// The pipeline after slots 1..SLOT-1 and the input of slot SLOT.
@@ -57,14 +57,12 @@ fn planned<T: Real>(pipeline: &Replay<T>) -> Planned<T> {
         q: nav.position,
         v: nav.velocity,
     };
-    let wiretap = predicted.predict_wiretap(&own.q).expect("wiretap");
-    let sigma_h2 = predicted.error_bound(&own.q).expect("bound");
-    let info = predicted
-        .tracker()
-        .information(predicted.params(), &own)
-        .expect("information");
-    let problem = predicted
-        .allocation_problem(&own, &wiretap, sigma_h2, info)
+    let wiretap = predicted.wiretap(&own.q).expect("wiretap");
+    let sigma_h2 = predicted.bound(&own.q).expect("bound");
+    let info = predicted.information(&own).expect("information");
+    let mut problem = SlotProblem::zeroed(*predicted.params());
+    predicted
+        .problem_into(&own, &wiretap, sigma_h2, info, &mut problem)
         .expect("problem");
     Planned {
         predicted,
@@ -106,17 +104,16 @@ fn stages<T: Real>(c: &mut Criterion, rec: &Recording, label: &str) {
         b.iter(|| predicted.navigate(black_box(&own_prev)))
     });
     g.bench_function("wiretap", |b| {
-        b.iter(|| predicted.predict_wiretap(black_box(&planned.q)))
+        b.iter(|| predicted.wiretap(black_box(&planned.q)))
     });
     g.bench_function("bound", |b| {
-        b.iter(|| predicted.error_bound(black_box(&planned.q)))
+        b.iter(|| predicted.bound(black_box(&planned.q)))
     });
     g.bench_function("allocate", |b| {
         b.iter(|| {
-            let info = predicted
-                .tracker()
-                .information(predicted.params(), black_box(&planned))?;
-            let p = predicted.allocation_problem(&planned, &wiretap, sigma, info)?;
+            let info = predicted.information(black_box(&planned))?;
+            let mut p = SlotProblem::zeroed(*predicted.params());
+            predicted.problem_into(&planned, &wiretap, sigma, info, &mut p)?;
             allocation::allocate(&p)
         })
     });
@@ -124,7 +121,7 @@ fn stages<T: Real>(c: &mut Criterion, rec: &Recording, label: &str) {
         b.iter_batched(
             || predicted,
             |mut o| {
-                let r = o.feed(&own_rec, echo.as_ref(), &w_e);
+                let r = o.update(&own_rec, echo.as_ref(), &w_e);
                 (o, r)
             },
             BatchSize::SmallInput,

@@ -2,7 +2,6 @@
 
 use isnc_core::allocation::{allocate, worst_case_leakage, LEAKAGE_ROUNDING};
 use isnc_core::array::Steering;
-use isnc_host::commands::slot::{precoders_to_f64, to_f32};
 use isnc_host::scenario::Scenario;
 use isnc_host::slot_file::paper_slots;
 use isnc_host::verify::{outer, verify, worst_case_quadratic, TOLERANCE};
@@ -28,8 +27,8 @@ fn core_allocations_pass_the_exact_verifier_in_f32_and_f64() {
             v.mse,
             a64.mse
         );
-        let a32 = allocate(&to_f32(&p)).unwrap();
-        let v = verify(&p, &precoders_to_f64(&a32.precoders), TOLERANCE);
+        let a32 = allocate(&p.cast::<f32>()).unwrap();
+        let v = verify(&p, &a32.precoders.cast(), TOLERANCE);
         assert!(v.ok(), "slot {i} f32: {:?}", v.violations());
         served64 += a64.served;
         served32 += a32.served;
@@ -101,7 +100,7 @@ fn core_leakage_bound_matches_the_exact_trust_region_maximum() {
 
 use isnc_core::allocation::{allocate_schedule, SlotProblem};
 use isnc_host::commands::check_allocation::compare;
-use isnc_host::commands::slot::Precision;
+use isnc_host::precision::Precision;
 use isnc_host::reference::sdp::{
     diagonal_information, phase_one, phase_one_of, sinr_power_bound, solve_schedule, solve_slot,
     subset_users, usable, Decision, Formulation, Infeasible, LeakageForm, MseForm, Schedules,

@@ -1,11 +1,12 @@
 //! The closed loop of Section IV (core pipeline against the world) and `isnc reproduce`'s runs.
 
-use isnc_host::closed_loop::{run, Allocator, RunConfig, Scheme};
+use isnc_host::closed_loop::{run, Allocator, RunConfig};
 use isnc_host::metrics::summarize;
 use isnc_host::reproduce::{cache_path, plan, run_all};
 use isnc_host::scenario::Scenario;
+use isnc_host::schemes::{Scheme, GS, ISNC, SCSS, WNS};
 
-fn config(scheme: Scheme, chase: f64) -> RunConfig {
+fn config(scheme: &'static Scheme, chase: f64) -> RunConfig {
     RunConfig {
         scenario: "paper".into(),
         scheme,
@@ -24,7 +25,7 @@ fn isnc_serves_users_securely_and_never_leaks_with_the_true_channel() {
     // lambda = 0.5 and, on this seed, no leakage outage. On `paper` (-85 dBm) leakage is a
     // measured outage rate (`isnc reproduce`), not zero on every seed.
     let sc = Scenario::preset("ideal-sic").unwrap();
-    let mut cfg = config(Scheme::Isnc, 0.5);
+    let mut cfg = config(&ISNC, 0.5);
     cfg.scenario = sc.name.clone();
     let slots = run(&sc, &cfg).unwrap();
     assert_eq!(slots.len(), 187);
@@ -44,16 +45,16 @@ fn isnc_serves_users_securely_and_never_leaks_with_the_true_channel() {
 #[test]
 fn baselines_behave_as_defined() {
     let sc = Scenario::preset("paper").unwrap();
-    let gs = run(&sc, &config(Scheme::Genius, 0.5)).unwrap();
+    let gs = run(&sc, &config(&GS, 0.5)).unwrap();
     assert!(gs
         .iter()
         .all(|m| m.nmse_lin == 0.0 && m.est_err_lin == 0.0 && m.sigma_h2 == Some(0.0)));
-    let wns = run(&sc, &config(Scheme::WithoutNavigation, 0.5)).unwrap();
+    let wns = run(&sc, &config(&WNS, 0.5)).unwrap();
     assert!(
         wns.iter().all(|m| m.q_b == [250.0, 250.0, 75.0]),
         "WNS stays at its start"
     );
-    let scss = summarize(&run(&sc, &config(Scheme::Separated, 0.5)).unwrap(), 10);
+    let scss = summarize(&run(&sc, &config(&SCSS, 0.5)).unwrap(), 10);
     // SCSS's rates are scaled by delta_Com = 0.7: at most 0.7 x (rate of a served user).
     assert!(scss.avg_rate * 10.0 <= 0.7 * scss.mean_served * 5.0 * 1.5);
     let g = summarize(&gs, 10);

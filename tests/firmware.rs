@@ -52,20 +52,18 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
 /// --recordings 10` (an exception frame, 104 B with the FPU context, can land in any stage):
 /// predict 992 (the constant-velocity prediction; the IMM's is out of line), navigate 2 176
 /// (the C4 search; the problem filled in place), wiretap 440, bound 680, update 3 032 (the
-/// iterated EKF with the prior by reference), allocate 3 984 (the allocator's prepared problem
-/// and its two schedule buffers; the slot problem and the allocation are in the firmware's
-/// static `SlotScratch`). A new stage needs an entry here.
+/// iterated EKF with the prior by reference), allocate 4 568 (the stage's own frame, the
+/// posterior information and the problem's channels, since the meter wraps the stage call;
+/// the allocator's prepared problem and its two schedule buffers; the slot problem and the
+/// allocation are in the firmware's static `SlotScratch`). A new stage needs an entry here.
 const STAGE_STACK_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_100),
     ("navigate", 2_400),
     ("wiretap", 500),
     ("bound", 760),
     ("update", 3_350),
-    ("allocate", 4_400),
+    ("allocate", 5_000),
 ];
-
-/// Largest distance (m) between the f32 replay's position estimate and the f64 closed loop's.
-const REPLAY_TOLERANCE_M: f64 = 1.0;
 
 #[test]
 fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
@@ -82,7 +80,8 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     // `paper` preset's -85 dBm flight is another trajectory, `isnc firmware-report` measures it).
     let sc = Scenario::preset("ideal-sic").unwrap();
     let cfg = flight_config(&sc, 0.5, sc.seed);
-    let (rec, metrics) = Recording::record(&sc, &cfg).unwrap();
+    let flown = Recording::record(&sc, &cfg).unwrap();
+    let rec = &flown.recording;
     let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("firmware-test-{}.bin", std::process::id()));
     rec.write(&path).unwrap();
@@ -116,21 +115,9 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         &cmp.differences[..cmp.differences.len().min(6)],
         cmp.mismatches
     );
-    // ... and the replay follows the closed loop it was recorded from (the run planned and
-    // allocated in f64, the pipeline in f32: the same track up to rounding, not bit for bit).
-    let worst = host
-        .iter()
-        .zip(&metrics)
-        .map(|(d, m)| {
-            let e = nalgebra::Vector3::new(d.estimate[0], d.estimate[1], d.estimate[2]);
-            (e.map(f64::from) - nalgebra::Vector3::from(m.q_e_hat)).norm()
-        })
-        .fold(0.0, f64::max);
-    eprintln!("firmware: replay vs closed loop: largest position difference {worst} m");
-    assert!(
-        worst < REPLAY_TOLERANCE_M,
-        "replay vs closed loop: {worst} m"
-    );
+    // ... and the replay decides what the flight it was recorded from decided (the flight
+    // flew the same pipeline in f32), in every slot.
+    assert_eq!(firmware::identical(&flown.decisions, &host), host.len());
 
     // Instruction counts.
     let names = fw.stage_names();

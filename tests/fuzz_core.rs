@@ -107,7 +107,7 @@ proptest! {
             &mut p.slot_s, &mut p.v_max, &mut p.beta0, &mut p.rcs, &mut p.r_min, &mut p.r_leak,
             &mut p.mse_max, &mut p.d_min, &mut p.noise_user, &mut p.noise_eve, &mut p.noise_echo,
             &mut p.carrier_hz, &mut p.light_speed, &mut p.p_max, &mut p.g_mf, &mut p.c_tau_us2,
-            &mut p.c_nu_hz2, &mut p.c_theta, &mut p.c_phi, &mut p.chase,
+            &mut p.c_nu_hz2, &mut p.c_theta, &mut p.c_phi, &mut p.q_min.z,
         ];
         *fields.into_iter().nth(i).unwrap() = x;
         if p.validate().is_ok() {
@@ -139,7 +139,7 @@ mod pipeline_stages {
         #[test]
         fn navigation_never_panics(q in v3(), v in v3(), dest in v3(), eve in v3(), l in 1usize..=8) {
             let params = Params::<f64>::table_i();
-            let nav = Navigator::new(NavConfig::paper().with_look_ahead(l)).unwrap();
+            let nav = Navigator::new(NavConfig::paper(), l).unwrap();
             let own = OwnState { q, v };
             let horizon = [eve; L_MAX];
             if let Ok(p) = nav.plan(&params, &own, &dest, &horizon) {
@@ -166,6 +166,7 @@ mod pipeline_stages {
             let Ok(a_e) = steering(&(q_e - q_b)) else { return Ok(()) };
             let problem = SlotProblem {
                 params,
+                omega: 0.0,
                 h: h.map(|x| x * Complex::new(scale, 0.0)),
                 h_be,
                 sigma_h2: sigma,
@@ -201,9 +202,11 @@ mod seeded {
     use isnc_core::allocation::{allocate, SlotProblem};
     use isnc_core::bound::error_bound;
     use isnc_core::channel::user_channels;
+    use isnc_core::config::Config;
+    use isnc_core::mission::Mission;
     use isnc_core::navigation::{NavConfig, NavPlan, Navigator};
     use isnc_core::onboard::Onboard;
-    use isnc_core::pipeline::{Link, Pipeline, Reception, Stages, Transmission, Unmetered};
+    use isnc_core::pipeline::{Link, OnBoard, Pipeline, Reception, SlotPlan, Unmetered};
     use isnc_core::tracking::PosteriorInformation;
     use isnc_core::{K_MAX, L_MAX};
     use rand::{Rng, SeedableRng};
@@ -338,8 +341,7 @@ mod seeded {
     fn navigation(g: &mut Gen) -> Result<(), String> {
         let params = Params::<f64>::table_i();
         let l = g.rng.gen_range(1..=L_MAX);
-        let nav =
-            Navigator::new(NavConfig::paper().with_look_ahead(l)).map_err(|e| e.to_string())?;
+        let nav = Navigator::new(NavConfig::paper(), l).map_err(|e| e.to_string())?;
         let own = g.own();
         let dest = g.pos();
         let horizon: [Vector3<f64>; L_MAX] = core::array::from_fn(|_| g.pos());
@@ -390,8 +392,8 @@ mod seeded {
     }
 
     fn allocation(g: &mut Gen) -> Result<(), String> {
-        let mut params = Params::<f64>::table_i();
-        params.omega = if g.rng.gen_bool(0.5) { 0.0 } else { 0.5 };
+        let params = Params::<f64>::table_i();
+        let omega = if g.rng.gen_bool(0.5) { 0.0 } else { 0.5 };
         let q_b = g.pos();
         let users: [Vector3<f64>; K_MAX] = core::array::from_fn(|_| {
             let p = g.pos();
@@ -412,6 +414,7 @@ mod seeded {
         let per = g.f(0.0, 1e6);
         let problem = SlotProblem {
             params,
+            omega,
             h,
             h_be: g.corrupt(h_be),
             sigma_h2,
@@ -440,12 +443,14 @@ mod seeded {
     /// A link that returns the generator's own state and echo.
     struct Fuzzed<'a>(&'a mut Gen);
 
-    impl Stages<f64> for Fuzzed<'_> {}
-
     impl Link<f64> for Fuzzed<'_> {
         type Error = core::convert::Infallible;
-        fn transmit(&mut self, tx: &Transmission<'_, f64>) -> Result<Reception<f64>, Self::Error> {
-            let mut own = tx.plan.own();
+        fn transmit<E>(
+            &mut self,
+            _onboard: &Onboard<f64>,
+            plan: &SlotPlan<'_, f64, E>,
+        ) -> Result<Reception<f64>, Self::Error> {
+            let mut own = plan.flight.own();
             if self.0.rng.gen_bool(0.3) {
                 own = self.0.own();
             }
@@ -464,15 +469,25 @@ mod seeded {
         });
         let d = g.v3(0.1, 30.0);
         let p0 = Matrix6::from_diagonal(&Vector6::new(d.x, d.y, d.z, 1.0, 1.0, 1.0));
-        let nav = NavConfig::paper().with_look_ahead(g.rng.gen_range(1..=L_MAX));
-        let Ok(onboard) = Onboard::new(params, users, TrackerConfig::paper(), nav, g.state(), p0)
-        else {
+        let mission = Mission {
+            look_ahead: g.rng.gen_range(1..=L_MAX),
+            ..Mission::paper()
+        };
+        let Ok(config) = Config::new(
+            params,
+            &users,
+            mission,
+            TrackerConfig::paper(),
+            NavConfig::paper(),
+        ) else {
             return Ok(());
         };
-        let mut pipeline = Pipeline::new(onboard);
-        let mut own = g.own();
+        let Ok(onboard) = Onboard::new(config, g.state(), p0) else {
+            return Ok(());
+        };
+        let mut pipeline = Pipeline::new(onboard, g.own());
         for n in 1..=3 {
-            let Ok(d) = pipeline.run_slot(n, &own, &mut Fuzzed(g), &mut Unmetered);
+            let Ok(d) = pipeline.run_slot(n, &mut OnBoard, &mut Fuzzed(g), &mut Unmetered);
             check(
                 finite3(&d.acceleration),
                 "pipeline: acceleration not finite",
@@ -487,14 +502,6 @@ mod seeded {
                 all_finite(d.estimate.iter()) && d.covariance_trace.is_finite(),
                 "pipeline: estimate not finite",
             )?;
-            own = if g.rng.gen_bool(0.5) {
-                g.own()
-            } else {
-                OwnState {
-                    q: own.q + own.v,
-                    v: own.v,
-                }
-            };
         }
         Ok(())
     }

@@ -88,7 +88,7 @@ fn plan<T: Real>(s: &Slot) -> Planned<T> {
     };
     let (q_e, v_e) = (c(&s.eve), c(&s.eve_v));
     let eve = core::array::from_fn(|l| q_e + v_e * (T::lit((l + 1) as f64) * params.slot_s));
-    let nav = Navigator::new(NavConfig::<T>::paper().with_look_ahead(s.look_ahead)).unwrap();
+    let nav = Navigator::new(NavConfig::<T>::paper(), s.look_ahead).unwrap();
     let plan = nav.plan(&params, &own, &c(&s.dest), &eve).unwrap();
     Planned {
         params,
@@ -205,16 +205,14 @@ fn feasibility_agrees_near_the_boundary() {
         q
     };
     let core_feasible = |pr: &NavProblem| {
-        let nav =
-            Navigator::new(NavConfig::<f64>::paper().with_look_ahead(pr.look_ahead())).unwrap();
+        let nav = Navigator::new(NavConfig::<f64>::paper(), pr.look_ahead()).unwrap();
         nav.plan(&pr.params, &pr.own, &pr.destination, &pr.eve)
             .unwrap()
             .feasible
     };
     let core32_feasible = |pr: &NavProblem| {
         let c = |v: &Vector3<f64>| v.map(|x| x as f32);
-        let nav =
-            Navigator::new(NavConfig::<f32>::paper().with_look_ahead(pr.look_ahead())).unwrap();
+        let nav = Navigator::new(NavConfig::<f32>::paper(), pr.look_ahead()).unwrap();
         let own = OwnState {
             q: c(&pr.own.q),
             v: c(&pr.own.v),

@@ -2,11 +2,13 @@
 //! track, and the closed-loop tracking accuracy of `isnc track`.
 
 use isnc_core::array::steering;
+use isnc_core::mission::Mission;
 use isnc_core::params::Params;
 use isnc_core::sensing::{self, AzimuthModel};
 use isnc_core::state::{position, OwnState};
 use isnc_core::tracking::{Tracker, TrackerConfig};
 use isnc_host::scenario::Scenario;
+use isnc_host::schemes::ISNC;
 use isnc_host::track::{TrackOptions, TrackRun};
 use nalgebra::{Complex, Matrix6, Vector3, Vector6};
 use rand::SeedableRng;
@@ -95,9 +97,12 @@ fn paper_run<T: isnc_core::Real>(sc: &Scenario) -> TrackRun {
     TrackRun::run::<T>(
         sc,
         TrackOptions {
-            chase: 0.5,
+            mission: Mission {
+                chase: 0.5,
+                look_ahead: 5,
+                ..*sc.mission()
+            },
             seed: sc.seed,
-            look_ahead: 5,
         },
     )
     .unwrap()
@@ -145,9 +150,12 @@ fn paper_nees(sc: &Scenario, seeds: std::ops::Range<u64>) -> (f64, f64, f64) {
         let run = TrackRun::run::<f64>(
             sc,
             TrackOptions {
-                chase: 0.5,
+                mission: Mission {
+                    chase: 0.5,
+                    look_ahead: 5,
+                    ..*sc.mission()
+                },
                 seed,
-                look_ahead: 5,
             },
         )
         .unwrap();
@@ -195,7 +203,10 @@ fn imm_nees_on_straights_and_at_turns() {
     // Measured on the high-SNR preset (-99 dBm), where the NEES figures above were taken.
     let cv = Scenario::preset("ideal-sic").unwrap();
     let mut imm = cv.clone();
-    imm.tracker = isnc_core::tracking::TrackerConfig::paper_imm();
+    imm.config = imm
+        .config
+        .with_tracker(isnc_core::tracking::TrackerConfig::paper_imm())
+        .unwrap();
     let (cv_s, cv_t, cv_t0) = paper_nees(&cv, 1..9);
     let (imm_s, imm_t, imm_t0) = paper_nees(&imm, 1..9);
     eprintln!(
@@ -219,11 +230,11 @@ fn imm_nees_on_straights_and_at_turns() {
 /// 0.952 once the allocator's beams changed their rounding).
 #[test]
 fn the_far_chase_that_leaked_no_longer_leaks() {
-    use isnc_host::closed_loop::{run, Allocator, RunConfig, Scheme};
+    use isnc_host::closed_loop::{run, Allocator, RunConfig};
     let sc = Scenario::preset("paper").unwrap();
     let cfg = RunConfig {
         scenario: "paper".into(),
-        scheme: Scheme::Isnc,
+        scheme: &ISNC,
         chase: -0.95,
         look_ahead: 5,
         omega: 0.0,

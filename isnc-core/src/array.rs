@@ -155,6 +155,11 @@ pub(crate) fn sub_mul<T: Real>(acc: Complex<T>, a: Complex<T>, b: Complex<T>) ->
     Complex::new(re, im)
 }
 
+/// `v` in another scalar type (each part rounded once; exact from `f32` to `f64`).
+pub fn cast_steering<S: Real, T: Real>(v: &Steering<S>) -> Steering<T> {
+    v.map(|z| Complex::new(crate::cast(z.re), crate::cast(z.im)))
+}
+
 /// The conjugated dot product x^H y over the slices, in real arithmetic (on the Cortex-M4F
 /// nalgebra's iterators cost ~20x more per element): the blocked kernel `dotc_n` for one vector.
 #[inline]

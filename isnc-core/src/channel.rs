@@ -37,6 +37,16 @@ pub struct Precoders<T: Real> {
 }
 
 impl<T: Real> Precoders<T> {
+    /// The same precoders in another scalar type (each entry rounded once; exact from `f32`
+    /// to `f64`).
+    pub fn cast<U: Real>(&self) -> Precoders<U> {
+        Precoders {
+            served: self.served,
+            w: self.w.each_ref().map(crate::array::cast_steering),
+            w_e: crate::array::cast_steering(&self.w_e),
+        }
+    }
+
     /// Nobody served and all power `p` as AN along the unit-norm direction `beam`
     /// (w_e = [`Precoders::jam_beam`]).
     pub fn jam_only(beam: &Steering<T>, p: T) -> Self {

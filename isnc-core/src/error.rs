@@ -17,6 +17,14 @@ pub enum Error {
         /// Why it was rejected.
         reason: &'static str,
     },
+    /// A ground user's position is not admissible: not finite, not on the ground (z = 0), or
+    /// outside the area `[q_min, q_max]` the UAVs fly over.
+    InvalidUser {
+        /// The user's index (0-based).
+        index: usize,
+        /// Why it was rejected.
+        reason: &'static str,
+    },
     /// A covariance matrix was not symmetric positive definite.
     NotPositiveDefinite {
         /// Which matrix.
@@ -48,6 +56,7 @@ impl fmt::Display for Error {
         match self {
             Error::NonFinite { what } => write!(f, "{what} is not finite"),
             Error::InvalidParameter { field, reason } => write!(f, "parameter `{field}`: {reason}"),
+            Error::InvalidUser { index, reason } => write!(f, "GU {index}: {reason}"),
             Error::NotPositiveDefinite { what } => write!(f, "{what} is not positive definite"),
             Error::OutOfRange { what } => write!(f, "{what} is out of the supported range"),
             Error::DegenerateGeometry => write!(f, "degenerate geometry: the two UAVs coincide"),

@@ -10,6 +10,9 @@
 //! One module per concept of the paper (equation labels: the LaTeX source of arXiv:2305.12842):
 //!
 //! * [`params`]: Table I as a validated struct.
+//! * [`mission`]: what a run trades (lambda, omega, the look-ahead L, the bound margin).
+//! * [`config`]: Table I, the GUs, the mission, the tracker and the navigator as one validated
+//!   value, what [`onboard::Onboard`] is made from.
 //! * [`state`]: the UAV states alpha_b (own, from the INS) and alpha_e (the E-UAV).
 //! * [`array`](mod@array): UPA steering vectors (eq. UPASteeringVector).
 //! * [`channel`]: LoS channels and the rates (eq. DownlinkRate, EavesdroppingUAVRate).
@@ -37,7 +40,9 @@ pub mod allocation;
 pub mod array;
 pub mod bound;
 pub mod channel;
+pub mod config;
 pub mod error;
+pub mod mission;
 pub mod navigation;
 pub mod onboard;
 pub mod params;

@@ -1,30 +1,37 @@
-//! The slot (docs/design.md §2): the one composition of the six on-board stages, each separately
+//! The slot (docs/design.md §2): the one composition of the on-board stages, each separately
 //! metered. The firmware, the host's replay of a recording, the closed loop of Section IV and the
-//! tracking experiment all run a slot through [`Pipeline::run_slot`]; what differs between them
-//! is a [`Stages`] implementation (which stage a scheme replaces) and a [`Link`] (where the
-//! transmission goes and the echo comes from).
+//! tracking experiment all run a slot through this [`Pipeline`]; what differs between them is a
+//! [`Stages`] implementation (which stage a scheme replaces) and where the transmission goes.
 //!
-//! Per slot n, from the own state alpha_b\[n-1\] the INS reports at the slot's start:
+//! A slot has two phases, with the transmission between them:
 //!
-//! 1. [`Stage::Predict`]: alpha_e\[n|n-1\] = F alpha_e\[n-1\], C_e\[n|n-1\] = F C_e\[n-1\] F^T + Q_alpha
-//!    (eq. StatePrediction, CovarianceMatrixPrediction) ([`Onboard::predict`]).
-//! 2. [`Stage::Navigate`]: the acceleration a\[n\] and the planned q_b\[n\], v_b\[n\] from alpha_b\[n-1\]
-//!    toward q_Des\[n\] (eq. Navigation_Destination, NavProblemFormulationII, fallback
-//!    NavProblemFormulationIII) ([`Onboard::navigate`]).
-//! 3. [`Stage::Wiretap`]: the predicted wiretap channel h^_be\[n|n-1\] = beta0 / d^_e
-//!    a(q^_e\[n|n-1\] - q_b\[n\]) and its steering vector (eq. PredictedChannel)
-//!    ([`Onboard::predict_wiretap`]), from the planned q_b\[n\].
-//! 4. [`Stage::Bound`]: sigma_h^2 = margin DNN(var, q_e\[n|n-1\], q_b\[n\]) (Fig.
-//!    ChannelPredictModel, the int8 network of [`crate::bound`]) ([`Onboard::error_bound`]).
-//! 5. [`Stage::Allocate`]: the slot's problem (user channels from q_b\[n\], the posterior
-//!    information) ([`Onboard::allocation_problem`]) and the schedule + robust precoders
-//!    (eq. ProblemFormulation) ([`allocation::allocate_near`]). Then the [`Link`] transmits the
-//!    precoders while the I-UAV flies the plan, and returns the own state the INS reports after
-//!    the flight, alpha_b\[n\], and the echo beta_e\[n\] (not metered: it is the world, or the
-//!    recording).
-//! 6. [`Stage::Update`]: the EKF update with the echo at alpha_b\[n\] and the AN beam w_e that was
-//!    transmitted (eq. StateTracking, KalmanGain, CovPosteriorMSE) ([`Onboard::feed`]); a
-//!    missed echo is a predict-only slot.
+//! 1. [`Pipeline::plan`], from the own state alpha_b\[n-1\] the pipeline keeps (the INS's last
+//!    report):
+//!    * [`Stage::Predict`]: alpha_e\[n|n-1\] = F alpha_e\[n-1\], C_e\[n|n-1\] = F C_e\[n-1\] F^T +
+//!      Q_alpha (eq. StatePrediction, CovarianceMatrixPrediction) ([`Onboard::predict`]);
+//!    * [`Stage::Navigate`]: the acceleration a\[n\] and the planned q_b\[n\], v_b\[n\] toward
+//!      q_Des\[n\] (eq. Navigation_Destination, NavProblemFormulationII, fallback
+//!      NavProblemFormulationIII) ([`Onboard::navigate`]);
+//!    * [`Stage::Wiretap`]: the predicted wiretap channel h^_be\[n|n-1\] = beta0 / d^_e
+//!      a(q^_e\[n|n-1\] - q_b\[n\]) and its steering vector (eq. PredictedChannel)
+//!      ([`Onboard::wiretap`]);
+//!    * [`Stage::Bound`]: sigma_h^2 = margin DNN(var, q_e\[n|n-1\], q_b\[n\]) (Fig.
+//!      ChannelPredictModel, the int8 network of [`crate::bound`]) ([`Onboard::bound`]);
+//!    * [`Stage::Allocate`]: the slot's problem (user channels from q_b\[n\], the posterior
+//!      information; [`Onboard::problem_into`], the one place it is built) and the schedule +
+//!      robust precoders (eq. ProblemFormulation) ([`allocation::allocate_near`]).
+//!
+//!    The result, a [`SlotPlan`], is what the I-UAV does in the slot: the flight (its
+//!    [`NavPlan`]), the precoders (users' beams and AN) and the beam whose echo it senses.
+//! 2. **Transmit** (not metered: the radio, the world or a recording): the I-UAV flies the plan
+//!    and transmits the precoders; it receives the own state its INS reports after the flight,
+//!    alpha_b\[n\], and the echo beta_e\[n\] (a [`Reception`]).
+//! 3. [`Pipeline::finish`] with the reception: [`Stage::Update`], the EKF update with the echo at
+//!    alpha_b\[n\] and the AN beam that was transmitted (eq. StateTracking, KalmanGain,
+//!    CovPosteriorMSE) ([`Onboard::update`]); a missed echo is a predict-only slot. The
+//!    pipeline keeps alpha_b\[n\]: the next slot navigates from it.
+//!
+//! [`Pipeline::run_slot`] is the three in one call, with a [`Link`] for the transmission.
 //!
 //! **Fallbacks** (the slot always goes on, the first failing stage is reported in
 //! [`Decision::fallback`]); each is its stage's own:
@@ -36,10 +43,10 @@
 //!   [`Decision::update`].
 //!
 //! **Adding a stage**: add a variant to [`Stage`] (and to [`Stage::ALL`]), a method with the
-//! on-board default to [`Stages`], call it inside [`Pipeline::run_slot`] through
-//! `meter.measure(Stage::X, || ...)`, and put its outputs in [`Decision`]. The firmware prints one
-//! instruction count per entry of [`Stage::ALL`] and the host compares the decision lines, so
-//! nothing else needs to change.
+//! on-board default to [`Stages`], call it inside [`Pipeline::plan`] or [`Pipeline::finish`]
+//! through `meter.measure(Stage::X, || ...)`, and put its outputs in [`SlotPlan`] or
+//! [`Decision`]. The firmware prints one instruction count per entry of [`Stage::ALL`] and the
+//! host compares the decision lines, so nothing else needs to change.
 
 use crate::allocation::{self, Allocation, SlotProblem};
 use crate::array::{self, Steering};
@@ -82,7 +89,8 @@ impl Stage {
     /// Number of stages.
     pub const COUNT: usize = Stage::ALL.len();
 
-    /// Short name (used in the firmware's output and the reports).
+    /// Short name (used in the firmware's output and the reports): the stage's verb, as the
+    /// [`Stages`] method and the [`Onboard`] method are named.
     pub const fn name(self) -> &'static str {
         match self {
             Stage::Predict => "predict",
@@ -117,55 +125,64 @@ impl Meter for Unmetered {
     }
 }
 
-/// The stages of a slot as [`Pipeline::run_slot`] calls them. Every method defaults to the
-/// on-board stage; a scheme that differs overrides one (Section IV-C: the genius scheme knows
-/// the E-UAV's state, WNS holds its position, SCSS senses with its own beam and a reduced MF
-/// gain; the host's reference allocator replaces [`Stages::allocate`]).
+/// The stages of a slot as the [`Pipeline`] calls them. Every method defaults to the on-board
+/// stage ([`Onboard`]'s method of the same name); a scheme that differs overrides some
+/// (Section IV-C: the genius scheme knows the E-UAV's state, WNS holds its position, SCSS senses
+/// with its own beam and a reduced MF gain; the host's reference allocator replaces
+/// [`Stages::allocate`]). [`OnBoard`] is the on-board stages themselves.
 pub trait Stages<T: Real> {
-    /// Stage 1: the EKF prediction.
+    /// What a stage's failure is (the core's [`Error`] on board; a host's stages may fail in
+    /// their own ways, e.g. a reference solver).
+    type Error: From<Error>;
+
+    /// The EKF prediction.
     fn predict(&mut self, onboard: &mut Onboard<T>) {
         onboard.predict();
     }
 
-    /// Stage 2: navigation from the INS's own state `own` (alpha_b\[n-1\]).
-    fn navigate(&mut self, onboard: &Onboard<T>, own: &OwnState<T>) -> Result<NavPlan<T>, Error> {
-        onboard.navigate(own)
+    /// Navigation from the own state `own` (alpha_b\[n-1\]).
+    fn navigate(
+        &mut self,
+        onboard: &Onboard<T>,
+        own: &OwnState<T>,
+    ) -> Result<NavPlan<T>, Self::Error> {
+        Ok(onboard.navigate(own)?)
     }
 
-    /// Stage 3: the predicted wiretap channel from the planned position `q_b`.
+    /// The predicted wiretap channel from the planned position `q_b`.
     fn wiretap(
         &mut self,
         onboard: &Onboard<T>,
         q_b: &Vector3<T>,
-    ) -> Result<WiretapPrediction<T>, Error> {
-        onboard.predict_wiretap(q_b)
+    ) -> Result<WiretapPrediction<T>, Self::Error> {
+        Ok(onboard.wiretap(q_b)?)
     }
 
-    /// Stage 4: the bound sigma_h^2 on the wiretap prediction error at the planned `q_b`.
-    fn bound(&mut self, onboard: &Onboard<T>, q_b: &Vector3<T>) -> Result<T, Error> {
-        onboard.error_bound(q_b)
+    /// The bound sigma_h^2 on the wiretap prediction error at the planned `q_b`.
+    fn bound(&mut self, onboard: &Onboard<T>, q_b: &Vector3<T>) -> Result<T, Self::Error> {
+        Ok(onboard.bound(q_b)?)
     }
 
-    /// Stage 5, the problem's posterior information at the planned own state (eq.
+    /// The allocation problem's posterior information at the planned own state (eq.
     /// CovPosteriorMSEInverse).
     fn information(
         &mut self,
         onboard: &Onboard<T>,
         own: &OwnState<T>,
-    ) -> Result<PosteriorInformation<T>, Error> {
-        onboard.tracker().information(onboard.params(), own)
+    ) -> Result<PosteriorInformation<T>, Self::Error> {
+        Ok(onboard.information(own)?)
     }
 
-    /// Stage 5, the schedule and the robust precoders of `problem`, written into `out`;
-    /// `hint` is the previous slot's K~ (`None` in the first slot), where the on-board
-    /// schedule search starts ([`allocation::allocate_near`]).
+    /// The schedule and the robust precoders of `problem`, written into `out`; `hint` is the
+    /// previous slot's K~ (`None` in the first slot), where the on-board schedule search
+    /// starts ([`allocation::allocate_near`]).
     fn allocate(
         &mut self,
         problem: &SlotProblem<T>,
         hint: Option<usize>,
         out: &mut Allocation<T>,
-    ) -> Result<(), Error> {
-        allocator(problem, hint, out)
+    ) -> Result<(), Self::Error> {
+        Ok(allocator(problem, hint, out)?)
     }
 
     /// The beam whose echo the update uses: the AN beam `w_e` the allocation chose (or the
@@ -179,38 +196,53 @@ pub trait Stages<T: Real> {
         *w_e
     }
 
-    /// Stage 6: the EKF update with the echo (None: missed) at own state `own`, sensed with
-    /// `w_e`.
+    /// The EKF update with the echo (None: missed) at own state `own`, sensed with `w_e`.
     fn update(
         &mut self,
         onboard: &mut Onboard<T>,
         own: &OwnState<T>,
         echo: Option<&Measurement<T>>,
         w_e: &Steering<T>,
-    ) -> Result<UpdateReport<T>, Error> {
-        onboard.feed(own, echo, w_e)
+    ) -> Result<UpdateReport<T>, Self::Error> {
+        Ok(onboard.update(own, echo, w_e)?)
     }
 }
 
-/// What the slot transmits, as its [`Link`] sees it (between the allocation and the update).
-#[derive(Debug, Clone, Copy)]
-pub struct Transmission<'a, T: Real> {
+/// The on-board stages, every [`Stages`] method at its default (what flies).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OnBoard;
+
+impl<T: Real> Stages<T> for OnBoard {
+    type Error = Error;
+}
+
+/// What the I-UAV does in slot n, from [`Pipeline::plan`]: the flight, the precoders to
+/// transmit and the beam it senses with, with the intermediate results that produced them. It
+/// borrows the slot's work space ([`SlotScratch`]), which holds the problem and the precoders.
+#[derive(Debug)]
+pub struct SlotPlan<'s, T: Real, E = Error> {
     /// Slot index n.
     pub n: u32,
-    /// The on-board state (the tracker holds the prediction alpha_e\[n|n-1\]).
-    pub onboard: &'a Onboard<T>,
-    /// The navigation plan the I-UAV flies.
-    pub plan: &'a NavPlan<T>,
+    /// The flight: the navigation plan the I-UAV flies.
+    pub flight: NavPlan<T>,
+    /// The wiretap prediction (`None` if that stage failed).
+    pub wiretap: Option<&'s WiretapPrediction<T>>,
     /// sigma_h^2 (`None` if the bound stage failed).
     pub sigma_h2: Option<T>,
-    /// The allocation problem (`None` if it could not be built).
-    pub problem: Option<&'a SlotProblem<T>>,
-    /// The precoders transmitted: the allocation's, or the jam-only fallback's.
-    pub precoders: &'a Precoders<T>,
+    /// The allocation problem (`None` if an earlier stage failed or it could not be built).
+    pub problem: Option<&'s SlotProblem<T>>,
+    /// The precoders to transmit: the allocation's, or the jam-only fallback's.
+    pub precoders: &'s Precoders<T>,
     /// Whether `precoders` are the allocation's (false: the fallback's).
     pub allocated: bool,
     /// The beam whose echo the update uses ([`Stages::sensing_beam`]).
-    pub sensing_beam: &'a Steering<T>,
+    pub sensing_beam: &'s Steering<T>,
+    /// The AN's gain toward the prediction, |a_e^H w_e|^2 (W).
+    pub gain: T,
+    /// The allocation's predicted tracking MSE (`None` after a fallback).
+    pub mse: Option<T>,
+    /// The first stage that failed and fell back, with its error.
+    pub fallback: Option<(Stage, E)>,
 }
 
 /// What the I-UAV receives for the update of slot n.
@@ -222,18 +254,24 @@ pub struct Reception<T: Real> {
     pub echo: Option<Measurement<T>>,
 }
 
-/// Where the slot's transmission goes: the simulated world, or a recording of it.
+/// Where the slot's transmission goes in [`Pipeline::run_slot`]: the simulated world, or a
+/// recording of it.
 pub trait Link<T: Real> {
     /// What can go wrong outside the core ([`core::convert::Infallible`] for a recording).
     type Error;
 
-    /// Transmits `tx` while the I-UAV flies its plan; returns what the I-UAV receives.
-    fn transmit(&mut self, tx: &Transmission<'_, T>) -> Result<Reception<T>, Self::Error>;
+    /// Flies `plan.flight` and transmits `plan.precoders` on board `onboard`; returns what the
+    /// I-UAV receives.
+    fn transmit<E>(
+        &mut self,
+        onboard: &Onboard<T>,
+        plan: &SlotPlan<'_, T, E>,
+    ) -> Result<Reception<T>, Self::Error>;
 }
 
 /// What the pipeline decided in one slot (the firmware prints it; the host compares it).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Decision<T: Real> {
+pub struct Decision<T: Real, E = Error> {
     /// Slot index n.
     pub n: u32,
     /// Which navigation problem produced the plan ([`NavMode::Braking`] after a fallback).
@@ -252,285 +290,313 @@ pub struct Decision<T: Real> {
     pub estimate: TargetState<T>,
     /// Tr C_e\[n\].
     pub covariance_trace: T,
-    /// The update's report, or the core error that made the slot predict-only.
-    pub update: Result<UpdateReport<T>, Error>,
+    /// The update's report, or the error that made the slot predict-only.
+    pub update: Result<UpdateReport<T>, E>,
     /// The first stage before the update that failed and fell back, with its error.
-    pub fallback: Option<(Stage, Error)>,
+    pub fallback: Option<(Stage, E)>,
 }
 
-impl<T: Real> Decision<T> {
+impl<T: Real, E> Decision<T, E> {
     /// Whether any stage failed (a fallback or an update error).
     pub fn has_error(&self) -> bool {
         self.fallback.is_some() || self.update.is_err()
     }
 }
 
-/// The pipeline's state across slots: the on-board state ([`Onboard`]: parameters, GUs, tracker,
-/// navigator) and the number of users the last slot served (where the next slot's schedule
-/// search starts).
+/// The pipeline's state across slots: the on-board state ([`Onboard`]: configuration,
+/// tracker, navigator), the own state the INS last reported (where the next slot navigates
+/// from) and the number of users the last slot served (where its schedule search starts).
 #[derive(Debug, Clone, Copy)]
 pub struct Pipeline<T: Real> {
     onboard: Onboard<T>,
+    own: OwnState<T>,
     served_last: Option<usize>,
 }
 
-/// The allocation stage's work space: the slot's problem and its allocation (~3.4 KiB in
-/// `f32`). [`Pipeline::run_slot`] keeps it on the stack; a caller with a small stack passes
-/// its own (e.g. in static memory, as the firmware does) to [`Pipeline::run_slot_in`].
-/// Nothing in it outlives the slot.
+/// The slot's work space: the wiretap prediction, the slot's problem, its allocation and the
+/// sensing beam (~3.8 KiB in `f32`), what a [`SlotPlan`] refers to. [`Pipeline::run_slot`]
+/// keeps it on the stack; a caller with a small stack passes its own (e.g. in static memory,
+/// as the firmware does) to [`Pipeline::run_slot_in`] or [`Pipeline::plan`]. Nothing in it
+/// outlives the slot.
 #[derive(Debug, Clone, Copy)]
 pub struct SlotScratch<T: Real> {
+    wiretap: Option<WiretapPrediction<T>>,
     problem: SlotProblem<T>,
     allocation: Allocation<T>,
+    sensing_beam: Steering<T>,
 }
 
 impl<T: Real> SlotScratch<T> {
     /// An empty work space.
     pub fn new(params: Params<T>) -> Self {
         Self {
+            wiretap: None,
             problem: SlotProblem::zeroed(params),
             allocation: Allocation::empty(),
+            sensing_beam: Steering::zeros(),
         }
     }
 }
 
 impl<T: Real> Pipeline<T> {
-    /// The pipeline of the on-board state `onboard`.
-    pub fn new(onboard: Onboard<T>) -> Self {
+    /// The pipeline of the on-board state `onboard`, the I-UAV at `start` (alpha_b\[0\], where
+    /// slot 1 navigates from).
+    pub fn new(onboard: Onboard<T>, start: OwnState<T>) -> Self {
         Self {
             onboard,
+            own: start,
             served_last: None,
         }
     }
 
-    /// The on-board state (parameters, tracker, navigator).
+    /// The on-board state (configuration, tracker, navigator).
     pub fn onboard(&self) -> &Onboard<T> {
         &self.onboard
     }
 
-    /// Runs every stage of slot `n` from the INS's own state `own` (alpha_b\[n-1\]), each inside
-    /// `meter`, with the stages of `client` and its link, and returns the decision. Fails only
-    /// when the link does: a stage error takes the fallback of the module docs and is reported
-    /// in [`Decision::fallback`] (or [`Decision::update`]).
-    ///
-    /// Stack: each stage is one out-of-line call (`#[inline(never)]`), so its scratch (the
-    /// allocation problem, the allocator's work space, the filter's matrices) is live only while
-    /// it runs; what crosses stages is small (the plan, the wiretap prediction, and of the
-    /// allocation only the `Transmit` summary: served set, sensing beam, gain, MSE).
-    pub fn run_slot<C, M>(
-        &mut self,
-        n: u32,
-        own: &OwnState<T>,
-        client: &mut C,
-        meter: &mut M,
-    ) -> Result<Decision<T>, C::Error>
-    where
-        C: Stages<T> + Link<T>,
-        M: Meter,
-    {
-        let mut scratch = SlotScratch::new(*self.onboard.params());
-        self.run_slot_in(&mut scratch, n, own, client, meter)
+    /// The own state the next slot navigates from (the INS's last report).
+    pub fn own(&self) -> &OwnState<T> {
+        &self.own
     }
 
-    /// [`Pipeline::run_slot`] with the allocation stage's work space `scratch` (overwritten).
-    pub fn run_slot_in<C, M>(
+    /// Phase 1 of slot `n`: predict, navigate, wiretap, bound and allocate, each inside
+    /// `meter`, with the stages of `stages`, in the work space `scratch` (overwritten). A stage
+    /// error takes the fallback of the module docs and is reported in [`SlotPlan::fallback`].
+    ///
+    /// Stack: each stage is one out-of-line call (`#[inline(never)]`), so its scratch (the
+    /// allocator's work space, the filter's matrices) is live only while it runs; what crosses
+    /// stages is small (the plan, the wiretap prediction), and the problem and the precoders
+    /// stay in `scratch`.
+    pub fn plan<'s, S, M>(
         &mut self,
-        scratch: &mut SlotScratch<T>,
+        scratch: &'s mut SlotScratch<T>,
         n: u32,
-        own: &OwnState<T>,
-        client: &mut C,
+        stages: &mut S,
         meter: &mut M,
-    ) -> Result<Decision<T>, C::Error>
+    ) -> SlotPlan<'s, T, S::Error>
     where
-        C: Stages<T> + Link<T>,
+        S: Stages<T> + ?Sized,
         M: Meter,
     {
         let onboard = &mut self.onboard;
-        meter.measure(Stage::Predict, || stage_predict(client, onboard));
+        meter.measure(Stage::Predict, || stage_predict(stages, onboard));
         let onboard = &self.onboard;
+        let own = self.own;
         let mut fallback = None;
-        let mut note = |stage: Stage, e: Error| {
+        let mut note = |stage: Stage, e: S::Error| {
             if fallback.is_none() {
                 fallback = Some((stage, e));
             }
         };
-        let nav = meter
-            .measure(Stage::Navigate, || stage_navigate(client, onboard, own))
+        let flight = meter
+            .measure(Stage::Navigate, || stage_navigate(stages, onboard, &own))
             .unwrap_or_else(|e| {
                 note(Stage::Navigate, e);
-                NavPlan::braking(onboard.params(), own)
+                NavPlan::braking(onboard.params(), &own)
             });
-        let q_b = nav.position;
-        let mut wiretap = None;
+        let q_b = flight.position;
+        scratch.wiretap = None;
         meter
             .measure(Stage::Wiretap, || {
-                stage_wiretap(client, onboard, &q_b, &mut wiretap)
+                stage_wiretap(stages, onboard, &q_b, &mut scratch.wiretap)
             })
             .unwrap_or_else(|e| note(Stage::Wiretap, e));
         let sigma_h2 = meter
-            .measure(Stage::Bound, || stage_bound(client, onboard, &q_b))
+            .measure(Stage::Bound, || stage_bound(stages, onboard, &q_b))
             .map_err(|e| note(Stage::Bound, e))
             .ok();
-        let mut transmit = Transmit {
-            served: [false; K_MAX],
-            w_sense: Steering::zeros(),
-            gain: T::zero(),
-            mse: None,
+        let SlotScratch {
+            wiretap,
+            problem,
+            allocation: a,
+            sensing_beam,
+        } = scratch;
+        let mut built = false;
+        let allocated = match (wiretap.as_ref(), sigma_h2) {
+            (Some(w), Some(s)) => meter.measure(Stage::Allocate, || {
+                stage_allocate(
+                    stages,
+                    onboard,
+                    &flight.own(),
+                    (w, s, self.served_last),
+                    (problem, &mut *a),
+                    &mut built,
+                )
+            }),
+            // An earlier stage failed (and is the slot's fallback): nothing to allocate.
+            _ => Ok(false),
         };
-        let (allocated, rx) = stage_allocate(
-            n,
-            client,
-            onboard,
-            &nav,
-            (wiretap.as_ref(), sigma_h2, self.served_last),
-            meter,
-            (scratch, &mut transmit),
-        );
-        if let Err(e) = allocated {
+        let allocated = allocated.unwrap_or_else(|e| {
             note(Stage::Allocate, e);
+            false
+        });
+        let (gain, mse) = if allocated {
+            (a.sensing_gain, Some(a.mse))
+        } else {
+            let zero = Steering::zeros();
+            let a_e = wiretap.as_ref().map_or(&zero, |w| &w.a_e);
+            allocation::jam_only_into(&mut a.precoders, a_e, onboard.params().p_max);
+            (array::dotc(a_e, &a.precoders.w_e).norm_sqr(), None)
+        };
+        *sensing_beam = stages.sensing_beam(onboard, wiretap.as_ref(), &a.precoders.w_e);
+        SlotPlan {
+            n,
+            flight,
+            wiretap: wiretap.as_ref(),
+            sigma_h2,
+            problem: built.then_some(&*problem),
+            precoders: &a.precoders,
+            allocated,
+            sensing_beam,
+            gain,
+            mse,
+            fallback,
         }
-        let rx = rx?;
+    }
+
+    /// Phase 3 of the slot of `plan`: the update with the reception `rx` (inside `meter`), and
+    /// the decision. The pipeline keeps `rx.own` for the next slot's navigation.
+    pub fn finish<S, M>(
+        &mut self,
+        plan: SlotPlan<'_, T, S::Error>,
+        rx: &Reception<T>,
+        stages: &mut S,
+        meter: &mut M,
+    ) -> Decision<T, S::Error>
+    where
+        S: Stages<T> + ?Sized,
+        M: Meter,
+    {
         let onboard = &mut self.onboard;
         let update = meter.measure(Stage::Update, || {
             stage_update(
-                client,
+                stages,
                 onboard,
                 &rx.own,
                 rx.echo.as_ref(),
-                &transmit.w_sense,
+                plan.sensing_beam,
             )
         });
+        self.own = rx.own;
         let mut served = heapless::Vec::new();
         let users = self.onboard.params().users;
-        for (k, s) in transmit.served.iter().enumerate().take(users) {
+        for (k, s) in plan.precoders.served.iter().enumerate().take(users) {
             if *s {
                 let _ = served.push(k as u8);
             }
         }
         self.served_last = Some(served.len());
         let tracker = self.onboard.tracker();
-        Ok(Decision {
-            n,
-            nav_mode: nav.mode,
-            acceleration: nav.acceleration,
+        Decision {
+            n: plan.n,
+            nav_mode: plan.flight.mode,
+            acceleration: plan.flight.acceleration,
             served,
-            gain: transmit.gain,
-            sigma_h2,
-            mse: transmit.mse,
+            gain: plan.gain,
+            sigma_h2: plan.sigma_h2,
+            mse: plan.mse,
             estimate: *tracker.estimate(),
             covariance_trace: tracker.covariance().trace(),
             update,
-            fallback,
-        })
+            fallback: plan.fallback,
+        }
+    }
+
+    /// The whole slot `n` in one call, with the stages of `stages`, the transmission through
+    /// `link` and every stage inside `meter`: [`Pipeline::plan`], [`Link::transmit`],
+    /// [`Pipeline::finish`]. Fails only when the link does.
+    pub fn run_slot<S, L, M>(
+        &mut self,
+        n: u32,
+        stages: &mut S,
+        link: &mut L,
+        meter: &mut M,
+    ) -> Result<Decision<T, S::Error>, L::Error>
+    where
+        S: Stages<T> + ?Sized,
+        L: Link<T>,
+        M: Meter,
+    {
+        let mut scratch = SlotScratch::new(*self.onboard.params());
+        self.run_slot_in(&mut scratch, n, stages, link, meter)
+    }
+
+    /// [`Pipeline::run_slot`] with the allocation stage's work space `scratch` (overwritten).
+    pub fn run_slot_in<S, L, M>(
+        &mut self,
+        scratch: &mut SlotScratch<T>,
+        n: u32,
+        stages: &mut S,
+        link: &mut L,
+        meter: &mut M,
+    ) -> Result<Decision<T, S::Error>, L::Error>
+    where
+        S: Stages<T> + ?Sized,
+        L: Link<T>,
+        M: Meter,
+    {
+        let plan = self.plan(scratch, n, stages, meter);
+        let rx = link.transmit(&self.onboard, &plan)?;
+        Ok(self.finish(plan, &rx, stages, meter))
     }
 }
 
-/// What the slot transmitted, as far as the update and the decision need it: the served set,
-/// the sensing beam, the AN's gain toward the prediction and the allocation's predicted MSE
-/// (`None` after a fallback). The users' beams stay in the allocation stage.
-#[derive(Debug, Clone, Copy)]
-struct Transmit<T: Real> {
-    served: [bool; K_MAX],
-    w_sense: Steering<T>,
-    gain: T,
-    mse: Option<T>,
-}
-
 // The stages, each out of line so that its scratch is only on the stack while it runs (see
-// `Pipeline::run_slot`).
+// `Pipeline::plan`).
 
 #[inline(never)]
-fn stage_predict<T: Real, C: Stages<T>>(client: &mut C, onboard: &mut Onboard<T>) {
-    client.predict(onboard);
+fn stage_predict<T: Real, S: Stages<T> + ?Sized>(stages: &mut S, onboard: &mut Onboard<T>) {
+    stages.predict(onboard);
 }
 
 #[inline(never)]
-fn stage_navigate<T: Real, C: Stages<T>>(
-    client: &mut C,
+fn stage_navigate<T: Real, S: Stages<T> + ?Sized>(
+    stages: &mut S,
     onboard: &Onboard<T>,
     own: &OwnState<T>,
-) -> Result<NavPlan<T>, Error> {
-    client.navigate(onboard, own)
+) -> Result<NavPlan<T>, S::Error> {
+    stages.navigate(onboard, own)
 }
 
 /// Writes the prediction into `out` (left `None` on an error): the stage's `Result` stays in
 /// this frame, and the slot's frame holds one copy of the two steering vectors.
 #[inline(never)]
-fn stage_wiretap<T: Real, C: Stages<T>>(
-    client: &mut C,
+fn stage_wiretap<T: Real, S: Stages<T> + ?Sized>(
+    stages: &mut S,
     onboard: &Onboard<T>,
     q_b: &Vector3<T>,
     out: &mut Option<WiretapPrediction<T>>,
-) -> Result<(), Error> {
-    *out = Some(client.wiretap(onboard, q_b)?);
+) -> Result<(), S::Error> {
+    *out = Some(stages.wiretap(onboard, q_b)?);
     Ok(())
 }
 
 #[inline(never)]
-fn stage_bound<T: Real, C: Stages<T>>(
-    client: &mut C,
+fn stage_bound<T: Real, S: Stages<T> + ?Sized>(
+    stages: &mut S,
     onboard: &Onboard<T>,
     q_b: &Vector3<T>,
-) -> Result<T, Error> {
-    client.bound(onboard, q_b)
+) -> Result<T, S::Error> {
+    stages.bound(onboard, q_b)
 }
 
-/// Stage 5 and the transmission: the problem and the allocation live in this frame while the
-/// link transmits, and only the [`Transmit`] summary leaves it (written into `out`). `inputs` are
-/// the wiretap prediction and sigma_h^2 (`None` where their stage failed) and the schedule
-/// search's hint (the last slot's K~). Returns the
-/// allocation's error (if it ran and failed) and the link's answer.
+/// The allocation stage: the problem built in `problem` (`built` set once it is) and the
+/// allocation written into `allocation`. `inputs` are the wiretap prediction, sigma_h^2 and
+/// the schedule search's hint (the last slot's K~). Ok(true) when the allocation stands.
 #[inline(never)]
-fn stage_allocate<T: Real, C: Stages<T> + Link<T>, M: Meter>(
-    n: u32,
-    client: &mut C,
+fn stage_allocate<T: Real, S: Stages<T> + ?Sized>(
+    stages: &mut S,
     onboard: &Onboard<T>,
-    nav: &NavPlan<T>,
-    inputs: (Option<&WiretapPrediction<T>>, Option<T>, Option<usize>),
-    meter: &mut M,
-    (scratch, out): (&mut SlotScratch<T>, &mut Transmit<T>),
-) -> (Result<(), Error>, Result<Reception<T>, C::Error>) {
-    let (wiretap, sigma_h2, hint) = inputs;
-    let planned = nav.own();
-    let SlotScratch {
-        problem,
-        allocation: a,
-    } = scratch;
-    let mut built = false;
-    let result = match inputs {
-        (Some(w), Some(s), _) => meter.measure(Stage::Allocate, || {
-            let info = client.information(onboard, &planned)?;
-            onboard.allocation_problem_into(&planned, w, s, info, problem)?;
-            built = true;
-            client.allocate(problem, hint, a)
-        }),
-        // An earlier stage failed (and is the slot's fallback): nothing to allocate.
-        _ => Ok(()),
-    };
-    let allocated = result.is_ok() && wiretap.is_some() && sigma_h2.is_some();
-    if allocated {
-        out.gain = a.sensing_gain;
-        out.mse = Some(a.mse);
-    } else {
-        let zero = Steering::zeros();
-        let a_e = wiretap.map_or(&zero, |w| &w.a_e);
-        allocation::jam_only_into(&mut a.precoders, a_e, onboard.params().p_max);
-        out.gain = array::dotc(a_e, &a.precoders.w_e).norm_sqr();
-        out.mse = None;
-    }
-    out.served = a.precoders.served;
-    out.w_sense = client.sensing_beam(onboard, wiretap, &a.precoders.w_e);
-    let tx = Transmission {
-        n,
-        onboard,
-        plan: nav,
-        sigma_h2,
-        problem: built.then_some(&*problem),
-        precoders: &a.precoders,
-        allocated,
-        sensing_beam: &out.w_sense,
-    };
-    (result, client.transmit(&tx))
+    planned: &OwnState<T>,
+    (wiretap, sigma_h2, hint): (&WiretapPrediction<T>, T, Option<usize>),
+    (problem, allocation): (&mut SlotProblem<T>, &mut Allocation<T>),
+    built: &mut bool,
+) -> Result<bool, S::Error> {
+    let info = stages.information(onboard, planned)?;
+    onboard.problem_into(planned, wiretap, sigma_h2, info, problem)?;
+    *built = true;
+    stages.allocate(problem, hint, allocation)?;
+    Ok(true)
 }
 
 /// The allocator on its own frame (so the firmware's stack figures separate it from the
@@ -545,12 +611,12 @@ fn allocator<T: Real>(
 }
 
 #[inline(never)]
-fn stage_update<T: Real, C: Stages<T>>(
-    client: &mut C,
+fn stage_update<T: Real, S: Stages<T> + ?Sized>(
+    stages: &mut S,
     onboard: &mut Onboard<T>,
     own: &OwnState<T>,
     echo: Option<&Measurement<T>>,
     w_e: &Steering<T>,
-) -> Result<UpdateReport<T>, Error> {
-    client.update(onboard, own, echo, w_e)
+) -> Result<UpdateReport<T>, S::Error> {
+    stages.update(onboard, own, echo, w_e)
 }

@@ -34,8 +34,14 @@ use crate::state::{position, velocity, OwnState, TargetState};
 use crate::{finite, Error, Real};
 use nalgebra::{Matrix2, Matrix3, Matrix4x6, Matrix6, Vector3, Vector4};
 
-/// How the azimuth enters the measurement vector (row 2).
+/// How the azimuth enters the measurement vector (row 2). File form: `"full"`,
+/// `"printed-sine"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
 pub enum AzimuthModel {
     /// theta = atan2(dx, dy) in (-pi, pi]: resolves front from back (docs/design.md §3). Default.
     #[default]
@@ -82,7 +88,7 @@ struct Geometry<T> {
 fn geometry<T: Real>(alpha_e: &TargetState<T>, own: &OwnState<T>) -> Result<Geometry<T>, Error> {
     // Finite and within the tracker's range (|x| <= MAX_STATE): beyond it the products of the
     // Jacobian overflow, and an Ok answer would carry inf or NaN.
-    let limit = T::lit(crate::tracking::MAX_STATE);
+    let limit = T::lit(crate::state::MAX_STATE);
     let check = |x: T, what| {
         finite(x, what)?;
         if x.abs() > limit {

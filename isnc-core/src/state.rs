@@ -3,6 +3,10 @@
 
 use nalgebra::{Vector3, Vector6};
 
+/// Largest |state component| (m, m/s) the tracker and the sensing model accept: beyond it the
+/// track is meaningless and the covariance would overflow `f32` within a few predictions.
+pub const MAX_STATE: f64 = 1e9;
+
 /// State of the E-UAV alpha_e = [x, y, z, vx, vy, vz] (eq. StateEvolution).
 pub type TargetState<T> = Vector6<T>;
 

@@ -7,7 +7,7 @@
 
 use crate::meter::{span, Calibration};
 use core::hint::black_box;
-use isnc_core::allocation;
+use isnc_core::allocation::{self, SlotProblem};
 use isnc_core::array::steering;
 use isnc_core::channel;
 use isnc_core::recording::Replay;
@@ -43,9 +43,9 @@ pub fn measure(
     let (_, atan2) = span(|| libm::atan2f(black_box(dq.x), black_box(dq.y)));
     let (_, sqrt) = span(|| libm::sqrtf(black_box(dq.norm_squared())));
     let (_, steer) = span(|| steering(black_box(&dq)));
-    let (wiretap, wt) = span(|| ob.predict_wiretap(black_box(&own.q)));
+    let (wiretap, wt) = span(|| ob.wiretap(black_box(&own.q)));
     let wiretap = wiretap?;
-    let (sigma, bound) = span(|| ob.error_bound(black_box(&own.q)));
+    let (sigma, bound) = span(|| ob.bound(black_box(&own.q)));
     let sigma = sigma?;
     // Ten GUs on the ground around the I-UAV (distinct directions; co-located ones would
     // measure the degenerate-geometry error path).
@@ -53,11 +53,12 @@ pub fn measure(
         own.q + nalgebra::Vector3::new(30.0 + 15.0 * k as f32, 40.0 - 9.0 * k as f32, -75.0)
     });
     let (_, chans) = span(|| channel::user_channels(&params, black_box(&own.q), &users));
-    let (posterior, info) = span(|| ob.tracker().information(&params, black_box(&own)));
+    let (posterior, info) = span(|| ob.information(black_box(&own)));
     let posterior = posterior?;
-    let (problem, prob) =
-        span(|| ob.allocation_problem(black_box(&own), &wiretap, sigma, posterior));
-    let problem = problem?;
+    let mut problem = SlotProblem::zeroed(params);
+    let (built, prob) =
+        span(|| ob.problem_into(black_box(&own), &wiretap, sigma, posterior, &mut problem));
+    built?;
     let (alloc, allocate) = span(|| allocation::allocate(black_box(&problem)));
     let alloc = alloc?;
     let k = alloc.served;
@@ -94,11 +95,11 @@ pub fn measure(
         ("libm sqrtf", n(sqrt)),
         ("steering vector (16)", n(steer)),
         ("navigate (L from the header)", n(navigate)),
-        ("predict_wiretap (channel + steering)", n(wt)),
-        ("error_bound (int8 DNN)", n(bound)),
+        ("wiretap (channel + steering)", n(wt)),
+        ("bound (int8 DNN)", n(bound)),
         ("user_channels (K = 10)", n(chans)),
-        ("tracker.information (posterior information)", n(info)),
-        ("allocation_problem (channels)", n(prob)),
+        ("information (posterior information)", n(info)),
+        ("problem_into (the slot problem: channels)", n(prob)),
         ("allocate (all schedules tried)", n(allocate)),
         ("allocate_schedule(K~ = chosen)", n(sched_k)),
         ("allocate_schedule(K~ = 0)", n(sched_0)),

@@ -5,11 +5,16 @@
 //! 1000-draw label under N(0, C_pos) and N(0, diag C_pos), one CSV row per slot:
 //! `cargo run --release -p isnc-host --example leak_diag -- SCENARIO BASE_SEED SEEDS OUT.csv`.
 
+use isnc_core::array::Steering;
 use isnc_core::channel::los;
-use isnc_core::state::{position, OwnState, TargetState};
+use isnc_core::onboard::Onboard;
+use isnc_core::pipeline::{Decision, Reception, SlotPlan};
+use isnc_core::state::{position, TargetState};
 use isnc_core::tracking::Tracker;
-use isnc_host::closed_loop::{self, Observer, Scheme};
+use isnc_host::closed_loop::{self, Observer};
+use isnc_host::metrics::SlotMetrics;
 use isnc_host::scenario::Scenario;
+use isnc_host::schemes::ISNC;
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -49,6 +54,7 @@ struct Diag {
     params: isnc_core::params::Params<f64>,
     q_pred: Vector3<f64>,
     tracker: Option<Tracker<f64>>,
+    w_e: Steering<f64>,
     beta0: f64,
     recs: Vec<Rec>,
     rng: rand_chacha::ChaCha8Rng,
@@ -85,14 +91,15 @@ fn label(
     m
 }
 
-impl Observer for Diag {
-    fn slot(
+impl Observer<f64> for Diag {
+    fn finished(
         &mut self,
         n: usize,
-        own: &OwnState<f64>,
-        echo: Option<&isnc_core::tracking::Measurement<f64>>,
-        w_e: &isnc_core::array::Steering<f64>,
+        rx: &Reception<f64>,
+        _decision: &Decision<f64, isnc_host::Error>,
+        _metrics: &SlotMetrics,
     ) {
+        let (own, echo, w_e) = (&rx.own, rx.echo.as_ref(), &self.w_e);
         if self.recs.len() <= n {
             self.recs.resize(n + 1, Rec::default());
         }
@@ -122,11 +129,16 @@ impl Observer for Diag {
     fn planned(
         &mut self,
         n: usize,
-        tracker: &Tracker<f64>,
-        own: &OwnState<f64>,
-        sigma_h2: f64,
+        onboard: &Onboard<f64>,
+        plan: &SlotPlan<'_, f64, isnc_host::Error>,
         truth: &TargetState<f64>,
     ) {
+        self.w_e = *plan.sensing_beam;
+        let Some(sigma_h2) = plan.problem.map(|p| p.sigma_h2) else {
+            return;
+        };
+        let tracker = onboard.tracker();
+        let own = &plan.flight.own();
         let x = tracker.predicted();
         let p = tracker.predicted_covariance();
         let e = truth - x;
@@ -184,22 +196,18 @@ fn main() {
         .flat_map(|i| {
             isnc_host::reproduce::plan(&sc.name, closed_loop::Allocator::Core, base.wrapping_add(i))
         })
-        .filter(|c| c.scheme == Scheme::Isnc)
+        .filter(|c| c.scheme == &ISNC)
         .collect();
     let rows: Vec<String> = configs
         .par_iter()
         .map(|cfg| {
             let mut d = Diag {
                 world: isnc_host::world::World::new(&sc, cfg.seed).unwrap(),
-                params: {
-                    let mut p = sc.params;
-                    p.chase = cfg.chase;
-                    p.omega = cfg.omega;
-                    p
-                },
+                params: *sc.params(),
                 q_pred: Vector3::zeros(),
                 tracker: None,
-                beta0: sc.params.beta0,
+                w_e: Steering::zeros(),
+                beta0: sc.params().beta0,
                 recs: Vec::new(),
                 rng: rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed),
             };

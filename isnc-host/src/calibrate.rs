@@ -9,11 +9,12 @@
 //! runs with `isnc reproduce` (given the same `--cache`).
 
 use crate::claims::Claim;
-use crate::closed_loop::{Allocator, Scheme};
+use crate::closed_loop::Allocator;
 use crate::error::{Error, Result};
 use crate::figure::{save_heatmaps, Heatmap};
 use crate::reproduce::{leakage, plan, seeds};
 use crate::runs::{Job, RunResult, RunSet, Setting, Source};
+use crate::schemes::{GS, ISNC};
 use crate::stats::{Interval, Proportion, Verdict};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -224,10 +225,7 @@ pub fn judge(results: &[RunResult], sources: &[Source], cells: &[Cell]) -> Vec<J
             let held = crate::reproduce::held(&claims);
             let ratio = set
                 .paired(
-                    &[
-                        Setting::baseline(Scheme::Isnc, 0.0),
-                        Setting::baseline(Scheme::Genius, 0.0),
-                    ],
+                    &[Setting::baseline(&ISNC, 0.0), Setting::baseline(&GS, 0.0)],
                     |s| s[0].avg_rate / s[1].avg_rate,
                 )
                 .map(|v| Interval::of(&v))

@@ -11,9 +11,9 @@
 //! Where the paper's words need a number, the number and its reason are stated next to the test
 //! ([`FOLLOWS_M`], [`SIMILAR_FACTOR`], [`SMALL_GAP`], [`CLAIM9_RATE_RATIO`], [`CLAIM9_NMSE`]).
 
-use crate::closed_loop::Scheme;
 use crate::metrics::RunSummary;
 use crate::runs::{RunSet, Setting};
+use crate::schemes::{GS, ISNC, SCSS, WNS};
 use crate::stats::{Interval, Relation, Verdict};
 
 /// Position error below which "the estimated trajectory aligns perfectly" (m): the trajectory
@@ -347,10 +347,10 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
     // (5)
     let mut b = Builder::new(set);
     let (i0, g0, w0, s0) = (
-        base(Scheme::Isnc, 0.0),
-        base(Scheme::Genius, 0.0),
-        base(Scheme::WithoutNavigation, 0.0),
-        base(Scheme::Separated, 0.0),
+        base(&ISNC, 0.0),
+        base(&GS, 0.0),
+        base(&WNS, 0.0),
+        base(&SCSS, 0.0),
     );
     for (name, other) in [("ISNC", i0), ("SCSS", s0)] {
         b.test(
@@ -370,7 +370,7 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
             3,
         );
     }
-    let w1 = base(Scheme::WithoutNavigation, 1.0);
+    let w1 = base(&WNS, 1.0);
     for lam in LAMBDAS_LE_HALF {
         b.test(
             format!("NMSE WNS - NMSE ISNC(lambda {lam}), omega = 1"),
@@ -387,7 +387,7 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
             3,
         );
     }
-    let s1 = base(Scheme::Separated, 1.0);
+    let s1 = base(&SCSS, 1.0);
     b.test(
         "NMSE WNS - NMSE SCSS, omega = 1",
         &[w1, s1],
@@ -395,7 +395,7 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
         Relation::Above(0.0),
         3,
     );
-    for (name, other) in [("SCSS", s1), ("GS", base(Scheme::Genius, 1.0))] {
+    for (name, other) in [("SCSS", s1), ("GS", base(&GS, 1.0))] {
         b.test(
             format!("rate {name} - rate WNS, omega = 1"),
             &[other, w1],

@@ -67,6 +67,12 @@ pub enum Error {
         /// What went wrong.
         message: String,
     },
+    /// A fault that `isnc stress` injects (an on-board stage made to fail).
+    #[error("injected fault: {what}")]
+    Injected {
+        /// What the fault did.
+        what: &'static str,
+    },
     /// A command-line argument is out of range.
     #[error("argument {name}: {message}")]
     Argument {

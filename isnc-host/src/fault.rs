@@ -167,13 +167,25 @@ impl FaultKind {
         s[level.min(2)]
     }
 
-    /// Whether a recording (`isnc_core::recording`) can carry the fault: all kinds but those
-    /// that put non-finite reals into the sensor inputs (NaN/inf echoes, a non-finite INS), which
-    /// the wire format refuses; `isnc stress` and the fuzz tests cover those on the host.
+    /// Whether a recording (`isnc_core::recording`) can carry the fault: the kinds that act in
+    /// the world (what the sensors report, how the E-UAV and the radio behave). Not those that
+    /// put non-finite reals into the sensor inputs (NaN/inf echoes, a non-finite INS), which the
+    /// wire format refuses, nor those injected into the on-board stages (an allocator that fails
+    /// or misses its deadline, GUs missing on board, a shifted bound input, and the combined
+    /// kind that has some of them), which a replay of the inputs cannot reproduce; `isnc
+    /// stress` and the fuzz tests cover those on the host.
     pub fn recordable(self) -> bool {
         !matches!(
             self,
-            FaultKind::EchoNan | FaultKind::EchoInf | FaultKind::InsNonFinite
+            FaultKind::EchoNan
+                | FaultKind::EchoInf
+                | FaultKind::InsNonFinite
+                | FaultKind::MissingGu
+                | FaultKind::AllocatorFailure
+                | FaultKind::DeadlineMiss
+                | FaultKind::BoundShift
+                | FaultKind::BoundVariance
+                | FaultKind::Combined
         )
     }
 

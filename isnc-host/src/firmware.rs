@@ -380,6 +380,15 @@ fn reals(v: &str) -> Option<Vec<f64>> {
     v.split(',').map(parse_exact_real).collect()
 }
 
+/// The slots in which `a` and `b` decided exactly the same (equal decision lines, every real
+/// to the bit); a slot missing from one of them counts as different.
+pub fn identical(a: &[Decision<f32>], b: &[Decision<f32>]) -> usize {
+    a.iter()
+        .zip(b)
+        .filter(|(x, y)| x.exact().to_string() == y.exact().to_string())
+        .count()
+}
+
 /// Compares the firmware's decisions with the host's replay, slot by slot.
 pub fn compare(fw: &FirmwareRun, host: &[Decision<f32>]) -> Comparison {
     let mut c = Comparison {

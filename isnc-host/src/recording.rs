@@ -1,27 +1,26 @@
-//! Recordings for the firmware: the on-board inputs of a closed-loop ISNC run
-//! ([`crate::closed_loop::run_observed`]: own state from the INS and the echo of the AN beam the
-//! allocation chose, per slot) and its scenario (Table I with lambda and omega, the GUs, the
-//! tracker and navigation configurations, alpha_e\[0\], C_e\[0\], the start own state) in the binary
-//! format of [`isnc_core::recording`], and the host's replay of a recording through the same
-//! pipeline the firmware runs ([`Replay`]).
+//! Recordings for the firmware: the on-board inputs of a closed-loop ISNC flight flown in
+//! `f32`, the flight code's arithmetic ([`crate::closed_loop::fly`]: own state from the INS and
+//! the echo of the AN beam the allocation chose, per slot) and its whole configuration (Table I,
+//! the GUs, the mission with its bound margin, the tracker and navigation configurations,
+//! alpha_e\[0\], C_e\[0\], the start own state) in the binary format of
+//! [`isnc_core::recording`]; the flight's own decisions; and the host's replay of a recording
+//! through the same pipeline the firmware runs ([`Replay`]). A replay equals its flight slot for
+//! slot when the recording carries everything the flight was configured with.
 
-use crate::closed_loop::{self, Allocator, Observer, RunConfig, Scheme};
+use crate::closed_loop::{self, Allocator, Observer, RunConfig};
 use crate::error::{Error, Result};
 use crate::fault::FaultKind;
 use crate::metrics::SlotMetrics;
 use crate::output::write_atomic;
 use crate::scenario::Scenario;
+use crate::schemes::{Isnc, ISNC};
 use crate::world::Faults;
-use isnc_core::array::Steering;
-use isnc_core::navigation::NavConfig;
-use isnc_core::params::Params;
-use isnc_core::pipeline::{Decision, Meter, Unmetered};
+use isnc_core::config::Config;
+use isnc_core::pipeline::{Decision, Meter, Reception, Unmetered};
 use isnc_core::recording::{Header, Replay, SlotInput, HEADER_LEN, SLOT_LEN};
 use isnc_core::state::{OwnState, TargetState};
-use isnc_core::tracking::Measurement;
-use isnc_core::K_MAX;
-use isnc_core::{cast, Real};
-use nalgebra::{Matrix6, Vector3};
+use isnc_core::Real;
+use nalgebra::Matrix6;
 use std::path::Path;
 
 /// A decoded recording: the header and one input per slot.
@@ -34,15 +33,15 @@ pub struct Recording {
 }
 
 /// The run a flight recording is taken from: the ISNC scheme on `scenario` with the core
-/// allocator, look-ahead L = 5, omega of the scenario, lambda = `chase`, world seed `seed`, no
+/// allocator, the scenario's look-ahead and omega, lambda = `chase`, world seed `seed`, no
 /// faults.
 pub fn flight_config(scenario: &Scenario, chase: f64, seed: u64) -> RunConfig {
     RunConfig {
         scenario: scenario.name.clone(),
-        scheme: Scheme::Isnc,
+        scheme: &ISNC,
         chase,
-        look_ahead: 5,
-        omega: scenario.params.omega,
+        look_ahead: scenario.mission().look_ahead,
+        omega: scenario.mission().omega,
         allocator: Allocator::Core,
         seed,
         faults: Faults::default(),
@@ -69,7 +68,7 @@ pub struct Flight {
 /// middle one, then the lowest), so ten flights cover five lambdas, ten seeds and nine fault
 /// kinds.
 pub fn flight_set(scenario: &Scenario, chase: f64, seed: u64, count: usize) -> Vec<Flight> {
-    let slots = scenario.params.slots;
+    let slots = scenario.params().slots;
     let kinds: Vec<FaultKind> = FaultKind::ALL
         .into_iter()
         .filter(|k| k.recordable())
@@ -114,77 +113,116 @@ fn slug(text: &str) -> String {
     out.trim_matches('_').to_string()
 }
 
-/// Collects the inputs of a closed-loop run, rounded to `f32`.
+/// Collects the inputs and the decisions of an `f32` flight.
+#[derive(Default)]
 struct Collect {
-    users: [Vector3<f32>; K_MAX],
-    tracker: isnc_core::tracking::TrackerConfig<f32>,
     header: Option<Header>,
     slots: Vec<SlotInput>,
+    decisions: Vec<Decision<f32>>,
+    error: Option<Error>,
 }
 
-impl Observer for Collect {
+impl Observer<f32> for Collect {
     fn start(
         &mut self,
-        params: &Params<f64>,
-        navigation: &NavConfig<f64>,
-        x0: &TargetState<f64>,
-        p0: &Matrix6<f64>,
-        own: &OwnState<f64>,
+        config: &Config<f32>,
+        x0: &TargetState<f32>,
+        p0: &Matrix6<f32>,
+        start: &OwnState<f32>,
     ) {
-        // The bisection tolerance is relative to the arithmetic (16 machine epsilons): the
-        // flight code's is f32's, not the f64 run's.
-        let mut nav: NavConfig<f32> = navigation.cast();
-        nav.tolerance = NavConfig::<f32>::paper().tolerance;
         self.header = Some(Header {
             slots: 0,
-            params: params.cast(),
-            users: self.users,
-            tracker: self.tracker,
-            x0: x0.map(cast),
-            p0: p0.map(cast),
-            navigation: nav,
-            start: own.cast(),
+            config: *config,
+            x0: *x0,
+            p0: *p0,
+            start: *start,
         });
     }
 
-    fn slot(
+    fn finished(
         &mut self,
         n: usize,
-        own: &OwnState<f64>,
-        echo: Option<&Measurement<f64>>,
-        _w_e: &Steering<f64>,
+        rx: &Reception<f32>,
+        decision: &Decision<f32, Error>,
+        _metrics: &SlotMetrics,
     ) {
         self.slots.push(SlotInput {
             n: u32::try_from(n).unwrap_or(u32::MAX),
-            own: own.cast(),
-            echo: echo.map(|z| z.map(cast)),
+            own: rx.own,
+            echo: rx.echo,
         });
+        match on_board(decision) {
+            Ok(d) => self.decisions.push(d),
+            Err(e) => {
+                self.error.get_or_insert(e);
+            }
+        }
     }
 }
 
+/// A flight's decision as the flight code makes it: with the core's errors (a host error, e.g.
+/// an injected fault, has no on-board counterpart: the flight is not a firmware's).
+fn on_board(d: &Decision<f32, Error>) -> Result<Decision<f32>> {
+    let core = |e: &Error| match e {
+        Error::Core(e) => Ok(*e),
+        other => Err(Error::Argument {
+            name: "faults",
+            message: format!("slot {}: {other}: not a fault the recording can carry", d.n),
+        }),
+    };
+    let update = match &d.update {
+        Ok(r) => Ok(*r),
+        Err(e) => Err(core(e)?),
+    };
+    let fallback = match &d.fallback {
+        Some((stage, e)) => Some((*stage, core(e)?)),
+        None => None,
+    };
+    Ok(Decision {
+        n: d.n,
+        nav_mode: d.nav_mode,
+        acceleration: d.acceleration,
+        served: d.served.clone(),
+        gain: d.gain,
+        sigma_h2: d.sigma_h2,
+        mse: d.mse,
+        estimate: d.estimate,
+        covariance_trace: d.covariance_trace,
+        update,
+        fallback,
+    })
+}
+
+/// A flight recorded for the firmware: the recording, the decisions the flight made slot by
+/// slot (in `f32`, what its replay must equal) and the flight's metrics.
+#[derive(Debug, Clone)]
+pub struct Flown {
+    /// The recording.
+    pub recording: Recording,
+    /// The flight's own decisions.
+    pub decisions: Vec<Decision<f32>>,
+    /// The flight's metrics, judged with the true channels.
+    pub metrics: Vec<SlotMetrics>,
+}
+
 impl Recording {
-    /// Runs the closed loop `cfg` on `scenario` (f64, the host's run) and records the on-board
-    /// inputs of every slot, rounded to `f32`: the own state the update was fed (the INS after
-    /// the flight) and the echo of the AN beam the run's allocation chose. Also returns the run's
-    /// metrics.
-    pub fn record(scenario: &Scenario, cfg: &RunConfig) -> Result<(Self, Vec<SlotMetrics>)> {
-        if cfg.scheme == Scheme::Genius || cfg.scheme == Scheme::Separated {
+    /// Flies the closed loop `cfg` on `scenario` with the ISNC stages in `f32` (the flight
+    /// code's arithmetic, the core allocator) and records the on-board inputs of every slot: the
+    /// own state the INS reported after the flight and the echo of the AN beam the allocation
+    /// chose; with the flight's decisions and metrics.
+    pub fn record(scenario: &Scenario, cfg: &RunConfig) -> Result<Flown> {
+        if cfg.scheme != &ISNC || cfg.allocator != Allocator::Core {
             return Err(Error::Argument {
                 name: "scheme",
-                message: "the flight pipeline runs ISNC (or WNS) only".into(),
+                message: "a flight for the firmware flies ISNC with the core allocator".into(),
             });
         }
-        let mut users = [Vector3::zeros(); K_MAX];
-        for (u, s) in users.iter_mut().zip(scenario.users.iter()) {
-            *u = s.map(cast);
+        let mut c = Collect::default();
+        let slots = scenario.params().slots;
+        let metrics = closed_loop::fly::<f32>(scenario, cfg, &mut Isnc, slots, &mut c)?;
+        if let Some(e) = c.error {
+            return Err(e);
         }
-        let mut c = Collect {
-            users,
-            tracker: scenario.tracker.cast(),
-            header: None,
-            slots: Vec::new(),
-        };
-        let metrics = closed_loop::run_observed(scenario, cfg, &mut c)?;
         let mut header = c.header.ok_or_else(|| Error::Argument {
             name: "scenario",
             message: "the closed loop did not start".into(),
@@ -193,13 +231,14 @@ impl Recording {
             name: "slots",
             message: "more than 2^32 slots".into(),
         })?;
-        Ok((
-            Self {
+        Ok(Flown {
+            recording: Self {
                 header,
                 slots: c.slots,
             },
+            decisions: c.decisions,
             metrics,
-        ))
+        })
     }
 
     /// The recording's bytes (header, then the slot records).
@@ -294,16 +333,41 @@ mod tests {
         assert_eq!(slug("INS error 0.5 m / 0.1 m/s"), "INS_error_0.5_m_0.1_m_s");
     }
 
+    /// The recording carries the whole configuration: a flight with another bound margin (and
+    /// omega) is replayed as it was flown (before the format carried the mission, such a flight
+    /// was replayed with margin 1: 0 of its slots as flown past the first served one).
+    #[test]
+    fn a_flight_with_its_own_mission_replays_as_flown() {
+        let text = crate::scenario::preset_text("paper")
+            .unwrap()
+            .replace("omega = 0.0", "omega = 0.5")
+            + "\n[bound]\nmargin = 2.0\n";
+        let sc = Scenario::parse(&text, Path::new("m2.toml")).unwrap();
+        assert_eq!(sc.mission().bound_margin, 2.0);
+        let flown = Recording::record(&sc, &flight_config(&sc, 0.5, sc.seed)).unwrap();
+        let m = flown.recording.header.config.mission();
+        assert_eq!((m.bound_margin, m.omega), (2.0, 0.5));
+        let bytes = flown.recording.to_bytes();
+        let back = Recording::from_bytes(&bytes).unwrap();
+        let replay = back.replay::<f32>().unwrap();
+        assert_eq!(
+            crate::firmware::identical(&flown.decisions, &replay),
+            sc.params().slots
+        );
+        assert!(flown.decisions.iter().any(|d| !d.served.is_empty()));
+    }
+
     #[test]
     fn a_closed_loop_run_records_and_decodes_losslessly() {
         let sc = Scenario::preset("paper").unwrap();
         // The whole mission (a shortened one diverges near its end: noticed, not yet explained).
         let cfg = flight_config(&sc, 0.5, sc.seed);
-        let (rec, metrics) = Recording::record(&sc, &cfg).unwrap();
-        let n = sc.params.slots;
+        let flown = Recording::record(&sc, &cfg).unwrap();
+        let rec = flown.recording;
+        let n = sc.params().slots;
         assert_eq!(rec.slots.len(), n);
-        assert_eq!(rec.header.navigation.look_ahead, 5);
-        assert_eq!(rec.header.params.chase, 0.5);
+        assert_eq!(rec.header.config.mission().look_ahead, 5);
+        assert_eq!(rec.header.config.mission().chase, 0.5);
         let bytes = rec.to_bytes();
         assert_eq!(bytes.len(), HEADER_LEN + n * SLOT_LEN);
         let back = Recording::from_bytes(&bytes).unwrap();
@@ -311,16 +375,14 @@ mod tests {
         assert!(Recording::from_bytes(&bytes[..bytes.len() - 1]).is_err());
         // The start state is the middle of the flight box; slot 1's recorded own state is one
         // slot of flight from it.
-        let mid = (sc.params.q_min + sc.params.q_max) * 0.5;
+        let mid = (sc.params().q_min + sc.params().q_max) * 0.5;
         assert_eq!(rec.header.start.q, mid.map(|x| x as f32));
-        // The replay (f32) follows the run (f64): the same plans up to rounding; where the f32
-        // allocation's AN beam differs from the run's, the update weighs the echo differently
-        // (0.15 m seen at slot 5 of this seed, while the covariance is still large).
+        // The replay is the flight: the same decisions, bit for bit, in every slot.
         let d = rec.replay::<f32>().unwrap();
-        for (d, m) in d.iter().zip(metrics.iter()) {
-            let e = Vector3::new(d.estimate[0], d.estimate[1], d.estimate[2]).map(f64::from);
-            let diff = (e - Vector3::from(m.q_e_hat)).norm();
-            assert!(diff < 1.0, "slot {}: {diff}", m.n);
+        assert_eq!(d, flown.decisions);
+        for (d, m) in d.iter().zip(flown.metrics.iter()) {
+            let e = d.estimate.map(f64::from);
+            assert_eq!([e[0], e[1], e[2]], m.q_e_hat);
         }
     }
 }

@@ -12,12 +12,13 @@
 //!   campaign can be split over processes or machines sharing the cache folder; a later run
 //!   without a shard loads every finished entry and runs the rest.
 
-use crate::closed_loop::{self, RunConfig, Scheme};
+use crate::closed_loop::{self, RunConfig};
 use crate::error::{Error, Result};
 use crate::metrics::{RunSummary, SlotMetrics};
 use crate::output::{ensure_dir, remove_stale_temps, write_atomic};
 use crate::progress::Progress;
 use crate::scenario::Scenario;
+use crate::schemes::{Scheme, ISNC};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -321,8 +322,14 @@ struct Tick<'a> {
     id: usize,
 }
 
-impl closed_loop::Observer for Tick<'_> {
-    fn judged(&mut self, _n: usize) {
+impl closed_loop::Observer<f64> for Tick<'_> {
+    fn finished(
+        &mut self,
+        _n: usize,
+        _rx: &isnc_core::pipeline::Reception<f64>,
+        _decision: &isnc_core::pipeline::Decision<f64, Error>,
+        _metrics: &SlotMetrics,
+    ) {
         self.progress.slot(self.id);
     }
 }
@@ -355,7 +362,7 @@ pub fn run_jobs(
         .iter()
         .zip(&mine)
         .filter(|(_, m)| **m)
-        .map(|(j, _)| sources[j.source].scenario.params.slots as u64)
+        .map(|(j, _)| sources[j.source].scenario.params().slots as u64)
         .sum();
     let progress = Progress::new(
         &opts.label,
@@ -393,7 +400,7 @@ pub fn run_jobs(
                                 r.slots = Vec::new();
                             }
                             loaded.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                            progress.loaded(src.scenario.params.slots as u64);
+                            progress.loaded(src.scenario.params().slots as u64);
                             return Ok(Some(r));
                         }
                         Some(why) => {
@@ -417,7 +424,7 @@ pub fn run_jobs(
             progress.started(
                 index,
                 format!("{} s{}", job.config.slug(), job.config.seed),
-                src.scenario.params.slots as u64,
+                src.scenario.params().slots as u64,
             );
             let slots = closed_loop::run_observed(
                 &src.scenario,
@@ -429,7 +436,7 @@ pub fn run_jobs(
             );
             progress.finished(index);
             let slots = slots?;
-            let summary = crate::metrics::summarize(&slots, src.scenario.params.users);
+            let summary = crate::metrics::summarize(&slots, src.scenario.params().users);
             let mut r = RunResult {
                 config: job.config.clone(),
                 scenario_hash: src.hash.clone(),
@@ -463,7 +470,7 @@ pub fn run_jobs(
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Setting {
     /// Scheme.
-    pub scheme: Scheme,
+    pub scheme: &'static Scheme,
     /// lambda.
     pub chase: f64,
     /// L.
@@ -476,7 +483,7 @@ impl Setting {
     /// ISNC at (lambda, L, omega).
     pub fn isnc(chase: f64, look_ahead: usize, omega: f64) -> Self {
         Self {
-            scheme: Scheme::Isnc,
+            scheme: &ISNC,
             chase,
             look_ahead,
             omega,
@@ -484,7 +491,7 @@ impl Setting {
     }
 
     /// A baseline at the paper's lambda = 0.5, L = 5 and `omega`.
-    pub fn baseline(scheme: Scheme, omega: f64) -> Self {
+    pub fn baseline(scheme: &'static Scheme, omega: f64) -> Self {
         Self {
             scheme,
             chase: 0.5,
@@ -611,12 +618,12 @@ mod tests {
             .with_edits(&[("system.noise_echo_dbm", toml::Value::Float(-75.0))], "v")
             .unwrap();
         assert_ne!(v.hash, base.hash);
-        assert!((v.scenario.params.noise_echo / 10f64.powf(-10.5) - 1.0).abs() < 1e-9);
+        assert!((v.scenario.params().noise_echo / 10f64.powf(-10.5) - 1.0).abs() < 1e-9);
         assert_eq!(v.scenario.name, "paper");
         let m = base
             .with_edits(&[("bound.margin", toml::Value::Float(2.0))], "m")
             .unwrap();
-        assert_eq!(m.scenario.bound_margin, 2.0);
+        assert_eq!(m.scenario.mission().bound_margin, 2.0);
         // A bad value is the scenario's error, naming the key.
         let e = base
             .with_edits(&[("bound.margin", toml::Value::Float(-1.0))], "bad")

@@ -1,25 +1,28 @@
-//! Scenario files: every Table I value, the GU layout, the E-UAV and tracker settings and the
-//! seed, as TOML (`scenarios/paper.toml`, `scenarios/table-literal.toml`). Unknown keys and bad
+//! Scenario files: every Table I value, the GU layout, the E-UAV and tracker settings, the
+//! default mission and the seed, as TOML (`scenarios/paper.toml`, ...). Unknown keys and bad
 //! values are errors naming the key and the file.
 //!
-//! Powers are given as in Table I (dB / dBm) and converted to SI on load: `beta0_sq_db` is the
-//! channel power gain at 1 m, noise powers and `p_max` are in dBm.
+//! **One configuration.** A file deserialises into the core's own types, validated once by
+//! [`Config::new`]: `[system]` is [`Params`] in its file form (powers in dB / dBm, converted on
+//! load by the core's serde adapters, `isnc_core::params::db`) plus the default mission's
+//! lambda (`chase`) and omega; `[tracker]` is [`TrackerConfig`]; the optional `[navigation]`
+//! is [`NavConfig`] (absent: the paper's); `[bound] margin` is the mission's bound margin
+//! (default 1); the look-ahead L is a run setting (default 5, [`Mission::paper`]).
 //!
 //! **Presets.** The shipped scenarios are embedded in the binary ([`PRESETS`]): a copied `isnc`
 //! finds `paper` wherever it runs. Every command names its scenario through [`resolve`]: a path
 //! to an existing file, else a preset name.
 //!
-//! **Bounds.** Sizes the simulation allocates or loops over have documented maxima, checked on
-//! load with an error naming the key: [`MAX_SLOTS`] slots, [`MAX_ITERATIONS`] Gauss-Newton
-//! iterations, [`MAX_REJECTIONS`] consecutive gate rejections. Every GU must lie inside the
-//! flight area's horizontal extent `[q_min, q_max]` (the paper's GUs are on the ground below the
-//! area the UAVs fly in), and the flight box must lie above the ground (`q_min.z > 0`, the GUs
-//! being at z = 0).
+//! **Bounds.** [`MAX_SLOTS`] slots (the simulation keeps per-slot metrics); the core bounds the
+//! rest ([`Config::new`]: every GU inside the flight area's horizontal extent `[q_min, q_max]`,
+//! the flight box above the ground, the tracker's iterations and rejections).
 
 use crate::error::{Error, Result};
+use isnc_core::config::Config;
+use isnc_core::mission::Mission;
+use isnc_core::navigation::NavConfig;
 use isnc_core::params::Params;
-use isnc_core::sensing::AzimuthModel;
-use isnc_core::tracking::{ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel};
+use isnc_core::tracking::TrackerConfig;
 use isnc_core::K_MAX;
 use nalgebra::{Vector3, Vector6};
 use rand::{Rng, SeedableRng};
@@ -45,14 +48,6 @@ pub const DEFAULT: &str = "paper";
 /// Largest `system.slots` (N) accepted: 10 000 slots, 53 times the paper's N = 187 (a run keeps
 /// its per-slot metrics, about 200 bytes a slot, and a campaign keeps many runs).
 pub const MAX_SLOTS: usize = 10_000;
-
-/// Largest `tracker.iterations` accepted (Gauss-Newton iterations of the update per slot; the
-/// shipped scenarios use 3, and the on-board budget is measured at that).
-pub const MAX_ITERATIONS: u32 = 20;
-
-/// Largest `tracker.max_rejections` accepted (consecutive gate rejections before a measurement
-/// is re-admitted): [`MAX_SLOTS`], beyond which the value cannot matter.
-pub const MAX_REJECTIONS: u32 = MAX_SLOTS as u32;
 
 /// The label a preset's errors and outputs name it by (it has no file).
 fn preset_origin(name: &str) -> PathBuf {
@@ -86,21 +81,24 @@ pub fn resolve(spec: &str) -> Result<(Cow<'static, str>, PathBuf)> {
     })
 }
 
-/// The file as written: Table I in the paper's units.
+/// The file as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct File {
     name: String,
     seed: u64,
-    system: System,
+    /// Table I in its file form, with the default mission's `chase` and `omega`.
+    system: toml::Table,
     users: Users,
     eve: Eve,
-    tracker: Tracker,
+    tracker: TrackerConfig<f64>,
+    #[serde(default)]
+    navigation: NavConfig<f64>,
     #[serde(default)]
     bound: Bound,
 }
 
-/// The error bound's coverage setting (optional table).
+/// `[bound]`: the mission's bound margin (optional table).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Bound {
@@ -110,41 +108,13 @@ struct Bound {
 
 impl Default for Bound {
     fn default() -> Self {
-        Self { margin: 1.0 }
+        Self {
+            margin: Mission::<f64>::paper().bound_margin,
+        }
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct System {
-    users: usize,
-    slot_s: f64,
-    slots: usize,
-    v_max: f64,
-    a_max: [f64; 3],
-    beta0_sq_db: f64,
-    q_min: [f64; 3],
-    q_max: [f64; 3],
-    rcs: f64,
-    r_min: f64,
-    r_leak: f64,
-    mse_max: f64,
-    d_min: f64,
-    noise_user_dbm: f64,
-    noise_eve_dbm: f64,
-    noise_echo_dbm: f64,
-    carrier_hz: f64,
-    light_speed: f64,
-    p_max_dbm: f64,
-    g_mf: f64,
-    c_tau_us2: f64,
-    c_nu_hz2: f64,
-    c_theta: f64,
-    c_phi: f64,
-    chase: f64,
-    omega: f64,
-}
-
+/// `[users]`: the GU layout on the ground.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Users {
@@ -152,57 +122,11 @@ struct Users {
     positions: Vec<[f64; 2]>,
 }
 
+/// `[eve]`: the initial E-UAV estimate's error.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Eve {
     initial_sd: [f64; 6],
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Tracker {
-    /// `"cv"` (default when absent) or `"imm"`.
-    #[serde(default)]
-    model: Model,
-    /// The IMM's quiet-mode process noise (default [`ImmConfig::matched`]).
-    imm_quiet_noise: Option<[f64; 6]>,
-    /// The IMM's per-axis velocity-jump variance (m^2/s^2).
-    imm_jump_variance: Option<[f64; 3]>,
-    /// The IMM's P(quiet -> jump) per slot.
-    imm_switch: Option<f64>,
-    /// The IMM's P(jump -> jump).
-    imm_stay: Option<f64>,
-    process_noise: [f64; 6],
-    azimuth: Azimuth,
-    noise_geometry: NoiseAt,
-    gate_nis: Option<f64>,
-    inflation: f64,
-    max_rejections: u32,
-    iterations: u32,
-    lost_position_trace: Option<f64>,
-    reinit_snr: f64,
-}
-
-#[derive(Debug, Clone, Copy, Default, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-enum Model {
-    #[default]
-    Cv,
-    Imm,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-enum Azimuth {
-    Full,
-    PrintedSine,
-}
-
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-enum NoiseAt {
-    Predicted,
-    MeasuredClamped,
 }
 
 /// A loaded, validated scenario in SI units.
@@ -216,36 +140,55 @@ pub struct Scenario {
     pub text: Arc<str>,
     /// Seed of the world's random draws.
     pub seed: u64,
-    /// Table I, validated.
-    pub params: Params<f64>,
-    /// GU positions (z = 0); entries past `params.users` are zero.
-    pub users: [Vector3<f64>; K_MAX],
+    /// Table I, the GUs, the default mission, the tracker and the navigator, validated.
+    pub config: Config<f64>,
     /// Seed the GU layout was generated from ([`random_users`]), as recorded in the file.
     pub layout_seed: u64,
     /// Standard deviations of the initial E-UAV estimate error (also the initial covariance).
     pub initial_sd: Vector6<f64>,
-    /// The EKF configuration.
-    pub tracker: TrackerConfig<f64>,
-    /// Factor on the DNN error bound sigma_h^2 (`[bound] margin`, default 1): a coverage
-    /// setting, traded against securely served users.
-    pub bound_margin: f64,
 }
 
-fn dbm_to_w(x: f64) -> f64 {
-    10f64.powf((x - 30.0) / 10.0)
-}
-
-/// TOML key of a core parameter field (for error messages).
-fn key_of(field: &str) -> String {
-    let key = match field {
-        "beta0" => "beta0_sq_db",
-        "noise_user" => "noise_user_dbm",
-        "noise_eve" => "noise_eve_dbm",
-        "noise_echo" => "noise_echo_dbm",
-        "p_max" => "p_max_dbm",
-        f => f.split('.').next().unwrap_or(f),
+/// A configuration error as the scenario file names it: the key (`system.<file key>` for
+/// Table I, `system.chase` / `system.omega`, `bound.margin`, `tracker.<key>`,
+/// `tracker.model.imm.<key>`, `users.positions[i]`) and the reason.
+fn scenario_message(e: &isnc_core::Error) -> String {
+    let (field, reason) = match *e {
+        isnc_core::Error::InvalidParameter { field, reason } => (field, reason),
+        isnc_core::Error::InvalidUser { index, reason } => {
+            return format!("users.positions[{index}]: {reason}")
+        }
+        _ => return e.to_string(),
     };
-    format!("system.{key}")
+    let key = match field {
+        "bound_margin" => "bound.margin".into(),
+        "chase" | "omega" => format!("system.{field}"),
+        "users" => "users.positions".into(),
+        "gate" => "tracker.gate_nis".into(),
+        "process_noise"
+        | "inflation"
+        | "iterations"
+        | "max_rejections"
+        | "lost_position_trace"
+        | "reinit_snr" => format!("tracker.{field}"),
+        "quiet_noise" | "jump_variance" | "switch_prob" | "stay_prob" => {
+            format!("tracker.model.imm.{field}")
+        }
+        "omega_c3" | "omega_c4" | "max_iterations" | "tolerance" => {
+            format!("navigation.{field}")
+        }
+        f => format!("system.{}", Params::<f64>::file_key(f)),
+    };
+    format!("{key}: {reason}")
+}
+
+/// Takes `key` out of `table` as a float (an integer is accepted too).
+fn take_real(table: &mut toml::Table, key: &str) -> std::result::Result<f64, String> {
+    match table.remove(key) {
+        Some(toml::Value::Float(x)) => Ok(x),
+        Some(toml::Value::Integer(i)) => Ok(i as f64),
+        Some(other) => Err(format!("system.{key}: expected a number, got {other}")),
+        None => Err(format!("system: missing field `{key}`")),
+    }
 }
 
 impl Scenario {
@@ -272,6 +215,21 @@ impl Scenario {
         Self::parse(&text, &origin)
     }
 
+    /// Table I.
+    pub fn params(&self) -> &Params<f64> {
+        self.config.params()
+    }
+
+    /// The default mission (lambda, omega, L = 5, the bound margin).
+    pub fn mission(&self) -> &Mission<f64> {
+        self.config.mission()
+    }
+
+    /// The GU positions (entries past `params.users` are zero).
+    pub fn users(&self) -> &[Vector3<f64>; K_MAX] {
+        self.config.users()
+    }
+
     /// Parses and validates scenario text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
         let err = |message: String| Error::Scenario {
@@ -280,152 +238,50 @@ impl Scenario {
         };
         let f: File =
             toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
-        let s = &f.system;
-        let v3 = |a: [f64; 3]| Vector3::new(a[0], a[1], a[2]);
-        let params = Params {
-            users: s.users,
-            slot_s: s.slot_s,
-            slots: s.slots,
-            v_max: s.v_max,
-            a_max: v3(s.a_max),
-            beta0: 10f64.powf(s.beta0_sq_db / 20.0),
-            q_min: v3(s.q_min),
-            q_max: v3(s.q_max),
-            rcs: s.rcs,
-            r_min: s.r_min,
-            r_leak: s.r_leak,
-            mse_max: s.mse_max,
-            d_min: s.d_min,
-            noise_user: dbm_to_w(s.noise_user_dbm),
-            noise_eve: dbm_to_w(s.noise_eve_dbm),
-            noise_echo: dbm_to_w(s.noise_echo_dbm),
-            carrier_hz: s.carrier_hz,
-            light_speed: s.light_speed,
-            p_max: dbm_to_w(s.p_max_dbm),
-            g_mf: s.g_mf,
-            c_tau_us2: s.c_tau_us2,
-            c_nu_hz2: s.c_nu_hz2,
-            c_theta: s.c_theta,
-            c_phi: s.c_phi,
-            chase: s.chase,
-            omega: s.omega,
-        };
-        params.validate().map_err(|e| match e {
-            isnc_core::Error::InvalidParameter { field, reason } => {
-                err(format!("{}: {reason}", key_of(field)))
-            }
-            other => err(other.to_string()),
-        })?;
-        if s.slots > MAX_SLOTS {
+        let mut system = f.system;
+        let chase = take_real(&mut system, "chase").map_err(err)?;
+        let omega = take_real(&mut system, "omega").map_err(err)?;
+        let params: Params<f64> = toml::Value::Table(system)
+            .try_into()
+            .map_err(|e: toml::de::Error| err(format!("system: {}", e.message())))?;
+        if params.slots > MAX_SLOTS {
             return Err(err(format!(
                 "system.slots: {} slots, the maximum is {MAX_SLOTS}",
-                s.slots
+                params.slots
             )));
         }
-        if s.q_min[2] <= 0.0 {
-            return Err(err(format!(
-                "system.q_min: the flight box must lie above the GUs on the ground (z = 0), \
-                 got a lowest altitude of {} m",
-                s.q_min[2]
-            )));
-        }
-        if f.users.positions.len() != s.users {
+        let users: Vec<Vector3<f64>> = f
+            .users
+            .positions
+            .iter()
+            .map(|p| Vector3::new(p[0], p[1], 0.0))
+            .collect();
+        if users.len() != params.users {
             return Err(err(format!(
                 "users.positions: {} positions for system.users = {}",
-                f.users.positions.len(),
-                s.users
+                users.len(),
+                params.users
             )));
         }
-        let mut users = [Vector3::zeros(); K_MAX];
-        for (i, p) in f.users.positions.iter().enumerate() {
-            if !p.iter().all(|x| x.is_finite()) {
-                return Err(err(format!("users.positions[{i}]: must be finite")));
-            }
-            let inside = (0..2).all(|a| (s.q_min[a]..=s.q_max[a]).contains(&p[a]));
-            if !inside {
-                return Err(err(format!(
-                    "users.positions[{i}]: ({}, {}) lies outside the area [{}, {}] x [{}, {}] \
-                     (system.q_min / system.q_max)",
-                    p[0], p[1], s.q_min[0], s.q_max[0], s.q_min[1], s.q_max[1]
-                )));
-            }
-            users[i] = Vector3::new(p[0], p[1], 0.0);
-        }
+        let mission = Mission {
+            chase,
+            omega,
+            bound_margin: f.bound.margin,
+            ..Mission::paper()
+        };
+        let config = Config::new(params, &users, mission, f.tracker, f.navigation)
+            .map_err(|e| err(scenario_message(&e)))?;
         if f.eve.initial_sd.iter().any(|x| !x.is_finite() || *x <= 0.0) {
             return Err(err("eve.initial_sd: must be positive and finite".into()));
-        }
-        let t = &f.tracker;
-        if t.iterations > MAX_ITERATIONS {
-            return Err(err(format!(
-                "tracker.iterations: {}, the maximum is {MAX_ITERATIONS}",
-                t.iterations
-            )));
-        }
-        if t.max_rejections > MAX_REJECTIONS {
-            return Err(err(format!(
-                "tracker.max_rejections: {}, the maximum is {MAX_REJECTIONS}",
-                t.max_rejections
-            )));
-        }
-        let matched = ImmConfig::<f64>::matched();
-        let imm = ImmConfig {
-            quiet_noise: t
-                .imm_quiet_noise
-                .map_or(matched.quiet_noise, |q| Vector6::from_row_slice(&q)),
-            jump_variance: t
-                .imm_jump_variance
-                .map_or(matched.jump_variance, |q| Vector3::from_row_slice(&q)),
-            switch_prob: t.imm_switch.unwrap_or(matched.switch_prob),
-            stay_prob: t.imm_stay.unwrap_or(matched.stay_prob),
-        };
-        let tracker = TrackerConfig {
-            model: match t.model {
-                Model::Cv => TrackerModel::ConstantVelocity,
-                Model::Imm => TrackerModel::Imm(imm),
-            },
-            process_noise: Vector6::from_row_slice(&t.process_noise),
-            azimuth: match t.azimuth {
-                Azimuth::Full => AzimuthModel::Full,
-                Azimuth::PrintedSine => AzimuthModel::PrintedSine,
-            },
-            noise_geometry: match t.noise_geometry {
-                NoiseAt::Predicted => NoiseGeometry::Predicted,
-                NoiseAt::MeasuredClamped => NoiseGeometry::MeasuredClamped,
-            },
-            gate: t.gate_nis,
-            inflation: t.inflation,
-            max_rejections: t.max_rejections,
-            iterations: t.iterations,
-            lost_position_trace: t.lost_position_trace,
-            reinit_snr: t.reinit_snr,
-        };
-        // The tracker validates its config on construction; check it here to name the key.
-        isnc_core::tracking::Tracker::new(
-            tracker,
-            s.slot_s,
-            Vector6::zeros(),
-            nalgebra::Matrix6::identity(),
-        )
-        .map_err(|e| match e {
-            isnc_core::Error::InvalidParameter { field, reason } => {
-                err(format!("tracker.{field}: {reason}"))
-            }
-            other => err(other.to_string()),
-        })?;
-        if !(f.bound.margin.is_finite() && f.bound.margin > 0.0) {
-            return Err(err("bound.margin: must be positive and finite".into()));
         }
         Ok(Self {
             name: f.name,
             file: path.to_path_buf(),
             text: Arc::from(text),
             seed: f.seed,
-            params,
-            users,
+            config,
             layout_seed: f.users.layout_seed,
             initial_sd: Vector6::from_row_slice(&f.eve.initial_sd),
-            tracker,
-            bound_margin: f.bound.margin,
         })
     }
 }
@@ -455,7 +311,7 @@ mod tests {
             .unwrap();
             assert_eq!(&*s.text, on_disk);
             let f: File = toml::from_str(&s.text).unwrap();
-            let expect = random_users(s.layout_seed, s.params.users);
+            let expect = random_users(s.layout_seed, s.params().users);
             for (a, b) in expect.iter().zip(f.users.positions.iter()) {
                 assert!(
                     (a[0] - b[0]).abs() < 1e-6 && (a[1] - b[1]).abs() < 1e-6,
@@ -463,9 +319,9 @@ mod tests {
                 );
             }
         }
-        let p = Scenario::preset("paper").unwrap().params;
-        let t = Scenario::preset("table-literal").unwrap().params;
-        let i = Scenario::preset("ideal-sic").unwrap().params;
+        let p = *Scenario::preset("paper").unwrap().params();
+        let t = *Scenario::preset("table-literal").unwrap().params();
+        let i = *Scenario::preset("ideal-sic").unwrap().params();
         // -85 dBm (the calibration map's cell), -50 dBm (Table I), -99 dBm (ideal SIC).
         assert!((p.noise_echo / 3.1623e-12 - 1.0).abs() < 1e-3);
         assert!((i.noise_echo / 1.2589e-13 - 1.0).abs() < 1e-3);
@@ -554,8 +410,8 @@ mod tests {
             .replace("iterations = 3 ", "iterations = 20 ");
         let s = Scenario::parse(&text, path).unwrap();
         assert_eq!(
-            (s.params.slots, s.tracker.iterations),
-            (MAX_SLOTS, MAX_ITERATIONS)
+            (s.params().slots, s.config.tracker().iterations),
+            (MAX_SLOTS, isnc_core::tracking::MAX_ITERATIONS)
         );
     }
 

@@ -9,15 +9,16 @@
 //! The tracker runs in any [`Real`] scalar (the world stays `f64`), so the same run can be made in
 //! `f32` (the firmware's arithmetic) and `f64`.
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::scenario::Scenario;
 use crate::world::World;
 use isnc_core::allocation::{Allocation, SlotProblem};
-use isnc_core::array::Steering;
-use isnc_core::navigation::{NavConfig, NavPlan};
+use isnc_core::array::{cast_steering, Steering};
+use isnc_core::mission::Mission;
+use isnc_core::navigation::NavPlan;
 use isnc_core::onboard::{Onboard, WiretapPrediction};
-use isnc_core::params::{Params, M_TX};
-use isnc_core::pipeline::{Link, Pipeline, Reception, Stages, Transmission, Unmetered};
+use isnc_core::params::M_TX;
+use isnc_core::pipeline::{Pipeline, Reception, SlotScratch, Stages, Unmetered};
 use isnc_core::state::{position, OwnState, TargetState};
 use isnc_core::tracking::{Measurement, PosteriorInformation, UpdateKind};
 use isnc_core::{cast, Error as CoreError, Real};
@@ -26,12 +27,10 @@ use nalgebra::{Complex, Matrix6, Vector3, Vector6};
 /// Options of one tracking run.
 #[derive(Debug, Clone, Copy)]
 pub struct TrackOptions {
-    /// lambda of eq. Navigation_Destination.
-    pub chase: f64,
+    /// The mission flown (lambda and L; omega and the margin do not matter without users).
+    pub mission: Mission<f64>,
     /// Seed of the world's noise and the initial estimate.
     pub seed: u64,
-    /// Navigation look-ahead L (1 ..= 8).
-    pub look_ahead: usize,
 }
 
 /// What happened in one slot.
@@ -104,99 +103,50 @@ pub struct TrackSummary {
     pub invalid_slots: Vec<usize>,
 }
 
-/// The tracking experiment's client of the [`Pipeline`]: navigation, wiretap prediction and
-/// update on board; no users, so no bound and no allocation: all power as AN toward the
-/// prediction, w_e = sqrt(p_max / M) a(q^_e\[n|n-1\] - q_b\[n\]). The link flies the plan exactly
-/// and draws the echo from the world ([`Replayed`] feeds recorded inputs instead).
-struct Experiment<'a> {
-    world: &'a mut World,
-    n: usize,
-    /// What the slot transmitted (filled by the link).
-    sent: Option<Sent>,
-}
+/// The tracking experiment's stages: navigation, wiretap prediction and update on board; no
+/// users, so no bound and no allocation: all power as AN toward the prediction,
+/// w_e = sqrt(p_max / M) a(q^_e\[n|n-1\] - q_b\[n\]).
+#[derive(Debug, Clone, Copy, Default)]
+struct NoUsers;
 
-/// What the link saw of one slot: where the I-UAV flew, the AN beam, the echo, and whether the
-/// strict navigation problem was feasible.
-struct Sent {
-    own: OwnState<f64>,
-    w_e: Steering<f64>,
-    z: Option<Measurement<f64>>,
-    nav_feasible: bool,
-}
+impl<T: Real> Stages<T> for NoUsers {
+    type Error = CoreError;
 
-/// The stages both clients share: no bound, no information, no users.
-fn jam_toward_prediction<T: Real>(problem: &SlotProblem<T>, out: &mut Allocation<T>) {
-    let amplitude = (problem.params.p_max / T::lit(M_TX as f64)).sqrt();
-    out.precoders.served = [false; isnc_core::K_MAX];
-    out.precoders.w_e = problem.a_e * Complex::new(amplitude, T::zero());
-}
-
-fn no_information<T: Real>() -> PosteriorInformation<T> {
-    PosteriorInformation {
-        prior_covariance: Matrix6::identity(),
-        per_gain: Matrix6::zeros(),
+    fn bound(&mut self, _: &Onboard<T>, _: &Vector3<T>) -> std::result::Result<T, CoreError> {
+        Ok(T::zero())
     }
-}
 
-/// The stage overrides both clients share (no users): no bound, no information, and all power as
-/// AN toward the prediction ([`jam_toward_prediction`]).
-macro_rules! no_user_stages {
-    () => {
-        fn bound(&mut self, _: &Onboard<T>, _: &Vector3<T>) -> std::result::Result<T, CoreError> {
-            Ok(T::zero())
-        }
-
-        fn information(
-            &mut self,
-            _: &Onboard<T>,
-            _: &OwnState<T>,
-        ) -> std::result::Result<PosteriorInformation<T>, CoreError> {
-            Ok(no_information())
-        }
-
-        fn allocate(
-            &mut self,
-            problem: &SlotProblem<T>,
-            _: Option<usize>,
-            out: &mut Allocation<T>,
-        ) -> std::result::Result<(), CoreError> {
-            jam_toward_prediction(problem, out);
-            Ok(())
-        }
-    };
-}
-
-impl<T: Real> Stages<T> for Experiment<'_> {
-    no_user_stages!();
-}
-
-impl<T: Real> Link<T> for Experiment<'_> {
-    type Error = Error;
-
-    fn transmit(&mut self, tx: &Transmission<'_, T>) -> Result<Reception<T>> {
-        let own = tx.plan.own().cast::<f64>();
-        let w_e = tx
-            .sensing_beam
-            .map(|c| Complex::new(c.re.to_f64(), c.im.to_f64()));
-        let z = self.world.echo(self.n, &own, &w_e)?;
-        self.sent = Some(Sent {
-            own,
-            w_e,
-            z,
-            nav_feasible: tx.plan.feasible,
-        });
-        Ok(Reception {
-            own: own.cast(),
-            echo: z.map(|m| m.map(cast)),
+    fn information(
+        &mut self,
+        _: &Onboard<T>,
+        _: &OwnState<T>,
+    ) -> std::result::Result<PosteriorInformation<T>, CoreError> {
+        Ok(PosteriorInformation {
+            prior_covariance: Matrix6::identity(),
+            per_gain: Matrix6::zeros(),
         })
     }
+
+    fn allocate(
+        &mut self,
+        problem: &SlotProblem<T>,
+        _: Option<usize>,
+        out: &mut Allocation<T>,
+    ) -> std::result::Result<(), CoreError> {
+        let amplitude = (problem.params.p_max / T::lit(M_TX as f64)).sqrt();
+        out.precoders.served = [false; isnc_core::K_MAX];
+        out.precoders.w_e = problem.a_e * Complex::new(amplitude, T::zero());
+        Ok(())
+    }
 }
 
-/// A recorded slot fed back through the [`Pipeline`]: the plan holds at the recorded own state,
-/// the recorded beam is the sensing beam and the link returns the recorded echo.
+/// A recorded slot fed back through the [`Pipeline`]: the [`NoUsers`] stages, except that the
+/// plan holds at the recorded own state and the recorded beam is the sensing beam.
 struct Replayed<'a>(&'a SlotRecord);
 
 impl<T: Real> Stages<T> for Replayed<'_> {
+    type Error = CoreError;
+
     fn navigate(
         &mut self,
         _: &Onboard<T>,
@@ -205,7 +155,30 @@ impl<T: Real> Stages<T> for Replayed<'_> {
         Ok(NavPlan::hold(&self.0.own.cast()))
     }
 
-    no_user_stages!();
+    fn bound(
+        &mut self,
+        onboard: &Onboard<T>,
+        q_b: &Vector3<T>,
+    ) -> std::result::Result<T, CoreError> {
+        NoUsers.bound(onboard, q_b)
+    }
+
+    fn information(
+        &mut self,
+        onboard: &Onboard<T>,
+        own: &OwnState<T>,
+    ) -> std::result::Result<PosteriorInformation<T>, CoreError> {
+        NoUsers.information(onboard, own)
+    }
+
+    fn allocate(
+        &mut self,
+        problem: &SlotProblem<T>,
+        hint: Option<usize>,
+        out: &mut Allocation<T>,
+    ) -> std::result::Result<(), CoreError> {
+        NoUsers.allocate(problem, hint, out)
+    }
 
     fn sensing_beam(
         &mut self,
@@ -213,48 +186,35 @@ impl<T: Real> Stages<T> for Replayed<'_> {
         _: Option<&WiretapPrediction<T>>,
         _: &Steering<T>,
     ) -> Steering<T> {
-        self.0.w_e.map(|c| Complex::new(cast(c.re), cast(c.im)))
-    }
-}
-
-impl<T: Real> Link<T> for Replayed<'_> {
-    type Error = Error;
-
-    fn transmit(&mut self, _: &Transmission<'_, T>) -> Result<Reception<T>> {
-        Ok(Reception {
-            own: self.0.own.cast(),
-            echo: self.0.z.map(|m| m.map(cast)),
-        })
+        cast_steering(&self.0.w_e)
     }
 }
 
 impl TrackRun {
     /// Runs the experiment with the pipeline in scalar `T`.
     pub fn run<T: Real>(scenario: &Scenario, opts: TrackOptions) -> Result<Self> {
-        let mut params = scenario.params;
-        params.chase = opts.chase;
-        params.validate()?;
+        let params = *scenario.params();
         let mut world = World::new(scenario, opts.seed)?;
         let (x0, p0) = world.initial_estimate(&scenario.initial_sd);
-        let mut pipeline = Self::pipeline::<T>(scenario, &params, opts.look_ahead, &x0, &p0)?;
-        let mut own = OwnState {
+        let start = OwnState {
             q: (params.q_min + params.q_max) * 0.5,
             v: Vector3::zeros(),
         };
+        let mut pipeline = Self::pipeline::<T>(scenario, opts.mission, &x0, &p0, &start)?;
+        let mut scratch = SlotScratch::new(*pipeline.onboard().params());
         let mut slots = Vec::with_capacity(params.slots);
-        let mut client = Experiment {
-            world: &mut world,
-            n: 0,
-            sent: None,
-        };
         for n in 1..=params.slots {
-            client.n = n;
-            let d = pipeline.run_slot(n as u32, &own.cast(), &mut client, &mut Unmetered)?;
-            let sent = client.sent.take().ok_or(Error::Argument {
-                name: "link",
-                message: "the slot transmitted nothing".into(),
-            })?;
-            own = sent.own;
+            let plan = pipeline.plan(&mut scratch, n as u32, &mut NoUsers, &mut Unmetered);
+            // The I-UAV flies the plan exactly and the world draws the echo of the AN.
+            let own = plan.flight.own().cast::<f64>();
+            let w_e = cast_steering(plan.sensing_beam);
+            let z = world.echo(n, &own, &w_e)?;
+            let nav_feasible = plan.flight.feasible;
+            let rx = Reception {
+                own: own.cast(),
+                echo: z.map(|m| m.map(cast)),
+            };
+            let d = pipeline.finish(plan, &rx, &mut NoUsers, &mut Unmetered);
             let tracker = pipeline.onboard().tracker();
             let (outcome, nis, snr) = match d.update {
                 Ok(r) => (Ok(r.kind), r.nis.to_f64(), r.snr.to_f64()),
@@ -263,12 +223,12 @@ impl TrackRun {
             slots.push(SlotRecord {
                 n,
                 own,
-                w_e: sent.w_e,
-                z: sent.z,
-                truth: client.world.eve(n),
+                w_e,
+                z,
+                truth: world.eve(n),
                 estimate: tracker.estimate().map(cast),
                 covariance: tracker.covariance().map(cast),
-                nav_feasible: sent.nav_feasible,
+                nav_feasible,
                 outcome,
                 nis,
                 snr,
@@ -282,35 +242,47 @@ impl TrackRun {
         })
     }
 
-    /// The pipeline of the experiment in `T`: the scenario's tracker from x0, p0 and the
-    /// navigator with look-ahead `look_ahead`.
+    /// The pipeline of the experiment in `T`: the scenario with `mission`, the tracker from
+    /// x0, p0, the I-UAV at `start`.
     fn pipeline<T: Real>(
         scenario: &Scenario,
-        params: &Params<f64>,
-        look_ahead: usize,
+        mission: Mission<f64>,
         x0: &TargetState<f64>,
         p0: &Matrix6<f64>,
+        start: &OwnState<f64>,
     ) -> Result<Pipeline<T>> {
-        let onboard = Onboard::new(
-            params.cast(),
-            scenario.users.map(|u| u.map(cast)),
-            scenario.tracker.cast(),
-            NavConfig::<T>::paper().with_look_ahead(look_ahead),
-            x0.map(cast),
-            p0.map(cast),
-        )?;
-        Ok(Pipeline::new(onboard))
+        let config = scenario.config.with_mission(mission)?.cast()?;
+        let onboard = Onboard::new(config, x0.map(cast), p0.map(cast))?;
+        Ok(Pipeline::new(onboard, start.cast()))
     }
 
     /// Feeds this run's recorded inputs (own states, beams, measurements) through a fresh
     /// pipeline in scalar `T`: the same filter arithmetic on identical inputs. Returns the
     /// estimates.
     pub fn replay<T: Real>(&self, scenario: &Scenario) -> Result<Vec<Vector6<T>>> {
-        let mut pipeline = Self::pipeline::<T>(scenario, &scenario.params, 1, &self.x0, &self.p0)?;
+        let mission = Mission {
+            look_ahead: 1,
+            ..*scenario.mission()
+        };
+        let start = self.slots.first().map_or(
+            OwnState {
+                q: Vector3::zeros(),
+                v: Vector3::zeros(),
+            },
+            |s| s.own,
+        );
+        let mut pipeline = Self::pipeline::<T>(scenario, mission, &self.x0, &self.p0, &start)?;
+        let mut scratch = SlotScratch::new(*pipeline.onboard().params());
         let mut out = Vec::with_capacity(self.slots.len());
         for s in &self.slots {
             // Errors make predict-only slots, as in the run.
-            pipeline.run_slot(s.n as u32, &s.own.cast(), &mut Replayed(s), &mut Unmetered)?;
+            let mut stages = Replayed(s);
+            let plan = pipeline.plan(&mut scratch, s.n as u32, &mut stages, &mut Unmetered);
+            let rx = Reception {
+                own: s.own.cast(),
+                echo: s.z.map(|m| m.map(cast)),
+            };
+            pipeline.finish(plan, &rx, &mut stages, &mut Unmetered);
             out.push(*pipeline.onboard().tracker().estimate());
         }
         Ok(out)

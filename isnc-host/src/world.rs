@@ -217,15 +217,15 @@ fn corrupt(rng: &mut ChaCha8Rng, len: usize, nan: bool) -> (usize, f64) {
 impl World {
     /// The world of `scenario`, with noise drawn from `seed`.
     pub fn new(scenario: &Scenario, seed: u64) -> Result<Self> {
-        let p = scenario.params;
-        let route = Route::over_users(&scenario.users[..p.users], p.q_min.z, p.slots, p.slot_s)?;
+        let p = scenario.params();
+        let route = Route::over_users(&scenario.users()[..p.users], p.q_min.z, p.slots, p.slot_s)?;
         let mut fault_rng = ChaCha8Rng::seed_from_u64(seed);
         fault_rng.set_stream(1);
         Ok(Self {
-            params: p,
-            users: scenario.users,
+            params: *p,
+            users: *scenario.users(),
             route,
-            azimuth: scenario.tracker.azimuth,
+            azimuth: scenario.config.tracker().azimuth,
             rng: ChaCha8Rng::seed_from_u64(seed),
             faults: Faults::default(),
             fault_rng,

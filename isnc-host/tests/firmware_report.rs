@@ -46,6 +46,7 @@ fn firmware_report_writes_the_table_and_the_summary_line() {
             "ram_bytes",
             "stack_bytes",
             "bit_identical",
+            "flight_identical",
             "recordings",
             "worst_recording"
         ]
@@ -56,12 +57,13 @@ fn firmware_report_writes_the_table_and_the_summary_line() {
         last.ends_with("worst_recording=seed2024-lambda0.5-none"),
         "{last}"
     );
-    let identical = last
-        .split_whitespace()
-        .find_map(|kv| kv.strip_prefix("bit_identical="))
-        .unwrap();
-    let (same, all) = identical.split_once('/').unwrap();
-    assert_eq!(same, all, "{last}");
+    for key in ["bit_identical=", "flight_identical="] {
+        let identical = last
+            .split_whitespace()
+            .find_map(|kv| kv.strip_prefix(key))
+            .unwrap();
+        assert_eq!(identical, "187/187", "{last}");
+    }
     let v = |k: &str| -> u64 {
         last.split_whitespace()
             .find_map(|kv| kv.strip_prefix(&format!("{k}=")))
@@ -79,6 +81,37 @@ fn firmware_report_writes_the_table_and_the_summary_line() {
     assert!(md.contains("187/187 slots bit-identical"), "{md}");
     assert!(md.contains("`.text`"));
     assert!(dir.join("recording.bin").is_file() && dir.join("firmware.log").is_file());
+
+    // A flight with its own mission (a bound margin of 2, as a new user would try it): the
+    // firmware and the host replay decide what the flight decided, in every slot (before the
+    // recording carried the margin, both replayed it with margin 1 and agreed with each other,
+    // 187/187 bit-identical, but not with the flight).
+    let m2 = dir.join("m2.toml");
+    let text = isnc_host::scenario::preset_text("paper")
+        .unwrap()
+        .to_string()
+        + "\n[bound]\nmargin = 2.0\n";
+    std::fs::write(&m2, text).unwrap();
+    let out = isnc(&[
+        "firmware-report",
+        "--scenario",
+        m2.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--elf",
+        elf.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last = stdout.lines().last().unwrap();
+    assert!(
+        last.contains(" bit_identical=187/187 flight_identical=187/187 "),
+        "{last}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 
     let out = isnc(&[

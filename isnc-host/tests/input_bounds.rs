@@ -184,20 +184,20 @@ fn slot_files_are_validated_the_same_way_for_both_allocators() {
     };
     let cases: Vec<(PathBuf, Vec<&str>)> = vec![
         (
-            slot_file(&dir, "neg-kappa", |v| v["snr_coefficient"] = (-1.0).into()),
-            vec!["snr_coefficient", "negative"],
+            slot_file(&dir, "neg-info", |v| v["per_gain"] = identity(-1.0)),
+            vec!["per_gain", "semidefinite"],
         ),
         (
-            slot_file(&dir, "neg-d", |v| v["info_weights"][1] = (-0.5).into()),
-            vec!["info_weights[1]", "negative"],
+            slot_file(&dir, "neg-omega", |v| v["omega"] = (-0.5).into()),
+            vec!["omega", "negative"],
         ),
         (
-            slot_file(&dir, "c-huge", |v| v["c_pred"] = identity(1e300)),
-            vec!["c_pred[0][0]", "f32"],
+            slot_file(&dir, "c-huge", |v| v["prior_covariance"] = identity(1e300)),
+            vec!["prior_covariance[0][0]", "f32"],
         ),
         (
-            slot_file(&dir, "c-asym", |v| v["c_pred"][0][1] = 0.5.into()),
-            vec!["c_pred", "symmetric"],
+            slot_file(&dir, "c-asym", |v| v["prior_covariance"][0][1] = 0.5.into()),
+            vec!["prior_covariance", "symmetric"],
         ),
         (
             slot_file(&dir, "h-1e150", |v| scale_channels(v, 1e150)),
@@ -242,11 +242,17 @@ fn a_copied_binary_finds_the_presets_by_name_in_every_command() {
     let bin = dir.join("isnc");
     std::fs::copy(env!("CARGO_BIN_EXE_isnc"), &bin).unwrap();
     let run = |args: &[&str]| {
-        Command::new(&bin)
-            .args(args)
-            .current_dir(&dir)
-            .output()
-            .unwrap()
+        // A child forked by a parallel test may still hold the copy's write handle for a
+        // moment (ETXTBSY, "Text file busy"): retry the exec briefly.
+        for _ in 0..50 {
+            match Command::new(&bin).args(args).current_dir(&dir).output() {
+                Err(e) if e.raw_os_error() == Some(26) => {
+                    std::thread::sleep(std::time::Duration::from_millis(100))
+                }
+                other => return other.unwrap(),
+            }
+        }
+        panic!("{} stays busy", bin.display())
     };
     for preset in ["paper", "table-literal", "ideal-sic"] {
         let out = run(&["track", "--scenario", preset, "--out", "t"]);

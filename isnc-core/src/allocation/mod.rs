@@ -68,7 +68,7 @@
 // The triangular factorisations read most clearly with row and column indices.
 #![allow(clippy::needless_range_loop)]
 
-use crate::array::{dotc, dotc_n, Steering};
+use crate::array::{cast_steering, dotc, dotc_n, Steering};
 use crate::channel::Precoders;
 use crate::params::{Params, M_E};
 use crate::tracking::PosteriorInformation;
@@ -122,8 +122,11 @@ const NEWTON_STOP: f64 = 1e-3;
 /// One slot's allocation problem, everything the allocator reads (fixed arrays).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlotProblem<T: Real> {
-    /// System parameters (p_max, R_min, R_Leakage, noise powers, MSE_max, omega, K = `users`).
+    /// System parameters (p_max, R_min, R_Leakage, noise powers, MSE_max, K = `users`).
     pub params: Params<T>,
+    /// omega >= 0, the weight of the tracking MSE in the objective (eq. ProblemFormulation;
+    /// the mission's, [`crate::mission::Mission::omega`]).
+    pub omega: T,
     /// User channels h_k\[n\] (eq. ReceivedSignalModelI_LoS); entries past `params.users` unused.
     pub h: [Steering<T>; K_MAX],
     /// Predicted wiretap channel h^_be\[n|n-1\] (eq. PredictedChannel).
@@ -163,11 +166,11 @@ pub fn leakage_target<T: Real>(params: &Params<T>) -> T {
     T::lit(2.0).powf(params.r_leak) - T::one()
 }
 
-/// Obj(K~) of eq. ProblemFormulation for `served` users and tracking MSE `mse`.
-pub fn objective<T: Real>(params: &Params<T>, served: usize, mse: T) -> T {
-    let w = params.omega;
+/// Obj(K~) of eq. ProblemFormulation for `served` users and tracking MSE `mse` at weight
+/// `omega`.
+pub fn objective<T: Real>(params: &Params<T>, omega: T, served: usize, mse: T) -> T {
     let k = T::lit(params.users.max(1) as f64);
-    (T::lit(served as f64) / k - w * mse / params.mse_max) / (T::one() + w)
+    (T::lit(served as f64) / k - omega * mse / params.mse_max) / (T::one() + omega)
 }
 
 /// Channel correlation rho = |h_k^H h^_be| / (|h_k| |h^_be|) (0 for a zero channel).
@@ -200,10 +203,11 @@ struct Correlations<T: Real> {
 
 impl<T: Real> SlotProblem<T> {
     /// A problem with `params`, no channels and no information, to be filled in place (e.g. by
-    /// `Onboard::allocation_problem_into`); it does not pass [`SlotProblem::validate`].
+    /// `Onboard::problem_into`); it does not pass [`SlotProblem::validate`].
     pub fn zeroed(params: Params<T>) -> Self {
         Self {
             params,
+            omega: T::zero(),
             h: [Steering::zeros(); K_MAX],
             h_be: Steering::zeros(),
             sigma_h2: T::zero(),
@@ -212,6 +216,20 @@ impl<T: Real> SlotProblem<T> {
                 per_gain: nalgebra::Matrix6::zeros(),
             },
             a_e: Steering::zeros(),
+        }
+    }
+
+    /// The same problem in another scalar type (e.g. what the flight computer sees of a host
+    /// problem: `f64` -> `f32`), each real rounded once.
+    pub fn cast<U: Real>(&self) -> SlotProblem<U> {
+        SlotProblem {
+            params: self.params.cast(),
+            omega: crate::cast(self.omega),
+            h: self.h.each_ref().map(cast_steering),
+            h_be: cast_steering(&self.h_be),
+            sigma_h2: crate::cast(self.sigma_h2),
+            info: self.info.cast(),
+            a_e: cast_steering(&self.a_e),
         }
     }
 
@@ -248,6 +266,13 @@ impl<T: Real> SlotProblem<T> {
             return Err(Error::InvalidParameter {
                 field: "a_e",
                 reason: "the steering vector must not be zero",
+            });
+        }
+        finite(self.omega, "omega")?;
+        if self.omega < T::zero() {
+            return Err(Error::InvalidParameter {
+                field: "omega",
+                reason: "must not be negative",
             });
         }
         finite(self.sigma_h2, "sigma_h^2")?;

@@ -35,7 +35,10 @@ impl<T: Real> Allocation<T> {
         // A finite but huge prior (e.g. an entry of f64::MAX) passes the input checks and
         // overflows here: a typed error, not an Ok with an infinite MSE.
         self.mse = finite(pre.mse.mse(g)?, "tracking MSE")?;
-        self.objective = finite(objective(&problem.params, k, self.mse), "objective")?;
+        self.objective = finite(
+            objective(&problem.params, problem.omega, k, self.mse),
+            "objective",
+        )?;
         Ok(())
     }
 }
@@ -154,7 +157,7 @@ pub fn allocate_near<T: Real>(
     prepare(problem, &mut pre)?;
     let k_p = pre.power_feasible(problem.params.users.min(K_MAX));
     out.order = pre.order;
-    if problem.params.omega > T::zero() {
+    if problem.omega > T::zero() {
         best_objective(problem, &pre, k_p, out)
     } else {
         largest_valid(problem, &pre, k_p, hint, out)

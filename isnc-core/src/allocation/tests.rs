@@ -33,6 +33,7 @@ fn problem(seed: u64, scale: f64) -> SlotProblem<f64> {
     }
     SlotProblem {
         params,
+        omega: 0.0,
         h,
         h_be,
         sigma_h2: scale * h_be.norm_squared(),
@@ -152,18 +153,7 @@ fn f32_and_f64_choose_alike() {
     let mut same = 0;
     for seed in 0..20 {
         let p = problem(seed, 0.05);
-        let p32 = SlotProblem::<f32> {
-            params: p.params.cast(),
-            h: p.h
-                .map(|h| h.map(|c| Complex::new(c.re as f32, c.im as f32))),
-            h_be: p.h_be.map(|c| Complex::new(c.re as f32, c.im as f32)),
-            sigma_h2: p.sigma_h2 as f32,
-            info: PosteriorInformation {
-                prior_covariance: p.info.prior_covariance.cast(),
-                per_gain: p.info.per_gain.cast(),
-            },
-            a_e: p.a_e.map(|c| Complex::new(c.re as f32, c.im as f32)),
-        };
+        let p32 = p.cast::<f32>();
         let a = allocate(&p).unwrap();
         let b = allocate(&p32).unwrap();
         if a.served == b.served {
@@ -325,7 +315,7 @@ fn allocate_finds_the_best_valid_schedule() {
         if a.served == best {
             largest += 1;
         }
-        p.params.omega = 2.0;
+        p.omega = 2.0;
         let a = allocate(&p).unwrap();
         let top = (0..=K_MAX)
             .filter_map(|k| allocate_schedule(&p, k).unwrap())

@@ -164,7 +164,7 @@ impl<T: Real> Problem<T> {
         let mut t_hi = Vector3::from_fn(|i, _| self.a_star[i].abs() + hi2[i])
             .norm_squared()
             .root();
-        let width = (t_hi - t_lo) * config.tolerance;
+        let width = (t_hi - t_lo) * config.tolerance();
         let (mut a, mut b2, mut d2) = self.separable(self.alpha / t_hi, mu);
         let mut t = t_hi;
         let mut evals = 1;
@@ -190,7 +190,7 @@ impl<T: Real> Problem<T> {
             (a, b2, d2) = self.separable(self.alpha / t, mu);
             evals += 1;
             let h = (a - self.a_star).norm_squared().root() / t - T::one();
-            if h.abs() <= config.tolerance {
+            if h.abs() <= config.tolerance() {
                 break;
             }
             if at_lo {
@@ -227,7 +227,7 @@ impl<T: Real> Problem<T> {
         let (ceiling, grow) = (scale * T::lit(1e12), T::lit(16.0));
         // Stop once the feasible end is within `tolerance` (relative) of the sphere: the
         // objective is then within mu* tolerance r^2 / 2 of the optimum.
-        let slack = self.r2 * config.tolerance;
+        let slack = self.r2 * config.tolerance();
         let mut br = Bracket {
             lo: T::zero(),
             f_lo: Some((a0 - self.c).norm_squared() - self.r2),
@@ -252,7 +252,7 @@ impl<T: Real> Problem<T> {
                 }
             } else {
                 let mu = br.next();
-                if br.hi <= br.lo * (T::one() + config.tolerance) || mu <= br.lo || mu >= br.hi {
+                if br.hi <= br.lo * (T::one() + config.tolerance()) || mu <= br.lo || mu >= br.hi {
                     break;
                 }
                 mu

@@ -73,12 +73,12 @@
 //! use nalgebra::Vector3;
 //!
 //! let params = Params::<f32>::table_i();
-//! let nav = Navigator::new(NavConfig::paper())?; // L = 5
+//! let nav = Navigator::new(NavConfig::paper(), 5)?; // L = 5
 //! let own = OwnState { q: Vector3::new(250.0, 250.0, 75.0), v: Vector3::new(5.0, 0.0, 0.0) };
-//! // q_e[n+l|n-1], l < L_MAX: `eve_horizon(&tracker)` in the loop; a hovering E-UAV here.
-//! let eve = [Vector3::new(300.0, 260.0, 50.0); isnc_core::L_MAX];
+//! // q_e[n+l|n-1], l < L = 5: `eve_horizon(&tracker)` in the loop; a hovering E-UAV here.
+//! let eve = [Vector3::new(300.0, 260.0, 50.0); 5];
 //! let q_com = Vector3::new(250.0, 250.0, 50.0); // params.communication_point(&users)
-//! let q_des = destination(&params, &q_com, &eve[0]);
+//! let q_des = destination(0.5, &q_com, &eve[0]); // lambda = 0.5
 //! let plan = nav.plan(&params, &own, &q_des, &eve)?;
 //! assert!(plan.feasible && plan.iterations <= 7 * (1 + 6 * 5));
 //! // Fly plan.acceleration for one slot: plan.position, plan.velocity are q_b[n], v_b[n].
@@ -137,58 +137,75 @@ impl HalfSpace {
     ];
 }
 
-/// Configuration of the navigator.
+/// Configuration of the navigator (the look-ahead L is the mission's,
+/// [`crate::mission::Mission::look_ahead`], given to [`Navigator::new`]).
+///
+/// With the `serde` feature its file form is these field names, each optional (absent: the
+/// value of [`NavConfig::paper`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(
+        default,
+        deny_unknown_fields,
+        bound(
+            serialize = "T: Real + serde::Serialize",
+            deserialize = "T: Real + serde::Deserialize<'de>"
+        )
+    )
+)]
 pub struct NavConfig<T> {
-    /// Look-ahead L (number of future slots constrained by C3 and C4), 1 ..= [`L_MAX`].
-    pub look_ahead: usize,
     /// Penalty weight omega_C3 >= 0 on box violations in the fallback (per metre).
     pub omega_c3: T,
     /// Penalty weight omega_C4 >= 0 on collision violations in the fallback (per metre).
     pub omega_c4: T,
     /// Budget of the fallback's separable evaluations in all (>= 1).
     pub max_iterations: u32,
-    /// Relative width (of the initial bracket) at which a root search stops, in (0, 1).
-    pub tolerance: T,
+    /// Relative width (of the initial bracket) at which a root search stops, in (0, 1);
+    /// `None`: 16 machine epsilons of the scalar the navigator computes in (so the same
+    /// configuration means the same thing in `f32` and `f64`).
+    pub tolerance: Option<T>,
+}
+
+impl<T: Real> Default for NavConfig<T> {
+    fn default() -> Self {
+        Self::paper()
+    }
 }
 
 impl<T: Real> NavConfig<T> {
-    /// The paper's multi-step design: L = 5 (Section IV), omega_C3 = 10, omega_C4 = 100
-    /// (docs/design.md §3), a fallback budget of 100 separable evaluations, root searches stopping
-    /// at 16 machine epsilons of the bracket.
+    /// The paper's multi-step design: omega_C3 = 10, omega_C4 = 100 (docs/design.md §3), a
+    /// fallback budget of 100 separable evaluations, root searches stopping at 16 machine
+    /// epsilons of the bracket.
     pub fn paper() -> Self {
         Self {
-            look_ahead: 5,
             omega_c3: T::lit(10.0),
             omega_c4: T::lit(100.0),
             max_iterations: 100,
-            tolerance: T::default_epsilon() * T::lit(16.0),
+            tolerance: None,
         }
     }
 
-    /// The same configuration in scalar `U` (the weights and the tolerance rounded).
+    /// The root searches' relative stopping width ([`NavConfig::tolerance`] resolved).
+    pub fn tolerance(&self) -> T {
+        self.tolerance
+            .unwrap_or_else(|| T::default_epsilon() * T::lit(16.0))
+    }
+
+    /// The same configuration in scalar `U` (the weights and a given tolerance rounded).
     pub fn cast<U: Real>(&self) -> NavConfig<U> {
         NavConfig {
-            look_ahead: self.look_ahead,
             omega_c3: U::lit(self.omega_c3.to_f64()),
             omega_c4: U::lit(self.omega_c4.to_f64()),
             max_iterations: self.max_iterations,
-            tolerance: U::lit(self.tolerance.to_f64()),
+            tolerance: self.tolerance.map(|t| U::lit(t.to_f64())),
         }
-    }
-
-    /// The same configuration with look-ahead `l`.
-    pub fn with_look_ahead(mut self, l: usize) -> Self {
-        self.look_ahead = l;
-        self
     }
 
     /// Checks the fields; the error names the field.
     pub fn validate(&self) -> Result<(), Error> {
         let bad = |field, reason| Err(Error::InvalidParameter { field, reason });
-        if self.look_ahead == 0 || self.look_ahead > L_MAX {
-            return bad("look_ahead", "must be between 1 and L_MAX = 8");
-        }
         for (field, w) in [("omega_c3", self.omega_c3), ("omega_c4", self.omega_c4)] {
             if !w.is_finite() || w < T::zero() {
                 return bad(field, "must be finite and non-negative");
@@ -197,8 +214,8 @@ impl<T: Real> NavConfig<T> {
         if self.max_iterations == 0 {
             return bad("max_iterations", "must be at least 1");
         }
-        if !self.tolerance.is_finite() || self.tolerance <= T::zero() || self.tolerance >= T::one()
-        {
+        let t = self.tolerance();
+        if !t.is_finite() || t <= T::zero() || t >= T::one() {
             return bad("tolerance", "must lie in (0, 1)");
         }
         Ok(())
@@ -329,16 +346,13 @@ impl<T: Real> NavPlan<T> {
 #[derive(Debug, Clone, Copy)]
 pub struct Navigator<T> {
     config: NavConfig<T>,
+    look_ahead: usize,
 }
 
 /// eq. Navigation_Destination: q_Des\[n\] = (1 - lambda) q_Com + lambda q_e\[n|n-1\], lambda =
-/// [`Params::chase`].
-pub fn destination<T: Real>(
-    params: &Params<T>,
-    q_com: &Vector3<T>,
-    q_e_pred: &Vector3<T>,
-) -> Vector3<T> {
-    q_com * (T::one() - params.chase) + q_e_pred * params.chase
+/// `chase` ([`crate::mission::Mission::chase`]).
+pub fn destination<T: Real>(chase: T, q_com: &Vector3<T>, q_e_pred: &Vector3<T>) -> Vector3<T> {
+    q_com * (T::one() - chase) + q_e_pred * chase
 }
 
 /// The E-UAV positions q_e\[n+l|n-1\] for l = 0 .. L_MAX-1 (eq. StatePredictionMulti-Step) from the
@@ -348,10 +362,22 @@ pub fn eve_horizon<T: Real>(tracker: &Tracker<T>) -> [Vector3<T>; L_MAX] {
 }
 
 impl<T: Real> Navigator<T> {
-    /// A navigator with a validated configuration.
-    pub fn new(config: NavConfig<T>) -> Result<Self, Error> {
+    /// A navigator with a validated configuration that looks `look_ahead` = L steps ahead
+    /// (1 ..= [`L_MAX`]).
+    pub fn new(config: NavConfig<T>, look_ahead: usize) -> Result<Self, Error> {
         config.validate()?;
-        Ok(Self { config })
+        if look_ahead == 0 || look_ahead > L_MAX {
+            return Err(Error::InvalidParameter {
+                field: "look_ahead",
+                reason: "must be between 1 and L_MAX = 8",
+            });
+        }
+        Ok(Self { config, look_ahead })
+    }
+
+    /// The look-ahead L.
+    pub fn look_ahead(&self) -> usize {
+        self.look_ahead
     }
 
     /// The configuration.
@@ -374,8 +400,7 @@ impl<T: Real> Navigator<T> {
         destination: &Vector3<T>,
         eve: &[Vector3<T>],
     ) -> Result<NavPlan<T>, Error> {
-        let l = self.config.look_ahead;
-        let eve = eve.get(..l).ok_or(Error::InvalidParameter {
+        let eve = eve.get(..self.look_ahead).ok_or(Error::InvalidParameter {
             field: "eve",
             reason: "needs a predicted E-UAV position for each look-ahead step",
         })?;

@@ -15,7 +15,7 @@ fn far_eve() -> [Vector3<f64>; L_MAX] {
 }
 
 fn nav(l: usize) -> Navigator<f64> {
-    Navigator::new(NavConfig::paper().with_look_ahead(l)).unwrap()
+    Navigator::new(NavConfig::paper(), l).unwrap()
 }
 
 fn close(a: &Vector3<f64>, b: &Vector3<f64>, tol: f64) {
@@ -192,7 +192,7 @@ fn bad_inputs_are_typed_errors() {
         Err(Error::InvalidParameter { field: "eve", .. })
     ));
     assert!(matches!(
-        Navigator::new(NavConfig::<f64>::paper().with_look_ahead(9)),
+        Navigator::new(NavConfig::<f64>::paper(), 9),
         Err(Error::InvalidParameter {
             field: "look_ahead",
             ..
@@ -201,7 +201,7 @@ fn bad_inputs_are_typed_errors() {
     let mut c = NavConfig::<f32>::paper();
     c.omega_c4 = -1.0;
     assert!(matches!(
-        Navigator::new(c),
+        Navigator::new(c, 5),
         Err(Error::InvalidParameter {
             field: "omega_c4",
             ..
@@ -317,7 +317,7 @@ fn f32_agrees_with_f64() {
             v: c32(&own.v),
         };
         let eve32: [Vector3<f32>; L_MAX] = core::array::from_fn(|i| c32(&eve[i]));
-        let n32 = Navigator::new(NavConfig::<f32>::paper().with_look_ahead(l)).unwrap();
+        let n32 = Navigator::new(NavConfig::<f32>::paper(), l).unwrap();
         let plan32 = n32.plan(&p32, &own32, &c32(&dest), &eve32).unwrap();
         assert_eq!(plan.mode, plan32.mode, "case {case}");
         let rel = (plan32.objective as f64 - plan.objective).abs() / plan.objective.max(1.0);

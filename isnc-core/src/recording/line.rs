@@ -92,7 +92,7 @@ fn opt<T: fmt::Display>(f: &mut fmt::Formatter<'_>, x: &Option<T>) -> fmt::Resul
 
 /// The decision line with reals in `{}` format (for `f32` the shortest representation that
 /// parses back to the same bits, so equal text means equal bits).
-impl<T: Real + fmt::Display> fmt::Display for Decision<T> {
+impl<T: Real + fmt::Display, E: fmt::Display> fmt::Display for Decision<T, E> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write_line(self, f, |x| x)
     }
@@ -100,25 +100,25 @@ impl<T: Real + fmt::Display> fmt::Display for Decision<T> {
 
 /// [`Decision::exact`]: the decision line with every real as its bits.
 #[derive(Debug, Clone, Copy)]
-pub struct Exact<'a, T: Real>(&'a Decision<T>);
+pub struct Exact<'a, T: Real, E = crate::Error>(&'a Decision<T, E>);
 
-impl<T: Real> fmt::Display for Exact<'_, T> {
+impl<T: Real, E: fmt::Display> fmt::Display for Exact<'_, T, E> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write_line(self.0, f, Bits)
     }
 }
 
-impl<T: Real> Decision<T> {
+impl<T: Real, E: fmt::Display> Decision<T, E> {
     /// The decision line of `Display` with every real as its bits ([`parse_exact_real`] reads
     /// them back): what the firmware prints, since equal text is then equal bits by
     /// construction, and it links no float formatting (~18 KiB of flash on the Cortex-M4F).
-    pub fn exact(&self) -> Exact<'_, T> {
+    pub fn exact(&self) -> Exact<'_, T, E> {
         Exact(self)
     }
 }
 
-fn write_line<T: Real, R: fmt::Display>(
-    d: &Decision<T>,
+fn write_line<T: Real, E: fmt::Display, R: fmt::Display>(
+    d: &Decision<T, E>,
     f: &mut fmt::Formatter<'_>,
     real: impl Fn(T) -> R,
 ) -> fmt::Result {

@@ -1,31 +1,34 @@
 //! A recorded scenario: the inputs the flight code sees, slot by slot, in a compact little-endian
-//! binary format. The host writes it from a simulated run (own state from the INS, the echo
+//! binary format. The host writes it from a simulated flight (own state from the INS, the echo
 //! measurement or a missed detection); the firmware reads it (over semihosting under QEMU) and
 //! runs the per-slot pipeline ([`crate::pipeline`]) on it, so the host can replay the same bytes
-//! through the same code and compare the decisions.
+//! through the same code and compare the decisions, with each other and with the flight's own.
 //!
-//! # Format (version 3)
+//! # Format (version 4)
 //!
 //! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
 //!
-//! **Header** ([`HEADER_LEN`] = 588 bytes):
+//! **Header** ([`HEADER_LEN`] = 596 bytes): the whole [`Config`] the flight flew with, the
+//! initial estimate and the start state.
 //!
 //! | offset | field |
 //! |-------:|-------|
 //! | 0 | magic `b"ISNCREC\0"` ([`MAGIC`]) |
 //! | 8 | format version `u32` ([`VERSION`]) |
 //! | 12 | number of slots N `u32` |
-//! | 16 | [`Params`]: `users` `u32`, `slot_s`, `slots` `u32`, `v_max`, `a_max`\[3\], `beta0`, `q_min`\[3\], `q_max`\[3\], `rcs`, `r_min`, `r_leak`, `mse_max`, `d_min`, `noise_user`, `noise_eve`, `noise_echo`, `carrier_hz`, `light_speed`, `p_max`, `g_mf`, `c_tau_us2`, `c_nu_hz2`, `c_theta`, `c_phi`, `chase`, `omega` (32 words) |
-//! | 144 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
-//! | 264 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model) (28 words) |
-//! | 376 | initial estimate alpha_e\[0\] (6 words) |
-//! | 400 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
-//! | 544 | [`NavConfig`]: `look_ahead` L `u32`, `omega_c3`, `omega_c4`, `max_iterations` `u32`, `tolerance` (5 words) |
-//! | 564 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
+//! | 16 | [`Params`]: every field of Table I in the order of its one list ([`crate::params`]), counts (`users`, `slots`) as `u32`, vectors as x, y, z (30 words) |
+//! | 136 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
+//! | 256 | [`Mission`]: `chase`, `omega`, `look_ahead` `u32`, `bound_margin` (4 words) |
+//! | 272 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model) (28 words) |
+//! | 384 | initial estimate alpha_e\[0\] (6 words) |
+//! | 408 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 552 | [`NavConfig`]: `omega_c3`, `omega_c4`, `max_iterations` `u32`, tolerance flag (0: 16 machine epsilons of the arithmetic, 1: given), `tolerance` (5 words) |
+//! | 572 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
 //!
-//! Version 3 replaced the tracker's `slot_s` (delta is the parameters' `slot_s`) by the model
-//! code and appended the IMM's parameters; version 2 added the navigation configuration and the
-//! start state (version 1 ended at 500).
+//! Version 4 carries the mission (lambda and omega left the parameters, the look-ahead left
+//! the navigation configuration, and the bound margin was missing: a flight with another
+//! margin was replayed with 1); version 3 added the IMM, version 2 the navigation and the
+//! start state.
 //!
 //! **Slot record** ([`SLOT_LEN`] = 48 bytes), N of them after the header:
 //!
@@ -41,7 +44,8 @@
 //! pipeline in [`replay`].
 //!
 //! Decoding never panics: a short buffer, a wrong magic or version, an undefined enum code or a
-//! non-finite real is an [`Error::Recording`].
+//! non-finite real is an [`Error::Recording`], and the configuration is validated as
+//! [`Config::new`] validates it.
 
 pub mod line;
 pub mod replay;
@@ -49,8 +53,10 @@ pub mod replay;
 pub use line::parse_exact_real;
 pub use replay::Replay;
 
+use crate::config::Config;
+use crate::mission::Mission;
 use crate::navigation::NavConfig;
-use crate::params::Params;
+use crate::params::{Params, Visit};
 use crate::sensing::AzimuthModel;
 use crate::state::{OwnState, TargetState};
 use crate::tracking::{ImmConfig, Measurement, NoiseGeometry, TrackerConfig, TrackerModel};
@@ -60,9 +66,9 @@ use nalgebra::{Matrix6, Vector3, Vector4, Vector6};
 /// First 8 bytes of every recording.
 pub const MAGIC: [u8; 8] = *b"ISNCREC\0";
 /// Format version this module reads and writes.
-pub const VERSION: u32 = 3;
+pub const VERSION: u32 = 4;
 /// Length of the header in bytes.
-pub const HEADER_LEN: usize = 16 + 4 * (32 + 3 * K_MAX + 28 + 6 + 36 + 5 + 6);
+pub const HEADER_LEN: usize = 16 + 4 * (30 + 3 * K_MAX + 4 + 28 + 6 + 36 + 5 + 6);
 /// Length of one slot record in bytes.
 pub const SLOT_LEN: usize = 4 * 12;
 
@@ -71,19 +77,12 @@ pub const SLOT_LEN: usize = 4 * 12;
 pub struct Header {
     /// Number of slot records that follow.
     pub slots: u32,
-    /// Table I (as the run used it, lambda included).
-    pub params: Params<f32>,
-    /// GU positions q_k (entries past `params.users` are zero).
-    pub users: [Vector3<f32>; K_MAX],
-    /// The EKF configuration.
-    pub tracker: TrackerConfig<f32>,
+    /// The configuration the flight flew with (Table I, GUs, mission, tracker, navigator).
+    pub config: Config<f32>,
     /// Initial estimate alpha_e\[0\].
     pub x0: TargetState<f32>,
     /// Initial covariance C_e\[0\].
     pub p0: Matrix6<f32>,
-    /// The navigator's configuration (look-ahead L, penalty weights, bisection limits; the
-    /// tolerance in the flight code's precision).
-    pub navigation: NavConfig<f32>,
     /// The own state alpha_b\[0\] slot 1 navigates from.
     pub start: OwnState<f32>,
 }
@@ -190,47 +189,63 @@ fn count(x: usize) -> u32 {
     u32::try_from(x).unwrap_or(u32::MAX)
 }
 
+/// The fields of Table I read in the list's order ([`Params::visit`]); the first failure is
+/// kept.
+struct ReadParams<'r, 'a> {
+    r: &'r mut Reader<'a>,
+    error: Option<Error>,
+}
+
+impl Visit<f32> for ReadParams<'_, '_> {
+    fn count(&mut self, x: &mut usize) {
+        match self.r.u32() {
+            Ok(v) => *x = v as usize,
+            Err(e) => {
+                self.error.get_or_insert(e);
+            }
+        }
+    }
+
+    fn real(&mut self, x: &mut f32) {
+        match self.r.f32() {
+            Ok(v) => *x = v,
+            Err(e) => {
+                self.error.get_or_insert(e);
+            }
+        }
+    }
+}
+
+impl Visit<f32> for Writer<'_> {
+    fn count(&mut self, x: &mut usize) {
+        self.u32(count(*x));
+    }
+
+    fn real(&mut self, x: &mut f32) {
+        self.f32(*x);
+    }
+}
+
 impl Header {
     /// The header's bytes.
     pub fn encode(&self) -> [u8; HEADER_LEN] {
         let mut out = [0u8; HEADER_LEN];
         let mut w = Writer::new(&mut out);
-        let p = &self.params;
+        let c = &self.config;
         w.bytes(&MAGIC);
         w.u32(VERSION);
         w.u32(self.slots);
-        w.u32(count(p.users));
-        w.f32(p.slot_s);
-        w.u32(count(p.slots));
-        w.f32(p.v_max);
-        w.reals(p.a_max.iter());
-        w.f32(p.beta0);
-        w.reals(p.q_min.iter());
-        w.reals(p.q_max.iter());
-        w.reals(&[
-            p.rcs,
-            p.r_min,
-            p.r_leak,
-            p.mse_max,
-            p.d_min,
-            p.noise_user,
-            p.noise_eve,
-            p.noise_echo,
-            p.carrier_hz,
-            p.light_speed,
-            p.p_max,
-            p.g_mf,
-            p.c_tau_us2,
-            p.c_nu_hz2,
-            p.c_theta,
-            p.c_phi,
-            p.chase,
-            p.omega,
-        ]);
-        for u in &self.users {
+        let mut params = *c.params();
+        params.visit(&mut w);
+        for u in c.users() {
             w.reals(u.iter());
         }
-        let t = &self.tracker;
+        let m = c.mission();
+        w.f32(m.chase);
+        w.f32(m.omega);
+        w.u32(count(m.look_ahead));
+        w.f32(m.bound_margin);
+        let t = c.tracker();
         w.u32(match t.model {
             TrackerModel::ConstantVelocity => 0,
             TrackerModel::Imm(_) => 1,
@@ -267,19 +282,18 @@ impl Header {
         w.f32(imm.stay_prob);
         w.reals(self.x0.iter());
         w.reals(self.p0.iter());
-        let nav = &self.navigation;
-        w.u32(count(nav.look_ahead));
+        let nav = c.navigation();
         w.f32(nav.omega_c3);
         w.f32(nav.omega_c4);
         w.u32(nav.max_iterations);
-        w.f32(nav.tolerance);
+        w.u32(u32::from(nav.tolerance.is_some()));
+        w.f32(nav.tolerance.unwrap_or(0.0));
         w.reals(self.start.q.iter());
         w.reals(self.start.v.iter());
         out
     }
 
-    /// Decodes a header. The parameters are checked with [`Params::validate`]; the tracker
-    /// configuration is checked when the tracker is built from it.
+    /// Decodes a header; the configuration is validated ([`Config::new`]).
     pub fn decode(bytes: &[u8; HEADER_LEN]) -> Result<Self, Error> {
         let mut r = Reader::new(bytes);
         let magic = [r.word()?, r.word()?];
@@ -290,39 +304,25 @@ impl Header {
             return Err(bad("unsupported format version"));
         }
         let slots = r.u32()?;
-        let params = Params {
-            users: r.u32()? as usize,
-            slot_s: r.f32()?,
-            slots: r.u32()? as usize,
-            v_max: r.f32()?,
-            a_max: r.vec3()?,
-            beta0: r.f32()?,
-            q_min: r.vec3()?,
-            q_max: r.vec3()?,
-            rcs: r.f32()?,
-            r_min: r.f32()?,
-            r_leak: r.f32()?,
-            mse_max: r.f32()?,
-            d_min: r.f32()?,
-            noise_user: r.f32()?,
-            noise_eve: r.f32()?,
-            noise_echo: r.f32()?,
-            carrier_hz: r.f32()?,
-            light_speed: r.f32()?,
-            p_max: r.f32()?,
-            g_mf: r.f32()?,
-            c_tau_us2: r.f32()?,
-            c_nu_hz2: r.f32()?,
-            c_theta: r.f32()?,
-            c_phi: r.f32()?,
-            chase: r.f32()?,
-            omega: r.f32()?,
+        let mut params = Params::table_i();
+        let mut fields = ReadParams {
+            r: &mut r,
+            error: None,
         };
-        params.validate()?;
+        params.visit(&mut fields);
+        if let Some(e) = fields.error {
+            return Err(e);
+        }
         let mut users = [Vector3::zeros(); K_MAX];
         for u in users.iter_mut() {
             *u = r.vec3()?;
         }
+        let mission = Mission {
+            chase: r.f32()?,
+            omega: r.f32()?,
+            look_ahead: r.u32()? as usize,
+            bound_margin: r.f32()?,
+        };
         let model_code = r.u32()?;
         let mut process_noise = Vector6::zeros();
         for q in process_noise.iter_mut() {
@@ -380,25 +380,28 @@ impl Header {
             *x = r.f32()?;
         }
         let navigation = NavConfig {
-            look_ahead: r.u32()? as usize,
             omega_c3: r.f32()?,
             omega_c4: r.f32()?,
             max_iterations: r.u32()?,
-            tolerance: r.f32()?,
+            tolerance: {
+                let given = r.flag("tolerance flag is neither 0 nor 1")?;
+                let t = r.f32()?;
+                given.then_some(t)
+            },
         };
-        navigation.validate()?;
         let start = OwnState {
             q: r.vec3()?,
             v: r.vec3()?,
         };
+        let users = users.get(..params.users).ok_or(Error::InvalidParameter {
+            field: "users",
+            reason: "must be between 1 and K_MAX = 10",
+        })?;
         Ok(Self {
             slots,
-            params,
-            users,
-            tracker,
+            config: Config::new(params, users, mission, tracker, navigation)?,
             x0,
             p0,
-            navigation,
             start,
         })
     }
@@ -439,24 +442,29 @@ impl SlotInput {
 mod tests {
     use super::*;
 
-    fn header() -> Header {
+    fn config(tracker: TrackerConfig<f32>) -> Config<f32> {
         let params = Params::<f32>::table_i();
-        let mut users = [Vector3::zeros(); K_MAX];
-        for (k, u) in users.iter_mut().enumerate() {
-            *u = Vector3::new(10.0 * k as f32, 400.0 - 7.5 * k as f32, 0.0);
-        }
+        let users: [Vector3<f32>; K_MAX] =
+            core::array::from_fn(|k| Vector3::new(10.0 * k as f32, 400.0 - 7.5 * k as f32, 0.0));
+        let mission = Mission {
+            chase: 0.25,
+            omega: 0.5,
+            look_ahead: 3,
+            bound_margin: 2.0,
+        };
+        Config::new(params, &users, mission, tracker, NavConfig::paper()).unwrap()
+    }
+
+    fn header() -> Header {
         let mut tracker = TrackerConfig::paper();
         tracker.azimuth = AzimuthModel::PrintedSine;
         let mut p0 = Matrix6::from_fn(|i, j| 0.01 * (i + 2 * j) as f32);
         p0 = p0 + p0.transpose() + Matrix6::identity() * 25.0;
         Header {
             slots: 3,
-            params,
-            users,
-            tracker,
+            config: config(tracker),
             x0: Vector6::new(100.0, 120.0, 50.0, 5.0, -1.0, 0.25),
             p0,
-            navigation: NavConfig::paper().with_look_ahead(3),
             start: OwnState {
                 q: Vector3::new(250.0, 250.0, 75.0),
                 v: Vector3::new(0.5, -0.25, 0.0),
@@ -466,21 +474,29 @@ mod tests {
 
     #[test]
     fn layout_lengths_match_the_documented_offsets() {
-        assert_eq!(HEADER_LEN, 588);
+        assert_eq!(HEADER_LEN, 596);
         assert_eq!(SLOT_LEN, 48);
         // The writer fills exactly the fixed buffers (a short layout would leave zeros at the
-        // end, a long one would be cut): the last word is the last covariance entry.
+        // end, a long one would be cut): every documented offset holds its field.
         let h = header();
         let b = h.encode();
+        let c = &h.config;
         assert_eq!(&b[..8], b"ISNCREC\0");
-        assert_eq!(&b[8..12], &3u32.to_le_bytes());
+        assert_eq!(&b[8..12], &4u32.to_le_bytes());
+        assert_eq!(&b[16..20], &10u32.to_le_bytes());
+        assert_eq!(&b[132..136], &c.params().c_phi.to_le_bytes());
+        assert_eq!(&b[136 + 12..136 + 16], &c.users()[1].x.to_le_bytes());
+        assert_eq!(&b[256..260], &0.25f32.to_le_bytes());
+        assert_eq!(&b[264..268], &3u32.to_le_bytes());
+        assert_eq!(&b[268..272], &2.0f32.to_le_bytes());
+        assert_eq!(&b[272..276], &0u32.to_le_bytes());
+        assert_eq!(&b[276..280], &c.tracker().process_noise[0].to_le_bytes());
+        assert_eq!(&b[384..388], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[548..552], &h.p0[(5, 5)].to_le_bytes());
+        assert_eq!(&b[552..556], &10.0f32.to_le_bytes());
+        assert_eq!(&b[564..568], &0u32.to_le_bytes());
+        assert_eq!(&b[572..576], &h.start.q.x.to_le_bytes());
         assert_eq!(&b[HEADER_LEN - 4..], &h.start.v.z.to_le_bytes());
-        assert_eq!(&b[540..544], &h.p0[(5, 5)].to_le_bytes());
-        assert_eq!(&b[544..548], &3u32.to_le_bytes());
-        assert_eq!(&b[564..568], &h.start.q.x.to_le_bytes());
-        assert_eq!(&b[376..380], &h.x0[0].to_le_bytes());
-        assert_eq!(&b[264..268], &0u32.to_le_bytes());
-        assert_eq!(&b[268..272], &h.tracker.process_noise[0].to_le_bytes());
         let s = SlotInput {
             n: 7,
             own: OwnState {
@@ -499,13 +515,15 @@ mod tests {
         let h = header();
         assert_eq!(Header::decode(&h.encode()).unwrap(), h);
         let mut h2 = h;
-        h2.tracker.gate = None;
-        h2.tracker.noise_geometry = NoiseGeometry::MeasuredClamped;
+        let mut t = *h.config.tracker();
+        t.gate = None;
+        t.noise_geometry = NoiseGeometry::MeasuredClamped;
+        h2.config = config(t);
         assert_eq!(Header::decode(&h2.encode()).unwrap(), h2);
         // The IMM's parameters round-trip too, and its code is 1.
-        h2.tracker = TrackerConfig::paper_imm();
+        h2.config = config(TrackerConfig::paper_imm());
         let b = h2.encode();
-        assert_eq!(&b[264..268], &1u32.to_le_bytes());
+        assert_eq!(&b[272..276], &1u32.to_le_bytes());
         assert_eq!(Header::decode(&b).unwrap(), h2);
         for echo in [None, Some(Vector4::new(123.25, -0.5, 3.1, -0.9))] {
             let s = SlotInput {
@@ -536,21 +554,37 @@ mod tests {
             Header::decode(&b),
             Err(Error::InvalidParameter { field: "users", .. })
         ));
+        // users = 11 too (not a panic on the positions' slice).
+        b[16..20].copy_from_slice(&11u32.to_le_bytes());
+        assert!(matches!(
+            Header::decode(&b),
+            Err(Error::InvalidParameter { field: "users", .. })
+        ));
         // A NaN initial estimate.
         let mut b = good;
-        b[376..380].copy_from_slice(&f32::NAN.to_le_bytes());
+        b[384..388].copy_from_slice(&f32::NAN.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined azimuth code.
         let mut b = good;
-        b[292..296].copy_from_slice(&5u32.to_le_bytes());
+        b[300..304].copy_from_slice(&5u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined tracker model code.
         let mut b = good;
-        b[264..268].copy_from_slice(&2u32.to_le_bytes());
+        b[272..276].copy_from_slice(&2u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
-        // A look-ahead beyond L_MAX fails the navigation validation, naming the field.
+        // A bound margin of 0 fails the mission's validation, naming the field.
         let mut b = good;
-        b[544..548].copy_from_slice(&9u32.to_le_bytes());
+        b[268..272].copy_from_slice(&0f32.to_le_bytes());
+        assert!(matches!(
+            Header::decode(&b),
+            Err(Error::InvalidParameter {
+                field: "bound_margin",
+                ..
+            })
+        ));
+        // A look-ahead beyond L_MAX fails the mission's validation, naming the field.
+        let mut b = good;
+        b[264..268].copy_from_slice(&9u32.to_le_bytes());
         assert!(matches!(
             Header::decode(&b),
             Err(Error::InvalidParameter {

@@ -5,65 +5,38 @@
 
 use super::{Header, SlotInput};
 use crate::onboard::Onboard;
-use crate::pipeline::{
-    Decision, Link, Meter, Pipeline, Reception, SlotScratch, Stages, Transmission,
-};
-use crate::state::OwnState;
-use crate::{cast, Error, Real, K_MAX};
-use core::convert::Infallible;
-use nalgebra::Vector3;
+use crate::pipeline::{Decision, Meter, OnBoard, Pipeline, Reception, SlotScratch};
+use crate::{cast, Error, Real};
 
-/// The pipeline at a recording's header and the own state the next slot navigates from (the
-/// last recorded one; slot 1: the header's start state).
+/// The pipeline at a recording's header (the own state it keeps is the last recorded one;
+/// slot 1: the header's start state).
 #[derive(Debug, Clone, Copy)]
 pub struct Replay<T: Real> {
     pipeline: Pipeline<T>,
-    own_prev: OwnState<T>,
-}
-
-/// The recorded reception of one slot, as the [`Link`] (every stage on board).
-struct Recorded<T: Real>(Reception<T>);
-
-impl<T: Real> Stages<T> for Recorded<T> {}
-
-impl<T: Real> Link<T> for Recorded<T> {
-    type Error = Infallible;
-
-    fn transmit(&mut self, _tx: &Transmission<'_, T>) -> Result<Reception<T>, Infallible> {
-        Ok(self.0)
-    }
 }
 
 impl<T: Real> Replay<T> {
-    /// The replay at slot 0 of a recording (parameters and configurations validated, tracker at
+    /// The replay at slot 0 of a recording (its validated configuration in `T`, tracker at
     /// x0, p0, the own state at the header's start state).
     pub fn new(header: &Header) -> Result<Self, Error> {
-        let mut users = [Vector3::zeros(); K_MAX];
-        for (u, h) in users.iter_mut().zip(header.users.iter()) {
-            *u = h.map(cast);
-        }
         let onboard = Onboard::new(
-            header.params.cast(),
-            users,
-            header.tracker.cast(),
-            header.navigation.cast(),
+            header.config.cast()?,
             header.x0.map(cast),
             header.p0.map(cast),
         )?;
         Ok(Self {
-            pipeline: Pipeline::new(onboard),
-            own_prev: header.start.cast(),
+            pipeline: Pipeline::new(onboard, header.start.cast()),
         })
     }
 
-    /// The on-board state (parameters, tracker, navigator).
+    /// The on-board state (configuration, tracker, navigator).
     pub fn onboard(&self) -> &Onboard<T> {
         self.pipeline.onboard()
     }
 
     /// The own state navigation plans the next slot from (the last recorded one).
-    pub fn own_prev(&self) -> &OwnState<T> {
-        &self.own_prev
+    pub fn own_prev(&self) -> &crate::state::OwnState<T> {
+        self.pipeline.own()
     }
 
     /// Runs slot `input.n` through the pipeline, each stage inside `meter`: navigation from the
@@ -75,59 +48,59 @@ impl<T: Real> Replay<T> {
     }
 
     /// [`Replay::run_slot`] with the allocation stage's work space `scratch` (see
-    /// [`Pipeline::run_slot_in`]; the firmware keeps it in static memory).
+    /// [`Pipeline::plan`]; the firmware keeps it in static memory). The recorded slot is the
+    /// transmission: whatever was planned, the reception is the recorded own state and echo.
     pub fn run_slot_in<M: Meter>(
         &mut self,
         scratch: &mut SlotScratch<T>,
         input: &SlotInput,
         meter: &mut M,
     ) -> Decision<T> {
-        let mut recorded = Recorded(Reception {
+        let plan = self.pipeline.plan(scratch, input.n, &mut OnBoard, meter);
+        let rx = Reception {
             own: input.own.cast(),
             echo: input.echo.map(|z| z.map(cast)),
-        });
-        let own_prev = self.own_prev;
-        let decision =
-            match self
-                .pipeline
-                .run_slot_in(scratch, input.n, &own_prev, &mut recorded, meter)
-            {
-                Ok(d) => d,
-                Err(never) => match never {},
-            };
-        self.own_prev = recorded.0.own;
-        decision
+        };
+        self.pipeline.finish(plan, &rx, &mut OnBoard, meter)
     }
 }
 #[cfg(test)]
 mod tests {
     extern crate std;
     use super::*;
-    use crate::allocation;
+    use crate::allocation::{self, SlotProblem};
     use crate::array::{dotc, Steering};
     use crate::channel::Precoders;
+    use crate::config::Config;
+    use crate::mission::Mission;
     use crate::navigation::{NavConfig, NavMode};
     use crate::params::Params;
     use crate::pipeline::{Stage, Unmetered};
     use crate::sensing::{measure, AzimuthModel};
     use crate::state::position;
+    use crate::state::OwnState;
     use crate::tracking::TrackerConfig;
     use crate::tracking::UpdateKind;
+    use crate::K_MAX;
+    use nalgebra::Vector3;
     use nalgebra::{Matrix6, Vector6};
     use std::string::ToString;
 
     fn header() -> Header {
         let params = Params::<f32>::table_i();
-        let mut users = [Vector3::zeros(); K_MAX];
-        for (k, u) in users.iter_mut().enumerate().take(params.users) {
-            *u = Vector3::new(40.0 * k as f32, 300.0 - 20.0 * k as f32, 0.0);
-        }
+        let users: [Vector3<f32>; K_MAX] =
+            core::array::from_fn(|k| Vector3::new(40.0 * k as f32, 300.0 - 20.0 * k as f32, 0.0));
+        let config = Config::new(
+            params,
+            &users,
+            Mission::paper(),
+            TrackerConfig::paper(),
+            NavConfig::paper(),
+        )
+        .unwrap();
         Header {
             slots: 5,
-            params,
-            users,
-            tracker: TrackerConfig::paper(),
-            navigation: NavConfig::paper(),
+            config,
             start: OwnState {
                 q: Vector3::new(250.0, 250.0, 75.0),
                 v: Vector3::zeros(),
@@ -167,15 +140,8 @@ mod tests {
         assert_eq!(d.update.unwrap().kind, UpdateKind::Accepted);
         // The same as driving Onboard by hand: plan from the start state, feed at the recorded
         // state with the allocation's AN beam.
-        let mut users = [Vector3::zeros(); K_MAX];
-        for (u, x) in users.iter_mut().zip(h.users.iter()) {
-            *u = x.map(f64::from);
-        }
         let mut ob = Onboard::<f64>::new(
-            h.params.cast(),
-            users,
-            h.tracker.cast(),
-            h.navigation.cast(),
+            h.config.cast().unwrap(),
             h.x0.map(f64::from),
             h.p0.map(f64::from),
         )
@@ -184,11 +150,11 @@ mod tests {
         ob.predict();
         let nav = ob.navigate(&own64).unwrap();
         let planned = nav.own();
-        let wiretap = ob.predict_wiretap(&planned.q).unwrap();
-        let sigma_h2 = ob.error_bound(&planned.q).unwrap();
-        let info = ob.tracker().information(ob.params(), &planned).unwrap();
-        let problem = ob
-            .allocation_problem(&planned, &wiretap, sigma_h2, info)
+        let wiretap = ob.wiretap(&planned.q).unwrap();
+        let sigma_h2 = ob.bound(&planned.q).unwrap();
+        let info = ob.information(&planned).unwrap();
+        let mut problem = SlotProblem::zeroed(*ob.params());
+        ob.problem_into(&planned, &wiretap, sigma_h2, info, &mut problem)
             .unwrap();
         let alloc = allocation::allocate(&problem).unwrap();
         assert_eq!(d.acceleration, nav.acceleration);
@@ -197,7 +163,7 @@ mod tests {
         assert_eq!(d.mse, Some(alloc.mse));
         assert_eq!(d.gain, alloc.sensing_gain);
         assert_eq!(d.served.len(), alloc.precoders.served_count());
-        ob.feed(&own64, Some(&z.map(f64::from)), &alloc.precoders.w_e)
+        ob.update(&own64, Some(&z.map(f64::from)), &alloc.precoders.w_e)
             .unwrap();
         assert_eq!(d.estimate, *ob.tracker().estimate());
         // The beam gain is the allocation's |a_e^H w_e|^2, at most M p_max = 16 W.
@@ -288,7 +254,7 @@ mod tests {
         );
         assert_eq!(d.nav_mode, NavMode::Braking);
         // Braking: -v / delta clipped to a_max per axis.
-        let a_max = h.params.a_max;
+        let a_max = h.config.params().a_max;
         assert_eq!(d.acceleration.x, -a_max.x.min(30.0));
         assert_eq!(d.acceleration.y, a_max.y.min(1.0));
         assert_eq!(d.acceleration.z, 0.0);

@@ -5,8 +5,14 @@ use crate::sensing::AzimuthModel;
 use crate::{Error, Real};
 use nalgebra::{Vector3, Vector6};
 
-/// Where the filter evaluates the measurement noise covariance Q_beta.
+/// Where the filter evaluates the measurement noise covariance Q_beta. File form:
+/// `"predicted"`, `"measured-clamped"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
 pub enum NoiseGeometry {
     /// At the predicted E-UAV position with the planned AN beam (default, docs/design.md §3).
     #[default]
@@ -16,15 +22,26 @@ pub enum NoiseGeometry {
     MeasuredClamped,
 }
 
-/// The E-UAV motion model of the filter.
+/// The E-UAV motion model of the filter. File form: `model = "cv"`, or the IMM with its
+/// parameters as a table, `[tracker.model.imm]` with the keys of [`ImmConfig`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(bound(
+        serialize = "T: Real + serde::Serialize",
+        deserialize = "T: Real + serde::Deserialize<'de>"
+    ))
+)]
 pub enum TrackerModel<T> {
     /// eq. StateEvolution as printed: alpha\[n\] = F alpha\[n-1\] + v, v ~ N(0, Q_alpha) with
     /// Q_alpha = diag([`TrackerConfig::process_noise`]). One filter.
     #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "cv"))]
     ConstantVelocity,
     /// An interacting multiple model ([`ImmConfig`]): a quiet constant-velocity mode and a
     /// velocity-jump (manoeuvre) mode, mixed by a Markov chain. Two filters.
+    #[cfg_attr(feature = "serde", serde(rename = "imm"))]
     Imm(ImmConfig<T>),
 }
 
@@ -37,6 +54,17 @@ pub enum TrackerModel<T> {
 ///   Q_1 = Q_0 + [[delta^2/3 J, delta/2 J], [delta/2 J, J]], J = diag(`jump_variance`).
 /// * Mode transitions per slot: P(0 -> 1) = `switch_prob`, P(1 -> 1) = `stay_prob`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(
+        deny_unknown_fields,
+        bound(
+            serialize = "T: Real + serde::Serialize",
+            deserialize = "T: Real + serde::Deserialize<'de>"
+        )
+    )
+)]
 pub struct ImmConfig<T> {
     /// Diagonal of the quiet mode's process noise Q_0 (m^2, m^2/s^2).
     pub quiet_noise: Vector6<T>,
@@ -92,13 +120,16 @@ impl<T: Real> ImmConfig<T> {
             .chain(self.jump_variance.iter())
             .any(|q| !q.is_finite() || *q < T::zero())
         {
-            return bad("imm", "noise variances must be finite and non-negative");
+            return bad(
+                "quiet_noise",
+                "noise variances must be finite and non-negative",
+            );
         }
         if !(self.switch_prob > T::zero() && self.switch_prob < T::one()) {
-            return bad("imm_switch", "must lie in (0, 1)");
+            return bad("switch_prob", "must lie in (0, 1)");
         }
         if !(self.stay_prob >= T::zero() && self.stay_prob < T::one()) {
-            return bad("imm_stay", "must lie in [0, 1)");
+            return bad("stay_prob", "must lie in [0, 1)");
         }
         Ok(())
     }
@@ -106,9 +137,24 @@ impl<T: Real> ImmConfig<T> {
 
 /// Configuration of the tracker. The slot duration delta is not part of it: it is
 /// [`crate::params::Params::slot_s`], given to [`super::Tracker::new`].
+///
+/// File form (the `serde` feature): these field names, `gate` as `gate_nis`; `model` (default
+/// `"cv"`), `gate_nis` and `lost_position_trace` may be absent (`None`: no gate, no loss).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(
+        deny_unknown_fields,
+        bound(
+            serialize = "T: Real + serde::Serialize",
+            deserialize = "T: Real + serde::Deserialize<'de>"
+        )
+    )
+)]
 pub struct TrackerConfig<T> {
     /// The motion model.
+    #[cfg_attr(feature = "serde", serde(default))]
     pub model: TrackerModel<T>,
     /// Diagonal of the process noise Q_alpha (m^2, m^2/s^2) of the constant-velocity model
     /// (unused by the IMM, which has its own in [`ImmConfig`]).
@@ -118,6 +164,7 @@ pub struct TrackerConfig<T> {
     /// Where Q_beta is evaluated.
     pub noise_geometry: NoiseGeometry,
     /// NIS gate threshold (chi-square quantile with 4 d.o.f.), `None` = no gate.
+    #[cfg_attr(feature = "serde", serde(rename = "gate_nis"))]
     pub gate: Option<T>,
     /// Factor (> 1) applied to the predicted covariance on a rejection.
     pub inflation: T,
@@ -132,6 +179,14 @@ pub struct TrackerConfig<T> {
     /// transmitted, to re-initialise a lost track.
     pub reinit_snr: T,
 }
+
+/// Largest [`TrackerConfig::iterations`] accepted (Gauss-Newton iterations of the update per
+/// slot; the shipped scenarios use 3, and the on-board budget is measured at that).
+pub const MAX_ITERATIONS: u32 = 20;
+
+/// Largest [`TrackerConfig::max_rejections`] accepted (consecutive gate rejections before a
+/// measurement is re-admitted): beyond 10 000 slots the value cannot matter.
+pub const MAX_REJECTIONS: u32 = 10_000;
 
 /// Upper 1e-6 tail of the chi-square distribution with 4 degrees of freedom.
 pub const CHI2_4DOF_1E6: f64 = 33.3768;
@@ -192,7 +247,8 @@ impl<T: Real> TrackerConfig<T> {
         }
     }
 
-    pub(super) fn validate(&self) -> Result<(), Error> {
+    /// Checks every field (the IMM's too); the error names the field.
+    pub fn validate(&self) -> Result<(), Error> {
         let bad = |field, reason| Err(Error::InvalidParameter { field, reason });
         if self
             .process_noise
@@ -214,6 +270,12 @@ impl<T: Real> TrackerConfig<T> {
         }
         if self.iterations == 0 {
             return bad("iterations", "must be at least 1");
+        }
+        if self.iterations > MAX_ITERATIONS {
+            return bad("iterations", "the maximum is 20");
+        }
+        if self.max_rejections > MAX_REJECTIONS {
+            return bad("max_rejections", "the maximum is 10000");
         }
         if let Some(t) = self.lost_position_trace {
             if !(t.is_finite() && t > T::zero()) {

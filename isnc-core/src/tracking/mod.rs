@@ -60,7 +60,10 @@ mod model;
 #[cfg(test)]
 mod tests;
 
-pub use config::{ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel, CHI2_4DOF_1E6};
+pub use config::{
+    ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel, CHI2_4DOF_1E6, MAX_ITERATIONS,
+    MAX_REJECTIONS,
+};
 pub use ekf::GAIN_LIMIT_EPS;
 
 use crate::array::Steering;
@@ -117,6 +120,14 @@ pub struct PosteriorInformation<T> {
 }
 
 impl<T: Real> PosteriorInformation<T> {
+    /// The same information in another scalar type (each entry rounded once).
+    pub fn cast<U: Real>(&self) -> PosteriorInformation<U> {
+        PosteriorInformation {
+            prior_covariance: self.prior_covariance.map(crate::cast),
+            per_gain: self.per_gain.map(crate::cast),
+        }
+    }
+
     /// The prior information C^{-1}\[n|n-1\].
     pub fn prior_information(&self) -> Result<Matrix6<T>, Error> {
         self.prior_covariance
@@ -201,9 +212,7 @@ pub struct Tracker<T: Real> {
 /// small UAV's cruise speed (the echo measures only the line-of-sight component).
 pub const REINIT_VELOCITY_VAR: f64 = 100.0;
 
-/// Largest |state component| (m, m/s) the tracker accepts: beyond it the track is meaningless and
-/// the covariance would overflow `f32` within a few predictions.
-pub const MAX_STATE: f64 = 1e9;
+pub use crate::state::MAX_STATE;
 /// Largest covariance entry the tracker accepts.
 pub const MAX_COVARIANCE: f64 = 1e18;
 

@@ -23,8 +23,6 @@ pub enum CheckCommand {
     Bound(super::check_bound::BoundArgs),
 }
 
-pub use super::Precision;
-
 /// Runs `isnc check`.
 pub fn run(args: &CheckArgs) -> crate::Result<ExitCode> {
     match &args.command {

@@ -35,8 +35,8 @@
 //! Exits with 1 if the core violates anything, the reference returns an unverified answer or
 //! serves below the core.
 
-use crate::commands::slot::{run_core, Precision};
 use crate::error::Result;
+use crate::precision::Precision;
 use crate::reference::sdp::{self, Schedules, SdpSettings, SdpSolver, Source};
 use crate::scenario::Scenario;
 use crate::slot_file::{paper_slots, LabeledSlot};
@@ -141,7 +141,7 @@ pub fn compare(
     let mut core = None;
     for _ in 0..5 {
         let t = Instant::now();
-        let r = run_core(&problem, precision)?;
+        let r = precision.allocate(&problem)?;
         core_us = core_us.min(t.elapsed().as_secs_f64() * 1e6);
         core = Some(r);
     }

@@ -81,7 +81,7 @@ pub fn run(args: &BoundArgs) -> Result<ExitCode> {
         model.margin_ln.map(|m| f64::from(m).exp()),
         if current { "equals" } else { "DIFFERS FROM" }
     );
-    let params = Scenario::resolve(&args.scenario)?.params;
+    let params = *Scenario::resolve(&args.scenario)?.params();
     let domain = Domain::paper(&params);
     let seed = model.training.config.seed;
     let held = episodes(

@@ -2,7 +2,7 @@
 //! states; the engine is [`crate::reference::navigation_check`] (its docs state the checks and
 //! the pass criterion).
 
-use super::check::Precision;
+use crate::precision::Precision;
 use crate::reference::navigation_check::{check, core_plan, sample_at, Summary};
 use crate::scenario::Scenario;
 use crate::Result;
@@ -50,8 +50,8 @@ pub fn run(args: &NavigationArgs) -> Result<ExitCode> {
     );
     let start = Instant::now();
     let s = match args.precision {
-        Precision::F32 => check::<f32>(&scenario.params, args.samples, args.seed)?,
-        Precision::F64 => check::<f64>(&scenario.params, args.samples, args.seed)?,
+        Precision::F32 => check::<f32>(scenario.params(), args.samples, args.seed)?,
+        Precision::F64 => check::<f64>(scenario.params(), args.samples, args.seed)?,
     };
     eprintln!(
         "  {:.1} s; kinds inside/face/near-eve/toward-wall = {:?}",
@@ -74,7 +74,7 @@ pub fn run(args: &NavigationArgs) -> Result<ExitCode> {
         );
     }
     if let Some(i) = s.worst_accel_sample {
-        let (mut pr, _) = sample_at(&scenario.params, args.seed, i);
+        let (mut pr, _) = sample_at(scenario.params(), args.seed, i);
         let core = match args.precision {
             Precision::F32 => core_plan::<f32>(&pr)?,
             Precision::F64 => core_plan::<f64>(&pr)?,

@@ -46,11 +46,13 @@ pub struct FirmwareReportArgs {
     pub recordings: u32,
 }
 
-/// One recording's firmware run against the host's replay.
+/// One recording's firmware run against the host's replay, and the replay against the flight.
 struct FlightResult {
     flight: Flight,
     run: FirmwareRun,
     cmp: Comparison,
+    /// Slots whose host replay decided exactly what the flight decided.
+    flight_identical: usize,
     summary: Summary,
 }
 
@@ -59,7 +61,7 @@ pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
     let sc = Scenario::resolve(&args.scenario)?;
     let flights = flight_set(
         &sc,
-        args.chase.unwrap_or(sc.params.chase),
+        args.chase.unwrap_or(sc.mission().chase),
         args.seed.unwrap_or(sc.seed),
         args.recordings as usize,
     );
@@ -94,9 +96,10 @@ pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
             args.recordings,
             flight.config.slug(),
             flight.name,
-            sc.params.slots
+            sc.params().slots
         );
-        let (rec, _) = Recording::record(&sc, &flight.config)?;
+        let flown = Recording::record(&sc, &flight.config)?;
+        let rec = flown.recording;
         // The first recording keeps the single-recording file names.
         let (rec_name, log_name) = if i == 0 {
             ("recording.bin".to_string(), "firmware.log".to_string())
@@ -115,11 +118,13 @@ pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
         }
         let host = rec.replay::<f32>()?;
         let cmp = firmware::compare(&fw, &host);
+        let flight_identical = firmware::identical(&flown.decisions, &host);
         let summary = Summary::new(&fw)?;
         results.push(FlightResult {
             flight,
             run: fw,
             cmp,
+            flight_identical,
             summary,
         });
     }
@@ -129,15 +134,18 @@ pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
     let report = out.join("report.md");
     write_atomic(&report, md.as_bytes())?;
     eprintln!(
-        "isnc firmware-report: wrote {} (firmware vs host f32: {}/{} slots bit-identical)",
+        "isnc firmware-report: wrote {} (firmware vs host f32: {}/{} slots bit-identical; host \
+         replay vs the flights: {}/{})",
         report.display(),
         worst.identical,
-        worst.slots
+        worst.slots,
+        worst.flight_identical,
+        worst.flight_slots
     );
     print!("{md}");
     println!(
         "slot_insns_median={} slot_insns_max={} flash_bytes={} ram_bytes={} stack_bytes={} \
-         bit_identical={}/{} recordings={} worst_recording={}",
+         bit_identical={}/{} flight_identical={}/{} recordings={} worst_recording={}",
         worst.median,
         worst.max,
         mem.flash_bytes,
@@ -145,6 +153,8 @@ pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
         worst.stack,
         worst.identical,
         worst.slots,
+        worst.flight_identical,
+        worst.flight_slots,
         results.len(),
         worst.name
     );
@@ -161,6 +171,8 @@ struct Worst {
     pipeline_stack: u64,
     identical: usize,
     slots: usize,
+    flight_identical: usize,
+    flight_slots: usize,
 }
 
 impl Worst {
@@ -190,6 +202,8 @@ impl Worst {
                 .unwrap_or(0),
             identical: results.iter().map(|r| r.cmp.identical).sum(),
             slots: results.iter().map(|r| r.cmp.slots).sum(),
+            flight_identical: results.iter().map(|r| r.flight_identical).sum(),
+            flight_slots: results.iter().map(|r| r.run.slots.len()).sum(),
         })
     }
 }
@@ -339,10 +353,10 @@ fn markdown(sc: &Scenario, results: &[FlightResult], mem: &MemoryMap, worst: &Wo
         );
         let _ = writeln!(
             w,
-            "| recording | slots | bit-identical | fallbacks | slot median | slot max | \
+            "| recording | slots | bit-identical | as flown | fallbacks | slot median | slot max | \
              allocate max | navigate max | stack (B) |"
         );
-        let _ = writeln!(w, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+        let _ = writeln!(w, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
         for r in results {
             let stage_max = |name: &str| {
                 r.summary
@@ -353,11 +367,13 @@ fn markdown(sc: &Scenario, results: &[FlightResult], mem: &MemoryMap, worst: &Wo
             };
             let _ = writeln!(
                 w,
-                "| `{}` | {} | {}/{} | {} | {} | {} | {} | {} | {} |",
+                "| `{}` | {} | {}/{} | {}/{} | {} | {} | {} | {} | {} | {} |",
                 r.flight.name,
                 r.run.slots.len(),
                 r.cmp.identical,
                 r.cmp.slots,
+                r.flight_identical,
+                r.run.slots.len(),
                 r.run.errors,
                 r.summary.slot.1,
                 r.summary.slot.2,

@@ -12,12 +12,3 @@ pub mod slot;
 pub mod stress;
 pub mod track;
 pub mod train;
-
-/// The scalar the core runs in (the world and the references are always `f64`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Precision {
-    /// Single precision, as on the flight computer.
-    F32,
-    /// Double precision.
-    F64,
-}

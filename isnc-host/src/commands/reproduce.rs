@@ -1,10 +1,11 @@
 //! `isnc reproduce`: every simulation figure of the paper over Monte Carlo seeds, the series as
 //! CSV and `summary.md`; `--shard I/N` runs one share of the campaign into the cache only.
 
-use crate::closed_loop::{Allocator, Scheme};
+use crate::closed_loop::Allocator;
 use crate::output::{ensure_dir, remove_stale_temps, shown, write_atomic};
 use crate::reproduce::{self, leakage};
 use crate::runs::{self, RunSet, Setting, Shard, Source};
+use crate::schemes::{Scheme, GS, ISNC};
 use crate::stats::Interval;
 use crate::Result;
 use std::path::PathBuf;
@@ -132,7 +133,7 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     let set = RunSet::of(&results, &main.hash);
     let claims = crate::claims::evaluate(&set);
     let (held, _) = reproduce::held(&claims);
-    let mean = |s: Scheme, f: fn(&crate::metrics::RunSummary) -> f64| {
+    let mean = |s: &'static Scheme, f: fn(&crate::metrics::RunSummary) -> f64| {
         set.paired(&[Setting::baseline(s, 0.0)], |x| f(x[0]))
             .map(|v| Interval::of(&v).mean)
     };
@@ -142,9 +143,9 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
         results.len(),
         campaign.n_seeds,
         held,
-        mean(Scheme::Isnc, |s| s.avg_rate),
-        mean(Scheme::Genius, |s| s.avg_rate),
-        mean(Scheme::Isnc, |s| s.mean_nmse_lin),
+        mean(&ISNC, |s| s.avg_rate),
+        mean(&GS, |s| s.avg_rate),
+        mean(&ISNC, |s| s.mean_nmse_lin),
         p.events,
         p.rate,
         covered,

@@ -9,17 +9,15 @@
 //!   the answer (`source`) and every schedule's decision, solver runs and recovery paths tried.
 
 pub use crate::closed_loop::Allocator;
-pub use crate::commands::check::Precision;
 use crate::error::{Error, Result};
+use crate::precision::Precision;
 use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SdpSolver, SolverRun};
 use crate::scenario::Scenario;
 use crate::slot_file::{CVec, SlotFile, SlotSource};
 use crate::verify::{self, TOLERANCE};
 use isnc_core::allocation::{self, SlotProblem};
 use isnc_core::channel::Precoders;
-use isnc_core::tracking::PosteriorInformation;
 use isnc_core::K_MAX;
-use nalgebra::Complex;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -225,49 +223,6 @@ fn dump(args: &DumpArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The problem in f32 (what the flight computer sees).
-pub fn to_f32(p: &SlotProblem<f64>) -> SlotProblem<f32> {
-    let c = |v: &isnc_core::array::Steering<f64>| v.map(|z| Complex::new(z.re as f32, z.im as f32));
-    SlotProblem {
-        params: p.params.cast(),
-        h: std::array::from_fn(|k| c(&p.h[k])),
-        h_be: c(&p.h_be),
-        sigma_h2: p.sigma_h2 as f32,
-        info: PosteriorInformation {
-            prior_covariance: p.info.prior_covariance.map(|x| x as f32),
-            per_gain: p.info.per_gain.map(|x| x as f32),
-        },
-        a_e: c(&p.a_e),
-    }
-}
-
-/// f32 precoders as f64 (exact).
-pub fn precoders_to_f64(p: &Precoders<f32>) -> Precoders<f64> {
-    let c = |v: &isnc_core::array::Steering<f32>| v.map(|z| Complex::new(z.re as f64, z.im as f64));
-    Precoders {
-        served: p.served,
-        w: std::array::from_fn(|k| c(&p.w[k])),
-        w_e: c(&p.w_e),
-    }
-}
-
-/// The core allocation of `problem` in the given precision, as f64 precoders, its K~ and order.
-pub fn run_core(
-    problem: &SlotProblem<f64>,
-    precision: Precision,
-) -> Result<(Precoders<f64>, usize, [usize; K_MAX])> {
-    Ok(match precision {
-        Precision::F32 => {
-            let a = allocation::allocate(&to_f32(problem))?;
-            (precoders_to_f64(&a.precoders), a.served, a.order)
-        }
-        Precision::F64 => {
-            let a = allocation::allocate(problem)?;
-            (a.precoders, a.served, a.order)
-        }
-    })
-}
-
 fn output(
     allocator: &'static str,
     problem: &SlotProblem<f64>,
@@ -293,7 +248,7 @@ fn output(
             .collect(),
         served_users,
         order: order.iter().take(problem.params.users).copied().collect(),
-        objective: allocation::objective(&problem.params, v.users.len(), v.mse),
+        objective: allocation::objective(&problem.params, problem.omega, v.users.len(), v.mse),
         mse: v.mse,
         sensing_gain: v.sensing_gain,
         power: v.power,
@@ -315,7 +270,7 @@ fn solve(args: &SolveArgs) -> Result<ExitCode> {
     let out = match args.allocator {
         Allocator::Core => {
             let start = Instant::now();
-            let (pre, _, order) = run_core(&problem, args.precision)?;
+            let (pre, _, order) = args.precision.allocate(&problem)?;
             let ms = start.elapsed().as_secs_f64() * 1e3;
             output("core", &problem, &pre, &order, ms)
         }

@@ -12,13 +12,14 @@
 //! A track loss is a position error above [`LOSS_M`] for more than [`LOSS_SLOTS`] consecutive
 //! slots; its length is the number of slots until the error is below [`LOSS_M`] again.
 
-use crate::closed_loop::{self, Allocator, Observer, RunConfig, Scheme};
+use crate::closed_loop::{self, Allocator, RunConfig};
 use crate::error::Error;
 use crate::fault::{self, FaultKind};
 use crate::figure::{Figure, Series, Style};
 use crate::metrics::SlotMetrics;
 use crate::output::{ensure_dir, write_atomic};
 use crate::scenario::Scenario;
+use crate::schemes::ISNC;
 use crate::world::Faults;
 use crate::Result;
 use rayon::prelude::*;
@@ -227,11 +228,6 @@ impl Totals {
     }
 }
 
-/// A no-op observer.
-struct Quiet;
-
-impl Observer for Quiet {}
-
 /// The kinds named in `ids` (all when empty); an unknown id is an error naming `--kinds`.
 pub fn parse_kinds(ids: &[String]) -> Result<Vec<FaultKind>> {
     if ids.is_empty() {
@@ -271,7 +267,7 @@ pub fn run_grid(args: &StressArgs) -> Result<Grid> {
             message: format!("must be in 1..={MAX_SEEDS}, got {}", args.seeds),
         });
     }
-    let n = sc.params.slots;
+    let n = sc.params().slots;
     let slots = args.slots.unwrap_or(n);
     if !(12..=n).contains(&slots) {
         return Err(Error::Argument {
@@ -360,7 +356,7 @@ fn run_job(sc: &Scenario, job: &Job, slots: usize) -> RunStats {
         .map_or_else(Faults::default, |k| k.faults(job.level, slots));
     let cfg = RunConfig {
         scenario: sc.name.clone(),
-        scheme: Scheme::Isnc,
+        scheme: &ISNC,
         chase: 0.5,
         look_ahead: 5,
         omega: 0.0,
@@ -368,7 +364,9 @@ fn run_job(sc: &Scenario, job: &Job, slots: usize) -> RunStats {
         seed: job.seed,
         faults,
     };
-    let r = std::panic::catch_unwind(|| closed_loop::run_until(sc, &cfg, slots, &mut Quiet));
+    let r = std::panic::catch_unwind(|| {
+        closed_loop::run_until(sc, &cfg, slots, &mut closed_loop::Ignore)
+    });
     let (first, last) = fault_slots(job, slots);
     match r {
         Ok(Ok(m)) => RunStats::of(&m, first, last),

@@ -1,8 +1,8 @@
 //! `isnc track`: the EKF against the simulated world; per-slot CSV, figures, summary line.
 
-use super::Precision;
 use crate::figure::{Figure, Series, Style};
 use crate::output::{ensure_dir, write_atomic};
+use crate::precision::Precision;
 use crate::scenario::Scenario;
 use crate::track::{TrackOptions, TrackRun};
 use crate::Result;
@@ -39,25 +39,29 @@ pub struct TrackArgs {
 pub fn run(args: &TrackArgs) -> Result<ExitCode> {
     let sc = Scenario::resolve(&args.scenario)?;
     let opts = TrackOptions {
-        chase: args.chase.unwrap_or(sc.params.chase),
+        mission: isnc_core::mission::Mission {
+            chase: args.chase.unwrap_or(sc.mission().chase),
+            look_ahead: args.look_ahead,
+            ..*sc.mission()
+        },
         seed: args.seed.unwrap_or(sc.seed),
-        look_ahead: args.look_ahead,
     };
+    opts.mission.validate()?;
     ensure_dir(&args.out)?;
     eprintln!(
         "isnc track: scenario {} ({}), lambda = {}, seed = {}, {} slots",
         sc.name,
         sc.file.display(),
-        opts.chase,
+        opts.mission.chase,
         opts.seed,
-        sc.params.slots
+        sc.params().slots
     );
     let run = match args.precision {
         Precision::F32 => TrackRun::run::<f32>(&sc, opts)?,
         Precision::F64 => TrackRun::run::<f64>(&sc, opts)?,
     };
     write_atomic(&args.out.join("track.csv"), csv(&run).as_bytes())?;
-    figures(&run, &sc, &args.out, opts.chase)?;
+    figures(&run, &sc, &args.out, opts.mission.chase)?;
     let s = run.summary();
     eprintln!(
         "isnc track: wrote {}/track.csv, track_xy.{{png,svg}}, track_nmse.{{png,svg}}",
@@ -67,7 +71,7 @@ pub fn run(args: &TrackArgs) -> Result<ExitCode> {
         "scenario={} chase={} seed={} slots={} mean_pos_err_m={:.4} mean_nmse_lin={:.4} mean_nmse_log10={:.3} \
          mean_est_err_lin={:.4} final_pos_err_m={:.4} rejected={} missed={} errors={} invalid_slots={}",
         sc.name,
-        opts.chase,
+        opts.mission.chase,
         opts.seed,
         run.slots.len(),
         s.mean_pos_err_m,
@@ -138,7 +142,7 @@ fn figures(run: &TrackRun, sc: &Scenario, out: &std::path::Path, chase: f64) -> 
     let xy = |f: &dyn Fn(&crate::track::SlotRecord) -> (f64, f64)| {
         run.slots.iter().map(f).collect::<Vec<_>>()
     };
-    let users = sc.users[..sc.params.users]
+    let users = sc.users()[..sc.params().users]
         .iter()
         .map(|u| (u.x, u.y))
         .collect();
@@ -166,8 +170,8 @@ fn figures(run: &TrackRun, sc: &Scenario, out: &std::path::Path, chase: f64) -> 
         Style::Line,
     ))
     .with(Series::new("GUs", users, Style::Points));
-    top.x_range = Some((sc.params.q_min.x, sc.params.q_max.x));
-    top.y_range = Some((sc.params.q_min.y, sc.params.q_max.y));
+    top.x_range = Some((sc.params().q_min.x, sc.params().q_max.x));
+    top.y_range = Some((sc.params().q_min.y, sc.params().q_max.y));
     top.save(&out.join("track_xy"))?;
     Figure::new(
         format!("Tracking, {} scenario, lambda = {chase}", sc.name),

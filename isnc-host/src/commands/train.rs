@@ -193,8 +193,8 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
 
     let (dir, weights) = destination(args)?;
     let scenario = load_scenario(&args.scenario)?;
-    let params = scenario.params;
-    let domain = Domain::paper(&params);
+    let params = scenario.params();
+    let domain = Domain::paper(params);
     let norm = Normalization::for_domain(domain.var_max, &domain.q_min, &domain.q_max);
     let start = Instant::now();
 
@@ -224,8 +224,8 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
         "data: {} + {} episodes x J = {} in {data_s:.1} s",
         args.episodes, args.heldout, args.draws
     );
-    let train_set = Dataset::new(&params, &norm, args.target, &train_eps)?;
-    let held_set = Dataset::new(&params, &norm, args.target, &held_eps)?;
+    let train_set = Dataset::new(params, &norm, args.target, &train_eps)?;
+    let held_set = Dataset::new(params, &norm, args.target, &held_eps)?;
 
     let config = TrainConfig {
         seed: args.seed,
@@ -268,7 +268,7 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
 
     if args.margin {
         let t = Instant::now();
-        let cal = margin::calibrate(&params, &domain, &model, args.seed)?;
+        let cal = margin::calibrate(params, &domain, &model, args.seed)?;
         model.margin_ln = cal.margin_ln.map(|m| m as f32);
         let required: Vec<String> = cal
             .bands
@@ -284,7 +284,7 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
         );
     }
     let net = quantize::quantize(&model)?;
-    let eval = evaluate(&params, &model, &net, &held_eps, args.seed, 100)?;
+    let eval = evaluate(params, &model, &net, &held_eps, args.seed, 100)?;
     eprintln!(
         "held-out: rel_err float {:.4} int8 {:.4}, int8 vs float max {:.4}, coverage float {:.4} int8 {:.4}",
         eval.rel_err_float,

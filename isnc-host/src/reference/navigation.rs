@@ -486,7 +486,7 @@ mod tests {
             }
         );
         assert!((best.objective - 325f64.sqrt()).abs() < 1e-5);
-        let nav = Navigator::new(NavConfig::<f64>::paper().with_look_ahead(1)).unwrap();
+        let nav = Navigator::new(NavConfig::<f64>::paper(), 1).unwrap();
         let plan = nav
             .plan(
                 &pr.params,

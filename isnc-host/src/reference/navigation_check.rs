@@ -113,11 +113,10 @@ pub fn sample(rng: &mut ChaCha8Rng, p: &Params<f64>, kind: StateKind, l: usize) 
         rng.gen_range(p.q_min.y..=p.q_max.y),
         p.q_min.z,
     );
-    let mut params = *p;
-    params.chase = rng.gen_range(-0.95..0.95);
+    let chase = rng.gen_range(-0.95..0.95);
     let config = NavConfig::<f64>::paper();
     NavProblem {
-        destination: destination(&params, &q_com, &eve[0]),
+        destination: destination(chase, &q_com, &eve[0]),
         params: *p,
         own: OwnState { q, v },
         eve,
@@ -154,10 +153,10 @@ pub struct CorePlan {
 /// The core's plan of `pr` in scalar `T`.
 pub fn core_plan<T: Real>(pr: &NavProblem) -> Result<CorePlan> {
     let c = |v: &Vector3<f64>| v.map(T::lit);
-    let mut config = NavConfig::<T>::paper().with_look_ahead(pr.look_ahead());
+    let mut config = NavConfig::<T>::paper();
     config.omega_c3 = T::lit(pr.omega_c3);
     config.omega_c4 = T::lit(pr.omega_c4);
-    let nav = Navigator::new(config)?;
+    let nav = Navigator::new(config, pr.look_ahead())?;
     let own = OwnState {
         q: c(&pr.own.q),
         v: c(&pr.own.v),

@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::figure::{Figure, Legend, Marker, Points, Series, Style, PALETTE};
+use crate::schemes::{GS, ISNC, SCSS, WNS};
 
 pub(super) fn xy(slots: &[SlotMetrics], f: impl Fn(&SlotMetrics) -> (f64, f64)) -> Vec<(f64, f64)> {
     slots.iter().map(f).collect()
@@ -80,7 +81,7 @@ pub fn figures(
     let title_name = &sc.name;
     let n_seeds = set.seed_list().len();
     let first_seed = set.seed_list().first().copied().unwrap_or(0);
-    let users: Vec<(f64, f64)> = sc.users[..sc.params.users]
+    let users: Vec<(f64, f64)> = sc.users()[..sc.params().users]
         .iter()
         .map(|u| (u.x, u.y))
         .collect();
@@ -90,8 +91,8 @@ pub fn figures(
             .color(GU)
     };
     let boxed = |mut f: Figure| {
-        f.x_range = Some((sc.params.q_min.x, sc.params.q_max.x));
-        f.y_range = Some((sc.params.q_min.y, sc.params.q_max.y));
+        f.x_range = Some((sc.params().q_min.x, sc.params().q_max.x));
+        f.y_range = Some((sc.params().q_min.y, sc.params().q_max.y));
         f
     };
     let mut written = Vec::new();
@@ -296,18 +297,13 @@ pub fn figures(
     rate.legend = Legend::LowerMiddle;
     save(rate, &format!("{name}-rate-lambda"))?;
     // Baselines (L = 5, lambda = 0.5).
-    let schemes = [
-        Scheme::Isnc,
-        Scheme::Genius,
-        Scheme::WithoutNavigation,
-        Scheme::Separated,
-    ];
+    let schemes = [&ISNC, &GS, &WNS, &SCSS];
     let base: Vec<(String, Setting, usize, Style)> = schemes
         .iter()
         .enumerate()
         .map(|(i, &s)| {
             (
-                s.label().to_string(),
+                s.label.to_string(),
                 Setting::baseline(s, 0.0),
                 i,
                 Style::Line,
@@ -441,21 +437,18 @@ pub fn figures(
         1,
         Style::LinePoints,
     ));
-    for (i, s) in [Scheme::Genius, Scheme::WithoutNavigation, Scheme::Separated]
-        .iter()
-        .enumerate()
-    {
+    for (i, s) in [&GS, &WNS, &SCSS].iter().enumerate() {
         trade = trade.with(
             sweep(
-                if *s == Scheme::Separated {
+                if *s == &SCSS {
                     "SCSS (omega is 0 by design)".to_string()
                 } else {
-                    format!("{} (omega = 0, 1)", s.label())
+                    format!("{} (omega = 0, 1)", s.label)
                 },
                 [0.0, 1.0]
                     .iter()
-                    .map(|&o| (format!("{} w={o}", s.label()), Setting::baseline(*s, o)))
-                    .filter(|(_, st)| !(st.scheme == Scheme::Separated && st.omega != 0.0))
+                    .map(|&o| (format!("{} w={o}", s.label), Setting::baseline(s, o)))
+                    .filter(|(_, st)| !(st.scheme == &SCSS && st.omega != 0.0))
                     .collect(),
                 i + 2,
                 Style::Points,

@@ -10,12 +10,13 @@
 //! scenario (`[bound] margin`). Every scheme runs on the same seeds (paired comparisons).
 
 use crate::claims::Claim;
-use crate::closed_loop::{Allocator, RunConfig, Scheme};
+use crate::closed_loop::{Allocator, RunConfig};
 use crate::error::Result;
 use crate::metrics::SlotMetrics;
 use crate::output::{ensure_dir, write_atomic};
 use crate::runs::{self, Job, RunResult, RunSet, Setting, Source};
 use crate::scenario::Scenario;
+use crate::schemes::{GS, ISNC, SCSS, WNS};
 use crate::stats::{Interval, Proportion, Verdict};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -56,19 +57,19 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
     let mut runs = Vec::new();
     for l in [1, 5] {
         for lambda in LAMBDAS {
-            runs.push(cfg(Scheme::Isnc, lambda, l, 0.0));
+            runs.push(cfg(&ISNC, lambda, l, 0.0));
         }
     }
-    for s in [Scheme::Genius, Scheme::WithoutNavigation, Scheme::Separated] {
+    for s in [&GS, &WNS, &SCSS] {
         runs.push(cfg(s, 0.5, 5, 0.0));
     }
     for omega in OMEGAS {
-        runs.push(cfg(Scheme::Isnc, 0.5, 5, omega));
+        runs.push(cfg(&ISNC, 0.5, 5, omega));
     }
     for lambda in TRADEOFF_LAMBDAS {
-        runs.push(cfg(Scheme::Isnc, lambda, 5, 1.0));
+        runs.push(cfg(&ISNC, lambda, 5, 1.0));
     }
-    for s in [Scheme::Genius, Scheme::WithoutNavigation, Scheme::Separated] {
+    for s in [&GS, &WNS, &SCSS] {
         runs.push(cfg(s, 0.5, 5, 1.0));
     }
     runs.sort_by_key(RunConfig::key);
@@ -186,7 +187,7 @@ pub fn campaign(
         }
         let mut ms = Vec::new();
         for m in MARGINS {
-            let idx = if (m - sources[i].scenario.bound_margin).abs() < 1e-12 {
+            let idx = if (m - sources[i].scenario.mission().bound_margin).abs() < 1e-12 {
                 i
             } else {
                 let v = sources[i].with_edits(
@@ -201,7 +202,7 @@ pub fn campaign(
                 for lambda in MARGIN_LAMBDAS {
                     let config = RunConfig {
                         scenario: name.clone(),
-                        scheme: Scheme::Isnc,
+                        scheme: &ISNC,
                         chase: lambda,
                         look_ahead: 5,
                         omega: 0.0,

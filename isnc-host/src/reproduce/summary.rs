@@ -2,6 +2,7 @@
 //! sentences, intervals and verdicts).
 
 use super::*;
+use crate::schemes::{GS, ISNC, SCSS, WNS};
 
 /// The per-slot series (`series/<scenario>-<run>.csv`: means over the seeds, and the first
 /// seed's positions) and one row per run and seed (`runs.csv`).
@@ -28,7 +29,7 @@ pub fn write_series(results: &[RunResult], campaign: &Campaign, dir: &Path) -> R
                     src.label.replace(',', ";"),
                     slug,
                     c.seed,
-                    c.scheme.label(),
+                    c.scheme.label,
                     c.chase,
                     c.look_ahead,
                     c.omega,
@@ -144,15 +145,16 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
             md,
             "Scenario hash `{}`; sigma_b^2 = {:.1} dBm; Q = diag({}); bound margin {}; {} seeds.\n",
             src.hash,
-            10.0 * (src.scenario.params.noise_echo * 1e3).log10(),
+            10.0 * (src.scenario.params().noise_echo * 1e3).log10(),
             src.scenario
-                .tracker
+                .config
+                .tracker()
                 .process_noise
                 .iter()
                 .map(|x| format!("{x}"))
                 .collect::<Vec<_>>()
                 .join(", "),
-            src.scenario.bound_margin,
+            src.scenario.mission().bound_margin,
             set.seed_list().len()
         );
         md.push_str(
@@ -186,8 +188,8 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
         }
         md.push_str("\n</details>\n\n");
         // Claim 9's two readings.
-        let i0 = Setting::baseline(Scheme::Isnc, 0.0);
-        let g0 = Setting::baseline(Scheme::Genius, 0.0);
+        let i0 = Setting::baseline(&ISNC, 0.0);
+        let g0 = Setting::baseline(&GS, 0.0);
         let show = |s: Setting, f: fn(&crate::metrics::RunSummary) -> f64| {
             set.paired(&[s], |x| f(x[0]))
                 .map(|v| Interval::of(&v).show(3))
@@ -202,7 +204,7 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
              is the quantity of claims 4-8. The paper's 4.95 contradicts its own F(9) = 0 under (a) (at most 9 users at R_min: \
              at most 4.5), and under (b) a value below R_min = 5 is impossible by the definition of securely served, \
              so only the ratio to GS and the NMSE are tested.\n",
-            src.scenario.params.users,
+            src.scenario.params().users,
             show(i0, |s| s.avg_rate),
             show(g0, |s| s.avg_rate),
             show(i0, |s| s.rate_per_served()),
@@ -220,17 +222,12 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
             covered.map_or("not recorded (the closed loop does not fill `bound_covered` yet)".into(), |c| c.to_string())
         );
         md.push_str("| scheme | violations / scheduled user-slots (Wilson 95 %) | where the bound covered |\n|---|---|---|\n");
-        for s in [
-            Scheme::Isnc,
-            Scheme::Genius,
-            Scheme::WithoutNavigation,
-            Scheme::Separated,
-        ] {
+        for s in [&ISNC, &GS, &WNS, &SCSS] {
             let (p, c) = leakage(base_runs.iter().copied().filter(|r| r.config.scheme == s));
             let _ = writeln!(
                 md,
                 "| {} | {} | {} |",
-                s.label(),
+                s.label,
                 p.show(),
                 c.map_or("-".into(), |c| c.to_string())
             );

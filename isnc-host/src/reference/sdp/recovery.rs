@@ -467,7 +467,12 @@ pub(super) fn solve_schedule_with(
             source: *source,
             precoders: *pre,
             xi: verification.mse,
-            objective: allocation::objective(&problem.params, k_tilde, verification.mse),
+            objective: allocation::objective(
+                &problem.params,
+                problem.omega,
+                k_tilde,
+                verification.mse,
+            ),
             verification,
         }
     });

@@ -424,7 +424,7 @@ pub fn solve_slot_from(
             .filter(|&k| rows[k].sdp.is_none())
             .filter(|&k| {
                 settings.schedules == Schedules::All
-                    || allocation::objective(&problem.params, k, mse_lb) > best_obj
+                    || allocation::objective(&problem.params, problem.omega, k, mse_lb) > best_obj
             })
             .collect();
         let certs = |k: usize| -> Vec<(Source, Precoders<f64>)> {
