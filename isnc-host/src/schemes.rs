@@ -87,6 +87,21 @@ impl Scheme {
         SCHEMES.iter().copied().find(|s| s.id == id)
     }
 
+    /// Whether it knows the E-UAV's state ([`SchemeStages::knows_truth`]).
+    pub fn knows_truth(&self) -> bool {
+        self.stages().knows_truth()
+    }
+
+    /// Whether its objective weighs sensing at the run's omega (false: omega = 0 whatever
+    /// the run asks, [`SchemeStages::mission`]).
+    pub fn weighs_sensing(&self) -> bool {
+        let asked = Mission {
+            omega: 1.0,
+            ..Mission::paper()
+        };
+        self.stages().mission(asked).omega == asked.omega
+    }
+
     /// Every scheme but the proposed one: the baselines.
     pub fn baselines() -> impl Iterator<Item = &'static Scheme> {
         SCHEMES.iter().copied().filter(|s| s.id != ISNC.id)
@@ -357,5 +372,17 @@ mod tests {
         assert_eq!(Scheme::by_id("genius"), None);
         let baselines: Vec<&str> = Scheme::baselines().map(|s| s.label).collect();
         assert_eq!(baselines, ["GS", "WNS", "SCSS"]);
+        let truth: Vec<&str> = SCHEMES
+            .iter()
+            .filter(|s| s.knows_truth())
+            .map(|s| s.label)
+            .collect();
+        assert_eq!(truth, ["GS"]);
+        let fixed: Vec<&str> = SCHEMES
+            .iter()
+            .filter(|s| !s.weighs_sensing())
+            .map(|s| s.label)
+            .collect();
+        assert_eq!(fixed, ["SCSS"]);
     }
 }

@@ -3,7 +3,8 @@
 
 use super::*;
 use crate::figure::{Figure, Legend, Marker, Points, Series, Style, PALETTE};
-use crate::schemes::{GS, ISNC, SCSS, WNS};
+use crate::schemes::{Scheme, ISNC, SCHEMES};
+use plotters::style::RGBColor;
 
 pub(super) fn xy(slots: &[SlotMetrics], f: impl Fn(&SlotMetrics) -> (f64, f64)) -> Vec<(f64, f64)> {
     slots.iter().map(f).collect()
@@ -196,19 +197,19 @@ pub fn figures(
     let per_slot = |title: &str,
                     y: &str,
                     f: &dyn Fn(&SlotMetrics) -> f64,
-                    runs: &[(String, Setting, usize, Style)]| {
+                    runs: &[(String, Setting, RGBColor, Style)]| {
         let mut fig = Figure::new(format!("{title} ({title_name}; {seeds_note})"), "slot n", y);
         for (label, s, color, style) in runs {
             let (pts, bars) = per_slot_band(&set.seeds(*s), |m| f(m).log10());
             fig = fig.with(
                 Series::new(label.clone(), pts, *style)
-                    .color(PALETTE[*color])
+                    .color(*color)
                     .y_bars(bars),
             );
         }
         fig
     };
-    let ccdf = |title: &str, runs: &[(String, Setting, usize, Style)]| {
+    let ccdf = |title: &str, runs: &[(String, Setting, RGBColor, Style)]| {
         let mut fig = Figure::new(
             format!("{title} ({title_name}; {seeds_note})"),
             "m (users)",
@@ -229,21 +230,21 @@ pub fn figures(
             }
             fig = fig.with(
                 Series::new(label.clone(), pts, *style)
-                    .color(PALETTE[*color])
+                    .color(*color)
                     .y_bars(bars),
             );
         }
         fig.y_range = Some((0.0, 1.05));
         fig
     };
-    let lam_runs: Vec<(String, Setting, usize, Style)> = [5, 1]
+    let lam_runs: Vec<(String, Setting, RGBColor, Style)> = [5, 1]
         .iter()
         .flat_map(|&l| LAMBDAS.iter().enumerate().map(move |(i, &lam)| (l, i, lam)))
         .map(|(l, i, lam)| {
             (
                 format!("L = {l}, lambda = {lam}"),
                 isnc(lam, l, 0.0),
-                if l == 5 { i } else { i + 4 },
+                PALETTE[if l == 5 { i } else { i + 4 }],
                 if l == 5 { Style::Line } else { Style::Dashed },
             )
         })
@@ -297,15 +298,13 @@ pub fn figures(
     rate.legend = Legend::LowerMiddle;
     save(rate, &format!("{name}-rate-lambda"))?;
     // Baselines (L = 5, lambda = 0.5).
-    let schemes = [&ISNC, &GS, &WNS, &SCSS];
-    let base: Vec<(String, Setting, usize, Style)> = schemes
+    let base: Vec<(String, Setting, RGBColor, Style)> = SCHEMES
         .iter()
-        .enumerate()
-        .map(|(i, &s)| {
+        .map(|&s| {
             (
                 s.label.to_string(),
                 Setting::baseline(s, 0.0),
-                i,
+                s.style.color,
                 Style::Line,
             )
         })
@@ -327,7 +326,7 @@ pub fn figures(
                     xy(&r.slots, |s| (s.q_b[0], s.q_b[1])),
                     Style::Line,
                 )
-                .color(PALETTE[*color]),
+                .color(*color),
             );
             if truth.is_empty() {
                 truth = xy(&r.slots, |s| (s.q_e[0], s.q_e[1]));
@@ -344,14 +343,20 @@ pub fn figures(
         boxed(traj.with(gus())),
         &format!("{name}-trajectory-schemes"),
     )?;
-    let sensing: Vec<(String, Setting, usize, Style)> = base
+    let sensing: Vec<(String, Setting, RGBColor, Style)> = base
         .iter()
-        .filter(|(l, _, _, _)| l != "GS")
+        .filter(|(_, s, _, _)| !s.scheme.knows_truth())
         .cloned()
         .collect();
+    let genius: Vec<&str> = SCHEMES
+        .iter()
+        .filter(|s| s.knows_truth())
+        .map(|s| s.label)
+        .collect();
+    let zero = format!("{} is 0", genius.join(", "));
     save(
         per_slot(
-            "Tracking NMSE of the schemes (GS is 0)",
+            &format!("Tracking NMSE of the schemes ({zero})"),
             "log10 NMSE = log10(Tr C_e / MSE_max)",
             &|s| s.nmse_lin,
             &sensing,
@@ -360,7 +365,7 @@ pub fn figures(
     )?;
     save(
         per_slot(
-            "Estimation error of the schemes (GS is 0)",
+            &format!("Estimation error of the schemes ({zero})"),
             "log10 |alpha_e - alpha_hat|^2 / MSE_max",
             &|s| s.est_err_lin,
             &sensing,
@@ -373,14 +378,22 @@ pub fn figures(
     )?;
     let mut rate = Figure::new(
         format!("Average data rate per user, schemes ({title_name}; {seeds_note})"),
-        "scheme (0 ISNC, 1 GS, 2 WNS, 3 SCSS)",
+        &format!(
+            "scheme ({})",
+            SCHEMES
+                .iter()
+                .enumerate()
+                .map(|(i, s)| format!("{i} {}", s.label))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
         "average rate per user (bit/s/Hz)",
     );
     for (i, (label, s, color, _)) in base.iter().enumerate() {
         let iv = interval_of(&set.seeds(*s), |r| r.summary.avg_rate);
         rate = rate.with(
             Series::new(label.clone(), vec![(i as f64, iv.mean)], Style::Points)
-                .color(PALETTE[*color])
+                .color(*color)
                 .y_bars(vec![bar(&iv)])
                 .labels(vec![format!("{label} {}", iv.show(2))]),
         );
@@ -397,7 +410,7 @@ pub fn figures(
             )
         })
     };
-    let sweep = |name: String, settings: Vec<(String, Setting)>, color: usize, style: Style| {
+    let sweep = |name: String, settings: Vec<(String, Setting)>, color: RGBColor, style: Style| {
         let (mut pts, mut xb, mut yb, mut labels) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (label, s) in settings {
@@ -409,7 +422,7 @@ pub fn figures(
             }
         }
         Series::new(name, pts, style)
-            .color(PALETTE[color])
+            .color(color)
             .x_bars(xb)
             .y_bars(yb)
             .labels(labels)
@@ -425,7 +438,7 @@ pub fn figures(
             .iter()
             .map(|&o| (format!("w={o}"), isnc(0.5, 5, o)))
             .collect(),
-        0,
+        ISNC.style.color,
         Style::LinePoints,
     ))
     .with(sweep(
@@ -434,26 +447,30 @@ pub fn figures(
             .iter()
             .map(|&l| (format!("l={l}"), isnc(l, 5, 1.0)))
             .collect(),
-        1,
+        PALETTE[4],
         Style::LinePoints,
     ));
-    for (i, s) in [&GS, &WNS, &SCSS].iter().enumerate() {
+    for s in Scheme::baselines() {
+        let omegas: &[f64] = if s.weighs_sensing() {
+            &[0.0, 1.0]
+        } else {
+            &[0.0]
+        };
         trade = trade.with(
             sweep(
-                if *s == &SCSS {
-                    "SCSS (omega is 0 by design)".to_string()
-                } else {
+                if s.weighs_sensing() {
                     format!("{} (omega = 0, 1)", s.label)
+                } else {
+                    format!("{} (omega is 0 by design)", s.label)
                 },
-                [0.0, 1.0]
+                omegas
                     .iter()
                     .map(|&o| (format!("{} w={o}", s.label), Setting::baseline(s, o)))
-                    .filter(|(_, st)| !(st.scheme == &SCSS && st.omega != 0.0))
                     .collect(),
-                i + 2,
+                s.style.color,
                 Style::Points,
             )
-            .marker([Marker::Square, Marker::Triangle, Marker::Circle][i]),
+            .marker(s.style.marker),
         );
     }
     trade.legend = Legend::LowerRight;

@@ -16,7 +16,7 @@ use crate::metrics::SlotMetrics;
 use crate::output::{ensure_dir, write_atomic};
 use crate::runs::{self, Job, RunResult, RunSet, Setting, Source};
 use crate::scenario::Scenario;
-use crate::schemes::{GS, ISNC, SCSS, WNS};
+use crate::schemes::{Scheme, ISNC};
 use crate::stats::{Interval, Proportion, Verdict};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -60,7 +60,7 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
             runs.push(cfg(&ISNC, lambda, l, 0.0));
         }
     }
-    for s in [&GS, &WNS, &SCSS] {
+    for s in Scheme::baselines() {
         runs.push(cfg(s, 0.5, 5, 0.0));
     }
     for omega in OMEGAS {
@@ -69,7 +69,7 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
     for lambda in TRADEOFF_LAMBDAS {
         runs.push(cfg(&ISNC, lambda, 5, 1.0));
     }
-    for s in [&GS, &WNS, &SCSS] {
+    for s in Scheme::baselines() {
         runs.push(cfg(s, 0.5, 5, 1.0));
     }
     runs.sort_by_key(RunConfig::key);

@@ -2,7 +2,7 @@
 //! sentences, intervals and verdicts).
 
 use super::*;
-use crate::schemes::{GS, ISNC, SCSS, WNS};
+use crate::schemes::{GS, ISNC, SCHEMES};
 
 /// The per-slot series (`series/<scenario>-<run>.csv`: means over the seeds, and the first
 /// seed's positions) and one row per run and seed (`runs.csv`).
@@ -222,7 +222,7 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
             covered.map_or("not recorded (the closed loop does not fill `bound_covered` yet)".into(), |c| c.to_string())
         );
         md.push_str("| scheme | violations / scheduled user-slots (Wilson 95 %) | where the bound covered |\n|---|---|---|\n");
-        for s in [&ISNC, &GS, &WNS, &SCSS] {
+        for &s in &SCHEMES {
             let (p, c) = leakage(base_runs.iter().copied().filter(|r| r.config.scheme == s));
             let _ = writeln!(
                 md,
