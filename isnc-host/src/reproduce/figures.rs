@@ -378,7 +378,7 @@ pub fn figures(
     )?;
     let mut rate = Figure::new(
         format!("Average data rate per user, schemes ({title_name}; {seeds_note})"),
-        &format!(
+        format!(
             "scheme ({})",
             SCHEMES
                 .iter()
