@@ -8,7 +8,7 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use isnc_core::allocation::allocate;
 use isnc_host::reference::sdp::{solve_slot, Schedules, SdpSettings};
 use isnc_host::scenario::Scenario;
-use isnc_host::slot_file::paper_slots;
+use isnc_host::sim::slots::paper_slots;
 use std::path::Path;
 use std::time::Duration;
 

@@ -15,9 +15,9 @@ use isnc_core::pipeline::Unmetered;
 use isnc_core::recording::{Replay, SlotInput};
 use isnc_core::state::OwnState;
 use isnc_core::Real;
-use isnc_host::recording::{flight_config, Recording};
 use isnc_host::reference::sdp::{solve_slot, SdpSettings};
 use isnc_host::scenario::Scenario;
+use isnc_host::sim::recording::{flight_config, Recording};
 use std::hint::black_box;
 use std::time::Duration;
 

@@ -2,9 +2,9 @@
 
 use isnc_core::allocation::{allocate, worst_case_leakage, LEAKAGE_ROUNDING};
 use isnc_core::array::Steering;
+use isnc_host::reference::verify::{outer, verify, worst_case_quadratic, TOLERANCE};
 use isnc_host::scenario::Scenario;
-use isnc_host::slot_file::paper_slots;
-use isnc_host::verify::{outer, verify, worst_case_quadratic, TOLERANCE};
+use isnc_host::sim::slots::paper_slots;
 use nalgebra::Complex;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -99,14 +99,14 @@ fn core_leakage_bound_matches_the_exact_trust_region_maximum() {
 // The reference SDP (isnc_host::reference::sdp), on slots kept as fixtures (`isnc slot dump`).
 
 use isnc_core::allocation::{allocate_schedule, SlotProblem};
-use isnc_host::commands::check_allocation::compare;
 use isnc_host::precision::Precision;
+use isnc_host::reference::comparison::compare;
 use isnc_host::reference::sdp::{
     diagonal_information, phase_one, phase_one_of, sinr_power_bound, solve_schedule, solve_slot,
     subset_users, usable, Decision, Formulation, Infeasible, LeakageForm, MseForm, Schedules,
     SdpSettings, SdpSolver, Source, PHASE_ONE_FEASIBLE,
 };
-use isnc_host::slot_file::SlotFile;
+use isnc_host::reference::slot_file::SlotFile;
 
 fn fixture(name: &str) -> SlotProblem<f64> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -482,7 +482,7 @@ fn reference_is_never_below_the_core_on_check_slots() {
     let s = Scenario::preset("paper").unwrap();
     let slots = paper_slots(&s, 6, 11).unwrap();
     for (i, slot) in slots.iter().enumerate() {
-        let c = compare(slot, "t", &SdpSettings::default(), Precision::F32).unwrap();
+        let c = compare(&slot.file, "t", &SdpSettings::default(), Precision::F32).unwrap();
         assert!(c.core_ok && c.sdp_ok, "slot {i}: {c:?}");
         assert!(!c.below_core(), "slot {i}: {c:?}");
         assert_eq!(c.unknown, 0, "slot {i}: {c:?}");
@@ -632,7 +632,7 @@ fn holds_is_the_verdict_of_verify() {
             };
             let mut pre = a.precoders;
             assert!(verify(&p, &pre, TOLERANCE).ok());
-            assert!(isnc_host::verify::holds(&p, &pre, TOLERANCE));
+            assert!(isnc_host::reference::verify::holds(&p, &pre, TOLERANCE));
             // Each constraint broken in turn: power (AN x 2), SINR (user power / 2), leakage
             // (AN removed).
             for case in 0..3 {
@@ -649,12 +649,12 @@ fn holds_is_the_verdict_of_verify() {
                 let v = verify(&p, &q, TOLERANCE);
                 assert_eq!(
                     v.ok(),
-                    isnc_host::verify::holds(&p, &q, TOLERANCE),
+                    isnc_host::reference::verify::holds(&p, &q, TOLERANCE),
                     "{name} K~ = {k} case {case}"
                 );
             }
             pre.served = [false; 10];
-            assert!(isnc_host::verify::holds(&p, &pre, TOLERANCE));
+            assert!(isnc_host::reference::verify::holds(&p, &pre, TOLERANCE));
         }
     }
 }

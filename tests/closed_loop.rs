@@ -1,10 +1,10 @@
 //! The closed loop of Section IV (core pipeline against the world) and `isnc reproduce`'s runs.
 
-use isnc_host::closed_loop::{run, Allocator, RunConfig};
-use isnc_host::metrics::summarize;
-use isnc_host::reproduce::{cache_path, plan, run_all};
+use isnc_host::paper::reproduce::{cache_path, plan, run_all};
 use isnc_host::scenario::Scenario;
-use isnc_host::schemes::{Scheme, GS, ISNC, SCSS, WNS};
+use isnc_host::sim::closed_loop::{run, Allocator, RunConfig};
+use isnc_host::sim::metrics::summarize;
+use isnc_host::sim::schemes::{Scheme, GS, ISNC, SCSS, WNS};
 
 fn config(scheme: &'static Scheme, chase: f64) -> RunConfig {
     RunConfig {

@@ -14,12 +14,12 @@
 //!
 //! Skipped (with a message) only when `qemu-system-arm` is not installed; `.ci/run` installs it.
 
-use isnc_host::commands::firmware_report::{
-    BUDGET_FLASH_BYTES, BUDGET_RAM_BYTES, BUDGET_SLOT_INSNS, BUDGET_STACK_BYTES,
+use isnc_host::firmware::{
+    self, compare, min_median_max, BUDGET_FLASH_BYTES, BUDGET_RAM_BYTES, BUDGET_SLOT_INSNS,
+    BUDGET_STACK_BYTES,
 };
-use isnc_host::firmware::{self, compare, min_median_max};
-use isnc_host::recording::{flight_config, Recording};
 use isnc_host::scenario::Scenario;
+use isnc_host::sim::recording::{flight_config, Recording};
 
 /// Per-stage instruction budgets: measured maximum on the `ideal-sic` preset's closed-loop ISNC
 /// run (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a

@@ -8,8 +8,8 @@ use isnc_core::sensing::{self, AzimuthModel};
 use isnc_core::state::{position, OwnState};
 use isnc_core::tracking::{Tracker, TrackerConfig};
 use isnc_host::scenario::Scenario;
-use isnc_host::schemes::ISNC;
-use isnc_host::track::{TrackOptions, TrackRun};
+use isnc_host::sim::schemes::ISNC;
+use isnc_host::sim::track::{TrackOptions, TrackRun};
 use nalgebra::{Complex, Matrix6, Vector3, Vector6};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -230,7 +230,7 @@ fn imm_nees_on_straights_and_at_turns() {
 /// 0.952 once the allocator's beams changed their rounding).
 #[test]
 fn the_far_chase_that_leaked_no_longer_leaks() {
-    use isnc_host::closed_loop::{run, Allocator, RunConfig};
+    use isnc_host::sim::closed_loop::{run, Allocator, RunConfig};
     let sc = Scenario::preset("paper").unwrap();
     let cfg = RunConfig {
         scenario: "paper".into(),

@@ -11,10 +11,10 @@ use isnc_core::onboard::Onboard;
 use isnc_core::pipeline::{Decision, Reception, SlotPlan};
 use isnc_core::state::{position, TargetState};
 use isnc_core::tracking::Tracker;
-use isnc_host::closed_loop::{self, Observer};
-use isnc_host::metrics::SlotMetrics;
 use isnc_host::scenario::Scenario;
-use isnc_host::schemes::ISNC;
+use isnc_host::sim::closed_loop::{self, Observer};
+use isnc_host::sim::metrics::SlotMetrics;
+use isnc_host::sim::schemes::ISNC;
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -50,7 +50,7 @@ struct Rec {
 }
 
 struct Diag {
-    world: isnc_host::world::World,
+    world: isnc_host::sim::world::World,
     params: isnc_core::params::Params<f64>,
     q_pred: Vector3<f64>,
     tracker: Option<Tracker<f64>>,
@@ -194,7 +194,11 @@ fn main() {
     let out = &args[3];
     let configs: Vec<_> = (0..n_seeds as u64)
         .flat_map(|i| {
-            isnc_host::reproduce::plan(&sc.name, closed_loop::Allocator::Core, base.wrapping_add(i))
+            isnc_host::paper::reproduce::plan(
+                &sc.name,
+                closed_loop::Allocator::Core,
+                base.wrapping_add(i),
+            )
         })
         .filter(|c| c.scheme == &ISNC)
         .collect();
@@ -202,7 +206,7 @@ fn main() {
         .par_iter()
         .map(|cfg| {
             let mut d = Diag {
-                world: isnc_host::world::World::new(&sc, cfg.seed).unwrap(),
+                world: isnc_host::sim::world::World::new(&sc, cfg.seed).unwrap(),
                 params: *sc.params(),
                 q_pred: Vector3::zeros(),
                 tracker: None,
@@ -213,7 +217,7 @@ fn main() {
             };
             let slots = closed_loop::run_observed(&sc, cfg, &mut d).unwrap();
             // Route turns: slots since the true velocity last changed.
-            let world = isnc_host::world::World::new(&sc, cfg.seed).unwrap();
+            let world = isnc_host::sim::world::World::new(&sc, cfg.seed).unwrap();
             let mut s = String::new();
             let mut since = 0usize;
             for m in &slots {

@@ -12,11 +12,11 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Points of a series or polyline.
-pub type Points = Vec<(f64, f64)>;
+pub(crate) type Points = Vec<(f64, f64)>;
 
 /// How a series is drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Style {
+pub(crate) enum Style {
     /// A polyline.
     Line,
     /// Markers only.
@@ -42,7 +42,7 @@ pub enum Marker {
 
 /// One named series of (x, y) points.
 #[derive(Debug, Clone)]
-pub struct Series {
+pub(crate) struct Series {
     /// Legend label.
     pub name: String,
     /// The points.
@@ -66,7 +66,7 @@ pub struct Series {
 
 impl Series {
     /// A series from a name, points and style.
-    pub fn new(name: impl Into<String>, points: Vec<(f64, f64)>, style: Style) -> Self {
+    pub(crate) fn new(name: impl Into<String>, points: Vec<(f64, f64)>, style: Style) -> Self {
         Self {
             name: name.into(),
             points,
@@ -81,37 +81,37 @@ impl Series {
     }
 
     /// With this marker shape.
-    pub fn marker(mut self, m: Marker) -> Self {
+    pub(crate) fn marker(mut self, m: Marker) -> Self {
         self.marker = m;
         self
     }
 
     /// With this line width.
-    pub fn width(mut self, w: u32) -> Self {
+    pub(crate) fn width(mut self, w: u32) -> Self {
         self.width = w;
         self
     }
 
     /// With this colour.
-    pub fn color(mut self, c: RGBColor) -> Self {
+    pub(crate) fn color(mut self, c: RGBColor) -> Self {
         self.color = Some(c);
         self
     }
 
     /// With a y interval per point (a band for lines, error bars for points).
-    pub fn y_bars(mut self, bars: Vec<(f64, f64)>) -> Self {
+    pub(crate) fn y_bars(mut self, bars: Vec<(f64, f64)>) -> Self {
         self.y_bars = bars;
         self
     }
 
     /// With an x interval per point.
-    pub fn x_bars(mut self, bars: Vec<(f64, f64)>) -> Self {
+    pub(crate) fn x_bars(mut self, bars: Vec<(f64, f64)>) -> Self {
         self.x_bars = bars;
         self
     }
 
     /// With a text label per point.
-    pub fn labels(mut self, labels: Vec<String>) -> Self {
+    pub(crate) fn labels(mut self, labels: Vec<String>) -> Self {
         self.labels = labels;
         self
     }
@@ -119,7 +119,7 @@ impl Series {
 
 /// A chart: title, axis labels, series, optional fixed ranges.
 #[derive(Debug, Clone)]
-pub struct Figure {
+pub(crate) struct Figure {
     /// Title on top.
     pub title: String,
     /// x axis label.
@@ -138,15 +138,13 @@ pub struct Figure {
 
 /// Where a figure's legend goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Legend {
+pub(crate) enum Legend {
     /// Upper right corner.
     UpperRight,
     /// Upper left corner.
     UpperLeft,
     /// Lower right corner.
     LowerRight,
-    /// Lower left corner.
-    LowerLeft,
     /// Bottom centre.
     LowerMiddle,
 }
@@ -157,14 +155,13 @@ impl Legend {
             Legend::UpperRight => SeriesLabelPosition::UpperRight,
             Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
             Legend::LowerRight => SeriesLabelPosition::LowerRight,
-            Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
             Legend::LowerMiddle => SeriesLabelPosition::LowerMiddle,
         }
     }
 }
 
 /// Distinct colours (Tableau 10 plus two): enough for the 8 series of the largest figure.
-pub const PALETTE: [RGBColor; 12] = [
+pub(crate) const PALETTE: [RGBColor; 12] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -231,7 +228,7 @@ fn clip_segment(
 }
 
 /// A polyline clipped to the box: the pieces inside, and the points where it crosses the frame.
-pub fn clip_polyline(
+pub(crate) fn clip_polyline(
     points: &[(f64, f64)],
     xs: (f64, f64),
     ys: (f64, f64),
@@ -278,7 +275,7 @@ pub fn clip_polyline(
 
 impl Figure {
     /// A figure with no series yet.
-    pub fn new(
+    pub(crate) fn new(
         title: impl Into<String>,
         x_label: impl Into<String>,
         y_label: impl Into<String>,
@@ -295,13 +292,13 @@ impl Figure {
     }
 
     /// Adds a series.
-    pub fn with(mut self, s: Series) -> Self {
+    pub(crate) fn with(mut self, s: Series) -> Self {
         self.series.push(s);
         self
     }
 
     /// Writes `stem.png` and `stem.svg` atomically; returns both paths.
-    pub fn save(&self, stem: &Path) -> Result<[PathBuf; 2]> {
+    pub(crate) fn save(&self, stem: &Path) -> Result<[PathBuf; 2]> {
         save_both(stem, self)
     }
 }
@@ -582,7 +579,7 @@ fn save_sized(stem: &Path, what: &impl Draw, size: (u32, u32)) -> Result<[PathBu
 
 /// A grid of cells coloured by value, with a text in each cell (the calibration map).
 #[derive(Debug, Clone)]
-pub struct Heatmap {
+pub(crate) struct Heatmap {
     /// Panel title.
     pub title: String,
     /// Column labels (left to right).
@@ -603,7 +600,7 @@ pub struct Heatmap {
 
 /// Writes the heat maps in a grid of `columns` panels per row (`stem.png`, `stem.svg`, each
 /// panel `panel` pixels), atomically.
-pub fn save_heatmaps(
+pub(crate) fn save_heatmaps(
     panels: &[Heatmap],
     columns: usize,
     panel: (u32, u32),

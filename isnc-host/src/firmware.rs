@@ -1,5 +1,5 @@
 //! The firmware under QEMU, driven from the host: build `isnc-firmware-sim`, run it on a
-//! [`Recording`](crate::recording::Recording) with the runner line of `.cargo/config.toml`, parse
+//! [`Recording`](crate::sim::recording::Recording) with the runner line of `.cargo/config.toml`, parse
 //! what it prints, compare its decisions with the host's replay of the same recording, and measure
 //! the ELF's flash and RAM.
 //!
@@ -16,6 +16,15 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+
+/// The budgets of the slot on the Cortex-M4F: the whole slot, worst case (instructions).
+pub const BUDGET_SLOT_INSNS: u64 = 150_000;
+/// State + scratch RAM (bytes).
+pub const BUDGET_RAM_BYTES: u64 = 16 * 1024;
+/// Stack (bytes).
+pub const BUDGET_STACK_BYTES: u64 = 8 * 1024;
+/// Flash (bytes).
+pub const BUDGET_FLASH_BYTES: u64 = 128 * 1024;
 
 /// The firmware's target triple.
 pub const TARGET: &str = "thumbv7em-none-eabihf";

@@ -7,7 +7,7 @@
 //! ever half-written; the writes in progress finish first and no new one starts), and exits
 //! with code 130 (128 + SIGINT).
 //!
-//! **Resume.** Per run: a finished run is in the cache ([`crate::runs`]) the moment it ends; a
+//! **Resume.** Per run: a finished run is in the cache ([`crate::paper::runs`]) the moment it ends; a
 //! rerun of the same command loads every finished run and runs the others, the runs that were
 //! in progress starting again from slot 1.
 
@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 /// Exit code after SIGINT (128 + signal 2).
-pub const EXIT_CODE: i32 = 130;
+pub(crate) const EXIT_CODE: i32 = 130;
 
 type StatusFn = Arc<dyn Fn() -> String + Send + Sync>;
 
@@ -24,7 +24,7 @@ static DIRS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
 /// Installs the SIGINT handler (once per process; a second call is a no-op). A failure to
 /// install it is a warning: the command then stops on SIGINT as a process does by default.
-pub fn install() {
+pub(crate) fn install() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         if let Err(e) = ctrlc::set_handler(on_interrupt) {
@@ -44,7 +44,7 @@ fn on_interrupt() {
 }
 
 /// The interruption report: where the command was.
-pub fn report() -> String {
+pub(crate) fn report() -> String {
     let status = STATUS.lock().ok().and_then(|s| s.as_ref().map(|f| f()));
     match status {
         Some(s) => format!("isnc: interrupted (SIGINT) {s}"),
@@ -53,7 +53,7 @@ pub fn report() -> String {
 }
 
 /// Registers `dir`: this process's temporary files in it are removed on SIGINT.
-pub fn watch_dir(dir: impl Into<PathBuf>) {
+pub(crate) fn watch_dir(dir: impl Into<PathBuf>) {
     if let Ok(mut d) = DIRS.lock() {
         let dir = dir.into();
         if !d.contains(&dir) {
@@ -63,12 +63,12 @@ pub fn watch_dir(dir: impl Into<PathBuf>) {
 }
 
 /// The status of the long step in progress; cleared when dropped.
-pub struct Status(());
+pub(crate) struct Status(());
 
 impl Status {
     /// Registers `f`, called on SIGINT to say where the command is (e.g. "at 35/4114 slots:
     /// ..."), until the returned guard is dropped.
-    pub fn set(f: impl Fn() -> String + Send + Sync + 'static) -> Self {
+    pub(crate) fn set(f: impl Fn() -> String + Send + Sync + 'static) -> Self {
         if let Ok(mut s) = STATUS.lock() {
             *s = Some(Arc::new(f));
         }

@@ -9,13 +9,13 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::RwLock;
 
 /// Creates `dir` (and parents) or says which folder could not be created.
-pub fn ensure_dir(dir: &Path) -> Result<()> {
+pub(crate) fn ensure_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
 }
 
 /// A temporary file next to `path`, unique to this process and call: `.<name>.tmp<pid>-<k><ext>`
 /// (`ext` keeps the extension last, for writers that pick the format from it, e.g. `.png`).
-pub fn temp_path(path: &Path, ext: &str) -> PathBuf {
+pub(crate) fn temp_path(path: &Path, ext: &str) -> PathBuf {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name = path
         .file_name()
@@ -26,7 +26,7 @@ pub fn temp_path(path: &Path, ext: &str) -> PathBuf {
 }
 
 /// Moves a finished temporary file onto `path` (removing the temporary file on failure).
-pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
+pub(crate) fn commit(tmp: &Path, path: &Path) -> Result<()> {
     std::fs::rename(tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(tmp);
         Error::io(path, e)
@@ -40,12 +40,12 @@ static WRITES: RwLock<()> = RwLock::new(());
 /// Waits for the atomic writes in progress to finish and blocks new ones for the rest of the
 /// process (SIGINT, [`crate::interrupt`]: after this no temporary file of [`write_atomic`]
 /// appears, so the ones removed next are all there are).
-pub fn block_writes() {
+pub(crate) fn block_writes() {
     std::mem::forget(WRITES.write().unwrap_or_else(|e| e.into_inner()));
 }
 
 /// Writes `bytes` to `path` atomically.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let _writing = WRITES.read().unwrap_or_else(|e| e.into_inner());
     let tmp = temp_path(path, "");
     let write = || -> std::io::Result<()> {
@@ -63,10 +63,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Age after which a temporary file is taken as left behind by an interrupted run. A write takes
 /// milliseconds; the margin keeps the temporary files of other processes sharing the folder (a
 /// sharded campaign) alive.
-pub const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(600);
+pub(crate) const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(600);
 
 /// Whether `name` is one of our temporary files (`.<name>.tmp<digits>...`).
-pub fn is_temp_name(name: &str) -> bool {
+pub(crate) fn is_temp_name(name: &str) -> bool {
     name.starts_with('.')
         && name.find(".tmp").is_some_and(|i| {
             name[i + 4..]
@@ -77,7 +77,7 @@ pub fn is_temp_name(name: &str) -> bool {
 }
 
 /// Removes the temporary files in `dir` older than [`STALE_AFTER`]; returns how many.
-pub fn remove_stale_temps(dir: &Path) -> usize {
+pub(crate) fn remove_stale_temps(dir: &Path) -> usize {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return 0;
     };
@@ -102,7 +102,7 @@ pub fn remove_stale_temps(dir: &Path) -> usize {
 
 /// A result number as printed on a summary line: `format(x)` when `x` is finite, `na` otherwise
 /// (no summary line prints NaN or inf).
-pub fn shown(x: Option<f64>, format: impl Fn(f64) -> String) -> String {
+pub(crate) fn shown(x: Option<f64>, format: impl Fn(f64) -> String) -> String {
     match x {
         Some(v) if v.is_finite() => format(v),
         _ => "na".into(),
@@ -111,7 +111,7 @@ pub fn shown(x: Option<f64>, format: impl Fn(f64) -> String) -> String {
 
 /// Removes this process's temporary files in `dir` (whatever their age: what an interrupted
 /// write of this process left, [`crate::interrupt`]); returns how many.
-pub fn remove_own_temps(dir: &Path) -> usize {
+pub(crate) fn remove_own_temps(dir: &Path) -> usize {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return 0;
     };

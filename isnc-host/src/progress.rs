@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Interval of the plain progress lines on a non-terminal stderr.
-pub const PLAIN_EVERY: Duration = Duration::from_secs(30);
+pub(crate) const PLAIN_EVERY: Duration = Duration::from_secs(30);
 
 /// Interval of the bar's steady tick.
 const STEADY_TICK: Duration = Duration::from_millis(500);
@@ -80,7 +80,7 @@ impl State {
 }
 
 /// A duration as "1 h 02 m", "3 m 05 s" or "12 s".
-pub fn duration(d: Duration) -> String {
+pub(crate) fn duration(d: Duration) -> String {
     let s = d.as_secs();
     if s >= 3600 {
         format!("{} h {:02} m", s / 3600, s / 60 % 60)
@@ -92,7 +92,7 @@ pub fn duration(d: Duration) -> String {
 }
 
 /// The progress of one campaign (see the module doc).
-pub struct Progress {
+pub(crate) struct Progress {
     bar: ProgressBar,
     state: Arc<State>,
     plain: bool,
@@ -102,7 +102,7 @@ pub struct Progress {
 
 /// The bar style of every command: `template` (indicatif's syntax), drawn with `=> `; the default
 /// bar if the template does not parse.
-pub fn style(template: &str) -> ProgressStyle {
+pub(crate) fn style(template: &str) -> ProgressStyle {
     ProgressStyle::with_template(template)
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> ")
@@ -111,7 +111,7 @@ pub fn style(template: &str) -> ProgressStyle {
 impl Progress {
     /// A campaign of `runs` runs, `slots` slots in all; `label` prefixes every line, `resume`
     /// says what a rerun does (reported on SIGINT).
-    pub fn new(label: &str, runs: usize, slots: u64, resume: String) -> Self {
+    pub(crate) fn new(label: &str, runs: usize, slots: u64, resume: String) -> Self {
         let plain = !std::io::stderr().is_terminal();
         let bar = if plain {
             ProgressBar::with_draw_target(Some(slots), ProgressDrawTarget::hidden())
@@ -147,7 +147,7 @@ impl Progress {
     }
 
     /// A warning, as a plain line (outside the bar, so it survives any stderr).
-    pub fn warn(&self, msg: &str) {
+    pub(crate) fn warn(&self, msg: &str) {
         self.bar
             .suspend(|| eprintln!("{}: warning: {msg}", self.state.label));
     }
@@ -171,14 +171,14 @@ impl Progress {
     }
 
     /// Run `id` (named `name`, `slots` slots) starts.
-    pub fn started(&self, id: usize, name: String, slots: u64) {
+    pub(crate) fn started(&self, id: usize, name: String, slots: u64) {
         if let Ok(mut m) = self.state.in_flight.lock() {
             m.insert(id, (name, 0, slots));
         }
     }
 
     /// Run `id` finished a slot.
-    pub fn slot(&self, id: usize) {
+    pub(crate) fn slot(&self, id: usize) {
         if let Ok(mut m) = self.state.in_flight.lock() {
             if let Some(e) = m.get_mut(&id) {
                 e.1 += 1;
@@ -189,7 +189,7 @@ impl Progress {
 
     /// Run `id` ended (finished or failed): the slots it did not tick are counted now, so the
     /// bar ends at its length whatever a run ticked.
-    pub fn finished(&self, id: usize) {
+    pub(crate) fn finished(&self, id: usize) {
         let entry = self
             .state
             .in_flight
@@ -203,24 +203,13 @@ impl Progress {
     }
 
     /// A run of `slots` slots loaded from the cache.
-    pub fn loaded(&self, slots: u64) {
+    pub(crate) fn loaded(&self, slots: u64) {
         self.add_slots(slots);
         self.run_done();
     }
 
-    /// What SIGINT reports ([`crate::interrupt::report`]) while `self` lives: the line, the
-    /// runs in progress and the resume hint.
-    pub fn status(&self) -> String {
-        self.state.status()
-    }
-
-    /// The current line ("35/4114 slots, 3/22 runs done, ...").
-    pub fn line(&self) -> String {
-        self.state.line()
-    }
-
     /// Ends the display (the SIGINT status is cleared when `self` drops).
-    pub fn finish(&self) {
+    pub(crate) fn finish(&self) {
         self.bar.finish_and_clear();
     }
 }
@@ -238,7 +227,7 @@ mod tests {
             p.slot(1);
         }
         p.started(2, "gs s7".into(), 10);
-        let status = p.status();
+        let status = p.state.status();
         assert!(status.contains("14/30 slots, 1/3 runs done"), "{status}");
         assert!(
             status.contains("isnc-l0.5 s7 at slot 4/10, gs s7 at slot 0/10"),
@@ -249,9 +238,9 @@ mod tests {
         p.finished(1);
         p.finished(2);
         assert!(
-            p.line().starts_with("30/30 slots, 3/3 runs done"),
+            p.state.line().starts_with("30/30 slots, 3/3 runs done"),
             "{}",
-            p.line()
+            p.state.line()
         );
         p.finish();
         assert_eq!(duration(Duration::from_secs(3725)), "1 h 02 m");

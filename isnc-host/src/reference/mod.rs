@@ -1,5 +1,5 @@
-//! The paper's full methods as reference solvers on the host (f64, Clarabel): what the core's
-//! fixed-size algorithms are measured against.
+//! The paper's full methods as reference solvers on the host (f64, Clarabel and an own interior
+//! point), and the exact verifier: what the core's fixed-size algorithms are measured against.
 //!
 //! * [`navigation`]: the strict and penalized navigation problems (eq. NavProblemFormulationII,
 //!   III) as SOCPs.
@@ -7,7 +7,14 @@
 //!   states).
 //! * [`sdp`]: the robust resource allocation SDP (eq. ProblemFormulationRAIII) over the
 //!   correlation-sorted schedules.
+//! * [`verify`]: the exact verifier every allocation passes (C1, C2 and the robust C3 by the
+//!   exact worst case over the uncertainty ball).
+//! * [`comparison`]: the core allocator against the reference on one slot.
+//! * [`slot_file`]: one slot's allocation problem as data (JSON).
 
+pub mod comparison;
 pub mod navigation;
 pub mod navigation_check;
 pub mod sdp;
+pub mod slot_file;
+pub mod verify;

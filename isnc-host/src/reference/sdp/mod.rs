@@ -42,7 +42,7 @@
 //! rank-one point of a flat optimal face. Constraints are tightened by [`SDP_MARGIN`].
 //!
 //! **Answers are verified; a solver's word is not an answer.** Every allocation the reference
-//! returns passed [`crate::verify`]. Where the extracted beams fail it (measured: where a user's
+//! returns passed [`crate::reference::verify`]. Where the extracted beams fail it (measured: where a user's
 //! robust leakage is active the relaxed optimum is not exactly rank one, ratio 0.99-0.9997, and
 //! the rank-one AN loses the jamming of the other directions), [`recovery`] tries the other
 //! paths before a schedule is given up. A solver failure decides nothing ([`Unknown`]);
@@ -60,13 +60,13 @@ pub use search::{
     phase_one, phase_one_of, sinr_power_bound, solve_slot, solve_slot_from, subset_users,
 };
 
-use crate::verify::Verification;
+use crate::reference::verify::Verification;
 use clarabel::solver::SolverStatus;
 use isnc_core::channel::Precoders;
 use isnc_core::K_MAX;
 
 /// Relative margin by which the SDP tightens C1, C2 and C3 so that solver-accuracy answers
-/// (`AlmostSolved` is ~5e-5) pass the verifier (whose tolerance is [`crate::verify::TOLERANCE`]).
+/// (`AlmostSolved` is ~5e-5) pass the verifier (whose tolerance is [`crate::reference::verify::TOLERANCE`]).
 pub const SDP_MARGIN: f64 = 1e-4;
 
 /// Phase-one slack below which a schedule counts as feasible (normalised units; above it, at

@@ -5,7 +5,7 @@
 //! Where a user's robust leakage is active it is not exactly rank one (measured ratio
 //! 0.99-0.9997): the extracted beams lose SINR (the users' power in the other eigen-directions)
 //! or C3 (the AN's power in the other directions jammed part of the uncertainty ball). Every
-//! path below produces beams that the exact verifier ([`crate::verify`]) then decides; the
+//! path below produces beams that the exact verifier ([`crate::reference::verify`]) then decides; the
 //! schedule's answer is the verified candidate of least tracking MSE:
 //!
 //! 1. [`Source::Extracted`]: the principal eigenvectors, as they are;
@@ -27,7 +27,7 @@
 
 use super::formulation::{Schedule, Solved};
 use super::{SdpOutcome, SdpSettings, SolverRun, SDP_MARGIN};
-use crate::verify::{self, Covariance, TOLERANCE};
+use crate::reference::verify::{self, Covariance, TOLERANCE};
 use isnc_core::allocation::{self, sinr_target, SlotProblem};
 use isnc_core::array::Steering;
 use isnc_core::channel::Precoders;

@@ -51,7 +51,7 @@ use super::{
     usable, Decision, Infeasible, ScheduleResult, Schedules, SdpSettings, SlotResult, SolverRun,
     Unknown, PHASE_ONE_FEASIBLE,
 };
-use crate::verify::{self, Covariance, TOLERANCE};
+use crate::reference::verify::{self, Covariance, TOLERANCE};
 use isnc_core::allocation::{self, sinr_target, SlotProblem};
 use isnc_core::array::Steering;
 use isnc_core::channel::Precoders;

@@ -1,5 +1,5 @@
 //! The paper's Section IV end to end over Monte Carlo seeds: the runs behind every simulation
-//! figure, cached one entry per run ([`crate::runs`]), then the figures (means with 95 %
+//! figure, cached one entry per run ([`crate::paper::runs`]), then the figures (means with 95 %
 //! intervals), the series as CSV and `summary.md` with the claims table.
 //!
 //! Runs per scenario and seed: ISNC at L = 1 and L = 5 for lambda in {0.95, 0.5, 0.1, -0.95}
@@ -9,15 +9,15 @@
 //! ([`MARGINS`] x ISNC lambda in {0.5, 0.95}, L = 5, omega = 0), each margin a variant of the
 //! scenario (`[bound] margin`). Every scheme runs on the same seeds (paired comparisons).
 
-use crate::claims::Claim;
-use crate::closed_loop::{Allocator, RunConfig};
 use crate::error::Result;
-use crate::metrics::SlotMetrics;
 use crate::output::{ensure_dir, write_atomic};
-use crate::runs::{self, Job, RunResult, RunSet, Setting, Source};
+use crate::paper::claims::Claim;
+use crate::paper::runs::{self, Job, RunResult, RunSet, Setting, Source};
+use crate::paper::stats::{Interval, Proportion, Verdict};
 use crate::scenario::Scenario;
-use crate::schemes::{Scheme, ISNC};
-use crate::stats::{Interval, Proportion, Verdict};
+use crate::sim::closed_loop::{Allocator, RunConfig};
+use crate::sim::metrics::SlotMetrics;
+use crate::sim::schemes::{Scheme, ISNC};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -11,7 +11,7 @@
 
 use crate::error::Result;
 use crate::scenario::Scenario;
-use crate::world::World;
+use crate::sim::world::World;
 use isnc_core::allocation::{Allocation, SlotProblem};
 use isnc_core::array::{cast_steering, Steering};
 use isnc_core::mission::Mission;

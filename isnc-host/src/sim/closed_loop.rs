@@ -1,22 +1,22 @@
 //! The closed loop of Section IV, slot by slot (docs/design.md §2): the flight pipeline of
 //! `isnc-core` ([`Pipeline`]) against the simulated [`World`], with the stages of a scheme
-//! ([`crate::schemes`]), the faults of the run around them ([`Faulty`]) and, with
+//! ([`crate::sim::schemes`]), the faults of the run around them ([`Faulty`]) and, with
 //! [`Allocator::Sdp`], the reference allocator instead of the on-board one ([`Reference`]).
 //!
 //! Per slot n: the scheme reads the world ([`SchemeStages::begin`]); the pipeline plans the
 //! slot ([`Pipeline::plan`]); the world flies the plan from the TRUE own state, draws the echo
 //! of the sensing beam and judges the slot with the true channels (securely served = scheduled,
-//! R_k >= R_min and R_e^k <= R_Leakage, [`crate::metrics`]); the INS reports the own state after
+//! R_k >= R_min and R_e^k <= R_Leakage, [`crate::sim::metrics`]); the INS reports the own state after
 //! the flight, and the pipeline finishes the slot with it and the echo ([`Pipeline::finish`]).
 //!
 //! The on-board side runs in any [`Real`] scalar ([`fly`]): `f64` for the reproduction, `f32`
 //! (the firmware's arithmetic) for the flights recorded for the firmware.
 
 use crate::error::{Error, Result};
-use crate::metrics::SlotMetrics;
 use crate::scenario::Scenario;
-use crate::schemes::{without_users, Scheme, SchemeStages, TimeSplit};
-use crate::world::{Faults, SlotFaults, World};
+use crate::sim::metrics::SlotMetrics;
+use crate::sim::schemes::{without_users, Scheme, SchemeStages, TimeSplit};
+use crate::sim::world::{Faults, SlotFaults, World};
 use isnc_core::allocation::{self, Allocation, SlotProblem};
 use isnc_core::array::{cast_steering, Steering};
 use isnc_core::channel;
@@ -68,14 +68,16 @@ pub struct RunConfig {
 
 /// A scheme in a file: its id.
 mod scheme_id {
-    use crate::schemes::Scheme;
+    use crate::sim::schemes::Scheme;
     use serde::{Deserialize, Deserializer, Serializer};
 
-    pub fn serialize<S: Serializer>(s: &&'static Scheme, out: S) -> Result<S::Ok, S::Error> {
+    pub(super) fn serialize<S: Serializer>(s: &&'static Scheme, out: S) -> Result<S::Ok, S::Error> {
         out.serialize_str(s.id)
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<&'static Scheme, D::Error> {
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<&'static Scheme, D::Error> {
         let id = String::deserialize(d)?;
         Scheme::by_id(&id).ok_or_else(|| serde::de::Error::custom(format!("no scheme {id:?}")))
     }

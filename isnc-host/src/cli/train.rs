@@ -21,7 +21,7 @@ use std::process::ExitCode;
 
 /// Arguments of `isnc train`.
 #[derive(Debug, clap::Args)]
-pub struct TrainArgs {
+pub(super) struct TrainArgs {
     /// Training episodes (the paper: 10 000).
     #[arg(long, default_value_t = 10_000)]
     pub episodes: usize,
@@ -77,18 +77,8 @@ pub struct TrainArgs {
     pub install: bool,
 }
 
-/// Loads a scenario given as a preset name or a file path.
-pub fn load_scenario(name: &str) -> Result<Scenario> {
-    let path = PathBuf::from(name);
-    if path.is_file() {
-        Scenario::load(path)
-    } else {
-        Scenario::preset(name)
-    }
-}
-
 /// Runs `isnc train` (exit 2 with a hint in a build without the `train` feature).
-pub fn run(args: &TrainArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &TrainArgs) -> Result<ExitCode> {
     check(args)?;
     #[cfg(feature = "train")]
     {
@@ -192,7 +182,7 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
     use std::time::Instant;
 
     let (dir, weights) = destination(args)?;
-    let scenario = load_scenario(&args.scenario)?;
+    let scenario = Scenario::resolve(&args.scenario)?;
     let params = scenario.params();
     let domain = Domain::paper(params);
     let norm = Normalization::for_domain(domain.var_max, &domain.q_min, &domain.q_max);

@@ -1,18 +1,18 @@
 //! `isnc calibrate`: the paper's claims over a grid of sigma_b^2 x tracker settings x seeds;
 //! `map.csv`, `map.md` and the map figure.
 
-use crate::calibrate;
-use crate::closed_loop::Allocator;
 use crate::error::Error;
 use crate::output::{ensure_dir, remove_stale_temps, shown, write_atomic};
-use crate::runs::{self, Shard, Source};
+use crate::paper::calibrate;
+use crate::paper::runs::{self, Shard, Source};
+use crate::sim::closed_loop::Allocator;
 use crate::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Arguments of `isnc calibrate`.
 #[derive(Debug, clap::Args)]
-pub struct CalibrateArgs {
+pub(super) struct CalibrateArgs {
     /// Base scenario (preset name or `.toml` file); every cell is a variant of it.
     #[arg(long, default_value = "paper")]
     pub scenario: String,
@@ -48,14 +48,14 @@ pub struct CalibrateArgs {
 }
 
 /// Largest number of cells accepted.
-pub const MAX_CELLS: usize = 10_000;
+pub(super) const MAX_CELLS: usize = 10_000;
 
 /// Largest cells x seeds accepted (each cell-seed is a few runs, each a cache entry and a job
 /// held in memory).
-pub const MAX_RUNS: usize = 1_000_000;
+pub(super) const MAX_RUNS: usize = 1_000_000;
 
 /// Runs `isnc calibrate`.
-pub fn run(args: &CalibrateArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &CalibrateArgs) -> Result<ExitCode> {
     let start = std::time::Instant::now();
     let base = Source::load(&args.scenario)?;
     let echo = args

@@ -1,4 +1,4 @@
-//! The fault kinds of `isnc stress` (issue 16): what each injects ([`crate::world::Faults`]),
+//! The fault kinds of `isnc stress` (issue 16): what each injects ([`crate::sim::world::Faults`]),
 //! at three severities, inside one fault window of the run, and what "recovered" means.
 //!
 //! **The fault window** of a run of N slots is slots [N/3, N/3 + N/6) (paper: 62..=92); the
@@ -10,7 +10,7 @@
 //! consecutive slots (a run that ends earlier needs every remaining slot below it): a slot
 //! n in (e, e + M] starts a settled stretch n..n+4.
 
-use crate::world::Faults;
+use crate::sim::world::Faults;
 
 /// Position error (m) under which the track counts as held.
 pub const TRACK_OK_M: f64 = 10.0;

@@ -16,7 +16,7 @@ use std::process::ExitCode;
 
 /// Arguments of `isnc check bound`.
 #[derive(Debug, clap::Args)]
-pub struct BoundArgs {
+pub(super) struct BoundArgs {
     /// Float model; default: the committed `models/bound-float.json`.
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -38,7 +38,7 @@ pub struct BoundArgs {
 }
 
 /// Runs `isnc check bound`.
-pub fn run(args: &BoundArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &BoundArgs) -> Result<ExitCode> {
     if args.episodes == 0 || args.draws == 0 || args.fresh == 0 || args.band_episodes == 0 {
         return Err(Error::Argument {
             name: "check bound",

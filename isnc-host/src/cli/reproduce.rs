@@ -1,19 +1,19 @@
 //! `isnc reproduce`: every simulation figure of the paper over Monte Carlo seeds, the series as
 //! CSV and `summary.md`; `--shard I/N` runs one share of the campaign into the cache only.
 
-use crate::closed_loop::Allocator;
 use crate::output::{ensure_dir, remove_stale_temps, shown, write_atomic};
-use crate::reproduce::{self, leakage};
-use crate::runs::{self, RunSet, Setting, Shard, Source};
-use crate::schemes::{Scheme, GS, ISNC};
-use crate::stats::Interval;
+use crate::paper::reproduce::{self, leakage};
+use crate::paper::runs::{self, RunSet, Setting, Shard, Source};
+use crate::paper::stats::Interval;
+use crate::sim::closed_loop::Allocator;
+use crate::sim::schemes::{Scheme, GS, ISNC};
 use crate::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Arguments of `isnc reproduce`.
 #[derive(Debug, clap::Args)]
-pub struct ReproduceArgs {
+pub(super) struct ReproduceArgs {
     /// Output folder (figures, series/, runs.csv, summary.md).
     #[arg(long, default_value = "out/reproduce")]
     pub out: PathBuf,
@@ -40,10 +40,10 @@ pub struct ReproduceArgs {
 }
 
 /// Largest `--seeds` accepted.
-pub const MAX_SEEDS: usize = 10_000;
+pub(super) const MAX_SEEDS: usize = 10_000;
 
 /// Parses a seed count in 1..=[`MAX_SEEDS`].
-pub fn seeds_in_range(s: &str) -> std::result::Result<usize, String> {
+pub(super) fn seeds_in_range(s: &str) -> std::result::Result<usize, String> {
     let n: usize = s.parse().map_err(|_| format!("{s:?} is not a count"))?;
     if (1..=MAX_SEEDS).contains(&n) {
         Ok(n)
@@ -53,7 +53,7 @@ pub fn seeds_in_range(s: &str) -> std::result::Result<usize, String> {
 }
 
 /// Runs `isnc reproduce`.
-pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     let start = std::time::Instant::now();
     let sources: Vec<Source> = args
         .scenarios
@@ -131,9 +131,9 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     );
     let main = &campaign.sources[0];
     let set = RunSet::of(&results, &main.hash);
-    let claims = crate::claims::evaluate(&set);
+    let claims = crate::paper::claims::evaluate(&set);
     let (held, _) = reproduce::held(&claims);
-    let mean = |s: &'static Scheme, f: fn(&crate::metrics::RunSummary) -> f64| {
+    let mean = |s: &'static Scheme, f: fn(&crate::sim::metrics::RunSummary) -> f64| {
         set.paired(&[Setting::baseline(s, 0.0)], |x| f(x[0]))
             .map(|v| Interval::of(&v).mean)
     };

@@ -2,7 +2,7 @@
 //! sentences, intervals and verdicts).
 
 use super::*;
-use crate::schemes::{GS, ISNC, SCHEMES};
+use crate::sim::schemes::{GS, ISNC, SCHEMES};
 
 /// The per-slot series (`series/<scenario>-<run>.csv`: means over the seeds, and the first
 /// seed's positions) and one row per run and seed (`runs.csv`).
@@ -99,7 +99,7 @@ pub fn write_series(results: &[RunResult], campaign: &Campaign, dir: &Path) -> R
 
 /// The claims of scenario `index` of the campaign.
 pub fn claims_of(results: &[RunResult], campaign: &Campaign, index: usize) -> Vec<Claim> {
-    crate::claims::evaluate(&RunSet::of(results, &campaign.sources[index].hash))
+    crate::paper::claims::evaluate(&RunSet::of(results, &campaign.sources[index].hash))
 }
 
 pub(super) fn md_escape(s: &str) -> String {
@@ -132,7 +132,7 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
     for i in 0..campaign.scenarios {
         let src = &campaign.sources[i];
         let set = RunSet::of(results, &src.hash);
-        let claims = crate::claims::evaluate(&set);
+        let claims = crate::paper::claims::evaluate(&set);
         let held = claims.iter().filter(|c| c.holds()).count();
         let held8 = claims.iter().filter(|c| c.holds() && c.id <= 8).count();
         let _ = writeln!(
@@ -190,7 +190,7 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
         // Claim 9's two readings.
         let i0 = Setting::baseline(&ISNC, 0.0);
         let g0 = Setting::baseline(&GS, 0.0);
-        let show = |s: Setting, f: fn(&crate::metrics::RunSummary) -> f64| {
+        let show = |s: Setting, f: fn(&crate::sim::metrics::RunSummary) -> f64| {
             set.paired(&[s], |x| f(x[0]))
                 .map(|v| Interval::of(&v).show(3))
                 .unwrap_or_else(|| "-".into())

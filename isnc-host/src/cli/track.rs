@@ -4,7 +4,7 @@ use crate::figure::{Figure, Series, Style};
 use crate::output::{ensure_dir, write_atomic};
 use crate::precision::Precision;
 use crate::scenario::Scenario;
-use crate::track::{TrackOptions, TrackRun};
+use crate::sim::track::{TrackOptions, TrackRun};
 use crate::Result;
 use isnc_core::tracking::UpdateKind;
 use std::fmt::Write as _;
@@ -13,7 +13,7 @@ use std::process::ExitCode;
 
 /// Arguments of `isnc track`.
 #[derive(Debug, clap::Args)]
-pub struct TrackArgs {
+pub(super) struct TrackArgs {
     /// Scenario: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
     /// ideal-sic).
     #[arg(long, default_value = crate::scenario::DEFAULT)]
@@ -36,7 +36,7 @@ pub struct TrackArgs {
 }
 
 /// Runs `isnc track`.
-pub fn run(args: &TrackArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &TrackArgs) -> Result<ExitCode> {
     let sc = Scenario::resolve(&args.scenario)?;
     let opts = TrackOptions {
         mission: isnc_core::mission::Mission {
@@ -139,7 +139,7 @@ fn csv(run: &TrackRun) -> String {
 }
 
 fn figures(run: &TrackRun, sc: &Scenario, out: &std::path::Path, chase: f64) -> Result<()> {
-    let xy = |f: &dyn Fn(&crate::track::SlotRecord) -> (f64, f64)| {
+    let xy = |f: &dyn Fn(&crate::sim::track::SlotRecord) -> (f64, f64)| {
         run.slots.iter().map(f).collect::<Vec<_>>()
     };
     let users = sc.users()[..sc.params().users]

@@ -11,11 +11,11 @@ use std::time::Instant;
 
 /// Largest `--samples` accepted: 50 times the default (every sample's outcome is kept until the
 /// summary, about 200 bytes each, and a sample costs a few Clarabel solves).
-pub const MAX_SAMPLES: usize = 1_000_000;
+pub(super) const MAX_SAMPLES: usize = 1_000_000;
 
 /// Arguments of `isnc check navigation`.
 #[derive(Debug, clap::Args)]
-pub struct NavigationArgs {
+pub(super) struct NavigationArgs {
     /// Number of random states (1 to 1 000 000).
     #[arg(long, default_value_t = 20_000)]
     pub samples: usize,
@@ -32,7 +32,7 @@ pub struct NavigationArgs {
 }
 
 /// Runs `isnc check navigation`.
-pub fn run(args: &NavigationArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &NavigationArgs) -> Result<ExitCode> {
     if !(1..=MAX_SAMPLES).contains(&args.samples) {
         return Err(crate::Error::Argument {
             name: "--samples",

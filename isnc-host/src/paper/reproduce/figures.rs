@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::figure::{Figure, Legend, Marker, Points, Series, Style, PALETTE};
-use crate::schemes::{Scheme, ISNC, SCHEMES};
+use crate::sim::schemes::{Scheme, ISNC, SCHEMES};
 use plotters::style::RGBColor;
 
 pub(super) fn xy(slots: &[SlotMetrics], f: impl Fn(&SlotMetrics) -> (f64, f64)) -> Vec<(f64, f64)> {

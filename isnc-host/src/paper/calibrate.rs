@@ -2,20 +2,20 @@
 //! give usably — the echo noise floor sigma_b^2 (`system.noise_echo_dbm`) and the tracker
 //! (Q scale on `tracker.process_noise`, and the tracker model `tracker.model` when the scenario
 //! format has it) — each cell judged over Monte Carlo seeds exactly as `isnc reproduce` judges
-//! a scenario ([`crate::claims`]).
+//! a scenario ([`crate::paper::claims`]).
 //!
 //! Each cell is a variant of the base scenario made by editing its TOML ([`Source::with_edits`]),
 //! so the scenario hash keys its cache entries: a cell equal to a preset shares that preset's
 //! runs with `isnc reproduce` (given the same `--cache`).
 
-use crate::claims::Claim;
-use crate::closed_loop::Allocator;
 use crate::error::{Error, Result};
 use crate::figure::{save_heatmaps, Heatmap};
-use crate::reproduce::{leakage, plan, seeds};
-use crate::runs::{Job, RunResult, RunSet, Setting, Source};
-use crate::schemes::{GS, ISNC};
-use crate::stats::{Interval, Proportion, Verdict};
+use crate::paper::claims::Claim;
+use crate::paper::reproduce::{leakage, plan, seeds};
+use crate::paper::runs::{Job, RunResult, RunSet, Setting, Source};
+use crate::paper::stats::{Interval, Proportion, Verdict};
+use crate::sim::closed_loop::Allocator;
+use crate::sim::schemes::{GS, ISNC};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -221,8 +221,8 @@ pub fn judge(results: &[RunResult], sources: &[Source], cells: &[Cell]) -> Vec<J
         .iter()
         .map(|c| {
             let set = RunSet::of(results, &sources[c.source].hash);
-            let claims = crate::claims::evaluate(&set);
-            let held = crate::reproduce::held(&claims);
+            let claims = crate::paper::claims::evaluate(&set);
+            let held = crate::paper::reproduce::held(&claims);
             let ratio = set
                 .paired(
                     &[Setting::baseline(&ISNC, 0.0), Setting::baseline(&GS, 0.0)],

@@ -1,5 +1,5 @@
 //! Recordings for the firmware: the on-board inputs of a closed-loop ISNC flight flown in
-//! `f32`, the flight code's arithmetic ([`crate::closed_loop::fly`]: own state from the INS and
+//! `f32`, the flight code's arithmetic ([`crate::sim::closed_loop::fly`]: own state from the INS and
 //! the echo of the AN beam the allocation chose, per slot) and its whole configuration (Table I,
 //! the GUs, the mission with its bound margin, the tracker and navigation configurations,
 //! alpha_e\[0\], C_e\[0\], the start own state) in the binary format of
@@ -7,14 +7,14 @@
 //! through the same pipeline the firmware runs ([`Replay`]). A replay equals its flight slot for
 //! slot when the recording carries everything the flight was configured with.
 
-use crate::closed_loop::{self, Allocator, Observer, RunConfig};
 use crate::error::{Error, Result};
-use crate::fault::FaultKind;
-use crate::metrics::SlotMetrics;
 use crate::output::write_atomic;
 use crate::scenario::Scenario;
-use crate::schemes::{Isnc, ISNC};
-use crate::world::Faults;
+use crate::sim::closed_loop::{self, Allocator, Observer, RunConfig};
+use crate::sim::fault::FaultKind;
+use crate::sim::metrics::SlotMetrics;
+use crate::sim::schemes::{Isnc, ISNC};
+use crate::sim::world::Faults;
 use isnc_core::config::Config;
 use isnc_core::pipeline::{Decision, Meter, Reception, Unmetered};
 use isnc_core::recording::{Header, Replay, SlotInput, HEADER_LEN, SLOT_LEN};

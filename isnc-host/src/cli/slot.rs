@@ -1,20 +1,21 @@
 //! `isnc slot dump|solve`: one slot's allocation problem as data.
 //!
 //! * `isnc slot dump [--seed S] [--index I] [--out FILE]` writes slot I of the check's slot
-//!   source ([`crate::slot_file::SlotSource`]; I below its `len`, 2244 for the shipped
+//!   source ([`crate::sim::slots::SlotSource`]; I below its `len`, 2244 for the shipped
 //!   scenarios) as JSON (stdout without `--out`).
 //! * `isnc slot solve FILE [--allocator sdp|core] [--full] [--all-schedules]` solves one and
 //!   prints the result as JSON: served users, beams `w` and `w_e` as re/im arrays, objective,
 //!   predicted MSE, the exact verifier's verdict, timing, and for the SDP the path that produced
 //!   the answer (`source`) and every schedule's decision, solver runs and recovery paths tried.
 
-pub use crate::closed_loop::Allocator;
 use crate::error::{Error, Result};
 use crate::precision::Precision;
 use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SdpSolver, SolverRun};
+use crate::reference::slot_file::{CVec, SlotFile};
+use crate::reference::verify::{self, TOLERANCE};
 use crate::scenario::Scenario;
-use crate::slot_file::{CVec, SlotFile, SlotSource};
-use crate::verify::{self, TOLERANCE};
+pub(super) use crate::sim::closed_loop::Allocator;
+use crate::sim::slots::SlotSource;
 use isnc_core::allocation::{self, SlotProblem};
 use isnc_core::channel::Precoders;
 use isnc_core::K_MAX;
@@ -25,7 +26,7 @@ use std::time::Instant;
 
 /// Arguments of `isnc slot`.
 #[derive(Debug, clap::Args)]
-pub struct SlotArgs {
+pub(super) struct SlotArgs {
     /// What to do.
     #[command(subcommand)]
     pub command: SlotCommand,
@@ -33,7 +34,7 @@ pub struct SlotArgs {
 
 /// `isnc slot` subcommands.
 #[derive(Debug, clap::Subcommand)]
-pub enum SlotCommand {
+pub(super) enum SlotCommand {
     /// Write a slot's allocation problem as JSON.
     Dump(DumpArgs),
     /// Solve a slot file and print the result as JSON.
@@ -42,7 +43,7 @@ pub enum SlotCommand {
 
 /// Arguments of `isnc slot dump`.
 #[derive(Debug, clap::Args)]
-pub struct DumpArgs {
+pub(super) struct DumpArgs {
     /// Scenario: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
     /// ideal-sic).
     #[arg(long, default_value = crate::scenario::DEFAULT)]
@@ -61,7 +62,7 @@ pub struct DumpArgs {
 
 /// Arguments of `isnc slot solve`.
 #[derive(Debug, clap::Args)]
-pub struct SolveArgs {
+pub(super) struct SolveArgs {
     /// The slot file (from `isnc slot dump`).
     pub file: PathBuf,
     /// Which allocator.
@@ -202,7 +203,7 @@ struct ScheduleOutput {
 }
 
 /// Runs `isnc slot`.
-pub fn run(args: &SlotArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &SlotArgs) -> Result<ExitCode> {
     match &args.command {
         SlotCommand::Dump(a) => dump(a),
         SlotCommand::Solve(a) => solve(a),

@@ -3,26 +3,20 @@
 //! comparison with the host's f32 replay, as a Markdown table (`report.md`).
 
 use crate::firmware::{self, min_median_max, Comparison, FirmwareRun, MemoryMap};
+use crate::firmware::{
+    BUDGET_FLASH_BYTES, BUDGET_RAM_BYTES, BUDGET_SLOT_INSNS, BUDGET_STACK_BYTES,
+};
 use crate::output::{ensure_dir, write_atomic};
-use crate::recording::{flight_set, Flight, Recording};
 use crate::scenario::Scenario;
+use crate::sim::recording::{flight_set, Flight, Recording};
 use crate::{Error, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// The budgets: whole slot (instructions), state + scratch RAM, stack, flash (bytes).
-pub const BUDGET_SLOT_INSNS: u64 = 150_000;
-/// State + scratch RAM budget (bytes).
-pub const BUDGET_RAM_BYTES: u64 = 16 * 1024;
-/// Stack budget (bytes).
-pub const BUDGET_STACK_BYTES: u64 = 8 * 1024;
-/// Flash budget (bytes).
-pub const BUDGET_FLASH_BYTES: u64 = 128 * 1024;
-
 /// Arguments of `isnc firmware-report`.
 #[derive(Debug, clap::Args)]
-pub struct FirmwareReportArgs {
+pub(super) struct FirmwareReportArgs {
     /// Scenario: a `.toml` file, or a preset embedded in the binary (paper, table-literal,
     /// ideal-sic).
     #[arg(long, default_value = crate::scenario::DEFAULT)]
@@ -57,7 +51,7 @@ struct FlightResult {
 }
 
 /// Runs `isnc firmware-report`.
-pub fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
     let sc = Scenario::resolve(&args.scenario)?;
     let flights = flight_set(
         &sc,

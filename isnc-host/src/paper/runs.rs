@@ -12,13 +12,13 @@
 //!   campaign can be split over processes or machines sharing the cache folder; a later run
 //!   without a shard loads every finished entry and runs the rest.
 
-use crate::closed_loop::{self, RunConfig};
 use crate::error::{Error, Result};
-use crate::metrics::{RunSummary, SlotMetrics};
 use crate::output::{ensure_dir, remove_stale_temps, write_atomic};
 use crate::progress::Progress;
 use crate::scenario::Scenario;
-use crate::schemes::{Scheme, ISNC};
+use crate::sim::closed_loop::{self, RunConfig};
+use crate::sim::metrics::{RunSummary, SlotMetrics};
+use crate::sim::schemes::{Scheme, ISNC};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -436,7 +436,7 @@ pub fn run_jobs(
             );
             progress.finished(index);
             let slots = slots?;
-            let summary = crate::metrics::summarize(&slots, src.scenario.params().users);
+            let summary = crate::sim::metrics::summarize(&slots, src.scenario.params().users);
             let mut r = RunResult {
                 config: job.config.clone(),
                 scenario_hash: src.hash.clone(),
@@ -631,7 +631,8 @@ mod tests {
             .to_string();
         assert!(e.contains("bound.margin"), "{e}");
         // The cache key separates scenario texts, configurations and seeds.
-        let c = crate::reproduce::plan("paper", crate::closed_loop::Allocator::Core, 1).remove(0);
+        let c = crate::paper::reproduce::plan("paper", crate::sim::closed_loop::Allocator::Core, 1)
+            .remove(0);
         let mut c2 = c.clone();
         c2.seed = 2;
         assert_ne!(cache_key(&base.hash, &c), cache_key(&v.hash, &c));

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 /// Arguments of `isnc check`.
 #[derive(Debug, clap::Args)]
-pub struct CheckArgs {
+pub(super) struct CheckArgs {
     /// Which check to run.
     #[command(subcommand)]
     pub command: CheckCommand,
@@ -14,7 +14,7 @@ pub struct CheckArgs {
 
 /// The checks.
 #[derive(Debug, clap::Subcommand)]
-pub enum CheckCommand {
+pub(super) enum CheckCommand {
     /// Core allocator vs the reference SDP, both verified exactly.
     Allocation(super::check_allocation::AllocationArgs),
     /// Core navigation vs the Clarabel SOCP reference on random states.
@@ -24,7 +24,7 @@ pub enum CheckCommand {
 }
 
 /// Runs `isnc check`.
-pub fn run(args: &CheckArgs) -> crate::Result<ExitCode> {
+pub(super) fn run(args: &CheckArgs) -> crate::Result<ExitCode> {
     match &args.command {
         CheckCommand::Allocation(a) => super::check_allocation::run(a),
         CheckCommand::Navigation(a) => super::check_navigation::run(a),

@@ -3,7 +3,7 @@
 //!
 //! Every claim is a conjunction of inequalities ("parts") on per-seed values; a comparison of runs
 //! uses the per-seed *paired* difference (the same world-noise seed for every run). Each part
-//! gets the Student-t 95 % interval and a verdict ([`crate::stats`]): "holds" when the interval
+//! gets the Student-t 95 % interval and a verdict ([`crate::paper::stats`]): "holds" when the interval
 //! lies on the claim's side, "not significant" when only the mean does, "does not hold"
 //! otherwise; the claim takes its worst part's verdict. A claim that does not hold is reported
 //! as measured, never tuned.
@@ -11,10 +11,10 @@
 //! Where the paper's words need a number, the number and its reason are stated next to the test
 //! ([`FOLLOWS_M`], [`SIMILAR_FACTOR`], [`SMALL_GAP`], [`CLAIM9_RATE_RATIO`], [`CLAIM9_NMSE`]).
 
-use crate::metrics::RunSummary;
-use crate::runs::{RunSet, Setting};
-use crate::schemes::{GS, ISNC, SCSS, WNS};
-use crate::stats::{Interval, Relation, Verdict};
+use crate::paper::runs::{RunSet, Setting};
+use crate::paper::stats::{Interval, Relation, Verdict};
+use crate::sim::metrics::RunSummary;
+use crate::sim::schemes::{GS, ISNC, SCSS, WNS};
 
 /// Position error below which "the estimated trajectory aligns perfectly" (m): the trajectory
 /// figures span 500 m, where 1 m is below a line's width.

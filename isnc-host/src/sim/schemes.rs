@@ -20,7 +20,7 @@
 
 use crate::error::Error;
 use crate::figure::Marker;
-use crate::world::World;
+use crate::sim::world::World;
 use isnc_core::allocation::SlotProblem;
 use isnc_core::array::{steering, Steering};
 use isnc_core::channel;

@@ -1,5 +1,5 @@
 //! `isnc check allocation [--slots N] [--seed S]`: slots from closed-loop runs of the paper
-//! scenario at several lambda and sigma_h scales ([`crate::slot_file::paper_slots`]); on each, the
+//! scenario at several lambda and sigma_h scales ([`crate::sim::slots::paper_slots`]); on each, the
 //! core allocator (f32, as on board) and the reference SDP, both checked by the exact verifier.
 //! Last stdout line:
 //!
@@ -15,7 +15,7 @@
 //! * `core_solve_us`: median core time per slot (min of 5 runs each);
 //! * `sdp_solve_ms`: median wall time of a reference slot (every schedule decided, 2 cores);
 //! * `sdp_below_core`: slots where the reference serves fewer users than the core, or as many
-//!   with an MSE above the core's by more than [`MSE_MARGIN`] relative (must be 0);
+//!   with an MSE above the core's by more than [`crate::reference::comparison::MSE_MARGIN`] relative (must be 0);
 //! * `sdp_unknown`: schedules the reference left undecided (a solver failure, or feasible by
 //!   the phase one with no verified allocation);
 //! * `sdp_recovered`: slots whose answer came from another path than the extracted beams;
@@ -37,27 +37,18 @@
 
 use crate::error::Result;
 use crate::precision::Precision;
-use crate::reference::sdp::{self, Schedules, SdpSettings, SdpSolver, Source};
+use crate::reference::comparison::{compare, SlotComparison};
+use crate::reference::sdp::{Schedules, SdpSettings, SdpSolver, Source};
 use crate::scenario::Scenario;
-use crate::slot_file::{paper_slots, LabeledSlot};
-use crate::verify::{self, TOLERANCE};
-use isnc_core::channel::{leakage_rate, los, Precoders};
-use isnc_core::K_MAX;
-use nalgebra::Vector3;
+use crate::sim::slots::paper_slots;
 use std::collections::BTreeMap;
-use std::path::Path;
 use std::process::ExitCode;
-use std::time::Instant;
-
-/// Relative MSE margin of the invariant "at equal served counts MSE_sdp <= MSE_core (1 + margin)":
-/// the reference tightens its constraints by [`sdp::SDP_MARGIN`], the core runs in f32.
-pub const MSE_MARGIN: f64 = 1e-4;
 
 /// Arguments of `isnc check allocation`.
 #[derive(Debug, clap::Args)]
-pub struct AllocationArgs {
+pub(super) struct AllocationArgs {
     /// Number of slots: 1 up to the slot source's size (2244 for the shipped scenarios; see
-    /// [`crate::slot_file::SlotSource`]).
+    /// [`crate::sim::slots::SlotSource`]).
     #[arg(long, default_value_t = 24)]
     pub slots: usize,
     /// Seed of the slot source.
@@ -80,163 +71,6 @@ pub struct AllocationArgs {
     pub core_precision: Precision,
 }
 
-/// The comparison of the core and the reference on one slot.
-#[derive(Debug, Clone)]
-pub struct SlotComparison {
-    /// Served users, core.
-    pub core_k: usize,
-    /// The core's verified MSE.
-    pub core_mse: f64,
-    /// The core's allocation passes the verifier.
-    pub core_ok: bool,
-    /// Served users, reference (0 without an answer).
-    pub sdp_k: usize,
-    /// The reference's MSE (NaN without an answer).
-    pub sdp_mse: f64,
-    /// The reference's answer passes the verifier again (true without an answer).
-    pub sdp_ok: bool,
-    /// The path of the reference's answer.
-    pub source: Option<Source>,
-    /// Schedules the reference left undecided.
-    pub unknown: usize,
-    /// Solves without a usable status.
-    pub solver_failures: usize,
-    /// Solver runs (main SDPs and phase ones, retries and fallbacks included).
-    pub solver_runs: usize,
-    /// Solves retried (the first attempt ended without a usable status).
-    pub solver_retries: usize,
-    /// Solves whose answer is Clarabel's.
-    pub by_clarabel: usize,
-    /// Reference wall time (ms).
-    pub sdp_ms: f64,
-    /// Reference CPU time, all threads (ms; NaN where /proc/self/stat is not readable).
-    pub sdp_cpu_ms: f64,
-    /// Core time, min of 5 runs (us).
-    pub core_us: f64,
-    /// Users securely served with the true wiretap channel: core, reference.
-    pub secure: (usize, usize),
-}
-
-impl SlotComparison {
-    /// The reference is below the core: fewer served, or as many with an MSE above the core's
-    /// by more than [`MSE_MARGIN`].
-    pub fn below_core(&self) -> bool {
-        use std::cmp::Ordering::{Equal, Less};
-        let limit = self.core_mse * (1.0 + MSE_MARGIN);
-        // A NaN MSE (no answer) compares as above the limit.
-        let mse_ok = matches!(self.sdp_mse.partial_cmp(&limit), Some(Less | Equal));
-        self.sdp_k < self.core_k || (self.sdp_k == self.core_k && !mse_ok)
-    }
-}
-
-/// Compares the core (in `precision`) and the reference on one slot.
-pub fn compare(
-    slot: &LabeledSlot,
-    name: &str,
-    settings: &SdpSettings,
-    precision: Precision,
-) -> Result<SlotComparison> {
-    let problem = slot.file.to_problem(Path::new(name))?;
-    let mut core_us = f64::INFINITY;
-    let mut core = None;
-    for _ in 0..5 {
-        let t = Instant::now();
-        let r = precision.allocate(&problem)?;
-        core_us = core_us.min(t.elapsed().as_secs_f64() * 1e6);
-        core = Some(r);
-    }
-    let (core_pre, core_k, _) = core.ok_or(crate::Error::Argument {
-        name: "core",
-        message: "no run".into(),
-    })?;
-    let vc = verify::verify(&problem, &core_pre, TOLERANCE);
-    let cpu = process_cpu_ms();
-    let r = sdp::solve_slot(&problem, settings)?;
-    let sdp_cpu_ms = process_cpu_ms() - cpu;
-    let runs = || {
-        r.schedules
-            .iter()
-            .flat_map(|s| s.subsets.iter().chain(&s.phase_one).chain(&s.sdp))
-    };
-    let solver_failures = runs().filter(|run| !sdp::usable(run.status)).count();
-    let solver_runs = runs().map(|run| run.attempts as usize).sum();
-    let solver_retries = runs().filter(|run| run.attempts > 1).count();
-    let by_clarabel = runs()
-        .filter(|run| run.solver == SdpSolver::Clarabel)
-        .count();
-    // Securely served with the TRUE wiretap channel (docs/design.md §3), for information.
-    let true_leak_ok = |pre: &Precoders<f64>| -> usize {
-        let Some(g) = &slot.file.geometry else {
-            return 0;
-        };
-        let h_true = los(
-            problem.params.beta0,
-            &Vector3::from(g.q_b),
-            &Vector3::from(g.q_e_true),
-        );
-        let Ok(h_true) = h_true else { return 0 };
-        (0..K_MAX)
-            .filter(|&k| {
-                pre.served[k]
-                    && leakage_rate(&h_true, k, pre, problem.params.noise_eve)
-                        <= problem.params.r_leak
-            })
-            .count()
-    };
-    let answer = r.allocation();
-    let (sdp_k, sdp_mse, sdp_ok, secure_sdp) = match answer {
-        Some(o) => {
-            let v = verify::verify(&problem, &o.precoders, TOLERANCE);
-            (
-                o.precoders.served_count(),
-                v.mse,
-                v.ok(),
-                true_leak_ok(&o.precoders),
-            )
-        }
-        None => (0, f64::NAN, true, 0),
-    };
-    Ok(SlotComparison {
-        core_k,
-        core_mse: vc.mse,
-        core_ok: vc.ok(),
-        sdp_k,
-        sdp_mse,
-        sdp_ok,
-        source: answer.map(|o| o.source),
-        unknown: r.unknown(),
-        solver_failures,
-        solver_runs,
-        solver_retries,
-        by_clarabel,
-        sdp_ms: r.seconds * 1e3,
-        sdp_cpu_ms,
-        core_us,
-        secure: (true_leak_ok(&core_pre), secure_sdp),
-    })
-}
-
-/// CPU time of this process, user + system, all threads (ms), from /proc/self/stat (in clock
-/// ticks of 1/100 s, Linux's USER_HZ); NaN if unreadable.
-fn process_cpu_ms() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    // The fields after the command name (which may contain spaces) in parentheses.
-    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
-        return f64::NAN;
-    };
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name.
-    match (fields.get(11), fields.get(12)) {
-        (Some(u), Some(s)) => match (u.parse::<f64>(), s.parse::<f64>()) {
-            (Ok(u), Ok(s)) => (u + s) * 10.0,
-            _ => f64::NAN,
-        },
-        _ => f64::NAN,
-    }
-}
-
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -251,7 +85,7 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Runs `isnc check allocation`.
-pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &AllocationArgs) -> Result<ExitCode> {
     let scenario = Scenario::resolve(&args.scenario)?;
     let slots = paper_slots(&scenario, args.slots, args.seed)?;
     let settings = SdpSettings {
@@ -277,7 +111,12 @@ pub fn run(args: &AllocationArgs) -> Result<ExitCode> {
     );
     let mut rows = Vec::with_capacity(slots.len());
     for (i, slot) in slots.iter().enumerate() {
-        let c = compare(slot, &format!("slot {i}"), &settings, args.core_precision)?;
+        let c = compare(
+            &slot.file,
+            &format!("slot {i}"),
+            &settings,
+            args.core_precision,
+        )?;
         if !c.core_ok {
             eprintln!("  slot {i}: CORE VIOLATION");
         }

@@ -1,5 +1,5 @@
 //! `isnc stress`: the closed loop (ISNC, paper scenario, lambda = 0.5, L = 5) under the fault
-//! grid of [`crate::fault`]: every [`FaultKind`] at its three severities, each over `--seeds`
+//! grid of [`crate::sim::fault`]: every [`FaultKind`] at its three severities, each over `--seeds`
 //! world seeds, plus the fault-free runs of the same seeds; run in parallel.
 //!
 //! Per run it measures the tracking (position error in and after the fault, track losses,
@@ -12,15 +12,15 @@
 //! A track loss is a position error above [`LOSS_M`] for more than [`LOSS_SLOTS`] consecutive
 //! slots; its length is the number of slots until the error is below [`LOSS_M`] again.
 
-use crate::closed_loop::{self, Allocator, RunConfig};
 use crate::error::Error;
-use crate::fault::{self, FaultKind};
 use crate::figure::{Figure, Series, Style};
-use crate::metrics::SlotMetrics;
 use crate::output::{ensure_dir, write_atomic};
 use crate::scenario::Scenario;
-use crate::schemes::ISNC;
-use crate::world::Faults;
+use crate::sim::closed_loop::{self, Allocator, RunConfig};
+use crate::sim::fault::{self, FaultKind};
+use crate::sim::metrics::SlotMetrics;
+use crate::sim::schemes::ISNC;
+use crate::sim::world::Faults;
 use crate::Result;
 use rayon::prelude::*;
 use std::fmt::Write as _;
@@ -28,15 +28,15 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Position error (m) above which a slot counts toward a track loss.
-pub const LOSS_M: f64 = 10.0;
+pub(super) const LOSS_M: f64 = 10.0;
 /// Consecutive slots above [`LOSS_M`] that make a track loss.
-pub const LOSS_SLOTS: usize = 10;
+pub(super) const LOSS_SLOTS: usize = 10;
 /// Largest `--seeds`.
-pub const MAX_SEEDS: usize = 1000;
+pub(super) const MAX_SEEDS: usize = 1000;
 
 /// Arguments of `isnc stress`.
 #[derive(Debug, Clone, clap::Args)]
-pub struct StressArgs {
+pub(super) struct StressArgs {
     /// Output folder (stress.md, stress.csv, figures).
     #[arg(long, default_value = "out/stress")]
     pub out: PathBuf,
@@ -64,7 +64,7 @@ struct Job {
 
 /// What one run measured.
 #[derive(Debug, Clone, Default)]
-pub struct RunStats {
+pub(super) struct RunStats {
     /// The run panicked.
     pub panicked: bool,
     /// The run stopped with an error (outside the core's fallbacks).
@@ -97,9 +97,9 @@ pub struct RunStats {
 
 impl RunStats {
     /// The measurements of a run's slots for a fault whose slots are `first..=last`.
-    pub fn of(slots: &[SlotMetrics], first: usize, last: usize) -> Self {
+    pub(super) fn of(slots: &[SlotMetrics], first: usize, last: usize) -> Self {
         let errors_m: Vec<f64> = slots.iter().map(position_error).collect();
-        let summary = crate::metrics::summarize(slots, 1);
+        let summary = crate::sim::metrics::summarize(slots, 1);
         let mean = |xs: Vec<f64>| {
             if xs.is_empty() {
                 0.0
@@ -163,7 +163,7 @@ fn position_error(s: &SlotMetrics) -> f64 {
 }
 
 /// Track losses of a run and their lengths (slots).
-pub fn track_losses(slots: &[SlotMetrics]) -> Vec<usize> {
+pub(super) fn track_losses(slots: &[SlotMetrics]) -> Vec<usize> {
     let mut out = Vec::new();
     let mut i = 0;
     while i < slots.len() {
@@ -184,7 +184,7 @@ pub fn track_losses(slots: &[SlotMetrics]) -> Vec<usize> {
 
 /// The totals of a stress run (the last line).
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct Totals {
+pub(super) struct Totals {
     /// Fault kinds run.
     pub kinds: usize,
     /// Runs (fault-free runs included).
@@ -209,7 +209,7 @@ pub struct Totals {
 
 impl Totals {
     /// The `key=value` last line.
-    pub fn line(&self, seconds: f64) -> String {
+    pub(super) fn line(&self, seconds: f64) -> String {
         format!(
             "panics={} kinds={} runs={} recovered={} leakage_violations_covered={} \
              leakage_violations_uncovered={} leakage_violations_unjudged={} leakage_violations={} \
@@ -229,7 +229,7 @@ impl Totals {
 }
 
 /// The kinds named in `ids` (all when empty); an unknown id is an error naming `--kinds`.
-pub fn parse_kinds(ids: &[String]) -> Result<Vec<FaultKind>> {
+pub(super) fn parse_kinds(ids: &[String]) -> Result<Vec<FaultKind>> {
     if ids.is_empty() {
         return Ok(FaultKind::ALL.to_vec());
     }
@@ -250,7 +250,7 @@ pub fn parse_kinds(ids: &[String]) -> Result<Vec<FaultKind>> {
 }
 
 /// The grid's results: per job, its stats; and the totals.
-pub struct Grid {
+pub(super) struct Grid {
     jobs: Vec<Job>,
     stats: Vec<RunStats>,
     slots: usize,
@@ -259,7 +259,7 @@ pub struct Grid {
 }
 
 /// Runs the grid of `args` on the paper scenario (no files written).
-pub fn run_grid(args: &StressArgs) -> Result<Grid> {
+pub(super) fn run_grid(args: &StressArgs) -> Result<Grid> {
     let sc = Scenario::preset("paper")?;
     if args.seeds == 0 || args.seeds > MAX_SEEDS {
         return Err(Error::Argument {
@@ -376,7 +376,7 @@ fn run_job(sc: &Scenario, job: &Job, slots: usize) -> RunStats {
 }
 
 /// Runs `isnc stress`.
-pub fn run(args: &StressArgs) -> Result<ExitCode> {
+pub(super) fn run(args: &StressArgs) -> Result<ExitCode> {
     ensure_dir(&args.out)?;
     let start = std::time::Instant::now();
     let grid = run_grid(args)?;

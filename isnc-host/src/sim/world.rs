@@ -21,8 +21,8 @@
 //! exactly what it drew before these faults existed.
 
 use crate::error::Result;
-use crate::route::Route;
 use crate::scenario::Scenario;
+use crate::sim::route::Route;
 use isnc_core::array::Steering;
 use isnc_core::channel;
 use isnc_core::params::{Params, M_TX};

@@ -1,0 +1,75 @@
+//! The `isnc` command line, a thin layer over the library: one module per subcommand, each
+//! printing its `key=value` summary as its last stdout line (progress and diagnostics go to
+//! stderr). [`main`] is the binary's whole body.
+
+mod calibrate;
+mod check;
+mod check_allocation;
+mod check_bound;
+mod check_navigation;
+mod firmware_report;
+mod reproduce;
+mod slot;
+mod stress;
+mod track;
+mod train;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "isnc",
+    version,
+    about = "Integrated sensing, navigation and communication for secure UAV networks"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Track the E-UAV with the EKF against the simulated world; CSV, plots, summary.
+    Track(track::TrackArgs),
+    /// One slot's allocation problem as data: dump it as JSON, solve a file.
+    Slot(slot::SlotArgs),
+    /// Train the channel-prediction error-bound DNN, quantize it to int8 and export it to the core.
+    Train(train::TrainArgs),
+    /// The paper end to end: every simulation figure, the series as CSV and summary.md.
+    Reproduce(reproduce::ReproduceArgs),
+    /// The claims over a grid of sigma_b^2 x tracker settings x seeds: map.csv and a map figure.
+    Calibrate(calibrate::CalibrateArgs),
+    /// The closed loop under injected faults: track losses, leakage, errors, panics.
+    Stress(stress::StressArgs),
+    /// Check the core's solvers and models against the host's references.
+    Check(check::CheckArgs),
+    /// Run the core as Cortex-M4F firmware under QEMU on a recorded track; flash, RAM, stack and
+    /// instructions per stage as a Markdown report.
+    FirmwareReport(firmware_report::FirmwareReportArgs),
+}
+
+/// Parses the command line, runs the command and maps its outcome to the exit code (2 for an
+/// error, printed on stderr).
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // SIGINT stops cleanly and says where (isnc_host::interrupt).
+    crate::interrupt::install();
+    let result = match cli.command {
+        Command::Track(args) => track::run(&args),
+        Command::Slot(args) => slot::run(&args),
+        Command::Train(args) => train::run(&args),
+        Command::Reproduce(args) => reproduce::run(&args),
+        Command::Calibrate(args) => calibrate::run(&args),
+        Command::Stress(args) => stress::run(&args),
+        Command::Check(args) => check::run(&args),
+        Command::FirmwareReport(args) => firmware_report::run(&args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("isnc: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,15 @@
+//! The paper's Section IV: closed-loop runs as cached entries over Monte Carlo seeds, the
+//! reproduction of every simulation figure, the claims judged with intervals, the calibration
+//! map, and the statistics they rest on.
+//!
+//! * [`runs`]: runs as content-addressed cache entries, shards and their lookup.
+//! * [`reproduce`]: the plan of runs, the figures, the series and `summary.md`.
+//! * [`claims`]: the paper's claims, each a specification judged by one function.
+//! * [`calibrate`]: the claims over a grid of sigma_b^2 x tracker settings (the map).
+//! * [`stats`]: Student-t intervals, paired differences, Wilson intervals, verdicts.
+
+pub mod calibrate;
+pub mod claims;
+pub mod reproduce;
+pub mod runs;
+pub mod stats;
