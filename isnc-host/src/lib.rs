@@ -5,7 +5,7 @@
 //! IV, with the `isnc` command line on top. In layers, each using only those below it:
 //!
 //! * [`scenario`]: a scenario file as the core's one configuration ([`isnc_core::config`]).
-//! * [`reference`]: the references (the navigation SOCP and the slot SDP by Clarabel and an own
+//! * [`reference`](mod@reference): the references (the navigation SOCP and the slot SDP by Clarabel and an own
 //!   interior point) and the exact verifier; slot problems as data.
 //! * [`sim`]: the simulation: the world, its faults, the schemes of Section IV-C, the closed
 //!   loop and the tracking experiment, flight recordings for the firmware.

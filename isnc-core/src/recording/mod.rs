@@ -40,7 +40,7 @@
 //! | 28 | echo flag `u32` (0 = missed detection, 1 = echo) |
 //! | 32 | measurement beta_e\[n\] = \[r, r_dot, azimuth, sin(phi)\] (4 words; zero without an echo) |
 //!
-//! The decision lines the firmware prints are in [`line`]; the replay of a recording through the
+//! The decision lines the firmware prints are in [`line`](mod@line); the replay of a recording through the
 //! pipeline in [`replay`].
 //!
 //! Decoding never panics: a short buffer, a wrong magic or version, an undefined enum code or a

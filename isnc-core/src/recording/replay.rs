@@ -1,5 +1,5 @@
 //! A recording replayed through the [`Pipeline`]: what the firmware runs, and the host's `f32`
-//! replay it is compared with. The recorded slot input is the [`Link`]: the own state the INS
+//! replay it is compared with. The recorded slot input is the transmission: the own state the INS
 //! reported after the flight and the echo, whatever was transmitted; every stage is the
 //! on-board one.
 

@@ -15,7 +15,6 @@
 use crate::bound::data::Sampling;
 use crate::bound::model::{Target, TrainConfig};
 use crate::error::{Error, Result};
-use crate::scenario::Scenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -182,7 +181,7 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
     use std::time::Instant;
 
     let (dir, weights) = destination(args)?;
-    let scenario = Scenario::resolve(&args.scenario)?;
+    let scenario = crate::scenario::Scenario::resolve(&args.scenario)?;
     let params = scenario.params();
     let domain = Domain::paper(params);
     let norm = Normalization::for_domain(domain.var_max, &domain.q_min, &domain.q_max);

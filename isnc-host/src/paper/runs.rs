@@ -335,9 +335,9 @@ impl closed_loop::Observer<f64> for Tick<'_> {
 }
 
 /// Runs (or loads from `cache`) every job, in parallel, with progress on stderr counted in slots
-/// ([`Progress`]: per-slot ticks, a steady tick, ETA from the slot rate). Warnings are printed as
+/// (per-slot ticks, a steady tick, ETA from the slot rate). Warnings are printed as
 /// plain lines outside the bar, so they survive a stderr that is not a terminal. On SIGINT
-/// ([`crate::interrupt`]) the command stops saying where; a rerun resumes per run.
+/// the command stops saying where; a rerun resumes per run.
 pub fn run_jobs(
     sources: &[Source],
     jobs: &[Job],

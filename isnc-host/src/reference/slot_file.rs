@@ -148,7 +148,7 @@ impl SlotFile {
     }
 
     /// The core's problem; `path` names the file in errors. Both allocators read a slot file
-    /// through here, so both refuse the same files ([`SlotFile::check_values`]): a malformed
+    /// through here, so both refuse the same files (`SlotFile::check_values`): a malformed
     /// shape, a non-finite or negative value where none may be, a covariance that is not
     /// symmetric positive definite, an information that is not symmetric positive
     /// semidefinite, or a value the f32 core cannot represent, each with the field named.

@@ -5,15 +5,15 @@
 //! is argmax Obj(K~) (eq. ProblemFormulation with omega) over the schedules with a verified
 //! allocation.
 //!
-//! * [`model`]: affine forms and the rows of Clarabel's cones (complex PSD cones as their real
+//! * `model`: affine forms and the rows of Clarabel's cones (complex PSD cones as their real
 //!   embedding).
-//! * [`formulation`]: the SDP of one schedule and its phase one.
+//! * `formulation`: the SDP of one schedule and its phase one.
 //! * `interior`: the normal-equation interior point (every cone a PSD block, the cones
 //!   eliminated, the block-arrow normal matrix factored sparse with the C2 rows as a low-rank
 //!   term).
-//! * [`recovery`]: from the SDP's answer to a verified allocation (rank-one extraction, power
+//! * `recovery`: from the SDP's answer to a verified allocation (rank-one extraction, power
 //!   repair for SINR and leakage, Gaussian randomisation, the phase-one point, the core's design).
-//! * [`search`]: the schedules a slot solves and what decides each.
+//! * `search`: the schedules a slot solves and what decides each.
 //!
 //! **Reduced exact formulation** (docs/design.md §4). Every W (users' and AN) is restricted to
 //! span{h^_be, h_k (k in S)}, with an orthonormal basis U (16 x r, r = K~ + 1) whose first column
@@ -44,15 +44,15 @@
 //! **Answers are verified; a solver's word is not an answer.** Every allocation the reference
 //! returns passed [`crate::reference::verify`]. Where the extracted beams fail it (measured: where a user's
 //! robust leakage is active the relaxed optimum is not exactly rank one, ratio 0.99-0.9997, and
-//! the rank-one AN loses the jamming of the other directions), [`recovery`] tries the other
+//! the rank-one AN loses the jamming of the other directions), `recovery` tries the other
 //! paths before a schedule is given up. A solver failure decides nothing ([`Unknown`]);
 //! infeasibility needs a certificate ([`Infeasible`]).
 
-pub mod formulation;
+pub(crate) mod formulation;
 mod interior;
-pub mod model;
-pub mod recovery;
-pub mod search;
+pub(crate) mod model;
+pub(crate) mod recovery;
+pub(crate) mod search;
 
 pub use formulation::diagonal_information;
 pub use recovery::{solve_schedule, Source};
@@ -83,7 +83,7 @@ pub enum Formulation {
     Full,
 }
 
-/// Which interior point solves the SDPs (the same problem, built once by [`model`]).
+/// Which interior point solves the SDPs (the same problem, built once by `model`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SdpSolver {
@@ -184,7 +184,7 @@ pub struct SdpSettings {
     /// (a larger one; not above [`Self::static_regularisation`]: no retry).
     pub retry_regularisation: f64,
     /// Run the main SDP of the lower bound K_lo alongside the first probe (with
-    /// [`Self::parallel`]; [`search`]'s step 3): one round on the usual slot, where the core
+    /// [`Self::parallel`]; `search`'s step 3): one round on the usual slot, where the core
     /// reaches K~*, at the price of a wasted main SDP wherever the scan climbs above K_lo. Off:
     /// every main SDP waits until the scan has ended and is run only where it can be the answer
     /// (step 4, then step 5), so no main SDP is wasted; the same decisions and answer. A campaign
@@ -192,7 +192,7 @@ pub struct SdpSettings {
     /// the closed loop turns it off.
     pub speculative_main: bool,
     /// Largest user subset whose phase one is tried before a schedule's own
-    /// ([`search`]'s subset certificates; 0: none). A relaxation: an infeasible subset
+    /// (`search`'s subset certificates; 0: none). A relaxation: an infeasible subset
     /// certifies the schedule infeasible, a feasible one says nothing.
     pub subset_certificates: usize,
 }

@@ -61,19 +61,19 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 /// Iteration limit of [`sinr_power_bound`].
-pub const SINR_BOUND_ITERATIONS: usize = 400;
+pub(crate) const SINR_BOUND_ITERATIONS: usize = 400;
 
 /// Largest user subset whose phase one is tried before a schedule's own (the default of
 /// [`SdpSettings::subset_certificates`]). Measured on the infeasible probes of K~ >= 5 of `isnc
 /// check allocation --slots 60 --seed 11` (33 probes, 54.6 s of phase ones): subsets of 1..=5
 /// users certified 29 of them; those probes and the full phase ones of the other 4 cost 6.7 s.
-pub const SUBSET_CERTIFICATES: usize = 5;
+pub(crate) const SUBSET_CERTIFICATES: usize = 5;
 
 /// SINR-only minimum user power for the schedule (no AN, no leakage): the uplink-downlink
 /// duality fixed point lambda_k = 1 / ((1 + 1/Gamma) h_k^H (I + sum_j lambda_j h_j h_j^H)^{-1}
 /// h_k) with h normalised by the noise, iterated from 0 (monotone increasing, so every iterate
 /// is a lower bound on the minimum power sum lambda). Stops once the bound exceeds `cap`, after
-/// [`SINR_BOUND_ITERATIONS`] iterations or when an iteration adds less than 1e-9 relative (each
+/// `SINR_BOUND_ITERATIONS` iterations or when an iteration adds less than 1e-9 relative (each
 /// iterate being a lower bound, an early stop only weakens it).
 pub fn sinr_power_bound(problem: &SlotProblem<f64>, users: &[usize], cap: f64) -> f64 {
     let p = &problem.params;
