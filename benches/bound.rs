@@ -2,16 +2,16 @@
 //! flight computer's scalar) and f64, and the raw integer forward pass.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use isnc_core::bound::{error_bound, weights::NET, INPUTS};
+use isnc_core::bound::{error_bound, weights::NET, BoundInput, INPUTS};
 use isnc_core::params::Params;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 fn bench(c: &mut Criterion) {
     let p32 = Params::<f32>::table_i();
     let p64 = Params::<f64>::table_i();
-    let (qe, var, qb) = (
+    let (qe, cov, qb) = (
         Vector3::new(180.0f32, 320.0, 55.0),
-        Vector3::new(2.0f32, 3.5, 1.0),
+        Matrix3::new(2.0f32, -1.2, 0.3, -1.2, 3.5, 0.1, 0.3, 0.1, 1.0),
         Vector3::new(250.0f32, 250.0, 75.0),
     );
     c.bench_function("bound/error_bound_f32", |b| {
@@ -19,19 +19,21 @@ fn bench(c: &mut Criterion) {
             error_bound(
                 black_box(&p32),
                 black_box(&qe),
-                black_box(&var),
+                black_box(&cov),
                 black_box(&qb),
+                BoundInput::Covariance,
             )
         })
     });
-    let (qe, var, qb) = (qe.cast::<f64>(), var.cast::<f64>(), qb.cast::<f64>());
+    let (qe, cov, qb) = (qe.cast::<f64>(), cov.cast::<f64>(), qb.cast::<f64>());
     c.bench_function("bound/error_bound_f64", |b| {
         b.iter(|| {
             error_bound(
                 black_box(&p64),
                 black_box(&qe),
-                black_box(&var),
+                black_box(&cov),
                 black_box(&qb),
+                BoundInput::Covariance,
             )
         })
     });

@@ -8,7 +8,7 @@ use isnc_core::params::Params;
 use isnc_core::sensing::{self, AzimuthModel};
 use isnc_core::state::OwnState;
 use isnc_core::tracking::{Tracker, TrackerConfig};
-use nalgebra::{Complex, Matrix6, Vector3, Vector4, Vector6};
+use nalgebra::{Complex, Matrix3, Matrix6, Vector3, Vector4, Vector6};
 use proptest::prelude::*;
 
 /// Any f64, with the special values over-represented.
@@ -119,7 +119,7 @@ proptest! {
 mod pipeline_stages {
     use super::*;
     use isnc_core::allocation::{allocate, SlotProblem};
-    use isnc_core::bound::error_bound;
+    use isnc_core::bound::{error_bound, BoundInput};
     use isnc_core::navigation::{NavConfig, Navigator};
     use isnc_core::recording::{Header, SlotInput, HEADER_LEN, SLOT_LEN};
     use isnc_core::tracking::PosteriorInformation;
@@ -150,10 +150,13 @@ mod pipeline_stages {
         }
 
         #[test]
-        fn error_bound_never_panics(q_e in v3(), var in v3(), q_b in v3()) {
+        fn error_bound_never_panics(q_e in v3(), var in v3(), off in v3(), q_b in v3()) {
             let params = Params::<f64>::table_i();
-            if let Ok(s) = error_bound(&params, &q_e, &var, &q_b) {
-                prop_assert!(s.is_finite() && s >= 0.0);
+            let c = Matrix3::new(var.x, off.x, off.y, off.x, var.y, off.z, off.y, off.z, var.z);
+            for input in [BoundInput::Covariance, BoundInput::Paper] {
+                if let Ok(s) = error_bound(&params, &q_e, &c, &q_b, input) {
+                    prop_assert!(s.is_finite() && s >= 0.0);
+                }
             }
         }
 
@@ -199,7 +202,7 @@ mod pipeline_stages {
 mod seeded {
     use super::*;
     use isnc_core::allocation::{allocate, SlotProblem};
-    use isnc_core::bound::error_bound;
+    use isnc_core::bound::{error_bound, BoundInput};
     use isnc_core::channel::user_channels;
     use isnc_core::navigation::{NavConfig, NavPlan, Navigator};
     use isnc_core::onboard::Onboard;
@@ -324,13 +327,18 @@ mod seeded {
 
     fn bound(g: &mut Gen) -> Result<(), String> {
         let params = Params::<f64>::table_i();
-        let var = g.v3(0.0, 50.0);
+        // C = L L^T from a lower factor with plausible (or corrupted) entries.
+        let (d, o) = (g.v3(0.0, 7.0), g.v3(-7.0, 7.0));
+        let l = Matrix3::new(d.x, 0.0, 0.0, o.x, d.y, 0.0, o.y, o.z, d.z);
+        let c = l * l.transpose();
         let (q_e, q_b) = (g.pos(), g.pos());
-        if let Ok(s) = error_bound(&params, &q_e, &var, &q_b) {
-            check(
-                s.is_finite() && s >= 0.0,
-                "bound: Ok but not finite and >= 0",
-            )?;
+        for input in [BoundInput::Covariance, BoundInput::Paper] {
+            if let Ok(s) = error_bound(&params, &q_e, &c, &q_b, input) {
+                check(
+                    s.is_finite() && s >= 0.0,
+                    "bound: Ok but not finite and >= 0",
+                )?;
+            }
         }
         Ok(())
     }

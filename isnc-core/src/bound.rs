@@ -1,14 +1,16 @@
 //! The channel-prediction error bound sigma_h^2 (Section III-B, Fig. ChannelPredictModel): a DNN
-//! maps the predicted E-UAV position q_e\[n|n-1\], its prediction variances (sigma_x^2, sigma_y^2,
-//! sigma_z^2) (on board the per-axis variances that dominate C_e\[n|n-1\]'s position block,
-//! `Tracker::bound_variances`) and the I-UAV position q_b\[n\] to a bound on the
-//! wiretap-channel prediction error, ||Delta h_be||^2 <= sigma_h^2, where the predicted channel is
-//! h^_be\[n|n-1\] = beta0 / d^_e a(theta^_e, phi^_e) (eq. PredictedChannel, eq.
-//! PredictedChannel_Para).
+//! maps the predicted E-UAV position q_e\[n|n-1\], the covariance of that prediction (the position
+//! block C of C_e\[n|n-1\], all of it: [`features`]; `Tracker::bound_covariance`) and the I-UAV
+//! position q_b\[n\] to a bound on the wiretap-channel prediction error, ||Delta h_be||^2 <=
+//! sigma_h^2, where the predicted channel is h^_be\[n|n-1\] = beta0 / d^_e a(theta^_e, phi^_e) (eq.
+//! PredictedChannel, eq. PredictedChannel_Para). The paper feeds the network the three variances
+//! (sigma_x^2, sigma_y^2, sigma_z^2) only: that reading is [`BoundInput::Paper`] (the diagonal of
+//! C, no margin), an option; the default [`BoundInput::Covariance`] sees the correlations, which
+//! the range measurement makes strong (docs/design.md §3 "The error-bound DNN").
 //!
 //! # What the network computes
 //!
-//! The network (9 -> 20 -> 100 -> 20 -> 1, ReLU after each hidden layer) regresses the bound
+//! The network (13 -> 20 -> 100 -> 20 -> 1, ReLU after each hidden layer) regresses the bound
 //! **relative to a reference** ([`Reference`]; docs/design.md §3) and **in natural log**:
 //!
 //! ```text
@@ -20,16 +22,26 @@
 //! relative, because the labels span decades (1e-5 far away with small variances, ~1 at close
 //! range). The absolute bound is `reference exp(output)`; the host trains the output standardized, t = (ln
 //! ratio - mean) / std, with the paper's loss 1/2 |t~ - t|^2 on t, and the quantized output layer
-//! folds mean and std back in. Inputs are normalized with fixed constants stored with the weights
-//! ([`Normalization`]): z = (x - offset) / scale, clamped to the training domain \[-1, 1\] (the
-//! flight box and the paper's variance range \[0, var_max\]).
+//! folds mean and std back in.
 //!
-//! **Variances above the training range** (the first slots: C_e\[0\] = 25 I): ||Delta h||^2 is, to
-//! first order in the position error v, the quadratic form v^T J^H J v, 2-homogeneous in v, so the
-//! max over draws scales linearly with a common scale k of the covariance. The bound is therefore
-//! evaluated at diag / k with k = max(var) / var_max and multiplied by k. Far from the I-UAV this
-//! is exact to first order; at close range ||Delta h||^2 saturates (it is at most (||h|| +
-//! ||h^||)^2), so the scaled value errs on the safe side.
+//! **Inputs** ([`features`], [`INPUTS`] = 13): the covariance as its *shape* C / s (the six
+//! entries c_xx, c_yy, c_zz, c_xy, c_xz, c_yz divided by s) and its *scale* s = max_k c_kk, then
+//! q_e and q_b; normalized with fixed constants stored with the weights ([`Normalization`]): z =
+//! (x - offset) / scale, clamped to the training domain \[-1, 1\] (shape entries in \[0, 1\] and
+//! \[-1, 1\], s in the paper's variance range \[0, var_max\], the flight box). Why the shape:
+//! far away the label is 1-homogeneous in C (below), so ln(label / reference) depends on the
+//! shape of C only, at every scale. Fed the six entries linearly, a ReLU network is piecewise
+//! linear and so, near C = 0, a constant plus a term linear in C: it could not tell the shapes of
+//! small covariances apart (the tracker's steady state is 0.1-3 m^2 of a 10 m^2 range). The
+//! scale stays an input for close range, where the channel error saturates.
+//!
+//! **Variances above the training range** (the first slots: C_e\[0\] = 25 I; the tracker's
+//! transverse variance exceeds 10 m^2 in ~15 % of the slots far away): ||Delta h||^2 is, to first
+//! order in the position error v, the quadratic form v^T J^H J v, 2-homogeneous in v, so the max
+//! over draws scales linearly with a common scale k of the covariance. The bound is therefore
+//! evaluated at C / k with k = s / var_max and multiplied by k. Far from the I-UAV this is exact
+//! to first order; at close range ||Delta h||^2 saturates (it is at most (||h|| + ||h^||)^2), so
+//! the scaled value errs on the safe side.
 //!
 //! The alternatives [`Reference::ChannelGain`] and [`Reference::FirstOrder`] (`isnc train
 //! --target`) measured worse: relative to the gain, variances below ~0.1 m^2 look alike to inputs
@@ -76,17 +88,22 @@
 //! (`isnc_host::bound::training`): the quantized network and float differ only by the rounding of
 //! the inputs and activations. The activation scales are calibrated on the training inputs plus
 //! inputs at the domain's boundary (a clipped activation is a large error). A host test checks
-//! that the committed weights are current. Cost: 4 200 multiply-accumulates per call.
+//! that the committed weights are current. Cost: 4 280 multiply-accumulates per call.
 
 pub mod weights;
 
 use crate::array::MIN_DISTANCE_M;
 use crate::params::{Params, M_TX, TX_COLS, TX_ROWS};
 use crate::{finite, Error, Real};
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
-/// Network inputs: (sigma_x^2, sigma_y^2, sigma_z^2, x_e, y_e, z_e, x_b, y_b, z_b).
-pub const INPUTS: usize = 9;
+/// Network inputs: the covariance's shape (c_xx, c_yy, c_zz, c_xy, c_xz, c_yz) / s, its scale s
+/// = max_k c_kk ([`SCALE_INPUT`]), then (x_e, y_e, z_e, x_b, y_b, z_b) ([`features`]).
+pub const INPUTS: usize = 13;
+/// Index of the covariance scale s among the [`INPUTS`].
+pub const SCALE_INPUT: usize = 6;
+/// Index of the first coordinate of q_e among the [`INPUTS`] (q_b follows at +3).
+pub const POSITION_INPUT: usize = 7;
 /// Width of the first hidden layer.
 pub const HIDDEN1: usize = 20;
 /// Width of the second hidden layer.
@@ -127,81 +144,131 @@ pub struct Normalization {
 }
 
 impl Normalization {
-    /// The normalization of the paper's training domain: variances uniform in \[0, `var_max`\] (the
-    /// paper: 10 m^2), both UAVs uniform in the flight box [`q_min`, `q_max`].
+    /// The normalization of the paper's training domain: the shape's variances in \[0, 1\] and
+    /// covariances in \[-1, 1\], the scale in \[0, `var_max`\] (the paper's variance range: 10
+    /// m^2), both UAVs in the flight box [`q_min`, `q_max`].
     pub fn for_domain<T: Real>(var_max: T, q_min: &Vector3<T>, q_max: &Vector3<T>) -> Self {
         let f = |x: T| x.to_f64() as f32;
         let mut offset = [0.0f32; INPUTS];
         let mut scale = [1.0f32; INPUTS];
         for i in 0..3 {
-            offset[i] = f(var_max) / 2.0;
-            scale[i] = f(var_max) / 2.0;
+            offset[i] = 0.5;
+            scale[i] = 0.5;
             let (lo, hi) = (f(q_min[i]), f(q_max[i]));
-            offset[3 + i] = (lo + hi) / 2.0;
-            scale[3 + i] = (hi - lo) / 2.0;
-            offset[6 + i] = offset[3 + i];
-            scale[6 + i] = scale[3 + i];
+            offset[POSITION_INPUT + i] = (lo + hi) / 2.0;
+            scale[POSITION_INPUT + i] = (hi - lo) / 2.0;
+            offset[POSITION_INPUT + 3 + i] = offset[POSITION_INPUT + i];
+            scale[POSITION_INPUT + 3 + i] = scale[POSITION_INPUT + i];
         }
+        offset[SCALE_INPUT] = f(var_max) / 2.0;
+        scale[SCALE_INPUT] = f(var_max) / 2.0;
         Self { offset, scale }
     }
 
-    /// The largest variance of the training domain, var_max (the same for the three axes).
+    /// The largest variance of the training domain, var_max (the top of the scale input).
     pub fn var_max(&self) -> f32 {
-        let mut m = f32::INFINITY;
-        for (o, s) in self.offset.iter().zip(self.scale.iter()).take(3) {
-            m = m.min(o + s);
-        }
-        m
+        self.offset[SCALE_INPUT] + self.scale[SCALE_INPUT]
     }
 }
 
 /// The normalized network input of one query and the covariance scale k applied to it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Features<T> {
-    /// Normalized inputs z in \[-1, 1\]^9.
+    /// Normalized inputs z in \[-1, 1\]^13.
     pub z: [T; INPUTS],
-    /// k >= 1: the variances were divided by k to enter the training range; the bound is k times
+    /// k >= 1: the covariance was divided by k to enter the training range; the bound is k times
     /// the network's value (first-order homogeneity, see the module docs).
     pub variance_scale: T,
 }
 
-/// Builds the normalized input for the predicted E-UAV position `q_e`, its position variances
-/// `variances` and the I-UAV position `q_b`.
+/// Relative tolerance of [`covariance`]'s semidefiniteness test: a principal minor may fall below
+/// zero by this fraction of the product of its diagonal entries (f32 rounding of a
+/// positive-definite but ill-conditioned covariance stays orders of magnitude inside it).
+pub const PSD_TOLERANCE: f64 = 1e-3;
+
+/// The symmetric part (C + C^T) / 2 of `c`, checked as a covariance: finite, variances >= 0,
+/// and every principal minor (the three 2 x 2 and the determinant) at least -[`PSD_TOLERANCE`]
+/// times the product of its diagonal entries (a covariance is positive semidefinite).
 ///
-/// Errors: [`Error::NonFinite`] for NaN/inf inputs, [`Error::NotPositiveDefinite`] for a negative
-/// variance (a covariance diagonal cannot be negative).
+/// Errors: [`Error::NonFinite`], [`Error::NotPositiveDefinite`].
+pub fn covariance<T: Real>(c: &Matrix3<T>) -> Result<Matrix3<T>, Error> {
+    let half = T::lit(0.5);
+    let mut s = *c;
+    for i in 0..3 {
+        for j in 0..3 {
+            s[(i, j)] = finite((c[(i, j)] + c[(j, i)]) * half, "position covariance")?;
+        }
+    }
+    let not_psd = Err(Error::NotPositiveDefinite {
+        what: "C_e[n|n-1] (position covariance)",
+    });
+    let tol = T::lit(PSD_TOLERANCE);
+    for i in 0..3 {
+        if s[(i, i)] < T::zero() {
+            return not_psd;
+        }
+    }
+    for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+        let d = s[(i, i)] * s[(j, j)];
+        if d - s[(i, j)] * s[(i, j)] < -tol * d {
+            return not_psd;
+        }
+    }
+    let d = s[(0, 0)] * s[(1, 1)] * s[(2, 2)];
+    if s.determinant() < -tol * d {
+        return not_psd;
+    }
+    Ok(s)
+}
+
+/// Builds the normalized input for the predicted E-UAV position `q_e`, its position covariance
+/// `cov` (3 x 3, [`covariance`] checks it) and the I-UAV position `q_b` (module docs: the shape
+/// C / s, the scale s = max_k c_kk, both scaled by k = s / var_max when s exceeds var_max).
+///
+/// Errors: [`Error::NonFinite`] for NaN/inf inputs, [`Error::NotPositiveDefinite`] for a matrix
+/// that is not a covariance.
 pub fn features<T: Real>(
     norm: &Normalization,
     q_e: &Vector3<T>,
-    variances: &Vector3<T>,
+    cov: &Matrix3<T>,
     q_b: &Vector3<T>,
 ) -> Result<Features<T>, Error> {
-    let mut vmax = T::zero();
-    for v in variances.iter() {
-        finite(*v, "position variance")?;
-        if *v < T::zero() {
-            return Err(Error::NotPositiveDefinite {
-                what: "C_e[n|n-1] (position variance)",
-            });
-        }
-        vmax = vmax.at_least(*v);
-    }
+    normalized(norm, q_e, &covariance(cov)?, q_b)
+}
+
+/// [`features`] of a covariance `c` that [`covariance`] returned.
+fn normalized<T: Real>(
+    norm: &Normalization,
+    q_e: &Vector3<T>,
+    c: &Matrix3<T>,
+    q_b: &Vector3<T>,
+) -> Result<Features<T>, Error> {
     for x in q_e.iter() {
         finite(*x, "predicted E-UAV position")?;
     }
     for x in q_b.iter() {
         finite(*x, "I-UAV position")?;
     }
+    let s = c[(0, 0)].at_least(c[(1, 1)]).at_least(c[(2, 2)]);
     let cap = T::lit(f64::from(norm.var_max()));
-    let k = if cap > T::zero() && vmax > cap {
-        vmax / cap
+    let k = if cap > T::zero() && s > cap {
+        s / cap
     } else {
         T::one()
     };
+    let inv = if s > T::zero() {
+        T::one() / s
+    } else {
+        T::zero()
+    };
     let raw = [
-        variances.x / k,
-        variances.y / k,
-        variances.z / k,
+        c[(0, 0)] * inv,
+        c[(1, 1)] * inv,
+        c[(2, 2)] * inv,
+        c[(0, 1)] * inv,
+        c[(0, 2)] * inv,
+        c[(1, 2)] * inv,
+        s / k,
         q_e.x,
         q_e.y,
         q_e.z,
@@ -228,6 +295,19 @@ pub fn features<T: Real>(
         z,
         variance_scale: k,
     })
+}
+
+/// What the bound is fed (`[bound] input` of a scenario).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BoundInput {
+    /// The whole position covariance C and the calibrated [`Margin`] (the default: the covered
+    /// bound).
+    #[default]
+    Covariance,
+    /// The paper's bound as written (Fig. ChannelPredictModel): the network fed the diagonal
+    /// (sigma_x^2, sigma_y^2, sigma_z^2) of C, its output with no margin. It does not see the
+    /// correlations; its outage is measured, not designed against.
+    Paper,
 }
 
 /// What the network's output is relative to: sigma_h^2 = reference exp(output).
@@ -284,7 +364,7 @@ pub trait RelativeBoundModel<T: Real> {
     fn normalization(&self) -> &Normalization;
     /// What the output is relative to.
     fn reference(&self) -> Reference;
-    /// The regressed ln(sigma_h^2 / reference) at the normalized input `z` (in \[-1, 1\]^9),
+    /// The regressed ln(sigma_h^2 / reference) at the normalized input `z` (in \[-1, 1\]^13),
     /// without the margin.
     fn log_ratio(&self, z: &[T; INPUTS]) -> T;
     /// The calibrated margin, added to [`RelativeBoundModel::log_ratio`] by [`error_bound_with`].
@@ -309,8 +389,10 @@ impl Requant {
     /// (floor(P 2^-(s-1)) + 1) >> 1 (P = a 2^(s-1) + b with 0 <= b < 2^(s-1): the fraction b
     /// cannot carry past the halving), and for s >= 33 floor(P 2^-(s-1)) = hi(P) >> (s - 33)
     /// (nested floors); the clamp to [`ACT_QMAX`] = 2^15 - 1 is the clamp of that quotient to
-    /// 2 [`ACT_QMAX`]. Shifts below 33 (9 of the 140 neurons) take the 64-bit shift. Equal to the
-    /// i64 form for every input (tests).
+    /// 2 [`ACT_QMAX`]. For s - 1 = k < 32 (28 of the 140 neurons) the quotient is (hi(P) <<
+    /// (32 - k)) | (lo(P) >> k) when hi(P) < 2^k, and at least 2^32 (so clamped) otherwise: 32-bit
+    /// shifts again (the 64-bit shift was ~30 instructions more per neuron). Equal to the i64 form
+    /// for every input (tests).
     #[inline]
     pub fn relu_requantize(self, acc: i32) -> i16 {
         if acc <= 0 || self.mult <= 0 {
@@ -318,11 +400,23 @@ impl Requant {
         }
         let shift = u32::from(self.shift).clamp(1, 62);
         let p = u64::from(acc as u32) * u64::from(self.mult as u32);
+        let (hi, lo) = ((p >> 32) as u32, p as u32);
         let cap = 2 * ACT_QMAX as u32;
         let half = if shift >= 33 {
-            ((p >> 32) as u32) >> (shift - 33)
+            hi >> (shift - 33)
         } else {
-            (p >> (shift - 1)).min(u64::from(cap)) as u32
+            let k = shift - 1;
+            if k == 0 {
+                if hi == 0 {
+                    lo
+                } else {
+                    cap
+                }
+            } else if hi >> k != 0 {
+                cap
+            } else {
+                (hi << (32 - k)) | (lo >> k)
+            }
         };
         ((half.min(cap) + 1) >> 1) as i16
     }
@@ -468,7 +562,7 @@ pub struct QuantizedNet {
     pub normalization: Normalization,
     /// What the output is relative to.
     pub reference: Reference,
-    /// 9 -> 20.
+    /// 13 -> 20.
     pub layer1: Layer<INPUTS, HIDDEN1>,
     /// 20 -> 100.
     pub layer2: Layer<HIDDEN1, HIDDEN2>,
@@ -491,9 +585,13 @@ impl QuantizedNet {
 }
 
 /// The int16 code round(32767 z) of a normalized input z in \[-1, 1\] (input scale 1/32767).
+/// The rounded value, an integer of at most 15 bits, is converted through `f32` (exact in both
+/// scalars): through `f64` the Cortex-M4F took five soft-float calls per input (~1 300
+/// instructions per bound).
 pub fn quantize_input<T: Real>(z: T) -> i16 {
     let m = T::lit(f64::from(INPUT_QMAX));
-    (z * m).round().clamp(-m, m).to_f64() as i16
+    let q: f32 = nalgebra::convert_unchecked((z * m).round().at_least(-m).at_most(m));
+    q as i16
 }
 
 impl<T: Real> RelativeBoundModel<T> for QuantizedNet {
@@ -536,19 +634,22 @@ pub fn predicted_gain<T: Real>(
     Ok(params.beta0 * params.beta0 * T::lit(M_TX as f64) / d2)
 }
 
-/// First-order relative error r0 = E||J v||^2 / ||h||^2 of the channel h_be(q_e) = beta0 / d a(u,
-/// v) (eq. EffectiveChannel) for a position error v ~ N(0, diag(variances)), J = dh/dq_e:
+/// First-order relative error r0 = E||J v||^2 / ||h||^2 = tr(G C) of the channel h_be(q_e) =
+/// beta0 / d a(u, v) (eq. EffectiveChannel) for a position error v ~ N(0, C), J = dh/dq_e and G =
+/// Re(J^H J) / ||h||^2:
 ///
 /// ```text
-/// r0 = sum_k sigma_k^2 [ (n_k / d)^2 + pi^2 (E[i^2] u_k^2 + E[j^2] v_k^2 + 2 E[i] E[j] u_k v_k) ],
+/// G_kl = n_k n_l / d^2 + pi^2 (E[i^2] u_k u_l + E[j^2] v_k v_l + E[i] E[j] (u_k v_l + v_k u_l)),
 /// ```
 ///
 /// with n = (q_e - q_b) / d, u_k = du/dq_k = (delta_kx - u n_k) / d, v_k = (delta_ky - v n_k) / d
 /// and the moments of the element indices i < M_x, j < M_y of the UPA (the amplitude and phase
-/// parts of dh are orthogonal, so no cross term).
+/// parts of dh are orthogonal, so no amplitude-phase term). `cov` is used as given (symmetric;
+/// [`covariance`] checks one); a negative value (a matrix that is not semidefinite along G) is
+/// returned as 0.
 pub fn first_order_ratio<T: Real>(
     q_e: &Vector3<T>,
-    variances: &Vector3<T>,
+    cov: &Matrix3<T>,
     q_b: &Vector3<T>,
 ) -> Result<T, Error> {
     let dq = q_e - q_b;
@@ -563,42 +664,46 @@ pub fn first_order_ratio<T: Real>(
     };
     let (ei, ei2) = moments(TX_ROWS);
     let (ej, ej2) = moments(TX_COLS);
-    let (ei2, ej2, eij) = (T::lit(ei2), T::lit(ej2), T::lit(2.0 * ei * ej));
+    let (ei2, ej2, eij) = (T::lit(ei2), T::lit(ej2), T::lit(ei * ej));
     let pi2 = T::pi() * T::pi();
+    let unit = |axis: usize, k: usize| if axis == k { T::one() } else { T::zero() };
+    let u = Vector3::from_fn(|k, _| (unit(0, k) - n.x * n[k]) / d);
+    let v = Vector3::from_fn(|k, _| (unit(1, k) - n.y * n[k]) / d);
+    let amp = n / d;
     let mut r = T::zero();
     for k in 0..3 {
-        let delta = |axis: usize| if axis == k { T::one() } else { T::zero() };
-        let uk = (delta(0) - n.x * n[k]) / d;
-        let vk = (delta(1) - n.y * n[k]) / d;
-        let amp = n[k] / d;
-        let g = amp * amp + pi2 * (ei2 * uk * uk + ej2 * vk * vk + eij * uk * vk);
-        r += variances[k] * g;
+        for l in 0..3 {
+            let g = amp[k] * amp[l]
+                + pi2 * (ei2 * u[k] * u[l] + ej2 * v[k] * v[l] + eij * (u[k] * v[l] + v[k] * u[l]));
+            r += cov[(k, l)] * g;
+        }
     }
-    Ok(r)
+    Ok(r.at_least(T::zero()))
 }
 
-/// The reference value of `reference` (see [`Reference`]).
+/// The reference value of `reference` (see [`Reference`]) for the covariance `cov`.
 pub fn reference_value<T: Real>(
     reference: Reference,
     params: &Params<T>,
     q_e: &Vector3<T>,
-    variances: &Vector3<T>,
+    cov: &Matrix3<T>,
     q_b: &Vector3<T>,
 ) -> Result<T, Error> {
     let gain = predicted_gain(params, q_e, q_b)?;
     Ok(match reference {
         Reference::ChannelGain => gain,
-        Reference::FirstOrder => gain * first_order_ratio(q_e, variances, q_b)?,
+        Reference::FirstOrder => gain * first_order_ratio(q_e, cov, q_b)?,
         Reference::Saturated => {
-            let r0 = first_order_ratio(q_e, variances, q_b)?;
+            let r0 = first_order_ratio(q_e, cov, q_b)?;
             gain * r0 / (T::one() + r0)
         }
     })
 }
 
 /// sigma_h^2 by `model`: reference k exp(model(z) + ln c(d^_e)), with the reference evaluated at
-/// the scaled variances diag / k and the margin at the predicted distance d^_e = |q_e - q_b| (see
-/// the module docs).
+/// the scaled covariance C / k and the margin at the predicted distance d^_e = |q_e - q_b| (see
+/// the module docs). `input` says what the network is fed: the covariance `cov` with the margin,
+/// or ([`BoundInput::Paper`]) its diagonal alone and no margin.
 ///
 /// Errors: those of [`features`] and [`predicted_gain`]; [`Error::NonFinite`] if the result
 /// overflows.
@@ -606,30 +711,39 @@ pub fn error_bound_with<T: Real, M: RelativeBoundModel<T> + ?Sized>(
     model: &M,
     params: &Params<T>,
     q_e: &Vector3<T>,
-    variances: &Vector3<T>,
+    cov: &Matrix3<T>,
     q_b: &Vector3<T>,
+    input: BoundInput,
 ) -> Result<T, Error> {
-    let f = features(model.normalization(), q_e, variances, q_b)?;
+    let checked = covariance(cov)?;
+    let (c, margin) = match input {
+        BoundInput::Covariance => (
+            checked,
+            model.margin().ln_at((q_e - q_b).norm_squared().root()),
+        ),
+        BoundInput::Paper => (Matrix3::from_diagonal(&checked.diagonal()), T::zero()),
+    };
+    let f = normalized(model.normalization(), q_e, &c, q_b)?;
     let k = f.variance_scale;
-    let reference = reference_value(model.reference(), params, q_e, &(variances / k), q_b)?;
-    let margin = model.margin().ln_at((q_e - q_b).norm_squared().root());
+    let reference = reference_value(model.reference(), params, q_e, &(c / k), q_b)?;
     finite(
         reference * k * (model.log_ratio(&f.z) + margin).exp(),
         "channel error bound",
     )
 }
 
-/// sigma_h^2 by the committed quantized network [`weights::NET`] for the predicted E-UAV position `q_e`,
-/// per-axis position variances `variances` (on board those that dominate C_e\[n|n-1\]'s position
-/// block, [`crate::tracking::Tracker::bound_variances`]) and the planned I-UAV position `q_b`
-/// (Fig. ChannelPredictModel).
+/// sigma_h^2 by the committed quantized network [`weights::NET`] for the predicted E-UAV position
+/// `q_e`, its position covariance `cov` (on board the position block of C_e\[n|n-1\],
+/// [`crate::tracking::Tracker::bound_covariance`]) and the planned I-UAV position `q_b` (Fig.
+/// ChannelPredictModel), fed as `input` says.
 pub fn error_bound<T: Real>(
     params: &Params<T>,
     q_e: &Vector3<T>,
-    variances: &Vector3<T>,
+    cov: &Matrix3<T>,
     q_b: &Vector3<T>,
+    input: BoundInput,
 ) -> Result<T, Error> {
-    error_bound_with(&weights::NET, params, q_e, variances, q_b)
+    error_bound_with(&weights::NET, params, q_e, cov, q_b, input)
 }
 
 #[cfg(test)]

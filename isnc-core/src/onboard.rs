@@ -5,7 +5,7 @@
 //! predict:         eq. StatePrediction, CovarianceMatrixPrediction
 //! navigate:        eq. Navigation_Destination, NavProblemFormulationII / III
 //! predict_wiretap: eq. PredictedChannel, PredictedChannel_Para
-//! error_bound:     sigma_h^2 = margin * DNN(var, q_e[n|n-1], q_b[n])  (Fig. ChannelPredictModel)
+//! error_bound:     sigma_h^2 = margin * DNN(C_pos, q_e[n|n-1], q_b[n])  (Fig. ChannelPredictModel)
 //! allocation_problem + allocation::allocate: eq. ProblemFormulation, correlation scheduling
 //! feed:            eq. StateTracking, KalmanGain, CovPosteriorMSE
 //! ```
@@ -15,7 +15,7 @@
 
 use crate::allocation::SlotProblem;
 use crate::array::{direction_cosines, steering_from_cosines, Steering};
-use crate::bound;
+use crate::bound::{self, BoundInput};
 use crate::channel;
 use crate::navigation::{self, NavConfig, NavPlan, Navigator};
 use crate::params::Params;
@@ -44,6 +44,7 @@ pub struct Onboard<T: Real> {
     tracker: Tracker<T>,
     navigator: Navigator<T>,
     bound_margin: T,
+    bound_input: BoundInput,
 }
 
 impl<T: Real> Onboard<T> {
@@ -70,6 +71,7 @@ impl<T: Real> Onboard<T> {
             tracker: Tracker::new(tracker, params.slot_s, x0, p0)?,
             navigator: Navigator::new(navigation)?,
             bound_margin: T::one(),
+            bound_input: BoundInput::Covariance,
         })
     }
 
@@ -89,6 +91,18 @@ impl<T: Real> Onboard<T> {
     /// The factor on the DNN's sigma_h^2 ([`Onboard::with_bound_margin`]).
     pub fn bound_margin(&self) -> T {
         self.bound_margin
+    }
+
+    /// With the bound fed as `input` says (default: the whole covariance and the calibrated
+    /// margin; [`BoundInput::Paper`]: the paper's diagonal, no margin).
+    pub fn with_bound_input(mut self, input: BoundInput) -> Self {
+        self.bound_input = input;
+        self
+    }
+
+    /// What the bound is fed ([`Onboard::with_bound_input`]).
+    pub fn bound_input(&self) -> BoundInput {
+        self.bound_input
     }
 
     /// The GU positions (entries past `params.users` are zero).
@@ -142,11 +156,12 @@ impl<T: Real> Onboard<T> {
     }
 
     /// Stage 4: the bound sigma_h^2 on the wiretap prediction error: the int8 network, fed the
-    /// predicted position and the variances that dominate its covariance
-    /// ([`Tracker::bound_variances`]), times the bound margin.
+    /// predicted position and its covariance ([`Tracker::bound_covariance`]) as
+    /// [`Onboard::bound_input`] says, times the bound margin.
     pub fn error_bound(&self, q_b: &Vector3<T>) -> Result<T, Error> {
         let q_e = position(self.tracker.predicted());
-        let s = bound::error_bound(&self.params, &q_e, &self.tracker.bound_variances(), q_b)?;
+        let c = self.tracker.bound_covariance();
+        let s = bound::error_bound(&self.params, &q_e, &c, q_b, self.bound_input)?;
         Ok(s * self.bound_margin)
     }
 

@@ -14,7 +14,7 @@
 //! 3. [`Stage::Wiretap`]: the predicted wiretap channel h^_be\[n|n-1\] = beta0 / d^_e
 //!    a(q^_e\[n|n-1\] - q_b\[n\]) and its steering vector (eq. PredictedChannel)
 //!    ([`Onboard::predict_wiretap`]), from the planned q_b\[n\].
-//! 4. [`Stage::Bound`]: sigma_h^2 = margin DNN(var, q_e\[n|n-1\], q_b\[n\]) (Fig.
+//! 4. [`Stage::Bound`]: sigma_h^2 = margin DNN(C_pos, q_e\[n|n-1\], q_b\[n\]) (Fig.
 //!    ChannelPredictModel, the int8 network of [`crate::bound`]) ([`Onboard::error_bound`]).
 //! 5. [`Stage::Allocate`]: the slot's problem (user channels from q_b\[n\], the posterior
 //!    information) ([`Onboard::allocation_problem`]) and the schedule + robust precoders

@@ -257,10 +257,12 @@ impl<O: Observer> Stages<f64> for Client<'_, O> {
         if self.genius() {
             Ok(0.0)
         } else if let Some((shift, scale)) = self.faults.bound_input {
-            // Fault: the DNN is fed a shifted input (positions moved, variances scaled).
-            let var = onboard.tracker().bound_variances() * scale;
+            // Fault: the DNN is fed a shifted input (positions moved, covariance scaled).
+            let c = onboard.tracker().bound_covariance() * scale;
             let q_e = position(onboard.tracker().predicted()) + shift;
-            let s = isnc_core::bound::error_bound(onboard.params(), &q_e, &var, &(q_b + shift))?;
+            let input = onboard.bound_input();
+            let s =
+                isnc_core::bound::error_bound(onboard.params(), &q_e, &c, &(q_b + shift), input)?;
             Ok(s * onboard.bound_margin())
         } else {
             onboard.error_bound(q_b)

@@ -27,20 +27,46 @@ fn the_margin_is_looked_up_by_distance_band() {
     );
     // error_bound_with adds it to the regressed ln ratio at the predicted distance.
     let p = paper();
-    let (qb, qe, var) = (
+    let (qb, qe, cov) = (
         Vector3::new(250.0, 250.0, 75.0),
         Vector3::new(250.0, 260.0, 75.0),
-        Vector3::new(1.0, 1.0, 1.0),
+        Matrix3::identity(),
     );
     let mut net = weights::NET;
-    let with = error_bound_with(&net, &p, &qe, &var, &qb).unwrap();
+    let with = error_bound_with(&net, &p, &qe, &cov, &qb, BoundInput::Covariance).unwrap();
     net.margin = Margin::NONE;
-    let without = error_bound_with(&net, &p, &qe, &var, &qb).unwrap();
+    let without = error_bound_with(&net, &p, &qe, &cov, &qb, BoundInput::Covariance).unwrap();
     let expect = f64::from(weights::NET.margin.ln[0]).exp();
     assert!(
         (with / without / expect - 1.0).abs() < 1e-6,
         "{with} {without}"
     );
+}
+
+#[test]
+fn the_paper_input_is_the_diagonal_without_margin() {
+    // BoundInput::Paper feeds diag C and adds no margin: it equals the margin-free network fed
+    // the diagonal matrix, whatever the off-diagonal entries, and differs from the default.
+    let p = paper();
+    let (qb, qe) = (
+        Vector3::new(250.0, 250.0, 75.0),
+        Vector3::new(180.0, 320.0, 55.0),
+    );
+    let c = Matrix3::new(4.0, -3.0, 0.5, -3.0, 4.0, 0.2, 0.5, 0.2, 1.0);
+    let diag = Matrix3::from_diagonal(&c.diagonal());
+    let mut bare = weights::NET;
+    bare.margin = Margin::NONE;
+    let paper_bound = error_bound(&p, &qe, &c, &qb, BoundInput::Paper).unwrap();
+    let expect = error_bound_with(&bare, &p, &qe, &diag, &qb, BoundInput::Covariance).unwrap();
+    assert_eq!(paper_bound, expect);
+    let full = error_bound(&p, &qe, &c, &qb, BoundInput::Covariance).unwrap();
+    assert!(
+        (full / paper_bound - 1.0).abs() > 0.01,
+        "{full} {paper_bound}"
+    );
+    // The paper's input still has to be a covariance.
+    let bad = Matrix3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+    assert!(error_bound(&p, &qe, &bad, &qb, BoundInput::Paper).is_err());
 }
 
 #[test]
@@ -179,56 +205,139 @@ fn the_four_input_products_sum_each_row_exactly() {
 }
 
 #[test]
-fn features_normalize_clamp_and_scale_variances() {
+fn features_normalize_clamp_and_scale_the_covariance() {
     let p = paper();
     let n = Normalization::for_domain(10.0, &p.q_min, &p.q_max);
     assert_eq!(n.var_max(), 10.0);
+    // Shape C / s with s = max diag = 5, then s, q_e, q_b; an asymmetric input is symmetrized.
+    let c = Matrix3::new(5.0, 2.0, -1.0, 0.0, 2.5, 0.5, -1.0, 0.5, 1.0);
     let f = features::<f64>(
         &n,
         &Vector3::new(250.0, 500.0, 75.0),
-        &Vector3::new(5.0, 0.0, 10.0),
+        &c,
         &Vector3::new(0.0, 600.0, 50.0),
     )
     .unwrap();
-    let expect = [0.0f64, -1.0, 1.0, 0.0, 1.0, 0.0, -1.0, 1.0, -1.0];
+    let expect = [
+        1.0, 0.0, -0.6, 0.2, -0.2, 0.1, 0.0, 0.0, 1.0, 0.0, -1.0, 1.0, -1.0,
+    ];
     for (a, b) in f.z.iter().zip(expect.iter()) {
         assert!((a - b).abs() < 1e-6, "{:?}", f.z);
     }
     assert_eq!(f.variance_scale, 1.0);
+    // Beyond the training range: k = s / var_max, the scale input at its top, the shape kept.
+    let c = Matrix3::new(25.0, 10.0, 0.0, 10.0, 12.5, 0.0, 0.0, 0.0, 5.0);
     let f = features::<f64>(
         &n,
         &Vector3::new(250.0, 250.0, 75.0),
-        &Vector3::new(25.0, 12.5, 5.0),
+        &c,
         &Vector3::new(0.0, 0.0, 50.0),
     )
     .unwrap();
     assert!((f.variance_scale - 2.5).abs() < 1e-12);
-    assert!((f.z[0] - 1.0).abs() < 1e-12 && (f.z[1] - 0.0).abs() < 1e-12);
-    assert!((f.z[2] + 0.6).abs() < 1e-12);
+    let shape = [1.0, 0.0, -0.6, 0.4, 0.0, 0.0, 1.0];
+    for (a, b) in f.z.iter().zip(shape.iter()) {
+        assert!((a - b).abs() < 1e-12, "{:?}", f.z);
+    }
+    // C = 0: no shape, the scale at the bottom.
+    let f = features::<f64>(&n, &Vector3::zeros(), &Matrix3::zeros(), &Vector3::zeros()).unwrap();
+    assert_eq!(&f.z[..7], &[-1.0, -1.0, -1.0, 0.0, 0.0, 0.0, -1.0]);
+}
+
+#[test]
+fn covariance_accepts_semidefinite_matrices_and_rejects_others() {
+    // Rank one (a perfectly correlated pair) and a diagonal with a zero are covariances.
+    let u = Vector3::new(1.0, -2.0, 0.5);
+    assert_eq!(covariance(&(u * u.transpose())).unwrap(), u * u.transpose());
+    let d = Matrix3::from_diagonal(&Vector3::new(2.0, 0.0, 1.0));
+    assert!(covariance(&d).is_ok());
+    let not_psd =
+        |m: Matrix3<f64>| matches!(covariance(&m), Err(Error::NotPositiveDefinite { .. }));
+    // A negative variance; a correlation beyond 1; every pair admissible but the whole
+    // indefinite (correlations 0.9, 0.9, -0.9: determinant -0.89); a covariance with a zero
+    // variance and a non-zero covariance.
+    assert!(not_psd(Matrix3::from_diagonal(&Vector3::new(
+        1.0, -1e-9, 1.0
+    ))));
+    assert!(not_psd(Matrix3::new(
+        1.0, 1.01, 0.0, 1.01, 1.0, 0.0, 0.0, 0.0, 1.0
+    )));
+    assert!(not_psd(Matrix3::new(
+        1.0, 0.9, 0.9, 0.9, 1.0, -0.9, 0.9, -0.9, 1.0
+    )));
+    assert!(not_psd(Matrix3::new(
+        0.0, 0.1, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1.0
+    )));
+    assert!(matches!(
+        covariance(&Matrix3::new(
+            1.0,
+            f64::NAN,
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0
+        )),
+        Err(Error::NonFinite { .. })
+    ));
+    // f32 rounding of an ill-conditioned covariance (the tracker's: 0.1 m^2 along an oblique
+    // line of sight, 30 m^2 across it) stays well inside the tolerance.
+    let n = Vector3::new(0.6f32, -0.64, 0.48).normalize();
+    let c = Matrix3::identity() * 30.0f32 - n * n.transpose() * 29.9f32;
+    assert!(covariance(&c).is_ok());
 }
 
 #[test]
 fn first_order_ratio_matches_finite_differences() {
+    // tr(G C) for full covariances (rotated, correlated, singular, diagonal) against the
+    // Jacobian columns of the channel by central differences: sum_kl C_kl Re(J_k^H J_l) / ||h||^2.
     let p = paper();
+    let rot = nalgebra::Rotation3::from_euler_angles(0.4, -1.1, 2.3).into_inner();
+    let n = Vector3::new(-70.0, 70.0, -20.0).normalize();
     let cases = [
-        ([250.0, 250.0, 75.0], [180.0, 320.0, 55.0], [2.0, 3.0, 9.0]),
-        ([10.0, 20.0, 50.0], [480.0, 400.0, 100.0], [1.0, 0.0, 0.5]),
-        ([100.0, 100.0, 90.0], [101.0, 103.0, 60.0], [5.0, 5.0, 5.0]),
+        (
+            [250.0, 250.0, 75.0],
+            [180.0, 320.0, 55.0],
+            Matrix3::from_diagonal(&Vector3::new(2.0, 3.0, 9.0)),
+        ),
+        (
+            [10.0, 20.0, 50.0],
+            [480.0, 400.0, 100.0],
+            rot * Matrix3::from_diagonal(&Vector3::new(1.0, 0.0, 0.5)) * rot.transpose(),
+        ),
+        (
+            [100.0, 100.0, 90.0],
+            [101.0, 103.0, 60.0],
+            Matrix3::new(5.0, 4.0, -1.0, 4.0, 5.0, 0.5, -1.0, 0.5, 5.0),
+        ),
+        (
+            [250.0, 250.0, 75.0],
+            [180.0, 320.0, 55.0],
+            Matrix3::identity() * 3.0 - n * n.transpose() * 2.9,
+        ),
     ];
-    for (qb, qe, var) in cases {
-        let (qb, qe, var) = (Vector3::from(qb), Vector3::from(qe), Vector3::from(var));
+    for (qb, qe, cov) in cases {
+        let (qb, qe) = (Vector3::from(qb), Vector3::from(qe));
         let h2 = crate::channel::los(p.beta0, &qb, &qe)
             .unwrap()
             .norm_squared();
-        let mut expect = 0.0;
-        for k in 0..3 {
+        let col = |k: usize| {
             let mut e = Vector3::zeros();
             e[k] = 1e-5;
             let hp = crate::channel::los(p.beta0, &qb, &(qe + e)).unwrap();
             let hm = crate::channel::los(p.beta0, &qb, &(qe - e)).unwrap();
-            expect += var[k] * ((hp - hm) / nalgebra::Complex::new(2e-5, 0.0)).norm_squared();
+            (hp - hm) / nalgebra::Complex::new(2e-5, 0.0)
+        };
+        let j = [col(0), col(1), col(2)];
+        let mut expect = 0.0;
+        for k in 0..3 {
+            for l in 0..3 {
+                expect += cov[(k, l)] * j[k].dotc(&j[l]).re;
+            }
         }
-        let r0 = first_order_ratio(&qe, &var, &qb).unwrap();
+        let r0 = first_order_ratio(&qe, &cov, &qb).unwrap();
         assert!(
             (r0 / (expect / h2) - 1.0).abs() < 1e-6,
             "{r0} vs {}",
@@ -241,21 +350,25 @@ fn first_order_ratio_matches_finite_differences() {
 fn bad_inputs_are_typed_errors() {
     let p = paper();
     let q = Vector3::new(100.0, 100.0, 60.0);
-    let v = Vector3::new(1.0, 1.0, 1.0);
-    assert_eq!(error_bound(&p, &q, &v, &q), Err(Error::DegenerateGeometry));
+    let c = Matrix3::identity();
+    let bound = |q_e: &Vector3<f64>, c: &Matrix3<f64>, q_b: &Vector3<f64>| {
+        error_bound(&p, q_e, c, q_b, BoundInput::Covariance)
+    };
+    assert_eq!(bound(&q, &c, &q), Err(Error::DegenerateGeometry));
+    let mut nan = c;
+    nan[(1, 2)] = f64::NAN;
     assert!(matches!(
-        error_bound(&p, &q, &Vector3::new(f64::NAN, 1.0, 1.0), &Vector3::zeros()),
+        bound(&q, &nan, &Vector3::zeros()),
         Err(Error::NonFinite { .. })
     ));
     assert!(matches!(
-        error_bound(&p, &q, &Vector3::new(-1.0, 1.0, 1.0), &Vector3::zeros()),
+        bound(&q, &(-c), &Vector3::zeros()),
         Err(Error::NotPositiveDefinite { .. })
     ));
     assert!(matches!(
-        error_bound(
-            &p,
+        bound(
             &Vector3::new(f64::INFINITY, 0.0, 0.0),
-            &v,
+            &c,
             &Vector3::zeros()
         ),
         Err(Error::NonFinite { .. })
@@ -268,8 +381,9 @@ fn committed_bound_is_positive_grows_with_variance_and_f32_matches_f64() {
     let pf = p.cast::<f32>();
     let qb = Vector3::new(250.0, 250.0, 75.0);
     let qe = Vector3::new(180.0, 320.0, 55.0);
-    let small = error_bound(&p, &qe, &Vector3::new(0.5, 0.5, 0.5), &qb).unwrap();
-    let large = error_bound(&p, &qe, &Vector3::new(9.0, 9.0, 9.0), &qb).unwrap();
+    let bound = |c: Matrix3<f64>| error_bound(&p, &qe, &c, &qb, BoundInput::Covariance).unwrap();
+    let small = bound(Matrix3::identity() * 0.5);
+    let large = bound(Matrix3::identity() * 9.0);
     assert!(small > 0.0 && large > 2.0 * small, "{small} {large}");
     // Relative to the channel gain, below the triangle-inequality limit ||h - h^||^2 <=
     // (||h|| + ||h^||)^2 ~ 4 ||h||^2 at ~100 m (the calibrated margin included).
@@ -280,17 +394,24 @@ fn committed_bound_is_positive_grows_with_variance_and_f32_matches_f64() {
         large / g,
         small / g
     );
+    // The same covariance thin along the line of sight (the tracker's) or across it: the channel
+    // barely changes along it, so the bound is far smaller.
+    let n = (qe - qb).normalize();
+    let thin_radial = Matrix3::identity() * 4.0 - n * n.transpose() * 3.9;
+    let thin_across = Matrix3::identity() * 0.1 + n * n.transpose() * 3.9;
+    assert!(bound(thin_radial) > 5.0 * bound(thin_across));
+    let c32 = Matrix3::new(4.0f32, -3.0, 0.5, -3.0, 4.0, 0.2, 0.5, 0.2, 1.0);
     let s32 = error_bound(
         &pf,
         &qe.map(|x| x as f32),
-        &Vector3::new(9.0f32, 9.0, 9.0),
+        &c32,
         &qb.map(|x| x as f32),
+        BoundInput::Covariance,
     )
     .unwrap();
-    assert!((f64::from(s32) / large - 1.0).abs() < 1e-3);
+    let s64 = bound(c32.map(f64::from));
+    assert!((f64::from(s32) / s64 - 1.0).abs() < 1e-3, "{s32} {s64}");
     // Above the training range the bound is k times the bound at the scaled covariance.
-    let v = Vector3::new(25.0, 20.0, 5.0);
-    let b = error_bound(&p, &qe, &v, &qb).unwrap();
-    let b_scaled = error_bound(&p, &qe, &(v / 2.5), &qb).unwrap();
-    assert!((b / (2.5 * b_scaled) - 1.0).abs() < 1e-12);
+    let c = Matrix3::new(25.0, 10.0, 0.0, 10.0, 20.0, 1.0, 0.0, 1.0, 5.0);
+    assert!((bound(c) / (2.5 * bound(c / 2.5)) - 1.0).abs() < 1e-12);
 }

@@ -69,7 +69,7 @@ use crate::sensing::{self, AzimuthModel};
 use crate::state::{position, OwnState, TargetState};
 use crate::{finite, Error, Real};
 use model::Gaussian;
-use nalgebra::{Matrix4, Matrix6, Vector3, Vector4, Vector6};
+use nalgebra::{Matrix3, Matrix4, Matrix6, Vector4, Vector6};
 
 /// A measurement beta_e\[n\] in internal units (see [`crate::sensing`]): [r, r_dot, azimuth, sin(phi)].
 pub type Measurement<T> = Vector4<T>;
@@ -157,30 +157,6 @@ struct Modes<T: Real> {
     mu_pred: [T; 2],
     /// The jump mode's process noise Q_1.
     q_jump: Matrix6<T>,
-}
-
-/// Per-axis variances v_i = sum_j |C_ij| (i, j over the position block of `c`): diag(v) - C_pos
-/// is diagonally dominant with a non-negative diagonal (Gershgorin), hence positive
-/// semidefinite, and for a 2 x 2 block it is the diagonal of least trace that dominates it.
-///
-/// The error-bound DNN learnt the channel error of position errors N(0, diag v) with
-/// independent axes (eq. TrainingData). Fed diag C_pos itself it ignores the correlations, which
-/// the range measurement makes strong: the position covariance is flat along the line of sight
-/// and wide across it, and at an oblique line of sight diag C_pos spreads the transverse
-/// variance onto the radial direction, where the channel barely changes (measured: the
-/// 1000-draw label of N(0, C_pos) 1.4-2.7 times that of N(0, diag C_pos) in the slots that
-/// leaked). With diag v >= C_pos, N(0, C_pos) + N(0, diag v - C_pos) is N(0, diag v), and by
-/// Anderson's inequality the independent addition only lowers the probability of a centred
-/// convex set (the sublevel sets of the first-order channel error |J e|^2): what the bound
-/// covers for N(0, diag v) it covers for N(0, C_pos). Cost: 9 absolute values and 6 additions.
-pub fn dominating_variances<T: Real>(c: &Matrix6<T>) -> Vector3<T> {
-    let mut v = Vector3::zeros();
-    for i in 0..3 {
-        for j in 0..3 {
-            v[i] += c[(i, j)].abs();
-        }
-    }
-    v
 }
 
 /// The EKF tracker of the E-UAV. Per slot: [`Tracker::predict`], plan, then [`Tracker::update`].
@@ -318,11 +294,10 @@ impl<T: Real> Tracker<T> {
         &self.p_pred
     }
 
-    /// The per-axis variances the error bound is fed for the prediction: v_i = sum_j |C_ij|
-    /// over the position block of C\[n|n-1\] ([`dominating_variances`]), so that N(0, diag v)
-    /// dominates N(0, C_pos).
-    pub fn bound_variances(&self) -> Vector3<T> {
-        dominating_variances(&self.p_pred)
+    /// The covariance the error bound is fed for the prediction: the position block of
+    /// C\[n|n-1\], all of it (`crate::bound::features`).
+    pub fn bound_covariance(&self) -> Matrix3<T> {
+        self.p_pred.fixed_view::<3, 3>(0, 0).into_owned()
     }
 
     /// Posterior mode probabilities [quiet, jump] (the constant-velocity model: [1, 0]).

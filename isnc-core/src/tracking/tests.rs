@@ -1,7 +1,7 @@
 //! Unit tests of the tracker.
 use super::*;
 use crate::array::steering;
-use nalgebra::{Complex, Matrix3, Vector3};
+use nalgebra::{Complex, Vector3};
 
 fn setup() -> (Params<f64>, Tracker<f64>, OwnState<f64>) {
     let params = Params::<f64>::table_i();
@@ -382,33 +382,4 @@ fn imm_detects_a_velocity_jump_in_f64_and_f32() {
     );
     let diff = (t.estimate() - t32.estimate().map(|x| x as f64)).norm() / t.estimate().norm();
     assert!(diff < 1e-4, "f32 vs f64 relative difference {diff}");
-}
-
-#[test]
-fn bound_variances_dominate_the_position_covariance() {
-    // diag(v) - C_pos is positive semidefinite for random covariances, tight (singular) for a
-    // 2 x 2 correlation, and equal to diag C_pos without correlations.
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-    for _ in 0..2000 {
-        let m = Matrix6::<f64>::from_fn(|_, _| rng.gen_range(-1.0..1.0));
-        let c = m * m.transpose() * rng.gen_range(1e-3..1e3);
-        let v = dominating_variances(&c);
-        let gap = Matrix3::from_diagonal(&v) - c.fixed_view::<3, 3>(0, 0);
-        let min = gap.symmetric_eigenvalues().min();
-        assert!(
-            min >= -1e-12 * v.max(),
-            "diag(v) - C_pos has eigenvalue {min}"
-        );
-    }
-    // Transverse variance 2 m^2 on the diagonal line of sight x = y: C = [[1, -1], [-1, 1]].
-    let mut c = Matrix6::<f64>::zeros();
-    c[(0, 0)] = 1.0;
-    c[(1, 1)] = 1.0;
-    c[(0, 1)] = -1.0;
-    c[(1, 0)] = -1.0;
-    c[(2, 2)] = 0.5;
-    assert_eq!(dominating_variances(&c), Vector3::new(2.0, 2.0, 0.5));
-    let d = Matrix6::from_diagonal(&Vector6::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0));
-    assert_eq!(dominating_variances(&d), Vector3::new(1.0, 2.0, 3.0));
 }

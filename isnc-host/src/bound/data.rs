@@ -1,9 +1,11 @@
-//! Training data of the error-bound DNN (Section III-B, eq. TrainingData).
+//! Training data of the error-bound DNN (Section III-B, eq. TrainingData), with correlated
+//! covariances.
 //!
-//! Episode i: the I-UAV q_b^i and the E-UAV q_e^i uniform in the flight box \[q_min, q_max\], the
-//! position variances (sigma_x^2, sigma_y^2, sigma_z^2) uniform in \[0, var_max\] (the paper: 10
-//! m^2), J imperfect predictions q^_e^{ij} = q_e^i + v^{ij}, v^{ij} ~ N(0, diag(sigma^2)). With h^i
-//! = h_be(q_e^i) (eq. EffectiveChannel) and h^^{ij} = h_be(q^_e^{ij}) (eq. PredictedChannel), both
+//! Episode i: the I-UAV q_b^i and the E-UAV q_e^i in the flight box \[q_min, q_max\], a position
+//! covariance C^i ([`super::covariance`]; the paper: diagonal, the variances uniform in \[0,
+//! var_max\], var_max = 10 m^2), J imperfect predictions q^_e^{ij} = q_e^i + v^{ij}, v^{ij} ~
+//! N(0, C^i) (drawn as L z, L L^T = C^i, [`super::covariance::factor`]). With h^i = h_be(q_e^i) (eq.
+//! EffectiveChannel) and h^^{ij} = h_be(q^_e^{ij}) (eq. PredictedChannel), both
 //! `isnc_core::channel::los` from q_b^i, the label is
 //!
 //! ```text
@@ -14,19 +16,20 @@
 //! so generation is parallel (rayon) and reproducible independent of the thread count.
 //!
 //! **Stratified sampling** ([`Sampling::Stratified`], the default of `isnc train`): the paper's
-//! uniform draws rarely reach where the bound matters on board. The E-UAV is within 20 m of the
-//! I-UAV in ~0.3 % of uniform episodes (where the label is largest relative to the channel), and
-//! all three variances are below 1 m^2 in 0.1 % (the tracker's steady state: 0.1-1 m position
-//! error). So half of the episodes are the paper's, a quarter put the E-UAV at a log-uniform
-//! distance in \[[`CLOSE_MIN_M`], 100\] m of the I-UAV, and a quarter draw each variance
-//! log-uniform in \[1e-4 var_max, var_max\]. [`Band`] names the strata `isnc check bound` reports
-//! coverage for.
+//! uniform draws rarely reach where the bound matters on board, and never its covariances. The
+//! E-UAV is within 20 m of the I-UAV in ~0.3 % of uniform episodes (where the label is largest
+//! relative to the channel), so a quarter of the episodes (index i mod 4 = 2) put it at a
+//! log-uniform distance in \[[`CLOSE_MIN_M`], 100\] m of the I-UAV; and the covariance is of
+//! kind `KINDS[(i / 4) mod 4]` (the paper's diagonal, log-uniform diagonal, rotated, along the
+//! line of sight: a quarter each, crossed with the distance strata). [`Band`] names the strata
+//! `isnc check bound` reports coverage for.
 
+use super::covariance::{factor, rotation, with_largest_variance, Kind, KINDS};
 use crate::Result;
 use isnc_core::bound::MARGIN_EDGES_M;
 use isnc_core::channel::los;
 use isnc_core::params::Params;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -35,6 +38,9 @@ use serde::{Deserialize, Serialize};
 
 /// The paper's upper end of the sampled prediction variances (m^2).
 pub const PAPER_VAR_MAX: f64 = 10.0;
+
+/// The inputs of one query of the bound: (position covariance C, q_e, q_b).
+pub type Inputs = (Matrix3<f64>, Vector3<f64>, Vector3<f64>);
 
 /// Which disjoint random stream a set of episodes draws from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,11 +66,11 @@ pub enum Stream {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Sampling {
-    /// The paper's: both UAVs and the variances uniform.
+    /// The paper's: both UAVs uniform, the covariance diagonal with uniform variances.
     #[default]
     Paper,
-    /// By episode index i mod 4: 0, 1 the paper's; 2 the E-UAV near the I-UAV; 3 log-uniform
-    /// variances (module docs).
+    /// By episode index i: i mod 4 = 2 the E-UAV near the I-UAV, else uniform; the covariance of
+    /// kind `KINDS[(i / 4) mod 4]` (module docs).
     Stratified,
 }
 
@@ -73,11 +79,10 @@ pub enum Sampling {
 pub const CLOSE_MIN_M: f64 = 5.0;
 /// The largest distance of the close-range training stratum (m).
 pub const CLOSE_MAX_M: f64 = 100.0;
-/// Smallest variance of the log-uniform stratum, relative to var_max.
-pub const LOG_VARIANCE_MIN: f64 = 1e-4;
 
-/// A stratum of the coverage check: a range of the distance |q_e - q_b| (the variances as the
-/// paper's) or of the largest variance max_k sigma_k^2 (the positions as the paper's).
+/// A stratum of the coverage check: a range of the distance |q_e - q_b| or of the largest
+/// variance max_k c_kk (the covariance's kind drawn uniformly from [`KINDS`]), or one kind of
+/// covariance (the positions as the paper's).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Band {
     /// lo <= |q_e - q_b| < hi (m); `hi` infinite: beyond `lo` anywhere in the box.
@@ -87,7 +92,7 @@ pub enum Band {
         /// Upper end (m).
         hi: f64,
     },
-    /// lo <= max_k sigma_k^2 < hi (m^2), drawn log-uniform if `log`, else uniform.
+    /// lo <= max_k c_kk < hi (m^2), drawn log-uniform if `log`, else uniform.
     Variance {
         /// Lower end (m^2).
         lo: f64,
@@ -96,14 +101,18 @@ pub enum Band {
         /// Log-uniform draw of the largest variance.
         log: bool,
     },
+    /// Covariances of one kind.
+    Shape(Kind),
 }
 
 /// The bands of `isnc check bound`. Distance: below 20 m (from [`CLOSE_MIN_M`]), 20-50, 50-100
-/// and beyond 100 m (issue 14), the bands of the calibrated margin (`isnc_core::bound::MARGIN_EDGES_M`). Largest variance: 1e-3..0.1 m^2 and 0.1..1 m^2 (the tracker's steady
-/// state: position errors 0.03-1 m, README "Tracking"), 1..10 m^2 (the rest of the paper's
-/// range) and 10..25 m^2 (beyond the training range, the first slots: C_e\[0\] = 25 I, served by
-/// the variance scaling of `isnc_core::bound`).
-pub const BANDS: [Band; 8] = [
+/// and beyond 100 m (issue 14), the bands of the calibrated margin
+/// (`isnc_core::bound::MARGIN_EDGES_M`). Largest variance: 1e-3..0.1 m^2 and 0.1..1 m^2 (small
+/// covariances), 1..10 m^2 (the rest of the paper's range, where the tracker's transverse
+/// variance mostly is) and 10..25 m^2 (beyond the training range: the first slots, C_e\[0\] = 25
+/// I, and the far slots, served by the covariance scaling of `isnc_core::bound`). Then each kind
+/// of covariance ([`KINDS`]).
+pub const BANDS: [Band; 12] = [
     Band::Distance {
         lo: CLOSE_MIN_M,
         hi: MARGIN_EDGES_M[0],
@@ -140,28 +149,30 @@ pub const BANDS: [Band; 8] = [
         hi: 25.0,
         log: false,
     },
+    Band::Shape(KINDS[0]),
+    Band::Shape(KINDS[1]),
+    Band::Shape(KINDS[2]),
+    Band::Shape(KINDS[3]),
 ];
 
 impl Band {
-    /// A short name for reports, e.g. `d<20m`, `d=20..50m`, `var=0.1..1`.
+    /// A short name for reports, e.g. `d<20m`, `d=20..50m`, `var=0.1..1`, `line-of-sight`.
     pub fn name(&self) -> String {
         match *self {
             Band::Distance { hi, .. } if hi <= 20.0 => format!("d<{hi}m"),
             Band::Distance { lo, hi } if hi.is_infinite() => format!("d>{lo}m"),
             Band::Distance { lo, hi } => format!("d={lo}..{hi}m"),
             Band::Variance { lo, hi, .. } => format!("var={lo}..{hi}"),
+            Band::Shape(kind) => kind.name().to_string(),
         }
     }
 
-    /// Draws the inputs (variances, q_e, q_b) of one episode of the band.
-    pub fn draw(
-        &self,
-        domain: &Domain,
-        r: &mut ChaCha8Rng,
-    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    /// Draws the inputs (C, q_e, q_b) of one episode of the band.
+    pub fn draw(&self, domain: &Domain, r: &mut ChaCha8Rng) -> Inputs {
+        let q_b = domain.uniform_point(r);
+        let mut q_e = domain.uniform_point(r);
         match *self {
             Band::Distance { lo, hi } => {
-                let (variances, mut q_e, q_b) = draw_inputs(domain, r);
                 if hi.is_finite() {
                     q_e = near(domain, r, &q_b, |r| r.gen_range(lo..hi));
                 } else {
@@ -174,43 +185,46 @@ impl Band {
                         q_e = domain.uniform_point(r);
                     }
                 }
-                (variances, q_e, q_b)
+                (any_kind(domain, r, &q_e, &q_b), q_e, q_b)
             }
             Band::Variance { lo, hi, log } => {
-                let q_b = domain.uniform_point(r);
-                let q_e = domain.uniform_point(r);
                 let top = if log {
                     (r.gen_range(lo.ln()..hi.ln())).exp()
                 } else {
                     r.gen_range(lo..hi)
                 };
-                // One axis (uniform) at the top, the others uniform below it.
-                let axis = r.gen_range(0..3);
-                let variances =
-                    Vector3::from_fn(|k, _| if k == axis { top } else { top * r.gen::<f64>() });
-                (variances, q_e, q_b)
+                let c = any_kind(domain, r, &q_e, &q_b);
+                (with_largest_variance(&c, top), q_e, q_b)
             }
+            Band::Shape(kind) => (kind.draw(r, domain.var_max, &q_e, &q_b), q_e, q_b),
         }
     }
 
-    /// Whether the inputs fall in the band.
-    pub fn contains(
-        &self,
-        variances: &Vector3<f64>,
-        q_e: &Vector3<f64>,
-        q_b: &Vector3<f64>,
-    ) -> bool {
+    /// Whether the inputs fall in the band (a kind's band holds any covariance).
+    pub fn contains(&self, c: &Matrix3<f64>, q_e: &Vector3<f64>, q_b: &Vector3<f64>) -> bool {
         match *self {
             Band::Distance { lo, hi } => {
                 let d = (q_e - q_b).norm();
                 d >= lo && d < hi
             }
             Band::Variance { lo, hi, .. } => {
-                let m = variances.max();
+                let m = c.diagonal().max();
                 m >= lo && m < hi
             }
+            Band::Shape(_) => true,
         }
     }
+}
+
+/// A covariance of a kind drawn uniformly from [`KINDS`].
+fn any_kind(
+    domain: &Domain,
+    r: &mut ChaCha8Rng,
+    q_e: &Vector3<f64>,
+    q_b: &Vector3<f64>,
+) -> Matrix3<f64> {
+    let kind = KINDS[r.gen_range(0..KINDS.len())];
+    kind.draw(r, domain.var_max, q_e, q_b)
 }
 
 /// A point at distance `distance(r)` from `q_b` in a uniform direction, inside the box: up to 64
@@ -247,14 +261,15 @@ pub struct Domain {
     pub q_min: Vector3<f64>,
     /// Upper corner of the flight box (m).
     pub q_max: Vector3<f64>,
-    /// Variances are uniform in \[0, var_max\] (m^2).
+    /// The largest eigenvalue of the drawn covariances (m^2; the paper: its variances are
+    /// uniform in \[0, var_max\]).
     pub var_max: f64,
     /// beta0 of the channel (amplitude gain at 1 m).
     pub beta0: f64,
 }
 
 impl Domain {
-    /// The paper's domain: Table I's box and beta0, variances in \[0, 10\].
+    /// The paper's domain: Table I's box and beta0, variances in \[0, 10\] m^2.
     pub fn paper(params: &Params<f64>) -> Self {
         Self {
             q_min: params.q_min,
@@ -272,8 +287,8 @@ impl Domain {
 /// One episode: the DNN input and the label.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Episode {
-    /// (sigma_x^2, sigma_y^2, sigma_z^2) (m^2).
-    pub variances: Vector3<f64>,
+    /// The position covariance C (m^2).
+    pub covariance: Matrix3<f64>,
     /// q_e^i (m).
     pub q_e: Vector3<f64>,
     /// q_b^i (m).
@@ -282,12 +297,10 @@ pub struct Episode {
     pub label: f64,
 }
 
-/// v ~ N(0, diag(variances)).
-pub fn position_error(rng: &mut ChaCha8Rng, variances: &Vector3<f64>) -> Vector3<f64> {
-    Vector3::from_fn(|i, _| {
-        let n: f64 = StandardNormal.sample(rng);
-        n * variances[i].sqrt()
-    })
+/// v ~ N(0, C) as L z for the factor L = [`factor`] of C.
+pub fn position_error(rng: &mut ChaCha8Rng, l: &Matrix3<f64>) -> Vector3<f64> {
+    let z: Vector3<f64> = Vector3::from_fn(|_, _| StandardNormal.sample(rng));
+    l * z
 }
 
 /// ||h_be(q_e) - h_be(q_e + v)||^2 from `q_b` for one position error v.
@@ -318,61 +331,53 @@ pub fn label(
     Ok(worst)
 }
 
-/// The DNN input of an episode, the first draws of its stream: q_b, q_e uniform in the box, then
-/// the variances uniform in \[0, var_max\]. Returns (variances, q_e, q_b).
-fn draw_inputs(domain: &Domain, r: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+/// The inputs of training episode `index` under `sampling`, the first draws of its stream (module
+/// docs): q_b, q_e uniform in the box, q_e moved near q_b (stratified, index mod 4 = 2), then the
+/// covariance (the paper's diagonal, or under [`Sampling::Stratified`] of kind
+/// `KINDS[(index / 4) mod 4]`).
+fn draw_sampled(domain: &Domain, sampling: Sampling, index: u64, r: &mut ChaCha8Rng) -> Inputs {
     let q_b = domain.uniform_point(r);
-    let q_e = domain.uniform_point(r);
-    let variances = Vector3::from_fn(|_, _| r.gen_range(0.0..domain.var_max));
-    (variances, q_e, q_b)
-}
-
-/// The inputs of training episode `index` under `sampling` (module docs): the paper's draw, then
-/// for the strata of [`Sampling::Stratified`] the E-UAV moved near the I-UAV (index mod 4 = 2) or
-/// the variances redrawn log-uniform (index mod 4 = 3).
-fn draw_sampled(
-    domain: &Domain,
-    sampling: Sampling,
-    index: u64,
-    r: &mut ChaCha8Rng,
-) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-    let (mut variances, mut q_e, q_b) = draw_inputs(domain, r);
-    if sampling == Sampling::Stratified {
-        match index % 4 {
-            2 => {
+    let mut q_e = domain.uniform_point(r);
+    let kind = match sampling {
+        Sampling::Paper => Kind::Diagonal,
+        Sampling::Stratified => {
+            if index % 4 == 2 {
                 let (lo, hi) = (CLOSE_MIN_M.ln(), CLOSE_MAX_M.ln());
                 q_e = near(domain, r, &q_b, |r| r.gen_range(lo..hi).exp());
             }
-            3 => {
-                let lo = (LOG_VARIANCE_MIN * domain.var_max).ln();
-                let hi = domain.var_max.ln();
-                variances = Vector3::from_fn(|_, _| r.gen_range(lo..hi).exp());
-            }
-            _ => {}
+            KINDS[((index / 4) % KINDS.len() as u64) as usize]
         }
-    }
-    (variances, q_e, q_b)
+    };
+    (kind.draw(r, domain.var_max, &q_e, &q_b), q_e, q_b)
 }
 
-/// Inputs (variances, q_e, q_b) 0..count of `stream` that stress the domain's boundary, for the
-/// int8 activation calibration (a ReLU network's largest activations lie at the edges of its
-/// input domain, which uniform draws rarely reach): each variance is 0, var_max or uniform (1/3
-/// each), each coordinate of either UAV is on a face of the box with probability 1/4, and in half
-/// of the draws the E-UAV is within a log-uniform 1..100 m of the I-UAV per axis.
-pub fn boundary_inputs(
-    domain: &Domain,
-    seed: u64,
-    stream: Stream,
-    count: usize,
-) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+/// Inputs (C, q_e, q_b) 0..count of `stream` that stress the domain's boundary, for the int8
+/// activation calibration (a ReLU network's largest activations lie at the edges of its input
+/// domain, which the training draws rarely reach): the covariance R diag(lambda) R^T with R the
+/// identity or (in half of the draws) a uniform rotation and each eigenvalue 0, s or uniform in
+/// \[0, s\] (1/3 each; singular covariances are the edge of the shape domain), s = 0, var_max or
+/// uniform; each coordinate of either UAV is on a face of the box with probability 1/4, and in
+/// half of the draws the E-UAV is within a log-uniform 1..100 m of the I-UAV per axis.
+pub fn boundary_inputs(domain: &Domain, seed: u64, stream: Stream, count: usize) -> Vec<Inputs> {
     (0..count as u64)
         .map(|i| {
             let r = &mut rng(seed, stream, i);
-            let variances = Vector3::from_fn(|_, _| match r.gen_range(0..3) {
+            let s = match r.gen_range(0..3) {
                 0 => 0.0,
                 1 => domain.var_max,
                 _ => r.gen_range(0.0..domain.var_max),
+            };
+            let lambda = Vector3::from_fn(|_, _| match r.gen_range(0..3) {
+                0 => 0.0,
+                1 => s,
+                _ => r.gen_range(0.0..=s),
             });
+            let c = if r.gen_bool(0.5) {
+                let rot = rotation(r);
+                rot * Matrix3::from_diagonal(&lambda) * rot.transpose()
+            } else {
+                Matrix3::from_diagonal(&lambda)
+            };
             let point = |r: &mut ChaCha8Rng| {
                 Vector3::from_fn(|k, _| match r.gen_range(0..8) {
                     0 => domain.q_min[k],
@@ -390,20 +395,20 @@ pub fn boundary_inputs(
                     x.clamp(domain.q_min[k], domain.q_max[k])
                 })
             };
-            (variances, q_e, q_b)
+            (c, q_e, q_b)
         })
         .collect()
 }
 
-/// The inputs (variances, q_e, q_b) of episodes 0..count of `stream`, without their labels (the
-/// same values as [`episodes`] gives, at no channel evaluation: the int8 calibration set).
+/// The inputs (C, q_e, q_b) of episodes 0..count of `stream`, without their labels (the same
+/// values as [`episodes`] gives, at no channel evaluation: the int8 calibration set).
 pub fn inputs(
     domain: &Domain,
     sampling: Sampling,
     seed: u64,
     stream: Stream,
     count: usize,
-) -> Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+) -> Vec<Inputs> {
     (0..count as u64)
         .map(|i| draw_sampled(domain, sampling, i, &mut rng(seed, stream, i)))
         .collect()
@@ -419,13 +424,12 @@ pub fn episode(
     draws: usize,
 ) -> Result<Episode> {
     let mut r = rng(seed, stream, index);
-    let (variances, q_e, q_b) = draw_sampled(domain, sampling, index, &mut r);
-    let errors: Vec<Vector3<f64>> = (0..draws)
-        .map(|_| position_error(&mut r, &variances))
-        .collect();
+    let (covariance, q_e, q_b) = draw_sampled(domain, sampling, index, &mut r);
+    let l = factor(&covariance);
+    let errors: Vec<Vector3<f64>> = (0..draws).map(|_| position_error(&mut r, &l)).collect();
     let label = label(domain.beta0, &q_b, &q_e, errors)?;
     Ok(Episode {
-        variances,
+        covariance,
         q_e,
         q_b,
         label,
@@ -485,8 +489,9 @@ mod tests {
             } else {
                 domain.uniform_point(&mut r)
             };
-            let var = Vector3::new(r.gen_range(0.0..10.0), r.gen_range(0.0..10.0), 4.0);
-            let errors: Vec<_> = (0..200).map(|_| position_error(&mut r, &var)).collect();
+            let c = KINDS[case % 4].draw(&mut r, 10.0, &q_e, &q_b);
+            let l = factor(&c);
+            let errors: Vec<_> = (0..200).map(|_| position_error(&mut r, &l)).collect();
             let h = direct_channel(domain.beta0, &q_b, &q_e);
             let mut expect = 0.0f64;
             for v in &errors {
@@ -505,56 +510,68 @@ mod tests {
     #[test]
     fn episodes_are_reproducible_in_the_box_and_in_parallel() {
         let domain = Domain::paper(&Params::table_i());
-        let a = episodes(&domain, Sampling::Paper, 5, Stream::Train, 64, 20, &|| {}).unwrap();
-        let b: Vec<_> = (0..64)
-            .map(|i| episode(&domain, Sampling::Paper, 5, Stream::Train, i, 20).unwrap())
-            .collect();
-        assert_eq!(a, b);
-        let inp = inputs(&domain, Sampling::Paper, 5, Stream::Train, 64);
-        for (e, (v, qe, qb)) in a.iter().zip(&inp) {
-            assert_eq!((e.variances, e.q_e, e.q_b), (*v, *qe, *qb));
-        }
-        let c = episodes(&domain, Sampling::Paper, 5, Stream::HeldOut, 64, 20, &|| {}).unwrap();
-        assert_ne!(a[0], c[0]);
-        for e in &a {
-            for i in 0..3 {
-                assert!(e.q_b[i] >= domain.q_min[i] && e.q_b[i] < domain.q_max[i]);
-                assert!(e.q_e[i] >= domain.q_min[i] && e.q_e[i] < domain.q_max[i]);
-                assert!(e.variances[i] >= 0.0 && e.variances[i] < 10.0);
+        for sampling in [Sampling::Paper, Sampling::Stratified] {
+            let a = episodes(&domain, sampling, 5, Stream::Train, 64, 20, &|| {}).unwrap();
+            let b: Vec<_> = (0..64)
+                .map(|i| episode(&domain, sampling, 5, Stream::Train, i, 20).unwrap())
+                .collect();
+            assert_eq!(a, b);
+            let inp = inputs(&domain, sampling, 5, Stream::Train, 64);
+            for (e, (c, qe, qb)) in a.iter().zip(&inp) {
+                assert_eq!((e.covariance, e.q_e, e.q_b), (*c, *qe, *qb));
             }
-            assert!(e.label > 0.0);
+            let c = episodes(&domain, sampling, 5, Stream::HeldOut, 64, 20, &|| {}).unwrap();
+            assert_ne!(a[0], c[0]);
+            for e in &a {
+                for i in 0..3 {
+                    assert!(e.q_b[i] >= domain.q_min[i] && e.q_b[i] <= domain.q_max[i]);
+                    assert!(e.q_e[i] >= domain.q_min[i] && e.q_e[i] <= domain.q_max[i]);
+                }
+                let ev = e.covariance.symmetric_eigenvalues();
+                assert!(ev.min() >= -1e-12 && ev.max() <= 10.0, "{ev}");
+                assert!(e.label > 0.0);
+            }
         }
     }
 
     #[test]
     fn label_statistics_match_first_order_theory_far_away() {
-        // Far from the I-UAV, E||dh||^2 ~ tr(J^H J Sigma) with J the Jacobian of h_be(q_e): the
-        // mean over draws must match it (finite-difference Jacobian, independent of the sampler).
+        // Far from the I-UAV, E||dh||^2 ~ tr(J^H J C) with J the Jacobian of h_be(q_e): the mean
+        // over correlated draws must match it (finite-difference Jacobian, independent of the
+        // sampler and of the core's first-order ratio).
         let beta0 = Params::<f64>::table_i().beta0;
         let q_b = Vector3::new(100.0, 120.0, 80.0);
         let q_e = Vector3::new(400.0, 350.0, 55.0);
-        let var = Vector3::new(2.0, 6.0, 9.0);
-        let mut trace = 0.0;
-        for k in 0..3 {
+        let c = Matrix3::new(6.0, -4.0, 1.0, -4.0, 5.0, -0.5, 1.0, -0.5, 9.0);
+        let col = |k: usize| -> Vec<Complex<f64>> {
             let mut dq = Vector3::zeros();
             dq[k] = 1e-4;
             let hp = direct_channel(beta0, &q_b, &(q_e + dq));
             let hm = direct_channel(beta0, &q_b, &(q_e - dq));
-            let col: f64 = hp
-                .iter()
-                .zip(&hm)
-                .map(|(a, b)| ((a - b) / 2e-4).norm_sqr())
-                .sum();
-            trace += col * var[k];
+            hp.iter().zip(&hm).map(|(a, b)| (a - b) / 2e-4).collect()
+        };
+        let j = [col(0), col(1), col(2)];
+        let mut trace = 0.0;
+        for k in 0..3 {
+            for l in 0..3 {
+                let g: f64 = j[k].iter().zip(&j[l]).map(|(a, b)| (a.conj() * b).re).sum();
+                trace += c[(k, l)] * g;
+            }
         }
         let mut r = ChaCha8Rng::seed_from_u64(3);
         let n = 20_000;
+        let l = factor(&c);
         let mut mean = 0.0;
         for _ in 0..n {
-            let v = position_error(&mut r, &var);
+            let v = position_error(&mut r, &l);
             mean += channel_error(beta0, &q_b, &q_e, &v).unwrap() / n as f64;
         }
         assert!((mean / trace - 1.0).abs() < 0.03, "{mean} vs {trace}");
+        // Ignoring the correlations (diag C) gives another error: the test sees them.
+        let diag: f64 = (0..3)
+            .map(|k| c[(k, k)] * j[k].iter().map(|a| a.norm_sqr()).sum::<f64>())
+            .sum();
+        assert!((diag / trace - 1.0).abs() > 0.1, "{diag} vs {trace}");
     }
 
     #[test]
@@ -563,43 +580,45 @@ mod tests {
         let n = 400;
         let s = inputs(&domain, Sampling::Stratified, 9, Stream::Train, n);
         let p = inputs(&domain, Sampling::Paper, 9, Stream::Train, n);
-        // The paper's strata are the paper's draws; the others are moved.
         for (i, (a, b)) in s.iter().zip(&p).enumerate() {
-            match i % 4 {
-                0 | 1 => assert_eq!(a, b),
-                2 => {
-                    let d = (a.1 - a.2).norm();
-                    assert!(
-                        (CLOSE_MIN_M - 1e-9..=CLOSE_MAX_M + 1e-9).contains(&d),
-                        "{d}"
-                    );
-                    assert_eq!((a.0, a.2), (b.0, b.2));
-                }
-                _ => {
-                    for v in a.0.iter() {
-                        assert!(*v >= 1e-4 * 10.0 - 1e-12 && *v <= 10.0, "{v}");
-                    }
-                    assert_eq!((a.1, a.2), (b.1, b.2));
-                }
+            let off =
+                a.0.map_with_location(|i, j, x| if i == j { 0.0 } else { x.abs() });
+            let diagonal = off.sum() == 0.0;
+            let kind = KINDS[(i / 4) % 4];
+            assert_eq!(
+                diagonal,
+                matches!(kind, Kind::Diagonal | Kind::LogDiagonal),
+                "{i}"
+            );
+            if i % 4 == 2 {
+                let d = (a.1 - a.2).norm();
+                assert!(
+                    (CLOSE_MIN_M - 1e-9..=CLOSE_MAX_M + 1e-9).contains(&d),
+                    "{d}"
+                );
+                assert_eq!(a.2, b.2);
+            } else if kind == Kind::Diagonal {
+                // The uniform positions with the paper's covariance are the paper's draws.
+                assert_eq!(a, b);
             }
         }
         // A quarter of the stratified episodes are within 100 m; of the paper's, few are within
         // 20 m (the reason for the strata).
-        let close = |set: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)]| {
-            set.iter().filter(|e| (e.1 - e.2).norm() < 20.0).count()
-        };
+        let close = |set: &[Inputs]| set.iter().filter(|e| (e.1 - e.2).norm() < 20.0).count();
         assert!(close(&s) >= n / 16, "{}", close(&s));
         assert!(close(&p) <= n / 50, "{}", close(&p));
-        // Every band draws inside itself and inside the box.
+        // Every band draws inside itself and inside the box, covariances with eigenvalues in
+        // the range.
         for band in BANDS {
             let mut r = rng(3, Stream::BandHeldOut, 0);
             for _ in 0..200 {
-                let (v, qe, qb) = band.draw(&domain, &mut r);
+                let (c, qe, qb) = band.draw(&domain, &mut r);
                 assert!(
-                    band.contains(&v, &qe, &qb),
-                    "{} {v:?} {qe:?} {qb:?}",
+                    band.contains(&c, &qe, &qb),
+                    "{} {c} {qe:?} {qb:?}",
                     band.name()
                 );
+                assert!(c.symmetric_eigenvalues().min() >= -1e-9, "{}", band.name());
                 for k in 0..3 {
                     assert!(qe[k] >= domain.q_min[k] && qe[k] <= domain.q_max[k]);
                     assert!(qb[k] >= domain.q_min[k] && qb[k] <= domain.q_max[k]);

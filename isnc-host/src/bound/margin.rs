@@ -19,11 +19,12 @@
 //! stream `isnc check bound` measures on. The target 0.9995 leaves half of the 0.001 allowance
 //! for the difference between calibration and held-out samples.
 
+use super::covariance::factor;
 use super::data::{self, channel_error, position_error, Band, Domain, Stream, BANDS};
 use crate::error::{Error, Result};
-use isnc_core::bound::{error_bound_with, Margin, RelativeBoundModel, MARGIN_EDGES_M};
+use isnc_core::bound::{error_bound_with, BoundInput, Margin, RelativeBoundModel, MARGIN_EDGES_M};
 use isnc_core::params::Params;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 /// Coverage the margin is calibrated to in every band (the check's threshold is 0.999).
@@ -36,13 +37,13 @@ pub const MARGIN_DRAWS: usize = 1000;
 /// One band episode: its inputs and the channel errors of its fresh draws.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BandEpisode {
-    /// (sigma_x^2, sigma_y^2, sigma_z^2) (m^2).
-    pub variances: Vector3<f64>,
+    /// The position covariance C (m^2).
+    pub covariance: Matrix3<f64>,
     /// q_e (m).
     pub q_e: Vector3<f64>,
     /// q_b (m).
     pub q_b: Vector3<f64>,
-    /// ||h_be(q_e) - h_be(q_e + v_j)||^2 of the draws v_j ~ N(0, diag(variances)).
+    /// ||h_be(q_e) - h_be(q_e + v_j)||^2 of the draws v_j ~ N(0, C).
     pub errors: Vec<f64>,
 }
 
@@ -70,15 +71,16 @@ pub fn band_episodes(
         .into_par_iter()
         .map(|i| {
             let r = &mut data::rng(seed, stream, ((band as u64) << 24) | i);
-            let (variances, q_e, q_b) = b.draw(domain, r);
+            let (covariance, q_e, q_b) = b.draw(domain, r);
+            let l = factor(&covariance);
             let errors = (0..draws)
                 .map(|_| {
-                    let v = position_error(r, &variances);
+                    let v = position_error(r, &l);
                     channel_error(domain.beta0, &q_b, &q_e, &v)
                 })
                 .collect::<Result<Vec<_>>>()?;
             Ok(BandEpisode {
-                variances,
+                covariance,
                 q_e,
                 q_b,
                 errors,
@@ -87,22 +89,18 @@ pub fn band_episodes(
         .collect()
 }
 
-/// The bound of `model` for each episode.
+/// The bound of `model` fed as `input` says for each episode.
 pub fn bounds(
     params: &Params<f64>,
     model: &(dyn RelativeBoundModel<f64> + Sync),
     episodes: &[BandEpisode],
+    input: BoundInput,
 ) -> Result<Vec<f64>> {
     episodes
         .par_iter()
         .map(|e| {
-            Ok(error_bound_with(
-                model,
-                params,
-                &e.q_e,
-                &e.variances,
-                &e.q_b,
-            )?)
+            let b = error_bound_with(model, params, &e.q_e, &e.covariance, &e.q_b, input)?;
+            Ok(b)
         })
         .collect()
 }
@@ -163,7 +161,7 @@ pub fn calibrate(
             MARGIN_EPISODES,
             MARGIN_DRAWS,
         )?;
-        let bs = bounds(params, model, &eps)?;
+        let bs = bounds(params, model, &eps, BoundInput::Covariance)?;
         bands.push((
             required_ln_margin(&eps, &bs, MARGIN_TARGET),
             coverage(&eps, &bs),
@@ -197,7 +195,7 @@ mod tests {
 
     fn ep(errors: Vec<f64>) -> BandEpisode {
         BandEpisode {
-            variances: Vector3::zeros(),
+            covariance: Matrix3::zeros(),
             q_e: Vector3::zeros(),
             q_b: Vector3::zeros(),
             errors,

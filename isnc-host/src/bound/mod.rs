@@ -1,13 +1,14 @@
 //! The channel-prediction error bound on the host (Section III-B): training data (eq.
-//! TrainingData), the float model and its training with candle (cargo feature `train`), the
+//! TrainingData, with correlated covariances), the float model and its training with candle (cargo feature `train`), the
 //! calibrated margin, quantization (int8 weights, int16 activations) and its export into
 //! `isnc-core` as Rust source, and the held-out evaluation. The on-board inference is
 //! `isnc_core::bound`.
 //!
-//! Module layering (no cycles): `data` <- `model` <- `quantize`, `margin` <- `evaluation`,
+//! Module layering (no cycles): `covariance` <- `data` <- `model` <- `quantize`, `margin` <- `evaluation`,
 //! `export`; `training` (feature `train`) uses `data`, `model` and `quantize`, and nothing uses it
 //! but `isnc train`.
 
+pub mod covariance;
 pub mod curve;
 pub mod data;
 pub mod evaluation;
@@ -30,9 +31,9 @@ pub fn workspace_root() -> PathBuf {
 mod tests {
     use super::model::FloatModel;
     use super::*;
-    use isnc_core::bound::error_bound_with;
+    use isnc_core::bound::{error_bound_with, BoundInput};
     use isnc_core::params::Params;
-    use nalgebra::Vector3;
+    use nalgebra::{Matrix3, Vector3};
     use rand::{Rng, SeedableRng};
 
     fn committed() -> FloatModel {
@@ -59,19 +60,21 @@ mod tests {
 
     #[test]
     fn int8_matches_float_on_fixed_vectors() {
+        use super::covariance::KINDS;
         let model = committed();
         let net = &isnc_core::bound::weights::NET;
         let p = Params::<f64>::table_i();
-        let dev = |v: [f64; 3], qe: [f64; 3], qb: [f64; 3]| {
-            let (v, qe, qb) = (Vector3::from(v), Vector3::from(qe), Vector3::from(qb));
-            let f = error_bound_with(&model, &p, &qe, &v, &qb).unwrap();
-            let q = error_bound_with(net, &p, &qe, &v, &qb).unwrap();
+        let input = BoundInput::Covariance;
+        let dev = |c: Matrix3<f64>, qe: Vector3<f64>, qb: Vector3<f64>| {
+            let f = error_bound_with(&model, &p, &qe, &c, &qb, input).unwrap();
+            let q = error_bound_with(net, &p, &qe, &c, &qb, input).unwrap();
             let q32 = error_bound_with(
                 net,
                 &p.cast::<f32>(),
                 &qe.map(|x| x as f32),
-                &v.map(|x| x as f32),
+                &c.map(|x| x as f32),
                 &qb.map(|x| x as f32),
+                input,
             )
             .unwrap();
             // The core in f32 and f64 runs the same integer network: only the input rounding
@@ -82,35 +85,56 @@ mod tests {
             );
             (q / f - 1.0).abs()
         };
-        // Hand-picked queries: near and far, small and large variances, box edges. The quantized
-        // network (int8 weights, int16 activations) is within 0.1 % of float on the held-out set
-        // (`isnc check bound`); int8 activations were 5.7 % away, a broken path (scales,
-        // requantization) is off by factors.
+        // Hand-picked queries: near and far, small and large variances, correlated, box edges.
+        // The quantized network (int8 weights, int16 activations) is within 0.1 % of float on the
+        // held-out set (`isnc check bound`); int8 activations were 5.7 % away, a broken path
+        // (scales, requantization) is off by factors.
+        let d = |v: [f64; 3]| Matrix3::from_diagonal(&Vector3::from(v));
         let cases = [
-            ([0.5, 0.5, 0.5], [100.0, 100.0, 50.0], [400.0, 400.0, 100.0]),
-            ([9.0, 1.0, 5.0], [250.0, 260.0, 70.0], [240.0, 230.0, 90.0]),
-            ([3.0, 3.0, 3.0], [10.0, 480.0, 60.0], [490.0, 20.0, 55.0]),
-            ([7.5, 8.5, 0.2], [300.0, 120.0, 99.0], [320.0, 150.0, 51.0]),
-            ([1.0, 6.0, 2.0], [60.0, 60.0, 80.0], [20.0, 90.0, 80.0]),
             (
-                [10.0, 10.0, 10.0],
+                d([0.5, 0.5, 0.5]),
+                [100.0, 100.0, 50.0],
+                [400.0, 400.0, 100.0],
+            ),
+            (
+                d([9.0, 1.0, 5.0]),
+                [250.0, 260.0, 70.0],
+                [240.0, 230.0, 90.0],
+            ),
+            (
+                Matrix3::new(3.0, -2.5, 0.3, -2.5, 3.0, 0.1, 0.3, 0.1, 0.4),
+                [10.0, 480.0, 60.0],
+                [490.0, 20.0, 55.0],
+            ),
+            (
+                d([7.5, 8.5, 0.2]),
+                [300.0, 120.0, 99.0],
+                [320.0, 150.0, 51.0],
+            ),
+            (
+                Matrix3::new(1.0, 0.9, 0.0, 0.9, 6.0, 1.0, 0.0, 1.0, 2.0),
+                [60.0, 60.0, 80.0],
+                [20.0, 90.0, 80.0],
+            ),
+            (
+                d([10.0, 10.0, 10.0]),
                 [250.0, 250.0, 75.0],
                 [250.0, 200.0, 75.0],
             ),
         ];
-        for (v, qe, qb) in cases {
-            let d = dev(v, qe, qb);
-            assert!(d < 1e-3, "{v:?} {qe:?} {qb:?}: int8 vs float {d}");
+        for (c, qe, qb) in cases {
+            let dv = dev(c, Vector3::from(qe), Vector3::from(qb));
+            assert!(dv < 1e-3, "{c} {qe:?} {qb:?}: int8 vs float {dv}");
         }
-        // 500 fixed pseudo-random queries of the training domain (their own seed).
+        // 500 fixed pseudo-random queries of the training domain (their own seed), every kind.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
-        let mut u = |lo: f64, hi: f64| rng.gen_range(lo..hi);
         let mut devs = Vec::new();
-        for _ in 0..500 {
-            let v = [u(0.0, 10.0), u(0.0, 10.0), u(0.0, 10.0)];
-            let qe = [u(0.0, 500.0), u(0.0, 500.0), u(50.0, 100.0)];
-            let qb = [u(0.0, 500.0), u(0.0, 500.0), u(50.0, 100.0)];
-            devs.push(dev(v, qe, qb));
+        for i in 0..500 {
+            let mut u = |lo: f64, hi: f64| rng.gen_range(lo..hi);
+            let qe = Vector3::new(u(0.0, 500.0), u(0.0, 500.0), u(50.0, 100.0));
+            let qb = Vector3::new(u(0.0, 500.0), u(0.0, 500.0), u(50.0, 100.0));
+            let c = KINDS[i % 4].draw(&mut rng, 10.0, &qe, &qb);
+            devs.push(dev(c, qe, qb));
         }
         let mean = devs.iter().sum::<f64>() / devs.len() as f64;
         let max = devs.iter().fold(0.0f64, |a, b| a.max(*b));
@@ -121,8 +145,8 @@ mod tests {
     fn the_committed_bound_covers_in_every_band() {
         // The held-out band stream (disjoint from the margin's calibration stream), 500 episodes
         // x 1000 fresh draws per band as `isnc check bound`: >= 0.999 everywhere; without the
-        // calibrated margin the close-range band falls short (0.9946 measured), so this fails
-        // if the margin is lost or applied in the wrong band.
+        // calibrated margin the close-range band falls short (0.9971 on the calibration stream),
+        // so this fails if the margin is lost or applied in the wrong band.
         use super::data::{Domain, BANDS};
         use super::evaluation::evaluate_bands;
         let model = committed();
@@ -180,22 +204,32 @@ mod tests {
         use isnc_core::bound::RelativeBoundModel;
         let model = committed();
         let net = &isnc_core::bound::weights::NET;
+        // Inputs of the domain: uniform positions and a covariance of every kind (a uniform draw
+        // of z in [-1, 1]^13 is mostly no covariance's shape, where activations clip).
+        use super::covariance::KINDS;
+        let domain = super::data::Domain::paper(&Params::table_i());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
         let (mut sim_gap, mut float_gap) = (0.0f64, 0.0f64);
-        for _ in 0..500 {
-            let z: [f64; isnc_core::bound::INPUTS] =
-                std::array::from_fn(|_| rng.gen_range(-1.0..1.0));
+        for i in 0..500 {
+            let mut point =
+                || Vector3::from_fn(|k, _| rng.gen_range(domain.q_min[k]..domain.q_max[k]));
+            let (qe, qb) = (point(), point());
+            let c = KINDS[i % 4].draw(&mut rng, domain.var_max, &qe, &qb);
+            let z = isnc_core::bound::features(&net.normalization, &qe, &c, &qb)
+                .unwrap()
+                .z;
             let q = RelativeBoundModel::<f64>::log_ratio(net, &z);
             let f = RelativeBoundModel::<f64>::log_ratio(&model, &z);
             sim_gap = sim_gap.max((q - simulate(&model, &z)).abs());
             float_gap = float_gap.max((q - f).abs());
         }
         eprintln!("ln gap: integer vs f64 simulation {sim_gap:.2e}, vs float {float_gap:.2e}");
-        // Measured (seed 1 model): 9.0e-5 against the simulation, 1.8e-3 against float on these
-        // uniform inputs. The integer path is the documented rounding (a wrong scale, shift or
-        // bias is off by orders of magnitude more); the gap to float is that rounding itself,
-        // over the 0.1 % (ln 1.001 = 1e-3) at these inputs.
-        assert!(sim_gap < 2e-4 && float_gap < 3e-3, "{sim_gap} {float_gap}");
+        // Measured (seed 1 model): 1.5e-8 against the simulation, 6.4e-5 against float on these
+        // inputs (3.1e-2 on z uniform in the cube, where activations clip). The integer path is
+        // the documented rounding (a wrong scale, shift or bias is off by orders of magnitude
+        // more); the gap to float is that rounding itself, within the 0.1 % (ln 1.001 =
+        // 1e-3).
+        assert!(sim_gap < 1e-5 && float_gap < 1e-3, "{sim_gap} {float_gap}");
         assert!(10.0 * sim_gap <= float_gap, "{sim_gap} {float_gap}");
     }
 }

@@ -1,4 +1,4 @@
-//! The float (reference) model of the error bound: the trained 9 -> 20 -> 100 -> 20 -> 1 ReLU
+//! The float (reference) model of the error bound: the trained 13 -> 20 -> 100 -> 20 -> 1 ReLU
 //! network as committed in `models/bound-float.json`, its f64 evaluation on the host, and the
 //! activation calibration the int8 export uses.
 //!
@@ -20,7 +20,9 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// Identifies the file format.
-pub const FORMAT: &str = "isnc-bound-float-v1";
+/// v2: 13 inputs (the covariance's shape and scale, `isnc_core::bound::features`); v1 had the
+/// 9 of the paper's variances.
+pub const FORMAT: &str = "isnc-bound-float-v2";
 
 /// Layer widths of Fig. ChannelPredictModel: inputs, three hidden layers, one output.
 pub const WIDTHS: [usize; 5] = [INPUTS, HIDDEN1, HIDDEN2, HIDDEN3, 1];
@@ -105,10 +107,10 @@ impl Default for TrainConfig {
     fn default() -> Self {
         Self {
             seed: 1,
-            epochs: 400,
+            epochs: 40,
             batch: 64,
             learning_rate: 2e-3,
-            qat_epochs: 40,
+            qat_epochs: 8,
             qat_learning_rate: 2e-4,
             qat_consistency: 10.0,
         }
@@ -273,6 +275,11 @@ impl FloatModel {
         let a3 = self.layers[2].forward(&a2, true);
         let t = self.layers[3].forward(&a3, false)[0];
         ([a1, a2, a3], t)
+    }
+
+    /// The calibrated ln c at the predicted distance `d` (m).
+    pub fn margin_ln_at(&self, d: f64) -> f64 {
+        Margin { ln: self.margin_ln }.ln_at(d)
     }
 
     /// Largest ReLU output of each hidden neuron over the normalized inputs `zs`.

@@ -35,7 +35,8 @@ use super::model::{Dense, FloatModel};
 use crate::error::{Error, Result};
 use isnc_core::bound::{
     features, quantize_input, Layer, Margin, Normalization, OutputLayer, QuantizedNet, Requant,
-    ACT_HEADROOM, ACT_QMAX, BIAS_LIMIT, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS, INPUT_QMAX, QMAX,
+    ACT_HEADROOM, ACT_QMAX, BIAS_LIMIT, HIDDEN1, HIDDEN2, HIDDEN3, INPUTS, INPUT_QMAX,
+    POSITION_INPUT, QMAX,
 };
 use nalgebra::{Cholesky, DMatrix, DVector, Vector3};
 
@@ -213,7 +214,10 @@ pub fn calibration_inputs(
     episodes: usize,
 ) -> Result<Vec<[f64; INPUTS]>> {
     let corner = |sign: f32| {
-        Vector3::from_fn(|i, _| f64::from(norm.offset[3 + i] + sign * norm.scale[3 + i]))
+        Vector3::from_fn(|i, _| {
+            let k = POSITION_INPUT + i;
+            f64::from(norm.offset[k] + sign * norm.scale[k])
+        })
     };
     let domain = Domain {
         q_min: corner(-1.0),
@@ -224,7 +228,7 @@ pub fn calibration_inputs(
     inputs(&domain, sampling, seed, Stream::Train, episodes)
         .iter()
         .chain(boundary_inputs(&domain, seed, Stream::Calibration, CALIBRATION_EXTRA).iter())
-        .map(|(v, qe, qb)| Ok(features(norm, qe, v, qb)?.z))
+        .map(|(c, qe, qb)| Ok(features(norm, qe, c, qb)?.z))
         .collect()
 }
 

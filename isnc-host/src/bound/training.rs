@@ -1,4 +1,4 @@
-//! Training of the error-bound DNN with candle (CPU, f32): the paper's 9 -> 20 -> 100 -> 20 -> 1
+//! Training of the error-bound DNN with candle (CPU, f32): the 13 -> 20 -> 100 -> 20 -> 1
 //! network with ReLU after each hidden layer (Fig. ChannelPredictModel), Adam, and the paper's loss
 //! L = 1/2 |t~ - t|^2 averaged over a minibatch, on the standardized log-ratio target t of
 //! [`super::model`].
@@ -68,9 +68,9 @@ impl Dataset {
         let mut z = Vec::with_capacity(episodes.len());
         let mut log_ratio = Vec::with_capacity(episodes.len());
         for e in episodes {
-            let f = features(norm, &e.q_e, &e.variances, &e.q_b)?;
-            let reference =
-                reference_value(target.reference(), params, &e.q_e, &e.variances, &e.q_b)?;
+            let f = features(norm, &e.q_e, &e.covariance, &e.q_b)?;
+            let c = e.covariance / f.variance_scale;
+            let reference = reference_value(target.reference(), params, &e.q_e, &c, &e.q_b)?;
             // A label of 0 (all variances ~0) would be -inf: floor the ratio at 1e-12.
             z.push(f.z);
             log_ratio.push((e.label / reference).max(1e-12).ln());

@@ -22,8 +22,9 @@ use std::process::ExitCode;
 /// Arguments of `isnc train`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
-    /// Training episodes (the paper: 10 000).
-    #[arg(long, default_value_t = 10_000)]
+    /// Training episodes (the paper: 10 000; 100 000 with the correlated covariances, which 10 000
+    /// over-fitted: docs/design.md §3).
+    #[arg(long, default_value_t = 100_000)]
     pub episodes: usize,
     /// Predictions J per episode (the paper: 1000).
     #[arg(long, default_value_t = 1000)]
@@ -44,8 +45,9 @@ pub struct TrainArgs {
     /// `first-order`.
     #[arg(long, value_enum, default_value_t = Target::Saturated)]
     pub target: Target,
-    /// How the training episodes are drawn: `stratified` (half the paper's, a quarter near the
-    /// I-UAV, a quarter log-uniform variances) or `paper` (all uniform).
+    /// How the training episodes are drawn: `stratified` (a quarter near the I-UAV; covariances a
+    /// quarter each the paper's diagonal, log-uniform diagonal, rotated and along the line of
+    /// sight) or `paper` (all uniform, diagonal covariances).
     #[arg(long, value_enum, default_value_t = Sampling::Stratified)]
     pub sampling: Sampling,
     /// Calibrate the margin (the smallest factor on the bound that gives coverage 0.9995 in every
@@ -211,7 +213,7 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
     )?;
     let held_eps = episodes(
         &domain,
-        Sampling::Paper,
+        args.sampling,
         args.seed,
         Stream::HeldOut,
         args.heldout,
