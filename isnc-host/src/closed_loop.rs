@@ -426,6 +426,10 @@ impl<O: Observer> Link<f64> for Client<'_, O> {
             }
         }
         let problem = tx.problem.filter(|_| tx.allocated);
+        // The true squared prediction error and the bound it is judged against.
+        let judged = problem
+            .filter(|_| !self.genius())
+            .map(|p| ((h_be - p.h_be).norm_squared(), p.sigma_h2));
         let v3 = |v: Vector3<f64>| [v.x, v.y, v.z];
         self.slot = Some(SlotMetrics {
             n,
@@ -443,9 +447,8 @@ impl<O: Observer> Link<f64> for Client<'_, O> {
             sigma_h2: problem.map(|p| p.sigma_h2),
             error: None,
             alloc_us: self.alloc_us,
-            bound_covered: problem
-                .filter(|_| !self.genius())
-                .map(|p| (h_be - p.h_be).norm_squared() <= p.sigma_h2),
+            bound_covered: judged.map(|(e, s)| e <= s),
+            wiretap_error2: judged.map(|(e, _)| e),
         });
         self.observer.judged(n);
         Ok(Reception {
@@ -518,7 +521,8 @@ pub fn run_until(
     world.set_faults(cfg.faults);
     let (x0, p0) = world.initial_estimate(&sc.initial_sd);
     let onboard = Onboard::new(params, sc.users, sc.tracker, nav_cfg, x0, p0)?
-        .with_bound_margin(sc.bound_margin)?;
+        .with_bound_margin(sc.bound_margin)?
+        .with_bound_input(sc.bound_input);
     let mut pipeline = Pipeline::new(onboard);
     let own = OwnState {
         q: (params.q_min + params.q_max) * 0.5,

@@ -49,6 +49,10 @@ pub struct SlotMetrics {
     /// covered slot is an allocator defect; an uncovered one is the bound's outage.
     #[serde(default)]
     pub bound_covered: Option<bool>,
+    /// The true squared prediction error |h_be - h_be_pred|^2 the coverage is judged on (W,
+    /// channel units; recorded where `bound_covered` is).
+    #[serde(default)]
+    pub wiretap_error2: Option<f64>,
 }
 
 /// Averages of one run.
@@ -201,6 +205,7 @@ mod tests {
             error: None,
             alloc_us: n as f64,
             bound_covered: None,
+            wiretap_error2: None,
         }
     }
 

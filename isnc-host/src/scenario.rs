@@ -17,6 +17,7 @@
 //! being at z = 0).
 
 use crate::error::{Error, Result};
+use isnc_core::bound::BoundInput;
 use isnc_core::params::Params;
 use isnc_core::sensing::AzimuthModel;
 use isnc_core::tracking::{ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel};
@@ -105,13 +106,33 @@ struct File {
 #[serde(deny_unknown_fields)]
 struct Bound {
     /// Factor on the DNN's sigma_h^2 (1 = the network as trained).
+    #[serde(default = "unit_margin")]
     margin: f64,
+    /// What the DNN is fed: "covariance" (the default) or "paper" (the diagonal, no margin).
+    #[serde(default)]
+    input: BoundInputKey,
+}
+
+fn unit_margin() -> f64 {
+    1.0
 }
 
 impl Default for Bound {
     fn default() -> Self {
-        Self { margin: 1.0 }
+        Self {
+            margin: unit_margin(),
+            input: BoundInputKey::default(),
+        }
     }
+}
+
+/// `[bound] input`: the TOML names of [`BoundInput`].
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum BoundInputKey {
+    #[default]
+    Covariance,
+    Paper,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -229,6 +250,9 @@ pub struct Scenario {
     /// Factor on the DNN error bound sigma_h^2 (`[bound] margin`, default 1): a coverage
     /// setting, traded against securely served users.
     pub bound_margin: f64,
+    /// What the DNN is fed (`[bound] input`: "covariance", the default, or "paper": the
+    /// diagonal of the covariance and no calibrated margin, docs/design.md §3).
+    pub bound_input: BoundInput,
 }
 
 fn dbm_to_w(x: f64) -> f64 {
@@ -426,6 +450,10 @@ impl Scenario {
             initial_sd: Vector6::from_row_slice(&f.eve.initial_sd),
             tracker,
             bound_margin: f.bound.margin,
+            bound_input: match f.bound.input {
+                BoundInputKey::Covariance => BoundInput::Covariance,
+                BoundInputKey::Paper => BoundInput::Paper,
+            },
         })
     }
 }
@@ -585,5 +613,21 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/x.toml"), "{e}");
+    }
+
+    #[test]
+    fn the_bound_input_is_read_with_its_default() {
+        let path = Path::new("b.toml");
+        let s = Scenario::parse(&paper_text(), path).unwrap();
+        assert_eq!(
+            (s.bound_input, s.bound_margin),
+            (BoundInput::Covariance, 1.0)
+        );
+        let text = format!("{}\n[bound]\ninput = \"paper\"\n", paper_text());
+        let s = Scenario::parse(&text, path).unwrap();
+        assert_eq!((s.bound_input, s.bound_margin), (BoundInput::Paper, 1.0));
+        let text = format!("{}\n[bound]\ninput = \"diagonal\"\n", paper_text());
+        let e = Scenario::parse(&text, path).unwrap_err().to_string();
+        assert!(e.contains("diagonal") && e.contains("b.toml"), "{e}");
     }
 }

@@ -137,6 +137,7 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
             .map(|v| Interval::of(&v).mean)
     };
     let (p, covered) = leakage(set.runs.iter().copied());
+    let size = reproduce::BoundSize::of(set.seeds(Setting::isnc(0.5, 5, 0.0)).into_values());
     wall_line(
         &main.scenario.name,
         results.len(),
@@ -148,6 +149,7 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
         p.events,
         p.rate,
         covered,
+        size.all.0,
         start.elapsed().as_secs_f64(),
     );
     Ok(ExitCode::SUCCESS)
@@ -165,10 +167,11 @@ fn wall_line(
     leaks: u64,
     leak_rate: f64,
     covered: Option<u64>,
+    bound_over_error: f64,
     wall_s: f64,
 ) {
     println!(
-        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={} gs_rate={} isnc_nmse_lin={} leakage_violations={leaks} leakage_rate={} leakage_violations_covered={} wall_s={wall_s:.1}",
+        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={} gs_rate={} isnc_nmse_lin={} leakage_violations={leaks} leakage_rate={} leakage_violations_covered={} bound_over_error={bound_over_error:.1} wall_s={wall_s:.1}",
         shown(isnc_rate, |x| format!("{x:.4}")),
         shown(gs_rate, |x| format!("{x:.4}")),
         shown(nmse, |x| format!("{x:.4}")),

@@ -5,9 +5,10 @@
 //! Runs per scenario and seed: ISNC at L = 1 and L = 5 for lambda in {0.95, 0.5, 0.1, -0.95}
 //! (omega = 0); the baselines GS, WNS and SCSS at L = 5, lambda = 0.5; the trade-off sweeps
 //! omega in {0, 0.5, 1, 2, 5} at lambda = 0.5 and lambda in {-0.95, -0.5, 0.1, 0.5, 0.95} at
-//! omega = 1 (L = 5), with the baselines at omega = 1; and the bound-margin sweep
-//! ([`MARGINS`] x ISNC lambda in {0.5, 0.95}, L = 5, omega = 0), each margin a variant of the
-//! scenario (`[bound] margin`). Every scheme runs on the same seeds (paired comparisons).
+//! omega = 1 (L = 5), with the baselines at omega = 1; the bound-margin sweep ([`MARGINS`] x
+//! ISNC lambda in {0.5, 0.95}, L = 5, omega = 0), each margin a variant of the scenario
+//! (`[bound] margin`); and the paper's bound as written at the same lambdas (the variant
+//! `[bound] input = "paper"`). Every scheme runs on the same seeds (paired comparisons).
 
 use crate::claims::Claim;
 use crate::closed_loop::{Allocator, RunConfig, Scheme};
@@ -17,6 +18,8 @@ use crate::output::{ensure_dir, write_atomic};
 use crate::runs::{self, Job, RunResult, RunSet, Setting, Source};
 use crate::scenario::Scenario;
 use crate::stats::{Interval, Proportion, Verdict};
+use isnc_core::bound::{BoundInput, Margin, MARGIN_EDGES_M};
+use nalgebra::Vector3;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -150,6 +153,8 @@ pub struct Campaign {
     pub scenarios: usize,
     /// Per requested scenario: (margin, source index) of the margin sweep.
     pub margins: Vec<Vec<(f64, usize)>>,
+    /// Per requested scenario: the source index of its variant `[bound] input = "paper"`.
+    pub paper_input: Vec<usize>,
     /// The runs.
     pub jobs: Vec<Job>,
     /// The seeds (union over the scenarios).
@@ -170,6 +175,7 @@ pub fn campaign(
     let n = scenarios.len();
     let mut sources = scenarios;
     let mut margins = Vec::new();
+    let mut paper_input = Vec::new();
     let mut jobs = Vec::new();
     let mut all_seeds = Vec::new();
     for i in 0..n {
@@ -197,32 +203,21 @@ pub fn campaign(
                 sources.len() - 1
             };
             ms.push((m, idx));
-            for &seed in &sd {
-                for lambda in MARGIN_LAMBDAS {
-                    let config = RunConfig {
-                        scenario: name.clone(),
-                        scheme: Scheme::Isnc,
-                        chase: lambda,
-                        look_ahead: 5,
-                        omega: 0.0,
-                        allocator,
-                        seed,
-                        faults: Default::default(),
-                    };
-                    let dup = idx == i
-                        && jobs
-                            .iter()
-                            .any(|j: &Job| j.source == i && j.config == config);
-                    if !dup {
-                        jobs.push(Job {
-                            source: idx,
-                            config,
-                        });
-                    }
-                }
-            }
+            variant_jobs(&mut jobs, i, idx, &name, &sd, allocator);
         }
         margins.push(ms);
+        let idx = if sources[i].scenario.bound_input == BoundInput::Paper {
+            i
+        } else {
+            let v = sources[i].with_edits(
+                &[("bound.input", toml::Value::String("paper".into()))],
+                format!("{name} input=paper"),
+            )?;
+            sources.push(v);
+            sources.len() - 1
+        };
+        paper_input.push(idx);
+        variant_jobs(&mut jobs, i, idx, &name, &sd, allocator);
     }
     all_seeds.sort_unstable();
     all_seeds.dedup();
@@ -230,10 +225,93 @@ pub fn campaign(
         sources,
         scenarios: n,
         margins,
+        paper_input,
         jobs,
         seeds: all_seeds,
         n_seeds,
     })
+}
+
+/// The jobs of variant source `idx` of scenario `i` (named `name`): ISNC at [`MARGIN_LAMBDAS`],
+/// L = 5, omega = 0 for every seed, but those the scenario itself already runs (`idx == i`).
+fn variant_jobs(
+    jobs: &mut Vec<Job>,
+    i: usize,
+    idx: usize,
+    name: &str,
+    seeds: &[u64],
+    allocator: Allocator,
+) {
+    for &seed in seeds {
+        for lambda in MARGIN_LAMBDAS {
+            let config = RunConfig {
+                scenario: name.to_string(),
+                scheme: Scheme::Isnc,
+                chase: lambda,
+                look_ahead: 5,
+                omega: 0.0,
+                allocator,
+                seed,
+                faults: Default::default(),
+            };
+            let dup = idx == i && jobs.iter().any(|j| j.source == i && j.config == config);
+            if !dup {
+                jobs.push(Job {
+                    source: idx,
+                    config,
+                });
+            }
+        }
+    }
+}
+
+/// The bound's size against the actual error over a set of slots: the geometric mean of
+/// sigma_h^2 / |h_be - h^_be|^2 over the slots that recorded both (and an error > 0), with
+/// the count, overall and per distance band of the true E-UAV distance (the margin's bands,
+/// `isnc_core::bound::MARGIN_EDGES_M`); and the slots whose bound covered the true error, of
+/// those recorded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoundSize {
+    /// (geometric mean, slots) over all slots.
+    pub all: (f64, usize),
+    /// (geometric mean, slots) per distance band, nearest first.
+    pub bands: [(f64, usize); MARGIN_EDGES_M.len() + 1],
+    /// (covered, recorded) slots.
+    pub covered: (usize, usize),
+}
+
+impl BoundSize {
+    /// Of the slots of `runs`.
+    pub fn of<'a>(runs: impl IntoIterator<Item = &'a RunResult>) -> Self {
+        Self::of_slots(runs.into_iter().flat_map(|r| &r.slots))
+    }
+
+    /// Of `slots`.
+    pub fn of_slots<'a>(slots: impl IntoIterator<Item = &'a SlotMetrics>) -> Self {
+        let mut sum = [(0.0, 0usize); MARGIN_EDGES_M.len() + 1];
+        let mut covered = (0, 0);
+        for s in slots {
+            if let Some(c) = s.bound_covered {
+                covered.0 += usize::from(c);
+                covered.1 += 1;
+            }
+            if let (Some(b), Some(e)) = (s.sigma_h2, s.wiretap_error2) {
+                if b > 0.0 && e > 0.0 {
+                    let d = Vector3::from(s.q_e) - Vector3::from(s.q_b);
+                    let band = &mut sum[Margin::band(d.norm())];
+                    band.0 += (b / e).ln();
+                    band.1 += 1;
+                }
+            }
+        }
+        let mean = |(s, n): (f64, usize)| ((s / n.max(1) as f64).exp(), n);
+        let total = sum.iter().fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        Self {
+            all: mean(total),
+            bands: sum.map(mean),
+            covered,
+        }
+    }
 }
 
 /// Leakage of a set of runs: violations per scheduled user-slot (Wilson 95 %) and the violations
@@ -253,4 +331,61 @@ pub fn leakage<'a>(runs: impl IntoIterator<Item = &'a RunResult>) -> (Proportion
 
 fn interval_of(runs: &BTreeMap<u64, &RunResult>, f: impl Fn(&RunResult) -> f64) -> Interval {
     Interval::of(&runs.values().map(|r| f(r)).collect::<Vec<_>>())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn slot(d: f64, sigma_h2: f64, error2: Option<f64>) -> SlotMetrics {
+        SlotMetrics {
+            n: 1,
+            q_b: [100.0, 100.0, 60.0],
+            q_e: [100.0 + d, 100.0, 60.0],
+            q_e_hat: [0.0; 3],
+            nmse_lin: 0.0,
+            est_err_lin: 0.0,
+            scheduled: 1,
+            served: 1,
+            rate_sum: 5.0,
+            leakage_violations: 0,
+            rate_shortfalls: 0,
+            nav_feasible: true,
+            sigma_h2: Some(sigma_h2),
+            error: None,
+            alloc_us: 0.0,
+            bound_covered: error2.map(|e| e <= sigma_h2),
+            wiretap_error2: error2,
+        }
+    }
+
+    #[test]
+    fn the_bound_size_is_a_geometric_mean_per_distance_band() {
+        // Close: ratios 2 and 50 (geometric mean 10); far: 1000; a slot of error 0 and one
+        // without a record count for neither the means nor (the latter) the coverage.
+        let slots = [
+            slot(10.0, 2.0, Some(1.0)),
+            slot(15.0, 50.0, Some(1.0)),
+            slot(150.0, 1.0, Some(1e-3)),
+            slot(150.0, 1.0, Some(0.0)),
+            slot(60.0, 1.0, None),
+            slot(30.0, 1.0, Some(2.0)),
+        ];
+        let b = BoundSize::of_slots(&slots);
+        assert!(
+            (b.bands[0].0 - 10.0).abs() < 1e-9 && b.bands[0].1 == 2,
+            "{b:?}"
+        );
+        assert!(
+            (b.bands[3].0 - 1000.0).abs() < 1e-6 && b.bands[3].1 == 1,
+            "{b:?}"
+        );
+        assert_eq!((b.bands[1].1, b.bands[2].1), (1, 0));
+        // Over all four: (2 * 50 * 1000 * 0.5)^(1/4) = 50000^(1/4).
+        assert!(
+            (b.all.0 - 50_000f64.powf(0.25)).abs() < 1e-9 && b.all.1 == 4,
+            "{b:?}"
+        );
+        assert_eq!(b.covered, (4, 5));
+    }
 }

@@ -255,6 +255,7 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
             }
         }
         md.push('\n');
+        bound_tables(&mut md, results, campaign, i, &set);
         // Runs of the scenario.
         md.push_str("### Runs (mean ± 95 % over the seeds)\n\n| run | NMSE (lin) | est. error (lin) | pos. error (m) | rate (bit/s/Hz) | served | leakage rate (Wilson 95 %) | invalid nav (per run) | errors |\n|---|---|---|---|---|---|---|---|---|\n");
         let mut settings: BTreeMap<String, Vec<&RunResult>> = BTreeMap::new();
@@ -285,6 +286,63 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
         let _ = writeln!(md, "- `{f}.png` / `{f}.svg`");
     }
     md
+}
+
+/// The bound-input table (the default next to the paper's bound as written) and the bound's size
+/// against the actual error per distance band, for scenario `i` of the campaign (`set` its runs).
+fn bound_tables(
+    md: &mut String,
+    results: &[RunResult],
+    campaign: &Campaign,
+    i: usize,
+    set: &RunSet<'_>,
+) {
+    md.push_str("**Bound input** (ISNC, L = 5, omega = 0; `[bound] input`): `covariance` (the default) feeds the DNN the whole predicted position covariance and applies the calibrated margin; `paper` feeds its diagonal (sigma_x^2, sigma_y^2, sigma_z^2) with no margin, as the paper specifies. Bound / error: the geometric mean over the slots of sigma_h^2 / |h_be - h^_be|^2 (true error).\n\n| input | lambda | served users | rate | leakage rate (Wilson 95 %) | where covered | slots covered | bound / error |\n|---|---|---|---|---|---|---|---|\n");
+    let variants = [
+        ("covariance", Some(i)),
+        ("paper", campaign.paper_input.get(i).copied()),
+    ];
+    for (name, idx) in variants {
+        let Some(idx) = idx else { continue };
+        let vset = RunSet::of(results, &campaign.sources[idx].hash);
+        for lam in MARGIN_LAMBDAS {
+            let by_seed = vset.seeds(Setting::isnc(lam, 5, 0.0));
+            if by_seed.is_empty() {
+                continue;
+            }
+            let (p, c) = leakage(by_seed.values().copied());
+            let size = BoundSize::of(by_seed.values().copied());
+            let _ = writeln!(
+                md,
+                "| {name} | {lam} | {} | {} | {} | {} | {} of {} | {:.1} |",
+                interval_of(&by_seed, |r| r.summary.mean_served).show(2),
+                interval_of(&by_seed, |r| r.summary.avg_rate).show(3),
+                p.show(),
+                c.map_or("-".into(), |c| c.to_string()),
+                size.covered.0,
+                size.covered.1,
+                size.all.0
+            );
+        }
+    }
+    let size = BoundSize::of(set.seeds(Setting::isnc(0.5, 5, 0.0)).into_values());
+    let mut edges = vec![format!("< {} m", MARGIN_EDGES_M[0])];
+    for w in MARGIN_EDGES_M.windows(2) {
+        edges.push(format!("{}-{} m", w[0], w[1]));
+    }
+    edges.push(format!("> {} m", MARGIN_EDGES_M[MARGIN_EDGES_M.len() - 1]));
+    let bands: Vec<String> = edges
+        .iter()
+        .zip(size.bands)
+        .map(|(e, (g, n))| format!("{e}: {g:.1} ({n} slots)"))
+        .collect();
+    let _ = writeln!(
+        md,
+        "\n**Bound / error** (ISNC, lambda = 0.5, L = 5, omega = 0, the default input): {:.1} over {} slots; by the true E-UAV distance: {}.\n",
+        size.all.0,
+        size.all.1,
+        bands.join(", ")
+    );
 }
 
 /// Counts of a claims table: (holds with confidence, of claims 1-8 holding).
