@@ -235,25 +235,6 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
                 c.map_or("-".into(), |c| c.to_string())
             );
         }
-        md.push_str("\n**Bound margin** (ISNC, L = 5, omega = 0; `[bound] margin` on the DNN's sigma_h^2):\n\n| margin | lambda | served users | rate | leakage rate (Wilson 95 %) | where covered |\n|---|---|---|---|---|---|\n");
-        for (m, idx) in campaign.margins.get(i).into_iter().flatten() {
-            let mset = RunSet::of(results, &campaign.sources[*idx].hash);
-            for lam in MARGIN_LAMBDAS {
-                let by_seed = mset.seeds(Setting::isnc(lam, 5, 0.0));
-                if by_seed.is_empty() {
-                    continue;
-                }
-                let (p, c) = leakage(by_seed.values().copied());
-                let _ = writeln!(
-                    md,
-                    "| {m} | {lam} | {} | {} | {} | {} |",
-                    interval_of(&by_seed, |r| r.summary.mean_served).show(2),
-                    interval_of(&by_seed, |r| r.summary.avg_rate).show(3),
-                    p.show(),
-                    c.map_or("-".into(), |c| c.to_string())
-                );
-            }
-        }
         md.push('\n');
         bound_tables(&mut md, results, campaign, i, &set);
         // Runs of the scenario.
@@ -288,8 +269,9 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
     md
 }
 
-/// The bound-input table (the default next to the paper's bound as written) and the bound's size
-/// against the actual error per distance band, for scenario `i` of the campaign (`set` its runs).
+/// The bound's settings (the margin sweep, and the paper's bound as written next to the default)
+/// and the bound's size against the actual error per distance band, for scenario `i` of the
+/// campaign (`set` its runs).
 fn bound_tables(
     md: &mut String,
     results: &[RunResult],
@@ -297,13 +279,16 @@ fn bound_tables(
     i: usize,
     set: &RunSet<'_>,
 ) {
-    md.push_str("**Bound input** (ISNC, L = 5, omega = 0; `[bound] input`): `covariance` (the default) feeds the DNN the whole predicted position covariance and applies the calibrated margin; `paper` feeds its diagonal (sigma_x^2, sigma_y^2, sigma_z^2) with no margin, as the paper specifies. Bound / error: the geometric mean over the slots of sigma_h^2 / |h_be - h^_be|^2 (true error).\n\n| input | lambda | served users | rate | leakage rate (Wilson 95 %) | where covered | slots covered | bound / error |\n|---|---|---|---|---|---|---|---|\n");
-    let variants = [
-        ("covariance", Some(i)),
-        ("paper", campaign.paper_input.get(i).copied()),
-    ];
-    for (name, idx) in variants {
-        let Some(idx) = idx else { continue };
+    md.push_str("**The bound's settings** (ISNC, L = 5, omega = 0): `[bound] margin`, a factor on the DNN's sigma_h^2 (1: the default), and `[bound] input`: the default feeds the DNN the whole predicted position covariance and applies the calibrated margin; `paper` feeds its diagonal (sigma_x^2, sigma_y^2, sigma_z^2) with no margin, as the paper specifies. Bound / error: the geometric mean over the slots of sigma_h^2 / |h_be - h^_be|^2 (the true error).\n\n| setting | lambda | served users | rate | leakage rate (Wilson 95 %) | where covered | slots covered | bound / error |\n|---|---|---|---|---|---|---|---|\n");
+    let margins = campaign.margins.get(i).into_iter().flatten();
+    let paper = campaign
+        .paper_input
+        .get(i)
+        .map(|idx| ("input paper".to_string(), *idx));
+    let settings = margins
+        .map(|(m, idx)| (format!("margin {m}"), *idx))
+        .chain(paper);
+    for (name, idx) in settings {
         let vset = RunSet::of(results, &campaign.sources[idx].hash);
         for lam in MARGIN_LAMBDAS {
             let by_seed = vset.seeds(Setting::isnc(lam, 5, 0.0));
@@ -334,7 +319,10 @@ fn bound_tables(
     let bands: Vec<String> = edges
         .iter()
         .zip(size.bands)
-        .map(|(e, (g, n))| format!("{e}: {g:.1} ({n} slots)"))
+        .map(|(e, (g, n))| match n {
+            0 => format!("{e}: - (0 slots)"),
+            _ => format!("{e}: {g:.1} ({n} slots)"),
+        })
         .collect();
     let _ = writeln!(
         md,
