@@ -35,7 +35,7 @@
 //! small covariances apart (the tracker's steady state is 0.1-3 m^2 of a 10 m^2 range). The
 //! scale stays an input for close range, where the channel error saturates.
 //!
-//! **Variances above the training range** (the first slots: C_e\[0\] = 25 I; the tracker's
+//! **Covariances above the training range** (the first slots: C_e\[0\] = 25 I; the tracker's
 //! largest variance exceeds 10 m^2 in 15 % of the slots at lambda = 0.5): ||Delta h||^2 is, to first
 //! order in the position error v, the quadratic form v^T J^H J v, 2-homogeneous in v, so the max
 //! over draws scales linearly with a common scale k of the covariance. The bound is therefore
@@ -394,8 +394,8 @@ impl Requant {
     /// (nested floors); the clamp to [`ACT_QMAX`] = 2^15 - 1 is the clamp of that quotient to
     /// 2 [`ACT_QMAX`]. For s - 1 = k < 32 (28 of the 140 neurons) the quotient is (hi(P) <<
     /// (32 - k)) | (lo(P) >> k) when hi(P) < 2^k, and at least 2^32 (so clamped) otherwise: 32-bit
-    /// shifts again (the 64-bit shift was ~30 instructions more per neuron). Equal to the i64 form
-    /// for every input (tests).
+    /// shifts again (with [`quantize_input`]'s conversion through f32 the bound stage went from
+    /// 17.5k to 15.5k instructions). Equal to the i64 form for every input (tests).
     #[inline]
     pub fn relu_requantize(self, acc: i32) -> i16 {
         if acc <= 0 || self.mult <= 0 {
@@ -589,8 +589,7 @@ impl QuantizedNet {
 
 /// The int16 code round(32767 z) of a normalized input z in \[-1, 1\] (input scale 1/32767).
 /// The rounded value, an integer of at most 15 bits, is converted through `f32` (exact in both
-/// scalars): through `f64` the Cortex-M4F took five soft-float calls per input (~1 300
-/// instructions per bound).
+/// scalars): through `f64` the Cortex-M4F took five soft-float calls per input.
 pub fn quantize_input<T: Real>(z: T) -> i16 {
     let m = T::lit(f64::from(INPUT_QMAX));
     let q: f32 = nalgebra::convert_unchecked((z * m).round().at_least(-m).at_most(m));

@@ -15,11 +15,12 @@
 //! multiply to the total exactly.
 //! `cargo run --release -p isnc-host --example bound_size -- SCENARIO BASE_SEED SEEDS`.
 
-use isnc_core::bound::{Margin, MARGIN_EDGES_M};
+use isnc_core::bound::Margin;
 use isnc_core::channel::los;
 use isnc_core::state::{position, OwnState, TargetState};
 use isnc_core::tracking::Tracker;
 use isnc_host::bound::covariance::factor;
+use isnc_host::bound::size::band_names;
 use isnc_host::closed_loop::{self, Allocator, Observer, RunConfig, Scheme};
 use isnc_host::scenario::Scenario;
 use nalgebra::{Matrix3, Vector3};
@@ -144,14 +145,7 @@ fn main() {
             o.out
         })
         .collect();
-    let mut bands: Vec<String> = vec![format!("d < {} m", MARGIN_EDGES_M[0])];
-    for w in MARGIN_EDGES_M.windows(2) {
-        bands.push(format!("d = {}-{} m", w[0], w[1]));
-    }
-    bands.push(format!(
-        "d > {} m",
-        MARGIN_EDGES_M[MARGIN_EDGES_M.len() - 1]
-    ));
+    let bands = band_names();
     println!(
         "| slots | {} | bound/error |\n|---|---|---{}|",
         NAMES.join(" | "),

@@ -10,11 +10,11 @@
 //!
 //! ```text
 //! ln c_b = max(0, ln Q_b(MARGIN_TARGET)) + lift,   Q_b the empirical quantile of r in distance band b,
-//! lift   = max(0, max_v ln Q_v(MARGIN_TARGET))     over the variance bands v, r with the c_b applied,
+//! lift   = max(0, max_v ln Q_v(MARGIN_TARGET))     over the other bands v, r with the c_b applied,
 //! ```
 //!
-//! i.e. each distance band gets what it needs, and all are lifted together if a variance band
-//! (which mixes distances) still falls short. Calibrated over [`MARGIN_EPISODES`] episodes x
+//! i.e. each distance band gets what it needs, and all are lifted together if a variance or
+//! covariance-kind band (which mixes distances) still falls short. Calibrated over [`MARGIN_EPISODES`] episodes x
 //! [`MARGIN_DRAWS`] draws per band from [`Stream::BandCalibration`], disjoint from the held-out
 //! stream `isnc check bound` measures on. The target 0.9995 leaves half of the 0.001 allowance
 //! for the difference between calibration and held-out samples.

@@ -1,12 +1,13 @@
 //! The channel-prediction error bound on the host (Section III-B): training data (eq.
-//! TrainingData, with correlated covariances), the float model and its training with candle (cargo feature `train`), the
-//! calibrated margin, quantization (int8 weights, int16 activations) and its export into
-//! `isnc-core` as Rust source, and the held-out evaluation. The on-board inference is
+//! TrainingData, with correlated covariances), the float model and its training with candle
+//! (cargo feature `train`), the calibrated margin, quantization (int8 weights, int16
+//! activations) and its export into `isnc-core` as Rust source, the held-out evaluation, and the
+//! bound's size against the actual error in closed-loop runs (`size`). The on-board inference is
 //! `isnc_core::bound`.
 //!
-//! Module layering (no cycles): `covariance` <- `data` <- `model` <- `quantize`, `margin` <- `evaluation`,
-//! `export`; `training` (feature `train`) uses `data`, `model` and `quantize`, and nothing uses it
-//! but `isnc train`.
+//! Module layering (no cycles): `covariance` <- `data` <- `model` <- `quantize`, `margin` <-
+//! `evaluation`, `export`; `training` (feature `train`) uses `data`, `model` and `quantize`, and
+//! nothing uses it but `isnc train`; `size` reads finished runs only.
 
 pub mod covariance;
 pub mod curve;
@@ -16,6 +17,7 @@ pub mod export;
 pub mod margin;
 pub mod model;
 pub mod quantize;
+pub mod size;
 #[cfg(feature = "train")]
 pub mod training;
 

@@ -137,7 +137,8 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
             .map(|v| Interval::of(&v).mean)
     };
     let (p, covered) = leakage(set.runs.iter().copied());
-    let size = reproduce::BoundSize::of(set.seeds(Setting::isnc(0.5, 5, 0.0)).into_values());
+    let size =
+        crate::bound::size::BoundSize::of(set.seeds(Setting::isnc(0.5, 5, 0.0)).into_values());
     wall_line(
         &main.scenario.name,
         results.len(),

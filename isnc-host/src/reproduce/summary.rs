@@ -2,6 +2,7 @@
 //! sentences, intervals and verdicts).
 
 use super::*;
+use crate::bound::size::{band_names, BoundSize};
 
 /// The per-slot series (`series/<scenario>-<run>.csv`: means over the seeds, and the first
 /// seed's positions) and one row per run and seed (`runs.csv`).
@@ -311,12 +312,7 @@ fn bound_tables(
         }
     }
     let size = BoundSize::of(set.seeds(Setting::isnc(0.5, 5, 0.0)).into_values());
-    let mut edges = vec![format!("< {} m", MARGIN_EDGES_M[0])];
-    for w in MARGIN_EDGES_M.windows(2) {
-        edges.push(format!("{}-{} m", w[0], w[1]));
-    }
-    edges.push(format!("> {} m", MARGIN_EDGES_M[MARGIN_EDGES_M.len() - 1]));
-    let bands: Vec<String> = edges
+    let bands: Vec<String> = band_names()
         .iter()
         .zip(size.bands)
         .map(|(e, (g, n))| match n {
