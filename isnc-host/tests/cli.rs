@@ -203,7 +203,7 @@ fn two_shards_and_a_merge_equal_one_unsharded_run() {
     let ran = |o: &std::process::Output| summary(o)["ran"].parse::<usize>().unwrap();
     assert_eq!(
         ran(&o0) + ran(&o1),
-        2 * 28,
+        2 * 30,
         "every run in exactly one shard"
     );
     assert!(ran(&o0) > 0 && ran(&o1) > 0);
@@ -219,7 +219,7 @@ fn two_shards_and_a_merge_equal_one_unsharded_run() {
     );
     ok(&merge);
     let err = String::from_utf8_lossy(&merge.stderr);
-    assert!(err.contains("(0 runs run, 56 from the cache)"), "{err}");
+    assert!(err.contains("(0 runs run, 60 from the cache)"), "{err}");
     let one = isnc(
         &args(&b, None)
             .iter()
@@ -299,7 +299,7 @@ fn cache_entries_are_checked_against_their_request() {
         "{err}"
     );
     assert!(err.contains("another code version"), "{err}");
-    assert!(err.contains("(2 runs run, 26 from the cache)"), "{err}");
+    assert!(err.contains("(2 runs run, 28 from the cache)"), "{err}");
     let after = std::fs::read_to_string(dir.join("summary.md")).unwrap();
     assert!(
         before == after,
@@ -447,7 +447,7 @@ fn scenario_names_are_unique_and_safe_and_the_hash_is_of_the_content() {
     ]);
     ok(&out);
     assert!(
-        String::from_utf8_lossy(&out.stderr).contains("(28 runs run, 0 from the cache)"),
+        String::from_utf8_lossy(&out.stderr).contains("(30 runs run, 0 from the cache)"),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );

@@ -80,7 +80,7 @@ fn sigint_stops_a_long_run_saying_where() {
     assert_eq!(code, Some(130), "{err}");
     for needle in [
         "isnc: interrupted (SIGINT) during isnc reproduce at ",
-        "/5236 slots, 0/28 runs done",
+        "/5610 slots, 0/30 runs done",
         "run the same command again to resume",
     ] {
         assert!(err.contains(needle), "{needle:?} not in: {err}");
@@ -101,11 +101,11 @@ fn a_rerun_after_sigint_resumes_from_the_finished_runs() {
     assert!(err.contains("interrupted (SIGINT)"), "{err}");
     assert!(temps(&cache).is_empty() && temps(&out).is_empty());
     let kept = entries(&cache).len();
-    assert!((1..112).contains(&kept), "{kept} of 112 runs finished");
+    assert!((1..120).contains(&kept), "{kept} of 120 runs finished");
     let rerun = reproduce(&out, &args).output().unwrap();
     let err = String::from_utf8_lossy(&rerun.stderr);
     assert!(rerun.status.success(), "{err}");
-    let want = format!("({} runs run, {kept} from the cache)", 112 - kept);
+    let want = format!("({} runs run, {kept} from the cache)", 120 - kept);
     assert!(err.contains(&want), "{want} not in: {err}");
     let _ = std::fs::remove_dir_all(&out);
 }
