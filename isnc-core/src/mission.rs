@@ -3,6 +3,7 @@
 //! file gives a default mission; a run may set its own (`isnc reproduce` sweeps lambda, omega,
 //! L and the margin).
 
+use crate::bound::BoundInput;
 use crate::{Error, Real, L_MAX};
 
 /// What the I-UAV is asked to trade in a run (docs/design.md §2).
@@ -24,16 +25,21 @@ pub struct Mission<T> {
     /// Factor > 0 on the DNN's sigma_h^2 (1 = the network as trained): a coverage setting of
     /// the bound, traded against securely served users.
     pub bound_margin: T,
+    /// What the bound's network is fed: the whole predicted position covariance with the
+    /// calibrated margin (the default), or the paper's diagonal without it.
+    pub bound_input: BoundInput,
 }
 
 impl<T: Real> Mission<T> {
-    /// Section IV's default: lambda = 0.5, omega = 0, L = 5, the bound as trained.
+    /// Section IV's default: lambda = 0.5, omega = 0, L = 5, the bound as trained (fed the
+    /// whole covariance).
     pub fn paper() -> Self {
         Self {
             chase: T::lit(0.5),
             omega: T::zero(),
             look_ahead: 5,
             bound_margin: T::one(),
+            bound_input: BoundInput::Covariance,
         }
     }
 
@@ -62,6 +68,7 @@ impl<T: Real> Mission<T> {
             omega: U::lit(self.omega.to_f64()),
             look_ahead: self.look_ahead,
             bound_margin: U::lit(self.bound_margin.to_f64()),
+            bound_input: self.bound_input,
         }
     }
 }

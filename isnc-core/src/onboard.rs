@@ -6,7 +6,7 @@
 //! predict:   eq. StatePrediction, CovarianceMatrixPrediction
 //! navigate:  eq. Navigation_Destination, NavProblemFormulationII / III
 //! wiretap:   eq. PredictedChannel, PredictedChannel_Para
-//! bound:     sigma_h^2 = margin * DNN(var, q_e[n|n-1], q_b[n])  (Fig. ChannelPredictModel)
+//! bound:     sigma_h^2 = margin * DNN(C_pos, q_e[n|n-1], q_b[n])  (Fig. ChannelPredictModel)
 //! allocate:  the slot's problem (problem_into), then allocation::allocate_near
 //!            (eq. ProblemFormulation, correlation scheduling)
 //! update:    eq. StateTracking, KalmanGain, CovPosteriorMSE
@@ -26,7 +26,7 @@ use crate::params::Params;
 use crate::state::{position, OwnState, TargetState};
 use crate::tracking::{Measurement, PosteriorInformation, Tracker, UpdateReport};
 use crate::{Error, Real, K_MAX};
-use nalgebra::{Complex, Matrix6, Vector3};
+use nalgebra::{Complex, Matrix3, Matrix6, Vector3};
 
 /// The predicted wiretap channel of slot n (eq. PredictedChannel) and the steering vector
 /// toward the predicted E-UAV (the sensing direction of the AN).
@@ -134,23 +134,24 @@ impl<T: Real> Onboard<T> {
     }
 
     /// Stage bound: sigma_h^2 on the wiretap prediction error at the planned `q_b`, for the
-    /// predicted position and the variances that dominate its covariance
-    /// ([`Tracker::bound_variances`]).
+    /// predicted position and its covariance ([`Tracker::bound_covariance`]).
     pub fn bound(&self, q_b: &Vector3<T>) -> Result<T, Error> {
         let q_e = position(self.tracker.predicted());
-        self.bound_of(&q_e, &self.tracker.bound_variances(), q_b)
+        self.bound_of(&q_e, &self.tracker.bound_covariance(), q_b)
     }
 
-    /// sigma_h^2 = margin x the int8 network's bound for the inputs `q_e`, `variances`, `q_b`
-    /// (the one place the mission's bound margin is applied).
+    /// sigma_h^2 = margin x the int8 network's bound for the inputs `q_e`, `covariance`, `q_b`,
+    /// fed as the mission's [`Mission::bound_input`] says (the one place the mission's bound
+    /// settings are applied).
     pub fn bound_of(
         &self,
         q_e: &Vector3<T>,
-        variances: &Vector3<T>,
+        covariance: &Matrix3<T>,
         q_b: &Vector3<T>,
     ) -> Result<T, Error> {
-        let s = bound::error_bound(self.params(), q_e, variances, q_b)?;
-        Ok(s * self.mission().bound_margin)
+        let m = self.mission();
+        let s = bound::error_bound(self.params(), q_e, covariance, q_b, m.bound_input)?;
+        Ok(s * m.bound_margin)
     }
 
     /// The posterior information of the slot at the planned own state `own` (eq.

@@ -15,7 +15,7 @@
 //!    * [`Stage::Wiretap`]: the predicted wiretap channel h^_be\[n|n-1\] = beta0 / d^_e
 //!      a(q^_e\[n|n-1\] - q_b\[n\]) and its steering vector (eq. PredictedChannel)
 //!      ([`Onboard::wiretap`]);
-//!    * [`Stage::Bound`]: sigma_h^2 = margin DNN(var, q_e\[n|n-1\], q_b\[n\]) (Fig.
+//!    * [`Stage::Bound`]: sigma_h^2 = margin DNN(C_pos, q_e\[n|n-1\], q_b\[n\]) (Fig.
 //!      ChannelPredictModel, the int8 network of [`crate::bound`]) ([`Onboard::bound`]);
 //!    * [`Stage::Allocate`]: the slot's problem (user channels from q_b\[n\], the posterior
 //!      information; [`Onboard::problem_into`], the one place it is built) and the schedule +

@@ -6,8 +6,9 @@
 //! [`Config::new`]: `[system]` is [`Params`] in its file form (powers in dB / dBm, converted on
 //! load by the core's serde adapters, `isnc_core::params::db`) plus the default mission's
 //! lambda (`chase`) and omega; `[tracker]` is [`TrackerConfig`]; the optional `[navigation]`
-//! is [`NavConfig`] (absent: the paper's); `[bound] margin` is the mission's bound margin
-//! (default 1); the look-ahead L is a run setting (default 5, [`Mission::paper`]).
+//! is [`NavConfig`] (absent: the paper's); `[bound]` holds the mission's bound settings,
+//! `margin` (default 1) and `input` (`"covariance"`, the default, or `"paper"`); the
+//! look-ahead L is a run setting (default 5, [`Mission::paper`]).
 //!
 //! **Presets.** The shipped scenarios are embedded in the binary ([`PRESETS`]): a copied `isnc`
 //! finds `paper` wherever it runs. Every command names its scenario through [`resolve`]: a path
@@ -18,6 +19,7 @@
 //! the flight box above the ground, the tracker's iterations and rejections).
 
 use crate::error::{Error, Result};
+use isnc_core::bound::BoundInput;
 use isnc_core::config::Config;
 use isnc_core::mission::Mission;
 use isnc_core::navigation::NavConfig;
@@ -98,18 +100,23 @@ struct File {
     bound: Bound,
 }
 
-/// `[bound]`: the mission's bound margin (optional table).
+/// `[bound]`: the mission's bound settings (optional table, each key optional).
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 struct Bound {
     /// Factor on the DNN's sigma_h^2 (1 = the network as trained).
     margin: f64,
+    /// What the DNN is fed: `"covariance"` (the default) or `"paper"` (the diagonal, no
+    /// calibrated margin).
+    input: BoundInput,
 }
 
 impl Default for Bound {
     fn default() -> Self {
+        let m = Mission::<f64>::paper();
         Self {
-            margin: Mission::<f64>::paper().bound_margin,
+            margin: m.bound_margin,
+            input: m.bound_input,
         }
     }
 }
@@ -267,6 +274,7 @@ impl Scenario {
             chase,
             omega,
             bound_margin: f.bound.margin,
+            bound_input: f.bound.input,
             ..Mission::paper()
         };
         let config = Config::new(params, &users, mission, f.tracker, f.navigation)
@@ -441,5 +449,24 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/x.toml"), "{e}");
+    }
+
+    #[test]
+    fn the_bound_input_is_read_with_its_default() {
+        let path = Path::new("b.toml");
+        let m = *Scenario::parse(&paper_text(), path).unwrap().mission();
+        assert_eq!(
+            (m.bound_input, m.bound_margin),
+            (BoundInput::Covariance, 1.0)
+        );
+        let text = format!("{}\n[bound]\ninput = \"paper\"\n", paper_text());
+        let m = *Scenario::parse(&text, path).unwrap().mission();
+        assert_eq!((m.bound_input, m.bound_margin), (BoundInput::Paper, 1.0));
+        let text = format!("{}\n[bound]\ninput = \"diagonal\"\n", paper_text());
+        let e = Scenario::parse(&text, path).unwrap_err().to_string();
+        assert!(e.contains("diagonal") && e.contains("b.toml"), "{e}");
+        let text = format!("{}\n[bound]\nmargin = 0.0\n", paper_text());
+        let e = Scenario::parse(&text, path).unwrap_err().to_string();
+        assert!(e.contains("bound.margin"), "{e}");
     }
 }

@@ -8,7 +8,7 @@
 //!
 //! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
 //!
-//! **Header** ([`HEADER_LEN`] = 596 bytes): the whole [`Config`] the flight flew with, the
+//! **Header** ([`HEADER_LEN`] = 600 bytes): the whole [`Config`] the flight flew with, the
 //! initial estimate and the start state.
 //!
 //! | offset | field |
@@ -18,12 +18,12 @@
 //! | 12 | number of slots N `u32` |
 //! | 16 | [`Params`]: every field of Table I in the order of its one list ([`crate::params`]), counts (`users`, `slots`) as `u32`, vectors as x, y, z (30 words) |
 //! | 136 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
-//! | 256 | [`Mission`]: `chase`, `omega`, `look_ahead` `u32`, `bound_margin` (4 words) |
-//! | 272 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model) (28 words) |
-//! | 384 | initial estimate alpha_e\[0\] (6 words) |
-//! | 408 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
-//! | 552 | [`NavConfig`]: `omega_c3`, `omega_c4`, `max_iterations` `u32`, tolerance flag (0: 16 machine epsilons of the arithmetic, 1: given), `tolerance` (5 words) |
-//! | 572 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
+//! | 256 | [`Mission`]: `chase`, `omega`, `look_ahead` `u32`, `bound_margin`, `bound_input` `u32` (0 = the covariance, 1 = the paper's diagonal) (5 words) |
+//! | 276 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model) (28 words) |
+//! | 388 | initial estimate alpha_e\[0\] (6 words) |
+//! | 412 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 556 | [`NavConfig`]: `omega_c3`, `omega_c4`, `max_iterations` `u32`, tolerance flag (0: 16 machine epsilons of the arithmetic, 1: given), `tolerance` (5 words) |
+//! | 576 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
 //!
 //! Version 4 carries the mission (lambda and omega left the parameters, the look-ahead left
 //! the navigation configuration, and the bound margin was missing: a flight with another
@@ -53,6 +53,7 @@ pub mod replay;
 pub use line::parse_exact_real;
 pub use replay::Replay;
 
+use crate::bound::BoundInput;
 use crate::config::Config;
 use crate::mission::Mission;
 use crate::navigation::NavConfig;
@@ -68,7 +69,7 @@ pub const MAGIC: [u8; 8] = *b"ISNCREC\0";
 /// Format version this module reads and writes.
 pub const VERSION: u32 = 4;
 /// Length of the header in bytes.
-pub const HEADER_LEN: usize = 16 + 4 * (30 + 3 * K_MAX + 4 + 28 + 6 + 36 + 5 + 6);
+pub const HEADER_LEN: usize = 16 + 4 * (30 + 3 * K_MAX + 5 + 28 + 6 + 36 + 5 + 6);
 /// Length of one slot record in bytes.
 pub const SLOT_LEN: usize = 4 * 12;
 
@@ -245,6 +246,10 @@ impl Header {
         w.f32(m.omega);
         w.u32(count(m.look_ahead));
         w.f32(m.bound_margin);
+        w.u32(match m.bound_input {
+            BoundInput::Covariance => 0,
+            BoundInput::Paper => 1,
+        });
         let t = c.tracker();
         w.u32(match t.model {
             TrackerModel::ConstantVelocity => 0,
@@ -322,6 +327,11 @@ impl Header {
             omega: r.f32()?,
             look_ahead: r.u32()? as usize,
             bound_margin: r.f32()?,
+            bound_input: match r.u32()? {
+                0 => BoundInput::Covariance,
+                1 => BoundInput::Paper,
+                _ => return Err(bad("unknown bound input")),
+            },
         };
         let model_code = r.u32()?;
         let mut process_noise = Vector6::zeros();
@@ -451,6 +461,7 @@ mod tests {
             omega: 0.5,
             look_ahead: 3,
             bound_margin: 2.0,
+            bound_input: BoundInput::Paper,
         };
         Config::new(params, &users, mission, tracker, NavConfig::paper()).unwrap()
     }
@@ -474,7 +485,7 @@ mod tests {
 
     #[test]
     fn layout_lengths_match_the_documented_offsets() {
-        assert_eq!(HEADER_LEN, 596);
+        assert_eq!(HEADER_LEN, 600);
         assert_eq!(SLOT_LEN, 48);
         // The writer fills exactly the fixed buffers (a short layout would leave zeros at the
         // end, a long one would be cut): every documented offset holds its field.
@@ -489,13 +500,14 @@ mod tests {
         assert_eq!(&b[256..260], &0.25f32.to_le_bytes());
         assert_eq!(&b[264..268], &3u32.to_le_bytes());
         assert_eq!(&b[268..272], &2.0f32.to_le_bytes());
-        assert_eq!(&b[272..276], &0u32.to_le_bytes());
-        assert_eq!(&b[276..280], &c.tracker().process_noise[0].to_le_bytes());
-        assert_eq!(&b[384..388], &h.x0[0].to_le_bytes());
-        assert_eq!(&b[548..552], &h.p0[(5, 5)].to_le_bytes());
-        assert_eq!(&b[552..556], &10.0f32.to_le_bytes());
-        assert_eq!(&b[564..568], &0u32.to_le_bytes());
-        assert_eq!(&b[572..576], &h.start.q.x.to_le_bytes());
+        assert_eq!(&b[272..276], &1u32.to_le_bytes());
+        assert_eq!(&b[276..280], &0u32.to_le_bytes());
+        assert_eq!(&b[280..284], &c.tracker().process_noise[0].to_le_bytes());
+        assert_eq!(&b[388..392], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[552..556], &h.p0[(5, 5)].to_le_bytes());
+        assert_eq!(&b[556..560], &10.0f32.to_le_bytes());
+        assert_eq!(&b[568..572], &0u32.to_le_bytes());
+        assert_eq!(&b[576..580], &h.start.q.x.to_le_bytes());
         assert_eq!(&b[HEADER_LEN - 4..], &h.start.v.z.to_le_bytes());
         let s = SlotInput {
             n: 7,
@@ -523,7 +535,7 @@ mod tests {
         // The IMM's parameters round-trip too, and its code is 1.
         h2.config = config(TrackerConfig::paper_imm());
         let b = h2.encode();
-        assert_eq!(&b[272..276], &1u32.to_le_bytes());
+        assert_eq!(&b[276..280], &1u32.to_le_bytes());
         assert_eq!(Header::decode(&b).unwrap(), h2);
         for echo in [None, Some(Vector4::new(123.25, -0.5, 3.1, -0.9))] {
             let s = SlotInput {
@@ -562,13 +574,17 @@ mod tests {
         ));
         // A NaN initial estimate.
         let mut b = good;
-        b[384..388].copy_from_slice(&f32::NAN.to_le_bytes());
+        b[388..392].copy_from_slice(&f32::NAN.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined azimuth code.
         let mut b = good;
-        b[300..304].copy_from_slice(&5u32.to_le_bytes());
+        b[304..308].copy_from_slice(&5u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined tracker model code.
+        let mut b = good;
+        b[276..280].copy_from_slice(&2u32.to_le_bytes());
+        assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
+        // An undefined bound input code.
         let mut b = good;
         b[272..276].copy_from_slice(&2u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));

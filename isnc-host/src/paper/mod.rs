@@ -7,7 +7,9 @@
 //! * [`claims`]: the paper's claims, each a specification judged by one function.
 //! * [`calibrate`]: the claims over a grid of sigma_b^2 x tracker settings (the map).
 //! * [`stats`]: Student-t intervals, paired differences, Wilson intervals, verdicts.
+//! * [`bound_size`]: the error bound's size against the true prediction error over runs.
 
+pub mod bound_size;
 pub mod calibrate;
 pub mod claims;
 pub mod reproduce;

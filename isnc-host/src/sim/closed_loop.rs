@@ -332,6 +332,11 @@ impl Flown {
             }
         }
         let problem = plan.problem.filter(|_| plan.allocated);
+        // The true squared prediction error and the bound it is judged against.
+        let judged = problem.filter(|_| !knows_truth).map(|p| {
+            let e = (h_be - cast_steering::<T, f64>(&p.h_be)).norm_squared();
+            (e, cast::<T, f64>(p.sigma_h2))
+        });
         let v3 = |v: Vector3<f64>| [v.x, v.y, v.z];
         Ok(SlotMetrics {
             n,
@@ -349,9 +354,8 @@ impl Flown {
             sigma_h2: problem.map(|p| cast(p.sigma_h2)),
             error: None,
             alloc_us: 0.0,
-            bound_covered: problem.filter(|_| !knows_truth).map(|p| {
-                (h_be - cast_steering::<T, f64>(&p.h_be)).norm_squared() <= cast(p.sigma_h2)
-            }),
+            bound_covered: judged.map(|(e, s)| e <= s),
+            wiretap_error2: judged.map(|(e, _)| e),
         })
     }
 }
@@ -399,12 +403,12 @@ impl<T: Real> Stages<T> for Faulty<'_, T> {
 
     fn bound(&mut self, onboard: &Onboard<T>, q_b: &Vector3<T>) -> Result<T> {
         match self.faults.bound_input {
-            // The DNN is fed a shifted input (positions moved, variances scaled).
+            // The DNN is fed a shifted input (positions moved, covariance scaled).
             Some((shift, scale)) if !self.inner.knows_truth() => {
                 let shift = shift.map(cast);
-                let var = onboard.tracker().bound_variances() * T::lit(scale);
+                let c = onboard.tracker().bound_covariance() * T::lit(scale);
                 let q_e = position(onboard.tracker().predicted()) + shift;
-                Ok(onboard.bound_of(&q_e, &var, &(q_b + shift))?)
+                Ok(onboard.bound_of(&q_e, &c, &(q_b + shift))?)
             }
             _ => self.inner.bound(onboard, q_b),
         }

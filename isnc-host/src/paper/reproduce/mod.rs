@@ -5,9 +5,10 @@
 //! Runs per scenario and seed: ISNC at L = 1 and L = 5 for lambda in {0.95, 0.5, 0.1, -0.95}
 //! (omega = 0); the baselines GS, WNS and SCSS at L = 5, lambda = 0.5; the trade-off sweeps
 //! omega in {0, 0.5, 1, 2, 5} at lambda = 0.5 and lambda in {-0.95, -0.5, 0.1, 0.5, 0.95} at
-//! omega = 1 (L = 5), with the baselines at omega = 1; and the bound-margin sweep
-//! ([`MARGINS`] x ISNC lambda in {0.5, 0.95}, L = 5, omega = 0), each margin a variant of the
-//! scenario (`[bound] margin`). Every scheme runs on the same seeds (paired comparisons).
+//! omega = 1 (L = 5), with the baselines at omega = 1; the bound-margin sweep ([`MARGINS`] x
+//! ISNC lambda in {0.5, 0.95}, L = 5, omega = 0), each margin a variant of the scenario
+//! (`[bound] margin`); and the paper's bound as written at the same lambdas (the variant
+//! `[bound] input = "paper"`). Every scheme runs on the same seeds (paired comparisons).
 
 use crate::error::Result;
 use crate::output::{ensure_dir, write_atomic};
@@ -18,6 +19,7 @@ use crate::scenario::Scenario;
 use crate::sim::closed_loop::{Allocator, RunConfig};
 use crate::sim::metrics::SlotMetrics;
 use crate::sim::schemes::{Scheme, ISNC};
+use isnc_core::bound::BoundInput;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -151,6 +153,8 @@ pub struct Campaign {
     pub scenarios: usize,
     /// Per requested scenario: (margin, source index) of the margin sweep.
     pub margins: Vec<Vec<(f64, usize)>>,
+    /// Per requested scenario: the source index of its variant `[bound] input = "paper"`.
+    pub paper_input: Vec<usize>,
     /// The runs.
     pub jobs: Vec<Job>,
     /// The seeds (union over the scenarios).
@@ -171,6 +175,7 @@ pub fn campaign(
     let n = scenarios.len();
     let mut sources = scenarios;
     let mut margins = Vec::new();
+    let mut paper_input = Vec::new();
     let mut jobs = Vec::new();
     let mut all_seeds = Vec::new();
     for i in 0..n {
@@ -198,32 +203,21 @@ pub fn campaign(
                 sources.len() - 1
             };
             ms.push((m, idx));
-            for &seed in &sd {
-                for lambda in MARGIN_LAMBDAS {
-                    let config = RunConfig {
-                        scenario: name.clone(),
-                        scheme: &ISNC,
-                        chase: lambda,
-                        look_ahead: 5,
-                        omega: 0.0,
-                        allocator,
-                        seed,
-                        faults: Default::default(),
-                    };
-                    let dup = idx == i
-                        && jobs
-                            .iter()
-                            .any(|j: &Job| j.source == i && j.config == config);
-                    if !dup {
-                        jobs.push(Job {
-                            source: idx,
-                            config,
-                        });
-                    }
-                }
-            }
+            variant_jobs(&mut jobs, i, idx, &name, &sd, allocator);
         }
         margins.push(ms);
+        let idx = if sources[i].scenario.mission().bound_input == BoundInput::Paper {
+            i
+        } else {
+            let v = sources[i].with_edits(
+                &[("bound.input", toml::Value::String("paper".into()))],
+                format!("{name} input=paper"),
+            )?;
+            sources.push(v);
+            sources.len() - 1
+        };
+        paper_input.push(idx);
+        variant_jobs(&mut jobs, i, idx, &name, &sd, allocator);
     }
     all_seeds.sort_unstable();
     all_seeds.dedup();
@@ -231,10 +225,44 @@ pub fn campaign(
         sources,
         scenarios: n,
         margins,
+        paper_input,
         jobs,
         seeds: all_seeds,
         n_seeds,
     })
+}
+
+/// The jobs of variant source `idx` of scenario `i` (named `name`): ISNC at [`MARGIN_LAMBDAS`],
+/// L = 5, omega = 0 for every seed, but those the scenario itself already runs (`idx == i`).
+fn variant_jobs(
+    jobs: &mut Vec<Job>,
+    i: usize,
+    idx: usize,
+    name: &str,
+    seeds: &[u64],
+    allocator: Allocator,
+) {
+    for &seed in seeds {
+        for lambda in MARGIN_LAMBDAS {
+            let config = RunConfig {
+                scenario: name.to_string(),
+                scheme: &ISNC,
+                chase: lambda,
+                look_ahead: 5,
+                omega: 0.0,
+                allocator,
+                seed,
+                faults: Default::default(),
+            };
+            let dup = idx == i && jobs.iter().any(|j| j.source == i && j.config == config);
+            if !dup {
+                jobs.push(Job {
+                    source: idx,
+                    config,
+                });
+            }
+        }
+    }
 }
 
 /// Leakage of a set of runs: violations per scheduled user-slot (Wilson 95 %) and the violations
