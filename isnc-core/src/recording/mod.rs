@@ -4,11 +4,11 @@
 //! runs the per-slot pipeline ([`crate::pipeline`]) on it, so the host can replay the same bytes
 //! through the same code and compare the decisions.
 //!
-//! # Format (version 3)
+//! # Format (version 4)
 //!
 //! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
 //!
-//! **Header** ([`HEADER_LEN`] = 588 bytes):
+//! **Header** ([`HEADER_LEN`] = 596 bytes):
 //!
 //! | offset | field |
 //! |-------:|-------|
@@ -17,13 +17,14 @@
 //! | 12 | number of slots N `u32` |
 //! | 16 | [`Params`]: `users` `u32`, `slot_s`, `slots` `u32`, `v_max`, `a_max`\[3\], `beta0`, `q_min`\[3\], `q_max`\[3\], `rcs`, `r_min`, `r_leak`, `mse_max`, `d_min`, `noise_user`, `noise_eve`, `noise_echo`, `carrier_hz`, `light_speed`, `p_max`, `g_mf`, `c_tau_us2`, `c_nu_hz2`, `c_theta`, `c_phi`, `chase`, `omega` (32 words) |
 //! | 144 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
-//! | 264 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model) (28 words) |
-//! | 376 | initial estimate alpha_e\[0\] (6 words) |
-//! | 400 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
-//! | 544 | [`NavConfig`]: `look_ahead` L `u32`, `omega_c3`, `omega_c4`, `max_iterations` `u32`, `tolerance` (5 words) |
-//! | 564 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
+//! | 264 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM, 2 = GPB1), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model), the test-ratio widening flag (0/1) and `nis_widening` (0 without) (30 words) |
+//! | 384 | initial estimate alpha_e\[0\] (6 words) |
+//! | 408 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 552 | [`NavConfig`]: `look_ahead` L `u32`, `omega_c3`, `omega_c4`, `max_iterations` `u32`, `tolerance` (5 words) |
+//! | 572 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
 //!
-//! Version 3 replaced the tracker's `slot_s` (delta is the parameters' `slot_s`) by the model
+//! Version 4 appended the tracker's innovation test-ratio widening (and model code 2). Version 3
+//! replaced the tracker's `slot_s` (delta is the parameters' `slot_s`) by the model
 //! code and appended the IMM's parameters; version 2 added the navigation configuration and the
 //! start state (version 1 ended at 500).
 //!
@@ -60,9 +61,9 @@ use nalgebra::{Matrix6, Vector3, Vector4, Vector6};
 /// First 8 bytes of every recording.
 pub const MAGIC: [u8; 8] = *b"ISNCREC\0";
 /// Format version this module reads and writes.
-pub const VERSION: u32 = 3;
+pub const VERSION: u32 = 4;
 /// Length of the header in bytes.
-pub const HEADER_LEN: usize = 16 + 4 * (32 + 3 * K_MAX + 28 + 6 + 36 + 5 + 6);
+pub const HEADER_LEN: usize = 16 + 4 * (32 + 3 * K_MAX + 30 + 6 + 36 + 5 + 6);
 /// Length of one slot record in bytes.
 pub const SLOT_LEN: usize = 4 * 12;
 
@@ -234,6 +235,7 @@ impl Header {
         w.u32(match t.model {
             TrackerModel::ConstantVelocity => 0,
             TrackerModel::Imm(_) => 1,
+            TrackerModel::Gpb1(_) => 2,
         });
         w.reals(t.process_noise.iter());
         w.u32(match t.azimuth {
@@ -253,7 +255,7 @@ impl Header {
         w.f32(t.lost_position_trace.unwrap_or(0.0));
         w.f32(t.reinit_snr);
         let imm = match t.model {
-            TrackerModel::Imm(c) => c,
+            TrackerModel::Imm(c) | TrackerModel::Gpb1(c) => c,
             TrackerModel::ConstantVelocity => ImmConfig {
                 quiet_noise: Vector6::zeros(),
                 jump_variance: Vector3::zeros(),
@@ -265,6 +267,8 @@ impl Header {
         w.reals(imm.jump_variance.iter());
         w.f32(imm.switch_prob);
         w.f32(imm.stay_prob);
+        w.u32(u32::from(t.nis_widening.is_some()));
+        w.f32(t.nis_widening.unwrap_or(0.0));
         w.reals(self.x0.iter());
         w.reals(self.p0.iter());
         let nav = &self.navigation;
@@ -346,6 +350,7 @@ impl Header {
             azimuth,
             noise_geometry,
             gate: gated.then_some(gate),
+            nis_widening: None,
             inflation: r.f32()?,
             max_rejections: r.u32()?,
             iterations: r.u32()?,
@@ -369,8 +374,12 @@ impl Header {
         tracker.model = match model_code {
             0 => TrackerModel::ConstantVelocity,
             1 => TrackerModel::Imm(imm),
+            2 => TrackerModel::Gpb1(imm),
             _ => return Err(bad("unknown tracker model")),
         };
+        let widened = r.flag("widening flag is neither 0 nor 1")?;
+        let widening = r.f32()?;
+        tracker.nis_widening = widened.then_some(widening);
         let mut x0 = Vector6::zeros();
         for x in x0.iter_mut() {
             *x = r.f32()?;
@@ -466,7 +475,7 @@ mod tests {
 
     #[test]
     fn layout_lengths_match_the_documented_offsets() {
-        assert_eq!(HEADER_LEN, 588);
+        assert_eq!(HEADER_LEN, 596);
         assert_eq!(SLOT_LEN, 48);
         // The writer fills exactly the fixed buffers (a short layout would leave zeros at the
         // end, a long one would be cut): the last word is the last covariance entry.
@@ -506,6 +515,14 @@ mod tests {
         h2.tracker = TrackerConfig::paper_imm();
         let b = h2.encode();
         assert_eq!(&b[264..268], &1u32.to_le_bytes());
+        assert_eq!(Header::decode(&b).unwrap(), h2);
+        // GPB1 (code 2) and the test-ratio widening too.
+        if let TrackerModel::Imm(c) = h2.tracker.model {
+            h2.tracker.model = TrackerModel::Gpb1(c);
+        }
+        h2.tracker.nis_widening = Some(9.5);
+        let b = h2.encode();
+        assert_eq!(&b[264..268], &2u32.to_le_bytes());
         assert_eq!(Header::decode(&b).unwrap(), h2);
         for echo in [None, Some(Vector4::new(123.25, -0.5, 3.1, -0.9))] {
             let s = SlotInput {

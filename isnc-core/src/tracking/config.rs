@@ -26,6 +26,23 @@ pub enum TrackerModel<T> {
     /// An interacting multiple model ([`ImmConfig`]): a quiet constant-velocity mode and a
     /// velocity-jump (manoeuvre) mode, mixed by a Markov chain. Two filters.
     Imm(ImmConfig<T>),
+    /// The same two-mode model estimated with one filter: the first-order generalised
+    /// pseudo-Bayesian estimator (GPB1; Bar-Shalom, Li, Kirubarajan, Estimation with Applications
+    /// to Tracking and Navigation, 11.6), whose mode-conditioned predictions share the mean
+    /// F alpha\[n-1\] and differ only in Q_j, merged before the update with the modes' posterior
+    /// probabilities (`model`). One update: the cost of the constant-velocity model plus two
+    /// 4 x 4 likelihoods.
+    Gpb1(ImmConfig<T>),
+}
+
+impl<T> TrackerModel<T> {
+    /// The two-mode model's configuration (the IMM and GPB1; None for constant velocity).
+    pub fn modes(&self) -> Option<&ImmConfig<T>> {
+        match self {
+            TrackerModel::ConstantVelocity => None,
+            TrackerModel::Imm(c) | TrackerModel::Gpb1(c) => Some(c),
+        }
+    }
 }
 
 /// The two-mode IMM matched to an E-UAV that flies constant velocity between waypoints and
@@ -119,6 +136,10 @@ pub struct TrackerConfig<T> {
     pub noise_geometry: NoiseGeometry,
     /// NIS gate threshold (chi-square quantile with 4 d.o.f.), `None` = no gate.
     pub gate: Option<T>,
+    /// Threshold of the innovation test ratio NIS / threshold (a chi-square quantile with 4
+    /// d.o.f.) above which an admitted echo widens the predicted covariance by the ratio (at
+    /// most `inflation`) before the update; `None` = no widening.
+    pub nis_widening: Option<T>,
     /// Factor (> 1) applied to the predicted covariance on a rejection.
     pub inflation: T,
     /// Consecutive rejections after which a measurement is accepted regardless.
@@ -135,6 +156,9 @@ pub struct TrackerConfig<T> {
 
 /// Upper 1e-6 tail of the chi-square distribution with 4 degrees of freedom.
 pub const CHI2_4DOF_1E6: f64 = 33.3768;
+/// Upper 5 % tail of the chi-square distribution with 4 degrees of freedom: the presets'
+/// threshold of the innovation test ratio ([`TrackerConfig::nis_widening`]).
+pub const CHI2_4DOF_095: f64 = 9.4877;
 
 impl<T: Real> TrackerConfig<T> {
     /// docs/design.md §3 defaults: the constant-velocity model with Q_alpha = diag(0.1, 0.1, 0.1,
@@ -157,6 +181,7 @@ impl<T: Real> TrackerConfig<T> {
             azimuth: AzimuthModel::Full,
             noise_geometry: NoiseGeometry::Predicted,
             gate: Some(T::lit(CHI2_4DOF_1E6)),
+            nis_widening: None,
             inflation: T::lit(4.0),
             max_rejections: 3,
             iterations: 3,
@@ -179,11 +204,13 @@ impl<T: Real> TrackerConfig<T> {
             model: match &self.model {
                 TrackerModel::ConstantVelocity => TrackerModel::ConstantVelocity,
                 TrackerModel::Imm(c) => TrackerModel::Imm(c.cast()),
+                TrackerModel::Gpb1(c) => TrackerModel::Gpb1(c.cast()),
             },
             process_noise: self.process_noise.map(|q| U::lit(q.to_f64())),
             azimuth: self.azimuth,
             noise_geometry: self.noise_geometry,
             gate: self.gate.map(|g| U::lit(g.to_f64())),
+            nis_widening: self.nis_widening.map(|g| U::lit(g.to_f64())),
             inflation: U::lit(self.inflation.to_f64()),
             max_rejections: self.max_rejections,
             iterations: self.iterations,
@@ -201,12 +228,17 @@ impl<T: Real> TrackerConfig<T> {
         {
             return bad("process_noise", "must be finite and non-negative");
         }
-        if let TrackerModel::Imm(c) = &self.model {
+        if let Some(c) = self.model.modes() {
             c.validate()?;
         }
         if let Some(g) = self.gate {
             if !(g.is_finite() && g > T::zero()) {
                 return bad("gate", "must be positive and finite");
+            }
+        }
+        if let Some(g) = self.nis_widening {
+            if !(g.is_finite() && g > T::zero()) {
+                return bad("nis_widening", "must be positive and finite");
             }
         }
         if !(self.inflation.is_finite() && self.inflation >= T::one()) {

@@ -66,10 +66,11 @@ pub(super) fn nis_of<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Erro
     Ok(nu.dot(&c.solve(nu)))
 }
 
-/// The log-likelihood of the innovation up to a constant, -(nu^T S^{-1} nu + ln det S) / 2,
-/// with ln det S = 2 sum_i ln L_ii from the Cholesky factor S = L L^T.
-pub(super) fn log_likelihood<T: Real>(inn: &Innovation<T>) -> Result<T, Error> {
-    let c = inn.s.cholesky().ok_or(Error::NotPositiveDefinite {
+/// The log-density of innovation `nu` with covariance `s` up to a constant,
+/// -(nu^T S^{-1} nu + ln det S) / 2, with ln det S = 2 sum_i ln L_ii from the Cholesky factor
+/// S = L L^T.
+pub(super) fn log_density<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Error> {
+    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
         what: "innovation covariance",
     })?;
     let l = c.l_dirty();
@@ -78,7 +79,12 @@ pub(super) fn log_likelihood<T: Real>(inn: &Innovation<T>) -> Result<T, Error> {
         ln_det += l[(i, i)].ln();
     }
     ln_det *= T::lit(2.0);
-    Ok(-(inn.nu.dot(&c.solve(&inn.nu)) + ln_det) * T::lit(0.5))
+    Ok(-(nu.dot(&c.solve(nu)) + ln_det) * T::lit(0.5))
+}
+
+/// [`log_density`] of an innovation.
+pub(super) fn log_likelihood<T: Real>(inn: &Innovation<T>) -> Result<T, Error> {
+    log_density(&inn.s, &inn.nu)
 }
 
 /// K = P G^T S^{-1} (eq. KalmanGain).

@@ -26,7 +26,18 @@
 //!   slot; [`Tracker::predicted`], [`Tracker::predicted_covariance`], [`Tracker::estimate`],
 //!   [`Tracker::covariance`] and [`Tracker::information`] are the moment-matched combination, so
 //!   every client (navigation, bound, allocation) sees one Gaussian whose covariance includes
-//!   the jump mode's share.
+//!   the jump mode's share. Both modes take the second-order term of the combined prediction
+//!   (the prior the filter holds; a mode's own narrower one let the quiet mode take the range
+//!   rate's coupling for exact far away after a turn, docs/design.md §3). **GPB1**
+//!   ([`TrackerModel::Gpb1`]): the same two-mode model in one filter (one update).
+//! * **Innovation test ratio** ([`TrackerConfig::nis_widening`]): NIS / threshold, PX4 ekf2's
+//!   test ratio with a chi-square threshold; above 1 the echo is admitted with its usual weight
+//!   and the posterior is widened by the ratio (at most [`TrackerConfig::inflation`]), so a turn
+//!   or a manoeuvre the motion model did not predict widens what follows instead of being
+//!   hidden, and an outlier pulls no harder than any echo.
+//! * **Predictive likelihood** ([`Tracker::log_likelihood`]): ln p(z\[n\] | z\[1..n-1\]) of an
+//!   echo under the motion model, what `isnc fit-tracker` maximises (eq. StateEvolution's Q_alpha
+//!   "acquired ... based on long-term measurements").
 //!
 //! **Measurement noise** is evaluated at the *predicted* geometry and the *planned* AN beam
 //! (docs/design.md §3: the paper's "estimated from the new measurement" let garbage measurements
@@ -52,7 +63,8 @@
 //! its objective (omega), never in the leakage constraint.
 //!
 //! Cost per slot: the IMM runs the update twice (one per mode, the same Gauss-Newton
-//! iterations) plus the gate's innovation and the mixing; `isnc firmware-report` measures it.
+//! iterations) plus the gate's innovation and the mixing, GPB1 once plus two 4 x 4
+//! likelihoods; `isnc firmware-report` measures it.
 
 mod config;
 mod ekf;
@@ -60,7 +72,9 @@ mod model;
 #[cfg(test)]
 mod tests;
 
-pub use config::{ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel, CHI2_4DOF_1E6};
+pub use config::{
+    ImmConfig, NoiseGeometry, TrackerConfig, TrackerModel, CHI2_4DOF_095, CHI2_4DOF_1E6,
+};
 pub use ekf::GAIN_LIMIT_EPS;
 
 use crate::array::Steering;
@@ -157,6 +171,8 @@ struct Modes<T: Real> {
     mu_pred: [T; 2],
     /// The jump mode's process noise Q_1.
     q_jump: Matrix6<T>,
+    /// Q_1 - Q_0 (GPB1).
+    dq: Matrix6<T>,
 }
 
 /// Per-axis variances v_i = sum_j |C_ij| (i, j over the position block of `c`): diag(v) - C_pos
@@ -196,6 +212,9 @@ pub struct Tracker<T: Real> {
     rejections: u32,
     modes: Modes<T>,
 }
+
+/// ln(2 pi), the normal density's constant.
+const LN_TWO_PI: f64 = 1.837_877_066_409_345_5;
 
 /// Velocity variance (m^2/s^2) of a re-initialised track: sd 10 m/s per axis, the scale of a
 /// small UAV's cruise speed (the echo measures only the line-of-sight component).
@@ -262,11 +281,15 @@ impl<T: Real> Tracker<T> {
         check_state(&x0, "initial state")?;
         check_covariance(&p0, "initial covariance")?;
         let g = Gaussian { x: x0, p: p0 };
-        let (mu, q_jump) = match &config.model {
-            TrackerModel::ConstantVelocity => ([T::one(), T::zero()], Matrix6::zeros()),
-            TrackerModel::Imm(c) => {
+        let (mu, q_jump, dq) = match config.model.modes() {
+            None => ([T::one(), T::zero()], Matrix6::zeros(), Matrix6::zeros()),
+            Some(c) => {
                 let m1 = c.stationary_jump();
-                ([T::one() - m1, m1], model::jump_noise(c, slot_s))
+                (
+                    [T::one() - m1, m1],
+                    model::jump_noise(c, slot_s),
+                    model::jump_increment(c, slot_s),
+                )
             }
         };
         Ok(Self {
@@ -284,6 +307,7 @@ impl<T: Real> Tracker<T> {
                 mu,
                 mu_pred: mu,
                 q_jump,
+                dq,
             },
         })
     }
@@ -346,6 +370,13 @@ impl<T: Real> Tracker<T> {
                 self.p_pred = (self.p_pred + self.p_pred.transpose()) * T::lit(0.5);
             }
             TrackerModel::Imm(_) => self.predict_modes(),
+            TrackerModel::Gpb1(c) => {
+                let fpf = self.f * self.p * self.f.transpose();
+                let (mu_pred, p) = model::gpb1_predict(c, &fpf, &self.modes.dq, &self.modes.mu);
+                self.modes.mu_pred = mu_pred;
+                self.x_pred = self.f * self.x;
+                self.p_pred = p;
+            }
         }
     }
 
@@ -406,9 +437,9 @@ impl<T: Real> Tracker<T> {
     fn hold_prediction(&mut self) {
         self.x = self.x_pred;
         self.p = self.p_pred;
+        self.modes.mu = self.modes.mu_pred;
         if self.is_imm() {
             self.modes.post = self.modes.pred;
-            self.modes.mu = self.modes.mu_pred;
         }
     }
 
@@ -445,27 +476,16 @@ impl<T: Real> Tracker<T> {
                 }
             }
         }
-        let q_pred = position(&self.x_pred);
-        let q_noise = match self.config.noise_geometry {
-            NoiseGeometry::Predicted => q_pred,
-            NoiseGeometry::MeasuredClamped => {
-                ekf::measured_position(z, &self.x_pred, own, self.config.azimuth)
-            }
-        };
-        let snr = sensing::mf_snr(params, &own.q, &q_noise, w_e)?;
-        if !snr.is_finite() || snr <= T::zero() {
+        let Some((snr, r0)) = self.measurement_noise(params, z, own, w_e)? else {
             return Ok(UpdateReport {
                 kind: UpdateKind::NoSignal,
                 nis: T::zero(),
                 snr: T::zero(),
             });
-        }
-        let mut noise_state = self.x_pred;
-        noise_state.fixed_rows_mut::<3>(0).copy_from(&q_noise);
+        };
         // Q_beta: c_i / SNR (floored in `innovation` at the arithmetic's precision), plus the
         // variance the curvature of g_n adds over the prediction's spread (the second-order
         // filter's term, quadratic in the covariance: a factor f on C scales it by f^2).
-        let r0 = sensing::unit_snr_variances(params, self.config.azimuth, &noise_state, own)? / snr;
         let curvature =
             sensing::second_order_variances(self.config.azimuth, &self.x_pred, own, &self.p_pred)?;
         let mut r = r0 + curvature;
@@ -516,13 +536,30 @@ impl<T: Real> Tracker<T> {
             }
         }
         self.rejections = 0;
-
+        // The innovation test ratio NIS / threshold (PX4 ekf2's test ratio, with a chi-square
+        // threshold): above 1 the prediction disagreed with the echo. The echo is admitted with
+        // its usual weight (an outlier pulls no harder), and the posterior is widened by the
+        // ratio (at most the gate's inflation): what follows is predicted from the admitted
+        // disagreement.
+        let widen = match self.config.nis_widening {
+            Some(threshold) if kind == UpdateKind::Accepted => (nis / threshold)
+                .at_least(T::one())
+                .at_most(self.config.inflation),
+            _ => T::one(),
+        };
         let post = match &self.config.model {
             TrackerModel::ConstantVelocity => {
                 let prior = (&self.x_pred, &p_pred);
-                ekf::iterated_update(&self.config, prior, z, own, &mut inn, &mut r)?
+                let mut g = ekf::iterated_update(&self.config, prior, z, own, &mut inn, &mut r)?;
+                g.p *= widen;
+                g
             }
-            TrackerModel::Imm(_) => self.update_modes(z, own, factor, &r0)?,
+            TrackerModel::Imm(_) => self.update_modes(z, own, factor, &r, widen)?,
+            TrackerModel::Gpb1(_) => {
+                let mut g = self.update_gpb1(z, own, &p_pred, factor, &inn, &mut r)?;
+                g.p *= widen;
+                g
+            }
         };
         check_state(&post.x, "posterior state")?;
         check_covariance(&post.p, "posterior covariance")?;
@@ -531,17 +568,101 @@ impl<T: Real> Tracker<T> {
         Ok(UpdateReport { kind, nis, snr })
     }
 
+    /// The SNR the filter assumes for the echo `z` and Q_beta's noise part c_i / SNR, at the
+    /// [`NoiseGeometry`] of the configuration with the beam `w_e`; `None` when the echo has no
+    /// signal (the planned SNR not positive).
+    fn measurement_noise(
+        &self,
+        params: &Params<T>,
+        z: &Measurement<T>,
+        own: &OwnState<T>,
+        w_e: &Steering<T>,
+    ) -> Result<Option<(T, Vector4<T>)>, Error> {
+        let q_noise = match self.config.noise_geometry {
+            NoiseGeometry::Predicted => position(&self.x_pred),
+            NoiseGeometry::MeasuredClamped => {
+                ekf::measured_position(z, &self.x_pred, own, self.config.azimuth)
+            }
+        };
+        let snr = sensing::mf_snr(params, &own.q, &q_noise, w_e)?;
+        if !snr.is_finite() || snr <= T::zero() {
+            return Ok(None);
+        }
+        let mut noise_state = self.x_pred;
+        noise_state.fixed_rows_mut::<3>(0).copy_from(&q_noise);
+        let r0 = sensing::unit_snr_variances(params, self.config.azimuth, &noise_state, own)? / snr;
+        Ok(Some((snr, r0)))
+    }
+
+    /// The predictive log-density ln p(z\[n\] | z\[1..n-1\]) of the echo `z` of the current slot
+    /// (after [`Tracker::predict`], before [`Tracker::update`]) under the filter's motion model,
+    /// with own state `own` and the beam `w_e` transmitted: the constant-velocity model's
+    /// ln N(nu; 0, S) at the prediction, the IMM's ln sum_j c_j N(nu_j; 0, S_j) over its modes'
+    /// predictions (`model`), S with the same Q_beta and second-order term as the update and no
+    /// gate inflation. `None` when the echo has no signal (a predict-only slot). What
+    /// `isnc fit-tracker` maximises over the motion model's parameters (eq. StateEvolution: Q_alpha
+    /// "acquired ... based on long-term measurements"); the flight never calls it. Leaves the
+    /// tracker unchanged.
+    pub fn log_likelihood(
+        &self,
+        params: &Params<T>,
+        z: &Measurement<T>,
+        own: &OwnState<T>,
+        w_e: &Steering<T>,
+    ) -> Result<Option<T>, Error> {
+        for i in 0..4 {
+            finite(z[i], "measurement")?;
+        }
+        let Some((_, r0)) = self.measurement_noise(params, z, own, w_e)? else {
+            return Ok(None);
+        };
+        // ln (2 pi)^(-4/2) = -2 ln(2 pi): the density's constant for the 4 measurement rows.
+        let constant = T::lit(-2.0 * LN_TWO_PI);
+        let az = self.config.azimuth;
+        let (x, p) = (&self.x_pred, &self.p_pred);
+        let noise = r0 + sensing::second_order_variances(az, x, own, p)?;
+        let mode = |x: &TargetState<T>, p: &Matrix6<T>| {
+            let mut r = noise;
+            ekf::innovation(az, z, x, p, own, &mut r)
+        };
+        let ell = match &self.config.model {
+            TrackerModel::ConstantVelocity => ekf::log_likelihood(&mode(x, p)?)?,
+            TrackerModel::Imm(_) => {
+                let m = &self.modes;
+                let ell = [
+                    ekf::log_likelihood(&mode(&m.pred[0].x, &m.pred[0].p)?)?,
+                    ekf::log_likelihood(&mode(&m.pred[1].x, &m.pred[1].p)?)?,
+                ];
+                model::log_mixture(&m.mu_pred, &ell)
+            }
+            TrackerModel::Gpb1(_) => {
+                let inn = mode(x, p)?;
+                let s = self.gpb1_innovation_covariances(&inn, T::one());
+                let ell = [
+                    ekf::log_density(&s[0], &inn.nu)?,
+                    ekf::log_density(&s[1], &inn.nu)?,
+                ];
+                model::log_mixture(&self.modes.mu_pred, &ell)
+            }
+        };
+        Ok(Some(finite(ell + constant, "log-likelihood")?))
+    }
+
     /// The IMM's update: each mode's iterated EKF from its own prediction (covariance scaled by
-    /// the gate's `factor`), the mode probabilities from each mode's innovation likelihood at
-    /// its prediction, and the moment-matched combination; `r0` is Q_beta, to which each mode
-    /// adds the second-order term of its own prediction. Leaves the tracker's modes untouched
-    /// on error.
+    /// the gate's `factor`; each mode's posterior widened by the test ratio's `widen`), the mode
+    /// probabilities from each mode's
+    /// innovation likelihood at its prediction, and the moment-matched combination. `noise` is
+    /// Q_beta plus the second-order term of the *combined* prediction, the same in both modes:
+    /// the curvature's spread is over the prior the filter holds, the mixture, not over a
+    /// mode's conditional prediction (which omits the other mode's mass; measured, docs/design.md
+    /// §3). Leaves the tracker's modes untouched on error.
     fn update_modes(
         &mut self,
         z: &Measurement<T>,
         own: &OwnState<T>,
         factor: T,
-        r0: &Vector4<T>,
+        noise: &Vector4<T>,
+        widen: T,
     ) -> Result<Gaussian<T>, Error> {
         let az = self.config.azimuth;
         let mut post = self.modes.pred;
@@ -549,17 +670,55 @@ impl<T: Real> Tracker<T> {
         for j in 0..2 {
             let mut prior = self.modes.pred[j];
             prior.p *= factor;
-            let mut r = r0 + sensing::second_order_variances(az, &prior.x, own, &prior.p)?;
+            let mut r = *noise;
             let mut inn = ekf::innovation(az, z, &prior.x, &prior.p, own, &mut r)?;
             ell[j] = finite(ekf::log_likelihood(&inn)?, "mode likelihood")?;
             post[j] =
                 ekf::iterated_update(&self.config, (&prior.x, &prior.p), z, own, &mut inn, &mut r)?;
+            post[j].p *= widen;
         }
         let mu = model::mode_probabilities(&self.modes.mu_pred, &ell);
         let combined = model::combine(&mu, &post);
         self.modes.post = post;
         self.modes.mu = mu;
         Ok(combined)
+    }
+
+    /// GPB1's per-mode innovation covariances S_j = G (C\[n|n-1\] +- (Q_1 - Q_0) share) G^T + R
+    /// from the innovation `inn` at the combined prediction (whose covariance is `factor` times
+    /// F C F^T + Q_0 + c_1 (Q_1 - Q_0)): S_0 = S - f c_1 G dQ G^T, S_1 = S + f c_0 G dQ G^T.
+    fn gpb1_innovation_covariances(&self, inn: &ekf::Innovation<T>, factor: T) -> [Matrix4<T>; 2] {
+        let g = &inn.lin.jacobian;
+        let gdg = g * self.modes.dq * g.transpose() * factor;
+        let c = self.modes.mu_pred;
+        [inn.s - gdg * c[1], inn.s + gdg * c[0]]
+    }
+
+    /// GPB1's update (`model`): the modes' likelihoods at the one innovation `inn` (at the
+    /// combined prediction with covariance `p_pred`, the gate's `factor` applied), their
+    /// posterior probabilities, and one iterated update from the prior they select,
+    /// `p_pred` + f (mu_1 - c_1) (Q_1 - Q_0). Leaves the mode probabilities untouched on error.
+    fn update_gpb1(
+        &mut self,
+        z: &Measurement<T>,
+        own: &OwnState<T>,
+        p_pred: &Matrix6<T>,
+        factor: T,
+        inn: &ekf::Innovation<T>,
+        r: &mut Vector4<T>,
+    ) -> Result<Gaussian<T>, Error> {
+        let s = self.gpb1_innovation_covariances(inn, factor);
+        let ell = [
+            finite(ekf::log_density(&s[0], &inn.nu)?, "mode likelihood")?,
+            finite(ekf::log_density(&s[1], &inn.nu)?, "mode likelihood")?,
+        ];
+        let mu = model::mode_probabilities(&self.modes.mu_pred, &ell);
+        let prior = p_pred + self.modes.dq * ((mu[1] - self.modes.mu_pred[1]) * factor);
+        let az = self.config.azimuth;
+        let mut inn = ekf::innovation(az, z, &self.x_pred, &prior, own, r)?;
+        let post = ekf::iterated_update(&self.config, (&self.x_pred, &prior), z, own, &mut inn, r)?;
+        self.modes.mu = mu;
+        Ok(post)
     }
 
     /// Track re-initialisation (documented policy): when the track is lost, a measurement whose
@@ -615,7 +774,7 @@ impl<T: Real> Tracker<T> {
         self.x = x;
         self.p = p;
         self.modes.post = [Gaussian { x, p }; 2];
-        if let TrackerModel::Imm(c) = &self.config.model {
+        if let Some(c) = self.config.model.modes() {
             let m1 = c.stationary_jump();
             self.modes.mu = [T::one() - m1, m1];
         }

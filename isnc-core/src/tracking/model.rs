@@ -14,6 +14,14 @@
 //!   jump mode's probability mass: it is the honest prior of the allocation's MSE model.
 //! * **Mode update**: mu_j\[n\] proportional to c_j N(nu_j; 0, S_j), nu_j and S_j the innovation and
 //!   its covariance at mode j's prediction.
+//!
+//! GPB1 ([`super::TrackerModel::Gpb1`]) keeps one Gaussian (alpha\[n-1\], C\[n-1\]) and the mode
+//! probabilities: the mode-conditioned predictions N(F alpha, F C F^T + Q_j) share their mean, so
+//! their mixture is N(F alpha, F C F^T + sum_j c_j Q_j) exactly ([`gpb1_predict`]); the modes'
+//! likelihoods N(nu; 0, S_j) at the one innovation nu give mu_j\[n\], and the update runs once,
+//! from the prior the measurement selects, F C F^T + sum_j mu_j\[n\] Q_j (the moment-matched
+//! prior of the modes' posterior weights, where GPB1 proper updates each mode and merges the
+//! posteriors).
 
 use super::config::ImmConfig;
 use crate::Real;
@@ -28,17 +36,39 @@ pub(super) fn transition<T: Real>(slot_s: T) -> Matrix6<T> {
     f
 }
 
-/// Q_1 of the jump mode: Q_0 + [[delta^2/3 J, delta/2 J], [delta/2 J, J]] ([`ImmConfig`]).
-pub(super) fn jump_noise<T: Real>(c: &ImmConfig<T>, slot_s: T) -> Matrix6<T> {
-    let mut q = Matrix6::from_diagonal(&c.quiet_noise);
+/// Q_1 - Q_0, what a velocity jump adds: [[delta^2/3 J, delta/2 J], [delta/2 J, J]]
+/// ([`ImmConfig`]).
+pub(super) fn jump_increment<T: Real>(c: &ImmConfig<T>, slot_s: T) -> Matrix6<T> {
+    let mut q = Matrix6::zeros();
     for i in 0..3 {
         let j = c.jump_variance[i];
-        q[(i, i)] += j * slot_s * slot_s / T::lit(3.0);
-        q[(i, i + 3)] += j * slot_s * T::lit(0.5);
-        q[(i + 3, i)] += j * slot_s * T::lit(0.5);
-        q[(i + 3, i + 3)] += j;
+        q[(i, i)] = j * slot_s * slot_s / T::lit(3.0);
+        q[(i, i + 3)] = j * slot_s * T::lit(0.5);
+        q[(i + 3, i)] = j * slot_s * T::lit(0.5);
+        q[(i + 3, i + 3)] = j;
     }
     q
+}
+
+/// Q_1 of the jump mode: Q_0 + [`jump_increment`].
+pub(super) fn jump_noise<T: Real>(c: &ImmConfig<T>, slot_s: T) -> Matrix6<T> {
+    Matrix6::from_diagonal(&c.quiet_noise) + jump_increment(c, slot_s)
+}
+
+/// GPB1's predicted mode probabilities c_j = sum_i p_ij mu_i and its prediction covariance
+/// from the propagated posterior `fpf` = F C\[n-1\] F^T: sum_j c_j (F C F^T + Q_j) =
+/// F C F^T + Q_0 + c_1 (Q_1 - Q_0), the mixture of the mode-conditioned predictions (exact: they
+/// share the mean).
+pub(super) fn gpb1_predict<T: Real>(
+    c: &ImmConfig<T>,
+    fpf: &Matrix6<T>,
+    dq: &Matrix6<T>,
+    mu: &[T; 2],
+) -> ([T; 2], Matrix6<T>) {
+    let m = markov(c);
+    let c1 = m[0][1] * mu[0] + m[1][1] * mu[1];
+    let p = fpf + Matrix6::from_diagonal(&c.quiet_noise) + dq * c1;
+    ([T::one() - c1, c1], (p + p.transpose()) * T::lit(0.5))
 }
 
 /// One Gaussian: a mode's prediction or posterior.
@@ -115,4 +145,12 @@ pub(super) fn mode_probabilities<T: Real>(c: &[T; 2], ell: &[T; 2]) -> [T; 2] {
     let floor = T::lit(1e-6);
     let mu1 = (w[1] / sum).at_least(floor).at_most(T::one() - floor);
     [T::one() - mu1, mu1]
+}
+
+/// ln sum_j c_j exp(ell_j), relative to the largest term (no exponential overflows): the
+/// log-density of the IMM's predictive mixture from its modes' log-likelihoods `ell`.
+pub(super) fn log_mixture<T: Real>(c: &[T; 2], ell: &[T; 2]) -> T {
+    let top = ell[0].at_least(ell[1]);
+    let sum = c[0] * (ell[0] - top).exp() + c[1] * (ell[1] - top).exp();
+    top + sum.ln()
 }

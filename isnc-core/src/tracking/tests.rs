@@ -412,3 +412,207 @@ fn bound_variances_dominate_the_position_covariance() {
     let d = Matrix6::from_diagonal(&Vector6::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0));
     assert_eq!(dominating_variances(&d), Vector3::new(1.0, 2.0, 3.0));
 }
+
+/// A straight-line E-UAV with white process noise `q` (the constant-velocity model's own,
+/// diag(q_pos I, q_vel I)) seen from a static I-UAV, `runs` seeded runs of `steps` echoes drawn
+/// at the truth with the beam on it (the same draws for every `cfg`), replayed through a tracker
+/// with `cfg`. Returns the sum of the echoes' predictive log-densities and the sum of the
+/// posterior estimates over every slot.
+fn noisy_line_replay(
+    q: &Vector6<f64>,
+    cfg: TrackerConfig<f64>,
+    runs: u64,
+    steps: usize,
+) -> (f64, Vector6<f64>) {
+    use rand::{Rng, SeedableRng};
+    let normal = |rng: &mut rand_chacha::ChaCha8Rng| {
+        let u: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+        (-2.0 * u.ln()).sqrt() * (core::f64::consts::TAU * rng.gen::<f64>()).cos()
+    };
+    let params = Params::<f64>::table_i();
+    let own = OwnState {
+        q: Vector3::new(250.0, 250.0, 90.0),
+        v: Vector3::zeros(),
+    };
+    let x0 = Vector6::new(150.0, 180.0, 50.0, 3.0, 1.0, 0.0);
+    let p0 = Matrix6::from_diagonal(&Vector6::new(0.04, 0.04, 0.04, 0.01, 0.01, 0.01));
+    let f = model::transition(1.0);
+    let (mut ll, mut estimates) = (0.0, Vector6::zeros());
+    for seed in 0..runs {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(100 + seed);
+        let mut truth = x0 + p0.diagonal().map(|v: f64| v.sqrt() * normal(&mut rng));
+        let mut t = Tracker::new(cfg, 1.0, x0, p0).unwrap();
+        for _ in 0..steps {
+            truth = f * truth + q.map(|v: f64| v.sqrt() * normal(&mut rng));
+            let w = steering(&(position(&truth) - own.q)).unwrap() * Complex::new(0.25, 0.0);
+            let snr = crate::sensing::mf_snr(&params, &own.q, &position(&truth), &w).unwrap();
+            let var = crate::sensing::unit_snr_variances(&params, AzimuthModel::Full, &truth, &own)
+                .unwrap()
+                / snr;
+            let mut z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+            for i in 0..4 {
+                z[i] += var[i].sqrt() * normal(&mut rng);
+            }
+            z[2] = crate::sensing::wrap_angle(z[2]);
+            t.predict();
+            ll += t.log_likelihood(&params, &z, &own, &w).unwrap().unwrap();
+            t.update(&params, Some(&z), &own, &w).unwrap();
+            estimates += t.estimate();
+        }
+    }
+    (ll, estimates)
+}
+
+#[test]
+fn the_log_likelihood_peaks_at_the_true_process_noise() {
+    // What `isnc fit-tracker` relies on: replayed through the filter, the echoes are most
+    // likely under the process noise that drew them (by many units of ln L against a factor 10
+    // either way).
+    let q = Vector6::new(0.01, 0.01, 0.01, 0.04, 0.04, 0.04);
+    let mut cfg = TrackerConfig::<f64>::paper();
+    cfg.gate = None;
+    let mut ll = [0.0; 3];
+    for (l, s) in ll.iter_mut().zip([0.1, 1.0, 10.0]) {
+        cfg.process_noise = q * s;
+        *l = noisy_line_replay(&q, cfg, 20, 30).0;
+    }
+    assert!(
+        ll[1] > ll[0] + 10.0 && ll[1] > ll[2] + 10.0,
+        "ln L at Q / 10, Q, 10 Q: {ll:?}"
+    );
+}
+
+#[test]
+fn two_mode_filters_without_a_jump_are_the_constant_velocity_filter() {
+    // With a null jump (J = 0, Q_1 = Q_0) the IMM's and GPB1's predictive mixtures have two
+    // equal components: their log-likelihoods and estimates are the constant-velocity filter's
+    // with Q_alpha = Q_0, whatever the mode probabilities.
+    let q = Vector6::new(0.01, 0.01, 0.01, 0.04, 0.04, 0.04);
+    let mut cv = TrackerConfig::<f64>::paper();
+    cv.process_noise = q;
+    let imm = ImmConfig {
+        quiet_noise: q,
+        jump_variance: Vector3::zeros(),
+        switch_prob: 0.2,
+        stay_prob: 0.6,
+    };
+    let (ll_cv, x_cv) = noisy_line_replay(&q, cv, 3, 20);
+    for model in [TrackerModel::Imm(imm), TrackerModel::Gpb1(imm)] {
+        let (ll, x) = noisy_line_replay(&q, TrackerConfig { model, ..cv }, 3, 20);
+        assert!(
+            (ll - ll_cv).abs() <= 1e-9 * ll_cv.abs(),
+            "{model:?}: ln L {ll} vs {ll_cv}"
+        );
+        assert!(
+            (x - x_cv).norm() <= 1e-9 * x_cv.norm(),
+            "{model:?}: {x} vs {x_cv}"
+        );
+    }
+}
+
+#[test]
+fn gpb1_detects_a_velocity_jump() {
+    // The IMM test's jump (2.5 m and 5 m/s in slot 12) under GPB1: the jump mode takes the slot
+    // and the track follows.
+    let params = Params::<f64>::table_i();
+    let own = OwnState {
+        q: Vector3::new(150.0, 150.0, 90.0),
+        v: Vector3::zeros(),
+    };
+    let x0 = Vector6::new(100.0, 120.0, 50.0, 3.0, 1.0, 0.0);
+    let p0 = Matrix6::from_diagonal(&Vector6::new(0.04, 0.04, 0.04, 0.01, 0.01, 0.01));
+    let mut cfg = TrackerConfig::<f64>::paper_imm();
+    cfg.gate = None;
+    if let TrackerModel::Imm(c) = cfg.model {
+        cfg.model = TrackerModel::Gpb1(c);
+    }
+    let mut t = Tracker::new(cfg, 1.0, x0, p0).unwrap();
+    let mut truth = x0;
+    let mut mu_straight: f64 = 0.0;
+    for k in 0..20 {
+        if k == 12 {
+            truth[1] += 2.5;
+            truth[4] += 5.0;
+        }
+        for i in 0..3 {
+            truth[i] += truth[i + 3];
+        }
+        t.predict();
+        let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+        let w = beam_at(&t, &own);
+        t.update(&params, Some(&z), &own, &w).unwrap();
+        if (5..12).contains(&k) {
+            mu_straight = mu_straight.max(t.mode_probabilities()[1]);
+        }
+        if k == 12 {
+            assert!(
+                t.mode_probabilities()[1] > 0.5,
+                "{:?}",
+                t.mode_probabilities()
+            );
+        }
+    }
+    assert!(
+        mu_straight < 0.05,
+        "jump mode on the straight: {mu_straight}"
+    );
+    assert!(
+        (t.estimate() - truth).norm() < 0.5,
+        "{:?}",
+        t.estimate() - truth
+    );
+}
+
+#[test]
+fn the_test_ratio_widens_the_posterior_of_a_surprising_echo() {
+    let (params, mut t, own) = setup();
+    for _ in 0..5 {
+        t.predict();
+        let z = crate::sensing::measure(AzimuthModel::Full, t.predicted(), &own).unwrap();
+        t.update(&params, Some(&z), &own, &beam_at(&t, &own))
+            .unwrap();
+    }
+    let mut wide = *t.config();
+    wide.nis_widening = Some(CHI2_4DOF_095);
+    // An echo whose NIS lies between the test's threshold and the gate: admitted by both with
+    // the same weight (the same estimate), and the widened filter's posterior is the plain one
+    // scaled by NIS / threshold.
+    let mut found = false;
+    for k in 1..200 {
+        let make = |cfg| {
+            let mut x = Tracker::new(cfg, 1.0, *t.estimate(), *t.covariance()).unwrap();
+            x.predict();
+            x
+        };
+        let (mut plain, mut widened) = (make(*t.config()), make(wide));
+        let truth = plain.predicted() + Vector6::new(0.0, 0.02 * k as f64, 0.0, 0.0, 0.0, 0.0);
+        let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+        let w = beam_at(&plain, &own);
+        let r = plain.update(&params, Some(&z), &own, &w).unwrap();
+        if r.nis < 1.5 * CHI2_4DOF_095 || r.nis > CHI2_4DOF_1E6 {
+            continue;
+        }
+        let rw = widened.update(&params, Some(&z), &own, &w).unwrap();
+        assert_eq!(
+            (r.kind, rw.kind),
+            (UpdateKind::Accepted, UpdateKind::Accepted)
+        );
+        assert_eq!(
+            r.nis, rw.nis,
+            "the reported NIS is the test's, before widening"
+        );
+        assert_eq!(plain.estimate(), widened.estimate());
+        let ratio = (r.nis / CHI2_4DOF_095).min(4.0);
+        let d = (widened.covariance() - plain.covariance() * ratio).norm();
+        assert!(
+            ratio > 1.4 && d <= 1e-12 * widened.covariance().norm(),
+            "ratio {ratio}, {d}"
+        );
+        found = true;
+        break;
+    }
+    assert!(
+        found,
+        "no offset gave a NIS between the threshold and the gate"
+    );
+}
