@@ -161,7 +161,7 @@ struct Eve {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Tracker {
-    /// `"cv"` (default when absent) or `"imm"`.
+    /// `"cv"` (default when absent), `"imm"` or `"gpb1"` (the IMM's model in one filter).
     #[serde(default)]
     model: Model,
     /// The IMM's quiet-mode process noise (default [`ImmConfig::matched`]).
@@ -176,6 +176,8 @@ struct Tracker {
     azimuth: Azimuth,
     noise_geometry: NoiseAt,
     gate_nis: Option<f64>,
+    /// Threshold of the innovation test ratio that widens the prediction (absent: none).
+    nis_widening: Option<f64>,
     inflation: f64,
     max_rejections: u32,
     iterations: u32,
@@ -189,6 +191,7 @@ enum Model {
     #[default]
     Cv,
     Imm,
+    Gpb1,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -382,6 +385,7 @@ impl Scenario {
             model: match t.model {
                 Model::Cv => TrackerModel::ConstantVelocity,
                 Model::Imm => TrackerModel::Imm(imm),
+                Model::Gpb1 => TrackerModel::Gpb1(imm),
             },
             process_noise: Vector6::from_row_slice(&t.process_noise),
             azimuth: match t.azimuth {
@@ -393,6 +397,7 @@ impl Scenario {
                 NoiseAt::MeasuredClamped => NoiseGeometry::MeasuredClamped,
             },
             gate: t.gate_nis,
+            nis_widening: t.nis_widening,
             inflation: t.inflation,
             max_rejections: t.max_rejections,
             iterations: t.iterations,
