@@ -15,6 +15,7 @@
 //! Every slot is judged with the TRUE channels: securely served = scheduled, R_k >= R_min and
 //! R_e^k <= R_Leakage ([`crate::metrics`]).
 
+use crate::consistency;
 use crate::error::{Error, Result};
 use crate::metrics::SlotMetrics;
 use crate::scenario::Scenario;
@@ -444,6 +445,10 @@ impl<O: Observer> Link<f64> for Client<'_, O> {
             bound_covered: problem
                 .filter(|_| !self.genius())
                 .map(|p| (h_be - p.h_be).norm_squared() <= p.sigma_h2),
+            nees_pos: (!self.genius())
+                .then(|| consistency::position_nees(tx.onboard.tracker(), &self.truth))
+                .flatten(),
+            since_turn: consistency::since_turn(self.world.route(), params.slot_s, n),
         });
         self.observer.judged(n);
         Ok(Reception {

@@ -10,6 +10,7 @@ pub mod calibrate;
 pub mod claims;
 pub mod closed_loop;
 pub mod commands;
+pub mod consistency;
 pub mod error;
 pub mod fault;
 pub mod figure;

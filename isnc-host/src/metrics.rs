@@ -49,6 +49,14 @@ pub struct SlotMetrics {
     /// covered slot is an allocator defect; an uncovered one is the bound's outage.
     #[serde(default)]
     pub bound_covered: Option<bool>,
+    /// Position NEES of the prediction against the truth, e^T C_pos\[n|n-1\]^{-1} e (None for
+    /// schemes without a tracker; [`crate::consistency`]).
+    #[serde(default)]
+    pub nees_pos: Option<f64>,
+    /// Slots since the E-UAV's latest turn of its route (0 in the turn's slot; None before the
+    /// first; [`crate::consistency::since_turn`]).
+    #[serde(default)]
+    pub since_turn: Option<usize>,
 }
 
 /// Averages of one run.
@@ -201,6 +209,8 @@ mod tests {
             error: None,
             alloc_us: n as f64,
             bound_covered: None,
+            nees_pos: None,
+            since_turn: None,
         }
     }
 

@@ -9,6 +9,7 @@
 //! The tracker runs in any [`Real`] scalar (the world stays `f64`), so the same run can be made in
 //! `f32` (the firmware's arithmetic) and `f64`.
 
+use crate::consistency::{self, Consistency};
 use crate::error::{Error, Result};
 use crate::scenario::Scenario;
 use crate::world::World;
@@ -59,6 +60,10 @@ pub struct SlotRecord {
     pub nis: f64,
     /// SNR assumed by the filter.
     pub snr: f64,
+    /// Position NEES of the slot's prediction against the truth ([`crate::consistency`]).
+    pub nees_pos: Option<f64>,
+    /// Slots since the E-UAV's latest turn ([`crate::consistency::since_turn`]).
+    pub since_turn: Option<usize>,
 }
 
 impl SlotRecord {
@@ -102,6 +107,8 @@ pub struct TrackSummary {
     pub errors: usize,
     /// Slots whose strict navigation problem was infeasible.
     pub invalid_slots: Vec<usize>,
+    /// Prediction NEES on the straight legs and after the turns.
+    pub consistency: Consistency,
 }
 
 /// The tracking experiment's client of the [`Pipeline`]: navigation, wiretap prediction and
@@ -122,6 +129,7 @@ struct Sent {
     w_e: Steering<f64>,
     z: Option<Measurement<f64>>,
     nav_feasible: bool,
+    nees_pos: Option<f64>,
 }
 
 /// The stages both clients share: no bound, no information, no users.
@@ -184,6 +192,7 @@ impl<T: Real> Link<T> for Experiment<'_> {
             w_e,
             z,
             nav_feasible: tx.plan.feasible,
+            nees_pos: consistency::position_nees(tx.onboard.tracker(), &self.world.eve(self.n)),
         });
         Ok(Reception {
             own: own.cast(),
@@ -272,6 +281,8 @@ impl TrackRun {
                 outcome,
                 nis,
                 snr,
+                nees_pos: sent.nees_pos,
+                since_turn: consistency::since_turn(client.world.route(), params.slot_s, n),
             });
         }
         Ok(Self {
@@ -355,6 +366,7 @@ impl TrackRun {
                 .filter(|s| !s.nav_feasible)
                 .map(|s| s.n)
                 .collect(),
+            consistency: Consistency::of(self.slots.iter().map(|s| (s.nees_pos, s.since_turn))),
         }
     }
 }

@@ -137,6 +137,7 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
             .map(|v| Interval::of(&v).mean)
     };
     let (p, covered) = leakage(set.runs.iter().copied());
+    let nees = crate::consistency::of_runs(&set);
     wall_line(
         &main.scenario.name,
         results.len(),
@@ -148,6 +149,7 @@ pub fn run(args: &ReproduceArgs) -> Result<ExitCode> {
         p.events,
         p.rate,
         covered,
+        (nees.straight.mean(), nees.turn.mean()),
         start.elapsed().as_secs_f64(),
     );
     Ok(ExitCode::SUCCESS)
@@ -165,14 +167,17 @@ fn wall_line(
     leaks: u64,
     leak_rate: f64,
     covered: Option<u64>,
+    nees: (Option<f64>, Option<f64>),
     wall_s: f64,
 ) {
     println!(
-        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={} gs_rate={} isnc_nmse_lin={} leakage_violations={leaks} leakage_rate={} leakage_violations_covered={} wall_s={wall_s:.1}",
+        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={} gs_rate={} isnc_nmse_lin={} leakage_violations={leaks} leakage_rate={} leakage_violations_covered={} nees_straight={} nees_turn={} wall_s={wall_s:.1}",
         shown(isnc_rate, |x| format!("{x:.4}")),
         shown(gs_rate, |x| format!("{x:.4}")),
         shown(nmse, |x| format!("{x:.4}")),
         shown(Some(leak_rate), |x| format!("{x:.3e}")),
-        covered.map_or("na".into(), |c| c.to_string())
+        covered.map_or("na".into(), |c| c.to_string()),
+        shown(nees.0, |x| format!("{x:.3}")),
+        shown(nees.1, |x| format!("{x:.3}"))
     );
 }

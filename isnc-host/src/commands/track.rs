@@ -2,7 +2,7 @@
 
 use super::Precision;
 use crate::figure::{Figure, Series, Style};
-use crate::output::{ensure_dir, write_atomic};
+use crate::output::{ensure_dir, shown, write_atomic};
 use crate::scenario::Scenario;
 use crate::track::{TrackOptions, TrackRun};
 use crate::Result;
@@ -65,7 +65,8 @@ pub fn run(args: &TrackArgs) -> Result<ExitCode> {
     );
     println!(
         "scenario={} chase={} seed={} slots={} mean_pos_err_m={:.4} mean_nmse_lin={:.4} mean_nmse_log10={:.3} \
-         mean_est_err_lin={:.4} final_pos_err_m={:.4} rejected={} missed={} errors={} invalid_slots={}",
+         mean_est_err_lin={:.4} final_pos_err_m={:.4} rejected={} missed={} errors={} invalid_slots={} \
+         nees_straight={} nees_turn={}",
         sc.name,
         opts.chase,
         opts.seed,
@@ -78,7 +79,9 @@ pub fn run(args: &TrackArgs) -> Result<ExitCode> {
         s.rejected,
         s.missed,
         s.errors,
-        s.invalid_slots.len()
+        s.invalid_slots.len(),
+        shown(s.consistency.straight.mean(), |x| format!("{x:.3}")),
+        shown(s.consistency.turn.mean(), |x| format!("{x:.3}"))
     );
     if !s.invalid_slots.is_empty() {
         eprintln!(

@@ -208,6 +208,12 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
             show(i0, |s| s.rate_per_served()),
             show(g0, |s| s.rate_per_served()),
         );
+        let _ = writeln!(
+            md,
+            "**Tracker consistency** (ISNC, lambda = 0.5, L = 5, omega = 0; position NEES of the \
+             prediction, 3 expected, `crate::consistency`): {}.\n",
+            crate::consistency::line(&crate::consistency::of_runs(&set))
+        );
         // Leakage as a rate.
         md.push_str("### Leakage against the true wiretap channel\n\n");
         let base_runs: Vec<&RunResult> = set.runs.clone();
