@@ -15,6 +15,7 @@ pub mod error;
 pub mod fault;
 pub mod figure;
 pub mod firmware;
+pub mod fit;
 pub mod interrupt;
 pub mod metrics;
 pub mod output;

@@ -32,6 +32,8 @@ enum Command {
     Stress(commands::stress::StressArgs),
     /// Check the core's solvers and models against the host's references.
     Check(commands::check::CheckArgs),
+    /// Fit the tracker's motion model by maximum likelihood on flights disjoint from the evaluation.
+    FitTracker(commands::fit_tracker::FitTrackerArgs),
     /// Run the core as Cortex-M4F firmware under QEMU on a recorded track; flash, RAM, stack and
     /// instructions per stage as a Markdown report.
     FirmwareReport(commands::firmware_report::FirmwareReportArgs),
@@ -71,6 +73,7 @@ fn main() -> ExitCode {
         Command::Stress(args) => commands::stress::run(&args),
         Command::Check(args) => commands::check::run(&args),
         Command::FirmwareReport(args) => commands::firmware_report::run(&args),
+        Command::FitTracker(args) => commands::fit_tracker::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -7,6 +7,7 @@ pub mod check_allocation;
 pub mod check_bound;
 pub mod check_navigation;
 pub mod firmware_report;
+pub mod fit_tracker;
 pub mod reproduce;
 pub mod slot;
 pub mod stress;
