@@ -180,34 +180,32 @@ fn paper_nees(sc: &Scenario, seeds: std::ops::Range<u64>) -> (f64, f64, f64) {
     (s / ns as f64, t / nt as f64, t0 / nt0 as f64)
 }
 
-/// The matched IMM keeps the posterior honest where the constant-velocity model is not. On the
-/// paper track (8 seeds; measured: straight / turn + 2 slots / turn slot) the constant-velocity
-/// model gives 4.47 / 12.5 / 26.7 (6 expected: underconfident on straights, where its Q exceeds
-/// the truth's zero process noise; 4.5x overconfident at the turn slot), the IMM 3.94 / 6.00 /
-/// 8.35: never overconfident on straights (its combined covariance carries the jump mode's
-/// share) and within 1.4x of 6 at the turns. Since the update carries the second-order term
-/// (docs/design.md §3, "The leakage violations"): cv 1.75 / 8.11 / 19.07, IMM 2.88 / 1.81 /
-/// 1.39: at this high SNR the term, taken over the prior's spread, counts curvature that the
-/// iterated update's relinearisation already removes, so both are wider than needed on the
-/// straights (2-3x); the lower bound on the IMM's straights moved from 3.0 to 2.0 with it.
+/// Posterior NEES (6 d.o.f.) on the `ideal-sic` track (8 seeds; straight / turn + 2 slots /
+/// turn slot) of the preset's constant-velocity model and of the matched IMM
+/// ([`TrackerConfig::paper_imm`], the same gate and test ratio). With the shipped Q_alpha =
+/// diag(0.1 I, I) and no test ratio the constant-velocity model gave 1.75 / 8.11 / 19.07, 3x
+/// overconfident at the turn slot; with the fitted Q_alpha (`isnc fit-tracker`) and the test
+/// ratio widening the posterior after a surprising echo: 1.65 / 3.60 / 7.15, the IMM 1.84 /
+/// 1.57 / 1.10 (1.84 / 2.03 / 2.27 without the test ratio; both wider than needed on the
+/// straights at this high SNR, where the second-order term over the prior's spread counts
+/// curvature the iterated update removes).
 #[test]
 fn imm_nees_on_straights_and_at_turns() {
-    // Measured on the high-SNR preset (-99 dBm), where the NEES figures above were taken.
     let cv = Scenario::preset("ideal-sic").unwrap();
     let mut imm = cv.clone();
-    imm.tracker = isnc_core::tracking::TrackerConfig::paper_imm();
+    imm.tracker = isnc_core::tracking::TrackerConfig {
+        nis_widening: cv.tracker.nis_widening,
+        ..isnc_core::tracking::TrackerConfig::paper_imm()
+    };
     let (cv_s, cv_t, cv_t0) = paper_nees(&cv, 1..9);
     let (imm_s, imm_t, imm_t0) = paper_nees(&imm, 1..9);
     eprintln!(
         "NEES straight / turn (+2 slots) / turn slot: cv {cv_s:.2} / {cv_t:.2} / {cv_t0:.2}, \
          imm {imm_s:.2} / {imm_t:.2} / {imm_t0:.2}"
     );
-    assert!(cv_s < 5.0 && cv_t0 > 15.0, "cv {cv_s} {cv_t0}");
-    assert!((2.0..=6.5).contains(&imm_s), "imm straight {imm_s}");
-    assert!(
-        imm_t < 7.5 && imm_t < 0.6 * cv_t,
-        "turns: imm {imm_t} vs cv {cv_t}"
-    );
+    assert!(cv_s < 5.0 && cv_t0 < 12.0, "cv {cv_s} {cv_t0}");
+    assert!((1.0..=6.5).contains(&imm_s), "imm straight {imm_s}");
+    assert!(imm_t < 7.5 && imm_t <= cv_t, "turns: imm {imm_t} vs cv {cv_t}");
     assert!(imm_t0 < 12.0, "turn slot: imm {imm_t0}");
 }
 
@@ -243,4 +241,94 @@ fn the_far_chase_that_leaked_no_longer_leaks() {
     // the 20 runs), 0.92 before the fix; 0.989 for this seed before the allocator's beams
     // changed their rounding (the flight, hence the turns' geometry, moves with any decision).
     assert!(covered >= 0.94, "bound coverage {covered}");
+}
+
+/// The record `isnc fit-tracker` wrote (models/tracker-fit.toml).
+fn fit_record() -> isnc_host::fit::report::FitRecord {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/tracker-fit.toml");
+    isnc_host::fit::report::FitRecord::read(&path).unwrap()
+}
+
+/// The presets' motion models are what the fit wrote (the scenario files' `[tracker]` keys), and
+/// the fit's flights are disjoint from every evaluation.
+#[test]
+fn the_presets_hold_the_fitted_motion_model() {
+    use isnc_core::tracking::TrackerModel;
+    let record = fit_record();
+    let keys = &record.tracker;
+    assert!(isnc_host::fit::flights::disjoint_from_evaluation(
+        record.flights
+    ));
+    for name in ["paper", "ideal-sic", "table-literal"] {
+        let t = Scenario::preset(name).unwrap().tracker;
+        let model = match t.model {
+            TrackerModel::ConstantVelocity => "cv",
+            TrackerModel::Imm(_) => "imm",
+            TrackerModel::Gpb1(_) => "gpb1",
+        };
+        assert_eq!(model, keys.model, "{name}");
+        assert_eq!(t.process_noise.as_slice(), &keys.process_noise, "{name}");
+        if let Some(c) = t.model.modes() {
+            assert_eq!(c.quiet_noise.as_slice(), &keys.imm_quiet_noise, "{name}");
+            assert_eq!(
+                c.jump_variance.as_slice(),
+                &keys.imm_jump_variance,
+                "{name}"
+            );
+            assert_eq!(
+                (c.switch_prob, c.stay_prob),
+                (keys.imm_switch, keys.imm_stay)
+            );
+        }
+    }
+}
+
+/// `isnc fit-tracker` again on a short flight set (its first 6 flights: one of each scheme and
+/// lambda) from the same starts: the likelihood ranks the families as the record does (the IMM
+/// far above the constant-velocity models) and the chosen family's values agree with the
+/// record's within the stated tolerance. The security check that rejects the IMM needs the 48
+/// flights' ~5 x 10^4 user-slots (2 violations there) and is not repeated here.
+#[test]
+fn the_fit_reproduces_on_a_short_flight_set() {
+    use isnc_host::fit::{self, flights, models::Family};
+    let record = fit_record();
+    let sc = Scenario::preset(&record.scenario).unwrap();
+    let flights: Vec<_> = (0..6)
+        .map(|i| flights::fly(&sc, i, None).unwrap())
+        .collect();
+    let mut fits = Vec::new();
+    for family in [Family::Cv, Family::CvAxes, Family::Imm] {
+        let parent = fits
+            .iter()
+            .find(|f: &&fit::CandidateFit| Some(f.family) == family.parent())
+            .map(|f| f.values.clone());
+        let start = family.start(parent.as_deref());
+        fits.push(fit::fit_family(family, &sc.tracker, &flights, &start, &mut |_, _| {}).unwrap());
+    }
+    let bic = |name: &str| fits.iter().find(|f| f.family.name() == name).unwrap().bic();
+    let recorded = |name: &str| record.candidates.iter().find(|c| c.name == name).unwrap();
+    for (a, b) in [("imm", "cv-axes"), ("cv-axes", "cv")] {
+        assert_eq!(
+            bic(a) < bic(b),
+            recorded(a).bic < recorded(b).bic,
+            "BIC order of {a} and {b}"
+        );
+    }
+    let chosen = fits
+        .iter()
+        .find(|f| f.family.name() == record.chosen)
+        .unwrap();
+    for (p, v) in chosen.family.parameters().iter().zip(&chosen.values) {
+        let r = recorded(&record.chosen).values[p.name];
+        eprintln!("{}: short fit {v}, record {r}", p.name);
+        // Tolerance: a factor 1.5 on the horizontal variances, which the 6 flights' 1122 echoes
+        // resolve (measured: 0.269 / 0.685 against the record's 0.260 / 0.757); the vertical
+        // ones (no vertical motion: their likelihood is flat below ~1e-2) only need to stay
+        // small.
+        if p.name.ends_with("_z") {
+            assert!(*v < 0.05 && r < 0.05, "{}: {v} vs {r}", p.name);
+        } else {
+            assert!((v / r).ln().abs() < 1.5f64.ln(), "{}: {v} vs {r}", p.name);
+        }
+    }
 }

@@ -99,6 +99,8 @@ fn reproduce_writes_figures_summary_and_the_summary_line() {
         "isnc_nmse_lin",
         "leakage_violations",
         "leakage_rate",
+        "nees_straight",
+        "nees_turn",
         "seeds",
         "wall_s",
     ] {
