@@ -205,7 +205,10 @@ fn imm_nees_on_straights_and_at_turns() {
     );
     assert!(cv_s < 5.0 && cv_t0 < 12.0, "cv {cv_s} {cv_t0}");
     assert!((1.0..=6.5).contains(&imm_s), "imm straight {imm_s}");
-    assert!(imm_t < 7.5 && imm_t <= cv_t, "turns: imm {imm_t} vs cv {cv_t}");
+    assert!(
+        imm_t < 7.5 && imm_t <= cv_t,
+        "turns: imm {imm_t} vs cv {cv_t}"
+    );
     assert!(imm_t0 < 12.0, "turn slot: imm {imm_t0}");
 }
 

@@ -125,7 +125,8 @@ pub fn scenario_of(base: &Scenario, i: usize) -> Scenario {
 #[derive(Default)]
 struct Recorder<'a> {
     start: Option<(Params<f64>, TargetState<f64>, Matrix6<f64>)>,
-    slots: Vec<(OwnState<f64>, Option<Measurement<f64>>, Steering<f64>)>,
+    /// The slots, their truth filled in after the run.
+    slots: Vec<FlightSlot>,
     tick: Option<(&'a Progress, usize)>,
 }
 
@@ -148,7 +149,13 @@ impl Observer for Recorder<'_> {
         echo: Option<&Measurement<f64>>,
         w_e: &Steering<f64>,
     ) {
-        self.slots.push((*own, echo.copied(), *w_e));
+        self.slots.push(FlightSlot {
+            own: *own,
+            echo: echo.copied(),
+            w_e: *w_e,
+            truth: TargetState::zeros(),
+            since_turn: None,
+        });
     }
 
     fn judged(&mut self, _: usize) {
@@ -188,18 +195,11 @@ pub fn fly(base: &Scenario, i: usize, progress: Option<&Progress>) -> Result<Fli
         params.g_mf *= closed_loop::DELTA_SEN;
     }
     let world = World::new(&sc, seed)?;
-    let slots = rec
-        .slots
-        .into_iter()
-        .enumerate()
-        .map(|(k, (own, echo, w_e))| FlightSlot {
-            own,
-            echo,
-            w_e,
-            truth: world.eve(k + 1),
-            since_turn: crate::consistency::since_turn(world.route(), params.slot_s, k + 1),
-        })
-        .collect();
+    let mut slots = rec.slots;
+    for (k, s) in slots.iter_mut().enumerate() {
+        s.truth = world.eve(k + 1);
+        s.since_turn = crate::consistency::since_turn(world.route(), params.slot_s, k + 1);
+    }
     Ok(Flight {
         layout_seed: sc.layout_seed,
         seed,
