@@ -370,14 +370,22 @@ impl<T: Real> Tracker<T> {
                 self.p_pred = (self.p_pred + self.p_pred.transpose()) * T::lit(0.5);
             }
             TrackerModel::Imm(_) => self.predict_modes(),
-            TrackerModel::Gpb1(c) => {
-                let fpf = self.f * self.p * self.f.transpose();
-                let (mu_pred, p) = model::gpb1_predict(c, &fpf, &self.modes.dq, &self.modes.mu);
-                self.modes.mu_pred = mu_pred;
-                self.x_pred = self.f * self.x;
-                self.p_pred = p;
-            }
+            TrackerModel::Gpb1(_) => self.predict_gpb1(),
         }
+    }
+
+    /// GPB1's prediction (`model`): the mixture of the mode-conditioned predictions. Out of
+    /// line, as the IMM's.
+    #[inline(never)]
+    fn predict_gpb1(&mut self) {
+        let TrackerModel::Gpb1(c) = &self.config.model else {
+            return;
+        };
+        let fpf = self.f * self.p * self.f.transpose();
+        let (mu_pred, p) = model::gpb1_predict(c, &fpf, &self.modes.dq, &self.modes.mu);
+        self.modes.mu_pred = mu_pred;
+        self.x_pred = self.f * self.x;
+        self.p_pred = p;
     }
 
     /// The IMM's prediction: mixing, per-mode prediction and combination (`model`). Out of
@@ -650,8 +658,8 @@ impl<T: Real> Tracker<T> {
 
     /// The IMM's update: each mode's iterated EKF from its own prediction (covariance scaled by
     /// the gate's `factor`; each mode's posterior widened by the test ratio's `widen`), the mode
-    /// probabilities from each mode's
-    /// innovation likelihood at its prediction, and the moment-matched combination. `noise` is
+    /// probabilities from each mode's innovation likelihood at its prediction, and the
+    /// moment-matched combination. `noise` is
     /// Q_beta plus the second-order term of the *combined* prediction, the same in both modes:
     /// the curvature's spread is over the prior the filter holds, the mixture, not over a
     /// mode's conditional prediction (which omits the other mode's mass; measured, docs/design.md

@@ -315,8 +315,21 @@ fn f32_tracker_runs_the_same_update() {
 /// The IMM on a target that flies straight and then jumps 5 m/s sideways: the jump mode's
 /// probability is small on the straight and dominates right after the jump, the estimate follows,
 /// and f32 runs the same arithmetic (relative difference below 1e-4).
+/// The IMM and GPB1 (the same two-mode model in one filter) detect a velocity jump, in f64 and
+/// f32.
 #[test]
-fn imm_detects_a_velocity_jump_in_f64_and_f32() {
+fn two_mode_filters_detect_a_velocity_jump_in_f64_and_f32() {
+    let mut imm = TrackerConfig::<f64>::paper_imm();
+    imm.gate = None;
+    let mut gpb1 = imm;
+    if let TrackerModel::Imm(c) = imm.model {
+        gpb1.model = TrackerModel::Gpb1(c);
+    }
+    velocity_jump_is_detected(imm);
+    velocity_jump_is_detected(gpb1);
+}
+
+fn velocity_jump_is_detected(cfg: TrackerConfig<f64>) {
     let params = Params::<f64>::table_i();
     let own = OwnState {
         q: Vector3::new(150.0, 150.0, 90.0),
@@ -324,10 +337,8 @@ fn imm_detects_a_velocity_jump_in_f64_and_f32() {
     };
     let x0 = Vector6::new(100.0, 120.0, 50.0, 3.0, 1.0, 0.0);
     let p0 = Matrix6::from_diagonal(&Vector6::new(0.04, 0.04, 0.04, 0.01, 0.01, 0.01));
-    // Without the gate: at this SNR the combined prediction's NIS for the jump exceeds it (a
-    // rejection inflates the covariance and the jump is re-admitted, `gate_rejects_...`).
-    let mut cfg = TrackerConfig::<f64>::paper_imm();
-    cfg.gate = None;
+    // Without the gate (`cfg`): at this SNR the combined prediction's NIS for the jump exceeds
+    // it (a rejection inflates the covariance and the jump is re-admitted, `gate_rejects_...`).
     let mut t = Tracker::new(cfg, 1.0, x0, p0).unwrap();
     let mut t32 = Tracker::new(
         cfg.cast::<f32>(),
@@ -366,7 +377,8 @@ fn imm_detects_a_velocity_jump_in_f64_and_f32() {
         if k == 12 {
             assert!(
                 t.mode_probabilities()[1] > 0.5,
-                "{:?}",
+                "{:?}: {:?}",
+                cfg.model,
                 t.mode_probabilities()
             );
         }
@@ -508,59 +520,6 @@ fn two_mode_filters_without_a_jump_are_the_constant_velocity_filter() {
             "{model:?}: {x} vs {x_cv}"
         );
     }
-}
-
-#[test]
-fn gpb1_detects_a_velocity_jump() {
-    // The IMM test's jump (2.5 m and 5 m/s in slot 12) under GPB1: the jump mode takes the slot
-    // and the track follows.
-    let params = Params::<f64>::table_i();
-    let own = OwnState {
-        q: Vector3::new(150.0, 150.0, 90.0),
-        v: Vector3::zeros(),
-    };
-    let x0 = Vector6::new(100.0, 120.0, 50.0, 3.0, 1.0, 0.0);
-    let p0 = Matrix6::from_diagonal(&Vector6::new(0.04, 0.04, 0.04, 0.01, 0.01, 0.01));
-    let mut cfg = TrackerConfig::<f64>::paper_imm();
-    cfg.gate = None;
-    if let TrackerModel::Imm(c) = cfg.model {
-        cfg.model = TrackerModel::Gpb1(c);
-    }
-    let mut t = Tracker::new(cfg, 1.0, x0, p0).unwrap();
-    let mut truth = x0;
-    let mut mu_straight: f64 = 0.0;
-    for k in 0..20 {
-        if k == 12 {
-            truth[1] += 2.5;
-            truth[4] += 5.0;
-        }
-        for i in 0..3 {
-            truth[i] += truth[i + 3];
-        }
-        t.predict();
-        let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
-        let w = beam_at(&t, &own);
-        t.update(&params, Some(&z), &own, &w).unwrap();
-        if (5..12).contains(&k) {
-            mu_straight = mu_straight.max(t.mode_probabilities()[1]);
-        }
-        if k == 12 {
-            assert!(
-                t.mode_probabilities()[1] > 0.5,
-                "{:?}",
-                t.mode_probabilities()
-            );
-        }
-    }
-    assert!(
-        mu_straight < 0.05,
-        "jump mode on the straight: {mu_straight}"
-    );
-    assert!(
-        (t.estimate() - truth).norm() < 0.5,
-        "{:?}",
-        t.estimate() - truth
-    );
 }
 
 #[test]
