@@ -148,39 +148,44 @@ mod tests {
 
     #[test]
     fn turns_are_the_first_slots_past_the_interior_waypoints() {
-        // 0 -> (100, 0) -> (100, 50) -> (0, 50) at 10 m/s (25 slots of 1 s): turns at t = 10 s
-        // (a slot boundary: slot 10 still flies the first leg) and t = 15 s.
+        // (0, 0) - (100, 0) - (100, 50) at 10 m/s (15 slots of 1 s), flown either way: one turn
+        // after the first leg of 100 m or 50 m, at t = 10 s or 5 s (a slot boundary: that slot
+        // still flies the first leg).
         let users = [
             Vector3::new(0.0, 0.0, 0.0),
             Vector3::new(100.0, 0.0, 0.0),
             Vector3::new(100.0, 50.0, 0.0),
-            Vector3::new(0.0, 50.0, 0.0),
         ];
-        let r = Route::over_users(&users, 50.0, 25, 1.0).unwrap();
+        let r = Route::over_users(&users, 50.0, 15, 1.0).unwrap();
         assert!((r.speed() - 10.0).abs() < 1e-12);
-        assert_eq!(turn_slots(&r, 1.0), vec![11, 16]);
+        let first_leg = (r.waypoints()[1] - r.waypoints()[0]).norm();
+        let turn = (first_leg / 10.0).round() as usize + 1;
+        assert_eq!(turn_slots(&r, 1.0), vec![turn]);
         let v = |n: usize| r.state_at(n as f64).fixed_rows::<3>(3).into_owned();
-        assert_eq!(v(10), v(1), "slot 10 is on the first leg");
-        assert!((v(11) - v(10)).norm() > 1.0, "slot 11 is on the second");
-        assert_eq!(since_turn(&r, 1.0, 10), None);
-        assert_eq!(since_turn(&r, 1.0, 11), Some(0));
-        assert_eq!(since_turn(&r, 1.0, 15), Some(4));
-        assert_eq!(since_turn(&r, 1.0, 23), Some(7));
+        assert_eq!(v(turn - 1), v(1), "the slot before is on the first leg");
+        assert!(
+            (v(turn) - v(turn - 1)).norm() > 1.0,
+            "the turn's slot is on the second"
+        );
+        assert_eq!(since_turn(&r, 1.0, turn - 1), None);
+        assert_eq!(since_turn(&r, 1.0, turn), Some(0));
+        assert_eq!(since_turn(&r, 1.0, turn + 4), Some(4));
         let mut c = Consistency::default();
-        for n in 1..=25 {
+        for n in 1..=15 {
+            let k = since_turn(&r, 1.0, n);
             c.add(
-                if since_turn(&r, 1.0, n).is_some_and(|k| k < 6) {
+                if k.is_some_and(|k| k < TURN_SLOTS) {
                     9.0
                 } else {
                     1.0
                 },
-                since_turn(&r, 1.0, n),
+                k,
             );
         }
-        // Slots 11..=21 follow a turn by less than 6 slots (11..16 and 16..22).
-        assert_eq!(c.turn.count, 11);
+        assert_eq!(c.turn.count, TURN_SLOTS);
         assert_eq!(c.turn.mean(), Some(9.0));
         assert_eq!(c.straight.mean(), Some(1.0));
+        assert_eq!(c.straight.count, 15 - TURN_SLOTS);
         assert_eq!(
             nees(
                 &Matrix3::from_diagonal(&Vector3::new(4.0, 1.0, 0.25)),

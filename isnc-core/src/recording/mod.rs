@@ -482,12 +482,14 @@ mod tests {
         let h = header();
         let b = h.encode();
         assert_eq!(&b[..8], b"ISNCREC\0");
-        assert_eq!(&b[8..12], &3u32.to_le_bytes());
+        assert_eq!(&b[8..12], &4u32.to_le_bytes());
         assert_eq!(&b[HEADER_LEN - 4..], &h.start.v.z.to_le_bytes());
-        assert_eq!(&b[540..544], &h.p0[(5, 5)].to_le_bytes());
-        assert_eq!(&b[544..548], &3u32.to_le_bytes());
-        assert_eq!(&b[564..568], &h.start.q.x.to_le_bytes());
-        assert_eq!(&b[376..380], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[548..552], &h.p0[(5, 5)].to_le_bytes());
+        assert_eq!(&b[552..556], &3u32.to_le_bytes());
+        assert_eq!(&b[572..576], &h.start.q.x.to_le_bytes());
+        assert_eq!(&b[384..388], &h.x0[0].to_le_bytes());
+        // No test-ratio widening: flag 0, threshold 0.
+        assert_eq!(&b[376..384], &[0u8; 8]);
         assert_eq!(&b[264..268], &0u32.to_le_bytes());
         assert_eq!(&b[268..272], &h.tracker.process_noise[0].to_le_bytes());
         let s = SlotInput {
@@ -555,7 +557,7 @@ mod tests {
         ));
         // A NaN initial estimate.
         let mut b = good;
-        b[376..380].copy_from_slice(&f32::NAN.to_le_bytes());
+        b[384..388].copy_from_slice(&f32::NAN.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined azimuth code.
         let mut b = good;
@@ -563,11 +565,11 @@ mod tests {
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined tracker model code.
         let mut b = good;
-        b[264..268].copy_from_slice(&2u32.to_le_bytes());
+        b[264..268].copy_from_slice(&3u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // A look-ahead beyond L_MAX fails the navigation validation, naming the field.
         let mut b = good;
-        b[544..548].copy_from_slice(&9u32.to_le_bytes());
+        b[552..556].copy_from_slice(&9u32.to_le_bytes());
         assert!(matches!(
             Header::decode(&b),
             Err(Error::InvalidParameter {
