@@ -84,6 +84,26 @@ fn a_good_echo_shrinks_the_covariance() {
     assert!(z2[0] > 0.0);
 }
 
+/// The echo of `truth` seen from `own` with the beam `w_e`, drawn as the world draws it (the
+/// noise model at the true geometry; `normal` gives standard normal draws).
+fn noisy_echo(
+    params: &Params<f64>,
+    truth: &Vector6<f64>,
+    own: &OwnState<f64>,
+    w_e: &Steering<f64>,
+    mut normal: impl FnMut() -> f64,
+) -> Measurement<f64> {
+    let snr = crate::sensing::mf_snr(params, &own.q, &position(truth), w_e).unwrap();
+    let var =
+        crate::sensing::unit_snr_variances(params, AzimuthModel::Full, truth, own).unwrap() / snr;
+    let mut z = crate::sensing::measure(AzimuthModel::Full, truth, own).unwrap();
+    for i in 0..4 {
+        z[i] += var[i].sqrt() * normal();
+    }
+    z[2] = crate::sensing::wrap_angle(z[2]);
+    z
+}
+
 /// A straight pass of the E-UAV 200-300 m away at the `paper` preset's echo floor (-85 dBm):
 /// SNR ~1-5, the range precise to ~0.1 m, the angles to ~0.3 rad. Returns the mean NEES of the
 /// prediction's transverse position error (2 degrees of freedom: the plane normal to the
@@ -125,15 +145,7 @@ fn far_pass_transverse_nees(runs: u64, v_own: Vector3<f64>) -> f64 {
                 count += 1;
             }
             let w_e = beam_at(&t, &own) * Complex::new(4.0, 0.0);
-            let snr = crate::sensing::mf_snr(&params, &own.q, &position(&truth), &w_e).unwrap();
-            let var = crate::sensing::unit_snr_variances(&params, AzimuthModel::Full, &truth, &own)
-                .unwrap()
-                / snr;
-            let mut z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
-            for i in 0..4 {
-                z[i] += var[i].sqrt() * normal(&mut rng);
-            }
-            z[2] = crate::sensing::wrap_angle(z[2]);
+            let z = noisy_echo(&params, &truth, &own, &w_e, || normal(&mut rng));
             t.update(&params, Some(&z), &own, &w_e).unwrap();
         }
     }
@@ -457,15 +469,7 @@ fn noisy_line_replay(
         for _ in 0..steps {
             truth = f * truth + q.map(|v: f64| v.sqrt() * normal(&mut rng));
             let w = steering(&(position(&truth) - own.q)).unwrap() * Complex::new(0.25, 0.0);
-            let snr = crate::sensing::mf_snr(&params, &own.q, &position(&truth), &w).unwrap();
-            let var = crate::sensing::unit_snr_variances(&params, AzimuthModel::Full, &truth, &own)
-                .unwrap()
-                / snr;
-            let mut z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
-            for i in 0..4 {
-                z[i] += var[i].sqrt() * normal(&mut rng);
-            }
-            z[2] = crate::sensing::wrap_angle(z[2]);
+            let z = noisy_echo(&params, &truth, &own, &w, || normal(&mut rng));
             t.predict();
             ll += t.log_likelihood(&params, &z, &own, &w).unwrap().unwrap();
             t.update(&params, Some(&z), &own, &w).unwrap();
