@@ -8,7 +8,7 @@
 //!
 //! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
 //!
-//! **Header** ([`HEADER_LEN`] = 600 bytes): the whole [`Config`] the flight flew with, the
+//! **Header** ([`HEADER_LEN`] = 608 bytes): the whole [`Config`] the flight flew with, the
 //! initial estimate and the start state.
 //!
 //! | offset | field |
@@ -19,11 +19,11 @@
 //! | 16 | [`Params`]: every field of Table I in the order of its one list ([`crate::params`]), counts (`users`, `slots`) as `u32`, vectors as x, y, z (30 words) |
 //! | 136 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
 //! | 256 | [`Mission`]: `chase`, `omega`, `look_ahead` `u32`, `bound_margin`, `bound_input` `u32` (0 = the covariance, 1 = the paper's diagonal) (5 words) |
-//! | 276 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model) (28 words) |
-//! | 388 | initial estimate alpha_e\[0\] (6 words) |
-//! | 412 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
-//! | 556 | [`NavConfig`]: `omega_c3`, `omega_c4`, `max_iterations` `u32`, tolerance flag (0: 16 machine epsilons of the arithmetic, 1: given), `tolerance` (5 words) |
-//! | 576 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
+//! | 276 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM, 2 = GPB1), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model), the test-ratio widening flag (0/1) and `nis_widening` (0 without) (30 words) |
+//! | 396 | initial estimate alpha_e\[0\] (6 words) |
+//! | 420 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 564 | [`NavConfig`]: `omega_c3`, `omega_c4`, `max_iterations` `u32`, tolerance flag (0: 16 machine epsilons of the arithmetic, 1: given), `tolerance` (5 words) |
+//! | 584 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
 //!
 //! Version 4 carries the mission (lambda and omega left the parameters, the look-ahead left
 //! the navigation configuration, and the bound margin was missing: a flight with another
@@ -69,7 +69,7 @@ pub const MAGIC: [u8; 8] = *b"ISNCREC\0";
 /// Format version this module reads and writes.
 pub const VERSION: u32 = 4;
 /// Length of the header in bytes.
-pub const HEADER_LEN: usize = 16 + 4 * (30 + 3 * K_MAX + 5 + 28 + 6 + 36 + 5 + 6);
+pub const HEADER_LEN: usize = 16 + 4 * (30 + 3 * K_MAX + 5 + 30 + 6 + 36 + 5 + 6);
 /// Length of one slot record in bytes.
 pub const SLOT_LEN: usize = 4 * 12;
 
@@ -254,6 +254,7 @@ impl Header {
         w.u32(match t.model {
             TrackerModel::ConstantVelocity => 0,
             TrackerModel::Imm(_) => 1,
+            TrackerModel::Gpb1(_) => 2,
         });
         w.reals(t.process_noise.iter());
         w.u32(match t.azimuth {
@@ -273,7 +274,7 @@ impl Header {
         w.f32(t.lost_position_trace.unwrap_or(0.0));
         w.f32(t.reinit_snr);
         let imm = match t.model {
-            TrackerModel::Imm(c) => c,
+            TrackerModel::Imm(c) | TrackerModel::Gpb1(c) => c,
             TrackerModel::ConstantVelocity => ImmConfig {
                 quiet_noise: Vector6::zeros(),
                 jump_variance: Vector3::zeros(),
@@ -285,6 +286,8 @@ impl Header {
         w.reals(imm.jump_variance.iter());
         w.f32(imm.switch_prob);
         w.f32(imm.stay_prob);
+        w.u32(u32::from(t.nis_widening.is_some()));
+        w.f32(t.nis_widening.unwrap_or(0.0));
         w.reals(self.x0.iter());
         w.reals(self.p0.iter());
         let nav = c.navigation();
@@ -356,6 +359,7 @@ impl Header {
             azimuth,
             noise_geometry,
             gate: gated.then_some(gate),
+            nis_widening: None,
             inflation: r.f32()?,
             max_rejections: r.u32()?,
             iterations: r.u32()?,
@@ -379,8 +383,12 @@ impl Header {
         tracker.model = match model_code {
             0 => TrackerModel::ConstantVelocity,
             1 => TrackerModel::Imm(imm),
+            2 => TrackerModel::Gpb1(imm),
             _ => return Err(bad("unknown tracker model")),
         };
+        let widened = r.flag("widening flag is neither 0 nor 1")?;
+        let widening = r.f32()?;
+        tracker.nis_widening = widened.then_some(widening);
         let mut x0 = Vector6::zeros();
         for x in x0.iter_mut() {
             *x = r.f32()?;
@@ -485,7 +493,7 @@ mod tests {
 
     #[test]
     fn layout_lengths_match_the_documented_offsets() {
-        assert_eq!(HEADER_LEN, 600);
+        assert_eq!(HEADER_LEN, 608);
         assert_eq!(SLOT_LEN, 48);
         // The writer fills exactly the fixed buffers (a short layout would leave zeros at the
         // end, a long one would be cut): every documented offset holds its field.
@@ -503,11 +511,13 @@ mod tests {
         assert_eq!(&b[272..276], &1u32.to_le_bytes());
         assert_eq!(&b[276..280], &0u32.to_le_bytes());
         assert_eq!(&b[280..284], &c.tracker().process_noise[0].to_le_bytes());
-        assert_eq!(&b[388..392], &h.x0[0].to_le_bytes());
-        assert_eq!(&b[552..556], &h.p0[(5, 5)].to_le_bytes());
-        assert_eq!(&b[556..560], &10.0f32.to_le_bytes());
-        assert_eq!(&b[568..572], &0u32.to_le_bytes());
-        assert_eq!(&b[576..580], &h.start.q.x.to_le_bytes());
+        // No test-ratio widening: flag 0, threshold 0.
+        assert_eq!(&b[388..396], &[0u8; 8]);
+        assert_eq!(&b[396..400], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[560..564], &h.p0[(5, 5)].to_le_bytes());
+        assert_eq!(&b[564..568], &10.0f32.to_le_bytes());
+        assert_eq!(&b[576..580], &0u32.to_le_bytes());
+        assert_eq!(&b[584..588], &h.start.q.x.to_le_bytes());
         assert_eq!(&b[HEADER_LEN - 4..], &h.start.v.z.to_le_bytes());
         let s = SlotInput {
             n: 7,
@@ -536,6 +546,16 @@ mod tests {
         h2.config = config(TrackerConfig::paper_imm());
         let b = h2.encode();
         assert_eq!(&b[276..280], &1u32.to_le_bytes());
+        assert_eq!(Header::decode(&b).unwrap(), h2);
+        // GPB1 (code 2) and the test-ratio widening too.
+        let mut t = TrackerConfig::paper_imm();
+        if let TrackerModel::Imm(c) = t.model {
+            t.model = TrackerModel::Gpb1(c);
+        }
+        t.nis_widening = Some(9.5);
+        h2.config = config(t);
+        let b = h2.encode();
+        assert_eq!(&b[276..280], &2u32.to_le_bytes());
         assert_eq!(Header::decode(&b).unwrap(), h2);
         for echo in [None, Some(Vector4::new(123.25, -0.5, 3.1, -0.9))] {
             let s = SlotInput {
@@ -574,7 +594,7 @@ mod tests {
         ));
         // A NaN initial estimate.
         let mut b = good;
-        b[388..392].copy_from_slice(&f32::NAN.to_le_bytes());
+        b[396..400].copy_from_slice(&f32::NAN.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined azimuth code.
         let mut b = good;
@@ -582,7 +602,7 @@ mod tests {
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined tracker model code.
         let mut b = good;
-        b[276..280].copy_from_slice(&2u32.to_le_bytes());
+        b[276..280].copy_from_slice(&3u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined bound input code.
         let mut b = good;

@@ -22,8 +22,9 @@ pub enum NoiseGeometry {
     MeasuredClamped,
 }
 
-/// The E-UAV motion model of the filter. File form: `model = "cv"`, or the IMM with its
-/// parameters as a table, `[tracker.model.imm]` with the keys of [`ImmConfig`].
+/// The E-UAV motion model of the filter. File form: `model = "cv"`, or a two-mode model with
+/// its parameters as a table, `[tracker.model.imm]` (or `.gpb1`) with the keys of
+/// [`ImmConfig`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(
     feature = "serde",
@@ -43,6 +44,24 @@ pub enum TrackerModel<T> {
     /// velocity-jump (manoeuvre) mode, mixed by a Markov chain. Two filters.
     #[cfg_attr(feature = "serde", serde(rename = "imm"))]
     Imm(ImmConfig<T>),
+    /// The same two-mode model estimated with one filter: the first-order generalised
+    /// pseudo-Bayesian estimator (GPB1; Bar-Shalom, Li, Kirubarajan, Estimation with Applications
+    /// to Tracking and Navigation, 11.6), whose mode-conditioned predictions share the mean
+    /// F alpha\[n-1\] and differ only in Q_j, merged before the update with the modes' posterior
+    /// probabilities (`model`). One update: the cost of the constant-velocity model plus two
+    /// 4 x 4 likelihoods.
+    #[cfg_attr(feature = "serde", serde(rename = "gpb1"))]
+    Gpb1(ImmConfig<T>),
+}
+
+impl<T> TrackerModel<T> {
+    /// The two-mode model's configuration (the IMM and GPB1; None for constant velocity).
+    pub fn modes(&self) -> Option<&ImmConfig<T>> {
+        match self {
+            TrackerModel::ConstantVelocity => None,
+            TrackerModel::Imm(c) | TrackerModel::Gpb1(c) => Some(c),
+        }
+    }
 }
 
 /// The two-mode IMM matched to an E-UAV that flies constant velocity between waypoints and
@@ -166,6 +185,10 @@ pub struct TrackerConfig<T> {
     /// NIS gate threshold (chi-square quantile with 4 d.o.f.), `None` = no gate.
     #[cfg_attr(feature = "serde", serde(rename = "gate_nis"))]
     pub gate: Option<T>,
+    /// Threshold of the innovation test ratio NIS / threshold (a chi-square quantile with 4
+    /// d.o.f.) above which an admitted echo widens the predicted covariance by the ratio (at
+    /// most `inflation`) before the update; `None` = no widening.
+    pub nis_widening: Option<T>,
     /// Factor (> 1) applied to the predicted covariance on a rejection.
     pub inflation: T,
     /// Consecutive rejections after which a measurement is accepted regardless.
@@ -190,6 +213,9 @@ pub const MAX_REJECTIONS: u32 = 10_000;
 
 /// Upper 1e-6 tail of the chi-square distribution with 4 degrees of freedom.
 pub const CHI2_4DOF_1E6: f64 = 33.3768;
+/// Upper 5 % tail of the chi-square distribution with 4 degrees of freedom: the presets'
+/// threshold of the innovation test ratio ([`TrackerConfig::nis_widening`]).
+pub const CHI2_4DOF_095: f64 = 9.4877;
 
 impl<T: Real> TrackerConfig<T> {
     /// docs/design.md §3 defaults: the constant-velocity model with Q_alpha = diag(0.1, 0.1, 0.1,
@@ -212,6 +238,7 @@ impl<T: Real> TrackerConfig<T> {
             azimuth: AzimuthModel::Full,
             noise_geometry: NoiseGeometry::Predicted,
             gate: Some(T::lit(CHI2_4DOF_1E6)),
+            nis_widening: None,
             inflation: T::lit(4.0),
             max_rejections: 3,
             iterations: 3,
@@ -234,11 +261,13 @@ impl<T: Real> TrackerConfig<T> {
             model: match &self.model {
                 TrackerModel::ConstantVelocity => TrackerModel::ConstantVelocity,
                 TrackerModel::Imm(c) => TrackerModel::Imm(c.cast()),
+                TrackerModel::Gpb1(c) => TrackerModel::Gpb1(c.cast()),
             },
             process_noise: self.process_noise.map(|q| U::lit(q.to_f64())),
             azimuth: self.azimuth,
             noise_geometry: self.noise_geometry,
             gate: self.gate.map(|g| U::lit(g.to_f64())),
+            nis_widening: self.nis_widening.map(|g| U::lit(g.to_f64())),
             inflation: U::lit(self.inflation.to_f64()),
             max_rejections: self.max_rejections,
             iterations: self.iterations,
@@ -257,12 +286,17 @@ impl<T: Real> TrackerConfig<T> {
         {
             return bad("process_noise", "must be finite and non-negative");
         }
-        if let TrackerModel::Imm(c) = &self.model {
+        if let Some(c) = self.model.modes() {
             c.validate()?;
         }
         if let Some(g) = self.gate {
             if !(g.is_finite() && g > T::zero()) {
                 return bad("gate", "must be positive and finite");
+            }
+        }
+        if let Some(g) = self.nis_widening {
+            if !(g.is_finite() && g > T::zero()) {
+                return bad("nis_widening", "must be positive and finite");
             }
         }
         if !(self.inflation.is_finite() && self.inflation >= T::one()) {

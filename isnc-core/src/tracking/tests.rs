@@ -84,6 +84,26 @@ fn a_good_echo_shrinks_the_covariance() {
     assert!(z2[0] > 0.0);
 }
 
+/// The echo of `truth` seen from `own` with the beam `w_e`, drawn as the world draws it (the
+/// noise model at the true geometry; `normal` gives standard normal draws).
+fn noisy_echo(
+    params: &Params<f64>,
+    truth: &Vector6<f64>,
+    own: &OwnState<f64>,
+    w_e: &Steering<f64>,
+    mut normal: impl FnMut() -> f64,
+) -> Measurement<f64> {
+    let snr = crate::sensing::mf_snr(params, &own.q, &position(truth), w_e).unwrap();
+    let var =
+        crate::sensing::unit_snr_variances(params, AzimuthModel::Full, truth, own).unwrap() / snr;
+    let mut z = crate::sensing::measure(AzimuthModel::Full, truth, own).unwrap();
+    for i in 0..4 {
+        z[i] += var[i].sqrt() * normal();
+    }
+    z[2] = crate::sensing::wrap_angle(z[2]);
+    z
+}
+
 /// A straight pass of the E-UAV 200-300 m away at the `paper` preset's echo floor (-85 dBm):
 /// SNR ~1-5, the range precise to ~0.1 m, the angles to ~0.3 rad. Returns the mean NEES of the
 /// prediction's transverse position error (2 degrees of freedom: the plane normal to the
@@ -125,15 +145,7 @@ fn far_pass_transverse_nees(runs: u64, v_own: Vector3<f64>) -> f64 {
                 count += 1;
             }
             let w_e = beam_at(&t, &own) * Complex::new(4.0, 0.0);
-            let snr = crate::sensing::mf_snr(&params, &own.q, &position(&truth), &w_e).unwrap();
-            let var = crate::sensing::unit_snr_variances(&params, AzimuthModel::Full, &truth, &own)
-                .unwrap()
-                / snr;
-            let mut z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
-            for i in 0..4 {
-                z[i] += var[i].sqrt() * normal(&mut rng);
-            }
-            z[2] = crate::sensing::wrap_angle(z[2]);
+            let z = noisy_echo(&params, &truth, &own, &w_e, || normal(&mut rng));
             t.update(&params, Some(&z), &own, &w_e).unwrap();
         }
     }
@@ -315,8 +327,21 @@ fn f32_tracker_runs_the_same_update() {
 /// The IMM on a target that flies straight and then jumps 5 m/s sideways: the jump mode's
 /// probability is small on the straight and dominates right after the jump, the estimate follows,
 /// and f32 runs the same arithmetic (relative difference below 1e-4).
+/// The IMM and GPB1 (the same two-mode model in one filter) detect a velocity jump, in f64 and
+/// f32.
 #[test]
-fn imm_detects_a_velocity_jump_in_f64_and_f32() {
+fn two_mode_filters_detect_a_velocity_jump_in_f64_and_f32() {
+    let mut imm = TrackerConfig::<f64>::paper_imm();
+    imm.gate = None;
+    let mut gpb1 = imm;
+    if let TrackerModel::Imm(c) = imm.model {
+        gpb1.model = TrackerModel::Gpb1(c);
+    }
+    velocity_jump_is_detected(imm);
+    velocity_jump_is_detected(gpb1);
+}
+
+fn velocity_jump_is_detected(cfg: TrackerConfig<f64>) {
     let params = Params::<f64>::table_i();
     let own = OwnState {
         q: Vector3::new(150.0, 150.0, 90.0),
@@ -324,10 +349,8 @@ fn imm_detects_a_velocity_jump_in_f64_and_f32() {
     };
     let x0 = Vector6::new(100.0, 120.0, 50.0, 3.0, 1.0, 0.0);
     let p0 = Matrix6::from_diagonal(&Vector6::new(0.04, 0.04, 0.04, 0.01, 0.01, 0.01));
-    // Without the gate: at this SNR the combined prediction's NIS for the jump exceeds it (a
-    // rejection inflates the covariance and the jump is re-admitted, `gate_rejects_...`).
-    let mut cfg = TrackerConfig::<f64>::paper_imm();
-    cfg.gate = None;
+    // Without the gate (`cfg`): at this SNR the combined prediction's NIS for the jump exceeds
+    // it (a rejection inflates the covariance and the jump is re-admitted, `gate_rejects_...`).
     let mut t = Tracker::new(cfg, 1.0, x0, p0).unwrap();
     let mut t32 = Tracker::new(
         cfg.cast::<f32>(),
@@ -366,7 +389,8 @@ fn imm_detects_a_velocity_jump_in_f64_and_f32() {
         if k == 12 {
             assert!(
                 t.mode_probabilities()[1] > 0.5,
-                "{:?}",
+                "{:?}: {:?}",
+                cfg.model,
                 t.mode_probabilities()
             );
         }
@@ -382,4 +406,147 @@ fn imm_detects_a_velocity_jump_in_f64_and_f32() {
     );
     let diff = (t.estimate() - t32.estimate().map(|x| x as f64)).norm() / t.estimate().norm();
     assert!(diff < 1e-4, "f32 vs f64 relative difference {diff}");
+}
+
+/// A straight-line E-UAV with white process noise `q` (the constant-velocity model's own,
+/// diag(q_pos I, q_vel I)) seen from a static I-UAV, `runs` seeded runs of `steps` echoes drawn
+/// at the truth with the beam on it (the same draws for every `cfg`), replayed through a tracker
+/// with `cfg`. Returns the sum of the echoes' predictive log-densities and the sum of the
+/// posterior estimates over every slot.
+fn noisy_line_replay(
+    q: &Vector6<f64>,
+    cfg: TrackerConfig<f64>,
+    runs: u64,
+    steps: usize,
+) -> (f64, Vector6<f64>) {
+    use rand::{Rng, SeedableRng};
+    let normal = |rng: &mut rand_chacha::ChaCha8Rng| {
+        let u: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+        (-2.0 * u.ln()).sqrt() * (core::f64::consts::TAU * rng.gen::<f64>()).cos()
+    };
+    let params = Params::<f64>::table_i();
+    let own = OwnState {
+        q: Vector3::new(250.0, 250.0, 90.0),
+        v: Vector3::zeros(),
+    };
+    let x0 = Vector6::new(150.0, 180.0, 50.0, 3.0, 1.0, 0.0);
+    let p0 = Matrix6::from_diagonal(&Vector6::new(0.04, 0.04, 0.04, 0.01, 0.01, 0.01));
+    let f = model::transition(1.0);
+    let (mut ll, mut estimates) = (0.0, Vector6::zeros());
+    for seed in 0..runs {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(100 + seed);
+        let mut truth = x0 + p0.diagonal().map(|v: f64| v.sqrt() * normal(&mut rng));
+        let mut t = Tracker::new(cfg, 1.0, x0, p0).unwrap();
+        for _ in 0..steps {
+            truth = f * truth + q.map(|v: f64| v.sqrt() * normal(&mut rng));
+            let w = steering(&(position(&truth) - own.q)).unwrap() * Complex::new(0.25, 0.0);
+            let z = noisy_echo(&params, &truth, &own, &w, || normal(&mut rng));
+            t.predict();
+            ll += t.log_likelihood(&params, &z, &own, &w).unwrap().unwrap();
+            t.update(&params, Some(&z), &own, &w).unwrap();
+            estimates += t.estimate();
+        }
+    }
+    (ll, estimates)
+}
+
+#[test]
+fn the_log_likelihood_peaks_at_the_true_process_noise() {
+    // What `isnc fit-tracker` relies on: replayed through the filter, the echoes are most
+    // likely under the process noise that drew them (by many units of ln L against a factor 10
+    // either way).
+    let q = Vector6::new(0.01, 0.01, 0.01, 0.04, 0.04, 0.04);
+    let mut cfg = TrackerConfig::<f64>::paper();
+    cfg.gate = None;
+    let mut ll = [0.0; 3];
+    for (l, s) in ll.iter_mut().zip([0.1, 1.0, 10.0]) {
+        cfg.process_noise = q * s;
+        *l = noisy_line_replay(&q, cfg, 20, 30).0;
+    }
+    assert!(
+        ll[1] > ll[0] + 10.0 && ll[1] > ll[2] + 10.0,
+        "ln L at Q / 10, Q, 10 Q: {ll:?}"
+    );
+}
+
+#[test]
+fn two_mode_filters_without_a_jump_are_the_constant_velocity_filter() {
+    // With a null jump (J = 0, Q_1 = Q_0) the IMM's and GPB1's predictive mixtures have two
+    // equal components: their log-likelihoods and estimates are the constant-velocity filter's
+    // with Q_alpha = Q_0, whatever the mode probabilities.
+    let q = Vector6::new(0.01, 0.01, 0.01, 0.04, 0.04, 0.04);
+    let mut cv = TrackerConfig::<f64>::paper();
+    cv.process_noise = q;
+    let imm = ImmConfig {
+        quiet_noise: q,
+        jump_variance: Vector3::zeros(),
+        switch_prob: 0.2,
+        stay_prob: 0.6,
+    };
+    let (ll_cv, x_cv) = noisy_line_replay(&q, cv, 3, 20);
+    for model in [TrackerModel::Imm(imm), TrackerModel::Gpb1(imm)] {
+        let (ll, x) = noisy_line_replay(&q, TrackerConfig { model, ..cv }, 3, 20);
+        assert!(
+            (ll - ll_cv).abs() <= 1e-9 * ll_cv.abs(),
+            "{model:?}: ln L {ll} vs {ll_cv}"
+        );
+        assert!(
+            (x - x_cv).norm() <= 1e-9 * x_cv.norm(),
+            "{model:?}: {x} vs {x_cv}"
+        );
+    }
+}
+
+#[test]
+fn the_test_ratio_widens_the_posterior_of_a_surprising_echo() {
+    let (params, mut t, own) = setup();
+    for _ in 0..5 {
+        t.predict();
+        let z = crate::sensing::measure(AzimuthModel::Full, t.predicted(), &own).unwrap();
+        t.update(&params, Some(&z), &own, &beam_at(&t, &own))
+            .unwrap();
+    }
+    let mut wide = *t.config();
+    wide.nis_widening = Some(CHI2_4DOF_095);
+    // An echo whose NIS lies between the test's threshold and the gate: admitted by both with
+    // the same weight (the same estimate), and the widened filter's posterior is the plain one
+    // scaled by NIS / threshold.
+    let mut found = false;
+    for k in 1..200 {
+        let make = |cfg| {
+            let mut x = Tracker::new(cfg, 1.0, *t.estimate(), *t.covariance()).unwrap();
+            x.predict();
+            x
+        };
+        let (mut plain, mut widened) = (make(*t.config()), make(wide));
+        let truth = plain.predicted() + Vector6::new(0.0, 0.02 * k as f64, 0.0, 0.0, 0.0, 0.0);
+        let z = crate::sensing::measure(AzimuthModel::Full, &truth, &own).unwrap();
+        let w = beam_at(&plain, &own);
+        let r = plain.update(&params, Some(&z), &own, &w).unwrap();
+        if r.nis < 1.5 * CHI2_4DOF_095 || r.nis > CHI2_4DOF_1E6 {
+            continue;
+        }
+        let rw = widened.update(&params, Some(&z), &own, &w).unwrap();
+        assert_eq!(
+            (r.kind, rw.kind),
+            (UpdateKind::Accepted, UpdateKind::Accepted)
+        );
+        assert_eq!(
+            r.nis, rw.nis,
+            "the reported NIS is the test's, before widening"
+        );
+        assert_eq!(plain.estimate(), widened.estimate());
+        let ratio = (r.nis / CHI2_4DOF_095).min(4.0);
+        let d = (widened.covariance() - plain.covariance() * ratio).norm();
+        assert!(
+            ratio > 1.4 && d <= 1e-12 * widened.covariance().norm(),
+            "ratio {ratio}, {d}"
+        );
+        found = true;
+        break;
+    }
+    assert!(
+        found,
+        "no offset gave a NIS between the threshold and the gate"
+    );
 }

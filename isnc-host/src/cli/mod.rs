@@ -8,6 +8,7 @@ mod check_allocation;
 mod check_bound;
 mod check_navigation;
 mod firmware_report;
+mod fit_tracker;
 mod reproduce;
 mod slot;
 mod stress;
@@ -44,6 +45,8 @@ enum Command {
     Stress(stress::StressArgs),
     /// Check the core's solvers and models against the host's references.
     Check(check::CheckArgs),
+    /// Fit the tracker's motion model by maximum likelihood on flights disjoint from the evaluation.
+    FitTracker(fit_tracker::FitTrackerArgs),
     /// Run the core as Cortex-M4F firmware under QEMU on a recorded track; flash, RAM, stack and
     /// instructions per stage as a Markdown report.
     FirmwareReport(firmware_report::FirmwareReportArgs),
@@ -64,6 +67,7 @@ pub fn main() -> ExitCode {
         Command::Stress(args) => stress::run(&args),
         Command::Check(args) => check::run(&args),
         Command::FirmwareReport(args) => firmware_report::run(&args),
+        Command::FitTracker(args) => fit_tracker::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -39,8 +39,7 @@ pub(super) struct ReproduceArgs {
     pub scenarios: Vec<String>,
 }
 
-/// Largest `--seeds` accepted.
-pub(super) const MAX_SEEDS: usize = 10_000;
+use crate::paper::reproduce::MAX_SEEDS;
 
 /// Parses a seed count in 1..=[`MAX_SEEDS`].
 pub(super) fn seeds_in_range(s: &str) -> std::result::Result<usize, String> {
@@ -141,44 +140,28 @@ pub(super) fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     let size = crate::paper::bound_size::BoundSize::of(
         set.seeds(Setting::isnc(0.5, 5, 0.0)).into_values(),
     );
-    wall_line(
-        &main.scenario.name,
-        results.len(),
-        campaign.n_seeds,
-        held,
-        mean(&ISNC, |s| s.avg_rate),
-        mean(&GS, |s| s.avg_rate),
-        mean(&ISNC, |s| s.mean_nmse_lin),
-        p.events,
-        p.rate,
-        covered,
-        size.all.0,
-        start.elapsed().as_secs_f64(),
-    );
+    let nees = reproduce::consistency(&set);
+    let real = |x: Option<f64>, digits: usize| shown(x, |x| format!("{x:.digits$}"));
+    let line: Vec<(&str, String)> = vec![
+        ("scenario", main.scenario.name.clone()),
+        ("runs", results.len().to_string()),
+        ("seeds", campaign.n_seeds.to_string()),
+        ("claims_hold", held.to_string()),
+        ("isnc_rate", real(mean(&ISNC, |s| s.avg_rate), 4)),
+        ("gs_rate", real(mean(&GS, |s| s.avg_rate), 4)),
+        ("isnc_nmse_lin", real(mean(&ISNC, |s| s.mean_nmse_lin), 4)),
+        ("leakage_violations", p.events.to_string()),
+        ("leakage_rate", shown(Some(p.rate), |x| format!("{x:.3e}"))),
+        (
+            "leakage_violations_covered",
+            covered.map_or("na".into(), |c| c.to_string()),
+        ),
+        ("bound_over_error", real(Some(size.all.0), 1)),
+        ("nees_straight", real(nees.straight.mean(), 3)),
+        ("nees_turn", real(nees.turn.mean(), 3)),
+        ("wall_s", format!("{:.1}", start.elapsed().as_secs_f64())),
+    ];
+    let line: Vec<String> = line.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    println!("{}", line.join(" "));
     Ok(ExitCode::SUCCESS)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn wall_line(
-    scenario: &str,
-    runs: usize,
-    seeds: usize,
-    held: usize,
-    isnc_rate: Option<f64>,
-    gs_rate: Option<f64>,
-    nmse: Option<f64>,
-    leaks: u64,
-    leak_rate: f64,
-    covered: Option<u64>,
-    bound_over_error: f64,
-    wall_s: f64,
-) {
-    println!(
-        "scenario={scenario} runs={runs} seeds={seeds} claims_hold={held} isnc_rate={} gs_rate={} isnc_nmse_lin={} leakage_violations={leaks} leakage_rate={} leakage_violations_covered={} bound_over_error={bound_over_error:.1} wall_s={wall_s:.1}",
-        shown(isnc_rate, |x| format!("{x:.4}")),
-        shown(gs_rate, |x| format!("{x:.4}")),
-        shown(nmse, |x| format!("{x:.4}")),
-        shown(Some(leak_rate), |x| format!("{x:.3e}")),
-        covered.map_or("na".into(), |c| c.to_string())
-    );
 }

@@ -88,6 +88,7 @@ mod tests {
             alloc_us: 0.0,
             bound_covered: error2.map(|e| e <= sigma_h2),
             wiretap_error2: error2,
+            ..SlotMetrics::default()
         }
     }
 

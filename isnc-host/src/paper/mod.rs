@@ -8,10 +8,13 @@
 //! * [`calibrate`]: the claims over a grid of sigma_b^2 x tracker settings (the map).
 //! * [`stats`]: Student-t intervals, paired differences, Wilson intervals, verdicts.
 //! * [`bound_size`]: the error bound's size against the true prediction error over runs.
+//! * [`fit`]: the tracker's motion model fitted by likelihood on flights disjoint from the
+//!   evaluation (`isnc fit-tracker`).
 
 pub mod bound_size;
 pub mod calibrate;
 pub mod claims;
+pub mod fit;
 pub mod reproduce;
 pub mod runs;
 pub mod stats;

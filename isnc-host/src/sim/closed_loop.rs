@@ -12,6 +12,7 @@
 //! The on-board side runs in any [`Real`] scalar ([`fly`]): `f64` for the reproduction, `f32`
 //! (the firmware's arithmetic) for the flights recorded for the firmware.
 
+use super::consistency;
 use crate::error::{Error, Result};
 use crate::scenario::Scenario;
 use crate::sim::metrics::SlotMetrics;
@@ -237,9 +238,14 @@ pub fn fly<T: Real>(
         let mut timer = AllocationTimer::default();
         let plan = pipeline.plan(&mut scratch, n as u32, &mut stages, &mut timer);
         observer.planned(n, pipeline.onboard(), &plan, &truth);
+        let nees = (!knows_truth)
+            .then(|| consistency::position_nees(pipeline.onboard().tracker(), &truth))
+            .flatten();
         let flown = Flown::new(&mut world, n, &mut own, &plan, knows_truth)?;
         let mut slot = flown.judge(&world, n, &params, &plan, split, knows_truth)?;
         slot.alloc_us = timer.us;
+        slot.nees_pos = nees;
+        slot.since_turn = consistency::since_turn(world.route(), params.slot_s, n);
         let rx = Reception {
             own: flown.reported.cast(),
             echo: flown.echo.map(|z| z.map(cast)),
@@ -356,6 +362,8 @@ impl Flown {
             alloc_us: 0.0,
             bound_covered: judged.map(|(e, s)| e <= s),
             wiretap_error2: judged.map(|(e, _)| e),
+            nees_pos: None,
+            since_turn: None,
         })
     }
 }

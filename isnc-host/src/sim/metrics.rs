@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Measurements of one slot.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct SlotMetrics {
     /// Slot n (1-based).
     pub n: usize,
@@ -53,6 +53,14 @@ pub struct SlotMetrics {
     /// channel units; recorded where `bound_covered` is).
     #[serde(default)]
     pub wiretap_error2: Option<f64>,
+    /// Position NEES of the prediction against the truth, e^T C_pos\[n|n-1\]^{-1} e (None for
+    /// schemes without a tracker; [`crate::sim::consistency`]).
+    #[serde(default)]
+    pub nees_pos: Option<f64>,
+    /// Slots since the E-UAV's latest turn of its route (0 in the turn's slot; None before the
+    /// first; [`crate::sim::consistency::since_turn`]).
+    #[serde(default)]
+    pub since_turn: Option<usize>,
 }
 
 /// Averages of one run.
@@ -206,6 +214,8 @@ mod tests {
             alloc_us: n as f64,
             bound_covered: None,
             wiretap_error2: None,
+            nees_pos: None,
+            since_turn: None,
         }
     }
 

@@ -9,6 +9,7 @@
 //! The tracker runs in any [`Real`] scalar (the world stays `f64`), so the same run can be made in
 //! `f32` (the firmware's arithmetic) and `f64`.
 
+use super::consistency::{self, Consistency};
 use crate::error::Result;
 use crate::scenario::Scenario;
 use crate::sim::world::World;
@@ -58,6 +59,10 @@ pub struct SlotRecord {
     pub nis: f64,
     /// SNR assumed by the filter.
     pub snr: f64,
+    /// Position NEES of the slot's prediction against the truth ([`crate::sim::consistency`]).
+    pub nees_pos: Option<f64>,
+    /// Slots since the E-UAV's latest turn ([`crate::sim::consistency::since_turn`]).
+    pub since_turn: Option<usize>,
 }
 
 impl SlotRecord {
@@ -101,6 +106,8 @@ pub struct TrackSummary {
     pub errors: usize,
     /// Slots whose strict navigation problem was infeasible.
     pub invalid_slots: Vec<usize>,
+    /// Prediction NEES on the straight legs and after the turns.
+    pub consistency: Consistency,
 }
 
 /// The tracking experiment's stages: navigation, wiretap prediction and update on board; no
@@ -205,6 +212,8 @@ impl TrackRun {
         let mut slots = Vec::with_capacity(params.slots);
         for n in 1..=params.slots {
             let plan = pipeline.plan(&mut scratch, n as u32, &mut NoUsers, &mut Unmetered);
+            let truth = world.eve(n);
+            let nees_pos = consistency::position_nees(pipeline.onboard().tracker(), &truth);
             // The I-UAV flies the plan exactly and the world draws the echo of the AN.
             let own = plan.flight.own().cast::<f64>();
             let w_e = cast_steering(plan.sensing_beam);
@@ -225,13 +234,15 @@ impl TrackRun {
                 own,
                 w_e,
                 z,
-                truth: world.eve(n),
+                truth,
                 estimate: tracker.estimate().map(cast),
                 covariance: tracker.covariance().map(cast),
                 nav_feasible,
                 outcome,
                 nis,
                 snr,
+                nees_pos,
+                since_turn: consistency::since_turn(world.route(), params.slot_s, n),
             });
         }
         Ok(Self {
@@ -327,6 +338,7 @@ impl TrackRun {
                 .filter(|s| !s.nav_feasible)
                 .map(|s| s.n)
                 .collect(),
+            consistency: Consistency::of(self.slots.iter().map(|s| (s.nees_pos, s.since_turn))),
         }
     }
 }

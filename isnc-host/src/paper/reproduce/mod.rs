@@ -17,6 +17,7 @@ use crate::paper::runs::{self, Job, RunResult, RunSet, Setting, Source};
 use crate::paper::stats::{Interval, Proportion, Verdict};
 use crate::scenario::Scenario;
 use crate::sim::closed_loop::{Allocator, RunConfig};
+use crate::sim::consistency::Consistency;
 use crate::sim::metrics::SlotMetrics;
 use crate::sim::schemes::{Scheme, ISNC};
 use isnc_core::bound::BoundInput;
@@ -41,6 +42,8 @@ pub const TRADEOFF_LAMBDAS: [f64; 5] = [-0.95, -0.5, 0.1, 0.5, 0.95];
 pub const MARGINS: [f64; 4] = [0.5, 1.0, 2.0, 4.0];
 /// The ISNC lambdas (L = 5, omega = 0) run at every margin.
 pub const MARGIN_LAMBDAS: [f64; 2] = [0.5, 0.95];
+/// Largest number of world-noise seeds of a campaign (`isnc reproduce --seeds`).
+pub const MAX_SEEDS: usize = 10_000;
 /// Default number of world-noise seeds.
 pub const DEFAULT_SEEDS: usize = 20;
 
@@ -263,6 +266,13 @@ fn variant_jobs(
             }
         }
     }
+}
+
+/// The tracker's consistency in `set`: the prediction's position NEES over the runs of ISNC at
+/// lambda = 0.5, L = 5, omega = 0 (every seed), on the straight legs and after the turns.
+pub fn consistency(set: &RunSet<'_>) -> Consistency {
+    let runs = set.seeds(Setting::isnc(0.5, 5, 0.0));
+    Consistency::of_slots(runs.values().flat_map(|r| &r.slots))
 }
 
 /// Leakage of a set of runs: violations per scheduled user-slot (Wilson 95 %) and the violations
