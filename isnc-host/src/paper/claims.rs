@@ -142,29 +142,6 @@ impl<'s, 'a> Builder<'s, 'a> {
             verdict,
         });
     }
-
-    #[allow(clippy::too_many_arguments)]
-    fn finish(
-        self,
-        id: usize,
-        claim: &'static str,
-        section: &'static str,
-        quote: &'static str,
-        test: &'static str,
-        measured: String,
-    ) -> Claim {
-        let verdict = Verdict::all(self.parts.iter().map(|p| p.verdict));
-        Claim {
-            id,
-            claim,
-            section,
-            quote,
-            test,
-            parts: self.parts,
-            measured,
-            verdict,
-        }
-    }
 }
 
 fn mean_of(set: &RunSet, s: Setting, f: impl Fn(&RunSummary) -> f64) -> f64 {
@@ -191,16 +168,161 @@ const LAMBDAS_LE_HALF: [f64; 4] = [-0.95, -0.5, 0.1, 0.5];
 /// omega of the paper's trade-off sweep at lambda = 0.5.
 const OMEGAS: [f64; 5] = [0.0, 0.5, 1.0, 2.0, 5.0];
 
-/// Judges the nine claims on the runs of one scenario.
-pub fn evaluate(set: &RunSet) -> Vec<Claim> {
-    let isnc = Setting::isnc;
-    let base = Setting::baseline;
-    let log_ratio = |a: f64, b: f64| (a / b).log10();
-    let log_f = SIMILAR_FACTOR.log10();
-    let mut out = Vec::new();
+/// One of the paper's claims as a specification: the paper's sentence, its section, how it is
+/// tested (the thresholds with their reasons: the constants above) and the function that
+/// states its inequalities on the runs. Every claim is judged by one function,
+/// [`ClaimSpec::judge`].
+pub struct ClaimSpec {
+    /// 1..=9.
+    pub id: usize,
+    /// Short name.
+    pub claim: &'static str,
+    /// The section of the paper.
+    pub section: &'static str,
+    /// The paper's sentence(s), quoted.
+    pub quote: &'static str,
+    /// How the sentence is tested (and why, where a word needed a number).
+    pub test: &'static str,
+    /// The claim's inequalities on the runs (added to the builder); returns the line of key
+    /// numbers.
+    judge: fn(&mut Builder) -> String,
+}
 
-    // (1)
-    let mut b = Builder::new(set);
+impl ClaimSpec {
+    /// The claim judged on the runs of `set`: every inequality with its interval and verdict,
+    /// the key numbers, and the worst part's verdict.
+    pub fn judge(&self, set: &RunSet) -> Claim {
+        let mut b = Builder::new(set);
+        let measured = (self.judge)(&mut b);
+        let verdict = Verdict::all(b.parts.iter().map(|p| p.verdict));
+        Claim {
+            id: self.id,
+            claim: self.claim,
+            section: self.section,
+            quote: self.quote,
+            test: self.test,
+            parts: b.parts,
+            measured,
+            verdict,
+        }
+    }
+}
+
+/// Judges the nine claims ([`CLAIMS`]) on the runs of one scenario.
+pub fn evaluate(set: &RunSet) -> Vec<Claim> {
+    CLAIMS.iter().map(|c| c.judge(set)).collect()
+}
+
+/// The nine claims of Section IV, in the paper's order.
+pub const CLAIMS: [ClaimSpec; 9] = [
+    ClaimSpec {
+        id: 1,
+        claim: "lambda = 0.95: the estimate follows the truth (L = 1, 5)",
+        section: "IV-A",
+        quote: "\"As can be observed, the estimated trajectory aligns perfectly with the unknown trajectory of the E-UAV for both L=1 and L=5.\" (lambda = 0.95)",
+        test: "mean position error over slots 20..N below 1 m (FOLLOWS_M: invisible at the figures' 500 m scale), for L = 1 and L = 5",
+        judge: judge_1,
+    },
+    ClaimSpec {
+        id: 2,
+        claim: "L = 1 has infeasible navigation slots, L = 5 none",
+        section: "IV-A",
+        quote: "\"when L=1, the navigation design problem in (NavProblemFormulationII) is infeasible for n = [99, 169, 170] [...] In contrast, the proposed multi-step navigation design [...] is always valid\" (lambda = 0.95)",
+        test: "L = 1: the mean count of infeasible slots is above 0; L = 5: none in any seed (\"always\" is universal: one infeasible slot contradicts it)",
+        judge: judge_2,
+    },
+    ClaimSpec {
+        id: 3,
+        claim: "sensing degrades as lambda goes 0.95 -> 0.5 -> 0.1 -> -0.95",
+        section: "IV-A",
+        quote: "\"Yet, decreasing lambda degrades the sensing performance, as evident from Figs. (estimate, NMSE and error for different L and lambda)\"",
+        test: "mean linear tracking NMSE rises at every step of the lambda sweep, paired per seed, for L = 1 and L = 5 (the cited NMSE figure shows both)",
+        judge: judge_3,
+    },
+    ClaimSpec {
+        id: 4,
+        claim: "lambda = 0.5 serves best; lambda = +-0.95 worse than lambda in {0.5, 0.1}",
+        section: "IV-B",
+        quote: "\"it can be seen that the secure communication performances for both lambda = 0.95 and lambda = -0.95 are worse than that for lambda = {0.5, 0.1}. [...] Moreover, it can be seen that the secure communication performance of the proposed ISNC scheme is higher for lambda = 0.5 than for lambda = 0.1.\"",
+        test: "average rate per user (the rate figure), paired per seed: 0.5 > 0.1 > {0.95, -0.95} and 0.5 > {0.95, -0.95}, for L = 1 and L = 5 (the figure shows both)",
+        judge: judge_4,
+    },
+    ClaimSpec {
+        id: 5,
+        claim: "WNS is worst in sensing and service",
+        section: "IV-C, IV-D",
+        quote: "IV-C: \"the sensing performance of WNS is much worse than that of ISNC and SCSS [...] WNS performs worst in terms of secure communication\"; IV-D: \"for lambda <= 0.5, it can be seen that WNS performs worst which indicates that integrating navigation into the considered system is crucial and yields a significant gain in terms of both sensing and communication.\"",
+        test: "IV-C (lambda = 0.5, omega = 0): WNS's NMSE more than a factor 2 (SIMILAR_FACTOR: \"much\") above ISNC's and SCSS's, its rate below ISNC's, SCSS's and GS's; IV-D (the trade-off figure, omega = 1): for every lambda <= 0.5 of the sweep (-0.95, -0.5, 0.1, 0.5) ISNC has a lower NMSE and a higher rate than WNS, and WNS is below SCSS and GS; all paired per seed",
+        judge: judge_5,
+    },
+    ClaimSpec {
+        id: 6,
+        claim: "ISNC ~ SCSS in sensing, ISNC > SCSS in service, close to GS",
+        section: "IV-C",
+        quote: "\"the proposed ISNC scheme can achieve similar sensing performance as SCSS. In contrast, [...] the proposed ISNC scheme outperforms SCSS in terms of secure communication performance and approaches that of GS with a small gap.\" (L = 5, lambda = 0.5)",
+        test: "NMSE within a factor 2 of SCSS's (SIMILAR_FACTOR; both ends of the interval of the per-seed log ratio inside +-0.301); rate above SCSS's; rate at least 90 % of GS's (SMALL_GAP = 10 %: a third of the 30 % SCSS gives away by its time split, which the same sentence calls outperformed, and ten times the paper's own 1 % instance); paired per seed",
+        judge: judge_6,
+    },
+    ClaimSpec {
+        id: 7,
+        claim: "raising omega lowers the NMSE slightly and the rate markedly",
+        section: "IV-D",
+        quote: "\"for lambda = 0.5, increasing the resource allocation parameter omega reduces the average tracking NMSE slightly but degrades the average data rate significantly\"",
+        test: "from omega = 0 to 5 (the sweep's ends, lambda = 0.5, L = 5), paired per seed: the NMSE falls, the rate falls, and the rate's relative loss exceeds the NMSE's relative reduction (\"slightly\" vs \"significantly\")",
+        judge: judge_7,
+    },
+    ClaimSpec {
+        id: 8,
+        claim: "SCSS inside ISNC's trade-off region",
+        section: "IV-D",
+        quote: "\"Also, the performance of SCSS is strictly within the sensing and communication trade-off region achieved by the proposed ISNC scheme owing to the dual use of AN.\"",
+        test: "some ISNC run of the trade-off figure (L = 5: the lambda sweeps at omega = 0 and 1, the omega sweep) has both a lower NMSE and a higher rate than SCSS (lambda = 0.5, omega = 0), paired per seed; a union over the candidate runs, so each candidate's intervals are Bonferroni-adjusted (level 1 - 0.05 / candidates); the best candidate is shown",
+        judge: judge_8,
+    },
+    ClaimSpec {
+        id: 9,
+        claim: "lambda = 0.5, omega = 0: ISNC 4.95 vs GS 5 bit/s/Hz, NMSE 0.13 vs 0",
+        section: "IV-D",
+        quote: "\"For instance, for lambda = 0.5 and omega = 0, the proposed ISNC scheme can achieve an average data rate of 4.95 bit/s/Hz and an average tracking NMSE of 0.13 (not in dB), which is close to the optimal performance of GS with an average data rate of 5 bit/s/Hz and an average tracking NMSE of 0 (not in dB).\"",
+        test: "judged on reading (a), the per-user average over K (the quantity of the trade-off figure the sentence reads from): ISNC's rate at least 95 % of GS's (CLAIM9_RATE_RATIO: the paper's 99 % with its 1 % gap allowed to grow five-fold) and ISNC's NMSE below 0.26 (twice 0.13), paired per seed. The absolute 4.95 is unreachable in either reading: (a) with F(9) = 0 at most 9 of 10 users are served, 4.5 bit/s/Hz at R_min; (b) the rate per served user is at least R_min = 5 by the definition of securely served",
+        judge: judge_9,
+    },
+];
+
+/// ISNC at (lambda, L, omega).
+fn isnc(chase: f64, look_ahead: usize, omega: f64) -> Setting {
+    Setting::isnc(chase, look_ahead, omega)
+}
+
+/// A baseline at lambda = 0.5, L = 5 and `omega`.
+fn base(scheme: &'static crate::sim::schemes::Scheme, omega: f64) -> Setting {
+    Setting::baseline(scheme, omega)
+}
+
+/// log10(a / b).
+fn log_ratio(a: f64, b: f64) -> f64 {
+    (a / b).log10()
+}
+
+/// The comparisons of Section IV-C: ISNC, GS, WNS and SCSS at lambda = 0.5, L = 5, omega = 0.
+fn baselines() -> (Setting, Setting, Setting, Setting) {
+    (
+        base(&ISNC, 0.0),
+        base(&GS, 0.0),
+        base(&WNS, 0.0),
+        base(&SCSS, 0.0),
+    )
+}
+
+/// ISNC's rate over GS's, per seed (claims 6 and 9).
+fn rate_ratio(set: &RunSet) -> Option<Interval> {
+    let (i0, g0, _, _) = baselines();
+    set.paired(&[i0, g0], |s| rate(s[0]) / rate(s[1]))
+        .map(|v| Interval::of(&v))
+}
+
+/// Claim 1's inequalities; returns its key numbers.
+fn judge_1(b: &mut Builder) -> String {
     for l in [1, 5] {
         b.test(
             format!("mean position error (m), lambda = 0.95, L = {l}"),
@@ -214,17 +336,12 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
         "{} m (L = 1), {} m (L = 5)",
         b.parts[0].shown, b.parts[1].shown
     );
-    out.push(b.finish(
-        1,
-        "lambda = 0.95: the estimate follows the truth (L = 1, 5)",
-        "IV-A",
-        "\"As can be observed, the estimated trajectory aligns perfectly with the unknown trajectory of the E-UAV for both L=1 and L=5.\" (lambda = 0.95)",
-        "mean position error over slots 20..N below 1 m (FOLLOWS_M: invisible at the figures' 500 m scale), for L = 1 and L = 5",
-        m,
-    ));
+    m
+}
 
-    // (2)
-    let mut b = Builder::new(set);
+/// Claim 2's inequalities; returns its key numbers.
+fn judge_2(b: &mut Builder) -> String {
+    let set = b.set;
     let l1 = b.test(
         "infeasible strict navigation slots, L = 1",
         &[isnc(0.95, 1, 0.0)],
@@ -264,17 +381,12 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
         "L = 1: {} slots per run (paper: 3); L = 5: {shown}",
         l1.map_or("-".into(), |iv| iv.show(2))
     );
-    out.push(b.finish(
-        2,
-        "L = 1 has infeasible navigation slots, L = 5 none",
-        "IV-A",
-        "\"when L=1, the navigation design problem in (NavProblemFormulationII) is infeasible for n = [99, 169, 170] [...] In contrast, the proposed multi-step navigation design [...] is always valid\" (lambda = 0.95)",
-        "L = 1: the mean count of infeasible slots is above 0; L = 5: none in any seed (\"always\" is universal: one infeasible slot contradicts it)",
-        m,
-    ));
+    m
+}
 
-    // (3)
-    let mut b = Builder::new(set);
+/// Claim 3's inequalities; returns its key numbers.
+fn judge_3(b: &mut Builder) -> String {
+    let set = b.set;
     let mut shown = Vec::new();
     for l in [1, 5] {
         for w in LAMBDAS.windows(2) {
@@ -295,17 +407,15 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
                 .join(" / ")
         ));
     }
-    out.push(b.finish(
-        3,
-        "sensing degrades as lambda goes 0.95 -> 0.5 -> 0.1 -> -0.95",
-        "IV-A",
-        "\"Yet, decreasing lambda degrades the sensing performance, as evident from Figs. (estimate, NMSE and error for different L and lambda)\"",
-        "mean linear tracking NMSE rises at every step of the lambda sweep, paired per seed, for L = 1 and L = 5 (the cited NMSE figure shows both)",
-        format!("NMSE (lambda 0.95 / 0.5 / 0.1 / -0.95) {}", shown.join("; ")),
-    ));
+    format!(
+        "NMSE (lambda 0.95 / 0.5 / 0.1 / -0.95) {}",
+        shown.join("; ")
+    )
+}
 
-    // (4)
-    let mut b = Builder::new(set);
+/// Claim 4's inequalities; returns its key numbers.
+fn judge_4(b: &mut Builder) -> String {
+    let set = b.set;
     let mut shown = Vec::new();
     for l in [1, 5] {
         for (hi, lo) in [
@@ -332,32 +442,22 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
                 .join(" / ")
         ));
     }
-    out.push(b.finish(
-        4,
-        "lambda = 0.5 serves best; lambda = +-0.95 worse than lambda in {0.5, 0.1}",
-        "IV-B",
-        "\"it can be seen that the secure communication performances for both lambda = 0.95 and lambda = -0.95 are worse than that for lambda = {0.5, 0.1}. [...] Moreover, it can be seen that the secure communication performance of the proposed ISNC scheme is higher for lambda = 0.5 than for lambda = 0.1.\"",
-        "average rate per user (the rate figure), paired per seed: 0.5 > 0.1 > {0.95, -0.95} and 0.5 > {0.95, -0.95}, for L = 1 and L = 5 (the figure shows both)",
-        format!(
-            "rate (lambda 0.95 / 0.5 / 0.1 / -0.95) {} bit/s/Hz",
-            shown.join("; ")
-        ),
-    ));
+    format!(
+        "rate (lambda 0.95 / 0.5 / 0.1 / -0.95) {} bit/s/Hz",
+        shown.join("; ")
+    )
+}
 
-    // (5)
-    let mut b = Builder::new(set);
-    let (i0, g0, w0, s0) = (
-        base(&ISNC, 0.0),
-        base(&GS, 0.0),
-        base(&WNS, 0.0),
-        base(&SCSS, 0.0),
-    );
+/// Claim 5's inequalities; returns its key numbers.
+fn judge_5(b: &mut Builder) -> String {
+    let set = b.set;
+    let (i0, g0, w0, s0) = baselines();
     for (name, other) in [("ISNC", i0), ("SCSS", s0)] {
         b.test(
             format!("log10(NMSE WNS / NMSE {name}), lambda = 0.5, omega = 0"),
             &[w0, other],
             |s| log_ratio(nmse(s[0]), nmse(s[1])),
-            Relation::Above(log_f),
+            Relation::Above(SIMILAR_FACTOR.log10()),
             3,
         );
     }
@@ -416,22 +516,18 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
         mean_of(set, w1, nmse),
         mean_of(set, w1, rate),
     );
-    out.push(b.finish(
-        5,
-        "WNS is worst in sensing and service",
-        "IV-C, IV-D",
-        "IV-C: \"the sensing performance of WNS is much worse than that of ISNC and SCSS [...] WNS performs worst in terms of secure communication\"; IV-D: \"for lambda <= 0.5, it can be seen that WNS performs worst which indicates that integrating navigation into the considered system is crucial and yields a significant gain in terms of both sensing and communication.\"",
-        "IV-C (lambda = 0.5, omega = 0): WNS's NMSE more than a factor 2 (SIMILAR_FACTOR: \"much\") above ISNC's and SCSS's, its rate below ISNC's, SCSS's and GS's; IV-D (the trade-off figure, omega = 1): for every lambda <= 0.5 of the sweep (-0.95, -0.5, 0.1, 0.5) ISNC has a lower NMSE and a higher rate than WNS, and WNS is below SCSS and GS; all paired per seed",
-        m,
-    ));
+    m
+}
 
-    // (6)
-    let mut b = Builder::new(set);
+/// Claim 6's inequalities; returns its key numbers.
+fn judge_6(b: &mut Builder) -> String {
+    let set = b.set;
+    let (i0, g0, _, s0) = baselines();
     b.test(
         "log10(NMSE ISNC / NMSE SCSS)",
         &[i0, s0],
         |s| log_ratio(nmse(s[0]), nmse(s[1])),
-        Relation::Within(-log_f, log_f),
+        Relation::Within(-SIMILAR_FACTOR.log10(), SIMILAR_FACTOR.log10()),
         3,
     );
     b.test(
@@ -449,9 +545,7 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
         3,
     );
     let _ = gap;
-    let ratio = set
-        .paired(&[i0, g0], |s| rate(s[0]) / rate(s[1]))
-        .map(|v| Interval::of(&v));
+    let ratio = rate_ratio(set);
     let m = format!(
         "NMSE ISNC {:.3} vs SCSS {:.3}; rate ISNC {:.3} vs SCSS {:.3} vs GS {:.3} (ISNC/GS {})",
         mean_of(set, i0, nmse),
@@ -461,17 +555,12 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
         mean_of(set, g0, rate),
         ratio.map_or("-".into(), |r| r.show(3))
     );
-    out.push(b.finish(
-        6,
-        "ISNC ~ SCSS in sensing, ISNC > SCSS in service, close to GS",
-        "IV-C",
-        "\"the proposed ISNC scheme can achieve similar sensing performance as SCSS. In contrast, [...] the proposed ISNC scheme outperforms SCSS in terms of secure communication performance and approaches that of GS with a small gap.\" (L = 5, lambda = 0.5)",
-        "NMSE within a factor 2 of SCSS's (SIMILAR_FACTOR; both ends of the interval of the per-seed log ratio inside +-0.301); rate above SCSS's; rate at least 90 % of GS's (SMALL_GAP = 10 %: a third of the 30 % SCSS gives away by its time split, which the same sentence calls outperformed, and ten times the paper's own 1 % instance); paired per seed",
-        m,
-    ));
+    m
+}
 
-    // (7)
-    let mut b = Builder::new(set);
+/// Claim 7's inequalities; returns its key numbers.
+fn judge_7(b: &mut Builder) -> String {
+    let set = b.set;
     let (o0, o5) = (
         isnc(0.5, 5, OMEGAS[0]),
         isnc(0.5, 5, OMEGAS[OMEGAS.len() - 1]),
@@ -514,16 +603,13 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
             100.0 * i.half()
         )),
     );
-    out.push(b.finish(
-        7,
-        "raising omega lowers the NMSE slightly and the rate markedly",
-        "IV-D",
-        "\"for lambda = 0.5, increasing the resource allocation parameter omega reduces the average tracking NMSE slightly but degrades the average data rate significantly\"",
-        "from omega = 0 to 5 (the sweep's ends, lambda = 0.5, L = 5), paired per seed: the NMSE falls, the rate falls, and the rate's relative loss exceeds the NMSE's relative reduction (\"slightly\" vs \"significantly\")",
-        m,
-    ));
+    m
+}
 
-    // (8): a union over ISNC runs (some run dominates SCSS): Bonferroni over the candidates.
+/// Claim 8's inequalities; returns its key numbers.
+fn judge_8(b: &mut Builder) -> String {
+    let set = b.set;
+    let (_, _, _, s0) = baselines();
     let mut cands: Vec<Setting> = Vec::new();
     for l in LAMBDAS {
         cands.push(isnc(l, 5, 0.0));
@@ -573,7 +659,6 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
             }
         }
     }
-    let mut b = Builder::new(set);
     let m = match &best {
         Some((_, c, dn, dr, _)) => {
             let who = format!("ISNC lambda = {}, omega = {}", c.chase, c.omega);
@@ -615,17 +700,14 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
             "runs missing".into()
         }
     };
-    out.push(b.finish(
-        8,
-        "SCSS inside ISNC's trade-off region",
-        "IV-D",
-        "\"Also, the performance of SCSS is strictly within the sensing and communication trade-off region achieved by the proposed ISNC scheme owing to the dual use of AN.\"",
-        "some ISNC run of the trade-off figure (L = 5: the lambda sweeps at omega = 0 and 1, the omega sweep) has both a lower NMSE and a higher rate than SCSS (lambda = 0.5, omega = 0), paired per seed; a union over the candidate runs, so each candidate's intervals are Bonferroni-adjusted (level 1 - 0.05 / candidates); the best candidate is shown",
-        m,
-    ));
+    m
+}
 
-    // (9)
-    let mut b = Builder::new(set);
+/// Claim 9's inequalities; returns its key numbers.
+fn judge_9(b: &mut Builder) -> String {
+    let set = b.set;
+    let (i0, g0, _, _) = baselines();
+    let ratio = rate_ratio(set);
     b.test(
         "rate ISNC - 0.95 rate GS (per-user average over K)",
         &[i0, g0],
@@ -655,13 +737,5 @@ pub fn evaluate(set: &RunSet) -> Vec<Claim> {
         mean_of(set, i0, nmse),
         mean_of(set, g0, nmse),
     );
-    out.push(b.finish(
-        9,
-        "lambda = 0.5, omega = 0: ISNC 4.95 vs GS 5 bit/s/Hz, NMSE 0.13 vs 0",
-        "IV-D",
-        "\"For instance, for lambda = 0.5 and omega = 0, the proposed ISNC scheme can achieve an average data rate of 4.95 bit/s/Hz and an average tracking NMSE of 0.13 (not in dB), which is close to the optimal performance of GS with an average data rate of 5 bit/s/Hz and an average tracking NMSE of 0 (not in dB).\"",
-        "judged on reading (a), the per-user average over K (the quantity of the trade-off figure the sentence reads from): ISNC's rate at least 95 % of GS's (CLAIM9_RATE_RATIO: the paper's 99 % with its 1 % gap allowed to grow five-fold) and ISNC's NMSE below 0.26 (twice 0.13), paired per seed. The absolute 4.95 is unreachable in either reading: (a) with F(9) = 0 at most 9 of 10 users are served, 4.5 bit/s/Hz at R_min; (b) the rate per served user is at least R_min = 5 by the definition of securely served",
-        m,
-    ));
-    out
+    m
 }
