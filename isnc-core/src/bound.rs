@@ -239,6 +239,18 @@ pub fn features<T: Real>(
     normalized(norm, q_e, &covariance(cov)?, q_b)
 }
 
+/// How far outside the bound's domain (the flight box of its training draws, [`Normalization`])
+/// the predicted E-UAV position may lie, in standard deviations of its own prediction per axis,
+/// before the bound refuses it: the network's inputs are clamped to the box, but its reference
+/// (the first-order error and the channel gain at the predicted distance) is not, so a track
+/// that has run off (a prediction kilometres away with a covariance of tens of metres,
+/// `isnc stress` speed-change 3 x) would get the tiny bound of a distant E-UAV while the true
+/// one is overhead. The E-UAV of the scenarios flies inside the box (at its floor): a
+/// prediction is beyond this only when the tracker itself puts the E-UAV outside the box with
+/// 3-sigma confidence on an axis (probability 1.3e-3 for a consistent prediction at the floor).
+/// The refusal is [`Error::OutOfRange`], and the slot serves nobody.
+pub const DOMAIN_SIGMAS: f64 = 3.0;
+
 /// [`features`] of a covariance `c` that [`covariance`] returned.
 fn normalized<T: Real>(
     norm: &Normalization,
@@ -251,6 +263,17 @@ fn normalized<T: Real>(
     }
     for x in q_b.iter() {
         finite(*x, "I-UAV position")?;
+    }
+    for i in 0..3 {
+        let centre = T::lit(f64::from(norm.offset[POSITION_INPUT + i]));
+        let half = T::lit(f64::from(norm.scale[POSITION_INPUT + i]));
+        let excess = (q_e[i] - centre).abs() - half;
+        if excess > T::zero() && excess * excess > T::lit(DOMAIN_SIGMAS * DOMAIN_SIGMAS) * c[(i, i)]
+        {
+            return Err(Error::OutOfRange {
+                what: "predicted E-UAV position (beyond the error bound's domain)",
+            });
+        }
     }
     let s = c[(0, 0)].at_least(c[(1, 1)]).at_least(c[(2, 2)]);
     let cap = T::lit(f64::from(norm.var_max()));

@@ -239,8 +239,9 @@ fn features_normalize_clamp_and_scale_the_covariance() {
     for (a, b) in f.z.iter().zip(shape.iter()) {
         assert!((a - b).abs() < 1e-12, "{:?}", f.z);
     }
-    // C = 0: no shape, the scale at the bottom.
-    let f = features::<f64>(&n, &Vector3::zeros(), &Matrix3::zeros(), &Vector3::zeros()).unwrap();
+    // C = 0: no shape, the scale at the bottom (q_e at the domain's corner: inside).
+    let corner = Vector3::new(0.0, 0.0, 50.0);
+    let f = features::<f64>(&n, &corner, &Matrix3::zeros(), &Vector3::zeros()).unwrap();
     assert_eq!(&f.z[..7], &[-1.0, -1.0, -1.0, 0.0, 0.0, 0.0, -1.0]);
 }
 
@@ -414,4 +415,31 @@ fn committed_bound_is_positive_grows_with_variance_and_f32_matches_f64() {
     // Above the training range the bound is k times the bound at the scaled covariance.
     let c = Matrix3::new(25.0, 10.0, 0.0, 10.0, 20.0, 1.0, 0.0, 1.0, 5.0);
     assert!((bound(c) / (2.5 * bound(c / 2.5)) - 1.0).abs() < 1e-12);
+}
+
+/// A predicted E-UAV position beyond the bound's domain by more than [`DOMAIN_SIGMAS`] of its
+/// own standard deviation is refused (a track that ran off kilometres away), one at the box's
+/// floor within it is bounded (the scenarios' E-UAV flies there), on every axis.
+#[test]
+fn a_prediction_far_outside_the_domain_is_refused() {
+    let p = paper();
+    let q_b = Vector3::new(250.0, 250.0, 75.0);
+    let cov = |v: f64| Matrix3::from_diagonal(&Vector3::new(v, v, v));
+    let at = |q: Vector3<f64>, v: f64| error_bound(&p, &q, &cov(v), &q_b, BoundInput::Covariance);
+    let refused = |r: Result<f64, Error>| matches!(r, Err(Error::OutOfRange { .. }));
+    // 0.5 m below the floor with sd 1 m, 2.9 sd beyond the east edge: bounded.
+    assert!(at(Vector3::new(200.0, 200.0, p.q_min.z - 0.5), 1.0).is_ok());
+    assert!(at(Vector3::new(p.q_max.x + 2.9, 200.0, 60.0), 1.0).is_ok());
+    // 3.1 sd beyond an edge on each axis, and the run-off track of `isnc stress` (1.4 km away,
+    // sd 40 m): refused.
+    for q in [
+        Vector3::new(p.q_max.x + 3.1, 200.0, 60.0),
+        Vector3::new(200.0, p.q_min.y - 3.1, 60.0),
+        Vector3::new(200.0, 200.0, p.q_min.z - 3.1),
+        Vector3::new(1900.0, 200.0, 50.0),
+    ] {
+        assert!(refused(at(q, 1.0)), "{q:?}");
+    }
+    assert!(refused(at(Vector3::new(1900.0, 200.0, 50.0), 1600.0)));
+    assert!(at(Vector3::new(p.q_max.x + 100.0, 200.0, 60.0), 1600.0).is_ok());
 }
