@@ -159,6 +159,7 @@ pub(super) fn run(args: &ReproduceArgs) -> Result<ExitCode> {
         ("bound_over_error", real(Some(size.all.0), 1)),
         ("nees_straight", real(nees.straight.mean(), 3)),
         ("nees_turn", real(nees.turn.mean(), 3)),
+        ("nees_turn_own", real(nees.turn_own.mean(), 3)),
         ("wall_s", format!("{:.1}", start.elapsed().as_secs_f64())),
     ];
     let line: Vec<String> = line.iter().map(|(k, v)| format!("{k}={v}")).collect();

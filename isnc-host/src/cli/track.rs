@@ -70,7 +70,7 @@ pub(super) fn run(args: &TrackArgs) -> Result<ExitCode> {
     println!(
         "scenario={} chase={} seed={} slots={} mean_pos_err_m={:.4} mean_nmse_lin={:.4} mean_nmse_log10={:.3} \
          mean_est_err_lin={:.4} final_pos_err_m={:.4} rejected={} missed={} errors={} invalid_slots={} \
-         nees_straight={} nees_turn={}",
+         nees_straight={} nees_turn={} nees_turn_own={}",
         sc.name,
         opts.mission.chase,
         opts.seed,
@@ -85,7 +85,8 @@ pub(super) fn run(args: &TrackArgs) -> Result<ExitCode> {
         s.errors,
         s.invalid_slots.len(),
         shown(s.consistency.straight.mean(), |x| format!("{x:.3}")),
-        shown(s.consistency.turn.mean(), |x| format!("{x:.3}"))
+        shown(s.consistency.turn.mean(), |x| format!("{x:.3}")),
+        shown(s.consistency.turn_own.mean(), |x| format!("{x:.3}"))
     );
     if !s.invalid_slots.is_empty() {
         eprintln!(
@@ -109,7 +110,7 @@ fn csv(run: &TrackRun) -> String {
     let mut out = String::from(
         "n,qb_x,qb_y,qb_z,vb_x,vb_y,vb_z,z_range_m,z_range_rate_mps,z_azimuth,z_sin_elev,\
          true_x,true_y,true_z,true_vx,true_vy,true_vz,est_x,est_y,est_z,est_vx,est_vy,est_vz,\
-         var_x,var_y,var_z,var_vx,var_vy,var_vz,nis,snr,update,pos_err_m,nmse_lin\n",
+         var_x,var_y,var_z,var_vx,var_vy,var_vz,nis,snr,update,pos_err_m,nmse_lin,nees_pos,since_turn\n",
     );
     for s in &run.slots {
         let _ = write!(out, "{}", s.n);
@@ -128,15 +129,23 @@ fn csv(run: &TrackRun) -> String {
         for i in 0..6 {
             let _ = write!(out, ",{:.6e}", s.covariance[(i, i)]);
         }
-        let _ = writeln!(
+        let _ = write!(
             out,
-            ",{:.4},{:.4e},{},{:.6},{:.6e}",
+            ",{:.4},{:.4e},{},{:.6},{:.6e},",
             s.nis,
             s.snr,
             kind_name(&s.outcome),
             s.position_error(),
             s.covariance.trace() / run.mse_max
         );
+        if let Some(v) = s.nees_pos {
+            let _ = write!(out, "{v:.4}");
+        }
+        out.push(',');
+        if let Some(k) = s.since_turn {
+            let _ = write!(out, "{k}");
+        }
+        out.push('\n');
     }
     out
 }

@@ -92,13 +92,21 @@ pub struct Consistency {
     pub straight: Mean,
     /// The [`TURN_SLOTS`] slots after each turn.
     pub turn: Mean,
+    /// Of those, the turn's own slot (since_turn = 0): predicted from echoes that all precede
+    /// the turn, so no filter can know of it.
+    pub turn_own: Mean,
 }
 
 impl Consistency {
     /// Adds one slot's NEES, `since_turn` slots after the latest turn.
     pub fn add(&mut self, nees: f64, since_turn: Option<usize>) {
         match since_turn {
-            Some(k) if k < TURN_SLOTS => self.turn.add(nees),
+            Some(k) if k < TURN_SLOTS => {
+                self.turn.add(nees);
+                if k == 0 {
+                    self.turn_own.add(nees);
+                }
+            }
             _ => self.straight.add(nees),
         }
     }
@@ -132,9 +140,10 @@ impl std::fmt::Display for Consistency {
         };
         write!(
             f,
-            "straight legs {}, the {TURN_SLOTS} slots after each turn {}",
+            "straight legs {}, the {TURN_SLOTS} slots after each turn {} (the turn's own slot {})",
             show(&self.straight),
-            show(&self.turn)
+            show(&self.turn),
+            show(&self.turn_own)
         )
     }
 }
@@ -181,6 +190,7 @@ mod tests {
         }
         assert_eq!(c.turn.count, TURN_SLOTS);
         assert_eq!(c.turn.mean(), Some(9.0));
+        assert_eq!((c.turn_own.count, c.turn_own.mean()), (1, Some(9.0)));
         assert_eq!(c.straight.mean(), Some(1.0));
         assert_eq!(c.straight.count, 15 - TURN_SLOTS);
         assert_eq!(
