@@ -67,6 +67,9 @@ pub struct Claim {
     pub measured: String,
     /// The worst part's verdict.
     pub verdict: Verdict,
+    /// When it does not hold with confidence: the measured mechanism that breaks it, in a line
+    /// with its numbers ([`ClaimSpec::why`]).
+    pub why: Option<String>,
 }
 
 impl Claim {
@@ -186,6 +189,9 @@ pub struct ClaimSpec {
     /// The claim's inequalities on the runs (added to the builder); returns the line of key
     /// numbers.
     judge: fn(&mut Builder) -> String,
+    /// The mechanism that breaks the claim, measured on the runs (None: the deciding
+    /// inequality's own numbers say it).
+    why: Option<fn(&RunSet) -> String>,
 }
 
 impl ClaimSpec {
@@ -195,6 +201,18 @@ impl ClaimSpec {
         let mut b = Builder::new(set);
         let measured = (self.judge)(&mut b);
         let verdict = Verdict::all(b.parts.iter().map(|p| p.verdict));
+        let why = (verdict != Verdict::Holds).then(|| match self.why {
+            Some(why) => why(set),
+            None => b.parts.iter().find(|p| p.verdict == verdict).map_or_else(
+                || "runs missing".to_string(),
+                |p| {
+                    format!(
+                        "{}: {} where the claim needs {}",
+                        p.label, p.shown, p.relation
+                    )
+                },
+            ),
+        });
         Claim {
             id: self.id,
             claim: self.claim,
@@ -204,6 +222,7 @@ impl ClaimSpec {
             parts: b.parts,
             measured,
             verdict,
+            why,
         }
     }
 }
@@ -222,6 +241,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"As can be observed, the estimated trajectory aligns perfectly with the unknown trajectory of the E-UAV for both L=1 and L=5.\" (lambda = 0.95)",
         test: "mean position error over slots 20..N below 1 m (FOLLOWS_M: invisible at the figures' 500 m scale), for L = 1 and L = 5",
         judge: judge_1,
+        why: None,
     },
     ClaimSpec {
         id: 2,
@@ -230,6 +250,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"when L=1, the navigation design problem in (NavProblemFormulationII) is infeasible for n = [99, 169, 170] [...] In contrast, the proposed multi-step navigation design [...] is always valid\" (lambda = 0.95)",
         test: "L = 1: the mean count of infeasible slots is above 0; L = 5: none in any seed (\"always\" is universal: one infeasible slot contradicts it)",
         judge: judge_2,
+        why: Some(why_2),
     },
     ClaimSpec {
         id: 3,
@@ -238,6 +259,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"Yet, decreasing lambda degrades the sensing performance, as evident from Figs. (estimate, NMSE and error for different L and lambda)\"",
         test: "mean linear tracking NMSE rises at every step of the lambda sweep, paired per seed, for L = 1 and L = 5 (the cited NMSE figure shows both)",
         judge: judge_3,
+        why: None,
     },
     ClaimSpec {
         id: 4,
@@ -246,6 +268,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"it can be seen that the secure communication performances for both lambda = 0.95 and lambda = -0.95 are worse than that for lambda = {0.5, 0.1}. [...] Moreover, it can be seen that the secure communication performance of the proposed ISNC scheme is higher for lambda = 0.5 than for lambda = 0.1.\"",
         test: "average rate per user (the rate figure), paired per seed: 0.5 > 0.1 > {0.95, -0.95} and 0.5 > {0.95, -0.95}, for L = 1 and L = 5 (the figure shows both)",
         judge: judge_4,
+        why: None,
     },
     ClaimSpec {
         id: 5,
@@ -254,6 +277,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "IV-C: \"the sensing performance of WNS is much worse than that of ISNC and SCSS [...] WNS performs worst in terms of secure communication\"; IV-D: \"for lambda <= 0.5, it can be seen that WNS performs worst which indicates that integrating navigation into the considered system is crucial and yields a significant gain in terms of both sensing and communication.\"",
         test: "IV-C (lambda = 0.5, omega = 0): WNS's NMSE more than a factor 2 (SIMILAR_FACTOR: \"much\") above ISNC's and SCSS's, its rate below ISNC's, SCSS's and GS's; IV-D (the trade-off figure, omega = 1): for every lambda <= 0.5 of the sweep (-0.95, -0.5, 0.1, 0.5) ISNC has a lower NMSE and a higher rate than WNS, and WNS is below SCSS and GS; all paired per seed",
         judge: judge_5,
+        why: Some(why_5),
     },
     ClaimSpec {
         id: 6,
@@ -262,6 +286,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"the proposed ISNC scheme can achieve similar sensing performance as SCSS. In contrast, [...] the proposed ISNC scheme outperforms SCSS in terms of secure communication performance and approaches that of GS with a small gap.\" (L = 5, lambda = 0.5)",
         test: "NMSE within a factor 2 of SCSS's (SIMILAR_FACTOR; both ends of the interval of the per-seed log ratio inside +-0.301); rate above SCSS's; rate at least 90 % of GS's (SMALL_GAP = 10 %: a third of the 30 % SCSS gives away by its time split, which the same sentence calls outperformed, and ten times the paper's own 1 % instance); paired per seed",
         judge: judge_6,
+        why: Some(why_served),
     },
     ClaimSpec {
         id: 7,
@@ -270,6 +295,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"for lambda = 0.5, increasing the resource allocation parameter omega reduces the average tracking NMSE slightly but degrades the average data rate significantly\"",
         test: "from omega = 0 to 5 (the sweep's ends, lambda = 0.5, L = 5), paired per seed: the NMSE falls, the rate falls, and the rate's relative loss exceeds the NMSE's relative reduction (\"slightly\" vs \"significantly\")",
         judge: judge_7,
+        why: None,
     },
     ClaimSpec {
         id: 8,
@@ -278,6 +304,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"Also, the performance of SCSS is strictly within the sensing and communication trade-off region achieved by the proposed ISNC scheme owing to the dual use of AN.\"",
         test: "some ISNC run of the trade-off figure (L = 5: the lambda sweeps at omega = 0 and 1, the omega sweep) has both a lower NMSE and a higher rate than SCSS (lambda = 0.5, omega = 0), paired per seed; a union over the candidate runs, so each candidate's intervals are Bonferroni-adjusted (level 1 - 0.05 / candidates); the best candidate is shown",
         judge: judge_8,
+        why: None,
     },
     ClaimSpec {
         id: 9,
@@ -286,6 +313,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"For instance, for lambda = 0.5 and omega = 0, the proposed ISNC scheme can achieve an average data rate of 4.95 bit/s/Hz and an average tracking NMSE of 0.13 (not in dB), which is close to the optimal performance of GS with an average data rate of 5 bit/s/Hz and an average tracking NMSE of 0 (not in dB).\"",
         test: "judged on reading (a), the per-user average over K (the quantity of the trade-off figure the sentence reads from): ISNC's rate at least 95 % of GS's (CLAIM9_RATE_RATIO: the paper's 99 % with its 1 % gap allowed to grow five-fold) and ISNC's NMSE below 0.26 (twice 0.13), paired per seed. The absolute 4.95 is unreachable in either reading: (a) with F(9) = 0 at most 9 of 10 users are served, 4.5 bit/s/Hz at R_min; (b) the rate per served user is at least R_min = 5 by the definition of securely served",
         judge: judge_9,
+        why: Some(why_9),
     },
 ];
 
@@ -739,3 +767,92 @@ fn judge_9(b: &mut Builder) -> String {
     );
     m
 }
+
+/// Mean of `f` over the seeds of `s`, as shown in a mechanism line.
+fn shown_mean(set: &RunSet, s: Setting, f: impl Fn(&RunSummary) -> f64) -> String {
+    format!("{:.2}", mean_of(set, s, f))
+}
+
+/// Claim 2: where the strict navigation problem has no solution.
+fn why_2(set: &RunSet) -> String {
+    let count = |l| {
+        shown_mean(set, isnc(0.95, l, 0.0), |s| {
+            s.invalid_nav_slots.len() as f64
+        })
+    };
+    format!(
+        "L = 1 has {} and L = 5 {} strictly infeasible slots per run: the E-UAV turns next to the \
+         I-UAV and no acceleration within a_max keeps d_min to every predicted position (the best \
+         of the six C4 half-spaces, exact for L = 1, finds none either); the fallback \
+         (eq. NavProblemFormulationIII) flies those slots",
+        count(1),
+        count(5)
+    )
+}
+
+/// Claim 5: which scheme is worst.
+fn why_5(set: &RunSet) -> String {
+    let (i0, _, w0, s0) = baselines();
+    format!(
+        "SCSS's time split (delta_Com = 0.7) costs it more rate ({} bit/s/Hz) than WNS's \
+         hovering costs WNS ({}; NMSE {} vs ISNC's {}), and at omega = 1 ISNC with lambda = -0.95 \
+         (the flight weighted away from the E-UAV) tracks worse than WNS (NMSE {} vs {})",
+        shown_mean(set, s0, rate),
+        shown_mean(set, w0, rate),
+        shown_mean(set, w0, nmse),
+        shown_mean(set, i0, nmse),
+        shown_mean(set, isnc(-0.95, 5, 1.0), nmse),
+        shown_mean(set, base(&WNS, 1.0), nmse),
+    )
+}
+
+/// Claims 6 and 9's rate: how many users ISNC serves against the genie.
+fn why_served(set: &RunSet) -> String {
+    let (i0, g0, _, _) = baselines();
+    format!(
+        "ISNC serves {} users per slot where GS serves {}, at the same rate per served user \
+         ({} vs {} bit/s/Hz): its precoders must keep the leakage below r_leak over the whole \
+         ball ||dh_be||^2 <= sigma_h^2, whose 0.999 coverage in every band makes it many times \
+         the actual error (bound_over_error in reproduce's last line); GS knows h_be",
+        shown_mean(set, i0, |s| s.mean_served),
+        shown_mean(set, g0, |s| s.mean_served),
+        shown_mean(set, i0, RunSummary::rate_per_served),
+        shown_mean(set, g0, RunSummary::rate_per_served),
+    )
+}
+
+/// Claim 9: the rate (as claim 6) and the NMSE, carried by the track's first slots.
+fn why_9(set: &RunSet) -> String {
+    let (i0, _, _, _) = baselines();
+    // The NMSE of ISNC's slots before and from [`NMSE_SETTLED`], pooled over the seeds.
+    let (mut early, mut late) = (Vec::new(), Vec::new());
+    for r in set.seeds(i0).values() {
+        for s in &r.slots {
+            if s.n < NMSE_SETTLED {
+                &mut early
+            } else {
+                &mut late
+            }
+            .push(s.nmse_lin);
+        }
+    }
+    let avg = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let split = if early.is_empty() || late.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " ({:.2} over slots 1..{NMSE_SETTLED}: the initial error ([eve] initial_sd) and the far \
+             approach; {:.3} from slot {NMSE_SETTLED} on)",
+            avg(&early),
+            avg(&late)
+        )
+    };
+    format!(
+        "{}; the NMSE {} is the mean of the filter's tr C / MSE_max over every slot{split}",
+        why_served(set),
+        shown_mean(set, i0, nmse),
+    )
+}
+
+/// The slot from which claim 9's mechanism counts the track as settled.
+const NMSE_SETTLED: usize = 50;

@@ -173,6 +173,19 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
                 c.verdict.label()
             );
         }
+        let why: Vec<String> = claims
+            .iter()
+            .filter_map(|c| {
+                c.why
+                    .as_ref()
+                    .map(|w| format!("- claim {}: {}", c.id, md_escape(w)))
+            })
+            .collect();
+        if !why.is_empty() {
+            md.push_str("\nWhy the others do not hold, measured:\n\n");
+            md.push_str(&why.join("\n"));
+            md.push('\n');
+        }
         md.push_str("\n<details><summary>Every inequality</summary>\n\n| # | inequality | mean ± 95 % | asserted | verdict |\n|---|---|---|---|---|\n");
         for c in &claims {
             for p in &c.parts {
