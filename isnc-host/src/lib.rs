@@ -57,7 +57,7 @@ pub(crate) mod output;
 pub(crate) mod progress;
 
 pub use error::{Error, Result};
-pub use scenario::Scenario;
-pub use sim::closed_loop::{run, Allocator, RunConfig};
+pub use scenario::{Override, Scenario};
+pub use sim::closed_loop::{run, Allocator, RunConfig, RunRequest};
 pub use sim::metrics::{summarize, RunSummary, SlotMetrics};
 pub use sim::schemes::{Scheme, GS, ISNC, SCHEMES, SCSS, WNS};

@@ -294,6 +294,165 @@ impl Scenario {
     }
 }
 
+/// A scenario name as a safe file-name stem: ASCII letters, digits, `-` and `_` kept, every other
+/// character `_` (so `../../x` stays inside the output folder and `paper.v2` keeps its figures
+/// apart from `paper`'s); empty names become `scenario`.
+pub fn safe_name(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() {
+        "scenario".into()
+    } else {
+        s
+    }
+}
+
+/// One override of a scenario field, `key=value` (`isnc <command> --set key=value`,
+/// `isnc.Scenario.__setitem__` in Python): `key` is the field's dotted path in the file
+/// (`system.noise_echo_dbm`, `tracker.gate_nis`, `bound.margin`, ...), `value` a TOML value
+/// (`-75`, `[0.0, 0.0, 60.0]`, `"paper"`; a bare word that is not TOML is taken as a string,
+/// so `bound.input=paper` works unquoted).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    /// Dotted key, e.g. `system.noise_echo_dbm`.
+    pub key: String,
+    /// The new value.
+    pub value: toml::Value,
+}
+
+impl Override {
+    /// An override of dotted `key` (letters, digits and `_` between the dots) with `value`.
+    pub fn new(key: &str, value: toml::Value) -> std::result::Result<Self, String> {
+        let key = key.trim();
+        let bad_key = key.is_empty()
+            || key
+                .split('.')
+                .any(|p| p.is_empty() || !p.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'));
+        if bad_key {
+            return Err(format!(
+                "{key:?} is not a dotted scenario key (e.g. system.noise_echo_dbm)"
+            ));
+        }
+        Ok(Self {
+            key: key.to_string(),
+            value,
+        })
+    }
+
+    /// An override of `key` with a value given as TOML text (a bare word: a string).
+    pub fn parse_value(key: &str, value: &str) -> std::result::Result<Self, String> {
+        let value = value.trim();
+        let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"));
+        let value = match parsed {
+            Some(v) => v,
+            None if !value.is_empty() && !value.contains(['[', ']', '{', '}', '"', '\'']) => {
+                toml::Value::String(value.to_string())
+            }
+            None => return Err(format!("{}: {value:?} is not a TOML value", key.trim())),
+        };
+        Self::new(key, value)
+    }
+}
+
+impl std::str::FromStr for Override {
+    type Err = String;
+
+    /// Parses `key=value` ([`Override::parse_value`]).
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let (key, value) = s
+            .split_once('=')
+            .ok_or_else(|| format!("{s:?}: expected key=value, e.g. system.noise_echo_dbm=-75"))?;
+        Self::parse_value(key, value)
+    }
+}
+
+/// Sets `key` (dotted) to `value` in `table`, creating the optional tables (`[bound]`,
+/// `[navigation]`) when missing; `origin` names the scenario in errors.
+fn set_in(table: &mut toml::Table, o: &Override, origin: &Path) -> Result<()> {
+    let err = |message: String| Error::Scenario {
+        file: origin.to_path_buf(),
+        message,
+    };
+    let parts: Vec<&str> = o.key.split('.').collect();
+    let mut t = table;
+    for (i, p) in parts[..parts.len() - 1].iter().enumerate() {
+        t = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(Default::default()))
+            .as_table_mut()
+            .ok_or_else(|| {
+                err(format!(
+                    "--set {}: {} is a value, not a table",
+                    o.key,
+                    parts[..=i].join(".")
+                ))
+            })?;
+    }
+    let leaf = parts[parts.len() - 1];
+    if let Some(toml::Value::Table(_)) = t.get(leaf) {
+        return Err(err(format!(
+            "--set {}: a table; set one of its keys ({}.<key>)",
+            o.key, o.key
+        )));
+    }
+    // An integer for a real field reads as the real (`--set system.noise_echo_dbm=-75`).
+    let value = match (t.get(leaf), &o.value) {
+        (Some(toml::Value::Float(_)), toml::Value::Integer(i)) => toml::Value::Float(*i as f64),
+        _ => o.value.clone(),
+    };
+    t.insert(leaf.to_string(), value);
+    Ok(())
+}
+
+impl Scenario {
+    /// The scenario with `overrides` applied to its file and validated as a file is (unknown
+    /// keys and bad values are errors naming the key). The text becomes the edited TOML
+    /// (re-serialised: comments are dropped), so the run cache tells the variant apart.
+    pub fn with_overrides(&self, overrides: &[Override]) -> Result<Self> {
+        if overrides.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut table: toml::Table = toml::from_str(&self.text).map_err(|e| Error::Scenario {
+            file: self.file.clone(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        for o in overrides {
+            set_in(&mut table, o, &self.file)?;
+        }
+        let text = toml::to_string(&table).map_err(|e| Error::Scenario {
+            file: self.file.clone(),
+            message: format!("cannot re-serialise: {e}"),
+        })?;
+        Self::parse(&text, &self.file)
+    }
+
+    /// A scenario by spec ([`Scenario::resolve`]) with `overrides` applied
+    /// ([`Scenario::with_overrides`]): what every command's `--scenario` and `--set` name.
+    pub fn resolve_with(spec: &str, overrides: &[Override]) -> Result<Self> {
+        Self::resolve(spec)?.with_overrides(overrides)
+    }
+
+    /// The value at dotted `key` of the scenario's file, in the file's form (powers in dB /
+    /// dBm as written), if the file sets it.
+    pub fn get(&self, key: &str) -> Option<toml::Value> {
+        let mut v: toml::Value = toml::from_str(&self.text).ok()?;
+        for p in key.split('.') {
+            v = v.as_table_mut()?.remove(p)?;
+        }
+        Some(v)
+    }
+}
+
 /// The GU layout of docs/design.md §3: `k` users uniform in [50, 450]^2 from a seeded ChaCha8
 /// stream (what the shipped scenario files hold for their `users.layout_seed`).
 pub fn random_users(seed: u64, k: usize) -> Vec<[f64; 2]> {
@@ -449,6 +608,47 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/x.toml"), "{e}");
+    }
+
+    #[test]
+    fn overrides_parse_set_and_validate_like_the_file() {
+        let o: Override = "system.noise_echo_dbm=-75".parse().unwrap();
+        assert_eq!(
+            (o.key.as_str(), &o.value),
+            ("system.noise_echo_dbm", &toml::Value::Integer(-75))
+        );
+        let word: Override = "bound.input=paper".parse().unwrap();
+        assert_eq!(word.value, toml::Value::String("paper".into()));
+        let arr: Override = "system.q_min=[0.0, 0.0, 60.0]".parse().unwrap();
+        assert!(matches!(arr.value, toml::Value::Array(ref a) if a.len() == 3));
+        for bad in ["system.slots", "a..b=1", "=1", "system.slots=[1,"] {
+            assert!(bad.parse::<Override>().is_err(), "{bad}");
+        }
+        let p = Scenario::preset("paper").unwrap();
+        let edited = p
+            .with_overrides(&[o, word, "system.slots=40".parse().unwrap()])
+            .unwrap();
+        // -75 dBm = 10^-10.5 W (an integer for a real field reads as the real).
+        assert!((edited.params().noise_echo / 10f64.powf(-10.5) - 1.0).abs() < 1e-9);
+        assert_eq!(edited.params().slots, 40);
+        assert_eq!(edited.mission().bound_input, BoundInput::Paper);
+        assert_eq!(edited.get("system.slots"), Some(toml::Value::Integer(40)));
+        assert_eq!(p.params().slots, 187, "the original is unchanged");
+        for (o, why) in [
+            ("system.rcs=-0.1", "system.rcs"),
+            ("system.g_mff=1", "g_mff"),
+            ("system=1", "a table"),
+            ("seed.x=1", "not a table"),
+        ] {
+            let e = p
+                .with_overrides(&[o.parse().unwrap()])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains(why) && e.contains("paper (embedded preset)"),
+                "{o}: {e}"
+            );
+        }
     }
 
     #[test]

@@ -35,7 +35,12 @@ fn track_writes_csv_figures_and_a_summary_line() {
     assert!(err > 0.0 && err < 1.0, "{kv:?}");
     assert!(nmse > 0.0 && nmse.is_finite());
     let csv = std::fs::read_to_string(dir.join("track.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 188, "header + 187 slots");
+    assert!(
+        csv.starts_with("# isnc track: track.csv"),
+        "the schema heads the file"
+    );
+    let rows = csv.lines().filter(|l| !l.starts_with('#')).count();
+    assert_eq!(rows, 188, "header + 187 slots");
     for f in [
         "track_xy.png",
         "track_xy.svg",
@@ -112,11 +117,14 @@ fn reproduce_writes_figures_summary_and_the_summary_line() {
     // The leakage on the last line is the runs' own: their sum over runs.csv, per scheduled
     // user-slot.
     let csv = std::fs::read_to_string(dir.join("runs.csv")).unwrap();
-    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    // The schema comes first, as `#` lines (docs/outputs.md).
+    assert!(csv.starts_with("# isnc reproduce: runs.csv"), "{csv}");
+    let mut lines = csv.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let (mut leaks, mut trials, mut rows) = (0u64, 0u64, 0);
     let mut isnc_rates = Vec::new();
-    for line in csv.lines().skip(1) {
+    for line in lines {
         let f: Vec<&str> = line.split(',').collect();
         if f[col("variant")] != "paper" {
             continue;
@@ -160,6 +168,100 @@ fn reproduce_writes_figures_summary_and_the_summary_line() {
         "runs.csv",
     ] {
         assert!(dir.join(f).exists(), "{f}");
+    }
+    // One spelling of the run's name: runs.csv's `run`, the series' file names.
+    let run = "paper-isnc-L5-lambda0.5-omega0-core";
+    assert!(csv.lines().any(|l| l.contains(&format!(",{run},"))));
+    let rows = |name: &str| -> Vec<Vec<String>> {
+        let text = std::fs::read_to_string(dir.join("series").join(name)).unwrap();
+        assert!(text.starts_with("# isnc reproduce: series/"), "{name}");
+        text.lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(csv_fields)
+            .collect()
+    };
+    // The per-seed series holds both seeds' slots; their mean is the means file's column.
+    let means = rows(&format!("{run}.csv"));
+    let seeds = rows(&format!("{run}.seeds.csv"));
+    let col = |t: &[Vec<String>], name: &str| t[0].iter().position(|h| h == name).unwrap();
+    assert_eq!((means.len(), seeds.len()), (1 + 187, 1 + 2 * 187));
+    let (m, r) = (col(&means, "rate_sum_mean"), col(&seeds, "rate_sum"));
+    for (n, row) in means.iter().enumerate().skip(1) {
+        let per_seed: Vec<f64> = seeds[1..]
+            .iter()
+            .filter(|f| f[1] == n.to_string())
+            .map(|f| f[r].parse().unwrap())
+            .collect();
+        assert_eq!(per_seed.len(), 2);
+        let mean: f64 = row[m].parse().unwrap();
+        assert!(
+            (mean - (per_seed[0] + per_seed[1]) / 2.0).abs() <= 0.5e-4 + 1e-9,
+            "slot {n}: {mean} vs {per_seed:?}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn one_run_as_json_and_csv_with_overrides() {
+    let dir = tmp("run");
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv_path = dir.join("run.csv");
+    let out = isnc(&[
+        "run",
+        "--set",
+        "system.slots=30",
+        "--set",
+        "system.noise_echo_dbm=-75",
+        "--json",
+        "--csv",
+        s(&csv_path),
+    ]);
+    ok(&out);
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["run"], "paper-isnc-L5-lambda0.5-omega0-core");
+    assert_eq!(doc["config"]["seed"], 2024);
+    let slots = doc["slots"].as_array().unwrap();
+    assert_eq!(slots.len(), 30, "system.slots=30 reached the run");
+    // The CSV's rows are the JSON's slots, every real in full.
+    let text = std::fs::read_to_string(&csv_path).unwrap();
+    let rows: Vec<Vec<String>> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(csv_fields)
+        .collect();
+    let rate = rows[0].iter().position(|h| h == "rate_sum").unwrap();
+    let mut total = 0.0;
+    for (row, slot) in rows[1..].iter().zip(slots) {
+        let x: f64 = row[rate].parse().unwrap();
+        assert_eq!(x, slot["rate_sum"].as_f64().unwrap());
+        total += x;
+    }
+    let avg = doc["summary"]["avg_rate"].as_f64().unwrap();
+    assert!(
+        (avg - total / 30.0 / 10.0).abs() < 1e-12,
+        "{avg} vs {total}"
+    );
+    // -75 dBm is not the preset's -85: the tracking differs from the preset's run.
+    let base: serde_json::Value =
+        serde_json::from_slice(&isnc(&["run", "--set", "system.slots=30", "--json"]).stdout)
+            .unwrap();
+    assert_ne!(
+        base["summary"]["mean_nmse_lin"],
+        doc["summary"]["mean_nmse_lin"]
+    );
+    // Bad overrides: the key and the reason, exit code 2.
+    for (set, why) in [
+        ("system.rcs=-0.1", "system.rcs"),
+        ("system.g_mff=1", "g_mff"),
+        ("system.slots", "expected key=value"),
+        ("system.slots=[1,", "not a TOML value"),
+        ("system=1", "a table"),
+    ] {
+        let out = isnc(&["run", "--set", set]);
+        assert_eq!(out.status.code(), Some(2), "{set}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(why), "{set}: {err}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -268,10 +370,10 @@ fn cache_entries_are_checked_against_their_request() {
             .unwrap()
     };
     // GS's result copied onto SCSS's entry; another code version on WNS's.
-    let gs = entry("paper-gs-L5-lambda0_5-omega0-");
-    let scss = entry("paper-scss-L5-lambda0_5-omega0-");
+    let gs = entry("paper-gs-L5-lambda0.5-omega0-");
+    let scss = entry("paper-scss-L5-lambda0.5-omega0-");
     std::fs::copy(&gs, &scss).unwrap();
-    let wns = entry("paper-wns-L5-lambda0_5-omega0-");
+    let wns = entry("paper-wns-L5-lambda0.5-omega0-");
     let text = std::fs::read_to_string(&wns).unwrap();
     let i = text.find("\"code_version\":\"").unwrap() + 16;
     let j = i + text[i..].find('"').unwrap();
@@ -495,6 +597,15 @@ fn calibrate_writes_the_map_and_shares_runs_with_reproduce() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("(44 runs run, 44 from the cache)"), "{err}");
     let csv = std::fs::read_to_string(cal.join("map.csv")).unwrap();
+    assert!(
+        csv.starts_with("# isnc calibrate: map.csv"),
+        "the schema heads the file"
+    );
+    let csv: String = csv
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| format!("{l}\n"))
+        .collect();
     assert_eq!(csv.lines().count(), 1 + 2 * 9, "a row per cell and claim");
     // The paper cell's claim counts agree with reproduce's summary line.
     let rep_kv = summary(&isnc(&[

@@ -16,6 +16,8 @@ pub(super) struct CalibrateArgs {
     /// Base scenario (preset name or `.toml` file); every cell is a variant of it.
     #[arg(long, default_value = "paper")]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// World-noise seeds per run (S, S+1, ...; the same for every scheme and cell).
     #[arg(long, default_value_t = calibrate::DEFAULT_SEEDS, value_parser = super::reproduce::seeds_in_range)]
     pub seeds: usize,
@@ -57,7 +59,7 @@ pub(super) const MAX_RUNS: usize = 1_000_000;
 /// Runs `isnc calibrate`.
 pub(super) fn run(args: &CalibrateArgs) -> Result<ExitCode> {
     let start = std::time::Instant::now();
-    let base = Source::load(&args.scenario)?;
+    let base = Source::load_with(&args.scenario, &args.set.set)?;
     let echo = args
         .echo_dbm
         .clone()

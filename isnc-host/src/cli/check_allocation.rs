@@ -58,6 +58,8 @@ pub(super) struct AllocationArgs {
     /// ideal-sic).
     #[arg(long, default_value = crate::scenario::DEFAULT)]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// Reference: the main SDP on every feasible schedule (the paper's K + 1 problems), not
     /// only on those that can still win (the same argmax).
     #[arg(long)]
@@ -86,7 +88,7 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Runs `isnc check allocation`.
 pub(super) fn run(args: &AllocationArgs) -> Result<ExitCode> {
-    let scenario = Scenario::resolve(&args.scenario)?;
+    let scenario = Scenario::resolve_with(&args.scenario, &args.set.set)?;
     let slots = paper_slots(&scenario, args.slots, args.seed)?;
     let settings = SdpSettings {
         schedules: if args.all_schedules {

@@ -42,6 +42,8 @@ pub(super) struct BoundArgs {
     /// Scenario preset or file (box and beta0).
     #[arg(long, default_value = "paper")]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
 }
 
 /// Runs `isnc check bound`.
@@ -88,7 +90,7 @@ pub(super) fn run(args: &BoundArgs) -> Result<ExitCode> {
         model.margin_ln.map(|m| f64::from(m).exp()),
         if current { "equals" } else { "DIFFERS FROM" }
     );
-    let params = *Scenario::resolve(&args.scenario)?.params();
+    let params = *Scenario::resolve_with(&args.scenario, &args.set.set)?.params();
     let domain = Domain::paper(&params);
     let seed = model.training.config.seed;
     let held_out = |sampling| {

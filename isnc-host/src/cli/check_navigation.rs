@@ -29,6 +29,8 @@ pub(super) struct NavigationArgs {
     /// ideal-sic).
     #[arg(long, default_value = crate::scenario::DEFAULT)]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
 }
 
 /// Runs `isnc check navigation`.
@@ -39,7 +41,7 @@ pub(super) fn run(args: &NavigationArgs) -> Result<ExitCode> {
             message: format!("{}: must be in 1..={MAX_SAMPLES}", args.samples),
         });
     }
-    let scenario = Scenario::resolve(&args.scenario)?;
+    let scenario = Scenario::resolve_with(&args.scenario, &args.set.set)?;
     eprintln!(
         "check navigation: {} samples, seed {}, core in {:?}, scenario {} ({})",
         args.samples,

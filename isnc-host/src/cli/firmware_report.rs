@@ -21,6 +21,8 @@ pub(super) struct FirmwareReportArgs {
     /// ideal-sic).
     #[arg(long, default_value = crate::scenario::DEFAULT)]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// lambda of eq. Navigation_Destination (default: the scenario's `chase`).
     #[arg(long, allow_hyphen_values = true)]
     pub chase: Option<f64>,
@@ -52,7 +54,7 @@ struct FlightResult {
 
 /// Runs `isnc firmware-report`.
 pub(super) fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
-    let sc = Scenario::resolve(&args.scenario)?;
+    let sc = Scenario::resolve_with(&args.scenario, &args.set.set)?;
     let flights = flight_set(
         &sc,
         args.chase.unwrap_or(sc.mission().chase),

@@ -15,6 +15,8 @@ pub(super) struct FitTrackerArgs {
     /// model the flights are recorded with): a `.toml` file or a preset.
     #[arg(long, default_value = crate::scenario::DEFAULT)]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// Number of flights (each over its own generated GU layout and world seed).
     #[arg(long, default_value_t = fit::DEFAULT_FLIGHTS)]
     pub flights: usize,
@@ -26,7 +28,7 @@ pub(super) struct FitTrackerArgs {
 /// Runs `isnc fit-tracker`.
 pub(super) fn run(args: &FitTrackerArgs) -> Result<ExitCode> {
     let start = std::time::Instant::now();
-    let sc = Scenario::resolve(&args.scenario)?;
+    let sc = Scenario::resolve_with(&args.scenario, &args.set.set)?;
     ensure_dir(&args.out)?;
     eprintln!(
         "isnc fit-tracker: {} flights on scenario {} ({}), recorded with {}",

@@ -10,6 +10,7 @@ mod check_navigation;
 mod firmware_report;
 mod fit_tracker;
 mod reproduce;
+mod run;
 mod slot;
 mod stress;
 mod track;
@@ -29,8 +30,20 @@ struct Cli {
     command: Command,
 }
 
+/// `--set KEY=VALUE` (repeatable), flattened into every command that takes a scenario.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub(crate) struct SetArgs {
+    /// Override a scenario field, e.g. `--set system.noise_echo_dbm=-75` or `--set
+    /// tracker.gate_nis=12` (repeatable; the key is the field's dotted path in the scenario
+    /// file, the value TOML, a bare word a string); validated as the file is.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<crate::scenario::Override>,
+}
+
 #[derive(Subcommand)]
 enum Command {
+    /// One closed-loop run (a scheme, lambda, omega, L, seed): per-slot CSV and/or JSON, summary.
+    Run(run::RunArgs),
     /// Track the E-UAV with the EKF against the simulated world; CSV, plots, summary.
     Track(track::TrackArgs),
     /// One slot's allocation problem as data: dump it as JSON, solve a file.
@@ -59,6 +72,7 @@ pub fn main() -> ExitCode {
     // SIGINT stops cleanly and says where (isnc_host::interrupt).
     crate::interrupt::install();
     let result = match cli.command {
+        Command::Run(args) => run::run(&args),
         Command::Track(args) => track::run(&args),
         Command::Slot(args) => slot::run(&args),
         Command::Train(args) => train::run(&args),

@@ -37,6 +37,8 @@ pub(super) struct ReproduceArgs {
     /// Scenario presets (or `.toml` files) to run; the first one's claims make the summary line.
     #[arg(long, value_delimiter = ',', default_values_t = ["paper".to_string(), "table-literal".to_string(), "ideal-sic".to_string()])]
     pub scenarios: Vec<String>,
+    #[command(flatten)]
+    pub set: super::SetArgs,
 }
 
 use crate::paper::reproduce::MAX_SEEDS;
@@ -57,7 +59,7 @@ pub(super) fn run(args: &ReproduceArgs) -> Result<ExitCode> {
     let sources: Vec<Source> = args
         .scenarios
         .iter()
-        .map(|s| Source::load(s))
+        .map(|s| Source::load_with(s, &args.set.set))
         .collect::<Result<_>>()?;
     let campaign = reproduce::campaign(sources, args.allocator, args.seed, args.seeds)?;
     let cache = args.cache.clone().unwrap_or_else(|| args.out.join("cache"));

@@ -48,6 +48,8 @@ pub(super) struct DumpArgs {
     /// ideal-sic).
     #[arg(long, default_value = crate::scenario::DEFAULT)]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// Seed of the slot source (as `isnc check allocation --seed`).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -211,7 +213,7 @@ pub(super) fn run(args: &SlotArgs) -> Result<ExitCode> {
 }
 
 fn dump(args: &DumpArgs) -> Result<ExitCode> {
-    let s = Scenario::resolve(&args.scenario)?;
+    let s = Scenario::resolve_with(&args.scenario, &args.set.set)?;
     let slot = SlotSource::new(&s, args.seed)?.get(args.index, "--index")?;
     let json = slot.file.to_json();
     match &args.out {

@@ -18,6 +18,8 @@ pub(super) struct TrackArgs {
     /// ideal-sic).
     #[arg(long, default_value = crate::scenario::DEFAULT)]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// lambda of eq. Navigation_Destination, in (-1, 1) (default: the scenario's `chase`).
     #[arg(long, allow_hyphen_values = true)]
     pub chase: Option<f64>,
@@ -37,7 +39,7 @@ pub(super) struct TrackArgs {
 
 /// Runs `isnc track`.
 pub(super) fn run(args: &TrackArgs) -> Result<ExitCode> {
-    let sc = Scenario::resolve(&args.scenario)?;
+    let sc = Scenario::resolve_with(&args.scenario, &args.set.set)?;
     let opts = TrackOptions {
         mission: isnc_core::mission::Mission {
             chase: args.chase.unwrap_or(sc.mission().chase),
@@ -108,7 +110,12 @@ fn kind_name(o: &std::result::Result<UpdateKind, isnc_core::Error>) -> String {
 /// diagonal, NIS, SNR, update outcome.
 fn csv(run: &TrackRun) -> String {
     let mut out = String::from(
-        "n,qb_x,qb_y,qb_z,vb_x,vb_y,vb_z,z_range_m,z_range_rate_mps,z_azimuth,z_sin_elev,\
+        "# isnc track: track.csv, one row per slot n of one run (docs/outputs.md). qb/vb: the I-UAV's own\n\
+         # position (m) and velocity (m/s); z_*: the echo's measurement (range m, range rate m/s, azimuth\n\
+         # rad, sine of the elevation; empty: missed); true_*/est_*: the E-UAV's true and estimated state\n\
+         # (m, m/s); var_*: the posterior covariance's diagonal (m^2, m^2/s^2); nis; snr (linear); update:\n\
+         # the tracker's outcome; pos_err_m: |true - est| position (m); nmse_lin: Tr C_e / MSE_max.\n\
+         n,qb_x,qb_y,qb_z,vb_x,vb_y,vb_z,z_range_m,z_range_rate_mps,z_azimuth,z_sin_elev,\
          true_x,true_y,true_z,true_vx,true_vy,true_vz,est_x,est_y,est_z,est_vx,est_vy,est_vz,\
          var_x,var_y,var_z,var_vx,var_vy,var_vz,nis,snr,update,pos_err_m,nmse_lin,nees_pos,since_turn\n",
     );

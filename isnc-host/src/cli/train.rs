@@ -69,6 +69,8 @@ pub(super) struct TrainArgs {
     /// Scenario preset or file (box and beta0).
     #[arg(long, default_value = "paper")]
     pub scenario: String,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// Output folder (created; must not exist or be empty); default: a fresh
     /// `isnc-train-seed<seed>-<unix time>` in the working directory.
     #[arg(long, conflicts_with = "install")]
@@ -183,7 +185,7 @@ fn run_training(args: &TrainArgs) -> Result<ExitCode> {
     use std::time::Instant;
 
     let (dir, weights) = destination(args)?;
-    let scenario = crate::scenario::Scenario::resolve(&args.scenario)?;
+    let scenario = crate::scenario::Scenario::resolve_with(&args.scenario, &args.set.set)?;
     let params = scenario.params();
     let domain = Domain::paper(params);
     let norm = Normalization::for_domain(domain.var_max, &domain.q_min, &domain.q_max);

@@ -277,7 +277,14 @@ fn num(x: f64) -> String {
 /// verdict), each row with the cell's ISNC/GS ratio, leakage counts and rate.
 pub fn map_csv(judged: &[Judged], sources: &[Source]) -> String {
     let mut csv = String::from(
-        "echo_dbm,q_scale,tracker_model,cell,claim,verdict,deciding_test,mean,lo,hi,claims_held,claims_held_1_8,isnc_gs_ratio_mean,isnc_gs_ratio_lo,isnc_gs_ratio_hi,leakage_violations,scheduled_user_slots,leakage_rate,leakage_rate_lo,leakage_rate_hi,leakage_violations_covered,seeds,scenario_hash\n",
+        "# isnc calibrate: map.csv, one row per cell and claim (docs/outputs.md). A cell is a variant of the\n\
+         # scenario: system.noise_echo_dbm = echo_dbm (dBm), tracker.process_noise x q_scale, tracker.model.\n\
+         # verdict and deciding_test: the claim's deciding inequality; mean, lo, hi: its mean and two-sided\n\
+         # 95 % Student-t interval over the cell's `seeds` seeds (empty: infinite or not measured).\n\
+         # claims_held (of 9), claims_held_1_8; isnc_gs_ratio_*: avg_rate ISNC / GS (lambda 0.5, L 5, omega 0),\n\
+         # mean and 95 % interval over the seeds; leakage_*: violations / scheduled user-slots pooled over the\n\
+         # cell's runs and seeds, with the Wilson 95 % interval. scenario_hash: the cell's cache key.\n\
+         echo_dbm,q_scale,tracker_model,cell,claim,verdict,deciding_test,mean,lo,hi,claims_held,claims_held_1_8,isnc_gs_ratio_mean,isnc_gs_ratio_lo,isnc_gs_ratio_hi,leakage_violations,scheduled_user_slots,leakage_rate,leakage_rate_lo,leakage_rate_hi,leakage_violations_covered,seeds,scenario_hash\n",
     );
     for j in judged {
         let c = &j.cell;

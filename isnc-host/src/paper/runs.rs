@@ -43,26 +43,7 @@ pub fn content_hash(bytes: &[u8]) -> String {
     format!("{a:016x}{b:016x}")
 }
 
-/// A scenario name as a safe file-name stem: ASCII letters, digits, `-` and `_` kept, every other
-/// character `_` (so `../../x` stays inside the output folder and `paper.v2` keeps its figures
-/// apart from `paper`'s); empty names become `scenario`.
-pub fn safe_name(name: &str) -> String {
-    let s: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    if s.is_empty() {
-        "scenario".into()
-    } else {
-        s
-    }
-}
+pub use crate::scenario::safe_name;
 
 /// A scenario with the text that determines it.
 #[derive(Debug, Clone)]
@@ -91,6 +72,15 @@ impl Source {
     pub fn load(spec: &str) -> Result<Self> {
         let (text, origin) = crate::scenario::resolve(spec)?;
         Self::from_text(&text, &origin)
+    }
+
+    /// A scenario by spec with `overrides` applied ([`Scenario::resolve_with`]); without
+    /// overrides the same source as [`Source::load`] (the same hash: the same cache entries).
+    pub fn load_with(spec: &str, overrides: &[crate::scenario::Override]) -> Result<Self> {
+        if overrides.is_empty() {
+            return Self::load(spec);
+        }
+        Self::of(&Scenario::resolve_with(spec, overrides)?)
     }
 
     /// The source of a loaded scenario (its own text).
@@ -231,7 +221,7 @@ pub fn cache_key(scenario_hash: &str, config: &RunConfig) -> String {
 pub fn entry_path(cache: &Path, source: &Source, config: &RunConfig) -> PathBuf {
     cache.join(format!(
         "{}-s{}-{}.json",
-        safe_name(&config.slug()),
+        config.slug(),
         config.seed,
         cache_key(&source.hash, config)
     ))

@@ -14,7 +14,7 @@
 
 use super::consistency;
 use crate::error::{Error, Result};
-use crate::scenario::Scenario;
+use crate::scenario::{safe_name, Scenario};
 use crate::sim::metrics::SlotMetrics;
 use crate::sim::schemes::{without_users, Scheme, SchemeStages, TimeSplit};
 use crate::sim::world::{Faults, SlotFaults, World};
@@ -84,17 +84,74 @@ mod scheme_id {
     }
 }
 
+/// One run as a user names it (`isnc run`, `isnc.run` in Python): every setting optional,
+/// defaulting to the scenario's (its mission's lambda and omega, L = 5, its seed).
+#[derive(Debug, Clone, Default)]
+pub struct RunRequest<'a> {
+    /// Scheme id: `isnc`, `gs`, `wns` or `scss` (default `isnc`).
+    pub scheme: Option<&'a str>,
+    /// lambda of eq. Navigation_Destination, in (-1, 1).
+    pub chase: Option<f64>,
+    /// omega of eq. ProblemFormulation, >= 0.
+    pub omega: Option<f64>,
+    /// Navigation look-ahead L, 1 ..= 8.
+    pub look_ahead: Option<usize>,
+    /// Allocator name: `core` or `sdp` (default `core`).
+    pub allocator: Option<&'a str>,
+    /// World seed.
+    pub seed: Option<u64>,
+}
+
+impl Allocator {
+    /// The allocator named `name` (`core`, `sdp`).
+    pub fn by_name(name: &str) -> Result<Self> {
+        match name {
+            "core" => Ok(Allocator::Core),
+            "sdp" => Ok(Allocator::Sdp),
+            _ => Err(Error::Argument {
+                name: "allocator",
+                message: format!("{name:?}: expected core or sdp"),
+            }),
+        }
+    }
+}
+
 impl RunConfig {
+    /// The run `request` names on scenario `sc`, validated (an unknown scheme or allocator, or a
+    /// mission the core rejects, is an error naming the argument).
+    pub fn request(sc: &Scenario, request: &RunRequest<'_>) -> Result<Self> {
+        let id = request.scheme.unwrap_or("isnc");
+        let scheme = super::schemes::Scheme::by_id(id).ok_or_else(|| Error::Argument {
+            name: "scheme",
+            message: format!("{id:?}: expected one of isnc, gs, wns, scss"),
+        })?;
+        let cfg = Self {
+            scenario: sc.name.clone(),
+            scheme,
+            chase: request.chase.unwrap_or(sc.mission().chase),
+            look_ahead: request.look_ahead.unwrap_or(sc.mission().look_ahead),
+            omega: request.omega.unwrap_or(sc.mission().omega),
+            allocator: Allocator::by_name(request.allocator.unwrap_or("core"))?,
+            seed: request.seed.unwrap_or(sc.seed),
+            faults: Faults::default(),
+        };
+        cfg.mission(sc)?;
+        Ok(cfg)
+    }
+
     /// A canonical text of the configuration (cache keys, sorting).
     pub fn key(&self) -> String {
         serde_json::to_string(self).unwrap_or_default()
     }
 
-    /// A file-name-safe name, e.g. `paper-isnc-L5-lambda0.5-omega0-core`.
+    /// The run's name, the one spelling of every output (runs.csv's `run`, summary.md,
+    /// `series/<run>.csv`, the cache's file names), and a safe file-name stem: e.g.
+    /// `paper-isnc-L5-lambda0.5-omega0-core` (the scenario's name as [`safe_name`] makes it;
+    /// lambda and omega as Rust prints them, shortest, e.g. `lambda-0.95`).
     pub fn slug(&self) -> String {
         format!(
             "{}-{}-L{}-lambda{}-omega{}-{}",
-            self.scenario,
+            safe_name(&self.scenario),
             self.scheme.id,
             self.look_ahead,
             self.chase,

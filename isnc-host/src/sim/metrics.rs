@@ -141,12 +141,7 @@ pub fn summarize(slots: &[SlotMetrics], users: usize) -> RunSummary {
     let late: Vec<f64> = slots
         .iter()
         .filter(|s| s.n >= 20)
-        .map(|s| {
-            (0..3)
-                .map(|i| (s.q_e[i] - s.q_e_hat[i]).powi(2))
-                .sum::<f64>()
-                .sqrt()
-        })
+        .map(SlotMetrics::position_error)
         .collect();
     let logs: Vec<f64> = slots
         .iter()
@@ -188,6 +183,56 @@ pub fn summarize(slots: &[SlotMetrics], users: usize) -> RunSummary {
                 .filter(|s| s.bound_covered == Some(true))
                 .count(),
         ),
+    }
+}
+
+/// Columns of a per-slot CSV of one run ([`slot_rows`]): `isnc run --csv`, reproduce's
+/// `series/<run>.seeds.csv` (docs/outputs.md).
+pub const SLOT_COLUMNS: &str = "seed,n,qb_x,qb_y,qb_z,qe_x,qe_y,qe_z,qe_hat_x,qe_hat_y,qe_hat_z,\
+pos_err_m,nmse_lin,est_err_lin,scheduled,served,rate_sum,leakage_violations,rate_shortfalls,\
+nav_feasible,sigma_h2,bound_covered,nees_pos,error";
+
+/// The per-slot rows of a run with world seed `seed`, in [`SLOT_COLUMNS`] order, one line each;
+/// every real printed in full (the shortest text that reads back to the same `f64`), so a
+/// reader recomputes the run's means exactly. An empty cell is a value the slot does not have.
+pub fn slot_rows(out: &mut String, seed: u64, slots: &[SlotMetrics]) {
+    use std::fmt::Write as _;
+    let opt = |x: Option<f64>| x.map_or(String::new(), |x| format!("{x:e}"));
+    for m in slots {
+        let _ = write!(out, "{seed},{}", m.n);
+        for v in m.q_b.iter().chain(&m.q_e).chain(&m.q_e_hat) {
+            let _ = write!(out, ",{v}");
+        }
+        let _ = writeln!(
+            out,
+            ",{},{:e},{:e},{},{},{},{},{},{},{},{},{},{}",
+            m.position_error(),
+            m.nmse_lin,
+            m.est_err_lin,
+            m.scheduled,
+            m.served,
+            m.rate_sum,
+            m.leakage_violations,
+            m.rate_shortfalls,
+            u8::from(m.nav_feasible),
+            opt(m.sigma_h2),
+            m.bound_covered
+                .map_or(String::new(), |b| u8::from(b).to_string()),
+            opt(m.nees_pos),
+            m.error
+                .as_deref()
+                .map_or(String::new(), |e| e.replace([',', '\n', '"'], ";"))
+        );
+    }
+}
+
+impl SlotMetrics {
+    /// |q_e - q_e_hat| (m): the distance between the true and the estimated E-UAV position.
+    pub fn position_error(&self) -> f64 {
+        (0..3)
+            .map(|i| (self.q_e[i] - self.q_e_hat[i]).powi(2))
+            .sum::<f64>()
+            .sqrt()
     }
 }
 

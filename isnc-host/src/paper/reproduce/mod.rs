@@ -102,7 +102,7 @@ pub fn scenario_hash(text: &str) -> String {
 pub fn cache_path(cache: &Path, config: &RunConfig, scenario_text: &str) -> PathBuf {
     cache.join(format!(
         "{}-s{}-{}.json",
-        runs::safe_name(&config.slug()),
+        config.slug(),
         config.seed,
         runs::cache_key(&scenario_hash(scenario_text), config)
     ))

@@ -5,12 +5,29 @@ use super::*;
 use crate::paper::bound_size::{band_names, BoundSize};
 use crate::sim::schemes::{GS, ISNC, SCHEMES};
 
-/// The per-slot series (`series/<scenario>-<run>.csv`: means over the seeds, and the first
-/// seed's positions) and one row per run and seed (`runs.csv`).
+/// The schema lines heading `runs.csv` (docs/outputs.md).
+const RUNS_HEADER: &str = "\
+# isnc reproduce: runs.csv, one row per run and world-noise seed (docs/outputs.md).
+# run: the run's name, as in summary.md and series/<run>.csv; variant: the scenario variant
+# (the scenario's name, or it with the edit, e.g. `paper margin=2`). Per-run means over the
+# run's N slots: mean_nmse_lin (Tr C_e / MSE_max), mean_est_err_lin (|alpha_e - alpha_hat|^2 /
+# MSE_max), mean_pos_err_m (m, slots 20..=N), avg_rate (bit/s/Hz per user: the slots' summed
+# secure rate / N / K), rate_per_served (bit/s/Hz per served user-slot), mean_served (users).
+# Counts over the run: scheduled_user_slots, leakage_violations (scheduled users whose true
+# leakage exceeds R_Leakage), leakage_violations_covered (of those, in slots whose bound covered
+# the true error; empty: not recorded), invalid_nav_slots, errors (slots with a core error).
+# alloc_us_median: median allocation time (us); wall_s: the run's wall time (s). Lines starting
+# with # are comments.
+";
+
+/// The per-slot series: `series/<run>.csv` (per-slot means over the seeds, and the first seed's
+/// positions), `series/<run>.seeds.csv` (every seed's slots, in full precision) and one row per
+/// run and seed (`runs.csv`); each file headed by its schema as `#` lines (docs/outputs.md).
 pub fn write_series(results: &[RunResult], campaign: &Campaign, dir: &Path) -> Result<()> {
     let series = dir.join("series");
     ensure_dir(&series)?;
-    let mut rows = String::from(
+    let mut rows = String::from(RUNS_HEADER);
+    rows.push_str(
         "scenario,variant,run,seed,scheme,lambda,L,omega,allocator,mean_nmse_lin,mean_est_err_lin,mean_pos_err_m,avg_rate,rate_per_served,mean_served,scheduled_user_slots,leakage_violations,leakage_violations_covered,invalid_nav_slots,errors,alloc_us_median,wall_s\n",
     );
     for src in &campaign.sources {
@@ -53,13 +70,38 @@ pub fn write_series(results: &[RunResult], campaign: &Campaign, dir: &Path) -> R
             // Per-slot means over seeds; positions of the first seed.
             let first = rs[0];
             let n = rs.iter().map(|r| r.slots.len()).min().unwrap_or(0);
+            let variant = if src.label == src.scenario.name {
+                String::new()
+            } else {
+                format!("-{}", runs::safe_name(&src.label.replace(' ', "-")))
+            };
+            let name = format!("{slug}{variant}");
             let mut csv = format!(
-                "# {} seeds ({}..{}); positions of seed {}\nn,qb_x,qb_y,qb_z,qe_x,qe_y,qe_z,qe_hat_x,qe_hat_y,qe_hat_z,nmse_lin_mean,est_err_lin_mean,scheduled_mean,served_mean,rate_sum_mean,leakage_violations_total,nav_infeasible_seeds\n",
+                "# isnc reproduce: series/{name}.csv, run {slug} of scenario variant `{}` (docs/outputs.md).\n\
+                 # One row per slot n (1..={n}). Means over the {} world-noise seeds {}..={} (every seed's\n\
+                 # slots: {name}.seeds.csv): nmse_lin_mean (Tr C_e / MSE_max), est_err_lin_mean\n\
+                 # (|alpha_e - alpha_hat|^2 / MSE_max), scheduled_mean and served_mean (users), rate_sum_mean\n\
+                 # (bit/s/Hz, the slot's summed secure rate of the served users). Sums over the seeds:\n\
+                 # leakage_violations_total (users), nav_infeasible_seeds (seeds). Positions (m) of seed {}\n\
+                 # only: qb (I-UAV), qe (true E-UAV), qe_hat (its estimate).\n\
+                 n,qb_x,qb_y,qb_z,qe_x,qe_y,qe_z,qe_hat_x,qe_hat_y,qe_hat_z,nmse_lin_mean,est_err_lin_mean,scheduled_mean,served_mean,rate_sum_mean,leakage_violations_total,nav_infeasible_seeds\n",
+                src.label,
                 rs.len(),
                 rs[0].config.seed,
                 rs[rs.len() - 1].config.seed,
                 first.config.seed
             );
+            let mut seeds_csv = format!(
+                "# isnc reproduce: series/{name}.seeds.csv, run {slug} of scenario variant `{}` (docs/outputs.md).\n\
+                 # One row per world-noise seed and slot, nothing averaged, every real in full (it reads\n\
+                 # back to the run's f64): the means of series/{name}.csv are over these rows' seeds.\n\
+                 {}\n",
+                src.label,
+                crate::sim::metrics::SLOT_COLUMNS
+            );
+            for r in &rs {
+                crate::sim::metrics::slot_rows(&mut seeds_csv, r.config.seed, &r.slots);
+            }
             for i in 0..n {
                 let m = &first.slots[i];
                 let _ = write!(csv, "{}", m.n);
@@ -84,14 +126,10 @@ pub fn write_series(results: &[RunResult], campaign: &Campaign, dir: &Path) -> R
                     rs.iter().filter(|r| !r.slots[i].nav_feasible).count()
                 );
             }
-            let variant = if src.label == src.scenario.name {
-                String::new()
-            } else {
-                format!("-{}", runs::safe_name(&src.label.replace(' ', "-")))
-            };
+            write_atomic(&series.join(format!("{name}.csv")), csv.as_bytes())?;
             write_atomic(
-                &series.join(format!("{}{variant}.csv", runs::safe_name(&slug))),
-                csv.as_bytes(),
+                &series.join(format!("{name}.seeds.csv")),
+                seeds_csv.as_bytes(),
             )?;
         }
     }
@@ -122,7 +160,9 @@ pub fn summary_markdown(results: &[RunResult], campaign: &Campaign, figures: &[S
          **does not hold** otherwise; a claim of several inequalities takes its worst part's verdict. \
          Leakage is a rate: violations per scheduled user-slot with the Wilson 95 % interval (pooled over the seeds and runs \
          named; violations cluster in time, at the E-UAV's turns, so the pooled interval is optimistic). None of the claims' \
-         thresholds is tuned.\n",
+         thresholds is tuned. The files beside this one (schemas: docs/outputs.md, and each file's `#` header): \
+         `runs.csv` (a row per run and seed), `series/<run>.csv` (per-slot means over the seeds), \
+         `series/<run>.seeds.csv` (every seed's slots); a run's name is spelled the same in all of them.\n",
         results.len(),
         campaign.n_seeds,
         match (campaign.seeds.first(), campaign.seeds.last()) {
