@@ -33,7 +33,7 @@ def main() -> None:
     nmse = [runs["mean_nmse_lin"][pick & (runs["omega"] == w)] for w in omegas]
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.errorbar(omegas, [r.mean() for r in rate], yerr=[r.std() for r in rate], marker="o",
-                label="average rate per user")
+                label="average rate per user (± sd over the seeds)")
     ax.set_xlabel("omega")
     ax.set_ylabel("rate (bit/s/Hz)")
     ax2 = ax.twinx()
@@ -43,7 +43,7 @@ def main() -> None:
     fig.legend(loc="upper center", bbox_to_anchor=(0.5, 0.88))
     fig.tight_layout()
     fig.savefig(a.out, dpi=120)
-    print(f"wrote {a.out}: omega {list(omegas)}")
+    print(f"wrote {a.out}: omega {omegas.tolist()}")
 
 
 if __name__ == "__main__":
