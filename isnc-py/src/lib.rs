@@ -451,6 +451,7 @@ fn reproduce_document(
                 "measured": c.measured,
                 "verdict": c.verdict.label(),
                 "holds": c.holds(),
+                "why": c.why,
                 "mean": deciding.map(|x| real(x.mean)),
                 "lo": deciding.map(|x| real(x.lo)),
                 "hi": deciding.map(|x| real(x.hi)),

@@ -114,7 +114,8 @@ fn csv(run: &TrackRun) -> String {
          # position (m) and velocity (m/s); z_*: the echo's measurement (range m, range rate m/s, azimuth\n\
          # rad, sine of the elevation; empty: missed); true_*/est_*: the E-UAV's true and estimated state\n\
          # (m, m/s); var_*: the posterior covariance's diagonal (m^2, m^2/s^2); nis; snr (linear); update:\n\
-         # the tracker's outcome; pos_err_m: |true - est| position (m); nmse_lin: Tr C_e / MSE_max.\n\
+         # the tracker's outcome; pos_err_m: |true - est| position (m); nmse_lin: Tr C_e / MSE_max;\n\
+         # nees_pos: the prediction's position NEES; since_turn: slots since the E-UAV's latest turn.\n\
          n,qb_x,qb_y,qb_z,vb_x,vb_y,vb_z,z_range_m,z_range_rate_mps,z_azimuth,z_sin_elev,\
          true_x,true_y,true_z,true_vx,true_vy,true_vz,est_x,est_y,est_z,est_vx,est_vy,est_vz,\
          var_x,var_y,var_z,var_vx,var_vy,var_vz,nis,snr,update,pos_err_m,nmse_lin,nees_pos,since_turn\n",
