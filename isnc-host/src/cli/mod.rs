@@ -10,6 +10,7 @@ mod check_navigation;
 mod firmware_report;
 mod fit_tracker;
 mod reproduce;
+mod results;
 mod slot;
 mod stress;
 mod track;
@@ -47,6 +48,8 @@ enum Command {
     Check(check::CheckArgs),
     /// Fit the tracker's motion model by maximum likelihood on flights disjoint from the evaluation.
     FitTracker(fit_tracker::FitTrackerArgs),
+    /// docs/results.md from a reproduction's summary.md and runs.csv.
+    Results(results::ResultsArgs),
     /// Run the core as Cortex-M4F firmware under QEMU on a recorded track; flash, RAM, stack and
     /// instructions per stage as a Markdown report.
     FirmwareReport(firmware_report::FirmwareReportArgs),
@@ -68,6 +71,7 @@ pub fn main() -> ExitCode {
         Command::Check(args) => check::run(&args),
         Command::FirmwareReport(args) => firmware_report::run(&args),
         Command::FitTracker(args) => fit_tracker::run(&args),
+        Command::Results(args) => results::run(&args),
     };
     match result {
         Ok(code) => code,
