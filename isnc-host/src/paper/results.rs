@@ -295,7 +295,7 @@ impl Reproduction {
                 "## Scenario `{}`: {} of {} claims hold with 95 % confidence ({} of claims 1-8)\n",
                 s.name, s.claims.0, s.claims.1, s.claims.2
             );
-            md.push_str(&demote(s.body.trim()));
+            md.push_str(s.body.trim());
             md.push_str("\n\n");
         }
         md.push_str(
@@ -332,20 +332,6 @@ fn leakage<'a>(runs: impl Iterator<Item = &'a RunRow>) -> (Proportion, String) {
     }
     let covered = if any { covered.to_string() } else { "-".into() };
     (Proportion::wilson(v, n), covered)
-}
-
-/// Headings one level down (the summary's `###` under this file's `##`).
-fn demote(text: &str) -> String {
-    text.lines()
-        .map(|l| {
-            if l.starts_with('#') {
-                format!("#{l}")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 /// A scenario's section: `heading` is the rest of "## Scenario `NAME`: H of M claims hold ...
