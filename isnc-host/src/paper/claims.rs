@@ -68,7 +68,7 @@ pub struct Claim {
     /// The worst part's verdict.
     pub verdict: Verdict,
     /// When it does not hold with confidence: the measured mechanism that breaks it, in a line
-    /// with its numbers ([`ClaimSpec::why`]).
+    /// with its numbers (the mechanism function of its [`ClaimSpec`]).
     pub why: Option<String>,
 }
 
