@@ -3,7 +3,11 @@
 use core::fmt;
 
 /// What went wrong in a core computation. Variants name the offending input where one exists.
+///
+/// With the `defmt` feature it is [`defmt::Format`](https://docs.rs/defmt) (a firmware logs it
+/// with `defmt::error!("{}", e)`); [`fmt::Display`] gives the same text for a host.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Error {
     /// An input (or a derived quantity) was NaN or infinite.
     NonFinite {

@@ -7,8 +7,86 @@
 //! `#![no_std]`, no `alloc`, no panics on data paths, fixed sizes. Every numeric routine is generic
 //! over the scalar ([`Real`]: `f32` on the flight computer, `f64` on the host for cross-checks).
 //!
-//! One module per concept of the paper (equation labels: the LaTeX source of arXiv:2305.12842):
+//! ## One slot
 //!
+//! The on-board state is made from a validated [`Config`] (Table I, the GU positions, the
+//! mission, the tracker and the navigator) and the initial E-UAV estimate; a [`Pipeline`] keeps it
+//! with the own state, and runs a slot in two phases around the transmission:
+//! [`Pipeline::plan`] gives the flight and the precoders (a [`SlotPlan`]) that the firmware flies
+//! and transmits, and [`Pipeline::finish`] takes what the I-UAV received (its INS state after the
+//! flight and the echo, a [`Reception`]) and returns the slot's [`Decision`]. Every type a caller
+//! needs is reachable from this crate, its vectors and matrices through the re-exported
+//! [`nalgebra`] (and [`heapless`], [`num_complex`]), so no version needs pinning by hand.
+//!
+//! ```
+//! use isnc_core::nalgebra::{Matrix6, Vector3, Vector6};
+//! use isnc_core::pipeline::{OnBoard, Reception, SlotScratch, Unmetered};
+//! use isnc_core::{sensing, Config, Error, Mission, NavConfig, Onboard, OwnState, Params};
+//! use isnc_core::{Pipeline, TrackerConfig};
+//!
+//! # fn main() -> Result<(), Error> {
+//! // Table I with three GUs, the paper's mission, tracker and navigator.
+//! let mut params = Params::<f32>::table_i();
+//! params.users = 3;
+//! let users = [
+//!     Vector3::new(100.0, 120.0, 0.0),
+//!     Vector3::new(380.0, 90.0, 0.0),
+//!     Vector3::new(250.0, 420.0, 0.0),
+//! ];
+//! let tracker = TrackerConfig::paper();
+//! let config = Config::new(params, &users, Mission::paper(), tracker, NavConfig::paper())?;
+//!
+//! // The E-UAV as it really is, flying west at 5 m/s, and the on-board estimate of it (9.8 m
+//! // and 1.4 m/s off), with the covariance of 5 m and 1 m/s standard deviations.
+//! let eve = Vector6::new(400.0, 300.0, 80.0, -5.0, 0.0, 0.0);
+//! let x0 = eve + Vector6::new(6.0, -6.0, 5.0, 1.0, -1.0, 0.0);
+//! let p0 = Matrix6::from_diagonal(&Vector6::new(25.0, 25.0, 25.0, 1.0, 1.0, 1.0));
+//! let onboard = Onboard::new(config, x0, p0)?;
+//! let start = OwnState { q: Vector3::new(250.0, 200.0, 60.0), v: Vector3::zeros() };
+//! let mut pipeline = Pipeline::new(onboard, start);
+//!
+//! // Phase 1: what to fly and transmit in slot 1.
+//! let mut scratch = SlotScratch::new(params);
+//! let plan = pipeline.plan(&mut scratch, 1, &mut OnBoard, &mut Unmetered);
+//! assert!(plan.allocated && plan.fallback.is_none());
+//! assert!(plan.precoders.power() <= params.p_max * 1.0001);
+//!
+//! // The radio: the I-UAV flies the plan (here exactly) and the E-UAV moves on one slot; the
+//! // echo is its noise-free measurement g_n seen from where the I-UAV got to.
+//! let own = plan.flight.own();
+//! let eve = Vector6::new(395.0, 300.0, 80.0, -5.0, 0.0, 0.0);
+//! let echo = sensing::measure(tracker.azimuth, &eve, &own)?;
+//!
+//! // Phase 2: the EKF update with the echo; the pipeline keeps `own` for slot 2.
+//! let rx = Reception { own, echo: Some(echo) };
+//! let decision = pipeline.finish(plan, &rx, &mut OnBoard, &mut Unmetered);
+//! assert!(decision.update.is_ok() && !decision.has_error());
+//! let error = (decision.estimate.fixed_rows::<3>(0) - eve.fixed_rows::<3>(0)).norm();
+//! // All three GUs served securely; the echo pulls the estimate from 9.8 m off to 2.4 m, and
+//! // Tr C_e from 78 (the initial covariance's) to 15.7.
+//! assert_eq!(decision.served.as_slice(), &[0, 1, 2]);
+//! assert!(error > 2.3 && error < 2.6, "{error} m");
+//! assert!((15.0..16.0).contains(&decision.covariance_trace));
+//! assert_eq!(pipeline.own(), &own);
+//! # Ok(())
+//! # }
+//! ```
+//!
+//! `isnc-core/examples/fly.rs` flies several slots the same way, the world's echo noisy; the
+//! firmware (`isnc-firmware-sim`) runs a recorded flight through the same two phases
+//! ([`recording::Replay`]). [`Pipeline::run_slot`] is the two phases in one call, with a
+//! [`Link`](pipeline::Link) for the transmission.
+//!
+//! ## Features
+//!
+//! * `serde`: (de)serialisation of the parameters, the mission and the tracker's configuration
+//!   (no_std derive), the host's scenario and slot files.
+//! * `defmt`: [`defmt::Format`](https://docs.rs/defmt) for [`Error`], for firmware that logs
+//!   with defmt.
+//!
+//! ## Modules
+//!
+//! One module per concept of the paper (equation labels: the LaTeX source of arXiv:2305.12842):
 //! * [`params`]: Table I as a validated struct.
 //! * [`mission`]: what a run trades (lambda, omega, the look-ahead L, the bound margin).
 //! * [`config`]: Table I, the GUs, the mission, the tracker and the navigator as one validated
@@ -34,7 +112,7 @@
 // Two exceptions, each one inline-assembly block of register-only instructions: `scalar_sqrt_f32`
 // (the FPU's square root) and `bound::mac4` (the DSP extension's dual multiply-accumulate).
 #![deny(unsafe_code)]
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 pub mod allocation;
 pub mod array;
@@ -53,6 +131,24 @@ pub mod state;
 pub mod tracking;
 
 pub use error::Error;
+
+// What a caller needs at the top level: the configuration's parts, the on-board state and the
+// slot.
+pub use config::Config;
+pub use mission::Mission;
+pub use navigation::NavConfig;
+pub use onboard::Onboard;
+pub use params::Params;
+pub use pipeline::{Decision, Pipeline, Reception, SlotPlan};
+pub use state::{OwnState, TargetState};
+pub use tracking::TrackerConfig;
+
+// The crates whose types appear in the API (vectors and matrices, the decision's served list,
+// complex channels): use these re-exports rather than depending on them, so the versions
+// always match the core's.
+pub use heapless;
+pub use nalgebra;
+pub use num_complex;
 
 use nalgebra::RealField;
 

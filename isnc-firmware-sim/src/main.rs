@@ -16,7 +16,7 @@
 //! ```
 //!
 //! `<decision>` is [`isnc_core::pipeline::Decision::exact`] (the decision line with every real as
-//! its bits in hex: exact, and no float formatting is linked); `slot=` is the whole [`Replay::run_slot`] call net of the per-stage measurement
+//! its bits in hex: exact, and no float formatting is linked); `slot=` is the whole [`Replay::run_slot_in`] call (the pipeline's plan and finish) net of the per-stage measurement
 //! overhead. On any failure it prints `error: <what>`. It exits through semihosting: status 0
 //! when every slot ran, 1 otherwise. No heap: no allocator is linked.
 //!
@@ -54,7 +54,7 @@ const PROBE_WINDOW: usize = 96 * 1024;
 
 /// Capacity of one output line.
 const LINE_CAP: usize = 512;
-type Line = heapless::String<LINE_CAP>;
+type Line = isnc_core::heapless::String<LINE_CAP>;
 
 /// Why the run stopped.
 enum Failure {

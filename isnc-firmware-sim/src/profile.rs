@@ -10,11 +10,11 @@ use core::hint::black_box;
 use isnc_core::allocation::{self, SlotProblem};
 use isnc_core::array::steering;
 use isnc_core::channel;
+use isnc_core::nalgebra::{self, Matrix4, Vector6};
 use isnc_core::recording::Replay;
 use isnc_core::sensing;
 use isnc_core::state::position;
 use isnc_core::tracking::Tracker;
-use nalgebra::{Matrix4, Vector6};
 
 /// Number of kernels [`measure`] reports.
 pub const KERNELS: usize = 19;
