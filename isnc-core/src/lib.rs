@@ -84,6 +84,37 @@
 //! * `defmt`: [`defmt::Format`](https://docs.rs/defmt) for [`Error`], for firmware that logs
 //!   with defmt.
 //!
+//! ## Cost on a Cortex-M4F
+//!
+//! Each stage of [`Pipeline::plan`] / [`Pipeline::finish`] measured by the firmware
+//! (`isnc-firmware-sim`: `f32`, opt-level 3, fat LTO, under QEMU `mps2-an386` with `-icount`):
+//! **instructions, not cycles**, and the stack each stage needs below the pipeline's frame. The
+//! worst case over the 1 870 slots of 10 recorded closed-loop flights of the `paper` scenario
+//! (K = 10 GUs, L = 5; other seeds, lambda values and stress faults), every decision
+//! bit-identical to the host's `f32` replay:
+//!
+//! | stage | median instructions | worst-case instructions | worst-case stack (bytes) |
+//! |---|---:|---:|---:|
+//! | predict | 1 562 | 1 572 | 1 008 |
+//! | navigate | 9 420 | 19 200 | 2 032 |
+//! | wiretap | 638 | 645 | 328 |
+//! | bound | 15 647 | 15 907 | 720 |
+//! | allocate | 52 760 | 106 355 | 4 512 |
+//! | update | 14 568 | 17 544 | 2 952 |
+//! | **whole slot** | **95 113** | **150 032** | **4 512** |
+//!
+//! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
+//! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the
+//! slot's work space ([`SlotScratch`](pipeline::SlotScratch)) ~3.8 KiB, both static memory in
+//! the firmware. Reproduce with
+//!
+//! ```text
+//! cargo run --release --bin isnc -- firmware-report --recordings 10 --out out/firmware
+//! ```
+//!
+//! (its `report.md` gives the first recording's table; the worst case over all ten is over the
+//! `slot` and `stack` lines of `out/firmware/firmware*.log`).
+//!
 //! ## Modules
 //!
 //! One module per concept of the paper (equation labels: the LaTeX source of arXiv:2305.12842):
