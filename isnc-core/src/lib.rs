@@ -112,12 +112,14 @@
 //! cargo run --release --bin isnc -- firmware-report --recordings 10 --out out/firmware
 //! ```
 //!
-//! (its `report.md` gives the first recording's table; the worst case over all ten is over the
-//! `slot` and `stack` lines of `out/firmware/firmware*.log`).
+//! (its `report.md` tabulates the first recording; the worst case over all ten is read from the
+//! `slot` and `stack` lines of `out/firmware/firmware.log` and `firmware-N.log`: the command is
+//! in docs/design.md §5b).
 //!
 //! ## Modules
 //!
 //! One module per concept of the paper (equation labels: the LaTeX source of arXiv:2305.12842):
+//!
 //! * [`params`]: Table I as a validated struct.
 //! * [`mission`]: what a run trades (lambda, omega, the look-ahead L, the bound margin).
 //! * [`config`]: Table I, the GUs, the mission, the tracker and the navigator as one validated
