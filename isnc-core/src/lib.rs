@@ -97,11 +97,11 @@
 //! |---|---:|---:|---:|
 //! | predict | 1 562 | 1 572 | 1 008 |
 //! | navigate | 9 420 | 19 200 | 2 032 |
-//! | wiretap | 638 | 645 | 328 |
-//! | bound | 15 647 | 15 907 | 720 |
-//! | allocate | 52 760 | 106 355 | 4 512 |
+//! | wiretap | 638 | 647 | 440 |
+//! | bound | 15 672 | 15 916 | 728 |
+//! | allocate | 52 791 | 106 355 | 4 576 |
 //! | update | 14 568 | 17 544 | 2 952 |
-//! | **whole slot** | **95 113** | **150 032** | **4 512** |
+//! | **whole slot** | **95 215** | **150 061** | **4 576** |
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the
