@@ -205,15 +205,17 @@ impl<T: Real> Problem<T> {
         (a, evals)
     }
 
-    /// The fallback over C2 ∩ C1 (non-empty: `brake` = clip(c) is in it), within
-    /// `config.max_iterations` separable evaluations in all. The returned point is always in
-    /// C1 ∩ C2 (the feasible end of the multiplier's bracket, or `brake`).
+    /// The fallback over C2 ∩ C1 (non-empty: `brake` = clip(c) is in it), within `budget`
+    /// (>= 1) separable evaluations in all (what the plan's [`super::NavConfig::max_iterations`]
+    /// leaves after the strict search, see `solve` in [`super`]). The returned point is always
+    /// in C1 ∩ C2 (the feasible end of the multiplier's bracket, or `brake`).
     pub(super) fn solve_penalized(
         &self,
         config: &NavConfig<T>,
+        budget: u32,
         brake: &Vector3<T>,
     ) -> (Vector3<T>, u32) {
-        let budget = config.max_iterations;
+        let budget = budget.max(1);
         let (a0, mut evals) = self.solve_for_multiplier(config, T::zero(), budget.min(INNER_CAP));
         if (a0 - self.c).norm_squared() <= self.r2 {
             return (a0, evals);
@@ -236,10 +238,9 @@ impl<T: Real> Problem<T> {
             last_lo: None,
         };
         let mut best = *brake;
-        // Bound: every pass runs solve_for_multiplier, which evaluates at least once, so at most
-        // `budget` (NavConfig::max_iterations, default 100) evaluations in all, the first
-        // multiplier's included (measured: at most 77 over `isnc check navigation --samples
-        // 20000`).
+        // Bound: every pass runs solve_for_multiplier, which evaluates at least once and at most
+        // `budget - evals` times, so at most `budget` evaluations in all, the first
+        // multiplier's included.
         while evals < budget {
             let mu = if br.f_hi.is_none() {
                 if br.lo >= ceiling {

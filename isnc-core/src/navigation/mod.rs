@@ -43,8 +43,8 @@
 //!   In a this is F(a) = alpha ||a - a*|| + sum_i Phi_i(a_i) over box C2 ∩ ball C1, Phi_i convex
 //!   piecewise linear. Solved by two nested bracketed root searches (false position with the
 //!   Illinois modification, bisection as safeguard) on monotone scalar conditions with an exact
-//!   separable inner step, within [`NavConfig::max_iterations`] (default 100) evaluations in
-//!   all (`fallback`; [`NavPlan::iterations`]):
+//!   separable inner step, the plan within [`NavConfig::max_iterations`] (default 100)
+//!   evaluations in all, the strict search's included (`fallback`; [`NavPlan::iterations`]):
 //!   - the norm through its variational form alpha ||x|| = min_{t>0} alpha (||x||^2 / (2t) + t/2):
 //!     for fixed t the problem is separable and each coordinate is the exact prox of the
 //!     piecewise-linear Phi_i, clipped to C2; the value is convex in t and
@@ -160,7 +160,10 @@ pub struct NavConfig<T> {
     pub omega_c3: T,
     /// Penalty weight omega_C4 >= 0 on collision violations in the fallback (per metre).
     pub omega_c4: T,
-    /// Budget of the fallback's separable evaluations in all (>= 1).
+    /// Budget of a fallback plan's evaluations in all (>= 1): the strict search's, the
+    /// feasibility test and the fallback's separable evaluations; the fallback gets what the
+    /// other two left, at least one (so a penalized plan's [`NavPlan::iterations`] is at most
+    /// max(`max_iterations`, strict search + 2)).
     pub max_iterations: u32,
     /// Relative width (of the initial bracket) at which a root search stops, in (0, 1);
     /// `None`: 16 machine epsilons of the scalar the navigator computes in (so the same
@@ -281,9 +284,12 @@ pub struct NavPlan<T> {
     /// C4's half-space per look-ahead step (entries past L unused): the strict plan's choice,
     /// or the coasting choice the fallback penalizes.
     pub c4: [HalfSpace; L_MAX],
-    /// Evaluations in all: of the box ∩ ball projections' g(tau) while choosing C4 (at most
-    /// 7 (1 + 6 L)), plus for the fallback at most [`NavConfig::max_iterations`] separable
-    /// evaluations and one feasibility test (braking: 1).
+    /// Evaluations in all: of the box ∩ ball projections' g(tau) while choosing C4 (s, at most
+    /// 7 (1 + 6 L)), plus one feasibility test (braking: s + 1), plus for the fallback its
+    /// separable evaluations, at most max(1, [`NavConfig::max_iterations`] - s - 1). So a
+    /// penalized plan takes at most max([`NavConfig::max_iterations`], s + 2): proof in
+    /// `solve` (the fallback's budget is what s and the test left, at least one, and every
+    /// pass of its searches evaluates at least once and stops at the budget).
     pub iterations: u32,
 }
 
@@ -462,7 +468,10 @@ fn solve<T: Real>(
     if (brake - problem.c).norm_squared() > problem.r2 {
         return (brake, NavMode::Braking, coasting, evals + 1);
     }
-    let (a, e) = problem.solve_penalized(config, &brake);
+    // The plan's evaluations in all (NavPlan::iterations) stay within max_iterations: the
+    // fallback gets what the strict search and the feasibility test left, at least one.
+    let budget = config.max_iterations.saturating_sub(evals + 1).max(1);
+    let (a, e) = problem.solve_penalized(config, budget, &brake);
     (a, NavMode::Penalized, coasting, evals + e + 1)
 }
 
