@@ -377,7 +377,8 @@ fn section(heading: &str, body: &str) -> Result<ScenarioSection> {
 }
 
 fn parse_runs(text: &str) -> Result<Vec<RunRow>> {
-    let mut lines = text.lines();
+    // The schema lines at the top start with '#' (docs/outputs.md).
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
     let header: Vec<&str> = lines
         .next()
         .ok_or_else(|| malformed("runs.csv", "empty"))?
