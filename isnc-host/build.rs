@@ -9,17 +9,22 @@
 
 use std::path::{Path, PathBuf};
 
-/// Files under `isnc-host/src` that only present finished runs (figures, claims, summaries,
-/// the CLI): editing them must not invalidate the cache.
-const PRESENTATION: [&str; 8] = [
+/// Files and folders under `isnc-host/src` that only plan, read or present finished runs
+/// (figures, claims, summaries, the results document, the CLI): editing them must not
+/// invalidate the cache. Each must exist (the build fails otherwise), so a move cannot silently
+/// drop it from the list.
+const PRESENTATION: [&str; 11] = [
     "figure.rs",
-    "claims.rs",
-    "reproduce.rs",
-    "calibrate.rs",
-    "stats.rs",
     "output.rs",
+    "progress.rs",
     "main.rs",
-    "commands",
+    "cli",
+    "paper/claims.rs",
+    "paper/reproduce",
+    "paper/calibrate.rs",
+    "paper/stats.rs",
+    "paper/results.rs",
+    "paper/bound_size.rs",
 ];
 
 /// FNV-1a (64 bit) from `basis`.
@@ -59,6 +64,13 @@ fn main() {
         .iter()
         .map(|f| host.join("src").join(f))
         .collect();
+    for p in &skip {
+        assert!(
+            p.exists(),
+            "build.rs PRESENTATION names {} which does not exist",
+            p.display()
+        );
+    }
     let mut files = Vec::new();
     collect(&root.join("isnc-core/src"), &[], &mut files);
     collect(&host.join("src"), &skip, &mut files);
