@@ -493,7 +493,9 @@ mod seeded {
         let Ok(onboard) = Onboard::new(config, g.state(), p0) else {
             return Ok(());
         };
-        let mut pipeline = Pipeline::new(onboard, g.own());
+        let Ok(mut pipeline) = Pipeline::new(onboard, g.own()) else {
+            return Ok(());
+        };
         for n in 1..=3 {
             let Ok(d) = pipeline.run_slot(n, &mut OnBoard, &mut Fuzzed(g), &mut Unmetered);
             check(

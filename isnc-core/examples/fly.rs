@@ -55,7 +55,7 @@ impl Firmware {
         let p0 = Matrix6::from_diagonal(&sd.component_mul(&sd));
         let onboard = Onboard::new(config, x0, p0)?;
         Ok(Self {
-            pipeline: Pipeline::new(onboard, start),
+            pipeline: Pipeline::new(onboard, start)?,
             scratch: SlotScratch::new(params),
         })
     }

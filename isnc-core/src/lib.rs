@@ -43,7 +43,7 @@
 //! let p0 = Matrix6::from_diagonal(&Vector6::new(25.0, 25.0, 25.0, 1.0, 1.0, 1.0));
 //! let onboard = Onboard::new(config, x0, p0)?;
 //! let start = OwnState { q: Vector3::new(250.0, 200.0, 60.0), v: Vector3::zeros() };
-//! let mut pipeline = Pipeline::new(onboard, start);
+//! let mut pipeline = Pipeline::new(onboard, start)?;
 //!
 //! // Phase 1: what to fly and transmit in slot 1.
 //! let mut scratch = SlotScratch::new(params);

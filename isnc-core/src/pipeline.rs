@@ -340,13 +340,23 @@ impl<T: Real> SlotScratch<T> {
 
 impl<T: Real> Pipeline<T> {
     /// The pipeline of the on-board state `onboard`, the I-UAV at `start` (alpha_b\[0\], where
-    /// slot 1 navigates from).
-    pub fn new(onboard: Onboard<T>, start: OwnState<T>) -> Self {
-        Self {
+    /// slot 1 navigates from). A `start` with a non-finite entry is [`Error::NonFinite`], one
+    /// beyond [`crate::state::MAX_STATE`] [`Error::OutOfRange`] (the limits of the tracker's
+    /// states): slot 1 would navigate from it.
+    pub fn new(onboard: Onboard<T>, start: OwnState<T>) -> Result<Self, Error> {
+        for x in start.q.iter().chain(start.v.iter()) {
+            crate::finite(*x, "start own state")?;
+            if x.abs() > T::lit(crate::state::MAX_STATE) {
+                return Err(Error::OutOfRange {
+                    what: "start own state",
+                });
+            }
+        }
+        Ok(Self {
             onboard,
             own: start,
             served_last: None,
-        }
+        })
     }
 
     /// The on-board state (configuration, tracker, navigator).
@@ -619,4 +629,51 @@ fn stage_update<T: Real, S: Stages<T> + ?Sized>(
     w_e: &Steering<T>,
 ) -> Result<UpdateReport<T>, S::Error> {
     stages.update(onboard, own, echo, w_e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Config, Mission, NavConfig, TrackerConfig};
+    use nalgebra::{Matrix6, Vector6};
+
+    /// The start own state is checked as the INS reports are: non-finite or beyond the state
+    /// limit is a typed error, a start inside the box is accepted.
+    #[test]
+    fn the_start_own_state_is_validated() {
+        let mut params = Params::<f64>::table_i();
+        params.users = 2;
+        let users = [
+            Vector3::new(100.0, 100.0, 0.0),
+            Vector3::new(400.0, 300.0, 0.0),
+        ];
+        let config = Config::new(
+            params,
+            &users,
+            Mission::paper(),
+            TrackerConfig::paper(),
+            NavConfig::paper(),
+        )
+        .unwrap();
+        let x0 = Vector6::new(300.0, 300.0, 60.0, 1.0, 0.0, 0.0);
+        let onboard = Onboard::new(config, x0, Matrix6::identity()).unwrap();
+        let at = |q: Vector3<f64>| {
+            Pipeline::new(
+                onboard,
+                OwnState {
+                    q,
+                    v: Vector3::zeros(),
+                },
+            )
+        };
+        assert!(at(Vector3::new(250.0, 250.0, 75.0)).is_ok());
+        assert!(matches!(
+            at(Vector3::new(f64::NAN, 250.0, 75.0)),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(matches!(
+            at(Vector3::new(250.0, 2e9, 75.0)),
+            Err(Error::OutOfRange { .. })
+        ));
+    }
 }

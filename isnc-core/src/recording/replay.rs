@@ -25,7 +25,7 @@ impl<T: Real> Replay<T> {
             header.p0.map(cast),
         )?;
         Ok(Self {
-            pipeline: Pipeline::new(onboard, header.start.cast()),
+            pipeline: Pipeline::new(onboard, header.start.cast())?,
         })
     }
 
@@ -234,19 +234,17 @@ mod tests {
 
     #[test]
     fn a_navigation_error_brakes_within_c2_and_the_slot_goes_on() {
-        let mut h = header();
-        // A start state so far out that the navigation's arithmetic overflows in f32.
-        h.start.q = Vector3::new(3e38, 3e38, 75.0);
-        h.start.v = Vector3::new(30.0, -1.0, 0.0);
+        let h = header();
         let mut p = Replay::<f32>::new(&h).unwrap();
-        let d = p.run_slot(
-            &SlotInput {
-                n: 1,
-                own: header().start,
-                echo: None,
-            },
-            &mut Unmetered,
-        );
+        // Slot 1's INS report so far out that slot 2's navigation overflows in f32 (a start
+        // state like it is refused by `Pipeline::new`).
+        let mut wild = h.start;
+        wild.q = Vector3::new(3e38, 3e38, 75.0);
+        wild.v = Vector3::new(30.0, -1.0, 0.0);
+        let slot = |n, own| SlotInput { n, own, echo: None };
+        let d1 = p.run_slot(&slot(1, wild), &mut Unmetered);
+        assert!(d1.fallback.is_none(), "{:?}", d1.fallback);
+        let d = p.run_slot(&slot(2, h.start), &mut Unmetered);
         assert!(
             matches!(d.fallback, Some((Stage::Navigate, _))),
             "{:?}",
@@ -259,16 +257,9 @@ mod tests {
         assert_eq!(d.acceleration.y, a_max.y.min(1.0));
         assert_eq!(d.acceleration.z, 0.0);
         assert!(d.to_string().contains(" error=navigate:"), "{d}");
-        // Slot 2 plans from the recorded (sane) state again.
-        let d2 = p.run_slot(
-            &SlotInput {
-                n: 2,
-                own: header().start,
-                echo: None,
-            },
-            &mut Unmetered,
-        );
-        assert!(d2.fallback.is_none(), "{:?}", d2.fallback);
+        // Slot 3 plans from the recorded (sane) state again.
+        let d3 = p.run_slot(&slot(3, h.start), &mut Unmetered);
+        assert!(d3.fallback.is_none(), "{:?}", d3.fallback);
     }
 
     #[test]

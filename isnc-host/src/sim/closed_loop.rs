@@ -274,7 +274,7 @@ pub fn fly<T: Real>(
         q: (params.q_min + params.q_max) * 0.5,
         v: Vector3::zeros(),
     };
-    let mut pipeline = Pipeline::new(onboard, own.cast());
+    let mut pipeline = Pipeline::new(onboard, own.cast())?;
     observer.start(
         pipeline.onboard().config(),
         &x0.map(cast),

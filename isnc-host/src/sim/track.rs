@@ -264,7 +264,7 @@ impl TrackRun {
     ) -> Result<Pipeline<T>> {
         let config = scenario.config.with_mission(mission)?.cast()?;
         let onboard = Onboard::new(config, x0.map(cast), p0.map(cast))?;
-        Ok(Pipeline::new(onboard, start.cast()))
+        Ok(Pipeline::new(onboard, start.cast())?)
     }
 
     /// Feeds this run's recorded inputs (own states, beams, measurements) through a fresh
