@@ -41,13 +41,28 @@ fn refused(out: &Output, needles: &[&str]) {
 
 #[test]
 fn sizes_and_indices_are_bounded_with_the_flag_named() {
-    // An index beyond the source is refused, never wrapped, and never allocated.
-    for index in ["10000000000", "100000", "2244"] {
-        let out = isnc(&["slot", "dump", "--index", index]);
-        refused(&out, &["--index", "out of range", "2244 slots"]);
+    // An index beyond the source is refused, never wrapped, and never allocated; the message
+    // names the source's size N (4 lambdas x the period of the picks, `SlotSource::len`).
+    let huge = isnc(&["slot", "dump", "--index", "10000000000"]);
+    let err = String::from_utf8_lossy(&huge.stderr).into_owned();
+    let n: usize = err
+        .split("holds ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no size in: {err}"));
+    assert!(n >= 4 * 186 && n % 4 == 0, "{n}");
+    let size = format!("{n} slots");
+    for index in [
+        "10000000000".to_string(),
+        "100000".to_string(),
+        n.to_string(),
+    ] {
+        let out = isnc(&["slot", "dump", "--index", &index]);
+        refused(&out, &["--index", "out of range", &size]);
     }
     // The last index is a slot (and differs from the first: no wrap inside the range).
-    let last = isnc(&["slot", "dump", "--index", "2243"]);
+    let last = isnc(&["slot", "dump", "--index", &(n - 1).to_string()]);
     assert!(last.status.success());
     let first = isnc(&["slot", "dump", "--index", "0"]);
     assert_ne!(last.stdout, first.stdout);
@@ -65,7 +80,7 @@ fn sizes_and_indices_are_bounded_with_the_flag_named() {
     );
     refused(
         &isnc(&["check", "allocation", "--slots", "100000000000"]),
-        &["--slots", "2244"],
+        &["--slots", &n.to_string()],
     );
     refused(
         &isnc(&["check", "bound", "--episodes", "1000000", "--draws", "1000"]),

@@ -47,7 +47,7 @@ use std::process::ExitCode;
 /// Arguments of `isnc check allocation`.
 #[derive(Debug, clap::Args)]
 pub(super) struct AllocationArgs {
-    /// Number of slots: 1 up to the slot source's size (2244 for the shipped scenarios; see
+    /// Number of slots: 1 up to the slot source's size (744 for `paper` at seed 1; see
     /// [`crate::sim::slots::SlotSource`]).
     #[arg(long, default_value_t = 24)]
     pub slots: usize,

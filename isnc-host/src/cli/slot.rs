@@ -1,8 +1,8 @@
 //! `isnc slot dump|solve`: one slot's allocation problem as data.
 //!
 //! * `isnc slot dump [--seed S] [--index I] [--out FILE]` writes slot I of the check's slot
-//!   source ([`crate::sim::slots::SlotSource`]; I below its `len`, 2244 for the shipped
-//!   scenarios) as JSON (stdout without `--out`).
+//!   source ([`crate::sim::slots::SlotSource`]; I below its `len`, which a refusal names: 744
+//!   for `paper` at seed 1) as JSON (stdout without `--out`).
 //! * `isnc slot solve FILE [--allocator sdp|core] [--full] [--all-schedules]` solves one and
 //!   prints the result as JSON: served users, beams `w` and `w_e` as re/im arrays, objective,
 //!   predicted MSE, the exact verifier's verdict, timing, and for the SDP the path that produced
@@ -53,8 +53,8 @@ pub(super) struct DumpArgs {
     /// Seed of the slot source (as `isnc check allocation --seed`).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Which slot of the source (0-based, below the source's size: 2244 for the shipped
-    /// scenarios; a larger index is refused, never wrapped).
+    /// Which slot of the source (0-based, below the source's size, which a refusal names: 744 for
+    /// `paper` at seed 1; a larger index is refused, never wrapped).
     #[arg(long, default_value_t = 0)]
     pub index: usize,
     /// Output file (default: stdout).

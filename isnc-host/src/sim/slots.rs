@@ -134,7 +134,8 @@ impl<'a> SlotSource<'a> {
     }
 
     /// Number of distinct slots: valid indices are `0..len()` (4 lambda x the shortest run's
-    /// period; 4 x lcm(187, 3) = 2244 for the shipped scenarios).
+    /// period; 4 x lcm(187, 3) = 2244 when every run plans all 187 slots, 744 for `paper` and
+    /// `ideal-sic` at seed 1, where the shortest run plans 186).
     pub fn len(&self) -> usize {
         CHECK_CHASE.len()
             * self
