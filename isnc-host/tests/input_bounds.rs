@@ -51,7 +51,7 @@ fn sizes_and_indices_are_bounded_with_the_flag_named() {
         .and_then(|t| t.split(' ').next())
         .and_then(|t| t.parse().ok())
         .unwrap_or_else(|| panic!("no size in: {err}"));
-    assert!(n >= 4 * 186 && n % 4 == 0, "{n}");
+    assert!(n >= 4 * 186 && n.is_multiple_of(4), "{n}");
     let size = format!("{n} slots");
     for index in [
         "10000000000".to_string(),
