@@ -345,12 +345,7 @@ impl<T: Real> Pipeline<T> {
     /// states): slot 1 would navigate from it.
     pub fn new(onboard: Onboard<T>, start: OwnState<T>) -> Result<Self, Error> {
         for x in start.q.iter().chain(start.v.iter()) {
-            crate::finite(*x, "start own state")?;
-            if x.abs() > T::lit(crate::state::MAX_STATE) {
-                return Err(Error::OutOfRange {
-                    what: "start own state",
-                });
-            }
+            crate::state::bounded(*x, "start own state")?;
         }
         Ok(Self {
             onboard,

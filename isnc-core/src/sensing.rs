@@ -30,7 +30,7 @@
 
 use crate::array::Steering;
 use crate::params::{Params, M_RX};
-use crate::state::{position, velocity, OwnState, TargetState};
+use crate::state::{bounded, position, velocity, OwnState, TargetState};
 use crate::{finite, Error, Real};
 use nalgebra::{Matrix2, Matrix3, Matrix4x6, Matrix6, Vector3, Vector4};
 
@@ -88,20 +88,12 @@ struct Geometry<T> {
 fn geometry<T: Real>(alpha_e: &TargetState<T>, own: &OwnState<T>) -> Result<Geometry<T>, Error> {
     // Finite and within the tracker's range (|x| <= MAX_STATE): beyond it the products of the
     // Jacobian overflow, and an Ok answer would carry inf or NaN.
-    let limit = T::lit(crate::state::MAX_STATE);
-    let check = |x: T, what| {
-        finite(x, what)?;
-        if x.abs() > limit {
-            return Err(Error::OutOfRange { what });
-        }
-        Ok(())
-    };
     for i in 0..6 {
-        check(alpha_e[i], "E-UAV state")?;
+        bounded(alpha_e[i], "E-UAV state")?;
     }
     for i in 0..3 {
-        check(own.q[i], "own position")?;
-        check(own.v[i], "own velocity")?;
+        bounded(own.q[i], "own position")?;
+        bounded(own.v[i], "own velocity")?;
     }
     let dq = position(alpha_e) - own.q;
     let dv = velocity(alpha_e) - own.v;

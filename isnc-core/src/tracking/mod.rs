@@ -211,10 +211,7 @@ pub const MAX_COVARIANCE: f64 = 1e18;
 
 fn check_state<T: Real>(x: &Vector6<T>, what: &'static str) -> Result<(), Error> {
     for v in x.iter() {
-        finite(*v, what)?;
-        if v.abs() > T::lit(MAX_STATE) {
-            return Err(Error::OutOfRange { what });
-        }
+        crate::state::bounded(*v, what)?;
     }
     Ok(())
 }
