@@ -19,7 +19,7 @@ const PRESENTATION: [&str; 11] = [
     "progress.rs",
     "main.rs",
     "cli",
-    "paper/claims.rs",
+    "paper/claims",
     "paper/reproduce",
     "paper/calibrate.rs",
     "paper/stats.rs",

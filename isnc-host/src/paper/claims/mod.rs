@@ -16,6 +16,8 @@ use crate::paper::stats::{Interval, Relation, Verdict};
 use crate::sim::metrics::RunSummary;
 use crate::sim::schemes::{GS, ISNC, SCSS, WNS};
 
+mod why;
+
 /// Position error below which "the estimated trajectory aligns perfectly" (m): the trajectory
 /// figures span 500 m, where 1 m is below a line's width.
 pub const FOLLOWS_M: f64 = 1.0;
@@ -250,7 +252,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"when L=1, the navigation design problem in (NavProblemFormulationII) is infeasible for n = [99, 169, 170] [...] In contrast, the proposed multi-step navigation design [...] is always valid\" (lambda = 0.95)",
         test: "L = 1: the mean count of infeasible slots is above 0; L = 5: none in any seed (\"always\" is universal: one infeasible slot contradicts it)",
         judge: judge_2,
-        why: Some(why_2),
+        why: Some(why::claim_2),
     },
     ClaimSpec {
         id: 3,
@@ -277,7 +279,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "IV-C: \"the sensing performance of WNS is much worse than that of ISNC and SCSS [...] WNS performs worst in terms of secure communication\"; IV-D: \"for lambda <= 0.5, it can be seen that WNS performs worst which indicates that integrating navigation into the considered system is crucial and yields a significant gain in terms of both sensing and communication.\"",
         test: "IV-C (lambda = 0.5, omega = 0): WNS's NMSE more than a factor 2 (SIMILAR_FACTOR: \"much\") above ISNC's and SCSS's, its rate below ISNC's, SCSS's and GS's; IV-D (the trade-off figure, omega = 1): for every lambda <= 0.5 of the sweep (-0.95, -0.5, 0.1, 0.5) ISNC has a lower NMSE and a higher rate than WNS, and WNS is below SCSS and GS; all paired per seed",
         judge: judge_5,
-        why: Some(why_5),
+        why: Some(why::claim_5),
     },
     ClaimSpec {
         id: 6,
@@ -286,7 +288,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"the proposed ISNC scheme can achieve similar sensing performance as SCSS. In contrast, [...] the proposed ISNC scheme outperforms SCSS in terms of secure communication performance and approaches that of GS with a small gap.\" (L = 5, lambda = 0.5)",
         test: "NMSE within a factor 2 of SCSS's (SIMILAR_FACTOR; both ends of the interval of the per-seed log ratio inside +-0.301); rate above SCSS's; rate at least 90 % of GS's (SMALL_GAP = 10 %: a third of the 30 % SCSS gives away by its time split, which the same sentence calls outperformed, and ten times the paper's own 1 % instance); paired per seed",
         judge: judge_6,
-        why: Some(why_served),
+        why: Some(why::served),
     },
     ClaimSpec {
         id: 7,
@@ -313,7 +315,7 @@ pub const CLAIMS: [ClaimSpec; 9] = [
         quote: "\"For instance, for lambda = 0.5 and omega = 0, the proposed ISNC scheme can achieve an average data rate of 4.95 bit/s/Hz and an average tracking NMSE of 0.13 (not in dB), which is close to the optimal performance of GS with an average data rate of 5 bit/s/Hz and an average tracking NMSE of 0 (not in dB).\"",
         test: "judged on reading (a), the per-user average over K (the quantity of the trade-off figure the sentence reads from): ISNC's rate at least 95 % of GS's (CLAIM9_RATE_RATIO: the paper's 99 % with its 1 % gap allowed to grow five-fold) and ISNC's NMSE below 0.26 (twice 0.13), paired per seed. The absolute 4.95 is unreachable in either reading: (a) with F(9) = 0 at most 9 of 10 users are served, 4.5 bit/s/Hz at R_min; (b) the rate per served user is at least R_min = 5 by the definition of securely served",
         judge: judge_9,
-        why: Some(why_9),
+        why: Some(why::claim_9),
     },
 ];
 
@@ -412,6 +414,15 @@ fn judge_2(b: &mut Builder) -> String {
     m
 }
 
+/// "L = l: a / b / c / d": the means of `f` over the lambda sweep [`LAMBDAS`] at L = `l`.
+fn sweep(set: &RunSet, l: usize, f: fn(&RunSummary) -> f64) -> String {
+    let means: Vec<String> = LAMBDAS
+        .iter()
+        .map(|&x| format!("{:.3}", mean_of(set, isnc(x, l, 0.0), f)))
+        .collect();
+    format!("L = {l}: {}", means.join(" / "))
+}
+
 /// Claim 3's inequalities; returns its key numbers.
 fn judge_3(b: &mut Builder) -> String {
     let set = b.set;
@@ -426,14 +437,7 @@ fn judge_3(b: &mut Builder) -> String {
                 3,
             );
         }
-        shown.push(format!(
-            "L = {l}: {}",
-            LAMBDAS
-                .iter()
-                .map(|&x| format!("{:.3}", mean_of(set, isnc(x, l, 0.0), nmse)))
-                .collect::<Vec<_>>()
-                .join(" / ")
-        ));
+        shown.push(sweep(set, l, nmse));
     }
     format!(
         "NMSE (lambda 0.95 / 0.5 / 0.1 / -0.95) {}",
@@ -461,14 +465,7 @@ fn judge_4(b: &mut Builder) -> String {
                 3,
             );
         }
-        shown.push(format!(
-            "L = {l}: {}",
-            LAMBDAS
-                .iter()
-                .map(|&x| format!("{:.3}", mean_of(set, isnc(x, l, 0.0), rate)))
-                .collect::<Vec<_>>()
-                .join(" / ")
-        ));
+        shown.push(sweep(set, l, rate));
     }
     format!(
         "rate (lambda 0.95 / 0.5 / 0.1 / -0.95) {} bit/s/Hz",
@@ -767,92 +764,3 @@ fn judge_9(b: &mut Builder) -> String {
     );
     m
 }
-
-/// Mean of `f` over the seeds of `s`, as shown in a mechanism line.
-fn shown_mean(set: &RunSet, s: Setting, f: impl Fn(&RunSummary) -> f64) -> String {
-    format!("{:.2}", mean_of(set, s, f))
-}
-
-/// Claim 2: where the strict navigation problem has no solution.
-fn why_2(set: &RunSet) -> String {
-    let count = |l| {
-        shown_mean(set, isnc(0.95, l, 0.0), |s| {
-            s.invalid_nav_slots.len() as f64
-        })
-    };
-    format!(
-        "L = 1 has {} and L = 5 {} strictly infeasible slots per run: the E-UAV turns next to the \
-         I-UAV and no acceleration within a_max keeps d_min to every predicted position (the best \
-         of the six C4 half-spaces, exact for L = 1, finds none either); the fallback \
-         (eq. NavProblemFormulationIII) flies those slots",
-        count(1),
-        count(5)
-    )
-}
-
-/// Claim 5: which scheme is worst.
-fn why_5(set: &RunSet) -> String {
-    let (i0, _, w0, s0) = baselines();
-    format!(
-        "SCSS's time split (delta_Com = 0.7) costs it more rate ({} bit/s/Hz) than WNS's \
-         hovering costs WNS ({}; NMSE {} vs ISNC's {}), and at omega = 1 ISNC with lambda = -0.95 \
-         (the flight weighted away from the E-UAV) tracks worse than WNS (NMSE {} vs {})",
-        shown_mean(set, s0, rate),
-        shown_mean(set, w0, rate),
-        shown_mean(set, w0, nmse),
-        shown_mean(set, i0, nmse),
-        shown_mean(set, isnc(-0.95, 5, 1.0), nmse),
-        shown_mean(set, base(&WNS, 1.0), nmse),
-    )
-}
-
-/// Claims 6 and 9's rate: how many users ISNC serves against the genie.
-fn why_served(set: &RunSet) -> String {
-    let (i0, g0, _, _) = baselines();
-    format!(
-        "ISNC serves {} users per slot where GS serves {}, at the same rate per served user \
-         ({} vs {} bit/s/Hz): its precoders must keep the leakage below r_leak over the whole \
-         ball ||dh_be||^2 <= sigma_h^2, whose 0.999 coverage in every band makes it many times \
-         the actual error (bound_over_error in reproduce's last line); GS knows h_be",
-        shown_mean(set, i0, |s| s.mean_served),
-        shown_mean(set, g0, |s| s.mean_served),
-        shown_mean(set, i0, RunSummary::rate_per_served),
-        shown_mean(set, g0, RunSummary::rate_per_served),
-    )
-}
-
-/// Claim 9: the rate (as claim 6) and the NMSE, carried by the track's first slots.
-fn why_9(set: &RunSet) -> String {
-    let (i0, _, _, _) = baselines();
-    // The NMSE of ISNC's slots before and from [`NMSE_SETTLED`], pooled over the seeds.
-    let (mut early, mut late) = (Vec::new(), Vec::new());
-    for r in set.seeds(i0).values() {
-        for s in &r.slots {
-            if s.n < NMSE_SETTLED {
-                &mut early
-            } else {
-                &mut late
-            }
-            .push(s.nmse_lin);
-        }
-    }
-    let avg = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let split = if early.is_empty() || late.is_empty() {
-        String::new()
-    } else {
-        format!(
-            " ({:.2} over slots 1..{NMSE_SETTLED}: the initial error ([eve] initial_sd) and the far \
-             approach; {:.3} from slot {NMSE_SETTLED} on)",
-            avg(&early),
-            avg(&late)
-        )
-    };
-    format!(
-        "{}; the NMSE {} is the mean of the filter's tr C / MSE_max over every slot{split}",
-        why_served(set),
-        shown_mean(set, i0, nmse),
-    )
-}
-
-/// The slot from which claim 9's mechanism counts the track as settled.
-const NMSE_SETTLED: usize = 50;
