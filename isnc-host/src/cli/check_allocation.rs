@@ -38,7 +38,7 @@
 use crate::error::Result;
 use crate::precision::Precision;
 use crate::reference::comparison::{compare, SlotComparison};
-use crate::reference::sdp::{Schedules, SdpSettings, SdpSolver, Source};
+use crate::reference::sdp::Source;
 use crate::scenario::Scenario;
 use crate::sim::slots::paper_slots;
 use std::collections::BTreeMap;
@@ -60,14 +60,8 @@ pub(super) struct AllocationArgs {
     pub scenario: String,
     #[command(flatten)]
     pub set: super::SetArgs,
-    /// Reference: the main SDP on every feasible schedule (the paper's K + 1 problems), not
-    /// only on those that can still win (the same argmax).
-    #[arg(long)]
-    pub all_schedules: bool,
-    /// SDP: Clarabel alone (its sparse LDL of the whole KKT system) instead of the
-    /// normal-equation interior point with Clarabel as its fallback (a cross-check; slower).
-    #[arg(long)]
-    pub clarabel: bool,
+    #[command(flatten)]
+    pub sdp: super::SdpArgs,
     /// Scalar type of the core allocator.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     pub core_precision: Precision,
@@ -90,19 +84,7 @@ fn median(v: &mut [f64]) -> f64 {
 pub(super) fn run(args: &AllocationArgs) -> Result<ExitCode> {
     let scenario = Scenario::resolve_with(&args.scenario, &args.set.set)?;
     let slots = paper_slots(&scenario, args.slots, args.seed)?;
-    let settings = SdpSettings {
-        schedules: if args.all_schedules {
-            Schedules::All
-        } else {
-            Schedules::Search
-        },
-        solver: if args.clarabel {
-            SdpSolver::Clarabel
-        } else {
-            SdpSolver::NormalEquations
-        },
-        ..SdpSettings::default()
-    };
+    let settings = args.sdp.settings();
     eprintln!(
         "isnc check allocation: {} slots from closed-loop ISNC runs of scenario {} (seed {}), core in {:?}, reference {:?}",
         slots.len(),

@@ -41,6 +41,39 @@ pub(crate) struct SetArgs {
     pub(crate) set: Vec<crate::scenario::Override>,
 }
 
+/// The reference SDP's solver flags, flattened into `isnc check allocation` and `isnc slot solve`.
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub(crate) struct SdpArgs {
+    /// SDP: the main SDP on every feasible schedule (the paper's K + 1 problems), not only on
+    /// those that can still win (the same argmax).
+    #[arg(long)]
+    pub(crate) all_schedules: bool,
+    /// SDP: Clarabel alone (its sparse LDL of the whole KKT system) instead of the
+    /// normal-equation interior point with Clarabel as its fallback (a cross-check; slower).
+    #[arg(long)]
+    pub(crate) clarabel: bool,
+}
+
+impl SdpArgs {
+    /// The default settings with the schedules and the solver these flags choose.
+    pub(crate) fn settings(&self) -> crate::reference::sdp::SdpSettings {
+        use crate::reference::sdp::{Schedules, SdpSettings, SdpSolver};
+        SdpSettings {
+            schedules: if self.all_schedules {
+                Schedules::All
+            } else {
+                Schedules::Search
+            },
+            solver: if self.clarabel {
+                SdpSolver::Clarabel
+            } else {
+                SdpSolver::NormalEquations
+            },
+            ..SdpSettings::default()
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// One closed-loop run (a scheme, lambda, omega, L, seed): per-slot CSV and/or JSON, summary.

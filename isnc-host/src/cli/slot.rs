@@ -10,7 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::precision::Precision;
-use crate::reference::sdp::{self, Formulation, Schedules, SdpSettings, SdpSolver, SolverRun};
+use crate::reference::sdp::{self, Formulation, SdpSettings, SdpSolver, SolverRun};
 use crate::reference::slot_file::{CVec, SlotFile};
 use crate::reference::verify::{self, TOLERANCE};
 use crate::scenario::Scenario;
@@ -73,14 +73,8 @@ pub(super) struct SolveArgs {
     /// SDP: the full 16-antenna formulation instead of the reduced one.
     #[arg(long)]
     pub full: bool,
-    /// SDP: the main SDP on every feasible schedule (the paper's K + 1 problems), not only on
-    /// those that can still win (same answer).
-    #[arg(long)]
-    pub all_schedules: bool,
-    /// SDP: Clarabel alone (its sparse LDL of the whole KKT system) instead of the
-    /// normal-equation interior point with Clarabel as its fallback (a cross-check; slower).
-    #[arg(long)]
-    pub clarabel: bool,
+    #[command(flatten)]
+    pub sdp: super::SdpArgs,
     /// Core: scalar type.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     pub precision: Precision,
@@ -284,17 +278,7 @@ fn solve(args: &SolveArgs) -> Result<ExitCode> {
                 } else {
                     Formulation::Reduced
                 },
-                schedules: if args.all_schedules {
-                    Schedules::All
-                } else {
-                    Schedules::Search
-                },
-                solver: if args.clarabel {
-                    SdpSolver::Clarabel
-                } else {
-                    SdpSolver::NormalEquations
-                },
-                ..SdpSettings::default()
+                ..args.sdp.settings()
             };
             let r = sdp::solve_slot(&problem, &settings)?;
             let schedules: Vec<ScheduleOutput> = r
