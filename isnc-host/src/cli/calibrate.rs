@@ -1,7 +1,6 @@
 //! `isnc calibrate`: the paper's claims over a grid of sigma_b^2 x tracker settings x seeds;
 //! `map.csv`, `map.md` and the map figure.
 
-use crate::error::Error;
 use crate::output::{ensure_dir, remove_stale_temps, shown, write_atomic};
 use crate::paper::calibrate;
 use crate::paper::runs::{self, Shard, Source};
@@ -49,65 +48,27 @@ pub(super) struct CalibrateArgs {
     pub shard: Option<Shard>,
 }
 
-/// Largest number of cells accepted.
-pub(super) const MAX_CELLS: usize = 10_000;
-
-/// Largest cells x seeds accepted (each cell-seed is a few runs, each a cache entry and a job
-/// held in memory).
-pub(super) const MAX_RUNS: usize = 1_000_000;
-
 /// Runs `isnc calibrate`.
 pub(super) fn run(args: &CalibrateArgs) -> Result<ExitCode> {
     let start = std::time::Instant::now();
     let base = Source::load_with(&args.scenario, &args.set.set)?;
-    let echo = args
-        .echo_dbm
-        .clone()
-        .unwrap_or_else(|| calibrate::DEFAULT_ECHO_DBM.to_vec());
-    let qs = args
-        .q_scale
-        .clone()
-        .unwrap_or_else(|| calibrate::DEFAULT_Q_SCALES.to_vec());
-    let models = args
-        .tracker_model
-        .clone()
-        .unwrap_or_else(|| calibrate::default_models(&base));
-    for m in &models {
-        if !calibrate::supports_model(&base, m) {
-            return Err(Error::Argument {
-                name: "tracker-model",
-                message: format!(
-                    "{m:?}: the scenario {} does not accept tracker.model = {m:?}",
-                    base.scenario.file.display()
-                ),
-            });
-        }
-    }
-    if echo.is_empty() || qs.is_empty() || models.is_empty() {
-        return Err(Error::Argument {
-            name: "echo-dbm / q-scale / tracker-model",
-            message: "every axis needs at least one value".into(),
-        });
-    }
-    if echo.len() * qs.len() * models.len() > MAX_CELLS {
-        return Err(Error::Argument {
-            name: "echo-dbm / q-scale / tracker-model",
-            message: format!("more than {MAX_CELLS} cells"),
-        });
-    }
-    let cells_n = echo.len() * qs.len() * models.len();
-    if cells_n * args.seeds > MAX_RUNS {
-        return Err(Error::Argument {
-            name: "--seeds",
-            message: format!(
-                "{cells_n} cells x {} seeds: more than {MAX_RUNS} cell-seeds",
-                args.seeds
-            ),
-        });
-    }
-    let base_seed = args.seed.unwrap_or(base.scenario.seed);
-    let (sources, cells) = calibrate::grid(base, &echo, &qs, &models)?;
-    let jobs = calibrate::jobs(&sources, &cells, args.allocator, base_seed, args.seeds);
+    let calibrate::Map {
+        sources,
+        cells,
+        jobs,
+        axes: (n_echo, n_q, n_models),
+        seeds,
+    } = calibrate::map(
+        base,
+        &calibrate::Request {
+            echo_dbm: args.echo_dbm.clone(),
+            q_scales: args.q_scale.clone(),
+            models: args.tracker_model.clone(),
+            seeds: args.seeds,
+            seed: args.seed,
+            allocator: args.allocator,
+        },
+    )?;
     ensure_dir(&args.out)?;
     remove_stale_temps(&args.out);
     crate::interrupt::watch_dir(&args.out);
@@ -115,10 +76,10 @@ pub(super) fn run(args: &CalibrateArgs) -> Result<ExitCode> {
     eprintln!(
         "isnc calibrate: {} cells ({} sigma_b^2 x {} Q scales x {} models) x {} seeds = {} runs, into {}",
         cells.len(),
-        echo.len(),
-        qs.len(),
-        models.len(),
-        args.seeds,
+        n_echo,
+        n_q,
+        n_models,
+        seeds,
         jobs.len(),
         args.out.display()
     );

@@ -172,6 +172,123 @@ pub fn grid(
     Ok((sources, cells))
 }
 
+/// Largest number of cells accepted.
+pub const MAX_CELLS: usize = 10_000;
+
+/// Largest cells x seeds accepted (each cell-seed is a few runs, each a cache entry and a job
+/// held in memory).
+pub const MAX_RUNS: usize = 1_000_000;
+
+/// What a map is asked for: the axes (`None`: the defaults, [`DEFAULT_ECHO_DBM`],
+/// [`DEFAULT_Q_SCALES`], [`default_models`]), the seeds and the allocator. `isnc calibrate`'s
+/// flags and `isnc.calibrate`'s arguments.
+#[derive(Debug, Clone)]
+pub struct Request {
+    /// sigma_b^2 values (dBm).
+    pub echo_dbm: Option<Vec<f64>>,
+    /// Factors on `tracker.process_noise`.
+    pub q_scales: Option<Vec<f64>>,
+    /// Tracker models (`tracker.model`).
+    pub models: Option<Vec<String>>,
+    /// World-noise seeds per run (1..=[`crate::paper::reproduce::MAX_SEEDS`]).
+    pub seeds: usize,
+    /// First seed (default: the base scenario's).
+    pub seed: Option<u64>,
+    /// Allocator of the precoders.
+    pub allocator: Allocator,
+}
+
+/// A checked map: its sources (the base first), cells and jobs.
+#[derive(Debug, Clone)]
+pub struct Map {
+    /// The base scenario and its variants.
+    pub sources: Vec<Source>,
+    /// The cells, model-major, then Q scale, then sigma_b^2.
+    pub cells: Vec<Cell>,
+    /// Every cell's runs over the seeds (a cell equal to another's source shares its jobs).
+    pub jobs: Vec<Job>,
+    /// The axes' lengths: sigma_b^2 values, Q scales, models.
+    pub axes: (usize, usize, usize),
+    /// Seeds per run.
+    pub seeds: usize,
+}
+
+/// The map `request` asks for over `base`, with every input check of `isnc calibrate` (the CLI
+/// and the Python package refuse the same requests with the same text): each model one the
+/// scenario accepts, every axis non-empty, at most [`MAX_CELLS`] cells and [`MAX_RUNS`]
+/// cell-seeds, the seeds within 1..=[`crate::paper::reproduce::MAX_SEEDS`], and each cell a
+/// valid scenario ([`grid`]).
+pub fn map(base: Source, request: &Request) -> Result<Map> {
+    let echo = request
+        .echo_dbm
+        .clone()
+        .unwrap_or_else(|| DEFAULT_ECHO_DBM.to_vec());
+    let qs = request
+        .q_scales
+        .clone()
+        .unwrap_or_else(|| DEFAULT_Q_SCALES.to_vec());
+    let models = request
+        .models
+        .clone()
+        .unwrap_or_else(|| default_models(&base));
+    let max_seeds = crate::paper::reproduce::MAX_SEEDS;
+    if !(1..=max_seeds).contains(&request.seeds) {
+        return Err(Error::Argument {
+            name: "--seeds",
+            message: format!("{}: between 1 and {max_seeds}", request.seeds),
+        });
+    }
+    for m in &models {
+        if !supports_model(&base, m) {
+            return Err(Error::Argument {
+                name: "tracker-model",
+                message: format!(
+                    "{m:?}: the scenario {} does not accept tracker.model = {m:?}",
+                    base.scenario.file.display()
+                ),
+            });
+        }
+    }
+    if echo.is_empty() || qs.is_empty() || models.is_empty() {
+        return Err(Error::Argument {
+            name: "echo-dbm / q-scale / tracker-model",
+            message: "every axis needs at least one value".into(),
+        });
+    }
+    let cells_n = echo.len() * qs.len() * models.len();
+    if cells_n > MAX_CELLS {
+        return Err(Error::Argument {
+            name: "echo-dbm / q-scale / tracker-model",
+            message: format!("more than {MAX_CELLS} cells"),
+        });
+    }
+    if cells_n * request.seeds > MAX_RUNS {
+        return Err(Error::Argument {
+            name: "--seeds",
+            message: format!(
+                "{cells_n} cells x {} seeds: more than {MAX_RUNS} cell-seeds",
+                request.seeds
+            ),
+        });
+    }
+    let base_seed = request.seed.unwrap_or(base.scenario.seed);
+    let (sources, cells) = grid(base, &echo, &qs, &models)?;
+    let jobs = jobs(
+        &sources,
+        &cells,
+        request.allocator,
+        base_seed,
+        request.seeds,
+    );
+    Ok(Map {
+        sources,
+        cells,
+        jobs,
+        axes: (echo.len(), qs.len(), models.len()),
+        seeds: request.seeds,
+    })
+}
+
 /// The jobs of the map: every cell's [`plan`] over the seeds `base_seed ..`.
 pub fn jobs(
     sources: &[Source],
@@ -273,8 +390,100 @@ fn num(x: f64) -> String {
     }
 }
 
-/// `map.csv`: a row per cell and claim (the deciding inequality's mean and interval, the
-/// verdict), each row with the cell's ISNC/GS ratio, leakage counts and rate.
+/// One row of the map: a cell and claim, with the cell's claim counts, ISNC/GS ratio and
+/// leakage (the columns of `map.csv`, docs/outputs.md; what `isnc.calibrate` returns).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct MapRow {
+    /// sigma_b^2 of the cell (dBm), its `system.noise_echo_dbm`.
+    pub echo_dbm: f64,
+    /// The cell's factor on `tracker.process_noise`.
+    pub q_scale: f64,
+    /// The cell's `tracker.model`.
+    pub tracker_model: String,
+    /// The cell's label ([`Cell::name`]).
+    pub cell: String,
+    /// The claim (1..=9).
+    pub claim: usize,
+    /// The claim's verdict ([`Verdict::label`]).
+    pub verdict: &'static str,
+    /// The deciding inequality (empty: none).
+    pub deciding_test: String,
+    /// Its mean over the seeds (`None`: not measured).
+    pub mean: Option<f64>,
+    /// The lower end of its two-sided 95 % Student-t interval.
+    pub lo: Option<f64>,
+    /// The upper end.
+    pub hi: Option<f64>,
+    /// Claims holding with confidence in the cell (of 9).
+    pub claims_held: usize,
+    /// Of claims 1-8.
+    pub claims_held_1_8: usize,
+    /// avg_rate ISNC / GS (lambda 0.5, L 5, omega 0): mean over the seeds.
+    pub isnc_gs_ratio_mean: f64,
+    /// Its 95 % interval's lower end.
+    pub isnc_gs_ratio_lo: f64,
+    /// Its upper end.
+    pub isnc_gs_ratio_hi: f64,
+    /// Leakage violations pooled over the cell's runs and seeds.
+    pub leakage_violations: u64,
+    /// Scheduled user-slots pooled likewise.
+    pub scheduled_user_slots: u64,
+    /// Violations per scheduled user-slot.
+    pub leakage_rate: f64,
+    /// Its Wilson 95 % interval's lower end.
+    pub leakage_rate_lo: f64,
+    /// Its upper end.
+    pub leakage_rate_hi: f64,
+    /// Violations where the bound covered the true error (`None`: not recorded).
+    pub leakage_violations_covered: Option<u64>,
+    /// Seeds in the ratio's interval.
+    pub seeds: usize,
+    /// The cell's scenario hash (its cache key).
+    pub scenario_hash: String,
+}
+
+/// The map's rows: one per cell and claim, in the cells' order.
+pub fn map_rows(judged: &[Judged], sources: &[Source]) -> Vec<MapRow> {
+    let mut rows = Vec::new();
+    for j in judged {
+        let c = &j.cell;
+        for cl in &j.claims {
+            let d = cl.deciding();
+            let iv = d.and_then(|p| p.interval);
+            rows.push(MapRow {
+                echo_dbm: c.echo_dbm,
+                q_scale: c.q_scale,
+                tracker_model: c.model.clone(),
+                cell: c.name(),
+                claim: cl.id,
+                verdict: cl.verdict.label(),
+                deciding_test: d.map_or(String::new(), |p| {
+                    format!("{} {}", p.label, p.relation).replace('"', "'")
+                }),
+                mean: iv.map(|i| i.mean),
+                lo: iv.map(|i| i.lo),
+                hi: iv.map(|i| i.hi),
+                claims_held: j.held.0,
+                claims_held_1_8: j.held.1,
+                isnc_gs_ratio_mean: j.ratio.mean,
+                isnc_gs_ratio_lo: j.ratio.lo,
+                isnc_gs_ratio_hi: j.ratio.hi,
+                leakage_violations: j.leakage.events,
+                scheduled_user_slots: j.leakage.trials,
+                leakage_rate: j.leakage.rate,
+                leakage_rate_lo: j.leakage.lo,
+                leakage_rate_hi: j.leakage.hi,
+                leakage_violations_covered: j.covered,
+                seeds: j.ratio.n,
+                scenario_hash: sources[c.source].hash.clone(),
+            });
+        }
+    }
+    rows
+}
+
+/// `map.csv`: the [`map_rows`] under the schema's `#` lines (reals to 6 decimals, empty when
+/// infinite or not measured).
 pub fn map_csv(judged: &[Judged], sources: &[Source]) -> String {
     let mut csv = String::from(
         "# isnc calibrate: map.csv, one row per cell and claim (docs/outputs.md). A cell is a variant of the\n\
@@ -286,40 +495,36 @@ pub fn map_csv(judged: &[Judged], sources: &[Source]) -> String {
          # cell's runs and seeds, with the Wilson 95 % interval. scenario_hash: the cell's cache key.\n\
          echo_dbm,q_scale,tracker_model,cell,claim,verdict,deciding_test,mean,lo,hi,claims_held,claims_held_1_8,isnc_gs_ratio_mean,isnc_gs_ratio_lo,isnc_gs_ratio_hi,leakage_violations,scheduled_user_slots,leakage_rate,leakage_rate_lo,leakage_rate_hi,leakage_violations_covered,seeds,scenario_hash\n",
     );
-    for j in judged {
-        let c = &j.cell;
-        for cl in &j.claims {
-            let d = cl.deciding();
-            let iv = d.and_then(|p| p.interval);
-            let _ = writeln!(
-                csv,
-                "{},{},{},{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                c.echo_dbm,
-                c.q_scale,
-                c.model,
-                c.name(),
-                cl.id,
-                cl.verdict.label(),
-                d.map_or(String::new(), |p| format!("{} {}", p.label, p.relation)
-                    .replace('"', "'")),
-                iv.map_or(String::new(), |i| num(i.mean)),
-                iv.map_or(String::new(), |i| num(i.lo)),
-                iv.map_or(String::new(), |i| num(i.hi)),
-                j.held.0,
-                j.held.1,
-                num(j.ratio.mean),
-                num(j.ratio.lo),
-                num(j.ratio.hi),
-                j.leakage.events,
-                j.leakage.trials,
-                num(j.leakage.rate),
-                num(j.leakage.lo),
-                num(j.leakage.hi),
-                j.covered.map_or(String::new(), |v| v.to_string()),
-                j.ratio.n,
-                sources[c.source].hash
-            );
-        }
+    let opt = |x: Option<f64>| x.map_or(String::new(), num);
+    for r in map_rows(judged, sources) {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.echo_dbm,
+            r.q_scale,
+            r.tracker_model,
+            r.cell,
+            r.claim,
+            r.verdict,
+            r.deciding_test,
+            opt(r.mean),
+            opt(r.lo),
+            opt(r.hi),
+            r.claims_held,
+            r.claims_held_1_8,
+            num(r.isnc_gs_ratio_mean),
+            num(r.isnc_gs_ratio_lo),
+            num(r.isnc_gs_ratio_hi),
+            r.leakage_violations,
+            r.scheduled_user_slots,
+            num(r.leakage_rate),
+            num(r.leakage_rate_lo),
+            num(r.leakage_rate_hi),
+            r.leakage_violations_covered
+                .map_or(String::new(), |v| v.to_string()),
+            r.seeds,
+            r.scenario_hash
+        );
     }
     csv
 }
