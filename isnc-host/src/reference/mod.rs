@@ -11,10 +11,12 @@
 //!   exact worst case over the uncertainty ball).
 //! * [`comparison`]: the core allocator against the reference on one slot.
 //! * [`slot_file`]: one slot's allocation problem as data (JSON).
+//! * [`slot_solve`]: one slot solved by either allocator and verified (`isnc slot solve`).
 
 pub mod comparison;
 pub mod navigation;
 pub mod navigation_check;
 pub mod sdp;
 pub mod slot_file;
+pub mod slot_solve;
 pub mod verify;
