@@ -667,6 +667,20 @@ fn stress_reports_no_panics() {
     assert_eq!(kv["runs"].parse::<usize>().unwrap(), (kinds * 3 + 1) * 5);
     assert_eq!(kv["leakage_violations_covered"], "0");
     assert!(dir.join("stress.md").exists() && dir.join("stress-error.png").exists());
+    // stress.csv: its schema in `#` lines, then a header and a row per run of as many fields.
+    let csv = std::fs::read_to_string(dir.join("stress.csv")).unwrap();
+    assert!(
+        csv.starts_with("# isnc stress: stress.csv"),
+        "the schema heads the file"
+    );
+    let rows: Vec<Vec<String>> = csv
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(csv_fields)
+        .collect();
+    assert_eq!(rows[0][0], "fault", "the header follows the schema lines");
+    assert_eq!(rows.len() - 1, kv["runs"].parse::<usize>().unwrap());
+    assert!(rows.iter().all(|r| r.len() == rows[0].len()));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -424,9 +424,27 @@ fn report(grid: &Grid, args: &StressArgs, seconds: f64) -> Result<()> {
         fault::SETTLE_SLOTS,
         fault::RECOVERY_SLOTS,
     );
-    let mut csv = String::from(
-        "fault,severity,seed,recovered,err_fault_m,err_after_m,track_losses,served_fault,served_run,\
+    let mut csv = format!(
+        "# isnc stress: stress.csv, one row per run: a fault kind at one severity and one seed \
+         (docs/outputs.md). fault: the kind's id\n\
+         # (none: the fault-free runs); severity: its parameter in the kind's unit (stress.md); \
+         recovered: position error < {} m for\n\
+         # {} consecutive slots within {} slots after the fault's last slot (fault window from slot {}); \
+         err_fault_m, err_after_m: mean position\n\
+         # error (m) in and after the fault's slots; track_losses: how many; served_fault, served_run: \
+         mean securely served users in\n\
+         # the fault's slots and over the run; leaks_*: leakage violations (true wiretap channel) in \
+         slots whose bound covered the\n\
+         # true prediction error, did not, or had no coverage recorded; coverage_slots, covered_slots: \
+         slots with a recorded coverage,\n\
+         # and covered; error_slots: slots with a core error; panicked (true/false); run_error: the \
+         run's error (commas as ;).\n\
+         fault,severity,seed,recovered,err_fault_m,err_after_m,track_losses,served_fault,served_run,\
          leaks_covered,leaks_uncovered,leaks_unjudged,coverage_slots,covered_slots,error_slots,panicked,run_error\n",
+        fault::TRACK_OK_M,
+        fault::SETTLE_SLOTS,
+        fault::RECOVERY_SLOTS,
+        fault::window(grid.slots).0,
     );
     for (j, s) in grid.jobs.iter().zip(&grid.stats) {
         let _ = writeln!(
