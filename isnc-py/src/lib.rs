@@ -2,11 +2,21 @@
 //! library of isnc (`isnc-host`) called directly, never the CLI. The Python layer
 //! (python/isnc/__init__.py) adds the docstrings users read, pandas frames and the `.pyi` stubs;
 //! this module converts: scenarios, one closed-loop run as numpy arrays, the reproduction's runs
-//! and claims, and the host's errors as Python exceptions carrying the Rust error's text.
+//! and claims, the calibration map, one slot's allocation (core or SDP, verified), the error
+//! bound, one tracker step, and the host's and the core's errors as Python exceptions carrying
+//! the Rust error's text.
 //!
 //! Every long call releases the GIL (`Python::detach`): other Python threads run meanwhile.
 
-use isnc_host::paper::{reproduce, runs};
+use isnc_core::bound::{self, BoundInput};
+use isnc_core::nalgebra::{Matrix3, Matrix6, Vector3, Vector4, Vector6};
+use isnc_core::tracking::{Tracker, UpdateKind};
+use isnc_core::{sensing, OwnState};
+use isnc_host::paper::{calibrate, reproduce, runs};
+use isnc_host::precision::Precision;
+use isnc_host::reference::sdp::{Formulation, Schedules, SdpSettings, SdpSolver};
+use isnc_host::reference::slot_file::{CVec, SlotFile};
+use isnc_host::reference::slot_solve::{self, SolveOptions};
 use isnc_host::scenario::Override;
 use isnc_host::sim::closed_loop::{RunConfig, RunRequest};
 use isnc_host::sim::metrics::summarize;
@@ -37,6 +47,13 @@ pyo3::create_exception!(
 );
 pyo3::create_exception!(
     _isnc,
+    SlotError,
+    IsncError,
+    "A slot problem the allocators refuse (a shape, a non-finite value, a covariance that is not \
+     positive definite, ...); the message names the field."
+);
+pyo3::create_exception!(
+    _isnc,
     CoreError,
     IsncError,
     "An input the on-board core rejects (e.g. lambda outside (-1, 1), L outside 1..=8)."
@@ -49,6 +66,7 @@ fn py_err(e: isnc_host::Error) -> PyErr {
         isnc_host::Error::Scenario { .. } => ScenarioError::new_err(text),
         isnc_host::Error::Argument { .. } => ArgumentError::new_err(text),
         isnc_host::Error::Core(_) => CoreError::new_err(text),
+        isnc_host::Error::Slot { .. } => SlotError::new_err(text),
         _ => IsncError::new_err(text),
     }
 }
@@ -462,16 +480,332 @@ fn reproduce_document(
     serde_json::json!({ "runs": rows, "claims": judged, "ran": ran, "loaded": loaded })
 }
 
+/// The calibration map (from, or into, `cache`) as a JSON text: `map`, one object per cell and
+/// claim with the columns of map.csv (`calibrate::MapRow`, reals in full); `best`, the best
+/// cell's name; `ran`, `loaded`; `cells`, `seeds`. The checks and their texts are the CLI's
+/// (`calibrate::map`).
+#[pyfunction]
+#[pyo3(signature = (scenario, seeds, cache, echo_dbm = None, q_scale = None, tracker_model = None, seed = None, allocator = "core"))]
+#[allow(clippy::too_many_arguments)]
+fn calibrate_json(
+    py: Python<'_>,
+    scenario: &PyScenario,
+    seeds: usize,
+    cache: PathBuf,
+    echo_dbm: Option<Vec<f64>>,
+    q_scale: Option<Vec<f64>>,
+    tracker_model: Option<Vec<String>>,
+    seed: Option<u64>,
+    allocator: &str,
+) -> PyResult<String> {
+    let allocator = isnc_host::Allocator::by_name(allocator).map_err(py_err)?;
+    let sc = scenario.inner.clone();
+    py.detach(move || -> isnc_host::Result<String> {
+        let base = runs::Source::of(&sc)?;
+        let map = calibrate::map(
+            base,
+            &calibrate::Request {
+                echo_dbm,
+                q_scales: q_scale,
+                models: tracker_model,
+                seeds,
+                seed,
+                allocator,
+            },
+        )?;
+        let outcome = runs::run_jobs(
+            &map.sources,
+            &map.jobs,
+            &cache,
+            &runs::RunOptions {
+                shard: None,
+                keep_slots: false,
+                label: "isnc.calibrate".into(),
+            },
+        )?;
+        let results: Vec<runs::RunResult> = outcome.results.into_iter().flatten().collect();
+        let judged = calibrate::judge(&results, &map.sources, &map.cells);
+        let best = calibrate::best(&judged).map(|b| b.cell.name());
+        let rows: Vec<serde_json::Value> = calibrate::map_rows(&judged, &map.sources)
+            .into_iter()
+            .map(|r| map_row(&r))
+            .collect();
+        Ok(serde_json::json!({
+            "map": rows,
+            "best": best,
+            "ran": outcome.ran,
+            "loaded": outcome.loaded,
+            "cells": map.cells.len(),
+            "seeds": map.seeds,
+        })
+        .to_string())
+    })
+    .map_err(py_err)
+}
+
+/// A row of the map with its reals as [`real`] writes them (an infinite interval end stays
+/// infinite; `None`: not measured).
+fn map_row(r: &calibrate::MapRow) -> serde_json::Value {
+    let opt = |x: Option<f64>| x.map(real);
+    serde_json::json!({
+        "echo_dbm": real(r.echo_dbm),
+        "q_scale": real(r.q_scale),
+        "tracker_model": r.tracker_model,
+        "cell": r.cell,
+        "claim": r.claim,
+        "verdict": r.verdict,
+        "deciding_test": r.deciding_test,
+        "mean": opt(r.mean),
+        "lo": opt(r.lo),
+        "hi": opt(r.hi),
+        "claims_held": r.claims_held,
+        "claims_held_1_8": r.claims_held_1_8,
+        "isnc_gs_ratio_mean": real(r.isnc_gs_ratio_mean),
+        "isnc_gs_ratio_lo": real(r.isnc_gs_ratio_lo),
+        "isnc_gs_ratio_hi": real(r.isnc_gs_ratio_hi),
+        "leakage_violations": r.leakage_violations,
+        "scheduled_user_slots": r.scheduled_user_slots,
+        "leakage_rate": real(r.leakage_rate),
+        "leakage_rate_lo": real(r.leakage_rate_lo),
+        "leakage_rate_hi": real(r.leakage_rate_hi),
+        "leakage_violations_covered": r.leakage_violations_covered,
+        "seeds": r.seeds,
+        "scenario_hash": r.scenario_hash,
+    })
+}
+
+/// A complex vector from its real and imaginary parts.
+fn cvec((re, im): (Vec<f64>, Vec<f64>)) -> CVec {
+    CVec { re, im }
+}
+
+/// One slot solved by the core allocator or the SDP and verified exactly
+/// (`slot_solve::solve`, what `isnc slot solve` prints), as a JSON text. The problem is built
+/// from the arrays and the scenario's Table I and checked as a slot file is
+/// (`SlotFile::to_problem`, with `SlotProblem::validate`): a refusal is a SlotError with the
+/// Rust error's text.
+#[pyfunction]
+#[pyo3(signature = (scenario, channels, h_be, sigma_h2, a_e, prior_covariance, per_gain, omega = None, allocator = "core", precision = "f32", full = false, all_schedules = false, clarabel = false))]
+#[allow(clippy::too_many_arguments)]
+fn solve_slot_json(
+    py: Python<'_>,
+    scenario: &PyScenario,
+    channels: Vec<(Vec<f64>, Vec<f64>)>,
+    h_be: (Vec<f64>, Vec<f64>),
+    sigma_h2: f64,
+    a_e: (Vec<f64>, Vec<f64>),
+    prior_covariance: Vec<Vec<f64>>,
+    per_gain: Vec<Vec<f64>>,
+    omega: Option<f64>,
+    allocator: &str,
+    precision: &str,
+    full: bool,
+    all_schedules: bool,
+    clarabel: bool,
+) -> PyResult<String> {
+    let allocator = isnc_host::Allocator::by_name(allocator).map_err(py_err)?;
+    let precision = match precision {
+        "f32" => Precision::F32,
+        "f64" => Precision::F64,
+        p => {
+            return Err(ArgumentError::new_err(format!(
+                "argument precision: {p:?}: f32 or f64"
+            )))
+        }
+    };
+    let sc = &scenario.inner;
+    let file = SlotFile {
+        source: "isnc.solve_slot".into(),
+        params: *sc.params(),
+        omega: omega.unwrap_or(sc.mission().omega),
+        channels: channels.into_iter().map(cvec).collect(),
+        h_be: cvec(h_be),
+        sigma_h2,
+        a_e: cvec(a_e),
+        prior_covariance,
+        per_gain,
+        geometry: None,
+    };
+    let options = SolveOptions {
+        allocator,
+        precision,
+        sdp: SdpSettings {
+            formulation: if full {
+                Formulation::Full
+            } else {
+                Formulation::Reduced
+            },
+            schedules: if all_schedules {
+                Schedules::All
+            } else {
+                Schedules::Search
+            },
+            solver: if clarabel {
+                SdpSolver::Clarabel
+            } else {
+                SdpSolver::NormalEquations
+            },
+            ..SdpSettings::default()
+        },
+    };
+    py.detach(|| -> isnc_host::Result<String> {
+        let problem = file.to_problem(std::path::Path::new("<arrays>"))?;
+        let out = slot_solve::solve(&problem, &options)?;
+        out.check_finite()?;
+        serde_json::to_string(&out).map_err(|e| isnc_host::Error::Solver {
+            solver: "json",
+            message: e.to_string(),
+        })
+    })
+    .map_err(py_err)
+}
+
+/// A core error as the Python exception (CoreError, the text `core: ...`).
+fn core_err(e: isnc_core::Error) -> PyErr {
+    py_err(isnc_host::Error::Core(e))
+}
+
+/// sigma_h^2 as the scenario's pipeline computes it (`Onboard::bound_of`): the committed int8
+/// network's bound (`isnc_core::bound::error_bound`) for the predicted E-UAV position `q_e`, its
+/// 3 x 3 position covariance and the planned I-UAV position `q_b`, fed as `input` says
+/// (default: the scenario's `[bound] input`), times the scenario's `bound.margin`.
+#[pyfunction]
+#[pyo3(signature = (scenario, q_e, covariance, q_b, input = None))]
+fn error_bound(
+    scenario: &PyScenario,
+    q_e: [f64; 3],
+    covariance: [[f64; 3]; 3],
+    q_b: [f64; 3],
+    input: Option<&str>,
+) -> PyResult<f64> {
+    let sc = &scenario.inner;
+    let m = sc.mission();
+    let input = match input {
+        None => m.bound_input,
+        Some("covariance") => BoundInput::Covariance,
+        Some("paper") => BoundInput::Paper,
+        Some(other) => {
+            return Err(ArgumentError::new_err(format!(
+                "argument input: {other:?}: covariance or paper"
+            )))
+        }
+    };
+    let cov = Matrix3::from_fn(|i, j| covariance[i][j]);
+    let s = bound::error_bound(
+        sc.params(),
+        &Vector3::from(q_e),
+        &cov,
+        &Vector3::from(q_b),
+        input,
+    )
+    .map_err(core_err)?;
+    Ok(s * m.bound_margin)
+}
+
+/// A 6 x 6 numpy array.
+fn matrix6<'py>(py: Python<'py>, m: &Matrix6<f64>) -> Bound<'py, PyArray2<f64>> {
+    PyArray2::from_owned_array(py, Array2::from_shape_fn((6, 6), |(i, j)| m[(i, j)]))
+}
+
+/// The update's outcome as its lower-case name.
+fn kind_name(k: UpdateKind) -> &'static str {
+    match k {
+        UpdateKind::Missed => "missed",
+        UpdateKind::NoSignal => "no-signal",
+        UpdateKind::Accepted => "accepted",
+        UpdateKind::Readmitted => "readmitted",
+        UpdateKind::Rejected => "rejected",
+        UpdateKind::Reinitialized => "reinitialized",
+    }
+}
+
+/// One slot of the scenario's tracker (`isnc_core::tracking::Tracker`): from the posterior
+/// (`x`, `covariance`) of the previous slot, the prediction, the posterior information at the
+/// own state (`Tracker::information`) and the update with the echo `z` (None: missed) received
+/// with the AN beam `w_e` from own state (`q_b`, `v_b`). A fresh tracker each call: an IMM
+/// starts from its stationary mode probabilities, the gate's rejection count from 0.
+#[pyfunction]
+#[pyo3(signature = (scenario, x, covariance, q_b, v_b, w_e, z = None))]
+#[allow(clippy::too_many_arguments)]
+fn track_step<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    x: [f64; 6],
+    covariance: [[f64; 6]; 6],
+    q_b: [f64; 3],
+    v_b: [f64; 3],
+    w_e: (Vec<f64>, Vec<f64>),
+    z: Option<[f64; 4]>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let sc = &scenario.inner;
+    let params = sc.params();
+    let w_e = cvec(w_e)
+        .to_steering("w_e")
+        .map_err(|m| ArgumentError::new_err(format!("argument w_e: {m}")))?;
+    let own = OwnState {
+        q: Vector3::from(q_b),
+        v: Vector3::from(v_b),
+    };
+    let p0 = Matrix6::from_fn(|i, j| covariance[i][j]);
+    let mut t = Tracker::new(*sc.config.tracker(), params.slot_s, Vector6::from(x), p0)
+        .map_err(core_err)?;
+    t.predict();
+    let (x_pred, p_pred) = (*t.predicted(), *t.predicted_covariance());
+    let info = t.information(params, &own).map_err(core_err)?;
+    let z = z.map(Vector4::from);
+    let report = t.update(params, z.as_ref(), &own, &w_e).map_err(core_err)?;
+    let d = PyDict::new(py);
+    d.set_item("x_pred", PyArray1::from_slice(py, x_pred.as_slice()))?;
+    d.set_item("P_pred", matrix6(py, &p_pred))?;
+    d.set_item("per_gain", matrix6(py, &info.per_gain))?;
+    d.set_item("x", PyArray1::from_slice(py, t.estimate().as_slice()))?;
+    d.set_item("P", matrix6(py, t.covariance()))?;
+    d.set_item("kind", kind_name(report.kind))?;
+    d.set_item("nis", report.nis)?;
+    d.set_item("snr", report.snr)?;
+    Ok(d)
+}
+
+/// The noise-free echo measurement g_n(x) (`isnc_core::sensing::measure`, the scenario's
+/// azimuth model) of E-UAV state `x` from own state (`q_b`, `v_b`): [r (m), r_dot (m/s),
+/// azimuth (rad), sin(elevation)].
+#[pyfunction]
+fn measure<'py>(
+    py: Python<'py>,
+    scenario: &PyScenario,
+    x: [f64; 6],
+    q_b: [f64; 3],
+    v_b: [f64; 3],
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let own = OwnState {
+        q: Vector3::from(q_b),
+        v: Vector3::from(v_b),
+    };
+    let z = sensing::measure(
+        scenario.inner.config.tracker().azimuth,
+        &Vector6::from(x),
+        &own,
+    )
+    .map_err(core_err)?;
+    Ok(PyArray1::from_slice(py, z.as_slice()))
+}
+
 /// The extension module.
 #[pymodule]
 fn _isnc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyScenario>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(reproduce_json, m)?)?;
+    m.add_function(wrap_pyfunction!(calibrate_json, m)?)?;
+    m.add_function(wrap_pyfunction!(solve_slot_json, m)?)?;
+    m.add_function(wrap_pyfunction!(error_bound, m)?)?;
+    m.add_function(wrap_pyfunction!(track_step, m)?)?;
+    m.add_function(wrap_pyfunction!(measure, m)?)?;
     m.add("IsncError", m.py().get_type::<IsncError>())?;
     m.add("ScenarioError", m.py().get_type::<ScenarioError>())?;
     m.add("ArgumentError", m.py().get_type::<ArgumentError>())?;
     m.add("CoreError", m.py().get_type::<CoreError>())?;
+    m.add("SlotError", m.py().get_type::<SlotError>())?;
     m.add("MAX_SEEDS", reproduce::MAX_SEEDS)?;
     Ok(())
 }

@@ -7,6 +7,7 @@ folder.
 """
 
 import csv
+import json
 import os
 import subprocess
 import threading
@@ -205,3 +206,272 @@ def test_a_run_releases_the_gil():
     during = [x for x in ticks if start < x < end]
     # Held GIL: the counter would stall for the whole run (a tick or two at most).
     assert end - start > 0.05 and len(during) >= 10, (end - start, len(during))
+
+
+# --- the calibration map -------------------------------------------------------------------
+
+CAL_GRID = dict(echo_dbm=[-85, -80], q_scale=[1], tracker_model=["cv"], seeds=1)
+
+
+def test_calibrate_equals_the_cli_map(campaign, tmp_path):
+    """A 2-cell map (-85 dBm is the paper preset: its runs come from the campaign's cache)."""
+    cache = campaign / "cache"
+    out = tmp_path / "map"
+    cli("calibrate", "--echo-dbm", "-85,-80", "--q-scale", "1", "--tracker-model", "cv",
+        "--seeds", "1", "--out", str(out), "--cache", str(cache))
+    rows = read_csv(out / "map.csv")
+    m = isnc.calibrate("paper", cache=cache, as_frame=False, **CAL_GRID)
+    # The CLI ran the -80 dBm cell into the cache: nothing is run again.
+    assert m["ran"] == 0 and m["loaded"] == 44 and m["cells"] == 2 and m["seeds"] == 1
+    t = m["map"]
+    assert len(rows) == len(t["claim"]) == 2 * 9
+    for i, r in enumerate(rows):
+        for k in ("tracker_model", "cell", "verdict", "deciding_test", "scenario_hash"):
+            assert t[k][i] == r[k], (i, k)
+        for k in ("claim", "claims_held", "claims_held_1_8", "leakage_violations",
+                  "scheduled_user_slots", "seeds"):
+            assert int(t[k][i]) == int(r[k]), (i, k)
+        for k in ("echo_dbm", "q_scale", "mean", "lo", "hi", "isnc_gs_ratio_mean",
+                  "isnc_gs_ratio_lo", "isnc_gs_ratio_hi", "leakage_rate", "leakage_rate_lo",
+                  "leakage_rate_hi"):
+            py = float(t[k][i])
+            if r[k] == "":  # the CSV leaves infinite and unmeasured values empty
+                assert not np.isfinite(py), (i, k, py)
+            else:
+                assert abs(py - float(r[k])) <= 0.5e-6 * max(1.0, abs(py)), (i, k)
+    # The paper cell is the preset: its claim count is the reproduction's.
+    paper = [i for i in range(18) if t["echo_dbm"][i] == -85]
+    summary = (campaign / "summary.md").read_text()
+    assert f"{int(t['claims_held'][paper[0]])} of 9 claims hold" in summary
+    assert t["scenario_hash"][paper[0]] == isnc.Scenario.preset("paper").hash
+    assert m["best"] in set(t["cell"])
+
+
+def test_calibrate_refuses_as_the_cli(tmp_path):
+    cache = tmp_path / "cache"
+    with pytest.raises(isnc.ArgumentError) as e:
+        isnc.calibrate("paper", tracker_model=["bogus"], seeds=1, cache=cache)
+    assert str(e.value) == cli_error("calibrate", "--tracker-model", "bogus", "--seeds", "1",
+                                     "--out", str(tmp_path / "out"), "--cache", str(cache))
+    assert "tracker-model" in str(e.value)
+    echo = [-99.0 + 0.1 * i for i in range(200)]
+    with pytest.raises(isnc.ArgumentError) as e:
+        isnc.calibrate("paper", echo_dbm=echo, q_scale=[1], tracker_model=["cv"], seeds=10000,
+                       cache=cache)
+    assert str(e.value) == cli_error(
+        "calibrate", "--echo-dbm", ",".join(str(x) for x in echo), "--q-scale", "1",
+        "--tracker-model", "cv", "--seeds", "10000", "--out", str(tmp_path / "out"),
+        "--cache", str(cache))
+    with pytest.raises(isnc.ArgumentError, match="every axis needs at least one value"):
+        isnc.calibrate("paper", echo_dbm=[], seeds=1, cache=cache)
+    with pytest.raises(isnc.ArgumentError, match="between 1 and"):
+        isnc.calibrate("paper", seeds=0, cache=cache)
+    with pytest.raises(isnc.ArgumentError, match="q-scale"):
+        isnc.calibrate("paper", q_scale=[-1], echo_dbm=[-85], tracker_model=["cv"], seeds=1,
+                       cache=cache)
+    assert not cache.exists(), "a refused map runs nothing"
+
+
+# --- one slot ------------------------------------------------------------------------------
+
+SLOT = 5  # of the paper's slot source at seed 1: sigma_h^2 x 1, 6 users served by the core
+
+
+def cvec(d):
+    return np.array(d["re"]) + 1j * np.array(d["im"])
+
+
+@pytest.fixture(scope="session")
+def slot(tmp_path_factory):
+    path = tmp_path_factory.mktemp("slot") / "slot.json"
+    cli("slot", "dump", "--index", str(SLOT), "--out", str(path))
+    d = json.loads(path.read_text())
+    arrays = dict(
+        channels=np.array([cvec(c) for c in d["channels"]]),
+        h_be=cvec(d["h_be"]),
+        sigma_h2=d["sigma_h2"],
+        a_e=cvec(d["a_e"]),
+        prior_covariance=np.array(d["prior_covariance"]),
+        per_gain=np.array(d["per_gain"]),
+        omega=d["omega"],
+    )
+    return path, d, arrays
+
+
+def solved(path, *flags):
+    p = cli("slot", "solve", str(path), *flags, check=False)
+    assert p.returncode in (0, 1), p.stderr
+    return json.loads(p.stdout)
+
+
+def test_solve_slot_core_equals_slot_solve(slot):
+    path, d, arrays = slot
+    sc = isnc.Scenario.preset("paper")
+    assert arrays["channels"].shape == (sc.users, isnc.M_TX)
+    r = isnc.solve_slot(sc, **arrays)
+    c = solved(path, "--allocator", "core")
+    assert r["allocator"] == "core" and r["served"] == c["served"] >= 1
+    assert r["served_users"].tolist() == c["served_users"]
+    assert r["order"].tolist() == c["order"]
+    for k in ("objective", "mse", "sensing_gain", "power", "verified"):
+        assert r[k] == c[k], k
+    assert r["rates"].tolist() == c["rates"]
+    assert r["worst_leakage_rates"].tolist() == c["worst_leakage_rates"]
+    assert np.array_equal(r["w_e"], cvec(c["w_e"]))
+    for b in c["w"]:
+        assert np.array_equal(r["w"][b["user"]], cvec(b)), b["user"]
+    unserved = [k for k in range(sc.users) if k not in c["served_users"]]
+    assert np.all(r["w"][unserved] == 0)
+    # The verifier's verdict is real: every served user meets R_min (5 bit/s/Hz).
+    assert r["verified"] and np.all(r["rates"] >= 5.0 - 1e-9)
+    # f64 is a different computation of the same problem.
+    r64 = isnc.solve_slot(sc, precision="f64", **arrays)
+    assert r64["verified"] and abs(r64["mse"] - r["mse"]) <= 1e-3 * r["mse"]
+
+
+def test_solve_slot_sdp_equals_slot_solve(slot):
+    path, d, arrays = slot
+    r = isnc.solve_slot("paper", allocator="sdp", **arrays)
+    c = solved(path)
+    assert r["allocator"] == c["allocator"] == "sdp"
+    assert r["served_users"].tolist() == c["served_users"] and r["served"] >= 1
+    assert r["source"] == c["source"] and r["verified"] == c["verified"]
+    assert [s["decision"] for s in r["schedules"]] == [s["decision"] for s in c["schedules"]]
+    assert abs(r["mse"] - c["mse"]) <= 1e-9 * c["mse"]
+    assert r["objective"] == pytest.approx(c["objective"], rel=1e-12)
+    for b in c["w"]:
+        assert np.allclose(r["w"][b["user"]], cvec(b), rtol=1e-9, atol=1e-12)
+
+
+def slot_error(tmp_path, d, **changes):
+    """The CLI's error for the slot file with `changes`, without its path."""
+    bad = dict(d, **changes)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(bad))
+    text = cli_error("slot", "solve", str(path), "--allocator", "core")
+    prefix = f"slot {path}: "
+    assert text.startswith(prefix), text
+    return text[len(prefix):]
+
+
+def test_solve_slot_refuses_as_the_cli(slot, tmp_path):
+    path, d, arrays = slot
+
+    def refused(**changes):
+        with pytest.raises(isnc.SlotError) as e:
+            isnc.solve_slot("paper", **dict(arrays, **changes))
+        text = str(e.value)
+        assert text.startswith("slot <arrays>: "), text
+        return text[len("slot <arrays>: "):]
+
+    assert refused(channels=arrays["channels"][:9]) == slot_error(
+        tmp_path, d, channels=d["channels"][:9])
+    assert "9 channels for params.users = 10" in refused(channels=arrays["channels"][:9])
+    cov = np.array(d["prior_covariance"])
+    cov[0, 0] = -1.0
+    assert refused(prior_covariance=cov) == slot_error(
+        tmp_path, d, prior_covariance=cov.tolist())
+    assert refused(sigma_h2=-1.0) == slot_error(tmp_path, d, sigma_h2=-1.0)
+    assert "sigma_h2" in refused(sigma_h2=-1.0)
+    h = arrays["h_be"].copy()
+    h[3] = np.nan
+    assert refused(h_be=h) == "h_be[3].re: NaN is not a finite number"
+    assert "a_e" in refused(a_e=arrays["a_e"][:15])
+    with pytest.raises(isnc.ArgumentError) as e:
+        isnc.solve_slot("paper", allocator="foo", **arrays)
+    with pytest.raises(isnc.ArgumentError, match="precision"):
+        isnc.solve_slot("paper", precision="f16", **arrays)
+    with pytest.raises(ValueError, match="channels"):
+        isnc.solve_slot("paper", **dict(arrays, channels=arrays["channels"][0]))
+
+
+# --- the error bound and the tracker -------------------------------------------------------
+
+def test_error_bound_is_the_pipelines(slot):
+    """The dumped slot's sigma_h^2 (x 1) is what the pipeline's bound gave for its prediction."""
+    _, d, _ = slot
+    g = d["geometry"]
+    q_e = np.array(g["alpha_e_pred"][:3])
+    cov = np.array(d["prior_covariance"])[:3, :3]
+    sc = isnc.Scenario.preset("paper")
+    s = isnc.error_bound(sc, q_e, cov, g["q_b"])
+    assert s > 0 and abs(s - d["sigma_h2"]) <= 1e-12 * d["sigma_h2"]
+    # The margin is the scenario's (paper: the default, 1): doubling it doubles the bound.
+    assert sc.get("bound.margin", 1.0) == 1.0
+    sc2 = isnc.Scenario.preset("paper")
+    sc2["bound.margin"] = 2.0
+    assert isnc.error_bound(sc2, q_e, cov, g["q_b"]) == pytest.approx(2 * s, rel=1e-12)
+    # The paper's input (the diagonal, no margin) is another number; a larger covariance a
+    # larger bound.
+    assert isnc.error_bound(sc, q_e, cov, g["q_b"], input="paper") != s
+    assert isnc.error_bound(sc, q_e, 4 * cov, g["q_b"]) > s
+    with pytest.raises(isnc.CoreError) as e:
+        isnc.error_bound(sc, q_e, -cov, g["q_b"])
+    assert str(e.value).startswith("core: ")
+    with pytest.raises(isnc.CoreError):
+        isnc.error_bound(sc, q_e, cov, q_e)  # the two UAVs at one point
+    with pytest.raises(isnc.ArgumentError, match="covariance or paper"):
+        isnc.error_bound(sc, q_e, cov, g["q_b"], input="diag")
+    with pytest.raises(ValueError, match="covariance"):
+        isnc.error_bound(sc, q_e, cov[:2, :2], g["q_b"])
+
+
+def transition(dt):
+    f = np.eye(6)
+    f[:3, 3:] = dt * np.eye(3)
+    return f
+
+
+def test_track_step_predicts_and_updates(slot):
+    _, d, arrays = slot
+    sc = isnc.Scenario.preset("paper")
+    g = d["geometry"]
+    f = transition(sc["system.slot_s"])
+    q = np.diag(sc["tracker.process_noise"])
+    # The previous posterior whose prediction is the dumped slot's.
+    x0 = np.linalg.solve(f, g["alpha_e_pred"])
+    p0 = np.linalg.solve(f, np.linalg.solve(f, arrays["prior_covariance"] - q).T).T
+    p0 = (p0 + p0.T) / 2
+    w_e = isnc.solve_slot(sc, **arrays)["w_e"]
+    miss = isnc.track_step(sc, x0, p0, g["q_b"], g["v_b"], w_e)
+    assert miss["kind"] == "missed"
+    assert np.allclose(miss["x_pred"], f @ x0, rtol=1e-12, atol=1e-9)
+    p_pred = f @ p0 @ f.T + q
+    assert np.allclose(miss["P_pred"], (p_pred + p_pred.T) / 2, rtol=1e-9, atol=1e-12)
+    assert np.array_equal(miss["x"], miss["x_pred"]) and np.array_equal(miss["P"], miss["P_pred"])
+    # The information is the pipeline's: the dumped slot's per_gain.
+    assert np.allclose(miss["per_gain"], arrays["per_gain"], rtol=1e-6,
+                       atol=1e-9 * np.abs(arrays["per_gain"]).max())
+    # An echo of an E-UAV 3 m east of the prediction: the update moves toward it and shrinks
+    # the position covariance.
+    truth = np.array(g["alpha_e_pred"]) + np.array([3.0, 0, 0, 0, 0, 0])
+    z = isnc.measure(sc, truth, g["q_b"], g["v_b"])
+    dq = truth[:3] - np.array(g["q_b"])
+    assert z[0] == pytest.approx(np.linalg.norm(dq), rel=1e-12)
+    assert z[3] == pytest.approx(dq[2] / np.linalg.norm(dq), rel=1e-12)
+    up = isnc.track_step(sc, x0, p0, g["q_b"], g["v_b"], w_e, z=z)
+    assert up["kind"] == "accepted" and up["snr"] > 0 and up["nis"] > 0
+    before = np.linalg.norm(up["x_pred"][:3] - truth[:3])
+    after = np.linalg.norm(up["x"][:3] - truth[:3])
+    assert after < 0.5 * before, (before, after)
+    assert np.trace(up["P"][:3, :3]) < np.trace(up["P_pred"][:3, :3])
+    assert np.allclose(up["P"], up["P"].T)
+    # Without AN toward the E-UAV the echo has no signal.
+    none = isnc.track_step(sc, x0, p0, g["q_b"], g["v_b"], np.zeros(16), z=z)
+    assert none["kind"] == "no-signal" and np.array_equal(none["x"], none["x_pred"])
+
+
+def test_track_step_refuses_what_the_core_refuses(slot):
+    _, d, arrays = slot
+    g = d["geometry"]
+    x = np.array(g["alpha_e_pred"])
+    with pytest.raises(isnc.CoreError) as e:
+        isnc.track_step("paper", x, -np.eye(6), g["q_b"], g["v_b"], arrays["a_e"])
+    assert str(e.value) == "core: initial covariance is not positive definite", str(e.value)
+    with pytest.raises(isnc.CoreError):
+        isnc.track_step("paper", x, np.eye(6), g["q_b"], g["v_b"], arrays["a_e"],
+                        z=[np.nan, 0, 0, 0])
+    with pytest.raises(isnc.ArgumentError, match="w_e"):
+        isnc.track_step("paper", x, np.eye(6), g["q_b"], g["v_b"], arrays["a_e"][:4])
+    with pytest.raises(ValueError, match="covariance"):
+        isnc.track_step("paper", x, np.eye(3), g["q_b"], g["v_b"], arrays["a_e"])

@@ -2,8 +2,11 @@
 directly, with numpy arrays out.
 
 Scenarios load and validate as the ``isnc`` CLI loads them (the same errors), a closed-loop run
-returns its per-slot arrays, and the reproduction returns the runs table and the paper's claims
-with their 95 % intervals, reading and filling the same run cache as ``isnc reproduce``.
+returns its per-slot arrays, and the reproduction (and the calibration map) return the runs
+table and the paper's claims with their 95 % intervals, reading and filling the same run cache
+as ``isnc reproduce`` (``isnc calibrate``). One slot's pieces are there too: the allocators on a
+slot problem made of numpy arrays (:func:`solve_slot`), the error bound (:func:`error_bound`) and
+one tracker step (:func:`track_step`).
 
 >>> import isnc
 >>> sc = isnc.Scenario.preset("paper")
@@ -19,24 +22,35 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Union
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import _isnc
-from ._isnc import ArgumentError, CoreError, IsncError, ScenarioError
+from ._isnc import ArgumentError, CoreError, IsncError, ScenarioError, SlotError
 
 __all__ = [
     "Scenario",
     "run",
     "reproduce",
+    "calibrate",
+    "solve_slot",
+    "error_bound",
+    "track_step",
+    "measure",
     "IsncError",
     "ScenarioError",
     "ArgumentError",
     "CoreError",
+    "SlotError",
     "DEFAULT_CACHE",
     "PRESETS",
+    "MAX_SEEDS",
+    "M_TX",
 ]
+
+#: Largest number of seeds :func:`reproduce` and :func:`calibrate` accept.
+MAX_SEEDS: int = _isnc.MAX_SEEDS
 
 #: The shipped presets (embedded in the library).
 PRESETS = ("paper", "table-literal", "ideal-sic")
@@ -268,3 +282,224 @@ def reproduce(
         "ran": doc["ran"],
         "loaded": doc["loaded"],
     }
+
+
+def calibrate(
+    scenario: Union[Scenario, str] = "paper",
+    seeds: int = 10,
+    echo_dbm: Optional[Sequence[float]] = None,
+    q_scale: Optional[Sequence[float]] = None,
+    tracker_model: Optional[Sequence[str]] = None,
+    seed: Optional[int] = None,
+    allocator: str = "core",
+    cache: Union[str, "os.PathLike[str]", None] = None,
+    as_frame: Optional[bool] = None,
+) -> Dict[str, Any]:
+    """The calibration map, as ``isnc calibrate`` makes it (the same grid, the same checks and
+    error texts, the same claims), returned as data; no files but the cache.
+
+    Every cell is a variant of ``scenario``: ``system.noise_echo_dbm`` = each of ``echo_dbm``
+    (dBm; default -99, -95, -90, ..., -50), ``tracker.process_noise`` times each of ``q_scale``
+    (default 1, 0.3, 0.1, 0.03) and ``tracker.model`` each of ``tracker_model`` (default ``cv``,
+    and ``imm`` when the scenario format has it), judged over ``seeds`` world-noise seeds from
+    ``seed`` (default: the scenario's) exactly as :func:`reproduce` judges a scenario. ``cache``
+    (default :data:`DEFAULT_CACHE`) is shared with the CLI and :func:`reproduce`: a cell equal to
+    a scenario already run is loaded, not run. Progress is drawn on stderr; the GIL is released.
+
+    Returns ``{"map": ..., "best": str or None, "ran": int, "loaded": int, "cells": int,
+    "seeds": int}``: ``map`` a row per cell and claim with the columns of ``map.csv``
+    (docs/outputs.md; reals in full, NaN where the CSV is empty), a pandas DataFrame when pandas
+    is installed (``as_frame=False``: a dict of numpy arrays); ``best`` the best cell's name
+    (most claims holding, then the lowest leakage rate, then the highest ISNC/GS ratio).
+    Refusals (an unknown tracker model, an empty axis, too many cells or cell-seeds, seeds
+    outside 1..=:data:`MAX_SEEDS`) raise :class:`ArgumentError` with the CLI's text.
+    """
+    sc = _scenario(scenario)
+    cache = DEFAULT_CACHE if cache is None else os.fspath(cache)
+    floats = lambda v: None if v is None else [float(x) for x in v]
+    doc = json.loads(
+        _isnc.calibrate_json(
+            sc._inner,
+            int(seeds),
+            cache,
+            floats(echo_dbm),
+            floats(q_scale),
+            None if tracker_model is None else [str(m) for m in tracker_model],
+            seed,
+            allocator,
+        )
+    )
+    return {
+        "map": _table(doc["map"], as_frame),
+        "best": doc["best"],
+        "ran": doc["ran"],
+        "loaded": doc["loaded"],
+        "cells": doc["cells"],
+        "seeds": doc["seeds"],
+    }
+
+
+#: Transmit antennas M_b (the UPA's 4 x 4): the length of every beam and channel.
+M_TX = 16
+
+
+def _complex(name: str, a: Any, ndim: int) -> "np.ndarray":
+    x = np.asarray(a)
+    if x.ndim != ndim:
+        raise ValueError(f"{name}: expected a {ndim}-d array, got shape {x.shape}")
+    return x.astype(complex)
+
+
+def _parts(x: "np.ndarray") -> Any:
+    return (x.real.tolist(), x.imag.tolist())
+
+
+def _real(name: str, a: Any, shape: Tuple[int, ...]) -> List[Any]:
+    x = np.asarray(a, dtype=float)
+    if x.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {x.shape}")
+    return x.tolist()
+
+
+def solve_slot(
+    scenario: Union[Scenario, str],
+    channels: Any,
+    h_be: Any,
+    sigma_h2: float,
+    a_e: Any,
+    prior_covariance: Any,
+    per_gain: Any,
+    omega: Optional[float] = None,
+    allocator: str = "core",
+    precision: str = "f32",
+    full: bool = False,
+    all_schedules: bool = False,
+    clarabel: bool = False,
+) -> Dict[str, Any]:
+    """One slot's robust resource allocation, as ``isnc slot solve`` solves a slot file (the same
+    code, the same numbers): the problem of eq. ProblemFormulation made of numpy arrays and the
+    scenario's Table I, solved by the on-board allocator (``allocator="core"``, in ``precision``
+    ``f32`` as on the flight computer or ``f64``) or the paper's SDP (``"sdp"``: ``full``
+    formulation, ``all_schedules``, ``clarabel`` as the CLI's flags), then judged by the exact
+    verifier (C1, C2, and the robust C3 by its exact worst case over the uncertainty ball).
+
+    ``channels``: the users' channels h_k[n], K x 16 complex (K = the scenario's users);
+    ``h_be``: the predicted wiretap channel (16 complex); ``sigma_h2``: the bound on its squared
+    error (W); ``a_e``: the steering vector toward the predicted E-UAV (16 complex);
+    ``prior_covariance``: C_e[n|n-1] (6 x 6, symmetric positive definite); ``per_gain``: the
+    information per unit of AN gain (6 x 6, symmetric positive semidefinite), so that
+    C_e^{-1}[n](g) = C_e^{-1}[n|n-1] + g per_gain; ``omega`` (default: the scenario's mission).
+    A slot file of ``isnc slot dump`` holds exactly these (complex vectors as ``re``/``im``).
+
+    Returns a dict: ``served`` (int), ``served_users`` (int array, 0-based), ``order`` (the
+    correlation order), ``w`` (K x 16 complex: user k's beam, zero for an unserved user), ``w_e``
+    (16 complex, the AN beam), ``objective``, ``mse`` (Tr C_e[n] at the AN's gain),
+    ``sensing_gain``, ``power`` (W), ``rates`` and ``worst_leakage_rates`` (bit/s/Hz per served
+    user), ``verified`` (bool: the exact verifier's verdict) and ``violations`` (its findings),
+    ``solve_ms``; for the SDP also ``source``, ``unknown_schedules`` and ``schedules``.
+
+    A problem the allocators refuse raises :class:`SlotError` with the Rust error's text (the
+    field named, e.g. ``slot <arrays>: prior_covariance: not positive definite``); a failure of
+    the core allocator :class:`CoreError`.
+    """
+    sc = _scenario(scenario)
+    ch = _complex("channels", channels, 2)
+    out = json.loads(
+        _isnc.solve_slot_json(
+            sc._inner,
+            [(r.real.tolist(), r.imag.tolist()) for r in ch],
+            _parts(_complex("h_be", h_be, 1)),
+            float(sigma_h2),
+            _parts(_complex("a_e", a_e, 1)),
+            np.asarray(prior_covariance, dtype=float).tolist(),
+            np.asarray(per_gain, dtype=float).tolist(),
+            None if omega is None else float(omega),
+            allocator,
+            precision,
+            bool(full),
+            bool(all_schedules),
+            bool(clarabel),
+        )
+    )
+    w = np.zeros((ch.shape[0], M_TX), dtype=complex)
+    for b in out.pop("w"):
+        w[b["user"]] = np.array(b["re"]) + 1j * np.array(b["im"])
+    out["w"] = w
+    out["w_e"] = np.array(out["w_e"]["re"]) + 1j * np.array(out["w_e"]["im"])
+    for k in ("served_users", "order"):
+        out[k] = np.array(out[k], dtype=np.int64)
+    for k in ("rates", "worst_leakage_rates"):
+        out[k] = np.array(out[k], dtype=float)
+    return out
+
+
+def error_bound(
+    scenario: Union[Scenario, str],
+    q_e: Any,
+    covariance: Any,
+    q_b: Any,
+    input: Optional[str] = None,
+) -> float:
+    """sigma_h^2 (W), the bound on the wiretap channel's squared prediction error, as the
+    scenario's pipeline computes it each slot: the committed int8 network of Fig.
+    ChannelPredictModel (``isnc_core::bound::error_bound``) for the predicted E-UAV position
+    ``q_e`` (3, m), its position covariance (3 x 3, m^2: on board the position block of
+    C_e[n|n-1]) and the planned I-UAV position ``q_b`` (3, m), times the scenario's
+    ``bound.margin``. ``input``: ``"covariance"`` (the whole covariance and the calibrated
+    margin) or ``"paper"`` (its diagonal, as the paper feeds it); default the scenario's
+    ``[bound] input``. Inputs the core refuses (a covariance that is not one, a prediction beyond
+    the bound's domain, coinciding positions) raise :class:`CoreError`.
+    """
+    sc = _scenario(scenario)
+    return _isnc.error_bound(
+        sc._inner,
+        _real("q_e", q_e, (3,)),
+        _real("covariance", covariance, (3, 3)),
+        _real("q_b", q_b, (3,)),
+        input,
+    )
+
+
+def track_step(
+    scenario: Union[Scenario, str],
+    x: Any,
+    covariance: Any,
+    q_b: Any,
+    v_b: Any,
+    w_e: Any,
+    z: Any = None,
+) -> Dict[str, Any]:
+    """One slot of the scenario's E-UAV tracker (the core's EKF, ``isnc_core::tracking``): from
+    the previous posterior ``x`` (6: position m, velocity m/s) and ``covariance`` (6 x 6), the
+    prediction, then the update with the echo ``z`` (4: range m, range rate m/s, azimuth rad,
+    sin elevation, as :func:`measure` gives; None: a missed echo) received from own state
+    ``q_b``, ``v_b`` (3 each) with the AN beam ``w_e`` (16 complex; its gain toward the E-UAV sets
+    the echo's SNR). Each call starts a fresh tracker (an IMM from its stationary mode
+    probabilities, the gate's rejection count from 0).
+
+    Returns ``x_pred``, ``P_pred`` (alpha_e[n|n-1], C_e[n|n-1]), ``per_gain`` (the information per
+    unit of AN gain at the prediction, as :func:`solve_slot` takes it), ``x``, ``P`` (the
+    posterior), ``kind`` (``accepted``, ``missed``, ``no-signal``, ``rejected``, ``readmitted``,
+    ``reinitialized``), ``nis`` and ``snr``. Inputs the core refuses (a covariance that is not
+    positive definite, a non-finite value) raise :class:`CoreError` with its text.
+    """
+    sc = _scenario(scenario)
+    return _isnc.track_step(
+        sc._inner,
+        _real("x", x, (6,)),
+        _real("covariance", covariance, (6, 6)),
+        _real("q_b", q_b, (3,)),
+        _real("v_b", v_b, (3,)),
+        _parts(_complex("w_e", w_e, 1)),
+        None if z is None else _real("z", z, (4,)),
+    )
+
+
+def measure(scenario: Union[Scenario, str], x: Any, q_b: Any, v_b: Any) -> "np.ndarray":
+    """The noise-free echo measurement g_n(x) of E-UAV state ``x`` (6) from own state ``q_b``,
+    ``v_b``, in the scenario's azimuth model: [range m, range rate m/s, azimuth rad, sin
+    elevation] (eq. MeasurementModel_I)."""
+    sc = _scenario(scenario)
+    return _isnc.measure(
+        sc._inner, _real("x", x, (6,)), _real("q_b", q_b, (3,)), _real("v_b", v_b, (3,))
+    )

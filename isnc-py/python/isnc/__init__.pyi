@@ -8,6 +8,8 @@ import numpy.typing as npt
 
 PRESETS: Tuple[str, ...]
 DEFAULT_CACHE: str
+MAX_SEEDS: int
+M_TX: int
 
 class IsncError(Exception):
     """An error of isnc's host library; the message is the Rust error's text."""
@@ -20,6 +22,9 @@ class ArgumentError(IsncError):
 
 class CoreError(IsncError):
     """An input the on-board core rejects (lambda outside (-1, 1), L outside 1..=8, ...)."""
+
+class SlotError(IsncError):
+    """A slot problem the allocators refuse; the message names the field."""
 
 class Scenario:
     """A loaded, validated scenario; fields by dotted key in the file's units."""
@@ -73,3 +78,64 @@ def reproduce(
     as_frame: Optional[bool] = ...,
 ) -> Dict[str, Any]:
     """The paper's Section IV as data: `runs`, `claims`, `parts` tables, `ran`, `loaded`."""
+
+def calibrate(
+    scenario: Union[Scenario, str] = ...,
+    seeds: int = ...,
+    echo_dbm: Optional[Sequence[float]] = ...,
+    q_scale: Optional[Sequence[float]] = ...,
+    tracker_model: Optional[Sequence[str]] = ...,
+    seed: Optional[int] = ...,
+    allocator: str = ...,
+    cache: Union[str, "os.PathLike[str]", None] = ...,
+    as_frame: Optional[bool] = ...,
+) -> Dict[str, Any]:
+    """The calibration map as data: `map` (a row per cell and claim, map.csv's columns),
+    `best`, `ran`, `loaded`, `cells`, `seeds`."""
+
+def solve_slot(
+    scenario: Union[Scenario, str],
+    channels: npt.ArrayLike,
+    h_be: npt.ArrayLike,
+    sigma_h2: float,
+    a_e: npt.ArrayLike,
+    prior_covariance: npt.ArrayLike,
+    per_gain: npt.ArrayLike,
+    omega: Optional[float] = ...,
+    allocator: str = ...,
+    precision: str = ...,
+    full: bool = ...,
+    all_schedules: bool = ...,
+    clarabel: bool = ...,
+) -> Dict[str, Any]:
+    """One slot by the core allocator or the SDP, verified: `served_users`, `w` (K x 16
+    complex), `w_e` (16 complex), `objective`, `mse`, `verified`, `violations`, ..."""
+
+def error_bound(
+    scenario: Union[Scenario, str],
+    q_e: npt.ArrayLike,
+    covariance: npt.ArrayLike,
+    q_b: npt.ArrayLike,
+    input: Optional[str] = ...,
+) -> float:
+    """sigma_h^2 (W) of the int8 bound network times the scenario's margin, as the pipeline."""
+
+def track_step(
+    scenario: Union[Scenario, str],
+    x: npt.ArrayLike,
+    covariance: npt.ArrayLike,
+    q_b: npt.ArrayLike,
+    v_b: npt.ArrayLike,
+    w_e: npt.ArrayLike,
+    z: Optional[npt.ArrayLike] = ...,
+) -> Dict[str, Any]:
+    """One tracker slot: `x_pred`, `P_pred`, `per_gain`, `x`, `P` (numpy), `kind`, `nis`,
+    `snr`."""
+
+def measure(
+    scenario: Union[Scenario, str],
+    x: npt.ArrayLike,
+    q_b: npt.ArrayLike,
+    v_b: npt.ArrayLike,
+) -> npt.NDArray[np.float64]:
+    """The noise-free echo measurement [range, range rate, azimuth, sin elevation]."""
