@@ -324,6 +324,13 @@ def test_solve_slot_core_equals_slot_solve(slot):
     assert np.all(r["w"][unserved] == 0)
     # The verifier's verdict is real: every served user meets R_min (5 bit/s/Hz).
     assert r["verified"] and np.all(r["rates"] >= 5.0 - 1e-9)
+    # omega weighs the tracking MSE in the objective: the same as the CLI on the same file.
+    path2 = path.parent / "omega2.json"
+    path2.write_text(json.dumps(dict(d, omega=2.0)))
+    c2 = solved(path2, "--allocator", "core")
+    r2 = isnc.solve_slot(sc, **dict(arrays, omega=2.0))
+    assert r2["objective"] == c2["objective"] != c["objective"]
+    assert r2["served_users"].tolist() == c2["served_users"]
     # f64 is a different computation of the same problem.
     r64 = isnc.solve_slot(sc, precision="f64", **arrays)
     assert r64["verified"] and abs(r64["mse"] - r["mse"]) <= 1e-3 * r["mse"]
