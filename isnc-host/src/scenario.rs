@@ -73,14 +73,16 @@ pub fn resolve(spec: &str) -> Result<(Cow<'static, str>, PathBuf)> {
     if let Some(text) = preset_text(spec) {
         return Ok((Cow::Borrowed(text), preset_origin(spec)));
     }
-    let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
     Err(Error::Scenario {
         file: path.to_path_buf(),
-        message: format!(
-            "no such file, and not a preset (the presets are {})",
-            names.join(", ")
-        ),
+        message: format!("no such file, and not a preset ({})", preset_names()),
     })
+}
+
+/// "the presets are paper, table-literal, ideal-sic": what an unknown name's error lists.
+fn preset_names() -> String {
+    let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+    format!("the presets are {}", names.join(", "))
 }
 
 /// The file as written.
@@ -210,8 +212,8 @@ impl Scenario {
     /// in the binary.
     pub fn preset(name: &str) -> Result<Self> {
         let text = preset_text(name).ok_or_else(|| Error::Scenario {
-            file: preset_origin(name),
-            message: "no such preset".into(),
+            file: PathBuf::from(name),
+            message: format!("not a preset ({})", preset_names()),
         })?;
         Self::parse(text, &preset_origin(name))
     }
@@ -519,6 +521,12 @@ mod tests {
         assert!(
             e.contains("papr") && e.contains("not a preset") && e.contains("ideal-sic"),
             "{e}"
+        );
+        // The preset-only lookup words it the same way.
+        let p = Scenario::preset("papr").unwrap_err().to_string();
+        assert_eq!(
+            p,
+            "scenario papr: not a preset (the presets are paper, table-literal, ideal-sic)"
         );
         let _ = std::fs::remove_dir_all(&dir);
     }
