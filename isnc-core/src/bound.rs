@@ -506,26 +506,31 @@ fn dot<const I: usize>(a: &[i8; I], b: &[i16; I]) -> i32 {
 
 /// [sum_i w_j\[i\] x\[i\] for the R rows w_j] in one pass over x: four inputs at a time
 /// ([`mac4`], x's pairs packed once for all rows), the last I mod 4 one by one. Integer sums:
-/// exact in any order.
+/// exact in any order. Indexed by constants and the quad's offset (no slice iterators): the
+/// offsets are in range by construction, so there are no bounds checks, and the R row pointers
+/// and accumulators stay in registers (with one `chunks_exact` iterator per row the 100-input
+/// layer spilled them, ~70 instructions per quad and four rows against ~30).
 #[inline]
 fn dot_rows<const R: usize, const I: usize>(w: [&[i8; I]; R], x: &[i16; I]) -> [i32; R] {
     let mut acc = [0i32; R];
-    let mut rows = w.map(|r| r.chunks_exact(4));
-    let mut xs = x.chunks_exact(4);
-    for quad in &mut xs {
-        let [x0, x1, x2, x3] = quad else { break };
-        let pair = |lo: i16, hi: i16| u32::from(lo as u16) | (u32::from(hi as u16) << 16);
-        let (x02, x13) = (pair(*x0, *x2), pair(*x1, *x3));
-        for (a, row) in acc.iter_mut().zip(rows.iter_mut()) {
-            if let Some([w0, w1, w2, w3]) = row.next() {
-                let packed = u32::from_le_bytes([*w0 as u8, *w1 as u8, *w2 as u8, *w3 as u8]);
-                *a = mac4(*a, packed, x02, x13);
-            }
+    let pair = |lo: i16, hi: i16| u32::from(lo as u16) | (u32::from(hi as u16) << 16);
+    let quads = I / 4;
+    for q in 0..quads {
+        let b = 4 * q;
+        let (x02, x13) = (pair(x[b], x[b + 2]), pair(x[b + 1], x[b + 3]));
+        for (a, row) in acc.iter_mut().zip(w) {
+            let packed = u32::from_le_bytes([
+                row[b] as u8,
+                row[b + 1] as u8,
+                row[b + 2] as u8,
+                row[b + 3] as u8,
+            ]);
+            *a = mac4(*a, packed, x02, x13);
         }
     }
-    for (a, row) in acc.iter_mut().zip(rows.iter()) {
-        for (wi, xi) in row.remainder().iter().zip(xs.remainder()) {
-            *a += i32::from(*wi) * i32::from(*xi);
+    for (a, row) in acc.iter_mut().zip(w) {
+        for i in 4 * quads..I {
+            *a += i32::from(row[i]) * i32::from(x[i]);
         }
     }
     acc
