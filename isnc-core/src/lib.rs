@@ -153,6 +153,7 @@ pub mod bound;
 pub mod channel;
 pub mod config;
 pub mod error;
+mod linalg;
 pub mod mission;
 pub mod navigation;
 pub mod onboard;

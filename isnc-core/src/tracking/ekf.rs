@@ -60,7 +60,7 @@ pub(super) fn innovation<T: Real>(
 
 /// NIS nu^T S^{-1} nu.
 pub(super) fn nis_of<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Error> {
-    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+    let c = crate::linalg::cholesky(s).ok_or(Error::NotPositiveDefinite {
         what: "innovation covariance",
     })?;
     Ok(nu.dot(&c.solve(nu)))
@@ -70,7 +70,7 @@ pub(super) fn nis_of<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Erro
 /// -(nu^T S^{-1} nu + ln det S) / 2, with ln det S = 2 sum_i ln L_ii from the Cholesky factor
 /// S = L L^T.
 pub(super) fn log_density<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Error> {
-    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+    let c = crate::linalg::cholesky(s).ok_or(Error::NotPositiveDefinite {
         what: "innovation covariance",
     })?;
     let l = c.l_dirty();
@@ -90,7 +90,7 @@ pub(super) fn log_likelihood<T: Real>(inn: &Innovation<T>) -> Result<T, Error> {
 /// K = P G^T S^{-1} (eq. KalmanGain).
 #[inline(never)]
 fn gain<T: Real>(p: &Matrix6<T>, g: &Matrix4x6<T>, s: &Matrix4<T>) -> Result<Matrix6x4<T>, Error> {
-    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+    let c = crate::linalg::cholesky(s).ok_or(Error::NotPositiveDefinite {
         what: "innovation covariance",
     })?;
     // K^T = S^{-1} G P

@@ -142,8 +142,7 @@ impl<T: Real> PosteriorInformation<T> {
 
     /// The prior information C^{-1}\[n|n-1\].
     pub fn prior_information(&self) -> Result<Matrix6<T>, Error> {
-        self.prior_covariance
-            .cholesky()
+        crate::linalg::cholesky(&self.prior_covariance)
             .map(|c| c.inverse())
             .ok_or(Error::NotPositiveDefinite {
                 what: "predicted covariance",
@@ -236,7 +235,7 @@ fn check_covariance<T: Real>(p: &Matrix6<T>, what: &'static str) -> Result<(), E
     if asym > T::lit(1e-6) * scale {
         return Err(Error::NotPositiveDefinite { what });
     }
-    p.cholesky()
+    crate::linalg::cholesky(p)
         .map(|_| ())
         .ok_or(Error::NotPositiveDefinite { what })
 }
