@@ -143,10 +143,28 @@ pub fn linearize<T: Real>(
     alpha_e: &TargetState<T>,
     own: &OwnState<T>,
 ) -> Result<Linearization<T>, Error> {
+    let mut out = Linearization {
+        g: Vector4::zeros(),
+        jacobian: Matrix4x6::zeros(),
+        azimuth_observable: false,
+    };
+    linearize_into(model, alpha_e, own, &mut out)?;
+    Ok(out)
+}
+
+/// [`linearize`] written into `out` (left as it was on an error): the tracker's innovations
+/// fill theirs in place, with no copy of the Jacobian through a `Result`.
+pub fn linearize_into<T: Real>(
+    model: AzimuthModel,
+    alpha_e: &TargetState<T>,
+    own: &OwnState<T>,
+    out: &mut Linearization<T>,
+) -> Result<(), Error> {
     let g = geometry(alpha_e, own)?;
     let Geometry { dq, dv, r, rho } = g;
     let r3 = r * r * r;
-    let mut jac = Matrix4x6::zeros();
+    let jac = &mut out.jacobian;
+    jac.fill(T::zero());
     // range: dr/dq = dq / r
     let rr = dv.dot(&dq);
     for i in 0..3 {
@@ -173,11 +191,9 @@ pub fn linearize<T: Real>(
             }
         }
     }
-    Ok(Linearization {
-        g: measure_at(model, &g),
-        jacobian: jac,
-        azimuth_observable: observable,
-    })
+    out.g = measure_at(model, &g);
+    out.azimuth_observable = observable;
+    Ok(())
 }
 
 /// tr(A B) without forming the product.

@@ -29,9 +29,7 @@ pub(super) struct Innovation<T> {
 
 /// Linearisation at `x`, innovation nu = z - g(x) (azimuth wrapped) and S = G P G^T + R. An
 /// unobservable azimuth gets zero innovation and unit variance (no information). `r` (Q_beta's
-/// diagonal) is floored in place at [`GAIN_LIMIT_EPS`] epsilon (G P G^T)_ii. Out of line: its
-/// call sites (gate, Gauss-Newton steps, IMM modes) share one copy.
-#[inline(never)]
+/// diagonal) is floored in place at [`GAIN_LIMIT_EPS`] epsilon (G P G^T)_ii.
 pub(super) fn innovation<T: Real>(
     azimuth: AzimuthModel,
     z: &Measurement<T>,
@@ -40,7 +38,27 @@ pub(super) fn innovation<T: Real>(
     own: &OwnState<T>,
     r: &mut Vector4<T>,
 ) -> Result<Innovation<T>, Error> {
-    let lin = sensing::linearize(azimuth, x, own)?;
+    let mut out = Innovation::zeroed();
+    innovation_into(azimuth, z, x, p, own, r, &mut out)?;
+    Ok(out)
+}
+
+/// [`innovation`] written into `out` (partly, on an error): the Gauss-Newton steps and the gate
+/// replace their innovation in place, with no copy of it through a `Result` (~190 instructions
+/// a copy on the Cortex-M4F). Out of line: its call sites (gate, Gauss-Newton steps, IMM
+/// modes) share one copy.
+#[inline(never)]
+pub(super) fn innovation_into<T: Real>(
+    azimuth: AzimuthModel,
+    z: &Measurement<T>,
+    x: &TargetState<T>,
+    p: &Matrix6<T>,
+    own: &OwnState<T>,
+    r: &mut Vector4<T>,
+    out: &mut Innovation<T>,
+) -> Result<(), Error> {
+    sensing::linearize_into(azimuth, x, own, &mut out.lin)?;
+    let lin = &out.lin;
     let mut nu = z - lin.g;
     if azimuth == AzimuthModel::Full {
         nu[2] = sensing::wrap_angle(nu[2]);
@@ -54,8 +72,24 @@ pub(super) fn innovation<T: Real>(
     for i in 0..4 {
         r[i] = r[i].at_least(limit * gpg[(i, i)]);
     }
-    let s = gpg + Matrix4::from_diagonal(r);
-    Ok(Innovation { lin, nu, s })
+    out.nu = nu;
+    out.s = gpg + Matrix4::from_diagonal(r);
+    Ok(())
+}
+
+impl<T: Real> Innovation<T> {
+    /// All zeros, to be written by [`innovation_into`].
+    pub(super) fn zeroed() -> Self {
+        Self {
+            lin: Linearization {
+                g: Vector4::zeros(),
+                jacobian: Matrix4x6::zeros(),
+                azimuth_observable: false,
+            },
+            nu: Vector4::zeros(),
+            s: Matrix4::zeros(),
+        }
+    }
 }
 
 /// NIS nu^T S^{-1} nu.
@@ -118,7 +152,7 @@ pub(super) fn iterated_update<T: Real>(
     let mut k = Matrix6x4::zeros();
     for it in 0..config.iterations {
         if it > 0 {
-            *inn = innovation(config.azimuth, z, &x, p_prior, own, r)?;
+            innovation_into(config.azimuth, z, &x, p_prior, own, r, inn)?;
             // Gauss-Newton: nu_i = z - g(x_i) - G_i (x_pred - x_i)
             inn.nu -= inn.lin.jacobian * (x_prior - x);
         }

@@ -480,7 +480,8 @@ impl<T: Real> Tracker<T> {
         let mut p_pred = self.p_pred;
         let mut factor = T::one();
         let mut kind = UpdateKind::Accepted;
-        let mut inn = ekf::innovation(az, z, &self.x_pred, &p_pred, own, &mut r)?;
+        let mut inn = ekf::Innovation::zeroed();
+        ekf::innovation_into(az, z, &self.x_pred, &p_pred, own, &mut r, &mut inn)?;
         let mut nis = ekf::nis_of(&inn.s, &inn.nu)?;
         if let Some(gate) = self.config.gate {
             if nis > gate {
@@ -497,7 +498,7 @@ impl<T: Real> Tracker<T> {
                     .at_most((cap / trace).at_least(T::one()));
                 p_pred *= factor;
                 r = r0 + curvature * (factor * factor);
-                inn = ekf::innovation(az, z, &self.x_pred, &p_pred, own, &mut r)?;
+                ekf::innovation_into(az, z, &self.x_pred, &p_pred, own, &mut r, &mut inn)?;
                 nis = ekf::nis_of(&inn.s, &inn.nu)?;
                 if nis > gate {
                     self.rejections += 1;
