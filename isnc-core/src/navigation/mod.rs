@@ -423,8 +423,8 @@ impl<T: Real> Navigator<T> {
             finite(*x, "predicted E-UAV position")?;
         }
         let mut problem = Problem::new(params, own, destination, eve.len());
-        problem.constrain(params, own, eve, &self.config);
-        let (acceleration, mode, c4, iterations) = solve(&problem, &self.config);
+        problem.add_constraints(params, own, eve, &self.config);
+        let (acceleration, mode, c4, iterations) = solve(&mut problem, &self.config);
         for x in acceleration.iter() {
             finite(*x, "planned acceleration")?;
         }
@@ -450,15 +450,18 @@ impl<T: Real> Navigator<T> {
 }
 
 /// The strict problem with C4's choice, else braking or the fallback: (acceleration, mode,
-/// C4 half-spaces, evaluations).
+/// C4 half-spaces, evaluations). `problem`'s kinks are sorted here, when the strict problem
+/// failed (the penalized objective and the fallback read them).
 fn solve<T: Real>(
-    problem: &Problem<T>,
+    problem: &mut Problem<T>,
     config: &NavConfig<T>,
 ) -> (Vector3<T>, NavMode, [HalfSpace; L_MAX], u32) {
     let (strict, evals) = problem.solve_strict();
     if let Some(s) = strict {
         return (s.a, NavMode::Strict, s.choice, evals.max(1));
     }
+    problem.sort_kinks();
+    let problem = &*problem;
     let mut coasting = [HalfSpace::default(); L_MAX];
     for (l, h) in coasting.iter_mut().enumerate().take(problem.steps()) {
         *h = problem.coasting_choice(l);

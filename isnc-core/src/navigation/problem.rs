@@ -178,8 +178,25 @@ impl<T: Real> Problem<T> {
     }
 
     /// Adds C3 (the box, and the fallback's penalty kinks) and the fallback's C4 kinks of the
-    /// look-ahead steps, q_e\[n+l|n-1\] = `eve[l]` for l < [`Problem::steps`].
+    /// look-ahead steps, q_e\[n+l|n-1\] = `eve[l]` for l < [`Problem::steps`], and sorts the
+    /// kinks ([`Problem::add_constraints`], then [`Problem::sort_kinks`]; the tests' problem).
+    #[cfg(test)]
     pub fn constrain(
+        &mut self,
+        params: &Params<T>,
+        own: &OwnState<T>,
+        eve: &[Vector3<T>],
+        config: &NavConfig<T>,
+    ) {
+        self.add_constraints(params, own, eve, config);
+        self.sort_kinks();
+    }
+
+    /// [`Problem::constrain`] without sorting the kinks: the strict problem reads the box and
+    /// the separations only, so the plan sorts them ([`Problem::sort_kinks`]) when the strict
+    /// problem failed and the penalized one needs them (the sort was ~2 100 instructions per
+    /// slot at L = 5 on the Cortex-M4F, most slots' plan is strict).
+    pub(super) fn add_constraints(
         &mut self,
         params: &Params<T>,
         own: &OwnState<T>,
@@ -221,6 +238,11 @@ impl<T: Real> Problem<T> {
             let weight = weight_c4 * self.cl[l];
             self.axes[axis].push(Kink { at, weight, lower });
         }
+    }
+
+    /// Sorts every axis's penalty kinks and sets its left slope: what the penalized problem's
+    /// prox and objective read (after [`Problem::add_constraints`]).
+    pub(super) fn sort_kinks(&mut self) {
         for axis in self.axes.iter_mut() {
             axis.finish();
         }
