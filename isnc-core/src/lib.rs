@@ -95,13 +95,13 @@
 //!
 //! | stage | median instructions | worst-case instructions | worst-case stack (bytes) |
 //! |---|---:|---:|---:|
-//! | predict | 1 562 | 1 572 | 1 008 |
-//! | navigate | 9 420 | 19 200 | 2 032 |
-//! | wiretap | 638 | 647 | 440 |
-//! | bound | 15 672 | 15 916 | 728 |
-//! | allocate | 52 791 | 106 355 | 4 576 |
-//! | update | 14 568 | 17 544 | 2 952 |
-//! | **whole slot** | **95 215** | **150 061** | **4 576** |
+//! | predict | 1 562 | 1 572 | 992 |
+//! | navigate | 7 301 | 17 220 | 2 088 |
+//! | wiretap | 638 | 655 | 424 |
+//! | bound | 13 001 | 13 260 | 736 |
+//! | allocate | 52 773 | 106 337 | 4 528 |
+//! | update | 12 514 | 15 490 | 2 512 |
+//! | **whole slot** | **88 424** | **143 103** | **4 528** |
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the
