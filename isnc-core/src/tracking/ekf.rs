@@ -147,6 +147,25 @@ pub(super) fn iterated_update<T: Real>(
     inn: &mut Innovation<T>,
     r: &mut Vector4<T>,
 ) -> Result<Gaussian<T>, Error> {
+    let mut g = Gaussian {
+        x: *prior.0,
+        p: *prior.1,
+    };
+    iterated_update_into(config, prior, z, own, inn, r, (&mut g.x, &mut g.p))?;
+    Ok(g)
+}
+
+/// [`iterated_update`] written into `post` = (x, C) (left as they were on an error: they are
+/// written only once every step has succeeded), e.g. the tracker's own posterior.
+pub(super) fn iterated_update_into<T: Real>(
+    config: &TrackerConfig<T>,
+    prior: (&TargetState<T>, &Matrix6<T>),
+    z: &Measurement<T>,
+    own: &OwnState<T>,
+    inn: &mut Innovation<T>,
+    r: &mut Vector4<T>,
+    post: (&mut TargetState<T>, &mut Matrix6<T>),
+) -> Result<(), Error> {
     let (x_prior, p_prior) = prior;
     let mut x = *x_prior;
     let mut k = Matrix6x4::zeros();
@@ -161,10 +180,9 @@ pub(super) fn iterated_update<T: Real>(
     }
     let i_kg = Matrix6::identity() - k * inn.lin.jacobian;
     let p = i_kg * p_prior * i_kg.transpose() + k * Matrix4::from_diagonal(r) * k.transpose();
-    Ok(Gaussian {
-        x,
-        p: (p + p.transpose()) * T::lit(0.5),
-    })
+    *post.0 = x;
+    *post.1 = (p + p.transpose()) * T::lit(0.5);
+    Ok(())
 }
 
 /// The E-UAV position the measurement `z` implies, clamped to the prediction (range within

@@ -477,17 +477,18 @@ impl<T: Real> Tracker<T> {
         let mut r = r0 + curvature;
 
         let az = self.config.azimuth;
-        let mut p_pred = self.p_pred;
+        // The prior is C[n|n-1] itself, by reference; a copy only when the gate inflates it.
+        let mut inflated = None;
         let mut factor = T::one();
         let mut kind = UpdateKind::Accepted;
         let mut inn = ekf::Innovation::zeroed();
-        ekf::innovation_into(az, z, &self.x_pred, &p_pred, own, &mut r, &mut inn)?;
+        ekf::innovation_into(az, z, &self.x_pred, &self.p_pred, own, &mut r, &mut inn)?;
         let mut nis = ekf::nis_of(&inn.s, &inn.nu)?;
         if let Some(gate) = self.config.gate {
             if nis > gate {
                 // Inflate, but not past the track-loss level: a lost track gains nothing from a
                 // wider gate, and repeated cycles would grow the covariance geometrically.
-                let trace = p_pred[(0, 0)] + p_pred[(1, 1)] + p_pred[(2, 2)];
+                let trace = self.p_pred[(0, 0)] + self.p_pred[(1, 1)] + self.p_pred[(2, 2)];
                 let cap = self
                     .config
                     .lost_position_trace
@@ -496,15 +497,15 @@ impl<T: Real> Tracker<T> {
                     .config
                     .inflation
                     .at_most((cap / trace).at_least(T::one()));
-                p_pred *= factor;
+                let p_pred = inflated.insert(self.p_pred * factor);
                 r = r0 + curvature * (factor * factor);
-                ekf::innovation_into(az, z, &self.x_pred, &p_pred, own, &mut r, &mut inn)?;
+                ekf::innovation_into(az, z, &self.x_pred, p_pred, own, &mut r, &mut inn)?;
                 nis = ekf::nis_of(&inn.s, &inn.nu)?;
                 if nis > gate {
                     self.rejections += 1;
                     if self.rejections <= self.config.max_rejections {
-                        self.p_pred = p_pred;
-                        self.p = p_pred;
+                        self.p_pred = *p_pred;
+                        self.p = *p_pred;
                         if self.is_imm() {
                             let m = &mut self.modes;
                             for (post, pred) in m.post.iter_mut().zip(&mut m.pred) {
@@ -534,24 +535,36 @@ impl<T: Real> Tracker<T> {
                 .at_most(self.config.inflation),
             _ => T::one(),
         };
-        let post = match &self.config.model {
+        let p_pred = inflated.as_ref().unwrap_or(&self.p_pred);
+        // The posterior is written into the tracker's own state (no copy of it through a
+        // `Result`), and set back to the prediction if it fails the checks.
+        match &self.config.model {
             TrackerModel::ConstantVelocity => {
-                let prior = (&self.x_pred, &p_pred);
-                let mut g = ekf::iterated_update(&self.config, prior, z, own, &mut inn, &mut r)?;
-                g.p *= widen;
-                g
+                let prior = (&self.x_pred, p_pred);
+                let post = (&mut self.x, &mut self.p);
+                ekf::iterated_update_into(&self.config, prior, z, own, &mut inn, &mut r, post)?;
+                self.p *= widen;
             }
-            TrackerModel::Imm(_) => self.update_modes(z, own, factor, &r, widen)?,
+            TrackerModel::Imm(_) => {
+                let g = self.update_modes(z, own, factor, &r, widen)?;
+                self.x = g.x;
+                self.p = g.p;
+            }
             TrackerModel::Gpb1(_) => {
+                let p_pred = *p_pred;
                 let mut g = self.update_gpb1(z, own, &p_pred, factor, &inn, &mut r)?;
                 g.p *= widen;
-                g
+                self.x = g.x;
+                self.p = g.p;
             }
-        };
-        check_state(&post.x, "posterior state")?;
-        check_covariance(&post.p, "posterior covariance")?;
-        self.x = post.x;
-        self.p = post.p;
+        }
+        let checked = check_state(&self.x, "posterior state")
+            .and_then(|()| check_covariance(&self.p, "posterior covariance"));
+        if let Err(e) = checked {
+            self.x = self.x_pred;
+            self.p = self.p_pred;
+            return Err(e);
+        }
         Ok(UpdateReport { kind, nis, snr })
     }
 
