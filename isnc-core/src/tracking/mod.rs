@@ -343,8 +343,14 @@ impl<T: Real> Tracker<T> {
         match &self.config.model {
             TrackerModel::ConstantVelocity => {
                 self.x_pred = self.f * self.x;
-                self.p_pred = self.f * self.p * self.f.transpose()
-                    + Matrix6::from_diagonal(&self.config.process_noise);
+                // F C F^T + Q_alpha, symmetrised; the products written in place (`mul_to`:
+                // the same gemm as `*`, without the copy of each 6 x 6 result).
+                let mut fp = Matrix6::zeros();
+                self.f.mul_to(&self.p, &mut fp);
+                fp.mul_to(&self.f.transpose(), &mut self.p_pred);
+                // Every entry, as `+` added the diagonal matrix (a -0 off the diagonal becomes
+                // +0 as before).
+                self.p_pred += Matrix6::from_diagonal(&self.config.process_noise);
                 self.p_pred = (self.p_pred + self.p_pred.transpose()) * T::lit(0.5);
             }
             TrackerModel::Imm(_) => self.predict_modes(),
