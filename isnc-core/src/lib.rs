@@ -95,13 +95,13 @@
 //!
 //! | stage | median instructions | worst-case instructions | worst-case stack (bytes) |
 //! |---|---:|---:|---:|
-//! | predict | 1 562 | 1 572 | 992 |
-//! | navigate | 7 301 | 17 220 | 2 088 |
-//! | wiretap | 638 | 655 | 424 |
-//! | bound | 13 001 | 13 260 | 736 |
-//! | allocate | 52 773 | 106 337 | 4 528 |
-//! | update | 12 514 | 15 490 | 2 512 |
-//! | **whole slot** | **88 424** | **143 103** | **4 528** |
+//! | predict | 1 308 | 1 318 | 568 |
+//! | navigate | 7 301 | 17 220 | 2 080 |
+//! | wiretap | 638 | 655 | 440 |
+//! | bound | 13 001 | 13 260 | 728 |
+//! | allocate | 52 773 | 106 327 | 4 592 |
+//! | update | 12 051 | 15 027 | 2 904 |
+//! | **whole slot** | **87 707** | **142 377** | **4 592** |
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the
