@@ -32,14 +32,17 @@ use isnc_host::sim::recording::{flight_config, Recording};
 /// wiretap 652, bound 16 563, allocate 97 048 (114 872 at the previous stop, 144 278 and
 /// 213 338 before, 374 258 before the screen), update 16 316 (the constant-velocity tracker with
 /// the second-order term, the scenario's default; the IMM: predict 6748, update 32 439 before
-/// that term). A new stage needs an entry here.
+/// that term). Since the other stages were trimmed (the same bits; docs/measurements.md,
+/// firmware section): predict 1308, navigate 8164, wiretap 645, bound 13 234, allocate 98 579,
+/// update 13 511; the guards of predict, navigate, bound and update follow them (about +10 %),
+/// the allocator's keeps its room. A new stage needs an entry here.
 const STAGE_BUDGETS: &[(&str, u64)] = &[
-    ("predict", 1_750),
-    ("navigate", 14_600),
+    ("predict", 1_450),
+    ("navigate", 9_000),
     ("wiretap", 760),
-    ("bound", 18_600),
+    ("bound", 14_600),
     ("allocate", 107_000),
-    ("update", 18_300),
+    ("update", 14_900),
 ];
 
 // The whole slot's measured maximum is 140 963 (158 812 at the previous stop, 191 970 and
