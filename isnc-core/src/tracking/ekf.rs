@@ -29,9 +29,7 @@ pub(super) struct Innovation<T> {
 
 /// Linearisation at `x`, innovation nu = z - g(x) (azimuth wrapped) and S = G P G^T + R. An
 /// unobservable azimuth gets zero innovation and unit variance (no information). `r` (Q_beta's
-/// diagonal) is floored in place at [`GAIN_LIMIT_EPS`] epsilon (G P G^T)_ii. Out of line: its
-/// call sites (gate, Gauss-Newton steps, IMM modes) share one copy.
-#[inline(never)]
+/// diagonal) is floored in place at [`GAIN_LIMIT_EPS`] epsilon (G P G^T)_ii.
 pub(super) fn innovation<T: Real>(
     azimuth: AzimuthModel,
     z: &Measurement<T>,
@@ -40,7 +38,27 @@ pub(super) fn innovation<T: Real>(
     own: &OwnState<T>,
     r: &mut Vector4<T>,
 ) -> Result<Innovation<T>, Error> {
-    let lin = sensing::linearize(azimuth, x, own)?;
+    let mut out = Innovation::zeroed();
+    innovation_into(azimuth, z, x, p, own, r, &mut out)?;
+    Ok(out)
+}
+
+/// [`innovation`] written into `out` (partly, on an error): the Gauss-Newton steps and the gate
+/// replace their innovation in place, with no copy of it through a `Result` (~190 instructions
+/// a copy on the Cortex-M4F). Out of line: its call sites (gate, Gauss-Newton steps, IMM
+/// modes) share one copy.
+#[inline(never)]
+pub(super) fn innovation_into<T: Real>(
+    azimuth: AzimuthModel,
+    z: &Measurement<T>,
+    x: &TargetState<T>,
+    p: &Matrix6<T>,
+    own: &OwnState<T>,
+    r: &mut Vector4<T>,
+    out: &mut Innovation<T>,
+) -> Result<(), Error> {
+    sensing::linearize_into(azimuth, x, own, &mut out.lin)?;
+    let lin = &out.lin;
     let mut nu = z - lin.g;
     if azimuth == AzimuthModel::Full {
         nu[2] = sensing::wrap_angle(nu[2]);
@@ -54,13 +72,29 @@ pub(super) fn innovation<T: Real>(
     for i in 0..4 {
         r[i] = r[i].at_least(limit * gpg[(i, i)]);
     }
-    let s = gpg + Matrix4::from_diagonal(r);
-    Ok(Innovation { lin, nu, s })
+    out.nu = nu;
+    out.s = gpg + Matrix4::from_diagonal(r);
+    Ok(())
+}
+
+impl<T: Real> Innovation<T> {
+    /// All zeros, to be written by [`innovation_into`].
+    pub(super) fn zeroed() -> Self {
+        Self {
+            lin: Linearization {
+                g: Vector4::zeros(),
+                jacobian: Matrix4x6::zeros(),
+                azimuth_observable: false,
+            },
+            nu: Vector4::zeros(),
+            s: Matrix4::zeros(),
+        }
+    }
 }
 
 /// NIS nu^T S^{-1} nu.
 pub(super) fn nis_of<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Error> {
-    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+    let c = crate::linalg::cholesky(s).ok_or(Error::NotPositiveDefinite {
         what: "innovation covariance",
     })?;
     Ok(nu.dot(&c.solve(nu)))
@@ -70,7 +104,7 @@ pub(super) fn nis_of<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Erro
 /// -(nu^T S^{-1} nu + ln det S) / 2, with ln det S = 2 sum_i ln L_ii from the Cholesky factor
 /// S = L L^T.
 pub(super) fn log_density<T: Real>(s: &Matrix4<T>, nu: &Vector4<T>) -> Result<T, Error> {
-    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+    let c = crate::linalg::cholesky(s).ok_or(Error::NotPositiveDefinite {
         what: "innovation covariance",
     })?;
     let l = c.l_dirty();
@@ -90,7 +124,7 @@ pub(super) fn log_likelihood<T: Real>(inn: &Innovation<T>) -> Result<T, Error> {
 /// K = P G^T S^{-1} (eq. KalmanGain).
 #[inline(never)]
 fn gain<T: Real>(p: &Matrix6<T>, g: &Matrix4x6<T>, s: &Matrix4<T>) -> Result<Matrix6x4<T>, Error> {
-    let c = s.cholesky().ok_or(Error::NotPositiveDefinite {
+    let c = crate::linalg::cholesky(s).ok_or(Error::NotPositiveDefinite {
         what: "innovation covariance",
     })?;
     // K^T = S^{-1} G P
@@ -113,12 +147,31 @@ pub(super) fn iterated_update<T: Real>(
     inn: &mut Innovation<T>,
     r: &mut Vector4<T>,
 ) -> Result<Gaussian<T>, Error> {
+    let mut g = Gaussian {
+        x: *prior.0,
+        p: *prior.1,
+    };
+    iterated_update_into(config, prior, z, own, inn, r, (&mut g.x, &mut g.p))?;
+    Ok(g)
+}
+
+/// [`iterated_update`] written into `post` = (x, C) (left as they were on an error: they are
+/// written only once every step has succeeded), e.g. the tracker's own posterior.
+pub(super) fn iterated_update_into<T: Real>(
+    config: &TrackerConfig<T>,
+    prior: (&TargetState<T>, &Matrix6<T>),
+    z: &Measurement<T>,
+    own: &OwnState<T>,
+    inn: &mut Innovation<T>,
+    r: &mut Vector4<T>,
+    post: (&mut TargetState<T>, &mut Matrix6<T>),
+) -> Result<(), Error> {
     let (x_prior, p_prior) = prior;
     let mut x = *x_prior;
     let mut k = Matrix6x4::zeros();
     for it in 0..config.iterations {
         if it > 0 {
-            *inn = innovation(config.azimuth, z, &x, p_prior, own, r)?;
+            innovation_into(config.azimuth, z, &x, p_prior, own, r, inn)?;
             // Gauss-Newton: nu_i = z - g(x_i) - G_i (x_pred - x_i)
             inn.nu -= inn.lin.jacobian * (x_prior - x);
         }
@@ -127,10 +180,9 @@ pub(super) fn iterated_update<T: Real>(
     }
     let i_kg = Matrix6::identity() - k * inn.lin.jacobian;
     let p = i_kg * p_prior * i_kg.transpose() + k * Matrix4::from_diagonal(r) * k.transpose();
-    Ok(Gaussian {
-        x,
-        p: (p + p.transpose()) * T::lit(0.5),
-    })
+    *post.0 = x;
+    *post.1 = (p + p.transpose()) * T::lit(0.5);
+    Ok(())
 }
 
 /// The E-UAV position the measurement `z` implies, clamped to the prediction (range within
