@@ -10,7 +10,7 @@
 
 use isnc_core::bound::{self, BoundInput};
 use isnc_core::nalgebra::{Matrix3, Matrix6, Vector3, Vector4, Vector6};
-use isnc_core::tracking::{Tracker, UpdateKind};
+use isnc_core::tracking::Tracker;
 use isnc_core::{sensing, OwnState};
 use isnc_host::paper::{calibrate, reproduce, runs};
 use isnc_host::precision::Precision;
@@ -707,18 +707,6 @@ fn matrix6<'py>(py: Python<'py>, m: &Matrix6<f64>) -> Bound<'py, PyArray2<f64>> 
     PyArray2::from_owned_array(py, Array2::from_shape_fn((6, 6), |(i, j)| m[(i, j)]))
 }
 
-/// The update's outcome as its lower-case name.
-fn kind_name(k: UpdateKind) -> &'static str {
-    match k {
-        UpdateKind::Missed => "missed",
-        UpdateKind::NoSignal => "no-signal",
-        UpdateKind::Accepted => "accepted",
-        UpdateKind::Readmitted => "readmitted",
-        UpdateKind::Rejected => "rejected",
-        UpdateKind::Reinitialized => "reinitialized",
-    }
-}
-
 /// One slot of the scenario's tracker (`isnc_core::tracking::Tracker`): from the posterior
 /// (`x`, `covariance`) of the previous slot, the prediction, the posterior information at the
 /// own state (`Tracker::information`) and the update with the echo `z` (None: missed) received
@@ -760,7 +748,7 @@ fn track_step<'py>(
     d.set_item("per_gain", matrix6(py, &info.per_gain))?;
     d.set_item("x", PyArray1::from_slice(py, t.estimate().as_slice()))?;
     d.set_item("P", matrix6(py, t.covariance()))?;
-    d.set_item("kind", kind_name(report.kind))?;
+    d.set_item("kind", report.kind.name())?;
     d.set_item("nis", report.nis)?;
     d.set_item("snr", report.snr)?;
     Ok(d)

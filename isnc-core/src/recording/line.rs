@@ -9,20 +9,8 @@
 
 use crate::navigation::NavMode;
 use crate::pipeline::Decision;
-use crate::tracking::UpdateKind;
 use crate::Real;
 use core::fmt;
-
-fn kind_name(kind: UpdateKind) -> &'static str {
-    match kind {
-        UpdateKind::Missed => "missed",
-        UpdateKind::NoSignal => "no-signal",
-        UpdateKind::Accepted => "accepted",
-        UpdateKind::Readmitted => "readmitted",
-        UpdateKind::Rejected => "rejected",
-        UpdateKind::Reinitialized => "reinitialized",
-    }
-}
 
 fn mode_name(mode: NavMode) -> &'static str {
     match mode {
@@ -125,7 +113,7 @@ fn write_line<T: Real, E: fmt::Display, R: fmt::Display>(
     write!(f, "n={} nav={} update=", d.n, mode_name(d.nav_mode))?;
     let (nis, snr) = match &d.update {
         Ok(r) => {
-            f.write_str(kind_name(r.kind))?;
+            f.write_str(r.kind.name())?;
             (r.nis, r.snr)
         }
         Err(_) => {

@@ -107,6 +107,21 @@ pub enum UpdateKind {
     Reinitialized,
 }
 
+impl UpdateKind {
+    /// Its lower-case name, as the decision lines, the track CSV and Python spell it
+    /// (`missed`, `no-signal`, `accepted`, `readmitted`, `rejected`, `reinitialized`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            UpdateKind::Missed => "missed",
+            UpdateKind::NoSignal => "no-signal",
+            UpdateKind::Accepted => "accepted",
+            UpdateKind::Readmitted => "readmitted",
+            UpdateKind::Rejected => "rejected",
+            UpdateKind::Reinitialized => "reinitialized",
+        }
+    }
+}
+
 /// Report of one update.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UpdateReport<T> {

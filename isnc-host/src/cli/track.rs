@@ -101,7 +101,7 @@ pub(super) fn run(args: &TrackArgs) -> Result<ExitCode> {
 
 fn kind_name(o: &std::result::Result<UpdateKind, isnc_core::Error>) -> String {
     match o {
-        Ok(k) => format!("{k:?}").to_lowercase(),
+        Ok(k) => k.name().to_string(),
         Err(e) => format!("error: {e}").replace(',', ";"),
     }
 }
