@@ -69,6 +69,7 @@
 mod config;
 mod ekf;
 mod model;
+mod report;
 #[cfg(test)]
 mod tests;
 
@@ -77,6 +78,7 @@ pub use config::{
     MAX_ITERATIONS, MAX_REJECTIONS,
 };
 pub use ekf::GAIN_LIMIT_EPS;
+pub use report::{UpdateKind, UpdateReport};
 
 use crate::array::Steering;
 use crate::params::Params;
@@ -88,51 +90,6 @@ use nalgebra::{Matrix3, Matrix4, Matrix6, Vector4, Vector6};
 
 /// A measurement beta_e\[n\] in internal units (see [`crate::sensing`]): [r, r_dot, azimuth, sin(phi)].
 pub type Measurement<T> = Vector4<T>;
-
-/// What the update did with the slot's echo.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum UpdateKind {
-    /// No echo was detected: predict-only slot.
-    Missed,
-    /// The echo had no signal (planned SNR not positive): predict-only slot.
-    NoSignal,
-    /// The measurement was used.
-    Accepted,
-    /// Used after the gate had rejected it [`TrackerConfig::max_rejections`] times in a row.
-    Readmitted,
-    /// Rejected by the gate: predict-only slot with the covariance inflated.
-    Rejected,
-    /// The track was lost (predicted position variance above
-    /// [`TrackerConfig::lost_position_trace`]) and this confident measurement re-initialised it.
-    Reinitialized,
-}
-
-impl UpdateKind {
-    /// Its lower-case name, as the decision lines, the track CSV and Python spell it
-    /// (`missed`, `no-signal`, `accepted`, `readmitted`, `rejected`, `reinitialized`).
-    pub const fn name(self) -> &'static str {
-        match self {
-            UpdateKind::Missed => "missed",
-            UpdateKind::NoSignal => "no-signal",
-            UpdateKind::Accepted => "accepted",
-            UpdateKind::Readmitted => "readmitted",
-            UpdateKind::Rejected => "rejected",
-            UpdateKind::Reinitialized => "reinitialized",
-        }
-    }
-}
-
-/// Report of one update.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct UpdateReport<T> {
-    /// What happened.
-    pub kind: UpdateKind,
-    /// Normalised innovation squared nu^T S^{-1} nu at the (combined) prediction (0 without a
-    /// measurement).
-    pub nis: T,
-    /// The SNR the filter assumed for Q_beta (0 without a measurement).
-    pub snr: T,
-}
 
 /// The posterior information as a function of the AN beam gain g = |a^H w_e|^2 (eq.
 /// CovPosteriorMSEInverse): C^{-1}\[n\](g) = C^{-1}\[n|n-1\] + g `per_gain`. What the allocation
