@@ -9,12 +9,14 @@ pub enum UpdateKind {
     NoSignal,
     /// The measurement was used.
     Accepted,
-    /// Used after the gate had rejected it [`TrackerConfig::max_rejections`](super::TrackerConfig::max_rejections) times in a row.
+    /// Used after the gate had rejected it
+    /// [`TrackerConfig::max_rejections`](super::TrackerConfig::max_rejections) times in a row.
     Readmitted,
     /// Rejected by the gate: predict-only slot with the covariance inflated.
     Rejected,
     /// The track was lost (predicted position variance above
-    /// [`TrackerConfig::lost_position_trace`](super::TrackerConfig::lost_position_trace)) and this confident measurement re-initialised it.
+    /// [`TrackerConfig::lost_position_trace`](super::TrackerConfig::lost_position_trace)) and
+    /// this confident measurement re-initialised it.
     Reinitialized,
 }
 
