@@ -423,19 +423,30 @@ fn sweep(set: &RunSet, l: usize, f: fn(&RunSummary) -> f64) -> String {
     format!("L = {l}: {}", means.join(" / "))
 }
 
+/// The test "`name`(lambda `hi`) - `name`(lambda `lo`) > 0" of ISNC at look-ahead `l` (claims 3
+/// and 4).
+fn above(
+    b: &mut Builder,
+    (name, f): (&str, fn(&RunSummary) -> f64),
+    l: usize,
+    (hi, lo): (f64, f64),
+) {
+    b.test(
+        format!("{name}(lambda {hi}) - {name}(lambda {lo}), L = {l}"),
+        &[isnc(hi, l, 0.0), isnc(lo, l, 0.0)],
+        |s| f(s[0]) - f(s[1]),
+        Relation::Above(0.0),
+        3,
+    );
+}
+
 /// Claim 3's inequalities; returns its key numbers.
 fn judge_3(b: &mut Builder) -> String {
     let set = b.set;
     let mut shown = Vec::new();
     for l in [1, 5] {
         for w in LAMBDAS.windows(2) {
-            b.test(
-                format!("NMSE(lambda {}) - NMSE(lambda {}), L = {l}", w[1], w[0]),
-                &[isnc(w[1], l, 0.0), isnc(w[0], l, 0.0)],
-                |s| nmse(s[0]) - nmse(s[1]),
-                Relation::Above(0.0),
-                3,
-            );
+            above(b, ("NMSE", nmse), l, (w[1], w[0]));
         }
         shown.push(sweep(set, l, nmse));
     }
@@ -457,13 +468,7 @@ fn judge_4(b: &mut Builder) -> String {
             (0.1, 0.95),
             (0.1, -0.95),
         ] {
-            b.test(
-                format!("rate(lambda {hi}) - rate(lambda {lo}), L = {l}"),
-                &[isnc(hi, l, 0.0), isnc(lo, l, 0.0)],
-                |s| rate(s[0]) - rate(s[1]),
-                Relation::Above(0.0),
-                3,
-            );
+            above(b, ("rate", rate), l, (hi, lo));
         }
         shown.push(sweep(set, l, rate));
     }
