@@ -27,7 +27,7 @@ impl<T: Real> MseModel<T> {
         let zero = T::zero();
         let half = T::lit(0.5);
         let c0 = (info.prior_covariance + info.prior_covariance.transpose()) * half;
-        if c0.cholesky().is_none() {
+        if crate::linalg::cholesky(&c0).is_none() {
             return Err(Error::NotPositiveDefinite {
                 what: "predicted covariance",
             });
