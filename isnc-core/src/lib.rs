@@ -97,11 +97,11 @@
 //! |---|---:|---:|---:|
 //! | predict | 1 308 | 1 318 | 568 |
 //! | navigate | 7 301 | 17 220 | 2 080 |
-//! | wiretap | 638 | 655 | 440 |
+//! | wiretap | 638 | 645 | 440 |
 //! | bound | 13 001 | 13 260 | 728 |
-//! | allocate | 52 773 | 106 327 | 4 592 |
-//! | update | 12 051 | 15 027 | 2 904 |
-//! | **whole slot** | **87 707** | **142 377** | **4 592** |
+//! | allocate | 52 619 | 106 173 | 4 592 |
+//! | update | 12 082 | 15 058 | 2 904 |
+//! | **whole slot** | **87 584** | **142 254** | **4 592** |
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the
