@@ -178,7 +178,9 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     // tracker's second-order term ~6.6 KiB at this one); stack 6 444 B, within 8 KiB (the
     // firmware's 1.7 KiB frame, the allocation stage's ~4 KiB below the slot's); static RAM
     // 5 192 B (the pipeline state 1 744 B and the allocation's 3.4 KiB work space); static RAM +
-    // stack 11 636 B) are guarded with ~5-10 % margin.
+    // stack 11 636 B) are guarded with ~5-10 % margin. The allocator's relief added 6.6 KiB of
+    // flash (171 764 -> 178 380 B: its inner products and the relieved beam's sum are inlined
+    // kernels), so the flash guard moved 176 000 -> 184 000.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
         (
@@ -191,7 +193,7 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         let verdict = if x <= budget { "within" } else { "OVER" };
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
-    assert!(mem.flash_bytes <= 176_000, "flash {} B", mem.flash_bytes);
+    assert!(mem.flash_bytes <= 184_000, "flash {} B", mem.flash_bytes);
     assert!(fw.stack_bytes <= 7_000, "stack {} B", fw.stack_bytes);
     assert!(mem.ram_bytes + fw.stack_bytes <= 12_700);
     // Per stage: every stage measured, each within its guard.

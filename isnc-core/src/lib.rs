@@ -95,13 +95,13 @@
 //!
 //! | stage | median instructions | worst-case instructions | worst-case stack (bytes) |
 //! |---|---:|---:|---:|
-//! | predict | 1 308 | 1 318 | 568 |
-//! | navigate | 7 301 | 17 220 | 2 080 |
-//! | wiretap | 638 | 645 | 440 |
+//! | predict | 1 308 | 1 318 | 576 |
+//! | navigate | 7 311 | 17 220 | 2 088 |
+//! | wiretap | 638 | 645 | 328 |
 //! | bound | 13 001 | 13 260 | 728 |
-//! | allocate | 52 619 | 106 173 | 4 592 |
-//! | update | 12 082 | 15 058 | 2 904 |
-//! | **whole slot** | **87 584** | **142 254** | **4 592** |
+//! | allocate | 55 087 | 108 171 | 4 840 |
+//! | update | 12 082 | 15 063 | 2 904 |
+//! | **whole slot** | **90 510** | **143 710** | **4 840** |
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the

@@ -317,6 +317,9 @@ pub(super) struct Schedule<T: Real> {
     pub(super) eta2: Complex<T>,
     /// |v|^2 (the sensing gain is p_e |v|^2).
     pub(super) v2: T,
+    /// The user whose beam is relieved from zero forcing (`relief`; none after
+    /// [`Schedule::reset`]).
+    pub(super) relief: Relief<T>,
 }
 
 impl<T: Real> Schedule<T> {
@@ -339,6 +342,7 @@ impl<T: Real> Schedule<T> {
             eta1: [zero; K_MAX],
             eta2: zero,
             v2: T::zero(),
+            relief: Relief::none(),
         }
     }
 
@@ -354,6 +358,7 @@ impl<T: Real> Schedule<T> {
         let s = self;
         s.k = k;
         s.mask = [zero; K_MAX];
+        s.relief = Relief::none();
         s.v2 = f.a2;
         let mut yx = zero;
         for l in 0..k {
@@ -419,7 +424,7 @@ impl<T: Real> Schedule<T> {
         for j in 0..k {
             hs[j] = &h[slot[j]];
         }
-        let mut cs = [zero; K_MAX + 1];
+        let mut cs = [zero; K_MAX + 2];
         for l in 0..k {
             for j in 0..=l {
                 cs[j] = f.m[l][j].conj().scale(pre.inv[j]);
@@ -441,7 +446,28 @@ impl<T: Real> Schedule<T> {
         }
         let v_hat = scaled(&v, T::one() / vn);
         out.w_e = Precoders::jam_beam(&v_hat, p_e);
+        // The relieved user's beam w_h = m_h v^ + sqrt(p_h) / |x| ((1 - alpha) c_h + alpha u_h),
+        // c_h = sum_{l >= h} M_lh q_l, is built while q_h is in its slot; it takes the slot
+        // after the zero-forcing beams.
+        let relief = self.relief;
+        let mut relieved = Steering::zeros();
+        if let Some(i) = relief.user.filter(|&i| i < k) {
+            let scale = self.sqrt_p[i] / relief.norm;
+            let (a, b) = (relief.alpha * scale, (T::one() - relief.alpha) * scale);
+            let mut qs = [&v_hat; K_MAX + 2];
+            cs[0] = self.mask[i];
+            qs[1] = hs[i];
+            cs[1] = Complex::new(a * pre.inv[i], T::zero());
+            for l in i..k {
+                qs[l - i + 2] = &out.w[slot[l]];
+                cs[l - i + 2] = f.m[l][i].scale(b);
+            }
+            axpy_many(&mut relieved, &qs[..k - i + 2], &cs[..k - i + 2]);
+        }
         for i in 0..k {
+            if relief.user == Some(i) {
+                continue;
+            }
             // w_i = m_i v^ + sqrt(p_i / |c_i|^2) sum_{l >= i} M_li q_l, the terms in this order;
             // q_i is not needed after w_i, so w_i takes its slot.
             let scale = (self.p[i] / self.c2[i]).root();
@@ -456,6 +482,10 @@ impl<T: Real> Schedule<T> {
                 axpy_many(&mut w, &qs[..=k - i], &cs[..=k - i]);
             }
             out.w[slot[i]] = w;
+            out.served[slot[i]] = true;
+        }
+        if let Some(i) = relief.user.filter(|&i| i < k) {
+            out.w[slot[i]] = relieved;
             out.served[slot[i]] = true;
         }
         true
@@ -561,16 +591,22 @@ pub(super) fn accept<T: Real>(
     true
 }
 
-/// The robust zero-forcing schedule of the first `k >= 1` users in the Gram domain, or `None`:
-/// zero forcing with the AN in the users' null space ([`Schedule::reset`]) and robust masking
-/// ([`Schedule::make_robust`]), written into `s` (the caller's buffer); returns its AN power.
+/// The robust schedule of the first `k >= 1` users in the Gram domain, or `None`: zero forcing
+/// with the AN in the users' null space ([`Schedule::reset`]) and robust masking
+/// ([`Schedule::make_robust`]); where the screen rejects zero forcing, the user it rejects
+/// relieved first ([`Schedule::relieve`]; `h` the problem's channels). Written into `s` (the caller's buffer);
+/// returns its AN power.
 #[inline(never)]
 pub(super) fn robust_schedule<T: Real>(
     pre: &Prepared<T>,
+    h: &[Steering<T>; K_MAX],
     k: usize,
     s: &mut Schedule<T>,
 ) -> Option<T> {
     if !s.reset(pre, k) {
+        return None;
+    }
+    if !s.may_pass(pre) && !s.relieve(pre, h) {
         return None;
     }
     s.make_robust(pre)

@@ -177,8 +177,13 @@ impl<T: Real> Schedule<T> {
     /// The lower bound of [`Schedule::may_pass`] on user i's [`Schedule::leakage`] for every mask
     /// and every AN power up to `p_e0`, as (floor, an): the bound is floor - an.
     pub(super) fn leakage_floor(&self, pre: &Prepared<T>, i: usize, p_e0: T) -> (T, T) {
+        self.leakage_floor_at(pre, self.p[i], p_e0)
+    }
+
+    /// [`Schedule::leakage_floor`] of a beam of power `p`.
+    pub(super) fn leakage_floor_at(&self, pre: &Prepared<T>, p: T, p_e0: T) -> (T, T) {
         let g = pre.gamma_core * p_e0;
-        let (e2, p) = (self.eta2.norm_sqr(), self.p[i]);
+        let e2 = self.eta2.norm_sqr();
         let t = g * e2.root() / (p + g);
         let an = if t <= pre.sigma { p * g / (p + g) } else { g } * e2;
         let floor = p * (pre.sigma * pre.sigma + T::lit(LEAKAGE_ROUNDING) * pre.reach2);

@@ -23,7 +23,7 @@
 //!
 //! **Precoder for one schedule** (a design that the exact verifier must never reject):
 //! * zero forcing among the served users: w_k ∝ c_k, column k of U (U^H U)^{-1} (U the unit
-//!   user directions), so no served user hears another;
+//!   user directions), so no served user hears another (but for a relieved user, below);
 //! * the AN beam lies in the null space of the served users, aimed at the predicted E-UAV:
 //!   w_e ∝ (I - P_U) a = v (the AN never hurts the users, and more AN is both more jamming margin
 //!   and more sensing gain);
@@ -37,6 +37,12 @@
 //!   component along the predicted wiretap channel by the slope of the leakage certificate
 //!   (convex in the size; its derivative is read at the certificate's maximiser), at most
 //!   [`MASK_EVALS`] certificates;
+//! * relief (`relief`): where the screen (a necessary condition of the masking) rejects zero
+//!   forcing because one user's beam power alone leaks, that user's beam leaves zero forcing
+//!   for a blend of it and the user's matched filter, x = (1 - alpha) c_h + alpha u_h, alpha
+//!   the minimiser of the schedule's power price (up to [`RELIEF_STEPS`] steps that raise the
+//!   weight of the user's own power by [`RELIEF_GROWTH`]); the other users' powers absorb the
+//!   interference it causes exactly, and the masking runs as for zero forcing;
 //! * C3 is checked exactly, not by a triangle inequality: for A = w_k w_k^H - gamma w_e w_e^H
 //!   (rank 2) the worst case max_{|d| <= sigma} (h + d)^H A (h + d) has the dual bound
 //!   phi(mu) = mu sigma^2 + sum_i |zeta_i|^2 lambda_i mu / (mu - lambda_i), mu >= max(lambda_1, 0)
@@ -59,7 +65,8 @@
 //! factorisation and its inverse; at most ceil(log2 (K + 1)) schedule designs (2 more with a
 //! hint, 2 in all when the hint's K~ holds or rises by one), each with at most
 //! K leakage certificates per masking round plus [`MASK_EVALS`] per masked user
-//! ([`GOLDEN_STEPS`] + 2 more in the trust region's hard case); the
+//! ([`GOLDEN_STEPS`] + 2 more in the trust region's hard case), and where the screen rejects a
+//! schedule O(K~) per relief step; the
 //! chosen schedule's K~^2 beam combinations and K~ (K~ + 1) dot products to verify them.
 //! Measured on the Cortex-M4F: see the README's firmware section.
 
@@ -79,6 +86,7 @@ mod certificate;
 mod gram;
 mod masking;
 mod mse;
+mod relief;
 mod search;
 #[cfg(test)]
 mod tests;
@@ -89,6 +97,8 @@ pub use gram::jam_only_into;
 use gram::*;
 use masking::*;
 use mse::*;
+use relief::*;
+pub use relief::{RELIEF_GROWTH, RELIEF_STEPS};
 pub use search::{allocate, allocate_into, allocate_near, allocate_schedule};
 
 /// Size of the fixed Gram matrices: up to K_MAX users plus the wiretap direction.

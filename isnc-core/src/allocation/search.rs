@@ -90,7 +90,7 @@ pub(super) fn design<T: Real>(
         return Ok(true);
     }
     let mut s = Schedule::zeroed();
-    match robust_schedule(pre, k, &mut s) {
+    match robust_schedule(pre, &problem.h, k, &mut s) {
         Some(p_e) => materialize(problem, pre, &s, p_e, out),
         None => Ok(false),
     }
@@ -200,7 +200,7 @@ pub(super) fn largest_valid<T: Real>(
     // pass (a materialization failing by rounding is rare). The hint guides the first.
     // Two schedule buffers: the candidate and the best so far (no copies of either).
     let mut bufs = [Schedule::zeroed(), Schedule::zeroed()];
-    while let Some((k, p_e, b)) = largest_robust(pre, hi, hint.take(), &mut bufs) {
+    while let Some((k, p_e, b)) = largest_robust(pre, &problem.h, hi, hint.take(), &mut bufs) {
         if materialize(problem, pre, &bufs[b], p_e, out)? {
             return Ok(());
         }
@@ -214,6 +214,7 @@ pub(super) fn largest_valid<T: Real>(
 /// `bufs` that holds it).
 pub(super) fn largest_robust<T: Real>(
     pre: &Prepared<T>,
+    h: &[Steering<T>; K_MAX],
     hi: usize,
     hint: Option<usize>,
     bufs: &mut [Schedule<T>; 2],
@@ -233,7 +234,7 @@ pub(super) fn largest_robust<T: Real>(
         guesses -= usize::from(guessed.is_some());
         // Design into the buffer that does not hold the best.
         let b = best.map_or(0, |(_, _, b): (usize, T, usize)| 1 - b);
-        match robust_schedule(pre, mid, &mut bufs[b]) {
+        match robust_schedule(pre, h, mid, &mut bufs[b]) {
             Some(p_e) => {
                 lo = mid;
                 best = Some((mid, p_e, b));

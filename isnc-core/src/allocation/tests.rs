@@ -616,3 +616,74 @@ fn the_triangle_bound_is_never_below_the_certificate() {
         assert!(quick >= b.value - 1e-9 * b.scale, "{quick} < {}", b.value);
     }
 }
+
+/// The relieved design against the vectors: every served user's SINR, all interference
+/// included, exactly at the design target; the relieved user's Gram-domain leakage certificate
+/// equal to the vector certificate; its beam along x = (1 - alpha) c_h + alpha u_h (zero forcing
+/// and the channel from the vectors, nalgebra's inverse), u_h^H x = 1 and |x| as the Gram domain
+/// has it; the screen passed.
+#[test]
+fn relieved_beams_meet_the_sinrs_and_the_screen() {
+    type Mat = SMatrix<Complex<f64>, { crate::params::M_TX }, K_MAX>;
+    let mut relieved = 0;
+    for seed in 0..600 {
+        let p = problem(seed, [0.01, 0.05, 0.2][seed as usize % 3]);
+        let mut pre = Prepared::zeroed();
+        prepare(&p, &mut pre).unwrap();
+        for k in 2..=pre.factor.valid.min(K_MAX) {
+            let Some(mut s) = Schedule::new(&pre, k) else {
+                continue;
+            };
+            if s.may_pass(&pre) {
+                continue;
+            }
+            if !s.relieve(&pre, &p.h) {
+                continue;
+            }
+            let Some(p_e) = s.make_robust(&pre) else {
+                continue;
+            };
+            let h = s.relief.user.unwrap();
+            relieved += 1;
+            assert!(
+                s.may_pass(&pre),
+                "seed {seed} k {k}: relieved, yet the screen rejects"
+            );
+            let mut pc = Precoders::jam_only(&p.a_e, 0.0);
+            assert!(s.beams(&pre, &p.h, &p.a_e, p_e, &mut pc));
+            let target = sinr_target(&p.params) * (1.0 + SINR_DESIGN_MARGIN);
+            for i in 0..k {
+                let user = pre.order[i];
+                let sinr = crate::channel::user_sinr(&p.h[user], user, &pc, p.params.noise_user);
+                assert!(
+                    (sinr / target - 1.0).abs() < 1e-8,
+                    "seed {seed} k {k} user {i}: {sinr} vs {target}"
+                );
+            }
+            let w = &pc.w[pre.order[h]];
+            let b = worst_case_leakage(&pre.e, pre.sigma, w, &pc.w_e, pre.gamma_core);
+            let exact = b.value + LEAKAGE_ROUNDING * b.scale;
+            let gram = s.leakage(&pre, h, p_e, Complex::new(0.0, 0.0));
+            assert!((gram - exact).abs() <= 1e-9 * b.scale, "{gram} vs {exact}");
+            // Zero forcing from the vectors: nalgebra's inverse of U^H U (padded with the
+            // identity past K~, so its leading block is G_K~^{-1}).
+            let mut u = Mat::zeros();
+            for c in 0..k {
+                u.set_column(c, &p.h[pre.order[c]].scale(pre.inv[c]));
+            }
+            let mut g = u.adjoint() * u;
+            for c in k..K_MAX {
+                g[(c, c)] = Complex::new(1.0, 0.0);
+            }
+            let zf = u * g.try_inverse().unwrap();
+            let (c_h, u_h) = (zf.column(h).into_owned(), u.column(h).into_owned());
+            let x = c_h.scale(1.0 - s.relief.alpha) + u_h.scale(s.relief.alpha);
+            let beam = w - pc.w_e.unscale(pc.w_e.norm()) * s.mask[h];
+            let along = x.unscale(x.norm()).dotc(&beam);
+            assert!((beam - x.unscale(x.norm()) * along).norm() < 1e-9 * beam.norm());
+            assert!((u_h.dotc(&x) - Complex::new(1.0, 0.0)).norm() < 1e-9);
+            assert!((x.norm() / s.relief.norm - 1.0).abs() < 1e-9);
+        }
+    }
+    assert!(relieved >= 10, "{relieved} relieved schedules");
+}
