@@ -45,10 +45,10 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("update", 14_900),
 ];
 
-// The whole slot's measured maximum is 140 963 (158 812 at the previous stop, 191 970 and
-// 268 418 before, 425 525 before the screen; median 106 355): within the budget
-// (BUDGET_SLOT_INSNS = 150 000), which the test asserts (`isnc firmware-report
-// --recordings 10` measures 146 055 at most over its 1870 slots).
+// The whole slot's measured maximum on this recording is 138 502 with the allocator's relief
+// (allocate 101 207; 140 963 before it, 158 812 at an earlier stop, 425 525 before the screen):
+// within the budget (BUDGET_SLOT_INSNS = 150 000), which the test asserts (`isnc
+// firmware-report --recordings 10` measures 143 710 at most over its 1870 slots).
 
 /// Stack of each stage below the pipeline's frame (bytes), guarded at
 /// about +10 % of the largest measured on this recording and the ten of `isnc firmware-report
