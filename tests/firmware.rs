@@ -45,10 +45,10 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
     ("update", 14_900),
 ];
 
-// The whole slot's measured maximum on this recording is 138 502 with the allocator's relief
-// (allocate 101 207; 140 963 before it, 158 812 at an earlier stop, 425 525 before the screen):
+// The whole slot's measured maximum on this recording is 137 392 with the allocator's relief
+// (allocate 100 097; 140 963 before it, 158 812 at an earlier stop, 425 525 before the screen):
 // within the budget (BUDGET_SLOT_INSNS = 150 000), which the test asserts (`isnc
-// firmware-report --recordings 10` measures 143 710 at most over its 1870 slots).
+// firmware-report --recordings 10` measures 141 916 at most over its 1870 slots).
 
 /// Stack of each stage below the pipeline's frame (bytes), guarded at
 /// about +10 % of the largest measured on this recording and the ten of `isnc firmware-report
@@ -178,8 +178,8 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     // tracker's second-order term ~6.6 KiB at this one); stack 6 444 B, within 8 KiB (the
     // firmware's 1.7 KiB frame, the allocation stage's ~4 KiB below the slot's); static RAM
     // 5 192 B (the pipeline state 1 744 B and the allocation's 3.4 KiB work space); static RAM +
-    // stack 11 636 B) are guarded with ~5-10 % margin. The allocator's relief added 6.6 KiB of
-    // flash (171 764 -> 178 380 B: its inner products and the relieved beam's sum are inlined
+    // stack 11 636 B) are guarded with ~5-10 % margin. The allocator's relief added 5.4 KiB of
+    // flash (171 764 -> 177 164 B: its inner products and the relieved beam's sum are inlined
     // kernels), so the flash guard moved 176 000 -> 184 000.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),

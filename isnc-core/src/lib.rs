@@ -95,13 +95,13 @@
 //!
 //! | stage | median instructions | worst-case instructions | worst-case stack (bytes) |
 //! |---|---:|---:|---:|
-//! | predict | 1 308 | 1 318 | 576 |
+//! | predict | 1 308 | 1 318 | 568 |
 //! | navigate | 7 311 | 17 220 | 2 088 |
-//! | wiretap | 638 | 645 | 328 |
-//! | bound | 13 001 | 13 260 | 728 |
-//! | allocate | 55 087 | 108 171 | 4 840 |
-//! | update | 12 082 | 15 063 | 2 904 |
-//! | **whole slot** | **90 510** | **143 710** | **4 840** |
+//! | wiretap | 638 | 651 | 368 |
+//! | bound | 13 000 | 13 259 | 728 |
+//! | allocate | 54 257 | 106 377 | 4 760 |
+//! | update | 12 082 | 15 063 | 2 912 |
+//! | **whole slot** | **89 670** | **141 916** | **4 760** |
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the

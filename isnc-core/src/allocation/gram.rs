@@ -449,7 +449,7 @@ impl<T: Real> Schedule<T> {
         // The relieved user's beam w_h = m_h v^ + sqrt(p_h) / |x| ((1 - alpha) c_h + alpha u_h),
         // c_h = sum_{l >= h} M_lh q_l, is built while q_h is in its slot; it takes the slot
         // after the zero-forcing beams.
-        let relief = self.relief;
+        let relief = &self.relief;
         let mut relieved = Steering::zeros();
         if let Some(i) = relief.user.filter(|&i| i < k) {
             let scale = self.sqrt_p[i] / relief.norm;
@@ -606,8 +606,10 @@ pub(super) fn robust_schedule<T: Real>(
     if !s.reset(pre, k) {
         return None;
     }
-    if !s.may_pass(pre) && !s.relieve(pre, h) {
-        return None;
+    match s.screen(pre) {
+        Screen::Passes => {}
+        Screen::Rejects(i) if s.relieve(pre, i, h) => {}
+        _ => return None,
     }
     s.make_robust(pre)
 }

@@ -7,8 +7,19 @@
 
 use super::*;
 
-/// Relative slack of the necessary condition [`Schedule::may_pass`].
+/// Relative slack of the necessary condition [`Schedule::screen`].
 pub(super) const SCREEN_SLACK: f64 = 1e-3;
+
+/// What the screen ([`Schedule::screen`]) says of a schedule.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(super) enum Screen {
+    /// Every served user passes: the masking decides.
+    Passes,
+    /// This user (schedule position) alone fails.
+    Rejects(usize),
+    /// Two or more users fail.
+    RejectsSeveral,
+}
 
 impl<T: Real> Schedule<T> {
     /// Robust leakage bound of user i with its mask plus `extra`, with the rounding allowance.
@@ -96,11 +107,11 @@ impl<T: Real> Schedule<T> {
     /// in the basis of [`Schedule::leakage`] the AN enters as -gamma p_e |z_2|^2 with
     /// |z_2| <= |eta2| + sigma <= 1 + sigma over the ball, and the rounding allowance falls with
     /// p_e, so that sum bounds its leakage at p_e (an upper bound, like the certificate).
+    ///
+    /// For a screened schedule: [`robust_schedule`] runs the screen ([`Schedule::screen`])
+    /// first.
     pub(super) fn make_robust(&mut self, pre: &Prepared<T>) -> Option<T> {
         let zero = Complex::new(T::zero(), T::zero());
-        if !self.may_pass(pre) {
-            return None;
-        }
         // Per user: the bound and the AN power of its last passing certificate (`None`: none
         // since its mask last changed).
         let mut passed: [Option<(T, T)>; K_MAX] = [None; K_MAX];
@@ -153,7 +164,7 @@ impl<T: Real> Schedule<T> {
         None
     }
 
-    /// A necessary condition for [`Schedule::make_robust`] to succeed, O(1) per user. In the basis
+    /// The screen: a necessary condition for [`Schedule::make_robust`] to succeed, O(1) per user. In the basis
     /// (q_i, v^) of [`Schedule::leakage`] take the perturbation d = (sigma_1 e^{i theta}, -t
     /// eta2 / |eta2|) with t^2 + sigma_1^2 = sigma^2: the leakage quadratic is
     /// |x^H z|^2 - gamma p_e |z_2|^2 with x^H z = a + sqrt(p_i) sigma_1 e^{i theta}, and for the
@@ -165,23 +176,33 @@ impl<T: Real> Schedule<T> {
     /// (1 + sigma)^2. So if that floor exceeds the limit at p_e0 for some served user, no mask
     /// passes it and the schedule is rejected without a certificate (with a relative slack of
     /// [`SCREEN_SLACK`], so rounding never rejects a schedule the certificates would pass).
-    pub(super) fn may_pass(&self, pre: &Prepared<T>) -> bool {
+    ///
+    /// Returns whom it rejects (the relief, `relief`, takes a schedule that one user fails).
+    pub(super) fn screen(&self, pre: &Prepared<T>) -> Screen {
         let p_e0 = self.an_power(pre);
-        let slack = T::one() + T::lit(SCREEN_SLACK);
-        (0..self.k).all(|i| {
-            let (floor, an) = self.leakage_floor(pre, i, p_e0);
-            !(floor > (pre.leak_limit + an) * slack)
-        })
+        let mut rejected = None;
+        for i in 0..self.k {
+            if self.screen_excess(pre, self.p[i], p_e0).is_some() {
+                if rejected.is_some() {
+                    return Screen::RejectsSeveral;
+                }
+                rejected = Some(i);
+            }
+        }
+        rejected.map_or(Screen::Passes, Screen::Rejects)
     }
 
-    /// The lower bound of [`Schedule::may_pass`] on user i's [`Schedule::leakage`] for every mask
-    /// and every AN power up to `p_e0`, as (floor, an): the bound is floor - an.
-    pub(super) fn leakage_floor(&self, pre: &Prepared<T>, i: usize, p_e0: T) -> (T, T) {
-        self.leakage_floor_at(pre, self.p[i], p_e0)
+    /// Where the screen rejects a beam of power `p` at the AN power `p_e0`: its floor over the
+    /// allowance (above 1); `None` where it passes (a NaN passes, as the certificates decide).
+    pub(super) fn screen_excess(&self, pre: &Prepared<T>, p: T, p_e0: T) -> Option<T> {
+        let (floor, an) = self.leakage_floor(pre, p, p_e0);
+        let allowed = (pre.leak_limit + an) * (T::one() + T::lit(SCREEN_SLACK));
+        (floor > allowed).then(|| floor / allowed)
     }
 
-    /// [`Schedule::leakage_floor`] of a beam of power `p`.
-    pub(super) fn leakage_floor_at(&self, pre: &Prepared<T>, p: T, p_e0: T) -> (T, T) {
+    /// The lower bound of the screen on the [`Schedule::leakage`] of a beam of power `p`, for
+    /// every mask and every AN power up to `p_e0`, as (floor, an): the bound is floor - an.
+    pub(super) fn leakage_floor(&self, pre: &Prepared<T>, p: T, p_e0: T) -> (T, T) {
         let g = pre.gamma_core * p_e0;
         let e2 = self.eta2.norm_sqr();
         let t = g * e2.root() / (p + g);

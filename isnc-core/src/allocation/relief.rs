@@ -1,6 +1,6 @@
 //! Relief of the user that the screen rejects: a beam that gives up zero forcing for less power.
 //!
-//! The screen ([`Schedule::may_pass`]) rejects a schedule when some user's leakage floor
+//! The screen ([`Schedule::screen`]) rejects a schedule when some user's leakage floor
 //! p_i sigma^2 - p_i gamma p_e / (p_i + gamma p_e) |eta2|^2 exceeds the limit whatever its mask:
 //! the worst-case wiretap channel turns toward the beam, where the AN (confined to v^) has no
 //! component, so only a beam of less power p_i can pass. Zero forcing spends p_i = Gamma' |c_i|^2
@@ -28,8 +28,8 @@
 //! |c_l|^2 (1 / g_l + p_h alpha^2 |G_lh|^2 / |x|^2). The AN and the masks stay along v^,
 //! orthogonal to every served channel, so the masking runs unchanged in the user's basis (x^,
 //! v^). Relief only raises the other users' powers and lowers the AN's, so it is tried only
-//! where one user fails the screen and would pass it at its matched filter's power
-//! ([`Schedule::may_be_relieved`]).
+//! where one user fails the screen ([`Schedule::screen`]) and would pass it at its matched
+//! filter's power.
 
 // Negated comparisons are deliberate: a NaN must fail every acceptance test.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -52,8 +52,6 @@ pub(super) struct Relief<T: Real> {
     pub(super) alpha: T,
     /// |x| (u_h^H x = 1).
     pub(super) norm: T,
-    /// |G_lh|^2 = |u_l^H u_h|^2 over the schedule.
-    pub(super) gram2: [T; K_MAX],
 }
 
 impl<T: Real> Relief<T> {
@@ -63,41 +61,32 @@ impl<T: Real> Relief<T> {
             user: None,
             alpha: T::zero(),
             norm: T::one(),
-            gram2: [T::zero(); K_MAX],
         }
     }
 }
 
 impl<T: Real> Schedule<T> {
-    /// [`Schedule::may_pass`]'s ratio for a beam of power `p` with the AN power `p_e`: its
-    /// floor over its allowance (above 1: the screen rejects it).
-    fn screen_ratio(&self, pre: &Prepared<T>, p: T, p_e: T) -> T {
-        let (floor, an) = self.leakage_floor_at(pre, p, p_e);
-        floor / ((pre.leak_limit + an) * (T::one() + T::lit(SCREEN_SLACK)))
-    }
-
-    /// The user whose relief may pass the screen (a necessary condition, O(K~)): the only user
-    /// the screen rejects, if it passes at its matched filter's power Gamma' / g_h with the AN
-    /// power of zero forcing (relief raises every other power and lowers the AN's).
-    pub(super) fn may_be_relieved(&self, pre: &Prepared<T>) -> Option<usize> {
-        let p_e0 = self.an_power(pre);
-        let mut rejected =
-            (0..self.k).filter(|&i| self.screen_ratio(pre, self.p[i], p_e0) > T::one());
-        let h = rejected.next()?;
-        let least = pre.sinr_design / pre.gain[h];
-        (rejected.next().is_none() && !(self.screen_ratio(pre, least, p_e0) > T::one()))
-            .then_some(h)
-    }
-
-    /// Where the screen rejects zero forcing: relief of the user it rejects (see the module;
+    /// Relief of schedule position `h`, the one user the screen rejects (see the module;
     /// `channels` the problem's). `true` once the screen passes (the masking then decides),
-    /// `false` where no relief passes it.
-    pub(super) fn relieve(&mut self, pre: &Prepared<T>, channels: &[Steering<T>; K_MAX]) -> bool {
-        let Some(h) = self.may_be_relieved(pre) else {
-            return false;
-        };
+    /// `false` where no relief passes it: not even at the matched filter's power Gamma' / g_h
+    /// with the AN power of zero forcing (relief raises every other power and lowers the
+    /// AN's), or another user fails by the interference it hears.
+    pub(super) fn relieve(
+        &mut self,
+        pre: &Prepared<T>,
+        h: usize,
+        channels: &[Steering<T>; K_MAX],
+    ) -> bool {
         let k = self.k;
-        // |G_lh|^2 = |u_l^H u_h|^2 and u_h^H e, in one pass over u_h.
+        if self
+            .screen_excess(pre, pre.sinr_design / pre.gain[h], self.an_power(pre))
+            .is_some()
+        {
+            return false;
+        }
+        // |G_lh|^2 = |u_l^H u_h|^2 and u_h^H e, in one pass over u_h (kept out of `Factor`,
+        // whose build computes the Gram matrix: storing it there grew the allocation stage's
+        // frame 1 588 -> 2 868 B on the Cortex-M4F).
         let Some(uh) = channels.get(pre.order[h]) else {
             return false;
         };
@@ -110,15 +99,16 @@ impl<T: Real> Schedule<T> {
         }
         let mut dots = [Complex::new(T::zero(), T::zero()); K_MAX + 1];
         dotc_many(uh, &hs[..=k], &mut dots);
+        let mut gram2 = [T::zero(); K_MAX];
         for l in 0..k {
             let scale = pre.inv[l] * pre.inv[h];
-            self.relief.gram2[l] = dots[l].norm_sqr() * scale * scale;
+            gram2[l] = dots[l].norm_sqr() * scale * scale;
         }
         let c2 = self.c2[h];
         // S = sum_{l != h} nu_l |G_lh|^2; c_h^H e = eta1_h |c_h| and u_h^H e.
         let mut price = T::zero();
         for l in (0..k).filter(|&l| l != h) {
-            price += pre.sinr_design * self.c2[l] * self.relief.gram2[l];
+            price += pre.sinr_design * self.c2[l] * gram2[l];
         }
         let (ce, ue) = (self.eta1[h].scale(c2.root()), dots[k].scale(pre.inv[h]));
         let spread = (c2 - T::one()).at_least(T::zero());
@@ -132,19 +122,23 @@ impl<T: Real> Schedule<T> {
             };
             let b = T::one() - alpha;
             let norm = (T::one() + spread * b * b).root();
-            self.relief.user = Some(h);
-            self.relief.alpha = alpha;
-            self.relief.norm = norm;
+            self.relief = Relief {
+                user: Some(h),
+                alpha,
+                norm,
+            };
             self.eta1[h] = (ce.scale(b) + ue.scale(alpha)).unscale(norm);
-            let p_e = self.relief_powers(pre);
+            let p_e = self.relief_powers(pre, &gram2);
             if !(p_e > T::zero()) {
                 return false;
             }
+            // The user the screen rejects most.
             let mut worst = None;
-            for i in 0..self.k {
-                let r = self.screen_ratio(pre, self.p[i], p_e);
-                if r > T::one() && worst.is_none_or(|(_, w)| r > w) {
-                    worst = Some((i, r));
+            for i in 0..k {
+                if let Some(r) = self.screen_excess(pre, self.p[i], p_e) {
+                    if worst.is_none_or(|(_, w)| r > w) {
+                        worst = Some((i, r));
+                    }
                 }
             }
             match worst {
@@ -158,13 +152,13 @@ impl<T: Real> Schedule<T> {
         false
     }
 
-    /// Every user's power for the relieved beam (see the module); the AN power left
-    /// ([`Schedule::an_power`]).
-    fn relief_powers(&mut self, pre: &Prepared<T>) -> T {
+    /// Every user's power for the relieved beam (see the module; `gram2` the |G_lh|^2); the AN
+    /// power left ([`Schedule::an_power`]).
+    fn relief_powers(&mut self, pre: &Prepared<T>, gram2: &[T; K_MAX]) -> T {
         let Some(h) = self.relief.user else {
             return self.an_power(pre);
         };
-        let (gd, r) = (pre.sinr_design, self.relief);
+        let (gd, r) = (pre.sinr_design, &self.relief);
         let n2 = r.norm * r.norm;
         let p_h = gd * n2 / pre.gain[h];
         // p_h alpha^2 / |x|^2: what the others hear of the relieved beam, per |G_lh|^2.
@@ -173,7 +167,7 @@ impl<T: Real> Schedule<T> {
             let p = if l == h {
                 p_h
             } else {
-                gd * self.c2[l] * (T::one() / pre.gain[l] + heard * r.gram2[l])
+                gd * self.c2[l] * (T::one() / pre.gain[l] + heard * gram2[l])
             };
             self.p[l] = p;
             self.sqrt_p[l] = p.root();

@@ -333,14 +333,14 @@ fn allocate_finds_the_best_valid_schedule() {
 
 #[test]
 fn the_screen_is_a_lower_bound_on_every_masked_leakage() {
-    // Schedule::may_pass rejects a schedule when a user's leakage floor exceeds the limit: the
+    // Schedule::screen rejects a schedule when a user's leakage floor exceeds the limit: the
     // floor must be below Schedule::leakage for every mask and every AN power up to p_e0.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let mut checked = 0;
     for_each_schedule(0..40, &[1e-4, 1e-3, 1e-2, 5e-2, 0.2], |seed, k, pre, s| {
         let p_e0 = s.an_power(pre);
         for i in 0..k {
-            let (floor, an) = s.leakage_floor(pre, i, p_e0);
+            let (floor, an) = s.leakage_floor(pre, s.p[i], p_e0);
             for _ in 0..20 {
                 let p_e = p_e0 * rng.gen_range(0.0..1.0);
                 let r = rng.gen_range(0.0..2.0) * (pre.gamma_core * p_e0).sqrt();
@@ -634,10 +634,10 @@ fn relieved_beams_meet_the_sinrs_and_the_screen() {
             let Some(mut s) = Schedule::new(&pre, k) else {
                 continue;
             };
-            if s.may_pass(&pre) {
+            let Screen::Rejects(i) = s.screen(&pre) else {
                 continue;
-            }
-            if !s.relieve(&pre, &p.h) {
+            };
+            if !s.relieve(&pre, i, &p.h) {
                 continue;
             }
             let Some(p_e) = s.make_robust(&pre) else {
@@ -646,7 +646,7 @@ fn relieved_beams_meet_the_sinrs_and_the_screen() {
             let h = s.relief.user.unwrap();
             relieved += 1;
             assert!(
-                s.may_pass(&pre),
+                s.screen(&pre) == Screen::Passes,
                 "seed {seed} k {k}: relieved, yet the screen rejects"
             );
             let mut pc = Precoders::jam_only(&p.a_e, 0.0);
