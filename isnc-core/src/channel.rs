@@ -10,9 +10,10 @@
 //!   (eq. EavesdroppingUAVRate).
 
 use crate::array::{direction_cosines, steering_from_cosines, Steering};
-use crate::params::{Params, M_E};
+use crate::params::{Params, M_E, M_TX, TX_COLS, TX_ROWS};
 use crate::{Error, Real, K_MAX};
-use nalgebra::Vector3;
+use nalgebra::{SMatrix, Vector3};
+use num_complex::Complex;
 
 /// LoS channel from `from` to `to`: beta0 / |to - from| a(to - from).
 ///
@@ -21,7 +22,43 @@ use nalgebra::Vector3;
 pub fn los<T: Real>(beta0: T, from: &Vector3<T>, to: &Vector3<T>) -> Result<Steering<T>, Error> {
     let (u, v, d) = direction_cosines(&(to - from))?;
     let gain = crate::finite(beta0 / d, "channel amplitude beta0 / d")?;
-    Ok(steering_from_cosines(u, v) * nalgebra::Complex::new(gain, T::zero()))
+    Ok(steering_from_cosines(u, v) * Complex::new(gain, T::zero()))
+}
+
+/// The Jacobian dh/dq of the LoS channel h(q) = beta0 / d a(q - `from`) at q = `to`
+/// (16 x 3, column n the derivative along axis n), with dq = q - from, d = |dq|, (u, v) =
+/// (dx, dy) / d and element (i, j) of a the phase -pi (i u + j v) (eq. UPASteeringVector):
+///
+///   dh_m / dq = h_m ( -dq / d^2 - j pi (i du/dq + j dv/dq) ),
+///   du/dq = (e_x - u dq / d) / d,  dv/dq = (e_y - v dq / d) / d.
+///
+/// The first-order part of the wiretap channel's prediction error: h(q^ + e) = h(q^) + J e +
+/// O(|e|^2) for a position error e (the uncertainty set of docs/design.md §4, "An uncertainty
+/// set shaped by the covariance"). Errors: those of [`los`].
+pub fn los_jacobian<T: Real>(
+    beta0: T,
+    from: &Vector3<T>,
+    to: &Vector3<T>,
+) -> Result<SMatrix<Complex<T>, M_TX, 3>, Error> {
+    let dq = to - from;
+    let h = los(beta0, from, to)?;
+    let (u, v, d) = direction_cosines(&dq)?;
+    let unit = dq / d;
+    let du = (Vector3::x() - unit * u) / d;
+    let dv = (Vector3::y() - unit * v) / d;
+    let radial = -unit / d;
+    let mut jac = SMatrix::<Complex<T>, M_TX, 3>::zeros();
+    for i in 0..TX_ROWS {
+        for j in 0..TX_COLS {
+            let m = i * TX_COLS + j;
+            let (fi, fj) = (T::lit(i as f64), T::lit(j as f64));
+            for n in 0..3 {
+                let phase = -T::pi() * (fi * du[n] + fj * dv[n]);
+                jac[(m, n)] = h[m] * Complex::new(radial[n], phase);
+            }
+        }
+    }
+    Ok(jac)
 }
 
 /// The precoding decision of one slot: which users are served (u_k), their beams w_k and the AN
@@ -62,7 +99,7 @@ impl<T: Real> Precoders<T> {
     pub fn jam_beam(beam: &Steering<T>, p: T) -> Steering<T> {
         let n = beam.norm_squared().root();
         if n > T::zero() {
-            beam * nalgebra::Complex::new(p.root() / n, T::zero())
+            beam * Complex::new(p.root() / n, T::zero())
         } else {
             Steering::zeros()
         }
@@ -150,7 +187,6 @@ pub fn user_channels_into<T: Real>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Complex;
 
     #[test]
     fn los_gain_is_beta0_squared_m_over_d_squared() {
@@ -163,6 +199,29 @@ mod tests {
         .unwrap();
         // |h|^2 = beta0^2 M / d^2 with d = 50
         assert!((h.norm_squared() - 1e-5 * 16.0 / 2500.0).abs() < 1e-18);
+    }
+
+    #[test]
+    fn the_jacobian_is_the_channels_central_difference() {
+        let p = Params::<f64>::table_i();
+        let from = Vector3::new(250.0, 250.0, 75.0);
+        for to in [
+            Vector3::new(230.0, 290.0, 95.0),
+            Vector3::new(262.0, 244.0, 60.0),
+            Vector3::new(400.0, 90.0, 100.0),
+        ] {
+            let jac = los_jacobian(p.beta0, &from, &to).unwrap();
+            let step = 1e-4;
+            for n in 0..3 {
+                let mut e = Vector3::zeros();
+                e[n] = step;
+                let fd = (los(p.beta0, &from, &(to + e)).unwrap()
+                    - los(p.beta0, &from, &(to - e)).unwrap())
+                    / Complex::new(2.0 * step, 0.0);
+                let err = (fd - jac.column(n)).norm() / jac.column(n).norm();
+                assert!(err < 1e-7, "axis {n} at {to:?}: relative error {err:e}");
+            }
+        }
     }
 
     #[test]
