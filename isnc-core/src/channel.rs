@@ -33,8 +33,8 @@ pub fn los<T: Real>(beta0: T, from: &Vector3<T>, to: &Vector3<T>) -> Result<Stee
 ///   du/dq = (e_x - u dq / d) / d,  dv/dq = (e_y - v dq / d) / d.
 ///
 /// The first-order part of the wiretap channel's prediction error: h(q^ + e) = h(q^) + J e +
-/// O(|e|^2) for a position error e (the uncertainty set of docs/design.md §4, "An uncertainty
-/// set shaped by the covariance"). Errors: those of [`los`].
+/// O(|e|^2) for a position error e (the uncertainty set of docs/design.md §4, "ISNC-E: an
+/// uncertainty set shaped by the covariance"). Errors: those of [`los`].
 pub fn los_jacobian<T: Real>(
     beta0: T,
     from: &Vector3<T>,

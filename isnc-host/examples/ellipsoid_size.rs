@@ -1,36 +1,39 @@
-//! The covariance-shaped uncertainty set against the paper's ball (docs/design.md §4, "An
-//! uncertainty set shaped by the covariance: measured"). Per planned slot of the ISNC runs
-//! (lambda = 0.5, L = 5, omega = 0), with q^ the predicted E-UAV position, C the predicted position
-//! covariance the bound is fed (`Tracker::bound_covariance`) and J = dh/dq at q^
-//! (`isnc_core::channel::los_jacobian`), the set
+//! The covariance-shaped uncertainty set against the paper's ball, and the levels of ISNC-E's set
+//! (docs/design.md §4, "ISNC-E: an uncertainty set shaped by the covariance"). Per planned slot of the
+//! ISNC runs (lambda = 0.5, L = 5, omega = 0), with q^ the predicted E-UAV position, C the
+//! predicted position covariance the bound is fed (`Tracker::bound_covariance`, C = L L^T) and
+//! J = dh/dq at q^ (`isnc_core::channel::los_jacobian`), the set of `EllipsoidSet::around`
 //!
 //! ```text
-//! E(kappa^2) = { J e : e^T C^{-1} e <= kappa^2 }  (+)  { r : |r| <= rho }
+//! S = { J e : e^T C^{-1} e <= kappa^2 }  (+)  { r : |r|^2 <= c u },  u = residual_unit(J L, h^)
 //! ```
 //!
-//! with rho^2 the 0.999 quantile of the linearisation residual |h(q^ + e) - h(q^) - J e|^2 over
-//! 2000 draws e ~ N(0, C). It covers the true error when the true position's NEES
-//! (q_e - q^)^T C^{-1} (q_e - q^) is at most kappa^2 and its residual at most rho. Three levels
-//! kappa^2: the chi-square(3) quantile of the paper's coverage 0.999 (16.27: the set is right if C
-//! is); the 0.999 quantile of the true NEES measured on calibration seeds, overall; and the same
-//! per distance band of the predicted distance (the bound's margin bands; the overall quantile
-//! for a band with fewer than 500 calibration slots). Each is evaluated on other seeds.
-//! Its size in a unit direction w is its worst case of |w^H dh|^2, (kappa |(J L)^H w| + rho)^2
-//! (C = L L^T), against the ball's sigma_h^2; w along the predicted wiretap channel and along each
-//! user's channel (geometric mean over the users).
+//! covers the true error when the true position's NEES (q_e - q^)^T C^{-1} (q_e - q^) is at most
+//! kappa^2 and the true linearisation residual |h(q_e) - h(q^) - J (q_e - q^)|^2 at most c u.
 //!
-//! **What it serves** (the evaluation seeds, at each level). The core allocator's served
-//! users under the ball, against the largest schedule (K~ from K down) that one design of the
-//! core's family (`allocate_schedule` at sigma_h^2 scaled by 0, 1/64, 1/16, 1/4, 1: zero forcing,
-//! AN along the users' null space, masks sized for that ball) passes for every served user under
-//! the ball, under the set (`isnc_host::reference::ellipsoid::worst_case_over_set`, centred on
-//! the predicted channel) and at the true channel (the genie); and the set's schedules' leakage
-//! at the true channel.
+//! **Calibration** (seeds CAL_BASE.. of every scenario of the comma-separated SCENARIOS): kappa^2
+//! and c are the 0.9995 quantiles of the true NEES over the calibration slots and of the true
+//! residual / u over those whose NEES is at most kappa^2 (the others the set misses anyway); by
+//! the union bound the set holds at least 0.999 of the calibration slots (ISNC-E's `SET_LEVEL`
+//! and `SET_RESIDUAL` are these numbers for the scenarios of docs/design.md §4).
 //!
-//! `cargo run --release -p isnc-host --example ellipsoid_size -- SCENARIO CAL_BASE CAL_SEEDS
+//! **Evaluation** (seeds EVAL_BASE.. of the first scenario), at the calibrated (kappa^2, c) and
+//! at the chi-square(3) quantile 17.7 of a consistent covariance with the calibrated c: per distance band, the set's
+//! coverage of the true error, and its size in a unit direction w, its worst case of |w^H dh|^2,
+//! (kappa |(J L)^H w| + rho)^2, against the ball's sigma_h^2 (w along the predicted wiretap
+//! channel, and along each user's channel, geometric mean over the users). Then the users served
+//! per slot by `isnc_core::allocation::allocate_over_set` (ISNC-E's allocator) over each set,
+//! over the ball (the same family: it serves what the core serves) and at the true channel (the
+//! genie), each allocation over a set checked by the reference's bound
+//! (`isnc_host::reference::ellipsoid::worst_case_over_set`) and at the true channel.
+//!
+//! `cargo run --release -p isnc-host --example ellipsoid_size -- SCENARIOS CAL_BASE CAL_SEEDS
 //! EVAL_BASE EVAL_SEEDS`.
 
-use isnc_core::allocation::{allocate, allocate_schedule, leakage_target, Allocation, SlotProblem};
+use isnc_core::allocation::{
+    allocate, allocate_over_set, leakage_target, residual_unit, Allocation, EllipsoidSet,
+    SlotProblem,
+};
 use isnc_core::array::Steering;
 use isnc_core::bound::Margin;
 use isnc_core::channel::{los, los_jacobian};
@@ -40,97 +43,69 @@ use isnc_core::pipeline::SlotPlan;
 use isnc_core::state::{position, TargetState};
 use isnc_host::bound::covariance::factor;
 use isnc_host::paper::bound_size::band_names;
-use isnc_host::reference::ellipsoid::{worst_case_over_set, EllipsoidSet};
+use isnc_host::reference::ellipsoid::worst_case_over_set;
 use isnc_host::reference::verify::outer;
 use isnc_host::scenario::Scenario;
 use isnc_host::sim::closed_loop::{self, Allocator, Observer, RunConfig};
 use isnc_host::ISNC;
-use nalgebra::{Complex, Vector3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
+use nalgebra::{Complex, SMatrix, Vector3};
 use rayon::prelude::*;
 
-/// The draws of the residual's quantile.
-const DRAWS: usize = 2000;
-/// The paper's coverage.
-const COVERAGE: f64 = 0.999;
+/// The quantile of each of the set's two levels (together, by the union bound, 0.999).
+const LEVEL_QUANTILE: f64 = 0.9995;
+/// The chi-square(3) quantile of the same probability.
+const CHI2_3: f64 = 17.73;
+/// Allocations per slot: the core (ball), over the ball, over the set at each level, genie.
+const COUNTS: usize = 5;
 
-/// One slot's set, reduced to what the table reads.
+/// One slot, reduced to what the tables read.
 struct Slot {
     band: usize,
     sigma_h2: f64,
     /// The true position's NEES.
     nees: f64,
-    /// Whether the true error's residual is within rho.
-    residual_within: bool,
-    rho: f64,
+    /// The true residual over u.
+    residual: f64,
+    /// u, the residual's unit.
+    unit: f64,
     /// |(J L)^H w| for w along the predicted wiretap channel.
     gain_wiretap: f64,
     /// The same for each user's direction.
     gain_users: Vec<f64>,
-    /// Served users: the core under the ball, and its family under the ball, the set at each
-    /// level and the truth (with `Slots::kappa2` set).
-    served: Option<[usize; LEVELS + 3]>,
-    /// Served users of the set's schedules (per level) whose leakage at the true channel exceeds
-    /// the target.
-    leaks: [usize; LEVELS],
+    /// Served users (`COUNTS`), when evaluated.
+    served: Option<[usize; COUNTS]>,
+    /// Per level: served users of the set's allocation that leak at the true channel, and
+    /// those the reference's bound over the set rejects.
+    defects: [(usize, usize); 2],
 }
 
-/// The distance bands of the bound's margin.
-const BANDS: usize = isnc_core::bound::MARGIN_EDGES_M.len() + 1;
-/// A level kappa^2 per distance band.
-type Levels = [f64; BANDS];
-/// The levels compared: the chi-square quantile, the measured one overall and per band.
-const LEVELS: usize = 3;
-
-/// The design scales of sigma_h^2 of the family.
-const FAMILY: [f64; 5] = [0.0, 1.0 / 64.0, 1.0 / 16.0, 0.25, 1.0];
-
-/// Whether served user `k` of `alloc` passes the leakage target over `set` around `h`.
-fn passes_user(
-    problem: &SlotProblem<f64>,
-    alloc: &Allocation<f64>,
-    k: usize,
-    h: &Steering<f64>,
-    set: &EllipsoidSet,
-) -> bool {
-    let gamma = leakage_target(&problem.params) * (1.0 + 1e-6);
-    let pre = &alloc.precoders;
-    let form = outer(&pre.w[k]) - outer(&pre.w_e) * Complex::new(gamma, 0.0);
-    worst_case_over_set(&form, h, set) <= gamma * problem.params.noise_eve / M_E as f64
-}
-
-/// The largest schedule a design of the family passes over `set` around `h` (and the design).
-fn largest(
-    problem: &SlotProblem<f64>,
-    h: &Steering<f64>,
-    set: &EllipsoidSet,
-) -> (usize, Option<Allocation<f64>>) {
-    for k in (1..=problem.params.users).rev() {
-        for s in FAMILY {
-            let mut p = *problem;
-            p.sigma_h2 = problem.sigma_h2 * s;
-            if let Ok(Some(alloc)) = allocate_schedule(&p, k) {
-                if (0..problem.params.users)
-                    .filter(|&u| alloc.precoders.served[u])
-                    .all(|u| passes_user(problem, &alloc, u, h, set))
-                {
-                    return (k, Some(alloc));
-                }
-            }
-        }
-    }
-    (0, None)
-}
+/// (kappa^2, c) of a set.
+type Level = (f64, f64);
 
 struct Slots {
     beta0: f64,
     users: Vec<Vector3<f64>>,
-    rng: ChaCha8Rng,
-    /// The set's levels for the allocation comparison (none: sizes only).
-    kappa2: Option<[Levels; LEVELS]>,
+    /// The levels to evaluate the allocations at (none: calibration only).
+    levels: Option<[Level; 2]>,
     out: Vec<Slot>,
+}
+
+/// The served users of `alloc` whose leakage over `set` around `h` exceeds the target by the
+/// reference's bound.
+fn failing(
+    problem: &SlotProblem<f64>,
+    alloc: &Allocation<f64>,
+    h: &Steering<f64>,
+    set: &EllipsoidSet<f64>,
+) -> usize {
+    let gamma = leakage_target(&problem.params) * (1.0 + 1e-6);
+    let limit = gamma * problem.params.noise_eve / M_E as f64;
+    let pre = &alloc.precoders;
+    let an = outer(&pre.w_e) * Complex::new(gamma, 0.0);
+    (0..problem.params.users)
+        .filter(|&k| pre.served[k])
+        .filter(|&k| worst_case_over_set(&(outer(&pre.w[k]) - an), h, set) > limit)
+        .count()
 }
 
 impl Observer<f64> for Slots {
@@ -144,89 +119,80 @@ impl Observer<f64> for Slots {
         let Some(problem) = plan.problem else {
             return;
         };
-        let sigma_h2 = problem.sigma_h2;
         let tracker = onboard.tracker();
         let q_b = plan.flight.own().q;
         let q = position(tracker.predicted());
         let c = tracker.bound_covariance();
-        let (Ok(h), Ok(jac), Some(c_inv)) = (
+        let q_true = position(truth);
+        let (Ok(h), Ok(h_true), Ok(jac), Some(c_inv)) = (
             los(self.beta0, &q_b, &q),
+            los(self.beta0, &q_b, &q_true),
             los_jacobian(self.beta0, &q_b, &q),
             c.try_inverse(),
         ) else {
             return;
         };
-        let l = factor(&c);
-        let residual2 = |e: &Vector3<f64>| {
-            let exact = los(self.beta0, &q_b, &(q + e)).ok()? - h;
-            Some((exact - jac * e.map(|x| Complex::new(x, 0.0))).norm_squared())
+        let e = q_true - q;
+        let jl = jac * factor(&c).map(|x| Complex::new(x, 0.0));
+        let unit = residual_unit(&jl, &h);
+        let residual = (h_true - h - jac * e.map(|x| Complex::new(x, 0.0))).norm_squared();
+        let gain = |w: &Steering<f64>| (jl.adjoint() * w).norm() / w.norm();
+        let point = EllipsoidSet {
+            m: SMatrix::zeros(),
+            rho: 0.0,
         };
-        let mut drawn: Vec<f64> = (0..DRAWS)
-            .filter_map(|_| {
-                let z = Vector3::from_fn(|_, _| StandardNormal.sample(&mut self.rng));
-                residual2(&(l * z))
-            })
-            .collect();
-        drawn.sort_by(f64::total_cmp);
-        let Some(&rho2) = drawn.get((COVERAGE * drawn.len() as f64) as usize) else {
-            return;
-        };
-        let e_true = position(truth) - q;
-        let Some(residual_true) = residual2(&e_true) else {
-            return;
-        };
-        let jl = jac * l.map(|x| Complex::new(x, 0.0));
-        let gain = |w: &isnc_core::array::Steering<f64>| (jl.adjoint() * w).norm() / w.norm();
-        let gain_users = self
-            .users
-            .iter()
-            .filter_map(|u| los(self.beta0, &q_b, u).ok())
-            .map(|hk| gain(&hk))
-            .collect();
-        let band = Margin::band((q - q_b).norm());
-        let (mut served, mut leaks) = (None, [0; LEVELS]);
-        if let (Some(levels), Ok(h_true)) = (self.kappa2, los(self.beta0, &q_b, &position(truth))) {
-            let ball = EllipsoidSet {
-                m: nalgebra::SMatrix::zeros(),
-                rho: sigma_h2.sqrt(),
+        let (mut served, mut defects) = (None, [(0, 0); 2]);
+        if let Some(levels) = self.levels {
+            let mut count = [0; COUNTS];
+            let over = |set: &EllipsoidSet<f64>, p: &SlotProblem<f64>| {
+                let mut a = Allocation::empty();
+                allocate_over_set(p, set, &mut a).map(|_| a).ok()
             };
-            let point = EllipsoidSet {
-                m: nalgebra::SMatrix::zeros(),
-                rho: 0.0,
-            };
-            let mut count = [0; LEVELS + 3];
             count[0] = allocate(problem).map_or(0, |a| a.served);
-            count[1] = largest(problem, &h, &ball).0;
-            for (i, level) in levels.into_iter().enumerate() {
-                let set = EllipsoidSet::new(&jac, &l, level[band], rho2.sqrt());
-                let (k, design) = largest(problem, &h, &set);
-                count[2 + i] = k;
-                if let Some(alloc) = design {
-                    leaks[i] = (0..problem.params.users)
-                        .filter(|&u| alloc.precoders.served[u])
-                        .filter(|&u| !passes_user(problem, &alloc, u, &h_true, &point))
-                        .count();
+            let ball = EllipsoidSet {
+                m: SMatrix::zeros(),
+                rho: problem.sigma_h2.sqrt(),
+            };
+            count[1] = over(&ball, problem).map_or(0, |a| a.served);
+            for (i, (kappa2, c)) in levels.into_iter().enumerate() {
+                let set = EllipsoidSet {
+                    m: jl * Complex::new(kappa2.sqrt(), 0.0),
+                    rho: (c * unit).sqrt(),
+                };
+                if let Some(a) = over(&set, problem) {
+                    count[2 + i] = a.served;
+                    defects[i] = (
+                        failing(problem, &a, &h_true, &point),
+                        failing(problem, &a, &h, &set),
+                    );
                 }
             }
-            count[LEVELS + 2] = largest(problem, &h_true, &point).0;
+            let mut genie = *problem;
+            genie.h_be = h_true;
+            count[4] = over(&point, &genie).map_or(0, |a| a.served);
             served = Some(count);
         }
         self.out.push(Slot {
-            band,
-            sigma_h2,
-            nees: (e_true.transpose() * c_inv * e_true)[(0, 0)],
-            residual_within: residual_true <= rho2,
-            rho: rho2.sqrt(),
+            band: Margin::band((q - q_b).norm()),
+            sigma_h2: problem.sigma_h2,
+            nees: (e.transpose() * c_inv * e)[(0, 0)],
+            residual: residual / unit,
+            unit,
             gain_wiretap: gain(&h),
-            gain_users,
+            gain_users: self
+                .users
+                .iter()
+                .filter_map(|u| los(self.beta0, &q_b, u).ok())
+                .map(|hk| gain(&hk))
+                .collect(),
             served,
-            leaks,
+            defects,
         });
     }
 }
 
 /// The planned slots of the ISNC runs with world seeds `base..base + seeds`.
-fn slots(sc: &Scenario, base: u64, seeds: u64, kappa2: Option<[Levels; LEVELS]>) -> Vec<Slot> {
+fn slots(sc: &Scenario, base: u64, seeds: u64, levels: Option<[Level; 2]>) -> Vec<Slot> {
     let users: Vec<Vector3<f64>> = sc.users()[..sc.params().users].to_vec();
     (0..seeds)
         .into_par_iter()
@@ -244,8 +210,7 @@ fn slots(sc: &Scenario, base: u64, seeds: u64, kappa2: Option<[Levels; LEVELS]>)
             let mut o = Slots {
                 beta0: sc.params().beta0,
                 users: users.clone(),
-                rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xe11),
-                kappa2,
+                levels,
                 out: Vec::new(),
             };
             closed_loop::run_observed(sc, &cfg, &mut o).expect("closed-loop run");
@@ -254,23 +219,9 @@ fn slots(sc: &Scenario, base: u64, seeds: u64, kappa2: Option<[Levels; LEVELS]>)
         .collect()
 }
 
-/// The chi-square(3) CDF, erf(sqrt(x / 2)) - sqrt(2 x / pi) e^{-x / 2}.
-fn chi2_3_cdf(x: f64) -> f64 {
-    libm::erf((x / 2.0).sqrt()) - (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp()
-}
-
-/// The chi-square(3) quantile of `p`, by bisection.
-fn chi2_3_quantile(p: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0, 100.0);
-    for _ in 0..100 {
-        let mid = 0.5 * (lo + hi);
-        if chi2_3_cdf(mid) < p {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
+fn quantile(mut v: Vec<f64>, p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((p * v.len() as f64) as usize).min(v.len() - 1)]
 }
 
 fn geometric_mean(x: impl Iterator<Item = f64>) -> f64 {
@@ -281,43 +232,52 @@ fn geometric_mean(x: impl Iterator<Item = f64>) -> f64 {
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() != 5 {
-        eprintln!("usage: ellipsoid_size SCENARIO CAL_BASE CAL_SEEDS EVAL_BASE EVAL_SEEDS");
+        eprintln!("usage: ellipsoid_size SCENARIOS CAL_BASE CAL_SEEDS EVAL_BASE EVAL_SEEDS");
         std::process::exit(2);
     }
-    let sc = Scenario::resolve(&args[0]).expect("scenario");
+    let scenarios: Vec<Scenario> = args[0]
+        .split(',')
+        .map(|s| Scenario::resolve(s).expect("scenario"))
+        .collect();
     let n = |i: usize| -> u64 { args[i].parse().expect("a seed or a count") };
-    let calibration = slots(&sc, n(1), n(2), None);
-    let quantile = |band: Option<usize>| {
-        let mut nees: Vec<f64> = calibration
-            .iter()
-            .filter(|s| band.is_none_or(|b| b == s.band))
-            .map(|s| s.nees)
-            .collect();
-        nees.sort_by(f64::total_cmp);
-        let at = |p: f64| nees[((p * nees.len() as f64) as usize).min(nees.len() - 1)];
-        (nees.len(), at(0.5), at(0.99), at(COVERAGE))
-    };
-    let overall = quantile(None);
-    let model = [chi2_3_quantile(COVERAGE); BANDS];
-    let measured: Levels = std::array::from_fn(|b| match quantile(Some(b)) {
-        (n, _, _, q) if n >= 500 => q,
-        _ => overall.3,
-    });
+    let cal: Vec<Slot> = scenarios
+        .iter()
+        .flat_map(|sc| slots(sc, n(1), n(2), None))
+        .collect();
+    let sc = &scenarios[0];
+    let nees: Vec<f64> = cal.iter().map(|s| s.nees).collect();
+    let kappa2 = quantile(nees.clone(), LEVEL_QUANTILE);
+    // The residual where the ellipsoid holds the position error: beyond it the set has missed.
+    let residual: Vec<f64> = cal
+        .iter()
+        .filter(|s| s.nees <= kappa2)
+        .map(|s| s.residual)
+        .collect();
+    let level = (kappa2, quantile(residual.clone(), LEVEL_QUANTILE));
     println!(
-        "calibration: {} slots, true NEES median {:.2}, 0.99 {:.1}, {COVERAGE} {:.1}; per band \
-         {measured:.1?}; chi-square(3) {COVERAGE}: {:.2}\n",
-        overall.0, overall.1, overall.2, overall.3, model[0],
+        "calibration: {} slots; true NEES median {:.2}, 0.99 {:.1}, {LEVEL_QUANTILE} {:.1}; true \
+         residual / unit where the NEES is within it: median {:.2e}, 0.99 {:.2}, {LEVEL_QUANTILE} \
+         {:.2}\n",
+        cal.len(),
+        quantile(nees.clone(), 0.5),
+        quantile(nees, 0.99),
+        level.0,
+        quantile(residual.clone(), 0.5),
+        quantile(residual, 0.99),
+        level.1,
     );
-    let levels = [model, [overall.3; BANDS], measured];
-    let eval = slots(&sc, n(3), n(4), Some(levels));
+    let levels = [(CHI2_3, level.1), level];
+    let eval = slots(sc, n(3), n(4), Some(levels));
     println!(
         "| slots | rho^2 / sigma_h^2 | kappa^2 | covers the truth | size / ball along h^ | \
          along the users | users' size < ball |\n|---|---:|---:|---:|---:|---:|---:|"
     );
-    let bands = band_names();
-    for (band, name) in std::iter::once((None, "all".to_string()))
-        .chain(bands.into_iter().enumerate().map(|(i, b)| (Some(i), b)))
-    {
+    for (band, name) in std::iter::once((None, "all".to_string())).chain(
+        band_names()
+            .into_iter()
+            .enumerate()
+            .map(|(i, b)| (Some(i), b)),
+    ) {
         let sel: Vec<&Slot> = eval
             .iter()
             .filter(|s| band.is_none_or(|b| b == s.band))
@@ -325,72 +285,55 @@ fn main() {
         if sel.is_empty() {
             continue;
         }
-        let rho = geometric_mean(sel.iter().map(|s| s.rho * s.rho / s.sigma_h2));
-        for (i, level) in levels.into_iter().enumerate() {
-            let size = |g: f64, s: &Slot| (level[s.band].sqrt() * g + s.rho).powi(2) / s.sigma_h2;
+        for (i, (kappa2, c)) in levels.into_iter().enumerate() {
+            let rho = |s: &Slot| (c * s.unit).sqrt();
+            let size = |g: f64, s: &Slot| (kappa2.sqrt() * g + rho(s)).powi(2) / s.sigma_h2;
             let users = |s: &Slot| geometric_mean(s.gain_users.iter().map(|g| size(*g, s)));
             let covered = sel
                 .iter()
-                .filter(|s| s.nees <= level[s.band] && s.residual_within)
+                .filter(|s| s.nees <= kappa2 && s.residual <= c)
                 .count();
-            let smaller = sel.iter().filter(|s| users(s) < 1.0).count();
-            let label = if i == 0 {
-                format!("{name} ({})", sel.len())
+            let (label, rho2) = if i == 0 {
+                (
+                    format!("{name} ({})", sel.len()),
+                    format!(
+                        "{:.3}",
+                        geometric_mean(sel.iter().map(|s| rho(s).powi(2) / s.sigma_h2))
+                    ),
+                )
             } else {
-                String::new()
-            };
-            let rho = if i == 0 {
-                format!("{rho:.3}")
-            } else {
-                String::new()
-            };
-            let kappa2 = match band {
-                Some(b) => format!("{:.1}", level[b]),
-                None if i + 1 < LEVELS => format!("{:.1}", level[0]),
-                None => "per band".into(),
+                (String::new(), String::new())
             };
             println!(
-                "| {label} | {rho} | {kappa2} | {:.4} | {:.2} | {:.2} | {:.3} |",
+                "| {label} | {rho2} | {kappa2:.1} | {:.4} | {:.2} | {:.2} | {:.3} |",
                 covered as f64 / sel.len() as f64,
                 geometric_mean(sel.iter().map(|s| size(s.gain_wiretap, s))),
                 geometric_mean(sel.iter().map(|s| users(s))),
-                smaller as f64 / sel.len() as f64,
+                sel.iter().filter(|s| users(s) < 1.0).count() as f64 / sel.len() as f64,
             );
         }
     }
-    let n = eval.len().max(1) as f64;
+    let evaluated: Vec<[usize; COUNTS]> = eval.iter().filter_map(|s| s.served).collect();
     let mean = |i: usize| {
-        eval.iter()
-            .filter_map(|s| s.served)
-            .map(|c| c[i] as f64)
-            .sum::<f64>()
-            / n
+        evaluated.iter().map(|c| c[i] as f64).sum::<f64>() / evaluated.len().max(1) as f64
     };
-    let scheduled = |i: usize| {
-        eval.iter()
-            .filter_map(|s| s.served)
-            .map(|c| c[i])
-            .sum::<usize>()
-    };
-    let leaks = |i: usize| eval.iter().map(|s| s.leaks[i]).sum::<usize>();
     println!(
-        "\nserved users per slot ({} slots): core under the ball {:.3}, its family under the \
+        "\nserved users per slot ({} slots): the core (ball) {:.3}, allocate_over_set over the \
          ball {:.3}, at the true channel {:.3}",
-        eval.len(),
+        evaluated.len(),
         mean(0),
         mean(1),
-        mean(LEVELS + 2),
+        mean(4),
     );
-    for (i, name) in ["chi-square", "measured", "measured per band"]
-        .iter()
-        .enumerate()
-    {
+    for (i, (kappa2, c)) in levels.into_iter().enumerate() {
+        let scheduled: usize = evaluated.iter().map(|c| c[2 + i]).sum();
+        let (leaks, rejected) = eval
+            .iter()
+            .fold((0, 0), |(a, b), s| (a + s.defects[i].0, b + s.defects[i].1));
         println!(
-            "  under the set at the {name} level: {:.3} (leaking at the true channel: {} of {} \
-             user-slots)",
+            "  over the set at kappa^2 = {kappa2:.1}, c = {c:.2}: {:.3}; of {scheduled} scheduled \
+             user-slots, {leaks} leak at the true channel, {rejected} fail the reference's bound",
             mean(2 + i),
-            leaks(i),
-            scheduled(2 + i),
         );
     }
 }

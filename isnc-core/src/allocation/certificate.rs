@@ -171,6 +171,40 @@ impl<T: Real> Maximiser<T> {
 }
 
 impl<T: Real> Hermitian2<T> {
+    /// The eigenvalues lambda_1 >= lambda_2 and the unit eigenvector v1 = (x1, x2) of lambda_1
+    /// (v2 = (-conj(x2), conj(x1))): lambda = m +- sqrt(dd^2 + |b12|^2), m = (b11 + b22) / 2,
+    /// dd = (b11 - b22) / 2, the smaller-magnitude one as det / the larger (no cancellation).
+    #[inline(always)]
+    pub(super) fn eigen(&self) -> (T, T, [Complex<T>; 2]) {
+        let zero = T::zero();
+        let (b11, b12, b22, det) = (self.b11, self.b12, self.b22, self.det);
+        let half = T::lit(0.5);
+        let m = (b11 + b22) * half;
+        let dd = (b11 - b22) * half;
+        let delta = (dd * dd + b12.norm_sqr()).root();
+        let (l1, l2) = if m >= zero {
+            let l1 = m + delta;
+            (l1, if l1 > zero { det / l1 } else { zero })
+        } else {
+            let l2 = m - delta;
+            (det / l2, l2)
+        };
+        // Eigenvector of lambda_1: the larger of (b12, l1 - b11) and (l1 - b22, conj(b12)).
+        let c = |x: T| Complex::new(x, zero);
+        let (a1, a2) = (b12, c(l1 - b11));
+        let (c1, c2) = (c(l1 - b22), b12.conj());
+        let na = a1.norm_sqr() + a2.norm_sqr();
+        let nc = c1.norm_sqr() + c2.norm_sqr();
+        let (y1, y2, n) = if na >= nc { (a1, a2, na) } else { (c1, c2, nc) };
+        let x = if n > zero {
+            let s = n.root();
+            [y1.unscale(s), y2.unscale(s)]
+        } else {
+            [c(T::one()), c(zero)]
+        };
+        (l1, l2, x)
+    }
+
     /// max_{|d| <= sigma} (z + d)^H B (z + d) for z = (z1, z2), from the dual (see
     /// [`worst_case_leakage`]): the minimum over mu of phi(mu), or an upper bound near it.
     pub(super) fn trust_region_max(&self, eta1: Complex<T>, eta2: Complex<T>, sigma: T) -> T {
@@ -192,34 +226,7 @@ impl<T: Real> Hermitian2<T> {
             value,
             maximiser: None,
         };
-        let (b11, b12, b22, det) = (self.b11, self.b12, self.b22, self.det);
-
-        let half = T::lit(0.5);
-        let m = (b11 + b22) * half;
-        let dd = (b11 - b22) * half;
-        let delta = (dd * dd + b12.norm_sqr()).root();
-        let (l1, l2) = if m >= zero {
-            let l1 = m + delta;
-            (l1, if l1 > zero { det / l1 } else { zero })
-        } else {
-            let l2 = m - delta;
-            (det / l2, l2)
-        };
-        // Eigenvector of lambda_1: the larger of (b12, l1 - b11) and (l1 - b22, conj(b12)).
-        let c = |x: T| Complex::new(x, zero);
-        let (x1, x2) = {
-            let (a1, a2) = (b12, c(l1 - b11));
-            let (c1, c2) = (c(l1 - b22), b12.conj());
-            let na = a1.norm_sqr() + a2.norm_sqr();
-            let nc = c1.norm_sqr() + c2.norm_sqr();
-            let (y1, y2, n) = if na >= nc { (a1, a2, na) } else { (c1, c2, nc) };
-            if n > zero {
-                let s = n.root();
-                (y1.unscale(s), y2.unscale(s))
-            } else {
-                (c(T::one()), c(zero))
-            }
-        };
+        let (l1, l2, [x1, x2]) = self.eigen();
         let zeta1 = x1.conj() * eta1 + x2.conj() * eta2;
         let zeta2 = -x2 * eta1 + x1 * eta2;
         let (p1, p2) = (zeta1.norm_sqr(), zeta2.norm_sqr());

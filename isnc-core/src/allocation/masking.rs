@@ -248,7 +248,9 @@ impl<T: Real> Schedule<T> {
         };
         let s_max = T::lit(1.5) * (pre.gamma_core * p_e).root();
         let coef = |s: T| phi0 * Complex::new(s, zero);
-        let golden = |lo: T, hi: T| golden_section(|x| self.leakage(pre, i, p_e, coef(x)), lo, hi);
+        let golden = |lo: T, hi: T| {
+            golden_section(|x| self.leakage(pre, i, p_e, coef(x)), lo, hi, GOLDEN_STEPS)
+        };
         let m = self.mask[i];
         let Some(p0) = &at_zero.maximiser else {
             let (s, best) = golden(zero, s_max);
@@ -334,15 +336,15 @@ impl<T: Real> Schedule<T> {
     }
 }
 
-/// Golden-section minimisation of `f` over [lo, hi] (GOLDEN_STEPS + 2 evaluations): the best
-/// point found and its value.
-pub(super) fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T) -> (T, T) {
+/// Golden-section minimisation of `f` over [lo, hi] (`steps` + 2 evaluations): the best point
+/// found and its value.
+pub(super) fn golden_section<T: Real>(f: impl Fn(T) -> T, lo: T, hi: T, steps: usize) -> (T, T) {
     let r = T::lit(0.618_033_988_749_894_8);
     let (mut a, mut b) = (lo, hi);
     let mut x1 = b - r * (b - a);
     let mut x2 = a + r * (b - a);
     let (mut f1, mut f2) = (f(x1), f(x2));
-    for _ in 0..GOLDEN_STEPS {
+    for _ in 0..steps {
         if f1 <= f2 {
             b = x2;
             x2 = x1;

@@ -83,6 +83,7 @@ use crate::{finite, Error, Real, K_MAX};
 use nalgebra::Complex;
 
 mod certificate;
+mod ellipsoid;
 mod gram;
 mod masking;
 mod mse;
@@ -93,6 +94,10 @@ mod tests;
 
 use certificate::*;
 pub use certificate::{worst_case_leakage, LeakageBound};
+pub use ellipsoid::{
+    allocate_over_set, residual_unit, worst_case_leakage_over_set, EllipsoidSet, SET_FAMILY,
+    SET_LEVEL, SET_RESIDUAL,
+};
 pub use gram::jam_only_into;
 use gram::*;
 use masking::*;

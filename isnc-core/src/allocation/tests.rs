@@ -551,7 +551,12 @@ fn the_leakage_slope_is_the_certificates_derivative_and_the_mask_search_finds_it
             // Within 2 % of the bound's range along the phase of the grid's minimum.
             let range = at_zero.value - grid;
             // The golden section the slope search replaced (8 certificates), for comparison.
-            let (_, golden) = golden_section(|x| s.leakage(pre, i, p_e, phi0 * x), 0.0, s_max);
+            let (_, golden) = golden_section(
+                |x| s.leakage(pre, i, p_e, phi0 * x),
+                0.0,
+                s_max,
+                GOLDEN_STEPS,
+            );
             // (mask_one kept it only below the bound at zero.)
             if golden.min(at_zero.value) > grid + 0.02 * range.abs() {
                 golden_worse += 1;

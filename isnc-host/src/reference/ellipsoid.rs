@@ -1,6 +1,6 @@
 //! The worst case of the leakage quadratic over a covariance-shaped uncertainty set, the
-//! reference for a set other than the paper's ball (docs/design.md §4, "An uncertainty set shaped
-//! by the covariance: measured").
+//! reference for a set other than the paper's ball (docs/design.md §4, "ISNC-E: an uncertainty
+//! set shaped by the covariance").
 //!
 //! The set is an ellipsoid of the position error mapped through the channel's Jacobian, plus a
 //! ball for what the linearisation leaves out:
@@ -38,34 +38,10 @@
 //! general (measured by the tests against sampled points of S).
 
 use super::verify::Covariance;
+use isnc_core::allocation::EllipsoidSet;
 use isnc_core::array::Steering;
 use isnc_core::params::M_TX;
-use nalgebra::{Complex, Matrix3, SMatrix, Vector3};
-
-/// The set S = { M z + r : |z| <= 1 (real), |r| <= rho } around the predicted channel.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EllipsoidSet {
-    /// M = kappa J L: the image of the unit ball of the whitened position error (16 x 3).
-    pub m: SMatrix<Complex<f64>, M_TX, 3>,
-    /// rho: the radius of the residual ball.
-    pub rho: f64,
-}
-
-impl EllipsoidSet {
-    /// The set { J e : e^T C^{-1} e <= kappa^2 } (+) { |r| <= rho } for the Jacobian `jac`, the
-    /// position covariance's Cholesky factor `l` (C = L L^T) and the level `kappa2`.
-    pub fn new(
-        jac: &SMatrix<Complex<f64>, M_TX, 3>,
-        l: &Matrix3<f64>,
-        kappa2: f64,
-        rho: f64,
-    ) -> Self {
-        Self {
-            m: jac * l.map(|x| Complex::new(x * kappa2.sqrt(), 0.0)),
-            rho,
-        }
-    }
-}
+use nalgebra::{Complex, Matrix3, Vector3};
 
 /// max over |z| <= 1 (z in R^3) of z^T H z + 2 g^T z, by the trust-region dual
 /// min_{tau > max(lambda_max(H), 0)} tau + sum_i (v_i^T g)^2 / (tau - lambda_i): its root of
@@ -107,7 +83,7 @@ fn trust_region_3(h: &Matrix3<f64>, g: &Vector3<f64>) -> f64 {
 /// mu (exact when `set.rho` = 0). Computed in A's eigenbasis over its eigenvalues above 1e-13 of
 /// the largest (a leakage form has rank 2); the others add at most their largest positive value
 /// times (|h| + |M|_F + rho)^2, which is added.
-pub fn worst_case_over_set(a: &Covariance, h: &Steering<f64>, set: &EllipsoidSet) -> f64 {
+pub fn worst_case_over_set(a: &Covariance, h: &Steering<f64>, set: &EllipsoidSet<f64>) -> f64 {
     let herm = (a + a.adjoint()) * Complex::new(0.5, 0.0);
     let eig = herm.symmetric_eigen();
     let scale = eig.eigenvalues.amax();
@@ -166,10 +142,50 @@ pub fn worst_case_over_set(a: &Covariance, h: &Steering<f64>, set: &EllipsoidSet
     f1.min(f2) + rest
 }
 
+/// Whether `d` lies in `set`: the squared distance of `d` from the ellipsoid { M z : |z| <= 1 }
+/// (a convex least-squares problem over the unit ball: z = G^{-1} b inside, else
+/// (G + tau I) z = b with |z| = 1, tau by bisection; G = Re(M^H M), b = Re(M^H d)) at most rho^2
+/// (relative tolerance 1e-9).
+pub fn contains(set: &EllipsoidSet<f64>, d: &Steering<f64>) -> bool {
+    let g = (set.m.adjoint() * set.m).map(|x| x.re);
+    let b = (set.m.adjoint() * d).map(|x| x.re);
+    let eig = ((g + g.transpose()) * 0.5).symmetric_eigen();
+    let bp = eig.eigenvectors.transpose() * b;
+    let z_of = |tau: f64| {
+        let c = Vector3::from_fn(|i, _| {
+            let den = eig.eigenvalues[i] + tau;
+            if den > 0.0 {
+                bp[i] / den
+            } else {
+                0.0
+            }
+        });
+        eig.eigenvectors * c
+    };
+    let mut z = z_of(0.0);
+    if z.norm_squared() > 1.0 {
+        let (mut lo, mut hi) = (0.0, b.norm().max(f64::MIN_POSITIVE));
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if z_of(mid).norm_squared() > 1.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        z = z_of(hi);
+    }
+    let residual = d - set.m * z.map(|x| Complex::new(x, 0.0));
+    residual.norm_squared() <= set.rho * set.rho * (1.0 + 1e-9) + 1e-300
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::reference::verify::{outer, worst_case_quadratic};
+    use isnc_core::allocation::worst_case_leakage_over_set;
+    use isnc_core::array::cast_steering;
+    use nalgebra::SMatrix;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -177,18 +193,38 @@ mod tests {
         Complex::new(r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0))
     }
 
-    /// A leakage form w w^H - gamma v v^H, a centre h and a set's M, at random.
+    /// A design (w, v, gamma), a centre h and a set's M, at random.
+    struct Case {
+        w: Steering<f64>,
+        v: Steering<f64>,
+        gamma: f64,
+        h: Steering<f64>,
+        m: SMatrix<Complex<f64>, M_TX, 3>,
+    }
+
+    impl Case {
+        fn draw(r: &mut ChaCha8Rng, m_scale: f64) -> Self {
+            Self {
+                w: Steering::from_fn(|_, _| c(r)),
+                v: Steering::from_fn(|_, _| c(r)) * Complex::new(2.0, 0.0),
+                gamma: r.gen_range(0.05..1.0),
+                h: Steering::from_fn(|_, _| c(r)),
+                m: SMatrix::from_fn(|_, _| c(r) * m_scale),
+            }
+        }
+
+        /// The leakage form w w^H - gamma v v^H.
+        fn form(&self) -> Covariance {
+            outer(&self.w) - outer(&self.v) * Complex::new(self.gamma, 0.0)
+        }
+    }
+
     fn case(
         r: &mut ChaCha8Rng,
         m_scale: f64,
     ) -> (Covariance, Steering<f64>, SMatrix<Complex<f64>, M_TX, 3>) {
-        let w = Steering::from_fn(|_, _| c(r));
-        let v = Steering::from_fn(|_, _| c(r)) * Complex::new(2.0, 0.0);
-        let gamma = r.gen_range(0.05..1.0);
-        let a = outer(&w) - outer(&v) * Complex::new(gamma, 0.0);
-        let h = Steering::from_fn(|_, _| c(r));
-        let m = SMatrix::<Complex<f64>, M_TX, 3>::from_fn(|_, _| c(r) * m_scale);
-        (a, h, m)
+        let c = Case::draw(r, m_scale);
+        (c.form(), c.h, c.m)
     }
 
     fn quad(a: &Covariance, x: &Steering<f64>) -> f64 {
@@ -282,6 +318,145 @@ mod tests {
             gaps[gaps.len() / 2] < 5e-3,
             "median gap {}",
             gaps[gaps.len() / 2]
+        );
+    }
+
+    #[test]
+    fn the_cores_certificate_is_the_references_bound_on_random_designs() {
+        let mut r = ChaCha8Rng::seed_from_u64(31);
+        let mut worst = [0.0f64; 3];
+        for n in 0..100_000 {
+            let m_scale = r.gen_range(0.01..0.5);
+            let mut case = Case::draw(&mut r, m_scale);
+            // Beams of every relative size, some orthogonal to the AN beam.
+            case.w *= Complex::new(r.gen_range(0.01..3.0), 0.0);
+            if n % 7 == 0 {
+                let p = case.v.dotc(&case.w) / case.v.norm_squared();
+                case.w -= case.v * p;
+            }
+            let rho = if n % 4 == 0 {
+                0.0
+            } else {
+                r.gen_range(0.01..0.5)
+            };
+            let set = EllipsoidSet { m: case.m, rho };
+            let core = worst_case_leakage_over_set(&case.h, &set, &case.w, &case.v, case.gamma);
+            let reference = worst_case_over_set(&case.form(), &case.h, &set);
+            let rel = (core.value - reference).abs() / core.scale;
+            let slot = usize::from(rho > 0.0);
+            worst[slot] = worst[slot].max(rel);
+            // The firmware's arithmetic: the same inputs rounded to f32.
+            let f32_set = EllipsoidSet {
+                m: case.m.map(|x| Complex::new(x.re as f32, x.im as f32)),
+                rho: rho as f32,
+            };
+            let single = worst_case_leakage_over_set(
+                &cast_steering(&case.h),
+                &f32_set,
+                &cast_steering(&case.w),
+                &cast_steering(&case.v),
+                case.gamma as f32,
+            );
+            worst[2] = worst[2].max((f64::from(single.value) - reference).abs() / core.scale);
+        }
+        // Measured: 7e-16, 3.0e-9 and 1.3e-7 (f32) of the scale.
+        assert!(
+            worst[0] < 1e-12,
+            "without a residual: {:e} of the scale",
+            worst[0]
+        );
+        assert!(
+            worst[1] < 1e-7,
+            "with a residual: {:e} of the scale",
+            worst[1]
+        );
+        assert!(worst[2] < 1e-5, "in f32: {:e} of the scale", worst[2]);
+    }
+
+    #[test]
+    fn the_set_contains_its_points_and_not_the_points_beyond() {
+        let mut r = ChaCha8Rng::seed_from_u64(32);
+        for _ in 0..200 {
+            let case = Case::draw(&mut r, 0.3);
+            let set = EllipsoidSet {
+                m: case.m,
+                rho: 0.1,
+            };
+            let z = unit_ball_point(&mut r);
+            let y = case.m * z.map(|x| Complex::new(x, 0.0));
+            // A unit direction orthogonal (in Re <., .>) to the ellipsoid's real span {M z}: the
+            // distance of y + t n from the ellipsoid is at least t, and t where y is inside.
+            let e = Steering::from_fn(|_, _| c(&mut r));
+            let g = (case.m.adjoint() * case.m).map(|x| x.re);
+            let coef = g.try_inverse().unwrap() * (case.m.adjoint() * e).map(|x| x.re);
+            let mut n = e - case.m * coef.map(|x| Complex::new(x, 0.0));
+            n *= Complex::new(1.0 / n.norm(), 0.0);
+            assert!(contains(&set, &(y + n * Complex::new(0.099, 0.0))));
+            assert!(!contains(&set, &(y + n * Complex::new(0.101, 0.0))));
+            // Twice as far as the boundary along the span: at least sigma_min(M) away.
+            let out = case.m * (z * (2.0 / z.norm())).map(|x| Complex::new(x, 0.0));
+            let sigma_min = g.symmetric_eigenvalues().min().sqrt();
+            assert!(
+                sigma_min <= 0.1 || !contains(&set, &out),
+                "sigma_min {sigma_min}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_allocation_over_the_set_holds_c1_c2_and_the_set_by_the_reference() {
+        use crate::reference::verify::{verify, TOLERANCE};
+        use crate::scenario::Scenario;
+        use isnc_core::allocation::{
+            allocate, allocate_over_set, leakage_target, Allocation, SET_LEVEL, SET_RESIDUAL,
+        };
+        let sc = Scenario::resolve("paper").unwrap();
+        let (mut over_set, mut over_ball, mut over_ball_set) = (0, 0, 0usize);
+        for slot in crate::sim::slots::paper_slots(&sc, 40, 11).unwrap() {
+            let file = &slot.file;
+            let problem = file.to_problem(std::path::Path::new("slot")).unwrap();
+            let g = file.geometry.as_ref().unwrap();
+            let c = Matrix3::from_fn(|i, j| file.prior_covariance[i][j]);
+            let q_e = Vector3::new(g.alpha_e_pred[0], g.alpha_e_pred[1], g.alpha_e_pred[2]);
+            let set = EllipsoidSet::around(
+                file.params.beta0,
+                &Vector3::from(g.q_b),
+                &q_e,
+                &c,
+                (SET_LEVEL, SET_RESIDUAL),
+            )
+            .unwrap();
+            let mut a = Allocation::empty();
+            allocate_over_set(&problem, &set, &mut a).unwrap();
+            let v = verify(&problem, &a.precoders, TOLERANCE);
+            assert!(
+                v.power_ok && v.users.iter().all(|u| u.sinr_ok),
+                "{:?}",
+                v.violations()
+            );
+            let gamma = leakage_target(&problem.params) * (1.0 + TOLERANCE);
+            let limit = gamma * problem.params.noise_eve / isnc_core::params::M_E as f64;
+            let pre = &a.precoders;
+            for k in (0..problem.params.users).filter(|&k| pre.served[k]) {
+                let form = outer(&pre.w[k]) - outer(&pre.w_e) * Complex::new(gamma, 0.0);
+                let worst = worst_case_over_set(&form, &problem.h_be, &set);
+                assert!(worst <= limit, "user {k}: {worst:e} > {limit:e}");
+            }
+            over_set += a.served;
+            over_ball += allocate(&problem).unwrap().served;
+            // The paper's ball as a set: the family serves what the core's search serves.
+            let ball = EllipsoidSet {
+                m: nalgebra::SMatrix::zeros(),
+                rho: problem.sigma_h2.sqrt(),
+            };
+            allocate_over_set(&problem, &ball, &mut a).unwrap();
+            over_ball_set += a.served;
+        }
+        // Measured: 110 users over the set, 127 by the core and 127 by the family over the ball.
+        assert!(over_set > 0);
+        assert!(
+            over_ball_set.abs_diff(over_ball) * 50 <= over_ball,
+            "{over_ball_set} vs {over_ball}"
         );
     }
 }
