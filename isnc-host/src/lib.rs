@@ -60,4 +60,4 @@ pub use error::{Error, Result};
 pub use scenario::{Override, Scenario};
 pub use sim::closed_loop::{run, Allocator, RunConfig, RunRequest};
 pub use sim::metrics::{summarize, RunSummary, SlotMetrics};
-pub use sim::schemes::{Scheme, GS, ISNC, SCHEMES, SCSS, WNS};
+pub use sim::schemes::{Scheme, GS, ISNC, ISNC_SET, SCHEMES, SCSS, WNS};

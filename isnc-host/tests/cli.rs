@@ -140,7 +140,7 @@ fn reproduce_writes_figures_summary_and_the_summary_line() {
             isnc_rates.push(f[col("avg_rate")].parse::<f64>().unwrap());
         }
     }
-    assert_eq!(rows, 2 * 22, "22 runs per seed");
+    assert_eq!(rows, 2 * 24, "24 runs per seed");
     assert_eq!(kv["leakage_violations"], leaks.to_string());
     let rate: f64 = kv["leakage_rate"].parse().unwrap();
     assert!(
@@ -307,7 +307,7 @@ fn two_shards_and_a_merge_equal_one_unsharded_run() {
     let ran = |o: &std::process::Output| summary(o)["ran"].parse::<usize>().unwrap();
     assert_eq!(
         ran(&o0) + ran(&o1),
-        2 * 30,
+        2 * 32,
         "every run in exactly one shard"
     );
     assert!(ran(&o0) > 0 && ran(&o1) > 0);
@@ -323,7 +323,7 @@ fn two_shards_and_a_merge_equal_one_unsharded_run() {
     );
     ok(&merge);
     let err = String::from_utf8_lossy(&merge.stderr);
-    assert!(err.contains("(0 runs run, 60 from the cache)"), "{err}");
+    assert!(err.contains("(0 runs run, 64 from the cache)"), "{err}");
     let one = isnc(
         &args(&b, None)
             .iter()
@@ -403,7 +403,7 @@ fn cache_entries_are_checked_against_their_request() {
         "{err}"
     );
     assert!(err.contains("another code version"), "{err}");
-    assert!(err.contains("(2 runs run, 28 from the cache)"), "{err}");
+    assert!(err.contains("(2 runs run, 30 from the cache)"), "{err}");
     let after = std::fs::read_to_string(dir.join("summary.md")).unwrap();
     assert!(
         before == after,
@@ -551,7 +551,7 @@ fn scenario_names_are_unique_and_safe_and_the_hash_is_of_the_content() {
     ]);
     ok(&out);
     assert!(
-        String::from_utf8_lossy(&out.stderr).contains("(30 runs run, 0 from the cache)"),
+        String::from_utf8_lossy(&out.stderr).contains("(32 runs run, 0 from the cache)"),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
@@ -593,9 +593,9 @@ fn calibrate_writes_the_map_and_shares_runs_with_reproduce() {
         kv.contains_key("best_cell") && kv.contains_key("best_claims") && kv.contains_key("wall_s"),
         "{kv:?}"
     );
-    // The -85 dBm, Q x 1 cell is the paper preset itself: its 2 x 22 runs come from reproduce's cache.
+    // The -85 dBm, Q x 1 cell is the paper preset itself: its 2 x 24 runs come from reproduce's cache.
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("(44 runs run, 44 from the cache)"), "{err}");
+    assert!(err.contains("(48 runs run, 48 from the cache)"), "{err}");
     let csv = std::fs::read_to_string(cal.join("map.csv")).unwrap();
     assert!(
         csv.starts_with("# isnc calibrate: map.csv"),

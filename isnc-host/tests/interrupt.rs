@@ -101,11 +101,11 @@ fn a_rerun_after_sigint_resumes_from_the_finished_runs() {
     assert!(err.contains("interrupted (SIGINT)"), "{err}");
     assert!(temps(&cache).is_empty() && temps(&out).is_empty());
     let kept = entries(&cache).len();
-    assert!((1..120).contains(&kept), "{kept} of 120 runs finished");
+    assert!((1..128).contains(&kept), "{kept} of 128 runs finished");
     let rerun = reproduce(&out, &args).output().unwrap();
     let err = String::from_utf8_lossy(&rerun.stderr);
     assert!(rerun.status.success(), "{err}");
-    let want = format!("({} runs run, {kept} from the cache)", 120 - kept);
+    let want = format!("({} runs run, {kept} from the cache)", 128 - kept);
     assert!(err.contains(&want), "{want} not in: {err}");
     let _ = std::fs::remove_dir_all(&out);
 }

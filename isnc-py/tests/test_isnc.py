@@ -222,7 +222,7 @@ def test_calibrate_equals_the_cli_map(campaign, tmp_path):
     rows = read_csv(out / "map.csv")
     m = isnc.calibrate("paper", cache=cache, as_frame=False, **CAL_GRID)
     # The CLI ran the -80 dBm cell into the cache: nothing is run again.
-    assert m["ran"] == 0 and m["loaded"] == 44 and m["cells"] == 2 and m["seeds"] == 1
+    assert m["ran"] == 0 and m["loaded"] == 48 and m["cells"] == 2 and m["seeds"] == 1
     t = m["map"]
     assert len(rows) == len(t["claim"]) == 2 * 9
     for i, r in enumerate(rows):

@@ -6,7 +6,7 @@ use crate::paper::reproduce::{self, leakage};
 use crate::paper::runs::{self, RunSet, Setting, Shard, Source};
 use crate::paper::stats::Interval;
 use crate::sim::closed_loop::Allocator;
-use crate::sim::schemes::{Scheme, GS, ISNC};
+use crate::sim::schemes::{Scheme, GS, ISNC, ISNC_SET};
 use crate::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -143,6 +143,21 @@ pub(super) fn run(args: &ReproduceArgs) -> Result<ExitCode> {
         set.seeds(Setting::isnc(0.5, 5, 0.0)).into_values(),
     );
     let nees = reproduce::consistency(&set);
+    // ISNC-E (beyond the paper): its leakage per scheduled user-slot and its set's coverage of
+    // the true prediction error, over its runs.
+    let set_runs = || {
+        set.runs
+            .iter()
+            .copied()
+            .filter(|r| r.config.scheme == &ISNC_SET)
+    };
+    let (set_leak, _) = leakage(set_runs());
+    let (judged, held_by_set) = set_runs().fold((0, 0), |(a, b), r| {
+        (
+            a + r.summary.coverage_slots.0,
+            b + r.summary.coverage_slots.1,
+        )
+    });
     let real = |x: Option<f64>, digits: usize| shown(x, |x| format!("{x:.digits$}"));
     let line: Vec<(&str, String)> = vec![
         ("scenario", main.scenario.name.clone()),
@@ -151,6 +166,17 @@ pub(super) fn run(args: &ReproduceArgs) -> Result<ExitCode> {
         ("claims_hold", held.to_string()),
         ("isnc_rate", real(mean(&ISNC, |s| s.avg_rate), 4)),
         ("gs_rate", real(mean(&GS, |s| s.avg_rate), 4)),
+        ("ellipsoid_rate", real(mean(&ISNC_SET, |s| s.avg_rate), 4)),
+        (
+            "ellipsoid_leakage_rate",
+            shown((set_leak.trials > 0).then_some(set_leak.rate), |x| {
+                format!("{x:.3e}")
+            }),
+        ),
+        (
+            "ellipsoid_coverage",
+            real((judged > 0).then(|| held_by_set as f64 / judged as f64), 5),
+        ),
         ("isnc_nmse_lin", real(mean(&ISNC, |s| s.mean_nmse_lin), 4)),
         ("leakage_violations", p.events.to_string()),
         ("leakage_rate", shown(Some(p.rate), |x| format!("{x:.3e}"))),

@@ -20,7 +20,7 @@ pub(super) struct RunArgs {
     pub scenario: String,
     #[command(flatten)]
     pub set: super::SetArgs,
-    /// Scheme: isnc, gs, wns or scss.
+    /// Scheme: isnc, gs, wns, scss or isnc-set (ISNC-E, beyond the paper).
     #[arg(long, default_value = "isnc")]
     pub scheme: String,
     /// lambda of eq. Navigation_Destination, in (-1, 1) (default: the scenario's `chase`).

@@ -6,7 +6,7 @@
 //!
 //! * the key numbers per scenario (claims holding, ISNC's and GS's rates, ISNC / GS, NMSE, the
 //!   leakage rate, the tracker's NEES, the bound's size against the true error);
-//! * the rates per scheme (ISNC, GS, WNS, SCSS at lambda = 0.5, L = 5, omega = 0), recomputed
+//! * the rates per scheme (ISNC, GS, WNS, SCSS and ISNC-E at lambda = 0.5, L = 5, omega = 0), recomputed
 //!   from `runs.csv` with the Student-t and Wilson intervals of [`crate::paper::stats`];
 //! * per scenario the sections of `summary.md` as written (the claims with their intervals and
 //!   verdicts, every inequality, claim 9's readings, the NEES, the leakage per scheme, the
@@ -18,12 +18,10 @@
 use crate::error::{Error, Result};
 use crate::paper::stats::{Interval, Proportion};
 use crate::scenario::Scenario;
+use crate::sim::schemes::SCHEMES;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
-
-/// The scheme labels of `runs.csv` in the order the tables show them.
-const SCHEME_ORDER: [&str; 4] = ["ISNC", "GS", "WNS", "SCSS"];
 
 /// `isnc reproduce`'s defaults, omitted from the command shown (so the default reproduction
 /// reads `isnc reproduce`).
@@ -39,7 +37,7 @@ pub struct RunRow {
     pub variant: String,
     /// World-noise seed.
     pub seed: u64,
-    /// Scheme label (ISNC, GS, WNS, SCSS).
+    /// Scheme label (ISNC, GS, WNS, SCSS, ISNC-E).
     pub scheme: String,
     /// lambda.
     pub lambda: f64,
@@ -264,7 +262,7 @@ impl Reproduction {
                 "`{}`:\n\n| scheme | rate (bit/s/Hz, per user) | rate per served user-slot | served users per slot | NMSE (lin) | position error (m) | leakage rate |\n|---|---|---|---|---|---|---|",
                 s.name
             );
-            for scheme in SCHEME_ORDER {
+            for scheme in SCHEMES.iter().map(|s| s.label) {
                 let rs: Vec<&RunRow> = self
                     .base_runs(&s.name)
                     .filter(|r| r.scheme == scheme && r.is_default_setting())

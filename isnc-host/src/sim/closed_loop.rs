@@ -16,7 +16,7 @@ use super::consistency;
 use crate::error::{Error, Result};
 use crate::scenario::{safe_name, Scenario};
 use crate::sim::metrics::SlotMetrics;
-use crate::sim::schemes::{without_users, Scheme, SchemeStages, TimeSplit};
+use crate::sim::schemes::{without_users, Scheme, SchemeStages, TimeSplit, ISNC_SET};
 use crate::sim::world::{Faults, SlotFaults, World};
 use isnc_core::allocation::{self, Allocation, SlotProblem};
 use isnc_core::array::{cast_steering, Steering};
@@ -244,6 +244,14 @@ pub fn run_until(
 ) -> Result<Vec<SlotMetrics>> {
     let mut stages = cfg.scheme.stages();
     if cfg.allocator == Allocator::Sdp {
+        if cfg.scheme == &ISNC_SET {
+            return Err(Error::Argument {
+                name: "--allocator",
+                message: "ISNC-E has no reference allocator (the SDP over its set is not built); \
+                          use --allocator core"
+                    .into(),
+            });
+        }
         stages = Box::new(Reference { inner: stages });
     }
     fly(sc, cfg, &mut *stages, last, observer)
@@ -299,7 +307,7 @@ pub fn fly<T: Real>(
             .then(|| consistency::position_nees(pipeline.onboard().tracker(), &truth))
             .flatten();
         let flown = Flown::new(&mut world, n, &mut own, &plan, knows_truth)?;
-        let mut slot = flown.judge(&world, n, &params, &plan, split, knows_truth)?;
+        let mut slot = flown.judge(&world, n, &params, &plan, split, &*stages.inner)?;
         slot.alloc_us = timer.us;
         slot.nees_pos = nees;
         slot.since_turn = consistency::since_turn(world.route(), params.slot_s, n);
@@ -364,7 +372,8 @@ impl Flown {
     }
 
     /// The slot's metrics as far as the transmission decides them, judged with the true
-    /// channels (rates scaled by the communication share of `split`).
+    /// channels (rates scaled by the communication share of `split`; the prediction error's
+    /// coverage by `scheme`'s uncertainty description, [`SchemeStages::covers`]).
     fn judge<T: Real>(
         &self,
         world: &World,
@@ -372,7 +381,7 @@ impl Flown {
         params: &isnc_core::params::Params<f64>,
         plan: &SlotPlan<'_, T, Error>,
         split: TimeSplit,
-        knows_truth: bool,
+        scheme: &dyn SchemeStages<T>,
     ) -> Result<SlotMetrics> {
         let q_b = self.truth.q;
         let pre = plan.precoders.cast::<f64>();
@@ -395,10 +404,10 @@ impl Flown {
             }
         }
         let problem = plan.problem.filter(|_| plan.allocated);
-        // The true squared prediction error and the bound it is judged against.
-        let judged = problem.filter(|_| !knows_truth).map(|p| {
-            let e = (h_be - cast_steering::<T, f64>(&p.h_be)).norm_squared();
-            (e, cast::<T, f64>(p.sigma_h2))
+        // The true prediction error, its square and whether the scheme's set held it.
+        let judged = problem.filter(|_| !scheme.knows_truth()).map(|p| {
+            let e = h_be - cast_steering::<T, f64>(&p.h_be);
+            (e.norm_squared(), scheme.covers(&e, cast(p.sigma_h2)))
         });
         let v3 = |v: Vector3<f64>| [v.x, v.y, v.z];
         Ok(SlotMetrics {
@@ -417,7 +426,7 @@ impl Flown {
             sigma_h2: problem.map(|p| cast(p.sigma_h2)),
             error: None,
             alloc_us: 0.0,
-            bound_covered: judged.map(|(e, s)| e <= s),
+            bound_covered: judged.map(|(_, c)| c),
             wiretap_error2: judged.map(|(e, _)| e),
             nees_pos: None,
             since_turn: None,
@@ -616,6 +625,10 @@ impl SchemeStages<f64> for Reference {
 
     fn mission(&self, mission: Mission<f64>) -> Mission<f64> {
         self.inner.mission(mission)
+    }
+
+    fn covers(&self, error: &Steering<f64>, sigma_h2: f64) -> bool {
+        self.inner.covers(error, sigma_h2)
     }
 }
 

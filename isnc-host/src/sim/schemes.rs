@@ -8,6 +8,11 @@
 //!   tracks (NMSE 0).
 //! * **WNS** ([`WNS`], without navigation): the I-UAV stays at its start; sensing and
 //!   allocation as ISNC.
+//! * **ISNC-E** ([`ISNC_SET`], beyond the paper): ISNC robust over the uncertainty set shaped by
+//!   the tracker's covariance (`isnc_core::allocation::EllipsoidSet`: the position error's
+//!   ellipsoid through the channel's Jacobian plus a residual ball) in place of the DNN's ball,
+//!   allocated by `isnc_core::allocation::allocate_over_set`; the bound's coverage is judged
+//!   against the set.
 //! * **SCSS** ([`SCSS`], separated): delta_Com = 0.7 of the slot for communication (rates
 //!   scaled by 0.7, omega = 0), delta_Sen = 0.3 for sensing with the dedicated beam
 //!   w_Sen = sqrt(p_max / M) a(predicted angles) and G_MF scaled by 0.3 (eq. MFsnrII,
@@ -21,7 +26,9 @@
 use crate::error::Error;
 use crate::figure::Marker;
 use crate::sim::world::World;
-use isnc_core::allocation::SlotProblem;
+use isnc_core::allocation::{
+    allocate_over_set, Allocation, EllipsoidSet, SlotProblem, SET_LEVEL, SET_RESIDUAL,
+};
 use isnc_core::array::{steering, Steering};
 use isnc_core::channel;
 use isnc_core::mission::Mission;
@@ -171,8 +178,20 @@ pub static SCSS: Scheme = Scheme {
     stages: || Box::new(Separated),
 };
 
+/// ISNC over the covariance-shaped uncertainty set (beyond the paper).
+pub static ISNC_SET: Scheme = Scheme {
+    id: "isnc-set",
+    label: "ISNC-E",
+    about: "beyond the paper: ISNC robust over the set shaped by the tracker's covariance (the position error's ellipsoid through the channel's Jacobian plus a residual ball) in place of the DNN's ball",
+    style: Style {
+        color: RGBColor(140, 86, 75),
+        marker: Marker::Square,
+    },
+    stages: || Box::new(IsncSet::default()),
+};
+
 /// Every scheme, the proposed one first: the order of the figures and the tables.
-pub static SCHEMES: [&Scheme; 4] = [&ISNC, &GS, &WNS, &SCSS];
+pub static SCHEMES: [&Scheme; 5] = [&ISNC, &GS, &WNS, &SCSS, &ISNC_SET];
 
 /// SCSS's time split (Table I: [delta_Sen, delta_Com] = [0.3, 0.7]).
 pub const SCSS_SPLIT: TimeSplit = TimeSplit {
@@ -200,6 +219,13 @@ pub trait SchemeStages<T: Real>: Stages<T, Error = Error> {
     /// The mission it flies, given the run's (SCSS has no sensing weight: omega = 0).
     fn mission(&self, mission: Mission<f64>) -> Mission<f64> {
         mission
+    }
+
+    /// Whether its uncertainty description of this slot holds the true prediction error `error`
+    /// (h_be - h^_be), with the slot's DNN bound `sigma_h2`: the paper's ball |error|^2 <=
+    /// sigma_h^2 (ISNC-E: its set).
+    fn covers(&self, error: &Steering<f64>, sigma_h2: f64) -> bool {
+        error.norm_squared() <= sigma_h2
     }
 }
 
@@ -344,6 +370,56 @@ impl<T: Real> SchemeStages<T> for Separated {
     }
 }
 
+/// ISNC-E: the on-board stages but the allocation, robust over the slot's set (built in the bound
+/// stage from the tracker's prediction, [`EllipsoidSet::around`], at the core's level
+/// [`SET_LEVEL`] and residual [`SET_RESIDUAL`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct IsncSet {
+    set: Option<EllipsoidSet<f64>>,
+}
+
+impl Stages<f64> for IsncSet {
+    type Error = Error;
+
+    fn bound(&mut self, onboard: &Onboard<f64>, q_b: &Vector3<f64>) -> Result<f64, Error> {
+        let tracker = onboard.tracker();
+        self.set = Some(EllipsoidSet::around(
+            onboard.params().beta0,
+            q_b,
+            &position(tracker.predicted()),
+            &tracker.bound_covariance(),
+            (SET_LEVEL, SET_RESIDUAL),
+        )?);
+        Ok(onboard.bound(q_b)?)
+    }
+
+    fn allocate(
+        &mut self,
+        problem: &SlotProblem<f64>,
+        _hint: Option<usize>,
+        out: &mut Allocation<f64>,
+    ) -> Result<(), Error> {
+        // The set is built by this slot's bound stage (`begin` clears it): without it (a bound
+        // input fault replaced the stage) there is no set to be robust over.
+        let set = self.set.as_ref().ok_or(isnc_core::Error::NoSolution {
+            what: "the uncertainty set (the bound stage did not build it)",
+        })?;
+        Ok(allocate_over_set(problem, set, out)?)
+    }
+}
+
+impl SchemeStages<f64> for IsncSet {
+    fn begin(&mut self, _n: usize, _world: &World) {
+        self.set = None;
+    }
+
+    fn covers(&self, error: &Steering<f64>, _sigma_h2: f64) -> bool {
+        self.set
+            .as_ref()
+            .is_some_and(|s| crate::reference::ellipsoid::contains(s, error))
+    }
+}
+
 /// The allocation problem with the channels of the GUs in `missing` zeroed (they have no
 /// channel on board).
 pub(crate) fn without_users<T: Real>(problem: &SlotProblem<T>, missing: &[bool]) -> SlotProblem<T> {
@@ -371,7 +447,7 @@ mod tests {
         }
         assert_eq!(Scheme::by_id("genius"), None);
         let baselines: Vec<&str> = Scheme::baselines().map(|s| s.label).collect();
-        assert_eq!(baselines, ["GS", "WNS", "SCSS"]);
+        assert_eq!(baselines, ["GS", "WNS", "SCSS", "ISNC-E"]);
         let truth: Vec<&str> = SCHEMES
             .iter()
             .filter(|s| s.knows_truth())

@@ -175,10 +175,11 @@ def run(
 ) -> Dict[str, Any]:
     """One closed-loop run, as ``isnc run`` (and each run of ``isnc reproduce``) runs it.
 
-    ``scheme``: ``isnc``, ``gs``, ``wns`` or ``scss``; ``lam`` (lambda, in (-1, 1)), ``omega`` and
-    ``L`` (1..=8) default to the scenario's mission (0.5, 0 and 5 for the presets), ``seed`` to the
-    scenario's seed (2024 for ``paper``); ``allocator``: ``core`` (on-board) or ``sdp`` (the
-    paper's SDP, the reference).
+    ``scheme``: ``isnc``, ``gs``, ``wns``, ``scss`` or ``isnc-set`` (ISNC-E, beyond the paper:
+    robust over the set shaped by the tracker's covariance); ``lam`` (lambda, in (-1, 1)),
+    ``omega`` and ``L`` (1..=8) default to the scenario's mission (0.5, 0 and 5 for the presets),
+    ``seed`` to the scenario's seed (2024 for ``paper``); ``allocator``: ``core`` (on-board) or
+    ``sdp`` (the paper's SDP, the reference; not for ``isnc-set``).
 
     Returns a dict of numpy arrays, one entry per slot n = 1..N:
 

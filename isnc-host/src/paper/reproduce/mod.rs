@@ -19,7 +19,7 @@ use crate::scenario::Scenario;
 use crate::sim::closed_loop::{Allocator, RunConfig};
 use crate::sim::consistency::Consistency;
 use crate::sim::metrics::SlotMetrics;
-use crate::sim::schemes::{Scheme, ISNC};
+use crate::sim::schemes::{Scheme, ISNC, ISNC_SET};
 use isnc_core::bound::BoundInput;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -65,7 +65,10 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
             runs.push(cfg(&ISNC, lambda, l, 0.0));
         }
     }
-    for s in Scheme::baselines() {
+    // ISNC-E's reference (an SDP over its set) is not built: it flies the core only.
+    let baselines =
+        || Scheme::baselines().filter(|s| allocator == Allocator::Core || **s != ISNC_SET);
+    for s in baselines() {
         runs.push(cfg(s, 0.5, 5, 0.0));
     }
     for omega in OMEGAS {
@@ -74,7 +77,7 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
     for lambda in TRADEOFF_LAMBDAS {
         runs.push(cfg(&ISNC, lambda, 5, 1.0));
     }
-    for s in Scheme::baselines() {
+    for s in baselines() {
         runs.push(cfg(s, 0.5, 5, 1.0));
     }
     runs.sort_by_key(RunConfig::key);
