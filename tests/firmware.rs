@@ -48,7 +48,7 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
 // The whole slot's measured maximum on this recording is 137 392 with the allocator's relief
 // (allocate 100 097; 140 963 before it, 158 812 at an earlier stop, 425 525 before the screen):
 // within the budget (BUDGET_SLOT_INSNS = 150 000), which the test asserts (`isnc
-// firmware-report --recordings 10` measures 141 916 at most over its 1870 slots).
+// firmware-report --recordings 10` measures 142 014 at most over its 1870 slots).
 
 /// Stack of each stage below the pipeline's frame (bytes), guarded at
 /// about +10 % of the largest measured on this recording and the ten of `isnc firmware-report

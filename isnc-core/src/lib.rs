@@ -99,9 +99,9 @@
 //! | navigate | 7 311 | 17 220 | 2 088 |
 //! | wiretap | 638 | 651 | 368 |
 //! | bound | 13 000 | 13 259 | 728 |
-//! | allocate | 54 257 | 106 377 | 4 760 |
+//! | allocate | 54 254 | 106 474 | 4 760 |
 //! | update | 12 082 | 15 063 | 2 912 |
-//! | **whole slot** | **89 670** | **141 916** | **4 760** |
+//! | **whole slot** | **89 670** | **142 014** | **4 760** |
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the

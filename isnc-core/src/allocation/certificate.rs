@@ -125,6 +125,49 @@ fn in_basis<T: Real>(
     }
 }
 
+/// The root of q(t) = 1 / sqrt(S(t)) - `inv_r` on (lo, hi), S(t) = sum_i c_i / (t + d_i)^2 a
+/// secular function whose `terms(t)` are (S(t), sum_i c_i / (t + d_i)^3), by safeguarded Newton
+/// steps on this Moré-Sorensen form (increasing and concave, so Newton from the left of the root
+/// climbs monotonically; a step out of the bracket bisects it geometrically), from `t`, for at
+/// most `steps` steps, stopping at a relative step `stop` or a bracket of relative width
+/// `bracket`. The iterate and the bracket's upper end (where q >= 0).
+#[inline(always)]
+pub(super) fn secular_newton<T: Real>(
+    terms: impl Fn(T) -> (T, T),
+    inv_r: T,
+    mut t: T,
+    (mut lo, mut hi): (T, T),
+    (steps, stop, bracket): (usize, T, T),
+) -> (T, T) {
+    let zero = T::zero();
+    for _ in 0..steps {
+        let (s_sum, s_der) = terms(t);
+        let root = s_sum.root();
+        let q = T::one() / root - inv_r;
+        if q >= zero {
+            if t < hi {
+                hi = t;
+            }
+        } else if t > lo {
+            lo = t;
+        }
+        // q'(t) = S^{-3/2} sum_i c_i / (t + d_i)^3
+        let dq = s_der / (s_sum * root);
+        let step = if dq > zero { t - q / dq } else { hi };
+        let next = if step > lo && step < hi {
+            step
+        } else {
+            (lo * hi).root()
+        };
+        let done = (next - t).abs() <= stop * next || hi - lo <= bracket * hi;
+        t = next;
+        if done {
+            break;
+        }
+    }
+    (t, hi)
+}
+
 /// A 2 x 2 Hermitian matrix B = [[b11, b12], [conj(b12), b22]] with det(B) = `det` <= 0 given
 /// separately (the callers know it in a form without cancellation).
 #[derive(Debug, Clone, Copy)]
@@ -266,8 +309,8 @@ impl<T: Real> Hermitian2<T> {
         // Root of phi' by safeguarded Newton on the Moré-Sorensen form
         // q(t) = 1/sqrt(S(t)) - 1/sigma, S(t) = sum_i p_i lambda_i^2 / (t + mu_lo - lambda_i)^2:
         // increasing and concave, so Newton from the left climbs monotonically to the root.
-        let mut hi = t_hi * T::lit(1.000_001);
-        let mut lo = t_hi * T::lit(1e-9);
+        let hi = t_hi * T::lit(1.000_001);
+        let lo = t_hi * T::lit(1e-9);
         if slope(mu_lo + lo) >= zero {
             return hard(phi(mu_lo + lo));
         }
@@ -282,8 +325,7 @@ impl<T: Real> Hermitian2<T> {
                 t = ti;
             }
         }
-        lo = t;
-        for _ in 0..NEWTON_STEPS {
+        let terms = |t: T| {
             let (mut s_sum, mut s_der) = (zero, zero);
             for (p, l) in [(p1, l1), (p2, l2)] {
                 if l != zero {
@@ -293,34 +335,19 @@ impl<T: Real> Hermitian2<T> {
                     s_der += c / den;
                 }
             }
-            let root = s_sum.root();
-            let q = T::one() / root - inv_sigma;
-            if q >= zero {
-                if t < hi {
-                    hi = t;
-                }
-            } else if t > lo {
-                lo = t;
-            }
-            // q'(t) = S^{-3/2} sum p lambda^2 / (t + c)^3
-            let dq = s_der / (s_sum * root);
-            let step = if dq > zero { t - q / dq } else { hi };
-            let next = if step > lo && step < hi {
-                step
-            } else {
-                (lo * hi).root()
-            };
-            // Newton climbs to the root from the left and converges quadratically, so after a
-            // relative step of NEWTON_STOP the iterate is within ~NEWTON_STOP^2 of the root; phi
-            // is flat (quadratic) at its minimum, which leaves ~1e-12 of the bound. Any mu is an
-            // upper bound: stopping early is conservative, never unsafe.
-            let done =
-                (next - t).abs() <= T::lit(NEWTON_STOP) * next || hi - lo <= T::lit(1e-7) * hi;
-            t = next;
-            if done {
-                break;
-            }
-        }
+            (s_sum, s_der)
+        };
+        // Newton climbs to the root from the left and converges quadratically, so after a
+        // relative step of NEWTON_STOP the iterate is within ~NEWTON_STOP^2 of the root; phi
+        // is flat (quadratic) at its minimum, which leaves ~1e-12 of the bound. Any mu is an
+        // upper bound: stopping early is conservative, never unsafe.
+        let (t, hi) = secular_newton(
+            terms,
+            inv_sigma,
+            t,
+            (t, hi),
+            (NEWTON_STEPS, T::lit(NEWTON_STOP), T::lit(1e-7)),
+        );
         let (at_t, at_hi) = (phi(mu_lo + t), phi(mu_lo + hi));
         let (value, t) = if at_hi < at_t { (at_hi, hi) } else { (at_t, t) };
         // mu - lambda_i = t + mu_lo - lambda_i >= t > 0.

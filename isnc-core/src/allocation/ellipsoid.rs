@@ -126,7 +126,7 @@ fn trust_region_3<T: Real>(h: &Matrix3<T>, g: &Vector3<T>) -> (T, Vector3<T>) {
     // In t = tau - tau_lo: every tau - lambda_i >= t, so S <= 1 from t = |g| on.
     let den = |t: T, i: usize| t + tau_lo - lambda[i];
     let phi = |t: T| tau_lo + t + (0..3).fold(zero, |a, i| a + p[i] / den(t, i));
-    let (mut lo, mut hi) = (gn * T::lit(1e-7), gn * T::lit(1.000_001));
+    let (lo, hi) = (gn * T::lit(1e-7), gn * T::lit(1.000_001));
     let s_at = |t: T| (0..3).fold(zero, |a, i| a + p[i] / (den(t, i) * den(t, i)));
     if s_at(lo) <= T::one() {
         return (phi(lo), point(lo));
@@ -138,7 +138,7 @@ fn trust_region_3<T: Real>(h: &Matrix3<T>, g: &Vector3<T>) -> (T, Vector3<T>) {
             t = ti;
         }
     }
-    for _ in 0..TRUST_REGION_STEPS {
+    let terms = |t: T| {
         let (mut s_sum, mut s_der) = (zero, zero);
         for i in 0..3 {
             let d = den(t, i);
@@ -146,28 +146,15 @@ fn trust_region_3<T: Real>(h: &Matrix3<T>, g: &Vector3<T>) -> (T, Vector3<T>) {
             s_sum += c;
             s_der += c / d;
         }
-        let root = s_sum.root();
-        let q = T::one() / root - T::one();
-        if q >= zero {
-            if t < hi {
-                hi = t;
-            }
-        } else if t > lo {
-            lo = t;
-        }
-        let dq = s_der / (s_sum * root);
-        let step = if dq > zero { t - q / dq } else { hi };
-        let next = if step > lo && step < hi {
-            step
-        } else {
-            (lo * hi).root()
-        };
-        let done = (next - t).abs() <= T::lit(1e-6) * next || hi - lo <= T::lit(1e-9) * hi;
-        t = next;
-        if done {
-            break;
-        }
-    }
+        (s_sum, s_der)
+    };
+    let (t, hi) = secular_newton(
+        terms,
+        T::one(),
+        t,
+        (t, hi),
+        (TRUST_REGION_STEPS, T::lit(1e-6), T::lit(1e-9)),
+    );
     let (at_t, at_hi) = (phi(t), phi(hi));
     if at_hi < at_t {
         (at_hi, point(hi))
