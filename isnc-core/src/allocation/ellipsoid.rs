@@ -22,14 +22,14 @@ use crate::params::M_TX;
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 /// The set's level kappa^2 on the NEES of the predicted position: the 0.9995 quantile of the true
-/// NEES over the ISNC runs of calibration seeds 1-30 of the `paper` preset (5 609 slots;
-/// `examples/ellipsoid_size`, docs/design.md §4), where the chi-square(3) quantile of a
-/// consistent covariance would be 17.7 (the turns make the tail heavy).
+/// NEES over the ISNC runs of calibration seeds 1-20 of the `paper` preset and four other GU
+/// layouts (18 700 slots; `examples/ellipsoid_size`, docs/design.md §4), where the chi-square(3)
+/// quantile of a consistent covariance would be 17.7 (the turns make the tail heavy).
 pub const SET_LEVEL: f64 = 99.6;
 /// The residual ball's size in units of [`residual_unit`]: rho^2 = SET_RESIDUAL x unit, the 0.9995
-/// quantile of the true linearisation residual |h(q_e) - h(q^) - J (q_e - q^)|^2 over the same
-/// calibration slots in these units. With [`SET_LEVEL`], the union bound gives the set a
-/// coverage of at least 0.999 on the calibration slots.
+/// quantile of the true linearisation residual |h(q_e) - h(q^) - J (q_e - q^)|^2 in these units
+/// over the same calibration slots whose NEES is at most [`SET_LEVEL`]. With it, the union bound
+/// gives the set a coverage of at least 0.999 on the calibration slots.
 pub const SET_RESIDUAL: f64 = 125.9;
 /// The scales of sigma_h^2 of the core's designs tried against the set ([`allocate_over_set`]).
 pub const SET_FAMILY: [f64; 5] = [0.0, 1.0 / 64.0, 1.0 / 16.0, 0.25, 1.0];
@@ -73,16 +73,6 @@ impl<T: Real> EllipsoidSet<T> {
             m: jl * Complex::new(kappa2.root(), T::zero()),
             rho: (residual * residual_unit(&jl, &h)).root(),
         })
-    }
-
-    /// The set { J e : e^T C^{-1} e <= kappa^2 } (+) { |r| <= rho } for the Jacobian `jac`, the
-    /// position covariance's Cholesky factor `l` (C = L L^T) and the level `kappa2`.
-    pub fn new(jac: &SMatrix<Complex<T>, M_TX, 3>, l: &Matrix3<T>, kappa2: T, rho: T) -> Self {
-        let k = kappa2.root();
-        Self {
-            m: jac * l.map(|x| Complex::new(x * k, T::zero())),
-            rho,
-        }
     }
 }
 
