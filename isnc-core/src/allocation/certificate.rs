@@ -44,20 +44,59 @@ pub fn worst_case_leakage<T: Real>(
         // A = -gamma v v^H is negative semidefinite: the maximum is at most 0.
         return LeakageBound { value: zero, scale };
     }
-    let alpha = alpha2.root();
-    let q1 = scaled(w, T::one() / alpha);
-    let b1 = dotc(&q1, v);
-    let mut r = *v;
-    axpy(&mut r, &q1, -b1);
-    let b2 = dotc(&r, &r).re.root();
-    let eta1 = dotc(&q1, h);
-    let has_q2 = b2 > T::lit(1e-12) * v2.root();
-    let (b2, eta2) = if has_q2 {
-        (b2, dotc(&r, h).unscale(b2))
-    } else {
-        (zero, Complex::new(zero, zero))
-    };
-    in_basis(alpha2, (b1, b2), (eta1, eta2), (sigma, gamma), scale)
+    let basis = LeakageBasis::of(w, v, (alpha2, v2));
+    let (eta1, eta2) = basis.coordinates(h);
+    in_basis(
+        alpha2,
+        (basis.b1, basis.b2),
+        (eta1, eta2),
+        (sigma, gamma),
+        scale,
+    )
+}
+
+/// The orthonormal basis of span{w, v} in which A = w w^H - gamma v v^H is 2 x 2: q1 = w / |w|,
+/// q2 = r / b2 with r = v - q1 b1, b1 = q1^H v, b2 = |r| (so v = b1 q1 + b2 q2); b2 = 0 (no q2)
+/// where v is parallel to w to 1e-12.
+pub(super) struct LeakageBasis<T: Real> {
+    q1: Steering<T>,
+    r: Steering<T>,
+    /// q1^H v.
+    pub(super) b1: Complex<T>,
+    /// |v - q1 b1| (0 without q2).
+    pub(super) b2: T,
+}
+
+impl<T: Real> LeakageBasis<T> {
+    /// The basis for w and v with |w|^2 = `alpha2` > 0 and |v|^2 = `v2`.
+    pub(super) fn of(w: &Steering<T>, v: &Steering<T>, (alpha2, v2): (T, T)) -> Self {
+        let q1 = scaled(w, T::one() / alpha2.root());
+        let b1 = dotc(&q1, v);
+        let mut r = *v;
+        axpy(&mut r, &q1, -b1);
+        let b2 = dotc(&r, &r).re.root();
+        let b2 = if b2 > T::lit(1e-12) * v2.root() {
+            b2
+        } else {
+            T::zero()
+        };
+        Self { q1, r, b1, b2 }
+    }
+
+    /// The coordinates (q1^H y, q2^H y) of `y`.
+    pub(super) fn coordinates(&self, y: &Steering<T>) -> (Complex<T>, Complex<T>) {
+        let c2 = if self.b2 > T::zero() {
+            dotc(&self.r, y).unscale(self.b2)
+        } else {
+            Complex::new(T::zero(), T::zero())
+        };
+        (dotc(&self.q1, y), c2)
+    }
+
+    /// A = w w^H - gamma v v^H in the basis, for |w|^2 = `alpha2`.
+    pub(super) fn form(&self, alpha2: T, gamma: T) -> Hermitian2<T> {
+        Hermitian2::leakage(alpha2, (self.b1, self.b2), gamma)
+    }
 }
 
 /// The inner products of one beam w with the AN beam v and the wiretap direction h that
@@ -113,12 +152,7 @@ fn in_basis<T: Real>(
     (sigma, gamma): (T, T),
     scale: T,
 ) -> LeakageBound<T> {
-    let b = Hermitian2 {
-        b11: alpha2 - gamma * b1.norm_sqr(),
-        b12: b1 * (-gamma * b2),
-        b22: -gamma * b2 * b2,
-        det: -gamma * alpha2 * b2 * b2,
-    };
+    let b = Hermitian2::leakage(alpha2, (b1, b2), gamma);
     LeakageBound {
         value: b.trust_region_max(eta1, eta2, sigma),
         scale,
@@ -214,6 +248,19 @@ impl<T: Real> Maximiser<T> {
 }
 
 impl<T: Real> Hermitian2<T> {
+    /// A = w w^H - gamma v v^H in the basis (q1, q2) of [`LeakageBasis`] (|w|^2 = `alpha2`,
+    /// v = b1 q1 + b2 q2): [[alpha2 - gamma |b1|^2, -gamma b1 b2], [., -gamma b2^2]], det =
+    /// -gamma alpha2 b2^2.
+    #[inline(always)]
+    pub(super) fn leakage(alpha2: T, (b1, b2): (Complex<T>, T), gamma: T) -> Self {
+        Self {
+            b11: alpha2 - gamma * b1.norm_sqr(),
+            b12: b1 * (-gamma * b2),
+            b22: -gamma * b2 * b2,
+            det: -gamma * alpha2 * b2 * b2,
+        }
+    }
+
     /// The eigenvalues lambda_1 >= lambda_2 and the unit eigenvector v1 = (x1, x2) of lambda_1
     /// (v2 = (-conj(x2), conj(x1))): lambda = m +- sqrt(dd^2 + |b12|^2), m = (b11 + b22) / 2,
     /// dd = (b11 - b22) / 2, the smaller-magnitude one as det / the larger (no cancellation).

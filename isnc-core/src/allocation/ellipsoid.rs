@@ -199,29 +199,11 @@ pub fn worst_case_leakage_over_set<T: Real>(
         // A = -gamma v v^H is negative semidefinite: the maximum is at most 0.
         return LeakageBound { value: zero, scale };
     }
-    let alpha = alpha2.root();
-    let q1 = scaled(w, T::one() / alpha);
-    let b1 = dotc(&q1, v);
-    let mut q2 = *v;
-    axpy(&mut q2, &q1, -b1);
-    let b2 = dotc(&q2, &q2).re.root();
-    let b2 = if b2 > T::lit(1e-12) * v2.root() {
-        q2 = scaled(&q2, T::one() / b2);
-        b2
-    } else {
-        q2 = Steering::zeros();
-        zero
-    };
-    let (l1, l2, [x1, x2]) = Hermitian2 {
-        b11: alpha2 - gamma * b1.norm_sqr(),
-        b12: b1 * (-gamma * b2),
-        b22: -gamma * b2 * b2,
-        det: -gamma * alpha2 * b2 * b2,
-    }
-    .eigen();
+    let basis = LeakageBasis::of(w, v, (alpha2, v2));
+    let (l1, l2, [x1, x2]) = basis.form(alpha2, gamma).eigen();
     // Coordinates along the eigenvectors v1 = (x1, x2), v2 = (-conj(x2), conj(x1)) of the basis.
     let along = |y: &Steering<T>| {
-        let (c1, c2) = (dotc(&q1, y), dotc(&q2, y));
+        let (c1, c2) = basis.coordinates(y);
         [x1.conj() * c1 + x2.conj() * c2, -x2 * c1 + x1 * c2]
     };
     let zeta = along(h);
