@@ -16,7 +16,7 @@ use super::consistency;
 use crate::error::{Error, Result};
 use crate::scenario::{safe_name, Scenario};
 use crate::sim::metrics::SlotMetrics;
-use crate::sim::schemes::{without_users, Scheme, SchemeStages, TimeSplit, ISNC_SET};
+use crate::sim::schemes::{without_users, Scheme, SchemeStages, TimeSplit};
 use crate::sim::world::{Faults, SlotFaults, World};
 use isnc_core::allocation::{self, Allocation, SlotProblem};
 use isnc_core::array::{cast_steering, Steering};
@@ -244,12 +244,14 @@ pub fn run_until(
 ) -> Result<Vec<SlotMetrics>> {
     let mut stages = cfg.scheme.stages();
     if cfg.allocator == Allocator::Sdp {
-        if cfg.scheme == &ISNC_SET {
+        if !stages.has_reference() {
             return Err(Error::Argument {
                 name: "--allocator",
-                message: "ISNC-E has no reference allocator (the SDP over its set is not built); \
-                          use --allocator core"
-                    .into(),
+                message: format!(
+                    "{} has no reference allocator (the SDP over its set is not built); use \
+                     --allocator core",
+                    cfg.scheme.label
+                ),
             });
         }
         stages = Box::new(Reference { inner: stages });
@@ -625,6 +627,10 @@ impl SchemeStages<f64> for Reference {
 
     fn mission(&self, mission: Mission<f64>) -> Mission<f64> {
         self.inner.mission(mission)
+    }
+
+    fn has_reference(&self) -> bool {
+        self.inner.has_reference()
     }
 
     fn covers(&self, error: &Steering<f64>, sigma_h2: f64) -> bool {

@@ -99,6 +99,12 @@ impl Scheme {
         self.stages().knows_truth()
     }
 
+    /// Whether the reference allocator (the paper's SDP over its ball) solves its problem
+    /// ([`SchemeStages::has_reference`]).
+    pub fn has_reference(&self) -> bool {
+        self.stages().has_reference()
+    }
+
     /// Whether its objective weighs sensing at the run's omega (false: omega = 0 whatever
     /// the run asks, [`SchemeStages::mission`]).
     pub fn weighs_sensing(&self) -> bool {
@@ -219,6 +225,12 @@ pub trait SchemeStages<T: Real>: Stages<T, Error = Error> {
     /// The mission it flies, given the run's (SCSS has no sensing weight: omega = 0).
     fn mission(&self, mission: Mission<f64>) -> Mission<f64> {
         mission
+    }
+
+    /// Whether the reference allocator (the paper's SDP, over the ball) solves its allocation
+    /// problem (ISNC-E's set has no SDP: it flies the core only).
+    fn has_reference(&self) -> bool {
+        true
     }
 
     /// Whether its uncertainty description of this slot holds the true prediction error `error`
@@ -413,6 +425,10 @@ impl SchemeStages<f64> for IsncSet {
         self.set = None;
     }
 
+    fn has_reference(&self) -> bool {
+        false
+    }
+
     fn covers(&self, error: &Steering<f64>, _sigma_h2: f64) -> bool {
         self.set
             .as_ref()
@@ -460,5 +476,11 @@ mod tests {
             .map(|s| s.label)
             .collect();
         assert_eq!(fixed, ["SCSS"]);
+        let core_only: Vec<&str> = SCHEMES
+            .iter()
+            .filter(|s| !s.has_reference())
+            .map(|s| s.label)
+            .collect();
+        assert_eq!(core_only, ["ISNC-E"]);
     }
 }

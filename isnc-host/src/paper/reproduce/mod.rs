@@ -19,7 +19,7 @@ use crate::scenario::Scenario;
 use crate::sim::closed_loop::{Allocator, RunConfig};
 use crate::sim::consistency::Consistency;
 use crate::sim::metrics::SlotMetrics;
-use crate::sim::schemes::{Scheme, ISNC, ISNC_SET};
+use crate::sim::schemes::{Scheme, ISNC};
 use isnc_core::bound::BoundInput;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -65,9 +65,9 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
             runs.push(cfg(&ISNC, lambda, l, 0.0));
         }
     }
-    // ISNC-E's reference (an SDP over its set) is not built: it flies the core only.
+    // A scheme without a reference allocator (ISNC-E) flies the core only.
     let baselines =
-        || Scheme::baselines().filter(|s| allocator == Allocator::Core || **s != ISNC_SET);
+        || Scheme::baselines().filter(|s| allocator == Allocator::Core || s.has_reference());
     for s in baselines() {
         runs.push(cfg(s, 0.5, 5, 0.0));
     }
