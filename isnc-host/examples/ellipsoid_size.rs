@@ -31,20 +31,17 @@
 //! EVAL_BASE EVAL_SEEDS`.
 
 use isnc_core::allocation::{
-    allocate, allocate_over_set, leakage_target, residual_unit, Allocation, EllipsoidSet,
-    SlotProblem,
+    allocate, allocate_over_set, residual_unit, Allocation, EllipsoidSet, SlotProblem,
 };
 use isnc_core::array::Steering;
 use isnc_core::bound::Margin;
 use isnc_core::channel::{los, los_jacobian};
 use isnc_core::onboard::Onboard;
-use isnc_core::params::M_E;
 use isnc_core::pipeline::SlotPlan;
 use isnc_core::state::{position, TargetState};
 use isnc_host::bound::covariance::factor;
 use isnc_host::paper::bound_size::band_names;
-use isnc_host::reference::ellipsoid::worst_case_over_set;
-use isnc_host::reference::verify::outer;
+use isnc_host::reference::ellipsoid::leaking_users;
 use isnc_host::scenario::Scenario;
 use isnc_host::sim::closed_loop::{self, Allocator, Observer, RunConfig};
 use isnc_host::ISNC;
@@ -88,24 +85,6 @@ struct Slots {
     /// The levels to evaluate the allocations at (none: calibration only).
     levels: Option<[Level; 2]>,
     out: Vec<Slot>,
-}
-
-/// The served users of `alloc` whose leakage over `set` around `h` exceeds the target by the
-/// reference's bound.
-fn failing(
-    problem: &SlotProblem<f64>,
-    alloc: &Allocation<f64>,
-    h: &Steering<f64>,
-    set: &EllipsoidSet<f64>,
-) -> usize {
-    let gamma = leakage_target(&problem.params) * (1.0 + 1e-6);
-    let limit = gamma * problem.params.noise_eve / M_E as f64;
-    let pre = &alloc.precoders;
-    let an = outer(&pre.w_e) * Complex::new(gamma, 0.0);
-    (0..problem.params.users)
-        .filter(|&k| pre.served[k])
-        .filter(|&k| worst_case_over_set(&(outer(&pre.w[k]) - an), h, set) > limit)
-        .count()
 }
 
 impl Observer<f64> for Slots {
@@ -162,8 +141,8 @@ impl Observer<f64> for Slots {
                 if let Some(a) = over(&set, problem) {
                     count[2 + i] = a.served;
                     defects[i] = (
-                        failing(problem, &a, &h_true, &point),
-                        failing(problem, &a, &h, &set),
+                        leaking_users(problem, &a.precoders, &h_true, &point).len(),
+                        leaking_users(problem, &a.precoders, &h, &set).len(),
                     );
                 }
             }

@@ -37,9 +37,11 @@
 //! problem alone); with rho > 0 it is the two-multiplier S-procedure, sufficient and not exact in
 //! general (measured by the tests against sampled points of S).
 
-use super::verify::Covariance;
-use isnc_core::allocation::EllipsoidSet;
+use super::verify::{outer, Covariance, TOLERANCE};
+use isnc_core::allocation::{leakage_target, EllipsoidSet, SlotProblem};
 use isnc_core::array::Steering;
+use isnc_core::channel::Precoders;
+use isnc_core::params::M_E;
 use isnc_core::params::M_TX;
 use nalgebra::{Complex, Matrix3, Vector3};
 
@@ -179,10 +181,28 @@ pub fn contains(set: &EllipsoidSet<f64>, d: &Steering<f64>) -> bool {
     residual.norm_squared() <= set.rho * set.rho * (1.0 + 1e-9) + 1e-300
 }
 
+/// The served users of `pre` whose robust leakage C3 over `set` around `h` fails: the bound
+/// [`worst_case_over_set`] of W_k - gamma W_e above gamma sigma_e^2 / M_e, gamma the leakage
+/// target with the verifier's tolerance ([`TOLERANCE`]).
+pub fn leaking_users(
+    problem: &SlotProblem<f64>,
+    pre: &Precoders<f64>,
+    h: &Steering<f64>,
+    set: &EllipsoidSet<f64>,
+) -> Vec<usize> {
+    let gamma = leakage_target(&problem.params) * (1.0 + TOLERANCE);
+    let limit = gamma * problem.params.noise_eve / M_E as f64;
+    let an = outer(&pre.w_e) * Complex::new(gamma, 0.0);
+    (0..problem.params.users)
+        .filter(|&k| pre.served[k])
+        .filter(|&k| worst_case_over_set(&(outer(&pre.w[k]) - an), h, set) > limit)
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reference::verify::{outer, worst_case_quadratic};
+    use crate::reference::verify::worst_case_quadratic;
     use isnc_core::allocation::worst_case_leakage_over_set;
     use isnc_core::array::cast_steering;
     use nalgebra::SMatrix;
@@ -405,10 +425,10 @@ mod tests {
 
     #[test]
     fn the_allocation_over_the_set_holds_c1_c2_and_the_set_by_the_reference() {
-        use crate::reference::verify::{verify, TOLERANCE};
+        use crate::reference::verify::verify;
         use crate::scenario::Scenario;
         use isnc_core::allocation::{
-            allocate, allocate_over_set, leakage_target, Allocation, SET_LEVEL, SET_RESIDUAL,
+            allocate, allocate_over_set, Allocation, SET_LEVEL, SET_RESIDUAL,
         };
         let sc = Scenario::resolve("paper").unwrap();
         let (mut over_set, mut over_ball, mut over_ball_set) = (0, 0, 0usize);
@@ -434,14 +454,8 @@ mod tests {
                 "{:?}",
                 v.violations()
             );
-            let gamma = leakage_target(&problem.params) * (1.0 + TOLERANCE);
-            let limit = gamma * problem.params.noise_eve / isnc_core::params::M_E as f64;
-            let pre = &a.precoders;
-            for k in (0..problem.params.users).filter(|&k| pre.served[k]) {
-                let form = outer(&pre.w[k]) - outer(&pre.w_e) * Complex::new(gamma, 0.0);
-                let worst = worst_case_over_set(&form, &problem.h_be, &set);
-                assert!(worst <= limit, "user {k}: {worst:e} > {limit:e}");
-            }
+            let leaking = leaking_users(&problem, &a.precoders, &problem.h_be, &set);
+            assert!(leaking.is_empty(), "users {leaking:?} leak over the set");
             over_set += a.served;
             over_ball += allocate(&problem).unwrap().served;
             // The paper's ball as a set: the family serves what the core's search serves.
