@@ -19,7 +19,9 @@ use isnc_host::firmware::{
     BUDGET_STACK_BYTES,
 };
 use isnc_host::scenario::Scenario;
+use isnc_host::sim::closed_loop::RunConfig;
 use isnc_host::sim::recording::{flight_config, Recording};
+use isnc_host::sim::schemes::ISNC_SET;
 
 /// Per-stage instruction budgets: measured maximum on the `ideal-sic` preset's closed-loop ISNC
 /// run (lambda = 0.5, L = 5, K = 10; rustc 1.95, opt-level 3, fat LTO) plus about 10 %, a
@@ -180,7 +182,9 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     // 5 192 B (the pipeline state 1 744 B and the allocation's 3.4 KiB work space); static RAM +
     // stack 11 636 B) are guarded with ~5-10 % margin. The allocator's relief added 5.4 KiB of
     // flash (171 764 -> 177 164 B: its inner products and the relieved beam's sum are inlined
-    // kernels), so the flash guard moved 176 000 -> 184 000.
+    // kernels), so the flash guard moved 176 000 -> 184 000. ISNC-E flying on the board (the
+    // covariance's set, its certificate and allocator, reachable from every build since the
+    // recording chooses the scheme) added ~22 KiB (177 212 -> 199 548 B): the guard is 204 000.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
         (
@@ -193,9 +197,9 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
         let verdict = if x <= budget { "within" } else { "OVER" };
         eprintln!("firmware: {what} {x} B vs the issue's budget {budget} B: {verdict}");
     }
-    assert!(mem.flash_bytes <= 184_000, "flash {} B", mem.flash_bytes);
+    assert!(mem.flash_bytes <= 204_000, "flash {} B", mem.flash_bytes);
     assert!(fw.stack_bytes <= 7_000, "stack {} B", fw.stack_bytes);
-    assert!(mem.ram_bytes + fw.stack_bytes <= 12_700);
+    assert!(mem.ram_bytes + fw.stack_bytes <= 13_200);
     // Per stage: every stage measured, each within its guard.
     let stacks: Vec<&str> = fw
         .stage_stack_bytes
@@ -223,4 +227,59 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     // The pipeline state is in .bss and the stack was really painted and scrubbed.
     assert!(mem.ram_bytes >= fw.state_bytes);
     assert!(fw.stack_bytes >= 512);
+}
+
+/// ISNC-E on the board: the recording's mission carries the covariance's set, and the firmware
+/// allocates over it (`isnc_core::allocation::allocate_over_set`) bit-identically to the host's
+/// `f32` replay and to the flight. Its cost is printed (the slot's budget is not met:
+/// docs/design.md §4, "ISNC-E on the board").
+#[test]
+fn isnc_e_flies_on_the_board_bit_identical_to_the_host() {
+    if !firmware::qemu_available() {
+        eprintln!("SKIPPED firmware test: qemu-system-arm is not installed");
+        return;
+    }
+    let root = firmware::workspace_root();
+    let elf = firmware::build(&root, &[]).expect("firmware builds");
+    let sc = Scenario::preset("ideal-sic").unwrap();
+    let cfg = RunConfig {
+        scheme: &ISNC_SET,
+        ..flight_config(&sc, 0.5, sc.seed)
+    };
+    let flown = Recording::record(&sc, &cfg).unwrap();
+    let rec = &flown.recording;
+    assert_eq!(
+        rec.header.config.mission().uncertainty,
+        isnc_core::mission::Uncertainty::Ellipsoid
+    );
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("firmware-test-e-{}.bin", std::process::id()));
+    rec.write(&path).unwrap();
+    let fw = firmware::run(&root, &elf, &path).expect("the firmware runs under QEMU");
+    let _ = std::fs::remove_file(&path);
+    let host = rec.replay::<f32>().unwrap();
+    let cmp = compare(&fw, &host);
+    assert!(
+        cmp.bit_identical(),
+        "{}/{} slots identical; differences {:?}",
+        cmp.identical,
+        cmp.slots,
+        &cmp.differences[..cmp.differences.len().min(6)],
+    );
+    assert_eq!(firmware::identical(&flown.decisions, &host), host.len());
+    // It serves users (the set's allocation is not the all-AN fallback everywhere).
+    let served: usize = host.iter().map(|d| d.served.len()).sum();
+    assert!(
+        served > host.len(),
+        "{served} users served over {} slots",
+        host.len()
+    );
+    let slots: Vec<u64> = fw.slots.iter().map(|s| s.slot_insns).collect();
+    let (lo, med, hi) = min_median_max(&slots).unwrap();
+    let (_, amed, ahi) = min_median_max(&fw.stage("allocate")).unwrap();
+    eprintln!(
+        "firmware ISNC-E: whole slot min {lo} median {med} max {hi} instructions (allocate \
+         median {amed} max {ahi}); stack {} B",
+        fw.stack_bytes
+    );
 }

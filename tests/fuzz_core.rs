@@ -175,6 +175,7 @@ mod pipeline_stages {
                 sigma_h2: sigma,
                 info: PosteriorInformation { prior_covariance: Matrix6::identity(), per_gain: Matrix6::identity() * scale.abs().min(1e12) },
                 a_e,
+                set: None,
             };
             if let Ok(a) = allocate(&problem) {
                 prop_assert!(a.precoders.power().is_finite());
@@ -433,6 +434,7 @@ mod seeded {
                 per_gain: Matrix6::identity() * per,
             },
             a_e,
+            set: None,
         };
         if let Ok(a) = allocate(&problem) {
             let power = a.precoders.power();

@@ -97,6 +97,7 @@ pub(crate) fn phase_sincos<T: Real>(x: T) -> (T, T) {
 }
 
 /// Steering vector from direction cosines (u, v) (eq. UPASteeringVector), by phase recursion.
+#[inline(always)]
 pub fn steering_from_cosines<T: Real>(u: T, v: T) -> Steering<T> {
     let ex = phasor(u);
     let ey = phasor(v);

@@ -19,6 +19,7 @@ use num_complex::Complex;
 ///
 /// Errors: those of [`direction_cosines`]; [`Error::NonFinite`] if beta0 / d is not finite (the
 /// steering entries have modulus 1, so the channel is finite exactly when it is).
+#[inline(always)]
 pub fn los<T: Real>(beta0: T, from: &Vector3<T>, to: &Vector3<T>) -> Result<Steering<T>, Error> {
     let (u, v, d) = direction_cosines(&(to - from))?;
     let gain = crate::finite(beta0 / d, "channel amplitude beta0 / d")?;

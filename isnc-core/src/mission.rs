@@ -28,6 +28,28 @@ pub struct Mission<T> {
     /// What the bound's network is fed: the whole predicted position covariance with the
     /// calibrated margin (the default), or the paper's diagonal without it.
     pub bound_input: BoundInput,
+    /// What the leakage constraint C3 is robust over: the paper's ball of radius sigma_h (the
+    /// default), or the set shaped by the tracker's covariance (ISNC-E, beyond the paper).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub uncertainty: Uncertainty,
+}
+
+/// The uncertainty set of the wiretap prediction error that the allocation is robust over
+/// ([`Mission::uncertainty`]; docs/design.md §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
+pub enum Uncertainty {
+    /// The paper's ball |dh|^2 <= sigma_h^2, sigma_h^2 from the bound's network (eq. C3).
+    #[default]
+    Ball,
+    /// ISNC-E: the position error's ellipsoid through the channel's Jacobian plus a residual
+    /// ball, built on board from the prediction ([`crate::allocation::EllipsoidSet::around`]) and
+    /// allocated over by [`crate::allocation::allocate_over_set`].
+    Ellipsoid,
 }
 
 impl<T: Real> Mission<T> {
@@ -40,6 +62,7 @@ impl<T: Real> Mission<T> {
             look_ahead: 5,
             bound_margin: T::one(),
             bound_input: BoundInput::Covariance,
+            uncertainty: Uncertainty::Ball,
         }
     }
 
@@ -69,6 +92,7 @@ impl<T: Real> Mission<T> {
             look_ahead: self.look_ahead,
             bound_margin: U::lit(self.bound_margin.to_f64()),
             bound_input: self.bound_input,
+            uncertainty: self.uncertainty,
         }
     }
 }

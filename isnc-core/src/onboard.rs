@@ -8,19 +8,20 @@
 //! wiretap:   eq. PredictedChannel, PredictedChannel_Para
 //! bound:     sigma_h^2 = margin * DNN(C_pos, q_e[n|n-1], q_b[n])  (Fig. ChannelPredictModel)
 //! allocate:  the slot's problem (problem_into), then allocation::allocate_near
-//!            (eq. ProblemFormulation, correlation scheduling)
+//!            (eq. ProblemFormulation, correlation scheduling; over the covariance's set
+//!            with allocation::allocate_over_set when the mission asks for it)
 //! update:    eq. StateTracking, KalmanGain, CovPosteriorMSE
 //! ```
 //!
 //! The slot composes them in one place, [`crate::pipeline::Pipeline`]; a scheme that differs
 //! replaces one of them there ([`crate::pipeline::Stages`]).
 
-use crate::allocation::SlotProblem;
+use crate::allocation::{EllipsoidSet, SlotProblem, SET_LEVEL, SET_RESIDUAL};
 use crate::array::{direction_cosines, steering_from_cosines, Steering};
 use crate::bound;
 use crate::channel;
 use crate::config::Config;
-use crate::mission::Mission;
+use crate::mission::{Mission, Uncertainty};
 use crate::navigation::{self, NavPlan, Navigator};
 use crate::params::Params;
 use crate::state::{position, OwnState, TargetState};
@@ -162,8 +163,10 @@ impl<T: Real> Onboard<T> {
 
     /// The allocation problem of the slot (the one place it is built), written into `out`: the
     /// users' channels from the planned own state, the wiretap prediction, sigma_h^2, the
-    /// posterior information `info` and the mission's omega. On an error `out` is partly
-    /// written.
+    /// posterior information `info`, the mission's omega and, when the mission asks for the
+    /// covariance's set ([`Uncertainty::Ellipsoid`]), that set around the prediction from the
+    /// planned position ([`EllipsoidSet::around`] at [`SET_LEVEL`], [`SET_RESIDUAL`]). On an
+    /// error `out` is partly written.
     pub fn problem_into(
         &self,
         own: &OwnState<T>,
@@ -178,7 +181,29 @@ impl<T: Real> Onboard<T> {
         out.sigma_h2 = sigma_h2;
         out.info = info;
         out.a_e = wiretap.a_e;
+        self.uncertainty_set_into(&own.q, &mut out.set)?;
         channel::user_channels_into(self.params(), &own.q, self.users(), &mut out.h)
+    }
+
+    /// The mission's uncertainty set from the planned `q_b` into `out` (`None` for the paper's
+    /// ball). Out of line: the set's Jacobian and factor are off the stack the allocator runs on.
+    #[inline(never)]
+    fn uncertainty_set_into(
+        &self,
+        q_b: &Vector3<T>,
+        out: &mut Option<EllipsoidSet<T>>,
+    ) -> Result<(), Error> {
+        *out = match self.mission().uncertainty {
+            Uncertainty::Ball => None,
+            Uncertainty::Ellipsoid => Some(EllipsoidSet::around(
+                self.params().beta0,
+                q_b,
+                &position(self.tracker.predicted()),
+                &self.tracker.bound_covariance(),
+                (T::lit(SET_LEVEL), T::lit(SET_RESIDUAL)),
+            )?),
+        };
+        Ok(())
     }
 
     /// Stage update: feeds slot n's echo (None when missed), received at own state `own` with

@@ -625,6 +625,7 @@ fn solve_slot_json(
         prior_covariance,
         per_gain,
         geometry: None,
+        set: None,
     };
     let options = SolveOptions {
         allocator,

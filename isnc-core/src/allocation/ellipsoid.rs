@@ -11,7 +11,7 @@
 //! its dual min over tau of tau + g^T (tau I - H)^{-1} g. The bound psi(mu) is convex in mu; its
 //! slope (Danskin) is rho^2 less the residual maximiser's squared norm, whose root the Illinois
 //! method finds; every mu is a bound. Without the residual it is exact (B = A). Used by ISNC-E's
-//! allocation, [`allocate_over_set`], on the host (its cost on the board is not measured).
+//! allocation, [`allocate_over_set`], on the host and on the board (docs/design.md §4).
 //!
 //! A has rank 2, so everything lives in the basis of [`super::worst_case_leakage`]
 //! (q1 = w / |w|, q2 ∝ v - q1 (q1^H v)) and then A's eigenbasis there: h and the three columns of
@@ -50,6 +50,16 @@ pub struct EllipsoidSet<T: Real> {
 }
 
 impl<T: Real> EllipsoidSet<T> {
+    /// The same set in another scalar type, each real rounded once.
+    pub fn cast<U: Real>(&self) -> EllipsoidSet<U> {
+        EllipsoidSet {
+            m: self
+                .m
+                .map(|z| Complex::new(crate::cast(z.re), crate::cast(z.im))),
+            rho: crate::cast(self.rho),
+        }
+    }
+
     /// The on-board set of a slot: J = dh/dq at the predicted E-UAV position `q_e` from the
     /// planned `q_b` ([`crate::channel::los_jacobian`]), C = `c_pos` (the position block of the
     /// prediction covariance) = L L^T, M = sqrt(`kappa2`) J L and rho^2 = `residual` x
@@ -310,6 +320,7 @@ fn minimise_over_multiplier<T: Real>(c: &Coordinates<T>, rho: T) -> T {
 /// and its own ball, so only C3 over the set is checked. Cost: up to ceil(log2(K + 1)) x 5
 /// designs and their certificates at omega = 0, far above the slot's budget on the board
 /// (docs/design.md §4).
+#[inline(never)]
 pub fn allocate_over_set<T: Real>(
     problem: &SlotProblem<T>,
     set: &EllipsoidSet<T>,

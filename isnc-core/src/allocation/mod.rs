@@ -152,6 +152,10 @@ pub struct SlotProblem<T: Real> {
     pub info: PosteriorInformation<T>,
     /// Steering vector a toward the predicted E-UAV: the sensing gain is g = |a^H w_e|^2.
     pub a_e: Steering<T>,
+    /// The set C3 is robust over in place of the ball (ISNC-E: the covariance's set, built by
+    /// `Onboard::problem_into` when the mission asks for it, [`crate::mission::Uncertainty`]);
+    /// `None`: the paper's ball of radius sigma_h.
+    pub set: Option<EllipsoidSet<T>>,
 }
 
 /// The allocation of one slot.
@@ -231,6 +235,7 @@ impl<T: Real> SlotProblem<T> {
                 per_gain: nalgebra::Matrix6::zeros(),
             },
             a_e: Steering::zeros(),
+            set: None,
         }
     }
 
@@ -245,6 +250,7 @@ impl<T: Real> SlotProblem<T> {
             sigma_h2: crate::cast(self.sigma_h2),
             info: self.info.cast(),
             a_e: cast_steering(&self.a_e),
+            set: self.set.as_ref().map(EllipsoidSet::cast),
         }
     }
 
@@ -308,6 +314,19 @@ impl<T: Real> SlotProblem<T> {
             sum += x.abs();
         }
         finite(sum, "posterior information")?;
+        if let Some(set) = &self.set {
+            let mut sum = set.rho;
+            for x in set.m.as_slice() {
+                sum += x.re.abs() + x.im.abs();
+            }
+            finite(sum, "uncertainty set")?;
+            if set.rho < T::zero() {
+                return Err(Error::InvalidParameter {
+                    field: "set.rho",
+                    reason: "must not be negative",
+                });
+            }
+        }
         MseModel::new(&self.info)
     }
 

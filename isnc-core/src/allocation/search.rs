@@ -148,11 +148,16 @@ pub fn allocate_into<T: Real>(
 /// slot 178 874 -> 168 965 instructions (a rise to K_p no longer designs the schedule it
 /// leaves); a third guess: a fall by one no longer bisects from 0 (6 designs -> 3). On monotone
 /// feasibility the answer is the bisection's; the hint only decides the order of the designs.
+/// A problem with an uncertainty set ([`SlotProblem::set`]) is allocated over it,
+/// [`allocate_over_set`] (the hint unused).
 pub fn allocate_near<T: Real>(
     problem: &SlotProblem<T>,
     hint: Option<usize>,
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
+    if let Some(set) = &problem.set {
+        return allocate_over_set(problem, set, out);
+    }
     let mut pre = Prepared::zeroed();
     prepare(problem, &mut pre)?;
     let k_p = pre.power_feasible(problem.params.users.min(K_MAX));

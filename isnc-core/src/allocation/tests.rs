@@ -42,6 +42,7 @@ fn problem(seed: u64, scale: f64) -> SlotProblem<f64> {
             per_gain,
         },
         a_e,
+        set: None,
     }
 }
 

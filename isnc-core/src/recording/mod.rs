@@ -4,11 +4,11 @@
 //! runs the per-slot pipeline ([`crate::pipeline`]) on it, so the host can replay the same bytes
 //! through the same code and compare the decisions, with each other and with the flight's own.
 //!
-//! # Format (version 4)
+//! # Format (version 5)
 //!
 //! All integers are `u32` and all reals `f32`, little-endian, 4-byte aligned; no padding.
 //!
-//! **Header** ([`HEADER_LEN`] = 608 bytes): the whole [`Config`] the flight flew with, the
+//! **Header** ([`HEADER_LEN`] = 612 bytes): the whole [`Config`] the flight flew with, the
 //! initial estimate and the start state.
 //!
 //! | offset | field |
@@ -18,14 +18,15 @@
 //! | 12 | number of slots N `u32` |
 //! | 16 | [`Params`]: every field of Table I in the order of its one list ([`crate::params`]), counts (`users`, `slots`) as `u32`, vectors as x, y, z (30 words) |
 //! | 136 | GU positions q_k, [`K_MAX`] x (x, y, z) (30 words; entries past `users` are zero) |
-//! | 256 | [`Mission`]: `chase`, `omega`, `look_ahead` `u32`, `bound_margin`, `bound_input` `u32` (0 = the covariance, 1 = the paper's diagonal) (5 words) |
-//! | 276 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM, 2 = GPB1), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model), the test-ratio widening flag (0/1) and `nis_widening` (0 without) (30 words) |
-//! | 396 | initial estimate alpha_e\[0\] (6 words) |
-//! | 420 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
-//! | 564 | [`NavConfig`]: `omega_c3`, `omega_c4`, `max_iterations` `u32`, tolerance flag (0: 16 machine epsilons of the arithmetic, 1: given), `tolerance` (5 words) |
-//! | 584 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
+//! | 256 | [`Mission`]: `chase`, `omega`, `look_ahead` `u32`, `bound_margin`, `bound_input` `u32` (0 = the covariance, 1 = the paper's diagonal), `uncertainty` `u32` (0 = the paper's ball, 1 = the covariance's set) (6 words) |
+//! | 280 | [`TrackerConfig`]: `model` `u32` (0 = constant velocity, 1 = IMM, 2 = GPB1), `process_noise`\[6\], `azimuth` (0 = full, 1 = printed sine), `noise_geometry` (0 = predicted, 1 = measured-clamped), gate flag (0/1), `gate` (0 without a gate), `inflation`, `max_rejections` `u32`, `iterations` `u32`, loss flag (0/1), `lost_position_trace` (0 without), `reinit_snr`, then the [`ImmConfig`]: `quiet_noise`\[6\], `jump_variance`\[3\], `switch_prob`, `stay_prob` (all 0 under the constant-velocity model), the test-ratio widening flag (0/1) and `nis_widening` (0 without) (30 words) |
+//! | 400 | initial estimate alpha_e\[0\] (6 words) |
+//! | 424 | initial covariance C_e\[0\], 6 x 6 column-major (36 words) |
+//! | 568 | [`NavConfig`]: `omega_c3`, `omega_c4`, `max_iterations` `u32`, tolerance flag (0: 16 machine epsilons of the arithmetic, 1: given), `tolerance` (5 words) |
+//! | 588 | start own state alpha_b\[0\] = (q_b\[0\], v_b\[0\]), where slot 1 navigates from (6 words) |
 //!
-//! Version 4 carries the mission (lambda and omega left the parameters, the look-ahead left
+//! Version 5 carries the uncertainty set the allocation is robust over (ISNC-E flies on the
+//! board); version 4 carries the mission (lambda and omega left the parameters, the look-ahead left
 //! the navigation configuration, and the bound margin was missing: a flight with another
 //! margin was replayed with 1); version 3 added the IMM, version 2 the navigation and the
 //! start state.
@@ -55,7 +56,7 @@ pub use replay::Replay;
 
 use crate::bound::BoundInput;
 use crate::config::Config;
-use crate::mission::Mission;
+use crate::mission::{Mission, Uncertainty};
 use crate::navigation::NavConfig;
 use crate::params::{Params, Visit};
 use crate::sensing::AzimuthModel;
@@ -67,9 +68,9 @@ use nalgebra::{Matrix6, Vector3, Vector4, Vector6};
 /// First 8 bytes of every recording.
 pub const MAGIC: [u8; 8] = *b"ISNCREC\0";
 /// Format version this module reads and writes.
-pub const VERSION: u32 = 4;
+pub const VERSION: u32 = 5;
 /// Length of the header in bytes.
-pub const HEADER_LEN: usize = 16 + 4 * (30 + 3 * K_MAX + 5 + 30 + 6 + 36 + 5 + 6);
+pub const HEADER_LEN: usize = 16 + 4 * (30 + 3 * K_MAX + 6 + 30 + 6 + 36 + 5 + 6);
 /// Length of one slot record in bytes.
 pub const SLOT_LEN: usize = 4 * 12;
 
@@ -250,6 +251,10 @@ impl Header {
             BoundInput::Covariance => 0,
             BoundInput::Paper => 1,
         });
+        w.u32(match m.uncertainty {
+            Uncertainty::Ball => 0,
+            Uncertainty::Ellipsoid => 1,
+        });
         let t = c.tracker();
         w.u32(match t.model {
             TrackerModel::ConstantVelocity => 0,
@@ -334,6 +339,11 @@ impl Header {
                 0 => BoundInput::Covariance,
                 1 => BoundInput::Paper,
                 _ => return Err(bad("unknown bound input")),
+            },
+            uncertainty: match r.u32()? {
+                0 => Uncertainty::Ball,
+                1 => Uncertainty::Ellipsoid,
+                _ => return Err(bad("unknown uncertainty set")),
             },
         };
         let model_code = r.u32()?;
@@ -470,6 +480,7 @@ mod tests {
             look_ahead: 3,
             bound_margin: 2.0,
             bound_input: BoundInput::Paper,
+            uncertainty: Uncertainty::Ellipsoid,
         };
         Config::new(params, &users, mission, tracker, NavConfig::paper()).unwrap()
     }
@@ -493,7 +504,7 @@ mod tests {
 
     #[test]
     fn layout_lengths_match_the_documented_offsets() {
-        assert_eq!(HEADER_LEN, 608);
+        assert_eq!(HEADER_LEN, 612);
         assert_eq!(SLOT_LEN, 48);
         // The writer fills exactly the fixed buffers (a short layout would leave zeros at the
         // end, a long one would be cut): every documented offset holds its field.
@@ -501,7 +512,7 @@ mod tests {
         let b = h.encode();
         let c = &h.config;
         assert_eq!(&b[..8], b"ISNCREC\0");
-        assert_eq!(&b[8..12], &4u32.to_le_bytes());
+        assert_eq!(&b[8..12], &5u32.to_le_bytes());
         assert_eq!(&b[16..20], &10u32.to_le_bytes());
         assert_eq!(&b[132..136], &c.params().c_phi.to_le_bytes());
         assert_eq!(&b[136 + 12..136 + 16], &c.users()[1].x.to_le_bytes());
@@ -509,15 +520,16 @@ mod tests {
         assert_eq!(&b[264..268], &3u32.to_le_bytes());
         assert_eq!(&b[268..272], &2.0f32.to_le_bytes());
         assert_eq!(&b[272..276], &1u32.to_le_bytes());
-        assert_eq!(&b[276..280], &0u32.to_le_bytes());
-        assert_eq!(&b[280..284], &c.tracker().process_noise[0].to_le_bytes());
+        assert_eq!(&b[276..280], &1u32.to_le_bytes());
+        assert_eq!(&b[280..284], &0u32.to_le_bytes());
+        assert_eq!(&b[284..288], &c.tracker().process_noise[0].to_le_bytes());
         // No test-ratio widening: flag 0, threshold 0.
-        assert_eq!(&b[388..396], &[0u8; 8]);
-        assert_eq!(&b[396..400], &h.x0[0].to_le_bytes());
-        assert_eq!(&b[560..564], &h.p0[(5, 5)].to_le_bytes());
-        assert_eq!(&b[564..568], &10.0f32.to_le_bytes());
-        assert_eq!(&b[576..580], &0u32.to_le_bytes());
-        assert_eq!(&b[584..588], &h.start.q.x.to_le_bytes());
+        assert_eq!(&b[392..400], &[0u8; 8]);
+        assert_eq!(&b[400..404], &h.x0[0].to_le_bytes());
+        assert_eq!(&b[564..568], &h.p0[(5, 5)].to_le_bytes());
+        assert_eq!(&b[568..572], &10.0f32.to_le_bytes());
+        assert_eq!(&b[580..584], &0u32.to_le_bytes());
+        assert_eq!(&b[588..592], &h.start.q.x.to_le_bytes());
         assert_eq!(&b[HEADER_LEN - 4..], &h.start.v.z.to_le_bytes());
         let s = SlotInput {
             n: 7,
@@ -545,7 +557,7 @@ mod tests {
         // The IMM's parameters round-trip too, and its code is 1.
         h2.config = config(TrackerConfig::paper_imm());
         let b = h2.encode();
-        assert_eq!(&b[276..280], &1u32.to_le_bytes());
+        assert_eq!(&b[280..284], &1u32.to_le_bytes());
         assert_eq!(Header::decode(&b).unwrap(), h2);
         // GPB1 (code 2) and the test-ratio widening too.
         let mut t = TrackerConfig::paper_imm();
@@ -555,7 +567,7 @@ mod tests {
         t.nis_widening = Some(9.5);
         h2.config = config(t);
         let b = h2.encode();
-        assert_eq!(&b[276..280], &2u32.to_le_bytes());
+        assert_eq!(&b[280..284], &2u32.to_le_bytes());
         assert_eq!(Header::decode(&b).unwrap(), h2);
         for echo in [None, Some(Vector4::new(123.25, -0.5, 3.1, -0.9))] {
             let s = SlotInput {
@@ -594,19 +606,23 @@ mod tests {
         ));
         // A NaN initial estimate.
         let mut b = good;
-        b[396..400].copy_from_slice(&f32::NAN.to_le_bytes());
+        b[400..404].copy_from_slice(&f32::NAN.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined azimuth code.
         let mut b = good;
-        b[304..308].copy_from_slice(&5u32.to_le_bytes());
+        b[308..312].copy_from_slice(&5u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined tracker model code.
         let mut b = good;
-        b[276..280].copy_from_slice(&3u32.to_le_bytes());
+        b[280..284].copy_from_slice(&3u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // An undefined bound input code.
         let mut b = good;
         b[272..276].copy_from_slice(&2u32.to_le_bytes());
+        assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
+        // An undefined uncertainty set code.
+        let mut b = good;
+        b[276..280].copy_from_slice(&2u32.to_le_bytes());
         assert!(matches!(Header::decode(&b), Err(Error::Recording { .. })));
         // A bound margin of 0 fails the mission's validation, naming the field.
         let mut b = good;

@@ -15,7 +15,7 @@
 //! planned slots of closed-loop runs (`crate::sim::slots`).
 
 use crate::error::{Error, Result};
-use isnc_core::allocation::SlotProblem;
+use isnc_core::allocation::{EllipsoidSet, SlotProblem};
 use isnc_core::array::Steering;
 use isnc_core::params::{Params, M_TX};
 use isnc_core::tracking::PosteriorInformation;
@@ -96,6 +96,43 @@ pub struct SlotFile {
     /// Provenance.
     #[serde(default)]
     pub geometry: Option<Geometry>,
+    /// The covariance's uncertainty set C3 is robust over (ISNC-E's slots); absent: the
+    /// paper's ball of radius sigma_h.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub set: Option<SetFile>,
+}
+
+/// The uncertainty set S = { M z + r : |z| <= 1, |r| <= rho } as JSON
+/// (`isnc_core::allocation::EllipsoidSet`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetFile {
+    /// The three columns of M = kappa J L (16 entries each).
+    pub m: Vec<CVec>,
+    /// The residual ball's radius rho.
+    pub rho: f64,
+}
+
+impl SetFile {
+    fn of(set: &EllipsoidSet<f64>) -> Self {
+        Self {
+            m: (0..3)
+                .map(|j| CVec::from_steering(&set.m.column(j).into_owned()))
+                .collect(),
+            rho: set.rho,
+        }
+    }
+
+    fn to_set(&self) -> std::result::Result<EllipsoidSet<f64>, String> {
+        if self.m.len() != 3 {
+            return Err(format!("set.m: expected 3 columns, got {}", self.m.len()));
+        }
+        let mut m = nalgebra::SMatrix::<Complex<f64>, M_TX, 3>::zeros();
+        for (j, c) in self.m.iter().enumerate() {
+            m.set_column(j, &c.to_steering(&format!("set.m[{j}]"))?);
+        }
+        Ok(EllipsoidSet { m, rho: self.rho })
+    }
 }
 
 fn matrix<const R: usize, const C: usize>(
@@ -129,6 +166,7 @@ impl SlotFile {
             prior_covariance: rows(&problem.info.prior_covariance),
             per_gain: rows(&problem.info.per_gain),
             geometry,
+            set: problem.set.as_ref().map(SetFile::of),
         }
     }
 
@@ -202,6 +240,12 @@ impl SlotFile {
                 per_gain,
             },
             a_e,
+            set: self
+                .set
+                .as_ref()
+                .map(SetFile::to_set)
+                .transpose()
+                .map_err(err)?,
         };
         problem.validate().map_err(|e| err(e.to_string()))?;
         // The flight computer's view: the same problem in f32 must pass the core's own checks

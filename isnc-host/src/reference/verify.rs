@@ -22,10 +22,16 @@
 //! The worst-case leakage SINR itself (max over the ball of M_e x^H W_k x / (M_e x^H W_e x +
 //! sigma_e^2)) is the root in gamma of the decreasing function above, found by bisection.
 //!
+//! **Over a set.** A problem with the covariance's uncertainty set ([`SlotProblem::set`],
+//! ISNC-E) is judged over that set instead: the bound of
+//! [`crate::reference::ellipsoid::worst_case_over_set`] (exact without the set's residual ball,
+//! an upper bound with it), in place of the ball's maximum.
+//!
 //! **Tolerance.** Relative [`TOLERANCE`] = 1e-6 on each constraint: power <= p_max (1 + tol),
 //! SINR >= Gamma (1 - tol), worst-case leakage SINR <= gamma (1 + tol).
 
-use isnc_core::allocation::{leakage_target, sinr_target, SlotProblem};
+use crate::reference::ellipsoid::worst_case_over_set;
+use isnc_core::allocation::{leakage_target, sinr_target, EllipsoidSet, SlotProblem};
 use isnc_core::array::Steering;
 use isnc_core::channel::Precoders;
 use isnc_core::params::{M_E, M_TX};
@@ -163,13 +169,28 @@ pub fn worst_leakage_sinr(
     w_e: &Covariance,
     noise_eve: f64,
 ) -> f64 {
+    leakage_sinr_by(
+        &|a| worst_case_quadratic(a, h, sigma).upper,
+        w_k,
+        w_e,
+        noise_eve,
+    )
+}
+
+/// [`worst_leakage_sinr`] with the worst case of a form A over the uncertainty given by
+/// `worst` (the ball's exact one, or the set's bound).
+fn leakage_sinr_by(
+    worst: &dyn Fn(&Covariance) -> f64,
+    w_k: &Covariance,
+    w_e: &Covariance,
+    noise_eve: f64,
+) -> f64 {
     let c = noise_eve / M_E as f64;
-    let num = worst_case_quadratic(w_k, h, sigma).upper.max(0.0);
+    let num = worst(w_k).max(0.0);
     if num <= 0.0 {
         return 0.0;
     }
-    let excess =
-        |g: f64| worst_case_quadratic(&(w_k - w_e * Complex::new(g, 0.0)), h, sigma).upper - g * c;
+    let excess = |g: f64| worst(&(w_k - w_e * Complex::new(g, 0.0))) - g * c;
     let (mut lo, mut hi) = (0.0, num / c);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
@@ -307,6 +328,16 @@ fn check(
     let hn = problem.h_be.norm();
     let e = problem.h_be / Complex::new(hn, 0.0);
     let sigma = problem.sigma_h2.sqrt() / hn;
+    // The worst case of a form over the problem's uncertainty, around the unit centre: the
+    // ball's (exact), or the set's (`crate::reference::ellipsoid`; exact without its residual).
+    let set = problem.set.map(|s| EllipsoidSet {
+        m: s.m / Complex::new(hn, 0.0),
+        rho: s.rho / hn,
+    });
+    let worst = |a: &Covariance| match &set {
+        Some(set) => worst_case_over_set(a, &e, set),
+        None => worst_case_quadratic(a, &e, sigma).upper,
+    };
     let mut users = Vec::new();
     for k in 0..p.users.min(K_MAX) {
         if !served[k] {
@@ -323,10 +354,9 @@ fn check(
         // Exact C3 at gamma (1 + tol), in units normalised by |h^_be|^2.
         let g = gamma * (1.0 + tol);
         let a = w[k] - w_e * Complex::new(g, 0.0);
-        let wc = worst_case_quadratic(&a, &e, sigma);
         let limit = g * p.noise_eve / (M_E as f64 * hn * hn);
         let leak = if rates {
-            worst_leakage_sinr(&e, sigma, &w[k], w_e, p.noise_eve / (hn * hn))
+            leakage_sinr_by(&worst, &w[k], w_e, p.noise_eve / (hn * hn))
         } else {
             f64::NAN
         };
@@ -336,7 +366,7 @@ fn check(
             rate: (1.0 + sinr).log2(),
             sinr_ok: sinr >= big_gamma * (1.0 - tol),
             worst_leakage_rate: (1.0 + leak).log2(),
-            leakage_ok: wc.upper <= limit,
+            leakage_ok: worst(&a) <= limit,
         });
     }
     let sensing_gain = quad(w_e, &problem.a_e);

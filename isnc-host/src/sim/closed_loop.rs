@@ -123,7 +123,10 @@ impl RunConfig {
         let id = request.scheme.unwrap_or("isnc");
         let scheme = super::schemes::Scheme::by_id(id).ok_or_else(|| Error::Argument {
             name: "scheme",
-            message: format!("{id:?}: expected one of isnc, gs, wns, scss"),
+            message: format!(
+                "{id:?}: expected one of {}",
+                super::schemes::SCHEMES.map(|s| s.id).join(", ")
+            ),
         })?;
         let cfg = Self {
             scenario: sc.name.clone(),
@@ -409,7 +412,11 @@ impl Flown {
         // The true prediction error, its square and whether the scheme's set held it.
         let judged = problem.filter(|_| !scheme.knows_truth()).map(|p| {
             let e = h_be - cast_steering::<T, f64>(&p.h_be);
-            (e.norm_squared(), scheme.covers(&e, cast(p.sigma_h2)))
+            let covered = match &p.set {
+                Some(set) => crate::reference::ellipsoid::contains(&set.cast(), &e),
+                None => e.norm_squared() <= cast::<T, f64>(p.sigma_h2),
+            };
+            (e.norm_squared(), covered)
         });
         let v3 = |v: Vector3<f64>| [v.x, v.y, v.z];
         Ok(SlotMetrics {
@@ -631,10 +638,6 @@ impl SchemeStages<f64> for Reference {
 
     fn has_reference(&self) -> bool {
         self.inner.has_reference()
-    }
-
-    fn covers(&self, error: &Steering<f64>, sigma_h2: f64) -> bool {
-        self.inner.covers(error, sigma_h2)
     }
 }
 

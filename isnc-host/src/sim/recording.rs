@@ -13,7 +13,7 @@ use crate::scenario::Scenario;
 use crate::sim::closed_loop::{self, Allocator, Observer, RunConfig};
 use crate::sim::fault::FaultKind;
 use crate::sim::metrics::SlotMetrics;
-use crate::sim::schemes::{Isnc, ISNC};
+use crate::sim::schemes::{Isnc, IsncSet, Scheme, SchemeStages, ISNC, ISNC_SET};
 use crate::sim::world::Faults;
 use isnc_core::config::Config;
 use isnc_core::pipeline::{Decision, Meter, Reception, Unmetered};
@@ -57,17 +57,24 @@ pub const FLIGHT_SET_CHASES: [f64; 4] = [0.25, 0.75, 0.95, 0.0];
 pub struct Flight {
     /// E.g. `seed2025-lambda0.25-missed_echoes_p0.1` (the first flight: `seed2024-lambda0.5-none`).
     pub name: String,
-    /// The closed-loop run (ISNC, core allocator, L = 5).
+    /// The closed-loop run (ISNC or ISNC-E, core allocator, L = 5).
     pub config: RunConfig,
 }
 
-/// `count` flights for the firmware's worst case beyond one recording: the first is
-/// [`flight_config`]`(scenario, chase, seed)` without faults (the default recording); every later
+/// `count` flights of `scheme` (ISNC or ISNC-E, the schemes [`Recording::record`] records) for
+/// the firmware's worst case beyond one recording: the first is [`flight_config`]`(scenario,
+/// chase, seed)` with that scheme, without faults (the default recording); every later
 /// flight i has seed `seed + i`, lambda [`FLIGHT_SET_CHASES`]`[(i - 1) % 4]` and the i-th of the
 /// [`FaultKind::recordable`] kinds of `isnc stress` at its highest severity (the next pass at the
 /// middle one, then the lowest), so ten flights cover five lambdas, ten seeds and nine fault
 /// kinds.
-pub fn flight_set(scenario: &Scenario, chase: f64, seed: u64, count: usize) -> Vec<Flight> {
+pub fn flight_set(
+    scenario: &Scenario,
+    scheme: &'static Scheme,
+    chase: f64,
+    seed: u64,
+    count: usize,
+) -> Vec<Flight> {
     let slots = scenario.params().slots;
     let kinds: Vec<FaultKind> = FaultKind::ALL
         .into_iter()
@@ -89,6 +96,7 @@ pub fn flight_set(scenario: &Scenario, chase: f64, seed: u64, count: usize) -> V
             };
             let s = seed.wrapping_add(i as u64);
             let config = RunConfig {
+                scheme,
                 faults,
                 ..flight_config(scenario, lambda, s)
             };
@@ -211,15 +219,27 @@ impl Recording {
     /// own state the INS reported after the flight and the echo of the AN beam the allocation
     /// chose; with the flight's decisions and metrics.
     pub fn record(scenario: &Scenario, cfg: &RunConfig) -> Result<Flown> {
-        if cfg.scheme != &ISNC || cfg.allocator != Allocator::Core {
+        // The schemes whose stages are the on-board ones (ISNC-E differs by its mission, which
+        // the recording carries).
+        let mut stages: Box<dyn SchemeStages<f32>> = match cfg.scheme {
+            s if s == &ISNC => Box::new(Isnc),
+            s if s == &ISNC_SET => Box::new(IsncSet),
+            _ => {
+                return Err(Error::Argument {
+                    name: "scheme",
+                    message: "a flight for the firmware flies ISNC or ISNC-E".into(),
+                })
+            }
+        };
+        if cfg.allocator != Allocator::Core {
             return Err(Error::Argument {
-                name: "scheme",
-                message: "a flight for the firmware flies ISNC with the core allocator".into(),
+                name: "allocator",
+                message: "a flight for the firmware flies the core allocator".into(),
             });
         }
         let mut c = Collect::default();
         let slots = scenario.params().slots;
-        let metrics = closed_loop::fly::<f32>(scenario, cfg, &mut Isnc, slots, &mut c)?;
+        let metrics = closed_loop::fly::<f32>(scenario, cfg, &mut *stages, slots, &mut c)?;
         if let Some(e) = c.error {
             return Err(e);
         }
@@ -313,7 +333,7 @@ mod tests {
     #[test]
     fn a_flight_set_starts_with_the_default_and_varies_seed_lambda_and_faults() {
         let sc = Scenario::preset("paper").unwrap();
-        let set = flight_set(&sc, 0.5, 7, 10);
+        let set = flight_set(&sc, &ISNC, 0.5, 7, 10);
         assert_eq!(set.len(), 10);
         assert_eq!(set[0].config, flight_config(&sc, 0.5, 7));
         assert_eq!(set[0].name, "seed7-lambda0.5-none");

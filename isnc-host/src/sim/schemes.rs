@@ -11,8 +11,9 @@
 //! * **ISNC-E** ([`ISNC_SET`], beyond the paper): ISNC robust over the uncertainty set shaped by
 //!   the tracker's covariance (`isnc_core::allocation::EllipsoidSet`: the position error's
 //!   ellipsoid through the channel's Jacobian plus a residual ball) in place of the DNN's ball,
-//!   allocated by `isnc_core::allocation::allocate_over_set`; the bound's coverage is judged
-//!   against the set.
+//!   allocated by `isnc_core::allocation::allocate_over_set`: the on-board stages with the
+//!   mission's `Uncertainty::Ellipsoid`, so it flies on the board too; the bound's coverage is
+//!   judged against the set.
 //! * **SCSS** ([`SCSS`], separated): delta_Com = 0.7 of the slot for communication (rates
 //!   scaled by 0.7, omega = 0), delta_Sen = 0.3 for sensing with the dedicated beam
 //!   w_Sen = sqrt(p_max / M) a(predicted angles) and G_MF scaled by 0.3 (eq. MFsnrII,
@@ -26,12 +27,10 @@
 use crate::error::Error;
 use crate::figure::Marker;
 use crate::sim::world::World;
-use isnc_core::allocation::{
-    allocate_over_set, Allocation, EllipsoidSet, SlotProblem, SET_LEVEL, SET_RESIDUAL,
-};
+use isnc_core::allocation::SlotProblem;
 use isnc_core::array::{steering, Steering};
 use isnc_core::channel;
-use isnc_core::mission::Mission;
+use isnc_core::mission::{Mission, Uncertainty};
 use isnc_core::navigation::NavPlan;
 use isnc_core::onboard::{Onboard, WiretapPrediction};
 use isnc_core::params::M_TX;
@@ -193,7 +192,7 @@ pub static ISNC_SET: Scheme = Scheme {
         color: RGBColor(140, 86, 75),
         marker: Marker::Square,
     },
-    stages: || Box::new(IsncSet::default()),
+    stages: || Box::new(IsncSet),
 };
 
 /// Every scheme, the proposed one first: the order of the figures and the tables.
@@ -231,13 +230,6 @@ pub trait SchemeStages<T: Real>: Stages<T, Error = Error> {
     /// problem (ISNC-E's set has no SDP: it flies the core only).
     fn has_reference(&self) -> bool {
         true
-    }
-
-    /// Whether its uncertainty description of this slot holds the true prediction error `error`
-    /// (h_be - h^_be), with the slot's DNN bound `sigma_h2`: the paper's ball |error|^2 <=
-    /// sigma_h^2 (ISNC-E: its set).
-    fn covers(&self, error: &Steering<f64>, sigma_h2: f64) -> bool {
-        error.norm_squared() <= sigma_h2
     }
 }
 
@@ -382,57 +374,28 @@ impl<T: Real> SchemeStages<T> for Separated {
     }
 }
 
-/// ISNC-E: the on-board stages but the allocation, robust over the slot's set (built in the bound
-/// stage from the tracker's prediction, [`EllipsoidSet::around`], at the core's level
-/// [`SET_LEVEL`] and residual [`SET_RESIDUAL`]).
+/// ISNC-E: the on-board stages with the mission's uncertainty set the covariance's
+/// ([`Uncertainty::Ellipsoid`]): the slot's problem carries the set
+/// (`isnc_core::allocation::EllipsoidSet::around`, at the core's level and residual) and the
+/// core allocates over it (`isnc_core::allocation::allocate_over_set`), on the host as on the
+/// board.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct IsncSet {
-    set: Option<EllipsoidSet<f64>>,
-}
+pub struct IsncSet;
 
-impl Stages<f64> for IsncSet {
+impl<T: Real> Stages<T> for IsncSet {
     type Error = Error;
-
-    fn bound(&mut self, onboard: &Onboard<f64>, q_b: &Vector3<f64>) -> Result<f64, Error> {
-        let tracker = onboard.tracker();
-        self.set = Some(EllipsoidSet::around(
-            onboard.params().beta0,
-            q_b,
-            &position(tracker.predicted()),
-            &tracker.bound_covariance(),
-            (SET_LEVEL, SET_RESIDUAL),
-        )?);
-        Ok(onboard.bound(q_b)?)
-    }
-
-    fn allocate(
-        &mut self,
-        problem: &SlotProblem<f64>,
-        _hint: Option<usize>,
-        out: &mut Allocation<f64>,
-    ) -> Result<(), Error> {
-        // The set is built by this slot's bound stage (`begin` clears it): without it (a bound
-        // input fault replaced the stage) there is no set to be robust over.
-        let set = self.set.as_ref().ok_or(isnc_core::Error::NoSolution {
-            what: "the uncertainty set (the bound stage did not build it)",
-        })?;
-        Ok(allocate_over_set(problem, set, out)?)
-    }
 }
 
-impl SchemeStages<f64> for IsncSet {
-    fn begin(&mut self, _n: usize, _world: &World) {
-        self.set = None;
+impl<T: Real> SchemeStages<T> for IsncSet {
+    fn mission(&self, mission: Mission<f64>) -> Mission<f64> {
+        Mission {
+            uncertainty: Uncertainty::Ellipsoid,
+            ..mission
+        }
     }
 
     fn has_reference(&self) -> bool {
         false
-    }
-
-    fn covers(&self, error: &Steering<f64>, _sigma_h2: f64) -> bool {
-        self.set
-            .as_ref()
-            .is_some_and(|s| crate::reference::ellipsoid::contains(s, error))
     }
 }
 
