@@ -184,7 +184,8 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
     // flash (171 764 -> 177 164 B: its inner products and the relieved beam's sum are inlined
     // kernels), so the flash guard moved 176 000 -> 184 000. ISNC-E flying on the board (the
     // covariance's set, its certificate and allocator, reachable from every build since the
-    // recording chooses the scheme) added ~22 KiB (177 212 -> 199 548 B): the guard is 204 000.
+    // recording chooses the scheme) added ~22 KiB (177 212 -> 199 548 B; 193 684 B with its own
+    // 3 x 3 eigensolver in place of nalgebra's): the guard is 204 000.
     for (what, x, budget) in [
         ("flash", mem.flash_bytes, BUDGET_FLASH_BYTES),
         (
@@ -231,8 +232,8 @@ fn firmware_decisions_are_bit_identical_to_the_host_and_within_budget() {
 
 /// ISNC-E on the board: the recording's mission carries the covariance's set, and the firmware
 /// allocates over it (`isnc_core::allocation::allocate_over_set`) bit-identically to the host's
-/// `f32` replay and to the flight. Its cost is printed (the slot's budget is not met:
-/// docs/design.md §4, "ISNC-E on the board").
+/// `f32` replay and to the flight. Its cost is printed and guarded against regressions (the
+/// slot's budget is not met: docs/design.md §4, "ISNC-E on the board").
 #[test]
 fn isnc_e_flies_on_the_board_bit_identical_to_the_host() {
     if !firmware::qemu_available() {
@@ -280,6 +281,16 @@ fn isnc_e_flies_on_the_board_bit_identical_to_the_host() {
     eprintln!(
         "firmware ISNC-E: whole slot min {lo} median {med} max {hi} instructions (allocate \
          median {amed} max {ahi}); stack {} B",
+        fw.stack_bytes
+    );
+    // Regression guards, about 10 % above the measurement on this recording (slot median
+    // 309 315, max 848 341; stack 10 532 B): not the slot's budget, which ISNC-E does not meet
+    // (docs/design.md §4, "ISNC-E on the board").
+    assert!(med <= 340_000, "ISNC-E slot median {med} instructions");
+    assert!(hi <= 935_000, "ISNC-E slot max {hi} instructions");
+    assert!(
+        fw.stack_bytes <= 11_600,
+        "ISNC-E stack {} B",
         fw.stack_bytes
     );
 }

@@ -125,7 +125,7 @@ impl Observer<f64> for Slots {
             let mut count = [0; COUNTS];
             let over = |set: &EllipsoidSet<f64>, p: &SlotProblem<f64>| {
                 let mut a = Allocation::empty();
-                allocate_over_set(p, set, &mut a).map(|_| a).ok()
+                allocate_over_set(p, set, None, &mut a).map(|_| a).ok()
             };
             count[0] = allocate(problem).map_or(0, |a| a.served);
             let ball = EllipsoidSet {

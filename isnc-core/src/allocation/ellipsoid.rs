@@ -17,6 +17,7 @@
 //! (q1 = w / |w|, q2 ∝ v - q1 (q1^H v)) and then A's eigenbasis there: h and the three columns of
 //! M enter by 8 inner products of length 16, the rest is 2-, 3- and 3 x 3 arithmetic.
 
+use super::search::{design, jam_only, largest_guided};
 use super::*;
 use crate::params::M_TX;
 use nalgebra::{Matrix3, SMatrix, Vector3};
@@ -31,8 +32,14 @@ pub const SET_LEVEL: f64 = 99.6;
 /// over the same calibration slots whose NEES is at most [`SET_LEVEL`]. With it, the union bound
 /// gives the set a coverage of at least 0.999 on the calibration slots.
 pub const SET_RESIDUAL: f64 = 125.9;
-/// The scales of sigma_h^2 of the core's designs tried against the set ([`allocate_over_set`]).
-pub const SET_FAMILY: [f64; 5] = [0.0, 1.0 / 64.0, 1.0 / 16.0, 0.25, 1.0];
+/// The scales of sigma_h^2 of the core's designs tried against the set ([`allocate_over_set`]),
+/// powers of four so that the scaled radii are exact. Measured with five scales (also 1/64 and
+/// 1/16) on `paper` (two flights, 374 slots): the first design passed the set in 680 of the
+/// 745 schedules that passed, 1/64 and 1/16 in 5, and 594 schedules failed all five; these
+/// three design a third fewer (2 138 against 3 319 designs) at the same served users (`isnc
+/// reproduce`: 2.536 against 2.531 bit/s/Hz on `paper`, 1.218 / 1.284 against 1.225 / 1.284
+/// on GU layouts 11 / 23).
+pub const SET_FAMILY: [f64; 3] = [0.0, 0.25, 1.0];
 
 /// Illinois steps (at most) over the residual ball's multiplier.
 const SET_MULTIPLIER_STEPS: usize = 40;
@@ -108,17 +115,21 @@ pub fn residual_unit<T: Real>(jl: &SMatrix<Complex<T>, M_TX, 3>, h: &Steering<T>
 /// concave in tau, so Newton from the left climbs monotonically), from the largest one-term root.
 fn trust_region_3<T: Real>(h: &Matrix3<T>, g: &Vector3<T>) -> (T, Vector3<T>) {
     let zero = T::zero();
-    let eig = h.symmetric_eigen();
-    let lambda = eig.eigenvalues;
-    let gp = eig.eigenvectors.transpose() * g;
+    let (lambda, vectors) = crate::linalg::symmetric_eigen_3(h);
+    let gp = vectors.transpose() * g;
     let p = gp.component_mul(&gp);
-    let tau_lo = lambda.max().at_least(zero);
+    // The largest eigenvalue by comparisons (nalgebra's `max` is LLVM's maxnum, whose sign of
+    // a zero result is unspecified).
+    let tau_lo = lambda[0]
+        .at_least(lambda[1])
+        .at_least(lambda[2])
+        .at_least(zero);
     let gn = p.sum().root();
     // The maximiser z(tau) = (tau I - H)^{-1} g (on the sphere at the root; for the hard case
     // and g = 0 its part along the top eigenvector is left out, and the value stays a bound).
     let point = |t: T| {
         let c = Vector3::from_fn(|i, _| gp[i] / (t + tau_lo - lambda[i]));
-        eig.eigenvectors * c
+        vectors * c
     };
     if !(gn > zero) {
         return (tau_lo + gn, Vector3::zeros());
@@ -190,24 +201,22 @@ impl<T: Real> Coordinates<T> {
     }
 }
 
-/// An upper bound on max over d in `set` of (h + d)^H (w w^H - gamma v v^H) (h + d), the
-/// module's bound (exact when `set.rho` = 0); `scale` is (|w|^2 + gamma |v|^2)(|h| + |M|_F +
-/// rho)^2, the magnitude of the quadratic over the set.
-pub fn worst_case_leakage_over_set<T: Real>(
+/// The set's coordinates for the form of (w, v, gamma) and the magnitude `scale` of the quadratic
+/// over the set; `None` where A = -gamma v v^H is negative semidefinite (the maximum is at most
+/// 0).
+fn set_coordinates<T: Real>(
     h: &Steering<T>,
     set: &EllipsoidSet<T>,
     w: &Steering<T>,
     v: &Steering<T>,
     gamma: T,
-) -> LeakageBound<T> {
-    let zero = T::zero();
+) -> (Option<Coordinates<T>>, T) {
     let alpha2 = dotc(w, w).re;
     let v2 = dotc(v, v).re;
     let reach = dotc(h, h).re.root() + set.m.norm() + set.rho;
     let scale = (alpha2 + gamma * v2) * reach * reach;
-    if !(alpha2 > zero) {
-        // A = -gamma v v^H is negative semidefinite: the maximum is at most 0.
-        return LeakageBound { value: zero, scale };
+    if !(alpha2 > T::zero()) {
+        return (None, scale);
     }
     let basis = LeakageBasis::of(w, v, (alpha2, v2));
     let (l1, l2, [x1, x2]) = basis.form(alpha2, gamma).eigen();
@@ -226,12 +235,54 @@ pub fn worst_case_leakage_over_set<T: Real>(
         s: core::array::from_fn(|i| Vector3::from_fn(|j, _| (cols[j][i].conj() * zeta[i]).re)),
         p: [zeta[0].norm_sqr(), zeta[1].norm_sqr()],
     };
-    let value = if !(set.rho > zero) {
-        coords.inner(coords.lambda).0
-    } else {
-        minimise_over_multiplier(&coords, set.rho)
+    (Some(coords), scale)
+}
+
+/// An upper bound on max over d in `set` of (h + d)^H (w w^H - gamma v v^H) (h + d), the
+/// module's bound (exact when `set.rho` = 0); `scale` is (|w|^2 + gamma |v|^2)(|h| + |M|_F +
+/// rho)^2, the magnitude of the quadratic over the set.
+pub fn worst_case_leakage_over_set<T: Real>(
+    h: &Steering<T>,
+    set: &EllipsoidSet<T>,
+    w: &Steering<T>,
+    v: &Steering<T>,
+    gamma: T,
+) -> LeakageBound<T> {
+    let (coords, scale) = set_coordinates(h, set, w, v, gamma);
+    let value = match coords {
+        None => T::zero(),
+        Some(c) if !(set.rho > T::zero()) => c.inner(c.lambda).0,
+        Some(c) => minimise_over_multiplier(&c, set.rho, None),
     };
     LeakageBound { value, scale }
+}
+
+/// Whether the bound of [`worst_case_leakage_over_set`] passes the core's test, value +
+/// [`LEAKAGE_ROUNDING`] x scale <= `limit`, decided with the evaluations the decision needs: it
+/// passes at the first multiplier whose bound does (every multiplier's is a bound), and fails once
+/// the maximum over the ellipsoid alone (exact, a lower bound on the maximum over the set) or
+/// the convex bound's tangents at the bracket's ends (Danskin's slopes) put its minimum above.
+/// The decision equals the full minimisation's but within its tolerance of `limit`.
+pub fn certifies_over_set<T: Real>(
+    h: &Steering<T>,
+    set: &EllipsoidSet<T>,
+    w: &Steering<T>,
+    v: &Steering<T>,
+    gamma: T,
+    limit: T,
+) -> bool {
+    let (coords, scale) = set_coordinates(h, set, w, v, gamma);
+    let threshold = limit - T::lit(LEAKAGE_ROUNDING) * scale;
+    match coords {
+        None => !(T::zero() > threshold),
+        Some(c) => {
+            let exact = c.inner(c.lambda).0;
+            if !(set.rho > T::zero()) || !(exact <= threshold) {
+                return exact <= threshold;
+            }
+            minimise_over_multiplier(&c, set.rho, Some(threshold)) <= threshold
+        }
+    }
 }
 
 /// min over mu > max(lambda_1, 0) of psi(mu) = mu rho^2 + inner(B(mu)), B(mu)'s eigenvalues
@@ -239,9 +290,12 @@ pub fn worst_case_leakage_over_set<T: Real>(
 /// rho^2 - |r*(mu)|^2 with |r*|^2 = sum_i (lambda_i / (mu - lambda_i))^2 |zeta_i + n_i z*|^2 the
 /// residual's maximiser at the inner maximiser z*, decreasing in mu. Its root by the Illinois
 /// method on the Moré-Sorensen form 1 / |r*| - 1 / rho (nearly linear), bracketed by
-/// mu_lo (1e-9 of the bracket above it) and mu_lo + max|lambda_i| Y / rho, where |r*| <= rho
-/// (Y = |zeta| + |n|_F bounds |zeta + n z|). Every mu is a bound: the least value found.
-fn minimise_over_multiplier<T: Real>(c: &Coordinates<T>, rho: T) -> T {
+/// mu_lo (1e-9 of the bracket above it, at least 16 epsilons of mu_lo) and mu_lo + max|lambda_i| Y / rho, where |r*| <= rho
+/// (Y = |zeta| + |n|_F bounds |zeta + n z|). Every mu is a bound: the least value found. With a
+/// `threshold` the search stops once the least value is at most it, or once the tangents of psi
+/// at the bracket's ends meet above it (psi is at least their maximum; the value returned is
+/// then that meeting point's).
+fn minimise_over_multiplier<T: Real>(c: &Coordinates<T>, rho: T, threshold: Option<T>) -> T {
     let zero = T::zero();
     let [l1, l2] = c.lambda;
     let s = l1.abs().at_least(l2.abs());
@@ -254,7 +308,7 @@ fn minimise_over_multiplier<T: Real>(c: &Coordinates<T>, rho: T) -> T {
     let reach = norm(&c.zeta) + (norm(&c.n[0]) + norm(&c.n[1]));
     let width = s * reach / rho * T::lit(1.000_001);
     let mut best = T::max_value().unwrap_or(T::lit(f64::MAX));
-    // (psi, the Moré-Sorensen form of its slope) at mu = mu_lo + x.
+    // (psi, the Moré-Sorensen form of its slope, the slope) at mu = mu_lo + x.
     let mut at = |x: T| {
         let mu = mu_lo + x;
         let b = |l: T| l * mu / (mu - l);
@@ -265,21 +319,42 @@ fn minimise_over_multiplier<T: Real>(c: &Coordinates<T>, rho: T) -> T {
         }
         let r = |l: T, y: T| (l / (mu - l)) * (l / (mu - l)) * y;
         let r2 = r(l1, y[0]) + r(l2, y[1]);
-        (
-            psi,
-            if r2 > zero {
-                T::one() / r2.root() - T::one() / rho
-            } else {
-                T::one()
-            },
-        )
+        let form = if r2 > zero {
+            T::one() / r2.root() - T::one() / rho
+        } else {
+            T::one()
+        };
+        (psi, form, rho * rho - r2, best)
     };
-    let (mut a, mut b) = (width * T::lit(1e-9), width);
-    let (_, mut fa) = at(a);
+    // Decided: the least bound is at most the threshold, or the tangents at a (slope < 0) and
+    // b (slope > 0) meet above it.
+    let decided = |least: T, (xa, pa, sa): (T, T, T), (xb, pb, sb): (T, T, T)| {
+        let t = threshold?;
+        if least <= t {
+            return Some(least);
+        }
+        if sa < zero && sb > zero {
+            let x = (pb - pa + sa * xa - sb * xb) / (sa - sb);
+            let meet = pa + sa * (x - xa);
+            if meet > t {
+                return Some(meet);
+            }
+        }
+        None
+    };
+    // The bracket's left end: 1e-9 of it, but at least 16 epsilons of mu_lo above mu_lo, so
+    // mu - lambda_1 is not lost to rounding (in f32, mu_lo + 1e-9 width is mu_lo itself, and
+    // B(mu) overflows to infinity).
+    let a_min = mu_lo * T::default_epsilon() * T::lit(16.0);
+    let (mut a, mut b) = ((width * T::lit(1e-9)).at_least(a_min), width);
+    let (mut pa, mut fa, mut sa, _) = at(a);
     if fa >= zero {
         return best;
     }
-    let (_, mut fb) = at(b);
+    let (mut pb, mut fb, mut sb, least) = at(b);
+    if let Some(v) = decided(least, (a, pa, sa), (b, pb, sb)) {
+        return v;
+    }
     let mut side = 0i8;
     for _ in 0..SET_MULTIPLIER_STEPS {
         let x = (a * fb - b * fa) / (fb - fa);
@@ -288,21 +363,24 @@ fn minimise_over_multiplier<T: Real>(c: &Coordinates<T>, rho: T) -> T {
         } else {
             (a + b) * T::lit(0.5)
         };
-        let (_, fx) = at(x);
+        let (px, fx, sx, least) = at(x);
         if fx >= zero {
-            b = x;
+            (b, pb, sb) = (x, px, sx);
             fb = fx;
             if side == 1 {
                 fa *= T::lit(0.5);
             }
             side = 1;
         } else {
-            a = x;
+            (a, pa, sa) = (x, px, sx);
             fa = fx;
             if side == -1 {
                 fb *= T::lit(0.5);
             }
             side = -1;
+        }
+        if let Some(v) = decided(least, (a, pa, sa), (b, pb, sb)) {
+            return v;
         }
         if b - a <= T::lit(1e-9) * b {
             break;
@@ -312,83 +390,99 @@ fn minimise_over_multiplier<T: Real>(c: &Coordinates<T>, rho: T) -> T {
 }
 
 /// The allocation of one slot robust over `set` (the scheme beside the paper's ball): the largest
-/// schedule (omega = 0, by bisection over K~; with omega > 0 the best objective over every
-/// schedule) for which one design of the core's family, [`allocate_schedule`] with sigma_h^2
-/// scaled by each of [`SET_FAMILY`] in turn, passes the leakage certificate over the set
-/// ([`worst_case_leakage_over_set`], centred on the predicted channel, with the core's margins)
-/// for every served user; K~ = 0 (all power as AN) otherwise. Each design already meets C1, C2
-/// and its own ball, so only C3 over the set is checked. Cost: up to ceil(log2(K + 1)) x 5
-/// designs and their certificates at omega = 0, far above the slot's budget on the board
-/// (docs/design.md §4).
+/// schedule (omega = 0: the ball's search, by bisection over K~ guided by `hint`, the previous
+/// slot's K~; with omega > 0 the best objective over the schedules up to the power-feasible K_p)
+/// for which one design of the core's family (the ball's design, [`allocate_schedule`]'s, with
+/// sigma_h^2 scaled by each of [`SET_FAMILY`] in turn) passes the leakage certificate over the
+/// set ([`certifies_over_set`], centred on the predicted channel, with the core's margins) for
+/// every served user; K~ = 0 (all power as AN) otherwise. Each design already meets C1, C2 and
+/// its own ball, so only C3 over the set is checked. The problem is prepared once (the family's
+/// scales of sigma_h are powers of two, so each member's normalised radius is the one prepared
+/// times its scale, exactly). Cost: up to (3 + ceil(log2(K + 1))) x 3 designs and their
+/// certificates at omega = 0 (docs/design.md §4, "ISNC-E on the board").
 #[inline(never)]
 pub fn allocate_over_set<T: Real>(
     problem: &SlotProblem<T>,
     set: &EllipsoidSet<T>,
+    hint: Option<usize>,
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
-    problem.validate()?;
-    // In units of |h^| (the certificate's scale in f32).
+    let mut pre = Prepared::zeroed();
+    prepare(problem, &mut pre)?;
+    let k_p = pre.power_feasible(problem.params.users.min(K_MAX));
+    // In units of |h^| (the certificate's scale in f32), as the prepared problem.
     let hn = dotc(&problem.h_be, &problem.h_be).re.root();
     let inv = T::one() / hn;
-    let h = scaled(&problem.h_be, inv);
     let unit = EllipsoidSet {
         m: set.m * Complex::new(inv, T::zero()),
         rho: set.rho * inv,
     };
-    let gamma = leakage_target(&problem.params) * (T::one() - T::lit(LEAKAGE_MARGIN));
-    let limit = gamma * problem.params.noise_eve / (T::lit(M_E as f64) * hn * hn);
-    let passes = |a: &Allocation<T>| {
-        let pre = &a.precoders;
+    let passes = |pre: &Prepared<T>, a: &Allocation<T>| {
+        let beams = &a.precoders;
         (0..problem.params.users)
-            .filter(|&k| pre.served[k])
+            .filter(|&k| beams.served[k])
             .all(|k| {
-                let b = worst_case_leakage_over_set(&h, &unit, &pre.w[k], &pre.w_e, gamma);
-                b.value + T::lit(LEAKAGE_ROUNDING) * b.scale <= limit
+                certifies_over_set(
+                    &pre.e,
+                    &unit,
+                    &beams.w[k],
+                    &beams.w_e,
+                    pre.gamma_core,
+                    pre.leak_limit,
+                )
             })
     };
-    // The first design of the family that passes for schedule k.
-    let design = |k: usize| -> Result<Option<Allocation<T>>, Error> {
-        for s in SET_FAMILY {
-            let mut scaled_problem = *problem;
-            scaled_problem.sigma_h2 = problem.sigma_h2 * T::lit(s);
-            if let Some(a) = allocate_schedule(&scaled_problem, k)? {
-                if passes(&a) {
-                    return Ok(Some(a));
+    let sigma = pre.sigma;
+    // The first design of the family for schedule k that passes, into `candidate`.
+    let design_over_set =
+        |pre: &mut Prepared<T>, k: usize, candidate: &mut Allocation<T>| -> Result<bool, Error> {
+            for s in SET_FAMILY {
+                pre.sigma = sigma * T::lit(s).root();
+                pre.reach2 = (T::one() + pre.sigma) * (T::one() + pre.sigma);
+                if design(problem, pre, k, candidate)? && passes(pre, candidate) {
+                    return Ok(true);
                 }
             }
-        }
-        Ok(None)
-    };
-    let mut best: Option<Allocation<T>> = None;
+            Ok(false)
+        };
+    jam_only(problem, &pre, out)?;
+    out.order = pre.order;
+    let mut candidate = *out;
     if problem.omega <= T::zero() {
-        // The objective is K~ / K: the largest schedule with a design, by bisection (as the
-        // ball's search: feasibility is nearly monotone in K~).
-        let (mut lo, mut hi) = (0, problem.params.users);
-        while lo < hi {
-            let mid = (lo + hi).div_ceil(2);
-            match design(mid)? {
-                Some(a) => {
-                    best = Some(a);
-                    lo = mid;
+        // The objective is K~ / K: the largest schedule with a design, by the ball's guided
+        // bisection (feasibility is nearly monotone in K~). Over 0..=K, not 0..=K_p: measured,
+        // the other midpoints serve 0.08 % fewer users on `paper` (the designs above K_p fail
+        // at their power test, before any certificate).
+        let mut failed = None;
+        largest_guided(problem.params.users + 1, hint, |k| {
+            match design_over_set(&mut pre, k, &mut candidate) {
+                Ok(true) => {
+                    *out = candidate;
+                    true
                 }
-                None => hi = mid - 1,
+                Ok(false) => false,
+                Err(e) => {
+                    failed = Some(e);
+                    false
+                }
             }
+        });
+        if let Some(e) = failed {
+            return Err(e);
         }
     } else {
-        for k in 1..=problem.params.users {
-            if let Some(a) = design(k)? {
-                if best.as_ref().is_none_or(|b| a.objective > b.objective) {
-                    best = Some(a);
-                }
+        // The best objective over the schedules (the first of equals), if it is at least the
+        // all-AN one.
+        let mut found = false;
+        for k in 1..=k_p {
+            if design_over_set(&mut pre, k, &mut candidate)?
+                && (candidate.objective > out.objective
+                    || !found && candidate.objective >= out.objective)
+            {
+                *out = candidate;
+                found = true;
             }
         }
     }
-    let jam = allocate_schedule(problem, 0)?.ok_or(Error::NoSolution {
-        what: "the all-AN allocation",
-    })?;
-    *out = match best {
-        Some(b) if b.objective >= jam.objective => b,
-        _ => jam,
-    };
     Ok(())
 }

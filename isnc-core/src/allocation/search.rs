@@ -149,14 +149,14 @@ pub fn allocate_into<T: Real>(
 /// leaves); a third guess: a fall by one no longer bisects from 0 (6 designs -> 3). On monotone
 /// feasibility the answer is the bisection's; the hint only decides the order of the designs.
 /// A problem with an uncertainty set ([`SlotProblem::set`]) is allocated over it,
-/// [`allocate_over_set`] (the hint unused).
+/// [`allocate_over_set`] (its search guided by the hint as this one).
 pub fn allocate_near<T: Real>(
     problem: &SlotProblem<T>,
     hint: Option<usize>,
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
     if let Some(set) = &problem.set {
-        return allocate_over_set(problem, set, out);
+        return allocate_over_set(problem, set, hint, out);
     }
     let mut pre = Prepared::zeroed();
     prepare(problem, &mut pre)?;
@@ -224,36 +224,51 @@ pub(super) fn largest_robust<T: Real>(
     hint: Option<usize>,
     bufs: &mut [Schedule<T>; 2],
 ) -> Option<(usize, T, usize)> {
-    // Largest robust schedule in [lo, hi): lo = 0 stands for "none found".
+    // The successes of a bisection rise, so the last is the best; each design goes into the
+    // buffer that does not hold it.
+    let mut best: Option<(usize, T, usize)> = None;
+    largest_guided(hi, hint, |k| {
+        let b = best.map_or(0, |(_, _, b)| 1 - b);
+        let p_e = robust_schedule(pre, h, k, &mut bufs[b]);
+        if let Some(p_e) = p_e {
+            best = Some((k, p_e, b));
+        }
+        p_e.is_some()
+    });
+    best
+}
+
+/// The largest K~ in 1..hi for which `holds(K~)`, by bisection (feasibility nearly monotone in
+/// K~), the first (at most three) trials guided by `hint` (see [`allocate_near`]); `None` if
+/// none holds. The ball's search and the set's ([`super::allocate_over_set`]).
+pub(super) fn largest_guided(
+    hi: usize,
+    hint: Option<usize>,
+    mut holds: impl FnMut(usize) -> bool,
+) -> Option<usize> {
+    // Largest K~ that holds in [lo, hi): lo = 0 stands for "none found".
     let (mut lo, mut hi) = (0, hi);
-    let mut best = None;
     // One above the hint's schedule, then its neighbour toward the answer, and after a first
     // refusal one more step down (a fall by one then costs 3 designs, not a bisection from 0).
     let (mut guess, mut guesses) = (hint.map(|k| (k + 1).min(hi.saturating_sub(1))), 2);
     let mut fell = false;
-    // Bound: every design shrinks [lo, hi) (at most 3 guesses), the others halve it: at most
-    // 3 + ceil(log2 hi) designs.
+    // Bound: every trial shrinks [lo, hi) (at most 3 guesses), the others halve it: at most
+    // 3 + ceil(log2 hi) trials.
     while hi - lo > 1 {
         let guessed = guess.take().filter(|&k| guesses > 0 && lo < k && k < hi);
         let mid = guessed.unwrap_or((lo + hi) / 2);
         guesses -= usize::from(guessed.is_some());
-        // Design into the buffer that does not hold the best.
-        let b = best.map_or(0, |(_, _, b): (usize, T, usize)| 1 - b);
-        match robust_schedule(pre, h, mid, &mut bufs[b]) {
-            Some(p_e) => {
-                lo = mid;
-                best = Some((mid, p_e, b));
-                guess = guessed.map(|k| k + 1);
-            }
-            None => {
-                hi = mid;
-                guess = guessed.map(|k| k - 1);
-                if guessed.is_some() && !fell {
-                    fell = true;
-                    guesses += 1;
-                }
+        if holds(mid) {
+            lo = mid;
+            guess = guessed.map(|k| k + 1);
+        } else {
+            hi = mid;
+            guess = guessed.map(|k| k - 1);
+            if guessed.is_some() && !fell {
+                fell = true;
+                guesses += 1;
             }
         }
     }
-    best
+    (lo > 0).then_some(lo)
 }

@@ -447,7 +447,7 @@ mod tests {
             )
             .unwrap();
             let mut a = Allocation::empty();
-            allocate_over_set(&problem, &set, &mut a).unwrap();
+            allocate_over_set(&problem, &set, None, &mut a).unwrap();
             let v = verify(&problem, &a.precoders, TOLERANCE);
             assert!(
                 v.power_ok && v.users.iter().all(|u| u.sinr_ok),
@@ -463,7 +463,7 @@ mod tests {
                 m: nalgebra::SMatrix::zeros(),
                 rho: problem.sigma_h2.sqrt(),
             };
-            allocate_over_set(&problem, &ball, &mut a).unwrap();
+            allocate_over_set(&problem, &ball, None, &mut a).unwrap();
             over_ball_set += a.served;
         }
         // Measured: 110 users over the set, 127 by the core and 127 by the family over the ball.
