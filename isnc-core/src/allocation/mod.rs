@@ -95,8 +95,8 @@ mod tests;
 use certificate::*;
 pub use certificate::{worst_case_leakage, LeakageBound};
 pub use ellipsoid::{
-    allocate_over_set, residual_unit, worst_case_leakage_over_set, EllipsoidSet, SET_FAMILY,
-    SET_LEVEL, SET_RESIDUAL,
+    allocate_over_set, certifies_over_set, residual_unit, worst_case_leakage_over_set,
+    EllipsoidSet, SET_FAMILY, SET_LEVEL, SET_RESIDUAL,
 };
 pub use gram::jam_only_into;
 use gram::*;

@@ -203,7 +203,9 @@ pub fn leaking_users(
 mod tests {
     use super::*;
     use crate::reference::verify::worst_case_quadratic;
-    use isnc_core::allocation::worst_case_leakage_over_set;
+    use isnc_core::allocation::{
+        certifies_over_set, worst_case_leakage_over_set, LEAKAGE_ROUNDING,
+    };
     use isnc_core::array::cast_steering;
     use nalgebra::SMatrix;
     use rand::{Rng, SeedableRng};
@@ -345,6 +347,7 @@ mod tests {
     fn the_cores_certificate_is_the_references_bound_on_random_designs() {
         let mut r = ChaCha8Rng::seed_from_u64(31);
         let mut worst = [0.0f64; 3];
+        let mut decisions = [0usize; 2];
         for n in 0..100_000 {
             let m_scale = r.gen_range(0.01..0.5);
             let mut case = Case::draw(&mut r, m_scale);
@@ -378,8 +381,19 @@ mod tests {
                 case.gamma as f32,
             );
             worst[2] = worst[2].max((f64::from(single.value) - reference).abs() / core.scale);
+            // The decision the allocator asks for, at limits 1e-6 of the scale on either side
+            // of the bound's test (value + rounding <= limit): the minimisation's answer.
+            let test = core.value + LEAKAGE_ROUNDING * core.scale;
+            for (side, pass) in [(1.0, true), (-1.0, false)] {
+                let limit = test + side * 1e-6 * core.scale;
+                let decided =
+                    certifies_over_set(&case.h, &set, &case.w, &case.v, case.gamma, limit);
+                decisions[usize::from(decided != pass)] += 1;
+            }
         }
-        // Measured: 7e-16, 3.0e-9 and 1.3e-7 (f32) of the scale.
+        eprintln!("core vs reference {worst:?}, decisions right / wrong {decisions:?}");
+        assert_eq!(decisions[1], 0, "decisions other than the minimisation's");
+        // Measured: 7e-16, 3.0e-9 and 1.3e-7 (f32) of the scale; the decisions 200 000 of 200 000.
         assert!(
             worst[0] < 1e-12,
             "without a residual: {:e} of the scale",
@@ -432,6 +446,7 @@ mod tests {
         };
         let sc = Scenario::resolve("paper").unwrap();
         let (mut over_set, mut over_ball, mut over_ball_set) = (0, 0, 0usize);
+        let mut ball_fails_set = 0;
         for slot in crate::sim::slots::paper_slots(&sc, 40, 11).unwrap() {
             let file = &slot.file;
             let problem = file.to_problem(std::path::Path::new("slot")).unwrap();
@@ -448,6 +463,22 @@ mod tests {
             .unwrap();
             let mut a = Allocation::empty();
             allocate_over_set(&problem, &set, None, &mut a).unwrap();
+            // The problem that carries its set is allocated over it (what flies), and the
+            // verifier judges its C3 over the set.
+            let with_set = SlotProblem {
+                set: Some(set),
+                ..problem
+            };
+            assert_eq!(allocate(&with_set).unwrap(), a);
+            assert!(verify(&with_set, &a.precoders, TOLERANCE).ok());
+            let ball_design = allocate(&problem).unwrap();
+            ball_fails_set +=
+                usize::from(!verify(&with_set, &ball_design.precoders, TOLERANCE).ok());
+            let refused = crate::reference::sdp::solve_slot(&with_set, &Default::default());
+            assert!(
+                matches!(refused, Err(crate::Error::Argument { name: "set", .. })),
+                "{refused:?}"
+            );
             let v = verify(&problem, &a.precoders, TOLERANCE);
             assert!(
                 v.power_ok && v.users.iter().all(|u| u.sinr_ok),
@@ -468,6 +499,9 @@ mod tests {
         }
         // Measured: 110 users over the set, 127 by the core and 127 by the family over the ball.
         assert!(over_set > 0);
+        // The ball's designs serve more than the set allows: the verifier over the set rejects
+        // some of them (it does judge over the set).
+        assert!(ball_fails_set > 0, "every ball design holds over the set");
         assert!(
             over_ball_set.abs_diff(over_ball) * 50 <= over_ball,
             "{over_ball_set} vs {over_ball}"

@@ -209,6 +209,7 @@ pub fn paper_slots(scenario: &Scenario, n: usize, seed: u64) -> Result<Vec<Label
 #[cfg(test)]
 mod tests {
     use super::*;
+    use isnc_core::allocation::SlotProblem;
     use std::path::Path;
 
     fn slot() -> SlotFile {
@@ -236,6 +237,43 @@ mod tests {
         // The information is the tracker's: prior_covariance is C[n|n-1], per_gain PSD.
         assert!(q.info.prior_covariance.cholesky().is_some());
         assert!(q.info.per_gain.symmetric_eigenvalues().min() > -1e-9 * q.info.per_gain.amax());
+    }
+
+    /// ISNC-E's slots carry their set: it round-trips exactly, a file without one is the ball's
+    /// (the key is left out, so the ball's files are unchanged), and a malformed set is named.
+    #[test]
+    fn a_set_round_trips_and_a_malformed_one_is_named() {
+        let f = slot();
+        assert!(!f.to_json().contains("\"set\""));
+        let q = f.to_problem(Path::new("x.json")).unwrap();
+        assert_eq!(q.set, None);
+        let m = nalgebra::SMatrix::<nalgebra::Complex<f64>, 16, 3>::from_fn(|i, j| {
+            nalgebra::Complex::new(1e-3 * (i + j) as f64, -2e-4 * i as f64)
+        });
+        let with_set = SlotProblem {
+            set: Some(isnc_core::allocation::EllipsoidSet { m, rho: 3e-4 }),
+            ..q
+        };
+        let g = SlotFile::of(&with_set, "test".into(), None);
+        let back: SlotFile = serde_json::from_str(&g.to_json()).unwrap();
+        assert_eq!(
+            back.to_problem(Path::new("x.json")).unwrap().set,
+            with_set.set
+        );
+        let mut bad = back.clone();
+        bad.set.as_mut().unwrap().m.pop();
+        let e = bad
+            .to_problem(Path::new("bad.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("set.m: expected 3 columns"), "{e}");
+        let mut bad = back;
+        bad.set.as_mut().unwrap().rho = -1.0;
+        let e = bad
+            .to_problem(Path::new("bad.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("set.rho"), "{e}");
     }
 
     #[test]
