@@ -97,11 +97,15 @@
 //! |---|---:|---:|---:|
 //! | predict | 1 308 | 1 318 | 568 |
 //! | navigate | 7 311 | 17 220 | 2 088 |
-//! | wiretap | 638 | 651 | 368 |
-//! | bound | 13 000 | 13 259 | 728 |
-//! | allocate | 54 254 | 106 474 | 4 760 |
-//! | update | 12 082 | 15 063 | 2 912 |
-//! | **whole slot** | **89 670** | **142 014** | **4 760** |
+//! | wiretap | 445 | 458 | 256 |
+//! | bound | 13 000 | 13 259 | 736 |
+//! | allocate | 53 865 | 106 061 | 4 964 |
+//! | update | 12 016 | 14 931 | 2 912 |
+//! | **whole slot** | **89 026** | **141 342** | **4 964** |
+//!
+//! (ISNC, the paper's ball. ISNC-E, the covariance's set, flies the same pipeline at a median
+//! 231 344 and at most 971 585 instructions, 10 532 B of stack: over the budget, docs/design.md
+//! §4.)
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the
