@@ -1,4 +1,5 @@
-//! `isnc stress`: the closed loop (ISNC, paper scenario, lambda = 0.5, L = 5) under the fault
+//! `isnc stress`: the closed loop (ISNC or another scheme, `--scheme`; paper scenario, lambda =
+//! 0.5, L = 5) under the fault
 //! grid of [`crate::sim::fault`]: every [`FaultKind`] at its three severities, each over `--seeds`
 //! world seeds, plus the fault-free runs of the same seeds; run in parallel.
 //!
@@ -19,7 +20,7 @@ use crate::scenario::Scenario;
 use crate::sim::closed_loop::{self, Allocator, RunConfig};
 use crate::sim::fault::{self, FaultKind};
 use crate::sim::metrics::SlotMetrics;
-use crate::sim::schemes::ISNC;
+use crate::sim::schemes::{Scheme, SCHEMES};
 use crate::sim::world::Faults;
 use crate::Result;
 use rayon::prelude::*;
@@ -52,6 +53,9 @@ pub(super) struct StressArgs {
     /// Run only slots 1..=SLOTS of each run (default: the scenario's N; at least 12).
     #[arg(long)]
     pub slots: Option<usize>,
+    /// The scheme flown (an id of the one list: isnc, gs, wns, scss, isnc-set).
+    #[arg(long, default_value = "isnc")]
+    pub scheme: String,
 }
 
 /// One run of the grid: a fault kind and level (`None`: the fault-free run) and a seed.
@@ -251,6 +255,8 @@ pub(super) fn parse_kinds(ids: &[String]) -> Result<Vec<FaultKind>> {
 
 /// The grid's results: per job, its stats; and the totals.
 pub(super) struct Grid {
+    /// The scheme flown.
+    scheme: &'static Scheme,
     jobs: Vec<Job>,
     stats: Vec<RunStats>,
     slots: usize,
@@ -276,6 +282,14 @@ pub(super) fn run_grid(args: &StressArgs) -> Result<Grid> {
         });
     }
     let kinds = parse_kinds(&args.kinds)?;
+    let scheme = Scheme::by_id(&args.scheme).ok_or_else(|| Error::Argument {
+        name: "--scheme",
+        message: format!(
+            "{:?}: expected one of {}",
+            args.scheme,
+            SCHEMES.map(|s| s.id).join(", ")
+        ),
+    })?;
     let seed0 = args.seed.unwrap_or(sc.seed);
     let mut jobs = Vec::new();
     for s in 0..args.seeds as u64 {
@@ -309,7 +323,7 @@ pub(super) fn run_grid(args: &StressArgs) -> Result<Grid> {
     let stats: Vec<RunStats> = jobs
         .par_iter()
         .map(|job| {
-            let s = run_job(&sc, job, slots);
+            let s = run_job(&sc, scheme, job, slots);
             bar.inc(1);
             s
         })
@@ -333,6 +347,7 @@ pub(super) fn run_grid(args: &StressArgs) -> Result<Grid> {
         + t.leakage_violations_uncovered
         + t.leakage_violations_unjudged;
     Ok(Grid {
+        scheme,
         jobs,
         stats,
         slots,
@@ -350,13 +365,13 @@ fn fault_slots(job: &Job, slots: usize) -> (usize, usize) {
     }
 }
 
-fn run_job(sc: &Scenario, job: &Job, slots: usize) -> RunStats {
+fn run_job(sc: &Scenario, scheme: &'static Scheme, job: &Job, slots: usize) -> RunStats {
     let faults = job
         .kind
         .map_or_else(Faults::default, |k| k.faults(job.level, slots));
     let cfg = RunConfig {
         scenario: sc.name.clone(),
-        scheme: &ISNC,
+        scheme,
         chase: 0.5,
         look_ahead: 5,
         omega: 0.0,
@@ -408,7 +423,7 @@ fn settings(grid: &Grid) -> Vec<(Option<FaultKind>, usize, Vec<usize>)> {
 
 fn report(grid: &Grid, args: &StressArgs, seconds: f64) -> Result<()> {
     let mut md = format!(
-        "# isnc stress: the closed loop under faults (paper scenario, ISNC, lambda = 0.5, L = 5)\n\n\
+        "# isnc stress: the closed loop under faults (paper scenario, {}, lambda = 0.5, L = 5)\n\n\
          {} runs of {} slots, {seconds:.1} s. Fault window: slots {}..={} (bursts and manoeuvres \
          start there). Recovered: position error < {} m for {} consecutive slots within {} slots \
          after the fault's last slot. Leakage against the true effective wiretap channel, split \
@@ -416,6 +431,7 @@ fn report(grid: &Grid, args: &StressArgs, seconds: f64) -> Result<()> {
          | fault | severity | recovered | pos. err. in fault (m) | after (m) | served in fault | \
          served (run) | leak. covered | leak. uncovered | bound coverage | core-error slots | \
          run errors | panics |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        grid.scheme.label,
         grid.totals.runs,
         grid.slots,
         fault::window(grid.slots).0,
@@ -576,6 +592,7 @@ mod tests {
             .map(String::from)
             .to_vec(),
             slots: Some(60),
+            scheme: "isnc".into(),
         };
         let g = run_grid(&args).unwrap();
         let t = &g.totals;
@@ -605,6 +622,20 @@ mod tests {
         ] {
             assert!(line.contains(key), "{line}");
         }
+        // ISNC-E under the same faults: no panics, no leakage where its set held the error.
+        let e = run_grid(&StressArgs {
+            scheme: "isnc-set".into(),
+            ..args
+        })
+        .unwrap();
+        assert_eq!(e.scheme.id, "isnc-set");
+        assert_eq!(
+            (e.totals.panics, e.totals.run_errors),
+            (0, 0),
+            "{:?}",
+            e.totals
+        );
+        assert_eq!(e.totals.leakage_violations_covered, 0, "{:?}", e.totals);
     }
 
     #[test]
@@ -615,9 +646,15 @@ mod tests {
             seeds: 0,
             kinds: vec![],
             slots: None,
+            scheme: "isnc".into(),
         };
         let e = run_grid(&args).err().unwrap().to_string();
         assert!(e.contains("--seeds"), "{e}");
+        args.seeds = 1;
+        args.scheme = "genius".into();
+        let e = run_grid(&args).err().unwrap().to_string();
+        assert!(e.contains("--scheme") && e.contains("isnc-set"), "{e}");
+        args.scheme = "isnc".into();
         args.seeds = 1;
         args.slots = Some(5);
         let e = run_grid(&args).err().unwrap().to_string();
