@@ -1,5 +1,5 @@
 //! `isnc firmware-report`: the core as Cortex-M4F firmware under QEMU on a recorded closed-loop
-//! ISNC run (the whole slot: predict, navigate, wiretap, bound, allocate, update); flash and RAM by section, stack high-water, instructions per stage per slot, and the
+//! ISNC (or ISNC-E, `--scheme isnc-set`) run (the whole slot: predict, navigate, wiretap, bound, allocate, update); flash and RAM by section, stack high-water, instructions per stage per slot, and the
 //! comparison with the host's f32 replay, as a Markdown table (`report.md`).
 
 use crate::firmware::{self, min_median_max, Comparison, FirmwareRun, MemoryMap};
@@ -305,7 +305,7 @@ fn markdown(sc: &Scenario, results: &[FlightResult], mem: &MemoryMap, worst: &Wo
         w,
         "`thumbv7em-none-eabihf`, profile `firmware` (opt-level 3, fat LTO), f32, no heap; QEMU \
          `mps2-an386` with `-icount shift=10`. Scenario `{}`, lambda = {}, L = {}, core allocator, \
-         seed {}, {} slots recorded from the closed-loop ISNC run (own state and echo of the \
+         seed {}, {} slots recorded from the closed-loop {} run (own state and echo of the \
          chosen AN beam per slot). Counts are **instructions** \
          (SysTick under `-icount`: {} ticks per 1000 instructions; the {} instructions of a \
          measurement are subtracted), not cycles.\n",
@@ -314,6 +314,7 @@ fn markdown(sc: &Scenario, results: &[FlightResult], mem: &MemoryMap, worst: &Wo
         opts.look_ahead,
         opts.seed,
         fw.slots.len(),
+        opts.scheme.label,
         fw.ticks_per_kinsn,
         fw.overhead_insns
     );

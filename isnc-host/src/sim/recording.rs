@@ -1,4 +1,4 @@
-//! Recordings for the firmware: the on-board inputs of a closed-loop ISNC flight flown in
+//! Recordings for the firmware: the on-board inputs of a closed-loop ISNC (or ISNC-E) flight flown in
 //! `f32`, the flight code's arithmetic ([`crate::sim::closed_loop::fly`]: own state from the INS and
 //! the echo of the AN beam the allocation chose, per slot) and its whole configuration (Table I,
 //! the GUs, the mission with its bound margin, the tracker and navigation configurations,
