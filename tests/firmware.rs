@@ -60,14 +60,16 @@ const STAGE_BUDGETS: &[(&str, u64)] = &[
 /// iterated EKF with the prior by reference), allocate 4 568 (the stage's own frame, the
 /// posterior information and the problem's channels, since the meter wraps the stage call;
 /// the allocator's prepared problem and its two schedule buffers; the slot problem and the
-/// allocation are in the firmware's static `SlotScratch`). A new stage needs an entry here.
+/// allocation are in the firmware's static `SlotScratch`; 5 048 since the ball's allocation is
+/// its own frame beside the set's, `allocate_near` dispatching). A new stage needs an entry
+/// here.
 const STAGE_STACK_BUDGETS: &[(&str, u64)] = &[
     ("predict", 1_100),
     ("navigate", 2_400),
     ("wiretap", 500),
     ("bound", 760),
     ("update", 3_350),
-    ("allocate", 5_000),
+    ("allocate", 5_400),
 ];
 
 #[test]
@@ -284,12 +286,12 @@ fn isnc_e_flies_on_the_board_bit_identical_to_the_host() {
         fw.stack_bytes
     );
     // Regression guards, about 10 % above the measurement on this recording (slot median
-    // 309 315, max 848 341; stack 10 532 B): not the slot's budget, which ISNC-E does not meet
-    // (docs/design.md §4, "ISNC-E on the board").
-    assert!(med <= 340_000, "ISNC-E slot median {med} instructions");
-    assert!(hi <= 935_000, "ISNC-E slot max {hi} instructions");
+    // 326 854, max 862 844): not the slot's budget, which ISNC-E does not meet (docs/design.md
+    // §4, "ISNC-E on the board"); its stack (7 820 B) within the 8 KiB.
+    assert!(med <= 360_000, "ISNC-E slot median {med} instructions");
+    assert!(hi <= 950_000, "ISNC-E slot max {hi} instructions");
     assert!(
-        fw.stack_bytes <= 11_600,
+        fw.stack_bytes <= BUDGET_STACK_BYTES,
         "ISNC-E stack {} B",
         fw.stack_bytes
     );

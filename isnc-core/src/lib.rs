@@ -104,8 +104,8 @@
 //! | **whole slot** | **89 026** | **141 342** | **4 964** |
 //!
 //! (ISNC, the paper's ball. ISNC-E, the covariance's set, flies the same pipeline at a median
-//! 231 344 and at most 971 585 instructions, 10 532 B of stack: over the budget, docs/design.md
-//! §4.)
+//! 242 245 and at most 982 632 instructions, over the budget, in 7 912 B of stack;
+//! docs/design.md §4.)
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);
 //! its stack is the deepest stage's. The pipeline's state ([`Pipeline`]) is ~2 KiB and the

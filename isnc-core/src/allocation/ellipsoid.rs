@@ -17,7 +17,7 @@
 //! (q1 = w / |w|, q2 ∝ v - q1 (q1^H v)) and then A's eigenbasis there: h and the three columns of
 //! M enter by 8 inner products of length 16, the rest is 2-, 3- and 3 x 3 arithmetic.
 
-use super::search::{design, jam_only, largest_guided};
+use super::search::{jam_only, largest_guided, materialize};
 use super::*;
 use crate::params::M_TX;
 use nalgebra::{Matrix3, SMatrix, Vector3};
@@ -433,21 +433,34 @@ pub fn allocate_over_set<T: Real>(
             })
     };
     let sigma = pre.sigma;
-    // The first design of the family for schedule k that passes, into `candidate`.
-    let design_over_set =
-        |pre: &mut Prepared<T>, k: usize, candidate: &mut Allocation<T>| -> Result<bool, Error> {
-            for s in SET_FAMILY {
-                pre.sigma = sigma * T::lit(s).root();
-                pre.reach2 = (T::one() + pre.sigma) * (T::one() + pre.sigma);
-                if design(problem, pre, k, candidate)? && passes(pre, candidate) {
-                    return Ok(true);
+    let member = |pre: &mut Prepared<T>, i: usize| {
+        pre.sigma = sigma * T::lit(SET_FAMILY[i]).root();
+        pre.reach2 = (T::one() + pre.sigma) * (T::one() + pre.sigma);
+    };
+    // The first member of the family whose design of schedule k passes: its index and AN power,
+    // the schedule in `sched`, the beams in `out` (the trial's buffer: only the best's
+    // schedule is kept, and its beams are built again at the end, so no second allocation is
+    // on the stack).
+    let trial = |pre: &mut Prepared<T>,
+                 k: usize,
+                 sched: &mut Schedule<T>,
+                 out: &mut Allocation<T>|
+     -> Result<Option<(usize, T)>, Error> {
+        for i in 0..SET_FAMILY.len() {
+            member(pre, i);
+            if let Some(p_e) = robust_schedule(pre, &problem.h, k, sched) {
+                if materialize(problem, pre, sched, p_e, out)? && passes(pre, out) {
+                    return Ok(Some((i, p_e)));
                 }
             }
-            Ok(false)
-        };
+        }
+        Ok(None)
+    };
     jam_only(problem, &pre, out)?;
-    out.order = pre.order;
-    let mut candidate = *out;
+    let jam = out.objective;
+    // The best design so far: its buffer in `bufs`, its member and AN power.
+    let mut bufs = [Schedule::zeroed(), Schedule::zeroed()];
+    let mut best: Option<(usize, usize, T)> = None;
     if problem.omega <= T::zero() {
         // The objective is K~ / K: the largest schedule with a design, by the ball's guided
         // bisection (feasibility is nearly monotone in K~). Over 0..=K, not 0..=K_p: measured,
@@ -455,12 +468,13 @@ pub fn allocate_over_set<T: Real>(
         // at their power test, before any certificate).
         let mut failed = None;
         largest_guided(problem.params.users + 1, hint, |k| {
-            match design_over_set(&mut pre, k, &mut candidate) {
-                Ok(true) => {
-                    *out = candidate;
+            let b = best.map_or(0, |(b, _, _)| 1 - b);
+            match trial(&mut pre, k, &mut bufs[b], out) {
+                Ok(Some((i, p_e))) => {
+                    best = Some((b, i, p_e));
                     true
                 }
-                Ok(false) => false,
+                Ok(None) => false,
                 Err(e) => {
                     failed = Some(e);
                     false
@@ -473,16 +487,29 @@ pub fn allocate_over_set<T: Real>(
     } else {
         // The best objective over the schedules (the first of equals), if it is at least the
         // all-AN one.
-        let mut found = false;
+        let mut top = jam;
         for k in 1..=k_p {
-            if design_over_set(&mut pre, k, &mut candidate)?
-                && (candidate.objective > out.objective
-                    || !found && candidate.objective >= out.objective)
-            {
-                *out = candidate;
-                found = true;
+            let b = best.map_or(0, |(b, _, _)| 1 - b);
+            if let Some((i, p_e)) = trial(&mut pre, k, &mut bufs[b], out)? {
+                if out.objective > top || best.is_none() && out.objective >= top {
+                    best = Some((b, i, p_e));
+                    top = out.objective;
+                }
             }
         }
     }
+    // The best design's beams again (the same arithmetic, so the same allocation), or all AN.
+    let rebuilt = match best {
+        Some((b, i, p_e)) => {
+            member(&mut pre, i);
+            materialize(problem, &pre, &bufs[b], p_e, out)?
+        }
+        None => false,
+    };
+    if !rebuilt {
+        pre.sigma = sigma;
+        jam_only(problem, &pre, out)?;
+    }
+    out.order = pre.order;
     Ok(())
 }

@@ -155,9 +155,20 @@ pub fn allocate_near<T: Real>(
     hint: Option<usize>,
     out: &mut Allocation<T>,
 ) -> Result<(), Error> {
-    if let Some(set) = &problem.set {
-        return allocate_over_set(problem, set, hint, out);
+    match &problem.set {
+        Some(set) => allocate_over_set(problem, set, hint, out),
+        None => allocate_over_ball(problem, hint, out),
     }
+}
+
+/// [`allocate_near`] over the paper's ball. Out of line, as [`allocate_over_set`] is: each keeps
+/// its prepared problem in its own frame, so the other's is not on the stack.
+#[inline(never)]
+fn allocate_over_ball<T: Real>(
+    problem: &SlotProblem<T>,
+    hint: Option<usize>,
+    out: &mut Allocation<T>,
+) -> Result<(), Error> {
     let mut pre = Prepared::zeroed();
     prepare(problem, &mut pre)?;
     let k_p = pre.power_feasible(problem.params.users.min(K_MAX));
