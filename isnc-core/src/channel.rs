@@ -41,6 +41,16 @@ pub fn los_jacobian<T: Real>(
     from: &Vector3<T>,
     to: &Vector3<T>,
 ) -> Result<SMatrix<Complex<T>, M_TX, 3>, Error> {
+    Ok(los_with_jacobian(beta0, from, to)?.1)
+}
+
+/// The LoS channel ([`los`]) and its Jacobian ([`los_jacobian`]) together, the channel computed
+/// once.
+pub fn los_with_jacobian<T: Real>(
+    beta0: T,
+    from: &Vector3<T>,
+    to: &Vector3<T>,
+) -> Result<(Steering<T>, SMatrix<Complex<T>, M_TX, 3>), Error> {
     let dq = to - from;
     let h = los(beta0, from, to)?;
     let (u, v, d) = direction_cosines(&dq)?;
@@ -59,7 +69,7 @@ pub fn los_jacobian<T: Real>(
             }
         }
     }
-    Ok(jac)
+    Ok((h, jac))
 }
 
 /// The precoding decision of one slot: which users are served (u_k), their beams w_k and the AN

@@ -67,6 +67,14 @@ impl<T: Real> EllipsoidSet<T> {
         }
     }
 
+    /// The set scaled by `k`: { k d : d in the set } (M k, rho k).
+    pub fn scaled(&self, k: T) -> Self {
+        Self {
+            m: self.m * Complex::new(k, T::zero()),
+            rho: self.rho * k,
+        }
+    }
+
     /// The on-board set of a slot: J = dh/dq at the predicted E-UAV position `q_e` from the
     /// planned `q_b` ([`crate::channel::los_jacobian`]), C = `c_pos` (the position block of the
     /// prediction covariance) = L L^T, M = sqrt(`kappa2`) J L and rho^2 = `residual` x
@@ -78,13 +86,12 @@ impl<T: Real> EllipsoidSet<T> {
         c_pos: &Matrix3<T>,
         (kappa2, residual): (T, T),
     ) -> Result<Self, Error> {
-        let jac = crate::channel::los_jacobian(beta0, q_b, q_e)?;
+        let (h, jac) = crate::channel::los_with_jacobian(beta0, q_b, q_e)?;
         let l = crate::linalg::cholesky(c_pos)
             .ok_or(Error::NotPositiveDefinite {
                 what: "the predicted position covariance",
             })?
             .l();
-        let h = crate::channel::los(beta0, q_b, q_e)?;
         let jl = jac * l.map(|x| Complex::new(x, T::zero()));
         Ok(Self {
             m: jl * Complex::new(kappa2.root(), T::zero()),
@@ -289,9 +296,9 @@ pub fn certifies_over_set<T: Real>(
 /// lambda_i mu / (mu - lambda_i). psi is convex; by Danskin its slope is
 /// rho^2 - |r*(mu)|^2 with |r*|^2 = sum_i (lambda_i / (mu - lambda_i))^2 |zeta_i + n_i z*|^2 the
 /// residual's maximiser at the inner maximiser z*, decreasing in mu. Its root by the Illinois
-/// method on the Moré-Sorensen form 1 / |r*| - 1 / rho (nearly linear), bracketed by
-/// mu_lo (1e-9 of the bracket above it, at least 16 epsilons of mu_lo) and mu_lo + max|lambda_i| Y / rho, where |r*| <= rho
-/// (Y = |zeta| + |n|_F bounds |zeta + n z|). Every mu is a bound: the least value found. With a
+/// method on the Moré-Sorensen form 1 / |r*| - 1 / rho (nearly linear), bracketed by mu_lo
+/// (1e-9 of the bracket above it, at least 16 epsilons of mu_lo) and
+/// mu_lo + max|lambda_i| Y / rho, where |r*| <= rho (Y = |zeta| + |n|_F bounds |zeta + n z|). Every mu is a bound: the least value found. With a
 /// `threshold` the search stops once the least value is at most it, or once the tangents of psi
 /// at the bracket's ends meet above it (psi is at least their maximum; the value returned is
 /// then that meeting point's).
@@ -411,12 +418,7 @@ pub fn allocate_over_set<T: Real>(
     prepare(problem, &mut pre)?;
     let k_p = pre.power_feasible(problem.params.users.min(K_MAX));
     // In units of |h^| (the certificate's scale in f32), as the prepared problem.
-    let hn = dotc(&problem.h_be, &problem.h_be).re.root();
-    let inv = T::one() / hn;
-    let unit = EllipsoidSet {
-        m: set.m * Complex::new(inv, T::zero()),
-        rho: set.rho * inv,
-    };
+    let unit = set.scaled(T::one() / dotc(&problem.h_be, &problem.h_be).re.root());
     let passes = |pre: &Prepared<T>, a: &Allocation<T>| {
         let beams = &a.precoders;
         (0..problem.params.users)

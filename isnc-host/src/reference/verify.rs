@@ -31,7 +31,7 @@
 //! SINR >= Gamma (1 - tol), worst-case leakage SINR <= gamma (1 + tol).
 
 use crate::reference::ellipsoid::worst_case_over_set;
-use isnc_core::allocation::{leakage_target, sinr_target, EllipsoidSet, SlotProblem};
+use isnc_core::allocation::{leakage_target, sinr_target, SlotProblem};
 use isnc_core::array::Steering;
 use isnc_core::channel::Precoders;
 use isnc_core::params::{M_E, M_TX};
@@ -330,10 +330,7 @@ fn check(
     let sigma = problem.sigma_h2.sqrt() / hn;
     // The worst case of a form over the problem's uncertainty, around the unit centre: the
     // ball's (exact), or the set's (`crate::reference::ellipsoid`; exact without its residual).
-    let set = problem.set.map(|s| EllipsoidSet {
-        m: s.m / Complex::new(hn, 0.0),
-        rho: s.rho / hn,
-    });
+    let set = problem.set.map(|s| s.scaled(1.0 / hn));
     let worst = |a: &Covariance| match &set {
         Some(set) => worst_case_over_set(a, &e, set),
         None => worst_case_quadratic(a, &e, sigma).upper,
