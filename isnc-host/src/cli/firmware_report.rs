@@ -8,8 +8,8 @@ use crate::firmware::{
 };
 use crate::output::{ensure_dir, write_atomic};
 use crate::scenario::Scenario;
-use crate::sim::recording::{flight_set, Flight, Recording};
-use crate::sim::schemes::{Scheme, ISNC, ISNC_SET};
+use crate::sim::recording::{flight_set, flight_stages, Flight, Recording};
+use crate::sim::schemes::Scheme;
 use crate::{Error, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -30,9 +30,10 @@ pub(super) struct FirmwareReportArgs {
     /// Seed of the world's noise (default: the scenario's seed).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// The scheme flown: `isnc` (the paper's ball) or `isnc-set` (ISNC-E, the covariance's set).
-    #[arg(long, value_enum, default_value_t = FlownScheme::Isnc)]
-    pub scheme: FlownScheme,
+    /// The scheme flown: `isnc` (the paper's ball) or `isnc-set` (ISNC-E, the covariance's set),
+    /// the schemes whose stages are the on-board ones.
+    #[arg(long, default_value = "isnc")]
+    pub scheme: String,
     /// Output folder for recording.bin, firmware.log and report.md.
     #[arg(long, default_value = "out/firmware")]
     pub out: PathBuf,
@@ -44,24 +45,6 @@ pub(super) struct FirmwareReportArgs {
     /// lambda values and stress faults ([`flight_set`]); the summary is the worst over all.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub recordings: u32,
-}
-
-/// The schemes that fly on the board (their stages are the on-board ones).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub(super) enum FlownScheme {
-    /// ISNC: the paper's ball.
-    Isnc,
-    /// ISNC-E: the covariance's set.
-    IsncSet,
-}
-
-impl FlownScheme {
-    fn scheme(self) -> &'static Scheme {
-        match self {
-            Self::Isnc => &ISNC,
-            Self::IsncSet => &ISNC_SET,
-        }
-    }
 }
 
 /// One recording's firmware run against the host's replay, and the replay against the flight.
@@ -77,9 +60,12 @@ struct FlightResult {
 /// Runs `isnc firmware-report`.
 pub(super) fn run(args: &FirmwareReportArgs) -> Result<ExitCode> {
     let sc = Scenario::resolve_with(&args.scenario, &args.set.set)?;
+    let scheme = Scheme::named(&args.scheme, "--scheme")?;
+    // Refused before the firmware is built.
+    flight_stages(scheme)?;
     let flights = flight_set(
         &sc,
-        args.scheme.scheme(),
+        scheme,
         args.chase.unwrap_or(sc.mission().chase),
         args.seed.unwrap_or(sc.seed),
         args.recordings as usize,

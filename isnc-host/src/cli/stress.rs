@@ -20,7 +20,7 @@ use crate::scenario::Scenario;
 use crate::sim::closed_loop::{self, Allocator, RunConfig};
 use crate::sim::fault::{self, FaultKind};
 use crate::sim::metrics::SlotMetrics;
-use crate::sim::schemes::{Scheme, SCHEMES};
+use crate::sim::schemes::Scheme;
 use crate::sim::world::Faults;
 use crate::Result;
 use rayon::prelude::*;
@@ -282,14 +282,7 @@ pub(super) fn run_grid(args: &StressArgs) -> Result<Grid> {
         });
     }
     let kinds = parse_kinds(&args.kinds)?;
-    let scheme = Scheme::by_id(&args.scheme).ok_or_else(|| Error::Argument {
-        name: "--scheme",
-        message: format!(
-            "{:?}: expected one of {}",
-            args.scheme,
-            SCHEMES.map(|s| s.id).join(", ")
-        ),
-    })?;
+    let scheme = Scheme::named(&args.scheme, "--scheme")?;
     let seed0 = args.seed.unwrap_or(sc.seed);
     let mut jobs = Vec::new();
     for s in 0..args.seeds as u64 {

@@ -121,13 +121,7 @@ impl RunConfig {
     /// mission the core rejects, is an error naming the argument).
     pub fn request(sc: &Scenario, request: &RunRequest<'_>) -> Result<Self> {
         let id = request.scheme.unwrap_or("isnc");
-        let scheme = super::schemes::Scheme::by_id(id).ok_or_else(|| Error::Argument {
-            name: "scheme",
-            message: format!(
-                "{id:?}: expected one of {}",
-                super::schemes::SCHEMES.map(|s| s.id).join(", ")
-            ),
-        })?;
+        let scheme = super::schemes::Scheme::named(id, "scheme")?;
         let cfg = Self {
             scenario: sc.name.clone(),
             scheme,
@@ -247,7 +241,7 @@ pub fn run_until(
 ) -> Result<Vec<SlotMetrics>> {
     let mut stages = cfg.scheme.stages();
     if cfg.allocator == Allocator::Sdp {
-        if !stages.has_reference() {
+        if !cfg.scheme.has_reference() {
             return Err(Error::Argument {
                 name: "--allocator",
                 message: format!(
@@ -312,7 +306,7 @@ pub fn fly<T: Real>(
             .then(|| consistency::position_nees(pipeline.onboard().tracker(), &truth))
             .flatten();
         let flown = Flown::new(&mut world, n, &mut own, &plan, knows_truth)?;
-        let mut slot = flown.judge(&world, n, &params, &plan, split, &*stages.inner)?;
+        let mut slot = flown.judge(&world, n, &params, &plan, split, knows_truth)?;
         slot.alloc_us = timer.us;
         slot.nees_pos = nees;
         slot.since_turn = consistency::since_turn(world.route(), params.slot_s, n);
@@ -378,7 +372,8 @@ impl Flown {
 
     /// The slot's metrics as far as the transmission decides them, judged with the true
     /// channels (rates scaled by the communication share of `split`; the prediction error's
-    /// coverage by `scheme`'s uncertainty description, [`SchemeStages::covers`]).
+    /// coverage by the problem's uncertainty: its set, or the ball of radius sigma_h; none for
+    /// a scheme that `knows_truth`).
     fn judge<T: Real>(
         &self,
         world: &World,
@@ -386,7 +381,7 @@ impl Flown {
         params: &isnc_core::params::Params<f64>,
         plan: &SlotPlan<'_, T, Error>,
         split: TimeSplit,
-        scheme: &dyn SchemeStages<T>,
+        knows_truth: bool,
     ) -> Result<SlotMetrics> {
         let q_b = self.truth.q;
         let pre = plan.precoders.cast::<f64>();
@@ -410,7 +405,7 @@ impl Flown {
         }
         let problem = plan.problem.filter(|_| plan.allocated);
         // The true prediction error, its square and whether the scheme's set held it.
-        let judged = problem.filter(|_| !scheme.knows_truth()).map(|p| {
+        let judged = problem.filter(|_| !knows_truth).map(|p| {
             let e = h_be - cast_steering::<T, f64>(&p.h_be);
             let covered = match &p.set {
                 Some(set) => crate::reference::ellipsoid::contains(&set.cast(), &e),
@@ -634,10 +629,6 @@ impl SchemeStages<f64> for Reference {
 
     fn mission(&self, mission: Mission<f64>) -> Mission<f64> {
         self.inner.mission(mission)
-    }
-
-    fn has_reference(&self) -> bool {
-        self.inner.has_reference()
     }
 }
 

@@ -213,24 +213,27 @@ pub struct Flown {
     pub metrics: Vec<SlotMetrics>,
 }
 
+/// The stages in `f32` of a scheme the firmware flies: those whose stages are the on-board ones
+/// (ISNC; ISNC-E, which differs by its mission, which the recording carries); an argument error
+/// for the others.
+pub fn flight_stages(scheme: &Scheme) -> Result<Box<dyn SchemeStages<f32>>> {
+    match scheme {
+        s if s == &ISNC => Ok(Box::new(Isnc)),
+        s if s == &ISNC_SET => Ok(Box::new(IsncSet)),
+        s => Err(Error::Argument {
+            name: "scheme",
+            message: format!("{}: a flight for the firmware flies ISNC or ISNC-E", s.id),
+        }),
+    }
+}
+
 impl Recording {
-    /// Flies the closed loop `cfg` on `scenario` with the ISNC stages in `f32` (the flight
-    /// code's arithmetic, the core allocator) and records the on-board inputs of every slot: the
-    /// own state the INS reported after the flight and the echo of the AN beam the allocation
-    /// chose; with the flight's decisions and metrics.
+    /// Flies the closed loop `cfg` on `scenario` with its scheme's stages in `f32`
+    /// ([`flight_stages`]: the flight code's arithmetic, the core allocator) and records the
+    /// on-board inputs of every slot: the own state the INS reported after the flight and the
+    /// echo of the AN beam the allocation chose; with the flight's decisions and metrics.
     pub fn record(scenario: &Scenario, cfg: &RunConfig) -> Result<Flown> {
-        // The schemes whose stages are the on-board ones (ISNC-E differs by its mission, which
-        // the recording carries).
-        let mut stages: Box<dyn SchemeStages<f32>> = match cfg.scheme {
-            s if s == &ISNC => Box::new(Isnc),
-            s if s == &ISNC_SET => Box::new(IsncSet),
-            _ => {
-                return Err(Error::Argument {
-                    name: "scheme",
-                    message: "a flight for the firmware flies ISNC or ISNC-E".into(),
-                })
-            }
-        };
+        let mut stages = flight_stages(cfg.scheme)?;
         if cfg.allocator != Allocator::Core {
             return Err(Error::Argument {
                 name: "allocator",

@@ -93,15 +93,27 @@ impl Scheme {
         SCHEMES.iter().copied().find(|s| s.id == id)
     }
 
+    /// [`Scheme::by_id`], or an argument error of the flag `name` that lists the ids.
+    pub fn named(id: &str, name: &'static str) -> Result<&'static Scheme, Error> {
+        Self::by_id(id).ok_or_else(|| Error::Argument {
+            name,
+            message: format!(
+                "{id:?}: expected one of {}",
+                SCHEMES.map(|s| s.id).join(", ")
+            ),
+        })
+    }
+
     /// Whether it knows the E-UAV's state ([`SchemeStages::knows_truth`]).
     pub fn knows_truth(&self) -> bool {
         self.stages().knows_truth()
     }
 
-    /// Whether the reference allocator (the paper's SDP over its ball) solves its problem
-    /// ([`SchemeStages::has_reference`]).
+    /// Whether the reference allocator (the paper's SDP, over the ball) solves its problem: its
+    /// mission keeps the paper's ball ([`SchemeStages::mission`]; the SDP refuses a problem with
+    /// the covariance's set, so ISNC-E flies the core only).
     pub fn has_reference(&self) -> bool {
-        self.stages().has_reference()
+        self.stages().mission(Mission::paper()).uncertainty == Uncertainty::Ball
     }
 
     /// Whether its objective weighs sensing at the run's omega (false: omega = 0 whatever
@@ -224,12 +236,6 @@ pub trait SchemeStages<T: Real>: Stages<T, Error = Error> {
     /// The mission it flies, given the run's (SCSS has no sensing weight: omega = 0).
     fn mission(&self, mission: Mission<f64>) -> Mission<f64> {
         mission
-    }
-
-    /// Whether the reference allocator (the paper's SDP, over the ball) solves its allocation
-    /// problem (ISNC-E's set has no SDP: it flies the core only).
-    fn has_reference(&self) -> bool {
-        true
     }
 }
 
@@ -392,10 +398,6 @@ impl<T: Real> SchemeStages<T> for IsncSet {
             uncertainty: Uncertainty::Ellipsoid,
             ..mission
         }
-    }
-
-    fn has_reference(&self) -> bool {
-        false
     }
 }
 
