@@ -14,7 +14,7 @@ use std::time::Duration;
 
 fn problems() -> Vec<isnc_core::allocation::SlotProblem<f64>> {
     let s = Scenario::preset("paper").expect("paper scenario");
-    paper_slots(&s, 12, 1)
+    paper_slots(&s, 12, 1, &isnc_host::sim::schemes::ISNC)
         .expect("slots")
         .iter()
         .map(|l| l.file.to_problem(Path::new("bench")).expect("slot"))

@@ -4,6 +4,7 @@ use isnc_core::allocation::{allocate, worst_case_leakage, LEAKAGE_ROUNDING};
 use isnc_core::array::Steering;
 use isnc_host::reference::verify::{outer, verify, worst_case_quadratic, TOLERANCE};
 use isnc_host::scenario::Scenario;
+use isnc_host::sim::schemes::{ISNC, ISNC_SET};
 use isnc_host::sim::slots::paper_slots;
 use nalgebra::Complex;
 use rand::{Rng, SeedableRng};
@@ -13,7 +14,7 @@ use std::path::Path;
 #[test]
 fn core_allocations_pass_the_exact_verifier_in_f32_and_f64() {
     let s = Scenario::preset("paper").unwrap();
-    let slots = paper_slots(&s, 96, 7).unwrap();
+    let slots = paper_slots(&s, 96, 7, &ISNC).unwrap();
     let (mut served32, mut served64) = (0, 0);
     let (mut hopeless, mut easy) = (0, 0);
     for (i, slot) in slots.iter().enumerate() {
@@ -480,7 +481,7 @@ fn phase_one_and_sinr_bound_decide_feasibility() {
 #[test]
 fn reference_is_never_below_the_core_on_check_slots() {
     let s = Scenario::preset("paper").unwrap();
-    let slots = paper_slots(&s, 6, 11).unwrap();
+    let slots = paper_slots(&s, 6, 11, &ISNC).unwrap();
     for (i, slot) in slots.iter().enumerate() {
         let c = compare(&slot.file, "t", &SdpSettings::default(), Precision::F32).unwrap();
         assert!(c.core_ok && c.sdp_ok, "slot {i}: {c:?}");
@@ -657,4 +658,58 @@ fn holds_is_the_verdict_of_verify() {
             assert!(isnc_host::reference::verify::holds(&p, &pre, TOLERANCE));
         }
     }
+}
+
+/// ISNC-E's problems carry the covariance's set: the reference SDP over it (C3 as the set's
+/// S-procedure LMI) on its closed-loop slots. On every slot its answer verifies over the set and
+/// serves no fewer than the core; at the answer's schedule the normal-equation interior point,
+/// Clarabel, and the full 16-antenna formulation (another basis, so another N and another
+/// residual block) reach the same optimum xi. At least 10 slots with a schedule (10 of the 14;
+/// measured: the SDP serves more than the core on 4 of them, 7/6, 4/2, 9/4, 8/3).
+#[test]
+fn the_sdp_over_the_set_agrees_with_clarabel_and_the_full_formulation() {
+    let s = Scenario::preset("paper").unwrap();
+    let ne = SdpSettings::default();
+    let cl = SdpSettings {
+        solver: SdpSolver::Clarabel,
+        ..ne
+    };
+    let full = SdpSettings {
+        formulation: Formulation::Full,
+        ..ne
+    };
+    let mut compared = 0;
+    for (i, slot) in paper_slots(&s, 14, 11, &ISNC_SET)
+        .unwrap()
+        .iter()
+        .enumerate()
+    {
+        let p = slot.file.to_problem(Path::new("slot")).unwrap();
+        assert!(p.set.is_some(), "slot {i} has no set");
+        let c = compare(&slot.file, "t", &ne, Precision::F32).unwrap();
+        assert!(c.core_ok && c.sdp_ok, "slot {i}: {c:?}");
+        assert!(!c.below_core(), "slot {i}: {c:?}");
+        assert_eq!(c.unknown, 0, "slot {i}: {c:?}");
+        let k = c.sdp_k;
+        if k == 0 {
+            continue;
+        }
+        let a = solve_schedule(&p, k, &ne).unwrap();
+        let b = solve_schedule(&p, k, &cl).unwrap();
+        let f = solve_schedule(&p, k, &full).unwrap();
+        // Ours is no worse than either (1e-5); Clarabel may stop above it at its reduced
+        // tolerances (`AlmostSolved`, gap 5e-5): 1e-4 there (measured: 8.5e-5 at K~ = 10 on
+        // slot 13, a point that verifies; every other pair within 1.3e-6).
+        for (name, o, above) in [("clarabel", &b, 1e-4), ("full", &f, 1e-5)] {
+            assert!(usable(o.sdp.status), "slot {i} K~ = {k} {name}: {o:?}");
+            let (xi, other) = (a.sdp.objective, o.sdp.objective);
+            assert!(
+                xi <= other * (1.0 + 1e-5) && other <= xi * (1.0 + above),
+                "slot {i} K~ = {k}: xi {xi} vs {name} {other}"
+            );
+        }
+        assert!(a.answer.unwrap().verification.ok(), "slot {i}");
+        compared += 1;
+    }
+    assert!(compared >= 10, "{compared} slots with a schedule");
 }

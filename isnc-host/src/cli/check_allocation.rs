@@ -40,6 +40,7 @@ use crate::precision::Precision;
 use crate::reference::comparison::{compare, SlotComparison};
 use crate::reference::sdp::Source;
 use crate::scenario::Scenario;
+use crate::sim::schemes::Scheme;
 use crate::sim::slots::paper_slots;
 use std::collections::BTreeMap;
 use std::process::ExitCode;
@@ -65,6 +66,10 @@ pub(super) struct AllocationArgs {
     /// Scalar type of the core allocator.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     pub core_precision: Precision,
+    /// The scheme whose closed-loop runs plan the slots (isnc; isnc-set: both allocators robust
+    /// over its set).
+    #[arg(long, default_value = "isnc")]
+    pub scheme: String,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -83,11 +88,13 @@ fn median(v: &mut [f64]) -> f64 {
 /// Runs `isnc check allocation`.
 pub(super) fn run(args: &AllocationArgs) -> Result<ExitCode> {
     let scenario = Scenario::resolve_with(&args.scenario, &args.set.set)?;
-    let slots = paper_slots(&scenario, args.slots, args.seed)?;
+    let scheme = Scheme::named(&args.scheme, "--scheme")?;
+    let slots = paper_slots(&scenario, args.slots, args.seed, scheme)?;
     let settings = args.sdp.settings();
     eprintln!(
-        "isnc check allocation: {} slots from closed-loop ISNC runs of scenario {} (seed {}), core in {:?}, reference {:?}",
+        "isnc check allocation: {} slots from closed-loop {} runs of scenario {} (seed {}), core in {:?}, reference {:?}",
         slots.len(),
+        scheme.label,
         scenario.name,
         args.seed,
         args.core_precision,

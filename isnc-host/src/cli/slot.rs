@@ -15,6 +15,7 @@ use crate::reference::slot_file::SlotFile;
 use crate::reference::slot_solve::{self, SolveOptions};
 use crate::scenario::Scenario;
 pub(super) use crate::sim::closed_loop::Allocator;
+use crate::sim::schemes::Scheme;
 use crate::sim::slots::SlotSource;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -52,6 +53,10 @@ pub(super) struct DumpArgs {
     /// `paper` at seed 1; a larger index is refused, never wrapped).
     #[arg(long, default_value_t = 0)]
     pub index: usize,
+    /// The scheme whose closed-loop runs plan the slots (isnc; isnc-set: problems that carry
+    /// its set).
+    #[arg(long, default_value = "isnc")]
+    pub scheme: String,
     /// Output file (default: stdout).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -85,7 +90,8 @@ pub(super) fn run(args: &SlotArgs) -> Result<ExitCode> {
 
 fn dump(args: &DumpArgs) -> Result<ExitCode> {
     let s = Scenario::resolve_with(&args.scenario, &args.set.set)?;
-    let slot = SlotSource::new(&s, args.seed)?.get(args.index, "--index")?;
+    let scheme = Scheme::named(&args.scheme, "--scheme")?;
+    let slot = SlotSource::new(&s, args.seed, scheme)?.get(args.index, "--index")?;
     let json = slot.file.to_json();
     match &args.out {
         Some(out) => {

@@ -447,7 +447,8 @@ mod tests {
         let sc = Scenario::resolve("paper").unwrap();
         let (mut over_set, mut over_ball, mut over_ball_set) = (0, 0, 0usize);
         let mut ball_fails_set = 0;
-        for slot in crate::sim::slots::paper_slots(&sc, 40, 11).unwrap() {
+        for slot in crate::sim::slots::paper_slots(&sc, 40, 11, &crate::sim::schemes::ISNC).unwrap()
+        {
             let file = &slot.file;
             let problem = file.to_problem(std::path::Path::new("slot")).unwrap();
             let g = file.geometry.as_ref().unwrap();
@@ -474,11 +475,6 @@ mod tests {
             let ball_design = allocate(&problem).unwrap();
             ball_fails_set +=
                 usize::from(!verify(&with_set, &ball_design.precoders, TOLERANCE).ok());
-            let refused = crate::reference::sdp::solve_slot(&with_set, &Default::default());
-            assert!(
-                matches!(refused, Err(crate::Error::Argument { name: "set", .. })),
-                "{refused:?}"
-            );
             let v = verify(&problem, &a.precoders, TOLERANCE);
             assert!(
                 v.power_ok && v.users.iter().all(|u| u.sinr_ok),

@@ -241,16 +241,6 @@ pub fn run_until(
 ) -> Result<Vec<SlotMetrics>> {
     let mut stages = cfg.scheme.stages();
     if cfg.allocator == Allocator::Sdp {
-        if !cfg.scheme.has_reference() {
-            return Err(Error::Argument {
-                name: "--allocator",
-                message: format!(
-                    "{} has no reference allocator (the SDP over its set is not built); use \
-                     --allocator core",
-                    cfg.scheme.label
-                ),
-            });
-        }
         stages = Box::new(Reference { inner: stages });
     }
     fly(sc, cfg, &mut *stages, last, observer)
@@ -548,8 +538,8 @@ impl<T: Real> Stages<T> for Faulty<'_, T> {
     }
 }
 
-/// A scheme's stages with the reference allocator (the paper's SDP, verified) in place of the
-/// on-board one.
+/// A scheme's stages with the reference allocator (the paper's SDP, over the problem's ball or
+/// set, verified) in place of the on-board one.
 pub struct Reference {
     inner: Box<dyn SchemeStages<f64>>,
 }

@@ -109,13 +109,6 @@ impl Scheme {
         self.stages().knows_truth()
     }
 
-    /// Whether the reference allocator (the paper's SDP, over the ball) solves its problem: its
-    /// mission keeps the paper's ball ([`SchemeStages::mission`]; the SDP refuses a problem with
-    /// the covariance's set, so ISNC-E flies the core only).
-    pub fn has_reference(&self) -> bool {
-        self.stages().mission(Mission::paper()).uncertainty == Uncertainty::Ball
-    }
-
     /// Whether its objective weighs sensing at the run's omega (false: omega = 0 whatever
     /// the run asks, [`SchemeStages::mission`]).
     pub fn weighs_sensing(&self) -> bool {
@@ -441,11 +434,5 @@ mod tests {
             .map(|s| s.label)
             .collect();
         assert_eq!(fixed, ["SCSS"]);
-        let core_only: Vec<&str> = SCHEMES
-            .iter()
-            .filter(|s| !s.has_reference())
-            .map(|s| s.label)
-            .collect();
-        assert_eq!(core_only, ["ISNC-E"]);
     }
 }

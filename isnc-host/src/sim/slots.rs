@@ -1,9 +1,9 @@
-//! The planned slots of closed-loop ISNC runs as slot problems: the one slot source of `isnc
-//! check allocation` and `isnc slot dump`. Each slot file holds the problem the run's pipeline
+//! The planned slots of closed-loop ISNC (or ISNC-E) runs as slot problems: the one slot source
+//! of `isnc check allocation` and `isnc slot dump`. Each slot file holds the problem the run's pipeline
 //! built for the slot, with its provenance ([`crate::reference::slot_file`]).
 
 use super::closed_loop::{self, Allocator, Observer, RunConfig};
-use super::schemes::ISNC;
+use super::schemes::Scheme;
 use crate::error::{Error, Result};
 use crate::reference::slot_file::{Geometry, SlotFile};
 use crate::scenario::Scenario;
@@ -16,7 +16,8 @@ use isnc_core::state::{position, TargetState};
 pub struct SlotSpec {
     /// lambda of eq. Navigation_Destination of the run it was planned in.
     pub chase: f64,
-    /// The factor on the DNN bound sigma_h^2 the run's pipeline computed.
+    /// The factor on the DNN bound sigma_h^2 the run's pipeline computed (on a problem with a
+    /// set, on the set's quadratic size too: M and rho times its square root).
     pub sigma_scale: f64,
 }
 
@@ -38,6 +39,7 @@ pub const CHECK_SIGMA_SCALES: [f64; 3] = [0.5, 1.0, 2.0];
 /// pipeline built, with its provenance.
 struct Keep<'a> {
     scenario: &'a Scenario,
+    scheme: &'static Scheme,
     chase: f64,
     files: Vec<SlotFile>,
 }
@@ -54,8 +56,8 @@ impl Observer<f64> for Keep<'_> {
             return;
         };
         let source = format!(
-            "closed-loop {} ISNC run, lambda = {}, L = 5, slot {n}",
-            self.scenario.name, self.chase
+            "closed-loop {} {} run, lambda = {}, L = 5, slot {n}",
+            self.scenario.name, self.scheme.label, self.chase
         );
         let own = plan.flight.own();
         let x = onboard.tracker().predicted();
@@ -71,7 +73,7 @@ impl Observer<f64> for Keep<'_> {
 }
 
 /// The slot source of `isnc check allocation` and `isnc slot dump`: the planned slots of
-/// closed-loop ISNC runs of the scenario (L = 5, core allocator, world seed `seed`), one run at
+/// closed-loop runs of a scheme that plans slots (ISNC; ISNC-E, whose problems carry its set) of the scenario (L = 5, core allocator, world seed `seed`), one run at
 /// each lambda of [`CHECK_CHASE`]. Slot `i` is taken from the run at lambda
 /// `CHECK_CHASE[i % 4]`, spread over the run by a stride of 37, with the DNN bound sigma_h^2
 /// scaled by [`CHECK_SIGMA_SCALES`] in turn; the source holds [`SlotSource::len`] distinct
@@ -94,13 +96,13 @@ fn gcd(a: usize, b: usize) -> usize {
 const STRIDE: usize = 37;
 
 impl<'a> SlotSource<'a> {
-    /// Simulates the four runs of `scenario` with world seed `seed`.
-    pub fn new(scenario: &'a Scenario, seed: u64) -> Result<Self> {
+    /// Simulates the four runs of `scheme` in `scenario` with world seed `seed`.
+    pub fn new(scenario: &'a Scenario, seed: u64, scheme: &'static Scheme) -> Result<Self> {
         let mut runs = Vec::with_capacity(CHECK_CHASE.len());
         for chase in CHECK_CHASE {
             let cfg = RunConfig {
                 scenario: scenario.name.clone(),
-                scheme: &ISNC,
+                scheme,
                 chase,
                 look_ahead: 5,
                 omega: 0.0,
@@ -110,6 +112,7 @@ impl<'a> SlotSource<'a> {
             };
             let mut keep = Keep {
                 scenario,
+                scheme,
                 chase,
                 files: Vec::new(),
             };
@@ -171,6 +174,13 @@ impl<'a> SlotSource<'a> {
         let j = (m * STRIDE + 11) % files.len();
         let mut file = files[j].clone();
         file.sigma_h2 *= scale;
+        if let Some(set) = &mut file.set {
+            let k = scale.sqrt();
+            for c in &mut set.m {
+                c.re.iter_mut().chain(c.im.iter_mut()).for_each(|x| *x *= k);
+            }
+            set.rho *= k;
+        }
         file.source = format!("{}, sigma_h^2 x {scale}", file.source);
         Ok(LabeledSlot {
             spec: SlotSpec {
@@ -183,16 +193,21 @@ impl<'a> SlotSource<'a> {
 }
 
 /// The slots of `isnc check allocation`: the first `n` slots of the scenario's
-/// [`SlotSource`] with world seed `seed`. `n` must be in `1..=SlotSource::len()` (an error
+/// [`SlotSource`] of `scheme` with world seed `seed`. `n` must be in `1..=SlotSource::len()` (an error
 /// naming `--slots` otherwise).
-pub fn paper_slots(scenario: &Scenario, n: usize, seed: u64) -> Result<Vec<LabeledSlot>> {
+pub fn paper_slots(
+    scenario: &Scenario,
+    n: usize,
+    seed: u64,
+    scheme: &'static Scheme,
+) -> Result<Vec<LabeledSlot>> {
     if n == 0 {
         return Err(Error::Argument {
             name: "--slots",
             message: "must be at least 1".into(),
         });
     }
-    let source = SlotSource::new(scenario, seed)?;
+    let source = SlotSource::new(scenario, seed, scheme)?;
     if n > source.len() {
         return Err(Error::Argument {
             name: "--slots",
@@ -214,7 +229,7 @@ mod tests {
 
     fn slot() -> SlotFile {
         let s = Scenario::preset("paper").unwrap();
-        SlotSource::new(&s, 1)
+        SlotSource::new(&s, 1, &crate::sim::schemes::ISNC)
             .unwrap()
             .get(5, "--index")
             .unwrap()

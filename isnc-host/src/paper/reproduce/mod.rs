@@ -65,10 +65,7 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
             runs.push(cfg(&ISNC, lambda, l, 0.0));
         }
     }
-    // A scheme without a reference allocator (ISNC-E) flies the core only.
-    let baselines =
-        || Scheme::baselines().filter(|s| allocator == Allocator::Core || s.has_reference());
-    for s in baselines() {
+    for s in Scheme::baselines() {
         runs.push(cfg(s, 0.5, 5, 0.0));
     }
     for omega in OMEGAS {
@@ -77,7 +74,7 @@ pub fn plan(scenario: &str, allocator: Allocator, seed: u64) -> Vec<RunConfig> {
     for lambda in TRADEOFF_LAMBDAS {
         runs.push(cfg(&ISNC, lambda, 5, 1.0));
     }
-    for s in baselines() {
+    for s in Scheme::baselines() {
         runs.push(cfg(s, 0.5, 5, 1.0));
     }
     runs.sort_by_key(RunConfig::key);

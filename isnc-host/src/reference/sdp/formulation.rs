@@ -4,7 +4,26 @@
 //! Variables, in order: the users' X_k (r x r Hermitian each), the AN's X_e, the S-procedure
 //! multipliers eps_k of eq. C3LMI, then either the six t_i of C4a/C4b and xi (main problem) or
 //! the common slack s (phase one), then (with [`LeakageForm::Schur`]) the tau_k of the users'
-//! reduced LMIs.
+//! reduced LMIs, or (over a covariance-shaped set, [`SlotProblem::set`]) the multipliers t_k of
+//! the set's ellipsoid (eps_k is then the residual ball's).
+//!
+//! **C3 over the set** S = { M z + r : z in R^3, |z| <= 1, |r| <= rho } (docs/design.md §4,
+//! `crate::reference::ellipsoid`). The basis then also spans M's columns, so the reduction stays
+//! exact (projecting W onto the span keeps h^ + M z and shortens r: the projected set lies in S).
+//! In the scaled units of [`super::LeakageForm`], u = U^H h / |h^_be| = e_0 + N z + r' with
+//! N = U^H M / |h^_be|, |r'| <= rho' = rho / |h^_be|, and C3 is u^H Y u <= kappa on that set. z is
+//! real, so the S-procedure lives in the real variables y = (1, z, Re r', Im r') (4 + 2r of them):
+//! u^H Y u = y^T T^T Y~ T y with T = [e_0~, N~, I_2r] and Y~ = [[Re Y, -Im Y], [Im Y, Re Y]], so
+//! the sufficient condition with multipliers t, eps >= 0 of |z|^2 <= 1 and |r'|^2 <= rho'^2 is
+//!
+//! ```text
+//! diag(kappa - t - eps rho'^2, t I_3, eps I_2r) - T^T Y~ T >= 0,
+//! ```
+//!
+//! the two-multiplier S-procedure whose minimum over (t, eps) is the reference's bound
+//! min_mu psi(mu) (the trust-region problem in z being exact, its dual is t; tested against it).
+//! Its entries are Re(a^H Y b) over T's columns a, b read as complex vectors (e_0, the columns of
+//! N, e_p and j e_p). With rho = 0 the residual's block is left out (y = (1, z); exact).
 
 use super::interior;
 use super::model::{Builder, HermVar, Lin, LinC};
@@ -105,6 +124,8 @@ pub(super) struct Schedule<'a> {
     g: Vec<Vec<Complex<f64>>>,
     scale: Vec<f64>,
     r: usize,
+    /// Over the problem's set: N's columns U^H M_j / |h^_be| and rho' = rho / |h^_be|.
+    set: Option<([Vec<Complex<f64>>; 3], f64)>,
 }
 
 impl<'a> Schedule<'a> {
@@ -114,8 +135,22 @@ impl<'a> Schedule<'a> {
         formulation: Formulation,
     ) -> Self {
         let hs: Vec<Steering<f64>> = users.iter().map(|&k| problem.h[k]).collect();
-        let u = basis(&problem.h_be, &hs, formulation == Formulation::Full);
+        let columns: Vec<Steering<f64>> = problem
+            .set
+            .iter()
+            .flat_map(|s| (0..3).map(|j| s.m.column(j).into_owned()))
+            .collect();
+        let spanned: Vec<Steering<f64>> = hs.iter().chain(&columns).copied().collect();
+        let u = basis(&problem.h_be, &spanned, formulation == Formulation::Full);
         let g = hs.iter().map(|h| coords(&u, h)).collect();
+        let hn = problem.h_be.norm();
+        let set = problem.set.map(|s| {
+            let n = std::array::from_fn(|j| {
+                let c = s.m.column(j).into_owned() / Complex::new(hn, 0.0);
+                coords(&u, &c)
+            });
+            (n, s.rho / hn)
+        });
         let big_gamma = sinr_target(&problem.params);
         let scale = hs
             .iter()
@@ -129,6 +164,7 @@ impl<'a> Schedule<'a> {
             g,
             scale,
             r,
+            set,
         }
     }
 
@@ -194,7 +230,7 @@ impl<'a> Schedule<'a> {
         // S-procedure LMI holds only in the limit eps -> infinity (no optimum is attained; both
         // solvers failed on such phase ones), where it is C3 at the nominal channel: the scalar
         // row kappa - Y_00 >= 0 (e is the first basis vector), exactly C3 with no error.
-        let robust = s_rel > 0.0;
+        let robust = s_rel > 0.0 || self.set.is_some();
         let n_eps = if robust { k } else { 0 };
         let eps0 = (k + 1) * nh;
         let tail = eps0 + n_eps;
@@ -203,9 +239,14 @@ impl<'a> Schedule<'a> {
         } else {
             (tail + 7, None)
         };
-        let schur = settings.leakage_form == LeakageForm::Schur;
+        // Over the set, the tau slots hold the ellipsoid's multipliers t_k (no Schur form).
+        let schur = settings.leakage_form == LeakageForm::Schur && self.set.is_none();
         let tau0 = n0;
-        let n = if schur { n0 + n_eps } else { n0 };
+        let n = if schur || self.set.is_some() {
+            n0 + n_eps
+        } else {
+            n0
+        };
         let with_slack = |l: Lin, coef: f64| match slack {
             Some(s) => l.add(&Lin::var(s, coef), 1.0),
             None => l,
@@ -252,6 +293,9 @@ impl<'a> Schedule<'a> {
         for i in 0..k {
             if robust {
                 scalars.push(Lin::var(eps0 + i, 1.0));
+                if self.set.is_some() {
+                    scalars.push(Lin::var(tau0 + i, 1.0));
+                }
             } else {
                 let c3 = Lin::constant(leak(i).1).add(&y_of(i, 0, 0).re(), -1.0);
                 scalars.push(with_slack(c3, 1.0));
@@ -303,6 +347,12 @@ impl<'a> Schedule<'a> {
             let y = |a: usize, b: usize| y_of(i, a, b);
             let eps = Lin::var(eps0 + i, 1.0);
             let one = Complex::new(1.0, 0.0);
+            if let Some((columns, rho)) = &self.set {
+                let t = Lin::var(tau0 + i, 1.0);
+                let kappa = Lin::constant(kappa);
+                set_lmi(&mut bld, r, (columns, *rho), (&kappa, &t, &eps), slack, &y);
+                continue;
+            }
             if schur {
                 // eps I - Y - tau e e^T >= 0 and tau q >= eps^2, q = eps (1 - rho) + kappa
                 // (LeakageForm::Schur): the SOC ((tau + q) / 2, (tau - q) / 2, eps).
@@ -441,6 +491,55 @@ impl<'a> Schedule<'a> {
     }
 }
 
+/// C3 over the set (the module doc) in r basis coordinates: diag(kappa - t - eps rho'^2, t I_3,
+/// eps I_2r) - T^T Y~ T >= 0 with N's `columns`, the residual's block left out where rho' = 0;
+/// `slack` (phase one) enters every diagonal entry.
+fn set_lmi(
+    bld: &mut Builder,
+    r: usize,
+    (columns, rho): (&[Vec<Complex<f64>>; 3], f64),
+    (kappa, t, eps): (&Lin, &Lin, &Lin),
+    slack: Option<usize>,
+    y: &dyn Fn(usize, usize) -> LinC,
+) {
+    let unit = |p: usize, z: Complex<f64>| {
+        let mut v = vec![Complex::new(0.0, 0.0); r];
+        v[p] = z;
+        v
+    };
+    // T's columns as complex vectors: e_0, N's columns, then e_p and j e_p.
+    let mut cols = vec![unit(0, Complex::new(1.0, 0.0))];
+    cols.extend(columns.iter().cloned());
+    if rho > 0.0 {
+        cols.extend((0..r).map(|p| unit(p, Complex::new(1.0, 0.0))));
+        cols.extend((0..r).map(|p| unit(p, Complex::new(0.0, 1.0))));
+    }
+    // Re(a^H Y b).
+    let form = |a: &[Complex<f64>], b: &[Complex<f64>]| {
+        let mut e = LinC::default();
+        for (p, ap) in a.iter().enumerate().filter(|(_, z)| z.norm_sqr() > 0.0) {
+            for (q, bq) in b.iter().enumerate().filter(|(_, z)| z.norm_sqr() > 0.0) {
+                e = e.add(&y(p, q), ap.conj() * bq);
+            }
+        }
+        e.re()
+    };
+    bld.psd_real(cols.len(), |a, b| {
+        let mut e = form(&cols[a], &cols[b]).scale(-1.0);
+        if a == b {
+            e = match a {
+                0 => e.add(kappa, 1.0).add(t, -1.0).add(eps, -rho * rho),
+                1..=3 => e.add(t, 1.0),
+                _ => e.add(eps, 1.0),
+            };
+            if let Some(s) = slack {
+                e = e.add(&Lin::var(s, 1.0), 1.0);
+            }
+        }
+        e
+    });
+}
+
 /// Which solver a run of [`Schedule::solve_once`] uses.
 #[derive(Debug, Clone, Copy)]
 enum Attempt {
@@ -503,4 +602,69 @@ pub fn diagonal_information(j0: &Matrix6<f64>, j1: &Matrix6<f64>) -> ([f64; 6], 
     let c = std::array::from_fn(|j| t.column(j).norm_squared());
     let lambda = std::array::from_fn(|j| eig.eigenvalues[j].max(0.0));
     (c, lambda)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reference::ellipsoid::worst_case_over_set;
+    use crate::reference::verify::Covariance;
+    use isnc_core::allocation::EllipsoidSet;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The set's LMI encodes the two-multiplier S-procedure: the smallest kappa for which it is
+    /// feasible (Clarabel, over t and eps) is the reference's bound min_mu psi(mu) over the
+    /// same set (`worst_case_over_set`: a golden-section search on the multiplier of the residual
+    /// and the exact trust-region problem in z, written independently), and with rho = 0 the
+    /// exact maximum over the ellipsoid. In C^16 with the identity basis (r = 16, e_0 = h / |h|).
+    #[test]
+    fn the_set_lmi_is_the_reference_bound() {
+        let mut rng = ChaCha8Rng::seed_from_u64(28);
+        let mut c = |s: f64| Complex::new(rng.gen_range(-s..s), rng.gen_range(-s..s));
+        for case in 0..12 {
+            // A leakage form w w^H - gamma Z (Z PSD of rank 3), or a general Hermitian matrix.
+            let w = Steering::<f64>::from_fn(|_, _| c(1.0));
+            let y: Covariance = if case % 2 == 0 {
+                let z = nalgebra::SMatrix::<Complex<f64>, M_TX, 3>::from_fn(|_, _| c(1.0));
+                w * w.adjoint() - z * z.adjoint() * Complex::new(0.3, 0.0)
+            } else {
+                let g = Covariance::from_fn(|_, _| c(1.0));
+                (g + g.adjoint()) * Complex::new(0.5, 0.0)
+            };
+            let m = nalgebra::SMatrix::<Complex<f64>, M_TX, 3>::from_fn(|_, _| c(0.3));
+            let rho = if case < 4 { 0.0 } else { 0.02 * case as f64 };
+            let set = EllipsoidSet { m, rho };
+            let mut e0 = Steering::<f64>::zeros();
+            e0[0] = Complex::new(1.0, 0.0);
+            let bound = worst_case_over_set(&y, &e0, &set);
+
+            // Variables: kappa, t, eps; minimise kappa.
+            let mut bld = Builder::default();
+            bld.nonneg(&[Lin::var(1, 1.0), Lin::var(2, 1.0)]);
+            let columns: [Vec<Complex<f64>>; 3] =
+                std::array::from_fn(|j| m.column(j).iter().copied().collect());
+            let one = LinC::default().add_real(&Lin::constant(1.0), 1.0);
+            let entry = |a: usize, b: usize| LinC::default().add(&one, y[(a, b)]);
+            set_lmi(
+                &mut bld,
+                M_TX,
+                (&columns, rho),
+                (&Lin::var(0, 1.0), &Lin::var(1, 1.0), &Lin::var(2, 1.0)),
+                None,
+                &entry,
+            );
+            let q = [1.0, 0.0, 0.0];
+            let a = bld.matrix(3);
+            let settings = SdpSettings::default();
+            let (status, _, x) = run_clarabel(&settings, 1e-8, &q, &a, &bld).unwrap();
+            assert!(usable(status), "case {case}: {status:?}");
+            // Measured: within 1.2e-8 relative on every case.
+            assert!(
+                (x[0] - bound).abs() <= 1e-6 * bound.abs(),
+                "case {case}: LMI {} vs bound {bound}",
+                x[0]
+            );
+        }
+    }
 }

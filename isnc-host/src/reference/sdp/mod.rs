@@ -37,9 +37,13 @@
 //! (r + 1) x (r + 1) LMI is available and agrees (test). With sigma_h^2 = 0 (GS: the wiretap
 //! channel known) the error ball is a point and the LMI holds only in the limit eps -> infinity
 //! (no optimum is attained: both solvers failed on such problems); C3bar is then C3 at the
-//! nominal channel, one scalar row per user (exactly). The objective carries a tiny tie-break toward
-//! minimum user power ([`SdpSettings::power_tiebreak`]) so that the interior point returns the
-//! rank-one point of a flat optimal face. Constraints are tightened by [`SDP_MARGIN`].
+//! nominal channel, one scalar row per user (exactly). A problem robust over the covariance's
+//! set (ISNC-E, [`SlotProblem::set`](isnc_core::allocation::SlotProblem::set)) takes C3 over
+//! that set as its two-multiplier S-procedure LMI in the real variables (1, z, Re r, Im r),
+//! with M's columns in the basis so that the reduction stays exact (`formulation`'s module
+//! doc). The objective carries a tiny tie-break toward minimum user power
+//! ([`SdpSettings::power_tiebreak`]) so that the interior point returns the rank-one point of a
+//! flat optimal face. Constraints are tightened by [`SDP_MARGIN`].
 //!
 //! **Answers are verified; a solver's word is not an answer.** Every allocation the reference
 //! returns passed [`crate::reference::verify`]. Where the extracted beams fail it (measured: where a user's

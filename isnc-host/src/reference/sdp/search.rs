@@ -295,14 +295,6 @@ pub fn solve_slot_from(
     certificate: Option<&Precoders<f64>>,
 ) -> crate::Result<SlotResult> {
     problem.validate()?;
-    if problem.set.is_some() {
-        return Err(crate::Error::Argument {
-            name: "set",
-            message: "the SDP is the paper's, over the ball: a problem robust over the \
-                      covariance's set (ISNC-E) has no reference allocator"
-                .into(),
-        });
-    }
     let start = Instant::now();
     let order = problem.correlation_order();
     let k_max = problem.params.users.min(K_MAX);
