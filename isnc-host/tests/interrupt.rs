@@ -80,7 +80,7 @@ fn sigint_stops_a_long_run_saying_where() {
     assert_eq!(code, Some(130), "{err}");
     for needle in [
         "isnc: interrupted (SIGINT) during isnc reproduce at ",
-        "/5610 slots, 0/30 runs done",
+        "/5984 slots, 0/32 runs done",
         "run the same command again to resume",
     ] {
         assert!(err.contains(needle), "{needle:?} not in: {err}");

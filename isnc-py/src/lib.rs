@@ -15,7 +15,7 @@ use isnc_core::{sensing, OwnState};
 use isnc_host::paper::{calibrate, reproduce, runs};
 use isnc_host::precision::Precision;
 use isnc_host::reference::sdp::{Formulation, Schedules, SdpSettings, SdpSolver};
-use isnc_host::reference::slot_file::{CVec, SlotFile};
+use isnc_host::reference::slot_file::{CVec, SetFile, SlotFile};
 use isnc_host::reference::slot_solve::{self, SolveOptions};
 use isnc_host::scenario::Override;
 use isnc_host::sim::closed_loop::{RunConfig, RunRequest};
@@ -585,7 +585,7 @@ fn cvec((re, im): (Vec<f64>, Vec<f64>)) -> CVec {
 /// (`SlotFile::to_problem`, with `SlotProblem::validate`): a refusal is a SlotError with the
 /// Rust error's text.
 #[pyfunction]
-#[pyo3(signature = (scenario, channels, h_be, sigma_h2, a_e, prior_covariance, per_gain, omega = None, allocator = "core", precision = "f32", full = false, all_schedules = false, clarabel = false))]
+#[pyo3(signature = (scenario, channels, h_be, sigma_h2, a_e, prior_covariance, per_gain, omega = None, allocator = "core", precision = "f32", full = false, all_schedules = false, clarabel = false, set_m = None, set_rho = None))]
 #[allow(clippy::too_many_arguments)]
 fn solve_slot_json(
     py: Python<'_>,
@@ -602,7 +602,19 @@ fn solve_slot_json(
     full: bool,
     all_schedules: bool,
     clarabel: bool,
+    set_m: Option<Vec<(Vec<f64>, Vec<f64>)>>,
+    set_rho: Option<f64>,
 ) -> PyResult<String> {
+    let set = match (set_m, set_rho) {
+        (Some(m), Some(rho)) => Some(SetFile {
+            m: m.into_iter().map(cvec).collect(),
+            rho,
+        }),
+        (None, None) => None,
+        _ => return Err(ArgumentError::new_err(
+            "argument set_m, set_rho: give both (the set's M and its residual radius) or neither",
+        )),
+    };
     let allocator = isnc_host::Allocator::by_name(allocator).map_err(py_err)?;
     let precision = match precision {
         "f32" => Precision::F32,
@@ -625,7 +637,7 @@ fn solve_slot_json(
         prior_covariance,
         per_gain,
         geometry: None,
-        set: None,
+        set,
     };
     let options = SolveOptions {
         allocator,

@@ -350,6 +350,43 @@ def test_solve_slot_sdp_equals_slot_solve(slot):
         assert np.allclose(r["w"][b["user"]], cvec(b), rtol=1e-9, atol=1e-12)
 
 
+def test_solve_slot_over_the_set_equals_slot_solve(tmp_path):
+    """An ISNC-E slot (its file carries the set): both allocators robust over the set, as the CLI."""
+    path = tmp_path / "set.json"
+    cli("slot", "dump", "--scheme", "isnc-set", "--index", str(SLOT), "--out", str(path))
+    d = json.loads(path.read_text())
+    m = np.array([cvec(c) for c in d["set"]["m"]]).T
+    assert m.shape == (isnc.M_TX, 3)
+    arrays = dict(
+        channels=np.array([cvec(c) for c in d["channels"]]),
+        h_be=cvec(d["h_be"]),
+        sigma_h2=d["sigma_h2"],
+        a_e=cvec(d["a_e"]),
+        prior_covariance=np.array(d["prior_covariance"]),
+        per_gain=np.array(d["per_gain"]),
+        omega=d["omega"],
+        set_m=m,
+        set_rho=d["set"]["rho"],
+    )
+    for allocator in ("core", "sdp"):
+        r = isnc.solve_slot("paper", allocator=allocator, **arrays)
+        c = solved(path, "--allocator", allocator)
+        assert r["served_users"].tolist() == c["served_users"], allocator
+        assert r["verified"] and c["verified"], allocator
+        assert r["worst_leakage_rates"].tolist() == pytest.approx(c["worst_leakage_rates"], rel=1e-9)
+    # Without the set the same arrays are the ball's problem: another verdict on leakage.
+    ball = dict(arrays)
+    del ball["set_m"], ball["set_rho"]
+    rb = isnc.solve_slot("paper", **ball)
+    rs = isnc.solve_slot("paper", **arrays)
+    assert rb["worst_leakage_rates"].tolist() != rs["worst_leakage_rates"].tolist() or \
+        rb["served_users"].tolist() != rs["served_users"].tolist()
+    with pytest.raises(isnc.ArgumentError, match="set_m, set_rho"):
+        isnc.solve_slot("paper", **dict(ball, set_rho=0.1))
+    with pytest.raises(isnc.SlotError, match="set.rho"):
+        isnc.solve_slot("paper", **dict(arrays, set_rho=-1.0))
+
+
 def slot_error(tmp_path, d, **changes):
     """The CLI's error for the slot file with `changes`, without its path."""
     bad = dict(d, **changes)

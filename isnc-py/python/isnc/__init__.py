@@ -376,6 +376,8 @@ def solve_slot(
     full: bool = False,
     all_schedules: bool = False,
     clarabel: bool = False,
+    set_m: Any = None,
+    set_rho: Optional[float] = None,
 ) -> Dict[str, Any]:
     """One slot's robust resource allocation, as ``isnc slot solve`` solves a slot file (the same
     code, the same numbers): the problem of eq. ProblemFormulation made of numpy arrays and the
@@ -390,7 +392,11 @@ def solve_slot(
     ``prior_covariance``: C_e[n|n-1] (6 x 6, symmetric positive definite); ``per_gain``: the
     information per unit of AN gain (6 x 6, symmetric positive semidefinite), so that
     C_e^{-1}[n](g) = C_e^{-1}[n|n-1] + g per_gain; ``omega`` (default: the scenario's mission).
-    A slot file of ``isnc slot dump`` holds exactly these (complex vectors as ``re``/``im``).
+    ``set_m`` (16 x 3 complex, M = kappa J L) and ``set_rho`` (the residual ball's radius), both
+    or neither: the problem is robust over ISNC-E's set S = { M z + r : |z| <= 1, |r| <= rho }
+    instead of the ball (``sigma_h2`` is then not used by C3), for both allocators and the
+    verifier. A slot file of ``isnc slot dump`` holds exactly these (complex vectors as
+    ``re``/``im``; ``set`` with ``m`` as the three columns, for ``--scheme isnc-set``).
 
     Returns a dict: ``served`` (int), ``served_users`` (int array, 0-based), ``order`` (the
     correlation order), ``w`` (K x 16 complex: user k's beam, zero for an unserved user), ``w_e``
@@ -420,6 +426,8 @@ def solve_slot(
             bool(full),
             bool(all_schedules),
             bool(clarabel),
+            None if set_m is None else [_parts(c) for c in _complex("set_m", set_m, 2).T],
+            None if set_rho is None else float(set_rho),
         )
     )
     w = np.zeros((ch.shape[0], M_TX), dtype=complex)
