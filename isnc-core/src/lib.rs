@@ -104,7 +104,7 @@
 //! | **whole slot** | **89 026** | **141 342** | **4 964** |
 //!
 //! (ISNC, the paper's ball. ISNC-E, the covariance's set, flies the same pipeline at a median
-//! 242 156 and at most 982 550 instructions, over the budget, in 7 896 B of stack;
+//! 220 529 and at most 726 220 instructions, over the budget, in 7 240 B of stack;
 //! docs/design.md §4.)
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);

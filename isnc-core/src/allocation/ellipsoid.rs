@@ -419,19 +419,36 @@ pub fn allocate_over_set<T: Real>(
     let k_p = pre.power_feasible(problem.params.users.min(K_MAX));
     // In units of |h^| (the certificate's scale in f32), as the prepared problem.
     let unit = set.scaled(T::one() / dotc(&problem.h_be, &problem.h_be).re.root());
+    // Every served user's certificate, the user that failed the last failing one first (a
+    // design that fails fails there most often; the verdict does not depend on the order).
+    let failed_last = core::cell::Cell::new(usize::MAX);
     let passes = |pre: &Prepared<T>, a: &Allocation<T>| {
         let beams = &a.precoders;
-        (0..problem.params.users)
-            .filter(|&k| beams.served[k])
+        let certifies = |k: usize| {
+            certifies_over_set(
+                &pre.e,
+                &unit,
+                &beams.w[k],
+                &beams.w_e,
+                pre.gamma_core,
+                pre.leak_limit,
+            )
+        };
+        let first = failed_last.get();
+        if first < problem.params.users && beams.served[first] && !certifies(first) {
+            return false;
+        }
+        pre.order
+            .iter()
+            .rev()
+            .copied()
+            .filter(|&k| k < problem.params.users && k != first && beams.served[k])
             .all(|k| {
-                certifies_over_set(
-                    &pre.e,
-                    &unit,
-                    &beams.w[k],
-                    &beams.w_e,
-                    pre.gamma_core,
-                    pre.leak_limit,
-                )
+                let ok = certifies(k);
+                if !ok {
+                    failed_last.set(k);
+                }
+                ok
             })
     };
     let sigma = pre.sigma;
