@@ -281,12 +281,9 @@ def cvec(d):
     return np.array(d["re"]) + 1j * np.array(d["im"])
 
 
-@pytest.fixture(scope="session")
-def slot(tmp_path_factory):
-    path = tmp_path_factory.mktemp("slot") / "slot.json"
-    cli("slot", "dump", "--index", str(SLOT), "--out", str(path))
-    d = json.loads(path.read_text())
-    arrays = dict(
+def slot_arrays(d):
+    """isnc.solve_slot's arguments from a slot file's dict."""
+    return dict(
         channels=np.array([cvec(c) for c in d["channels"]]),
         h_be=cvec(d["h_be"]),
         sigma_h2=d["sigma_h2"],
@@ -295,7 +292,14 @@ def slot(tmp_path_factory):
         per_gain=np.array(d["per_gain"]),
         omega=d["omega"],
     )
-    return path, d, arrays
+
+
+@pytest.fixture(scope="session")
+def slot(tmp_path_factory):
+    path = tmp_path_factory.mktemp("slot") / "slot.json"
+    cli("slot", "dump", "--index", str(SLOT), "--out", str(path))
+    d = json.loads(path.read_text())
+    return path, d, slot_arrays(d)
 
 
 def solved(path, *flags):
@@ -357,17 +361,7 @@ def test_solve_slot_over_the_set_equals_slot_solve(tmp_path):
     d = json.loads(path.read_text())
     m = np.array([cvec(c) for c in d["set"]["m"]]).T
     assert m.shape == (isnc.M_TX, 3)
-    arrays = dict(
-        channels=np.array([cvec(c) for c in d["channels"]]),
-        h_be=cvec(d["h_be"]),
-        sigma_h2=d["sigma_h2"],
-        a_e=cvec(d["a_e"]),
-        prior_covariance=np.array(d["prior_covariance"]),
-        per_gain=np.array(d["per_gain"]),
-        omega=d["omega"],
-        set_m=m,
-        set_rho=d["set"]["rho"],
-    )
+    arrays = dict(slot_arrays(d), set_m=m, set_rho=d["set"]["rho"])
     for allocator in ("core", "sdp"):
         r = isnc.solve_slot("paper", allocator=allocator, **arrays)
         c = solved(path, "--allocator", allocator)
