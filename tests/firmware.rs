@@ -286,10 +286,10 @@ fn isnc_e_flies_on_the_board_bit_identical_to_the_host() {
         fw.stack_bytes
     );
     // Regression guards, about 10 % above the measurement on this recording (slot median
-    // 294 513, max 708 440): not the slot's budget, which ISNC-E does not meet (docs/design.md
-    // §4, "ISNC-E on the board"); its stack (7 212 B) within the 8 KiB.
-    assert!(med <= 325_000, "ISNC-E slot median {med} instructions");
-    assert!(hi <= 780_000, "ISNC-E slot max {hi} instructions");
+    // 280 022, max 677 581): not the slot's budget, which ISNC-E does not meet (docs/design.md
+    // §4, "ISNC-E on the board"); its stack (7 320 B) within the 8 KiB.
+    assert!(med <= 310_000, "ISNC-E slot median {med} instructions");
+    assert!(hi <= 745_000, "ISNC-E slot max {hi} instructions");
     assert!(
         fw.stack_bytes <= BUDGET_STACK_BYTES,
         "ISNC-E stack {} B",

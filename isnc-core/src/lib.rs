@@ -95,16 +95,16 @@
 //!
 //! | stage | median instructions | worst-case instructions | worst-case stack (bytes) |
 //! |---|---:|---:|---:|
-//! | predict | 1 308 | 1 318 | 568 |
-//! | navigate | 7 311 | 17 220 | 2 088 |
-//! | wiretap | 445 | 458 | 256 |
-//! | bound | 13 000 | 13 259 | 736 |
-//! | allocate | 53 865 | 106 061 | 4 964 |
-//! | update | 12 016 | 14 931 | 2 912 |
-//! | **whole slot** | **89 026** | **141 342** | **4 964** |
+//! | predict | 1 308 | 1 318 | 464 |
+//! | navigate | 7 311 | 17 220 | 1 980 |
+//! | wiretap | 445 | 452 | 256 |
+//! | bound | 13 000 | 13 260 | 728 |
+//! | allocate | 53 949 | 106 182 | 4 760 |
+//! | update | 12 016 | 14 931 | 2 800 |
+//! | **whole slot** | **89 097** | **141 463** | **4 760** |
 //!
 //! (ISNC, the paper's ball. ISNC-E, the covariance's set, flies the same pipeline at a median
-//! 220 529 and at most 726 220 instructions, over the budget, in 7 240 B of stack;
+//! 212 541 and at most 690 745 instructions, over the budget, in 7 240 B of stack;
 //! docs/design.md §4.)
 //!
 //! The whole slot's worst case is that of one slot (not the sum of the stages' worst cases);

@@ -402,10 +402,11 @@ fn minimise_over_multiplier<T: Real>(c: &Coordinates<T>, rho: T, threshold: Opti
 /// for which one design of the core's family (the ball's design, [`allocate_schedule`]'s, with
 /// sigma_h^2 scaled by each of [`SET_FAMILY`] in turn) passes the leakage certificate over the
 /// set ([`certifies_over_set`], centred on the predicted channel, with the core's margins) for
-/// every served user; K~ = 0 (all power as AN) otherwise. Each design already meets C1, C2 and
-/// its own ball, so only C3 over the set is checked. The problem is prepared once (the family's
-/// scales of sigma_h are powers of two, so each member's normalised radius is the one prepared
-/// times its scale, exactly). Cost: up to (3 + ceil(log2(K + 1))) x 3 designs and their
+/// every served user; K~ = 0 (all power as AN) otherwise. Each design's vectors are checked for
+/// C1 and C2 as the ball's are, and C3 over the set alone (not over the member's ball, which
+/// only sizes its masks). The problem is prepared once (the family's scales of sigma_h are
+/// powers of two, so each member's normalised radius is the one prepared times its scale,
+/// exactly). Cost: up to (3 + ceil(log2(K + 1))) x 3 designs and their
 /// certificates at omega = 0 (docs/design.md §4, "ISNC-E on the board").
 #[inline(never)]
 pub fn allocate_over_set<T: Real>(
@@ -468,7 +469,7 @@ pub fn allocate_over_set<T: Real>(
         for i in 0..SET_FAMILY.len() {
             member(pre, i);
             if let Some(p_e) = robust_schedule(pre, &problem.h, k, sched) {
-                if materialize(problem, pre, sched, p_e, out)? && passes(pre, out) {
+                if materialize::<T, false>(problem, pre, sched, p_e, out)? && passes(pre, out) {
                     return Ok(Some((i, p_e)));
                 }
             }
@@ -521,7 +522,7 @@ pub fn allocate_over_set<T: Real>(
     let rebuilt = match best {
         Some((b, i, p_e)) => {
             member(&mut pre, i);
-            materialize(problem, &pre, &bufs[b], p_e, out)?
+            materialize::<T, false>(problem, &pre, &bufs[b], p_e, out)?
         }
         None => false,
     };

@@ -503,9 +503,12 @@ pub fn jam_only_into<T: Real>(out: &mut Precoders<T>, beam: &Steering<T>, p: T) 
 }
 
 /// The acceptance test on the vectors (what the exact verifier checks, with margins): every
-/// served user's SINR, interference included, at least Gamma (1 + SINR_CHECK_MARGIN), and its
-/// robust leakage certificate ([`worst_case_leakage`]) within the limit.
-pub(super) fn accept<T: Real>(
+/// served user's SINR, interference included, at least Gamma (1 + SINR_CHECK_MARGIN), and, with
+/// `C3_OVER_BALL` (the paper's ball), its robust leakage certificate over the ball
+/// ([`worst_case_leakage`]) within the limit; without it the caller certifies C3 over its own
+/// set ([`allocate_over_set`](super::allocate_over_set)). A constant, so the ball's test has no
+/// branch for it.
+pub(super) fn accept<T: Real, const C3_OVER_BALL: bool>(
     pre: &Prepared<T>,
     h: &[Steering<T>; K_MAX],
     k: usize,
@@ -543,6 +546,9 @@ pub(super) fn accept<T: Real>(
         let sinr = g * uw[i].norm_sqr() / (T::one() + g * interference);
         if !(sinr >= pre.sinr_check) {
             return false;
+        }
+        if !C3_OVER_BALL {
+            return true;
         }
         let w = ws[i];
         let [w2, wh] = dotc_n(w, [w, &pre.e]);

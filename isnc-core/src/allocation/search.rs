@@ -44,10 +44,10 @@ impl<T: Real> Allocation<T> {
 }
 
 /// The beams of a robust schedule as vectors into `out`, if they pass the acceptance test on
-/// the vectors ([`accept`]): the Gram-domain design is exact in exact arithmetic, the test
-/// catches rounding. `Ok(false)` if they fail.
+/// the vectors ([`accept`], C3 over the ball with `C3_OVER_BALL`): the Gram-domain design is
+/// exact in exact arithmetic, the test catches rounding. `Ok(false)` if they fail.
 #[inline(never)]
-pub(super) fn materialize<T: Real>(
+pub(super) fn materialize<T: Real, const C3_OVER_BALL: bool>(
     problem: &SlotProblem<T>,
     pre: &Prepared<T>,
     s: &Schedule<T>,
@@ -55,7 +55,7 @@ pub(super) fn materialize<T: Real>(
     out: &mut Allocation<T>,
 ) -> Result<bool, Error> {
     if !s.beams(pre, &problem.h, &problem.a_e, p_e, &mut out.precoders)
-        || !accept(pre, &problem.h, s.k, &out.precoders)
+        || !accept::<T, C3_OVER_BALL>(pre, &problem.h, s.k, &out.precoders)
     {
         return Ok(false);
     }
@@ -91,7 +91,7 @@ pub(super) fn design<T: Real>(
     }
     let mut s = Schedule::zeroed();
     match robust_schedule(pre, &problem.h, k, &mut s) {
-        Some(p_e) => materialize(problem, pre, &s, p_e, out),
+        Some(p_e) => materialize::<T, true>(problem, pre, &s, p_e, out),
         None => Ok(false),
     }
 }
@@ -217,7 +217,7 @@ pub(super) fn largest_valid<T: Real>(
     // Two schedule buffers: the candidate and the best so far (no copies of either).
     let mut bufs = [Schedule::zeroed(), Schedule::zeroed()];
     while let Some((k, p_e, b)) = largest_robust(pre, &problem.h, hi, hint.take(), &mut bufs) {
-        if materialize(problem, pre, &bufs[b], p_e, out)? {
+        if materialize::<T, true>(problem, pre, &bufs[b], p_e, out)? {
             return Ok(());
         }
         hi = k;
