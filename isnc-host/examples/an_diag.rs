@@ -8,13 +8,18 @@
 //!   and `an_along_v`, |v^H w_e|^2 / |w_e|^2;
 //! * `masks_along_v`: the served beams' null-space parts' alignment with v^ (mean of
 //!   |v^H (I - P_U) w_k|^2 / |(I - P_U) w_k|^2);
-//! * `leak`: the largest worst-case leakage rate over the served users, over the limit R_leak,
-//!   of the answer as it is, with its AN's user-space part z removed (the null-space part
-//!   rescaled to the same power), and with only the part of z in the span of the zero-forcing
-//!   directions c_k = U (U^H U)^{-1} e_k of the users that leak without z (c_k is heard by user
-//!   k alone), each by the exact verifier;
 //! * `max_isr`: the largest ratio over the served users of the AN's power to the signal's at
-//!   the user (|h_k^H w_e|^2 / |h_k^H w_k|^2).
+//!   the user (|h_k^H w_e|^2 / |h_k^H w_k|^2);
+//! * `an_at_h_ratio`: the AN received at the predicted wiretap channel with z, the AN's
+//!   user-space part, over without it (the null-space part rescaled to the same power);
+//! * `leak`: the largest worst-case leakage rate over the served users, over the limit R_leak,
+//!   of the answer as it is, without z, with only the part of z in the span of the
+//!   zero-forcing directions c_k = U (U^H U)^{-1} e_k of the users that leak without z (c_k is
+//!   heard by user k alone), and with only its part along P_U e (AN aimed at h^ through the
+//!   users' span), each by the exact verifier.
+//!
+//! The last line: the slots where the SDP serves more, how many of them leak without z, the
+//! range of that excess, and the largest excess left by each of the two parts of z alone.
 //!
 //! `cargo run --release -p isnc-host --example an_diag -- SCENARIO SEED SLOTS`.
 
@@ -83,7 +88,10 @@ fn main() {
                 .fold(0.0, f64::max)
         };
         let as_is = judge(w_e);
-        let without = judge(w_null * Complex::new(w_e.norm() / w_null.norm(), 0.0));
+        let rescaled = w_null * Complex::new(w_e.norm() / w_null.norm(), 0.0);
+        let without = judge(rescaled);
+        // The AN at the predicted wiretap channel, with z over without it.
+        let at_e = problem.h_be.dotc(&w_e).norm_sqr() / problem.h_be.dotc(&rescaled).norm_sqr();
         // The part of z in the span of the leaking users' zero-forcing directions.
         let zf = &u
             * (u.adjoint() * &u)
@@ -99,6 +107,12 @@ fn main() {
                 steering(&(&c * (g * (c.adjoint() * column(&z)))))
             });
         let with_c = judge(w_null + z_c);
+        // Only the part of z along P_U e (AN aimed at the predicted wiretap channel through the
+        // users' span).
+        let e = problem.h_be * Complex::new(1.0 / problem.h_be.norm(), 0.0);
+        let pue = e - null(&e);
+        let z_e = pue * (pue.dotc(&z) / pue.norm_squared());
+        let with_e = judge(w_null + z_e);
         let masks = served
             .iter()
             .map(|&k| {
@@ -118,6 +132,7 @@ fn main() {
                 h.dotc(&w_e).norm_sqr() / h.dotc(&o.precoders.w[k]).norm_sqr()
             })
             .fold(0.0, f64::max);
+        let leak_e = worst(&with_e.users);
         let leak = (
             worst(&as_is.users),
             worst(&without.users),
@@ -125,12 +140,13 @@ fn main() {
         );
         if leak.1 > 1.0 {
             leak_without += 1;
-            gaps.push((leak.1 - 1.0, leak.2 - 1.0));
+            gaps.push((leak.1 - 1.0, leak.2 - 1.0, leak_e - 1.0));
         }
         println!(
             "slot {i}: core {core} sdp {sdp} ({}) an_user_share {:.1e} an_along_v {:.4} \
-             masks_along_v {masks:.4} max_isr {max_isr:.1e} leak {:.4} / without z {:.4} / \
-             with z along the leaking users' c_k ({} users, {:.2} of z's power) {:.4}",
+             masks_along_v {masks:.4} max_isr {max_isr:.1e} an_at_h_ratio {at_e:.5} leak {:.4} / without z {:.4} / \
+             with z along the leaking users' c_k ({} users, {:.2} of z's power) {:.4} / with z along \
+             P_U e ({:.2} of z's power) {leak_e:.4}",
             o.source.label(),
             z.norm_squared() / w_e.norm_squared(),
             v.dotc(&w_e).norm_sqr() / w_e.norm_squared(),
@@ -139,14 +155,17 @@ fn main() {
             leaking.len(),
             z_c.norm_squared() / z.norm_squared().max(f64::MIN_POSITIVE),
             leak.2,
+            z_e.norm_squared() / z.norm_squared().max(f64::MIN_POSITIVE),
         );
     }
     let (lo, hi) = gaps.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), g| {
         (lo.min(g.0), hi.max(g.0))
     });
-    let kept = gaps.iter().map(|g| g.1 / g.0).fold(0.0f64, f64::max);
+    let left = |f: fn(&(f64, f64, f64)) -> f64| gaps.iter().map(f).fold(0.0f64, f64::max);
     println!(
         "slots={n} sdp_more={more} leak_without_z={leak_without} excess_without_z={lo:.4}..{hi:.4} \
-         excess_left_with_zf_part_max={kept:.3}"
+         excess_with_zf_part_max={:.4} excess_with_pue_part_max={:.4}",
+        left(|g| g.1),
+        left(|g| g.2)
     );
 }
