@@ -693,3 +693,59 @@ fn relieved_beams_meet_the_sinrs_and_the_screen() {
     }
     assert!(relieved >= 10, "{relieved} relieved schedules");
 }
+
+/// The acceptance test's C3 over the ball is what `C3_OVER_BALL` switches: on robust designs it
+/// passes with and without it; with the ball tripled after the design, some designs fail with
+/// it and pass without it (the SINRs still hold), and none passes with it that fails without it.
+#[test]
+fn the_acceptance_test_judges_the_ball_only_where_asked() {
+    let (mut designs, mut switched) = (0, 0);
+    for seed in 0..200 {
+        let p = problem(seed, [0.01, 0.05][seed as usize % 2]);
+        let mut pre = Prepared::zeroed();
+        prepare(&p, &mut pre).unwrap();
+        for k in 1..=pre.factor.valid.min(K_MAX) {
+            let mut s = Schedule::zeroed();
+            let Some(p_e) = robust_schedule(&pre, &p.h, k, &mut s) else {
+                continue;
+            };
+            let mut pc = Precoders::jam_only(&p.a_e, 0.0);
+            assert!(s.beams(&pre, &p.h, &p.a_e, p_e, &mut pc));
+            designs += 1;
+            assert!(accept::<f64, true>(&pre, &p.h, k, &pc), "seed {seed} k {k}");
+            assert!(
+                accept::<f64, false>(&pre, &p.h, k, &pc),
+                "seed {seed} k {k}"
+            );
+            let mut wider = Prepared::zeroed();
+            prepare(&p, &mut wider).unwrap();
+            wider.sigma = 3.0 * pre.sigma;
+            wider.reach2 = (1.0 + wider.sigma) * (1.0 + wider.sigma);
+            let (with, without) = (
+                accept::<f64, true>(&wider, &p.h, k, &pc),
+                accept::<f64, false>(&wider, &p.h, k, &pc),
+            );
+            assert!(
+                without,
+                "seed {seed} k {k}: the SINRs do not depend on the ball"
+            );
+            if !with {
+                switched += 1;
+                let leaks = (0..k).any(|i| {
+                    let w = &pc.w[pre.order[i]];
+                    let b = worst_case_leakage(&wider.e, wider.sigma, w, &pc.w_e, wider.gamma_core);
+                    b.value > wider.leak_limit
+                });
+                assert!(
+                    leaks,
+                    "seed {seed} k {k}: refused, yet no user leaks over the ball"
+                );
+            }
+        }
+    }
+    assert!(designs >= 1000, "{designs} designs");
+    assert!(
+        switched >= 100,
+        "{switched} designs refused over the tripled ball"
+    );
+}
