@@ -38,7 +38,7 @@ use isnc_core::bound::Margin;
 use isnc_core::channel::{los, los_jacobian};
 use isnc_core::onboard::Onboard;
 use isnc_core::pipeline::SlotPlan;
-use isnc_core::state::{position, TargetState};
+use isnc_core::state::{position, velocity, TargetState};
 use isnc_host::bound::covariance::factor;
 use isnc_host::paper::bound_size::band_names;
 use isnc_host::reference::ellipsoid::leaking_users;
@@ -61,6 +61,9 @@ struct Slot {
     sigma_h2: f64,
     /// The true position's NEES.
     nees: f64,
+    /// The E-UAV's true velocity changed since the previous planned slot: a turn the
+    /// prediction, made from echoes before it, cannot know (the turn's own slot).
+    turn: bool,
     /// The true residual over u.
     residual: f64,
     /// u, the residual's unit.
@@ -85,6 +88,8 @@ struct Slots {
     /// The levels to evaluate the allocations at (none: calibration only).
     levels: Option<[Level; 2]>,
     out: Vec<Slot>,
+    /// The true velocity at the previous planned slot.
+    last_velocity: Option<Vector3<f64>>,
 }
 
 impl Observer<f64> for Slots {
@@ -98,6 +103,11 @@ impl Observer<f64> for Slots {
         let Some(problem) = plan.problem else {
             return;
         };
+        let v_true = velocity(truth);
+        let turn = self
+            .last_velocity
+            .replace(v_true)
+            .is_some_and(|v| (v - v_true).norm() > 1e-9 * v.norm().max(1.0));
         let tracker = onboard.tracker();
         let q_b = plan.flight.own().q;
         let q = position(tracker.predicted());
@@ -155,6 +165,7 @@ impl Observer<f64> for Slots {
             band: Margin::band((q - q_b).norm()),
             sigma_h2: problem.sigma_h2,
             nees: (e.transpose() * c_inv * e)[(0, 0)],
+            turn,
             residual: residual / unit,
             unit,
             gain_wiretap: gain(&h),
@@ -191,6 +202,7 @@ fn slots(sc: &Scenario, base: u64, seeds: u64, levels: Option<[Level; 2]>) -> Ve
                 users: users.clone(),
                 levels,
                 out: Vec::new(),
+                last_velocity: None,
             };
             closed_loop::run_observed(sc, &cfg, &mut o).expect("closed-loop run");
             o.out
@@ -236,7 +248,7 @@ fn main() {
     println!(
         "calibration: {} slots; true NEES median {:.2}, 0.99 {:.1}, {LEVEL_QUANTILE} {:.1}; true \
          residual / unit where the NEES is within it: median {:.2e}, 0.99 {:.2}, {LEVEL_QUANTILE} \
-         {:.2}\n",
+         {:.2}",
         cal.len(),
         quantile(nees.clone(), 0.5),
         quantile(nees, 0.99),
@@ -245,6 +257,30 @@ fn main() {
         quantile(residual, 0.99),
         level.1,
     );
+    // The NEES of the turn's own slots and of the others apart: what the level covers.
+    for (turn, name) in [(true, "the turn's own slots"), (false, "the other slots")] {
+        let part: Vec<f64> = cal
+            .iter()
+            .filter(|s| s.turn == turn)
+            .map(|s| s.nees)
+            .collect();
+        if part.is_empty() {
+            continue;
+        }
+        println!(
+            "  {name}: {} ({:.1} %), true NEES median {:.2}, 0.99 {:.1}, {LEVEL_QUANTILE} {:.1}; \
+             share within kappa^2 = {:.1}: {:.4}, within {CHI2_3}: {:.4}",
+            part.len(),
+            100.0 * part.len() as f64 / cal.len() as f64,
+            quantile(part.clone(), 0.5),
+            quantile(part.clone(), 0.99),
+            quantile(part.clone(), LEVEL_QUANTILE),
+            level.0,
+            part.iter().filter(|x| **x <= level.0).count() as f64 / part.len() as f64,
+            part.iter().filter(|x| **x <= CHI2_3).count() as f64 / part.len() as f64,
+        );
+    }
+    println!();
     let levels = [(CHI2_3, level.1), level];
     let eval = slots(sc, n(3), n(4), Some(levels));
     println!(
