@@ -170,6 +170,18 @@ impl SlotFile {
         }
     }
 
+    /// The uncertainty scaled by `scale` in its quadratic size: sigma_h^2 times `scale`, the
+    /// set's M and rho times its square root ([`EllipsoidSet::scaled`]). A malformed set is left
+    /// as it is ([`SlotFile::to_problem`] refuses it, naming the field).
+    pub fn scale_uncertainty(&mut self, scale: f64) {
+        self.sigma_h2 *= scale;
+        if let Some(set) = &mut self.set {
+            if let Ok(s) = set.to_set() {
+                *set = SetFile::of(&s.scaled(scale.sqrt()));
+            }
+        }
+    }
+
     /// Reads a slot file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();

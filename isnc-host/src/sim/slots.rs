@@ -173,14 +173,7 @@ impl<'a> SlotSource<'a> {
         let files = &self.runs[lam];
         let j = (m * STRIDE + 11) % files.len();
         let mut file = files[j].clone();
-        file.sigma_h2 *= scale;
-        if let Some(set) = &mut file.set {
-            let k = scale.sqrt();
-            for c in &mut set.m {
-                c.re.iter_mut().chain(c.im.iter_mut()).for_each(|x| *x *= k);
-            }
-            set.rho *= k;
-        }
+        file.scale_uncertainty(scale);
         file.source = format!("{}, sigma_h^2 x {scale}", file.source);
         Ok(LabeledSlot {
             spec: SlotSpec {
